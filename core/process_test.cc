@@ -1,0 +1,3 @@
+#include <gtest/gtest.h>
+#include "core/labels.h"
+TEST(Process, Placeholder) {}

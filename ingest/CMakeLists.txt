@@ -1,0 +1,12 @@
+# SfM and point-cloud readers live in sfm/ and list themselves in sfm/sources.cmake.
+include(${CMAKE_CURRENT_SOURCE_DIR}/sfm/sources.cmake)
+
+geolift_add_library(ingest
+  SOURCES ${GEOLIFT_SFM_SOURCES}
+  PUBLIC_DEPS geolift_sql geolift_core
+  PRIVATE_DEPS GDAL::GDAL nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib)
+
+geolift_add_test(sfm_readers_test
+  SOURCES ${GEOLIFT_SFM_TEST_SOURCES}
+  DEPS geolift_ingest nlohmann_json::nlohmann_json
+  LABELS unit)

@@ -1,0 +1,3 @@
+#include <gtest/gtest.h>
+#include "ingest/sfm/reconstruction.h"
+TEST(SfmFormat, Placeholder) {}

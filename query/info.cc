@@ -1,0 +1,4 @@
+#include "query/info.h"
+namespace geolift::query {
+nlohmann::json ProjectInfo(sql::Connection& conn) { return {}; }
+}

@@ -1,0 +1,288 @@
+#include "sql/connection.h"
+
+#include <fmt/format.h>
+#include <libpq-fe.h>
+
+#include <bit>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <utility>
+
+#include "core/error.h"
+
+namespace geolift::sql {
+
+Param ToParam(std::nullopt_t) { return std::nullopt; }
+Param ToParam(const std::string& v) { return v; }
+Param ToParam(std::string_view v) { return std::string(v); }
+Param ToParam(const char* v) { return v ? Param(std::string(v)) : Param(); }
+Param ToParam(bool v) { return std::string(v ? "true" : "false"); }
+Param ToParam(double v) {
+  if (!std::isfinite(v)) Fail("refusing to store a non-finite number ({})", v);
+  return fmt::format("{}", v);
+}
+
+// ---------------------------------------------------------------------------------------------------
+Result::Result(pg_result* result) : result_(result) {}
+Result::~Result() {
+  if (result_) PQclear(result_);
+}
+Result::Result(Result&& other) noexcept : result_(std::exchange(other.result_, nullptr)) {}
+Result& Result::operator=(Result&& other) noexcept {
+  if (this != &other) {
+    if (result_) PQclear(result_);
+    result_ = std::exchange(other.result_, nullptr);
+  }
+  return *this;
+}
+int Result::Rows() const { return result_ ? PQntuples(result_) : 0; }
+int Result::Columns() const { return result_ ? PQnfields(result_) : 0; }
+bool Result::IsNull(int row, int col) const { return PQgetisnull(result_, row, col) == 1; }
+std::string_view Result::Text(int row, int col) const {
+  return std::string_view(PQgetvalue(result_, row, col), PQgetlength(result_, row, col));
+}
+std::optional<std::string> Result::OptText(int row, int col) const {
+  if (IsNull(row, col)) return std::nullopt;
+  return std::string(Text(row, col));
+}
+int64_t Result::Int(int row, int col) const {
+  const std::string_view text = Text(row, col);
+  int64_t value = 0;
+  auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (ec != std::errc() || ptr != text.data() + text.size()) {
+    Fail("database returned '{}' where an integer was expected (column {})", text,
+         PQfname(result_, col));
+  }
+  return value;
+}
+std::optional<int64_t> Result::OptInt(int row, int col) const {
+  if (IsNull(row, col)) return std::nullopt;
+  return Int(row, col);
+}
+double Result::Double(int row, int col) const {
+  const std::string text(Text(row, col));
+  char* end = nullptr;
+  const double value = std::strtod(text.c_str(), &end);
+  if (end == text.c_str()) {
+    Fail("database returned '{}' where a number was expected (column {})", text,
+         PQfname(result_, col));
+  }
+  return value;
+}
+std::optional<double> Result::OptDouble(int row, int col) const {
+  if (IsNull(row, col)) return std::nullopt;
+  return Double(row, col);
+}
+bool Result::Bool(int row, int col) const { return Text(row, col) == "t"; }
+int64_t Result::Affected() const {
+  const char* n = PQcmdTuples(result_);
+  return (n && *n) ? std::strtoll(n, nullptr, 10) : 0;
+}
+
+// ---------------------------------------------------------------------------------------------------
+namespace {
+
+std::string ConnError(pg_conn* conn) {
+  std::string message = conn ? PQerrorMessage(conn) : "out of memory";
+  while (!message.empty() && (message.back() == '\n' || message.back() == ' ')) message.pop_back();
+  return message;
+}
+
+// Server errors carry a primary message, often a detail and a context line; keep them all.
+std::string ResultError(pg_result* result, pg_conn* conn) {
+  if (!result) return ConnError(conn);
+  std::string message;
+  auto add = [&](int field, const char* prefix) {
+    if (const char* text = PQresultErrorField(result, field)) {
+      if (!message.empty()) message += "; ";
+      message += prefix;
+      message += text;
+    }
+  };
+  add(PG_DIAG_MESSAGE_PRIMARY, "");
+  add(PG_DIAG_MESSAGE_DETAIL, "");
+  add(PG_DIAG_CONTEXT, "");
+  if (message.empty()) message = ConnError(conn);
+  return message;
+}
+
+Result Check(pg_result* raw, pg_conn* conn, std::string_view what) {
+  Result result(raw);
+  const ExecStatusType status = raw ? PQresultStatus(raw) : PGRES_FATAL_ERROR;
+  if (status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK && status != PGRES_COPY_IN) {
+    std::string head(what.substr(0, 80));
+    for (char& c : head) {
+      if (c == '\n') c = ' ';
+    }
+    Fail("database: {} (in: {}...)", ResultError(raw, conn), head);
+  }
+  return result;
+}
+
+void IgnoreNotice(void*, const PGresult*) {}
+
+}  // namespace
+
+Connection Connection::Open(const std::string& conninfo) {
+  pg_conn* conn = PQconnectdb(conninfo.c_str());
+  if (!conn || PQstatus(conn) != CONNECTION_OK) {
+    std::string reason = ConnError(conn);
+    if (conn) PQfinish(conn);
+    Fail("cannot connect to the database: {}", reason);
+  }
+  PQsetNoticeReceiver(conn, IgnoreNotice, nullptr);
+  Connection c(conn);
+  c.Exec("SET client_encoding = 'UTF8'; SET search_path = geolift, public; SET client_min_messages = warning");
+  return c;
+}
+
+Connection::~Connection() {
+  if (conn_) PQfinish(conn_);
+}
+Connection::Connection(Connection&& other) noexcept : conn_(std::exchange(other.conn_, nullptr)) {}
+Connection& Connection::operator=(Connection&& other) noexcept {
+  if (this != &other) {
+    if (conn_) PQfinish(conn_);
+    conn_ = std::exchange(other.conn_, nullptr);
+  }
+  return *this;
+}
+
+Result Connection::Exec(const std::string& sql) { return Check(PQexec(conn_, sql.c_str()), conn_, sql); }
+
+Result Connection::ExecParams(const std::string& sql, const std::vector<Param>& params) {
+  std::vector<const char*> values;
+  values.reserve(params.size());
+  for (const auto& p : params) values.push_back(p ? p->c_str() : nullptr);
+  return Check(PQexecParams(conn_, sql.c_str(), static_cast<int>(params.size()), nullptr,
+                            values.data(), nullptr, nullptr, 0),
+               conn_, sql);
+}
+
+std::string Connection::QuoteIdentifier(std::string_view name) const {
+  char* quoted = PQescapeIdentifier(conn_, name.data(), name.size());
+  if (!quoted) Fail("cannot quote identifier: {}", ConnError(conn_));
+  std::string out(quoted);
+  PQfreemem(quoted);
+  return out;
+}
+
+void Connection::CopyBegin(const std::string& copy_sql) {
+  Result r = Check(PQexec(conn_, copy_sql.c_str()), conn_, copy_sql);
+  (void)r;
+}
+
+void Connection::CopyPut(const char* data, size_t size) {
+  while (size > 0) {
+    const int chunk = static_cast<int>(std::min<size_t>(size, 1 << 30));
+    if (PQputCopyData(conn_, data, chunk) != 1) Fail("database: COPY failed: {}", ConnError(conn_));
+    data += chunk;
+    size -= chunk;
+  }
+}
+
+void Connection::CopyEnd() {
+  if (PQputCopyEnd(conn_, nullptr) != 1) Fail("database: COPY failed: {}", ConnError(conn_));
+  std::string error;
+  while (pg_result* raw = PQgetResult(conn_)) {
+    Result r(raw);
+    if (PQresultStatus(raw) != PGRES_COMMAND_OK && error.empty()) error = ResultError(raw, conn_);
+  }
+  if (!error.empty()) Fail("database: {}", error);
+}
+
+void Connection::CopyAbort(const std::string& reason) {
+  PQputCopyEnd(conn_, reason.c_str());
+  while (pg_result* raw = PQgetResult(conn_)) PQclear(raw);
+}
+
+int Connection::ServerVersion() const { return PQserverVersion(conn_); }
+
+// ---------------------------------------------------------------------------------------------------
+Transaction::Transaction(Connection& conn) : conn_(conn) { conn_.Exec("BEGIN"); }
+Transaction::~Transaction() {
+  if (open_) {
+    try {
+      conn_.Exec("ROLLBACK");
+    } catch (...) {
+      // The connection may be gone; the server rolls back on disconnect anyway.
+    }
+  }
+}
+void Transaction::Commit() {
+  conn_.Exec("COMMIT");
+  open_ = false;
+}
+
+// ---------------------------------------------------------------------------------------------------
+BinaryCopyWriter::BinaryCopyWriter(Connection& conn, const std::string& copy_sql) : conn_(conn) {
+  conn_.CopyBegin(copy_sql);
+  buffer_.reserve(kFlushBytes + 4096);
+  static constexpr char kSignature[] = "PGCOPY\n\377\r\n";
+  buffer_.append(kSignature, 11);
+  PutBE32(0);  // flags
+  PutBE32(0);  // header extension length
+}
+
+BinaryCopyWriter::~BinaryCopyWriter() {
+  if (!finished_) conn_.CopyAbort("geolift: ingest aborted");
+}
+
+void BinaryCopyWriter::PutBE16(uint16_t v) {
+  v = __builtin_bswap16(v);
+  buffer_.append(reinterpret_cast<const char*>(&v), 2);
+}
+void BinaryCopyWriter::PutBE32(uint32_t v) {
+  v = __builtin_bswap32(v);
+  buffer_.append(reinterpret_cast<const char*>(&v), 4);
+}
+void BinaryCopyWriter::PutBE64(uint64_t v) {
+  v = __builtin_bswap64(v);
+  buffer_.append(reinterpret_cast<const char*>(&v), 8);
+}
+void BinaryCopyWriter::Float4(float v) {
+  PutBE32(4);
+  PutBE32(std::bit_cast<uint32_t>(v));
+}
+void BinaryCopyWriter::Float8(double v) {
+  PutBE32(8);
+  PutBE64(std::bit_cast<uint64_t>(v));
+}
+void BinaryCopyWriter::Text(std::string_view v) {
+  PutBE32(static_cast<uint32_t>(v.size()));
+  buffer_.append(v.data(), v.size());
+}
+void BinaryCopyWriter::Bytes(const void* data, size_t size) {
+  PutBE32(static_cast<uint32_t>(size));
+  buffer_.append(static_cast<const char*>(data), size);
+}
+void BinaryCopyWriter::Jsonb(std::string_view json) {
+  PutBE32(static_cast<uint32_t>(json.size() + 1));
+  buffer_.push_back('\1');
+  buffer_.append(json.data(), json.size());
+}
+void BinaryCopyWriter::Float8Array(const std::vector<double>& values) {
+  constexpr uint32_t kFloat8Oid = 701;
+  PutBE32(static_cast<uint32_t>(20 + values.size() * 12));
+  PutBE32(1);  // dimensions
+  PutBE32(0);  // no nulls
+  PutBE32(kFloat8Oid);
+  PutBE32(static_cast<uint32_t>(values.size()));
+  PutBE32(1);  // lower bound
+  for (double v : values) Float8(v);
+}
+
+void BinaryCopyWriter::Flush() {
+  conn_.CopyPut(buffer_.data(), buffer_.size());
+  buffer_.clear();
+}
+
+void BinaryCopyWriter::Finish() {
+  PutBE16(0xFFFF);
+  Flush();
+  finished_ = true;
+  conn_.CopyEnd();
+}
+
+}  // namespace geolift::sql

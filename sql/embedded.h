@@ -1,0 +1,68 @@
+// geolift's own PostgreSQL + PostGIS cluster under $GEOLIFT_HOME: created on first use, started on
+// demand, reachable only through a unix socket inside GEOLIFT_HOME unless TCP is asked for, and run as
+// an unprivileged OS user when geolift runs as root.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+namespace geolift::sql {
+
+// $GEOLIFT_HOME, else ~/.geolift.
+std::filesystem::path DefaultGeoliftHome();
+
+struct ClusterStartOptions {
+  // Also listen on TCP at localhost:port (password authentication).
+  bool tcp = false;
+  int port = 5432;
+  int timeout_s = 90;
+
+  void Check() const;
+};
+
+struct ClusterStatus {
+  bool initialised = false;
+  bool running = false;
+  std::optional<long> pid;
+  std::string server_user;
+  std::string version;  // PG_VERSION of the data directory
+  int port = 5432;
+  bool tcp = false;
+};
+
+class EmbeddedCluster {
+ public:
+  explicit EmbeddedCluster(std::filesystem::path home);
+
+  // Creates the cluster if there is none, starts it if it is not running, creates the `geolift`
+  // database, and returns its connection URL. Safe to call from several processes at once.
+  std::string EnsureRunning(const ClusterStartOptions& options = {});
+  // Stops the server if it runs (fast shutdown: open transactions roll back). Returns whether it ran.
+  bool Stop();
+  ClusterStatus Status() const;
+
+  // A libpq URL (psql and QGIS accept it) for the unix socket; with `tcp`, for localhost:port with
+  // the password.
+  std::string Url(bool tcp = false) const;
+
+  const std::filesystem::path& home() const { return home_; }
+  std::filesystem::path data_dir() const { return home_ / "pgdata"; }
+  std::filesystem::path socket_dir() const { return home_ / "run"; }
+  std::filesystem::path log_file() const { return home_ / "log" / "postgres.log"; }
+
+ private:
+  bool Ping() const;
+  void Initialise();
+  void Start(const ClusterStartOptions& options);
+  void CreateDatabase();
+  int ConfiguredPort() const;
+
+  std::filesystem::path home_;
+};
+
+// The directory holding initdb, pg_ctl and postgres: $GEOLIFT_PG_BINDIR, else the newest
+// /usr/lib/postgresql/N/bin whose PostGIS extension is installed.
+std::filesystem::path PostgresBinDir();
+
+}  // namespace geolift::sql
