@@ -9,15 +9,19 @@ function(geolift_add_library NAME)
   geolift_set_warnings(geolift_${NAME})
 endfunction()
 
-# geolift_add_test(NAME SOURCES ... DEPS ... [LABELS ...])
-#   One GoogleTest executable; every TEST in it is registered with CTest on its own.
+# geolift_add_test(NAME SOURCES ... DEPS ... [LABELS ...] [OWN_MAIN])
+#   One GoogleTest executable; every TEST in it is registered with CTest on its own. Without OWN_MAIN
+#   it links gtest_main.
 function(geolift_add_test NAME)
   if(NOT GEOLIFT_BUILD_TESTS)
     return()
   endif()
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "OWN_MAIN" "" "SOURCES;DEPS;LABELS" ${ARGN})
   add_executable(${NAME} ${ARG_SOURCES})
   target_link_libraries(${NAME} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock)
+  if(NOT ARG_OWN_MAIN)
+    target_link_libraries(${NAME} PRIVATE GTest::gtest_main)
+  endif()
   target_compile_definitions(${NAME} PRIVATE
     GEOLIFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     GEOLIFT_BINARY_DIR="${PROJECT_BINARY_DIR}")
