@@ -1,1 +1,2 @@
-# Cross-module and database tests.
+# Cross-module and database tests, and the synthetic scene generator (synth/).
+add_subdirectory(synth)
