@@ -25,11 +25,16 @@ struct RunOptions {
   std::optional<OsUser> as_user;   // drop to this user in the child (needs root)
   std::filesystem::path work_dir;  // empty: inherit
   int timeout_s = 120;             // the child is killed after this long
+  // Extra environment variables, "NAME=value" (added to, or replacing, ours); "NAME=" removes NAME.
+  std::vector<std::string> env;
+  // Keep stderr apart in RunResult::error_output instead of mixing it into output.
+  bool split_stderr = false;
 };
 
 struct RunResult {
   int exit_code = -1;  // -1 when killed by a signal or the timeout
-  std::string output;  // stdout and stderr together
+  std::string output;        // stdout (and stderr unless split_stderr)
+  std::string error_output;  // stderr with split_stderr
 };
 
 // Runs argv[0] (a full path) with the given arguments. Throws Error only when the program cannot be

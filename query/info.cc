@@ -1,4 +1,110 @@
 #include "query/info.h"
+
+#include <fmt/format.h>
+
+#include "sql/migrate.h"
+#include "sql/project.h"
+
 namespace geolift::query {
-nlohmann::json ProjectInfo(sql::Connection& conn) { return {}; }
+
+nlohmann::json ProjectInfo(sql::Connection& conn) {
+  nlohmann::json info;
+  const auto project = sql::LoadProject(conn);
+  info["crs"] = project ? nlohmann::json(project->crs) : nlohmann::json();
+  info["origin"] = (project && project->origin)
+                       ? nlohmann::json({project->origin->x(), project->origin->y(), project->origin->z()})
+                       : nlohmann::json();
+  info["schema_version"] = sql::CurrentSchemaVersion(conn);
+
+  sql::Result total = conn.Exec("SELECT count(*) FROM features");
+  info["features"] = total.Int(0, 0);
+  nlohmann::json labels = nlohmann::json::object();
+  sql::Result per_label = conn.Exec(
+      "SELECT l.name, count(f.id) FROM labels l LEFT JOIN features f ON f.label_id = l.id "
+      "GROUP BY l.id, l.name ORDER BY l.id");
+  for (int i = 0; i < per_label.Rows(); ++i) labels[std::string(per_label.Text(i, 0))] = per_label.Int(i, 1);
+  info["labels"] = labels;
+
+  nlohmann::json layers = nlohmann::json::array();
+  sql::Result lr = conn.Exec(
+      "SELECT id, name, source_path, source_driver, source_crs, feature_count, skipped_count, "
+      "repaired_count, unmapped_count, to_char(ingested_at AT TIME ZONE 'UTC', "
+      "'YYYY-MM-DD\"T\"HH24:MI:SS\"Z\"') FROM layers ORDER BY id");
+  for (int i = 0; i < lr.Rows(); ++i) {
+    layers.push_back({{"id", lr.Int(i, 0)},
+                      {"name", lr.Text(i, 1)},
+                      {"source", lr.Text(i, 2)},
+                      {"driver", lr.Text(i, 3)},
+                      {"crs", lr.Text(i, 4)},
+                      {"features", lr.Int(i, 5)},
+                      {"skipped", lr.Int(i, 6)},
+                      {"repaired", lr.Int(i, 7)},
+                      {"unmapped", lr.Int(i, 8)},
+                      {"ingested_at", lr.Text(i, 9)}});
+  }
+  info["layers"] = layers;
+
+  nlohmann::json recons = nlohmann::json::array();
+  sql::Result rr = conn.Exec(
+      "SELECT id, name, format, source_path, crs, camera_count, image_count, point_count, "
+      "observation_count, reference_lat, reference_lon, reference_alt, min_x, min_y, min_z, max_x, "
+      "max_y, max_z FROM reconstructions ORDER BY id");
+  for (int i = 0; i < rr.Rows(); ++i) {
+    nlohmann::json r = {{"id", rr.Int(i, 0)},
+                        {"name", rr.Text(i, 1)},
+                        {"format", rr.Text(i, 2)},
+                        {"source", rr.Text(i, 3)},
+                        {"crs", rr.IsNull(i, 4) ? nlohmann::json() : nlohmann::json(rr.Text(i, 4))},
+                        {"cameras", rr.Int(i, 5)},
+                        {"images", rr.Int(i, 6)},
+                        {"points", rr.Int(i, 7)},
+                        {"observations", rr.Int(i, 8)}};
+    r["reference_lla"] = rr.IsNull(i, 9) ? nlohmann::json()
+                                         : nlohmann::json({rr.Double(i, 9), rr.Double(i, 10), rr.Double(i, 11)});
+    r["bounds"] = rr.IsNull(i, 12) ? nlohmann::json()
+                                   : nlohmann::json({{rr.Double(i, 12), rr.Double(i, 13), rr.Double(i, 14)},
+                                                     {rr.Double(i, 15), rr.Double(i, 16), rr.Double(i, 17)}});
+    recons.push_back(r);
+  }
+  info["reconstructions"] = recons;
+  return info;
 }
+
+std::string FormatProjectInfo(const nlohmann::json& info) {
+  std::string out;
+  if (info["crs"].is_null()) {
+    out += "project: no CRS yet (set by geolift init --crs EPSG:N or the first ingested layer)\n";
+  } else {
+    out += fmt::format("project: {}", info["crs"].get<std::string>());
+    if (!info["origin"].is_null()) {
+      out += fmt::format(", local origin ({:.1f}, {:.1f}, {:.1f})", info["origin"][0].get<double>(),
+                         info["origin"][1].get<double>(), info["origin"][2].get<double>());
+    }
+    out += "\n";
+  }
+  out += fmt::format("features: {}\n", info["features"].get<int64_t>());
+  for (const auto& [label, n] : info["labels"].items()) {
+    if (n.get<int64_t>() > 0) out += fmt::format("  {:<12} {:>8}\n", label, n.get<int64_t>());
+  }
+  out += fmt::format("layers: {}\n", info["layers"].size());
+  for (const auto& l : info["layers"]) {
+    std::string extra;
+    if (l["skipped"].get<int64_t>() > 0) extra += fmt::format(", {} skipped", l["skipped"].get<int64_t>());
+    if (l["repaired"].get<int64_t>() > 0) extra += fmt::format(", {} repaired", l["repaired"].get<int64_t>());
+    if (l["unmapped"].get<int64_t>() > 0) extra += fmt::format(", {} unknown label", l["unmapped"].get<int64_t>());
+    out += fmt::format("  [{}] {:<28} {:>6} features{}  ({})\n", l["id"].get<int64_t>(),
+                       l["name"].get<std::string>(), l["features"].get<int64_t>(), extra,
+                       l["source"].get<std::string>());
+  }
+  out += fmt::format("reconstructions: {}\n", info["reconstructions"].size());
+  for (const auto& r : info["reconstructions"]) {
+    out += fmt::format("  [{}] {:<20} {:<8} {:>5} cameras {:>6} images {:>10} points {:>10} observations{}\n",
+                       r["id"].get<int64_t>(), r["name"].get<std::string>(), r["format"].get<std::string>(),
+                       r["cameras"].get<int64_t>(), r["images"].get<int64_t>(), r["points"].get<int64_t>(),
+                       r["observations"].get<int64_t>(),
+                       r["crs"].is_null() ? "  (own frame)" : "  (" + r["crs"].get<std::string>() + ")");
+  }
+  return out;
+}
+
+}  // namespace geolift::query

@@ -264,6 +264,13 @@ void BinaryCopyWriter::Jsonb(std::string_view json) {
 }
 void BinaryCopyWriter::Float8Array(const std::vector<double>& values) {
   constexpr uint32_t kFloat8Oid = 701;
+  if (values.empty()) {  // an empty array has no dimensions
+    PutBE32(12);
+    PutBE32(0);
+    PutBE32(0);
+    PutBE32(kFloat8Oid);
+    return;
+  }
   PutBE32(static_cast<uint32_t>(20 + values.size() * 12));
   PutBE32(1);  // dimensions
   PutBE32(0);  // no nulls

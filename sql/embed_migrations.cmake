@@ -21,7 +21,7 @@ endforeach()
 file(WRITE "${OUTPUT}.tmp"
 "// Generated from sql/migrations by sql/embed_migrations.cmake. Do not edit.\n"
 "#include \"sql/migrate.h\"\n"
-"namespace geolift::sql {\n"
+"namespace geolift::sql {\nextern const std::vector<Migration> kEmbeddedMigrations;\n"
 "const std::vector<Migration> kEmbeddedMigrations = {\n${body}};\n"
 "}  // namespace geolift::sql\n")
 file(COPY_FILE "${OUTPUT}.tmp" "${OUTPUT}" ONLY_IF_DIFFERENT)

@@ -1,2 +1,35 @@
-# Cross-module and database tests, and the synthetic scene generator (synth/).
+# Cross-module and database tests, the test harness (support/) and the synthetic scene generator
+# (synth/).
 add_subdirectory(synth)
+
+add_library(geolift_test_support STATIC support/pg_test.h support/pg_test.cc)
+target_include_directories(geolift_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(geolift_test_support PUBLIC geolift_sql geolift_core GTest::gtest)
+target_compile_definitions(geolift_test_support PUBLIC
+  GEOLIFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}" GEOLIFT_BINARY_DIR="${PROJECT_BINARY_DIR}")
+
+# The shared PostGIS cluster: started once before the database tests, stopped after them.
+add_test(NAME postgis_start COMMAND ${CMAKE_COMMAND} -E env GEOLIFT_HOME=${PROJECT_BINARY_DIR}/test-pg
+         $<TARGET_FILE:geolift> db start)
+set_tests_properties(postgis_start PROPERTIES FIXTURES_SETUP postgis TIMEOUT 300)
+add_test(NAME postgis_stop COMMAND ${CMAKE_COMMAND} -E env GEOLIFT_HOME=${PROJECT_BINARY_DIR}/test-pg
+         $<TARGET_FILE:geolift> db stop)
+set_tests_properties(postgis_stop PROPERTIES FIXTURES_CLEANUP postgis)
+
+# geolift_add_db_test(NAME SOURCES ...): a test binary that talks to the shared PostGIS cluster.
+function(geolift_add_db_test NAME)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${NAME} ${ARG_SOURCES})
+  target_link_libraries(${NAME} PRIVATE geolift_test_support ${ARG_DEPS} GTest::gtest GTest::gmock
+                        GTest::gtest_main)
+  geolift_set_warnings(${NAME})
+  add_dependencies(${NAME} geolift)
+  include(GoogleTest)
+  gtest_discover_tests(${NAME} DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS db FIXTURES_REQUIRED postgis TIMEOUT 600)
+endfunction()
+
+geolift_add_db_test(sql_test SOURCES sql_test.cc DEPS geolift_sql)
+geolift_add_db_test(gis_ingest_test SOURCES gis_ingest_test.cc DEPS geolift_ingest geolift_query)
+geolift_add_db_test(sfm_ingest_test SOURCES sfm_ingest_test.cc DEPS geolift_ingest geolift_query geolift_synth)
+geolift_add_db_test(cli_test SOURCES cli_test.cc DEPS geolift_ingest nlohmann_json::nlohmann_json)

@@ -1,6 +1,19 @@
 # Sources of the SfM / point-cloud readers (paths relative to ingest/).
 set(GEOLIFT_SFM_SOURCES
   sfm/reconstruction.h
-  sfm/format.cc)
+  sfm/readers.h
+  sfm/byte_reader.h
+  sfm/json_util.h
+  sfm/common.cc
+  sfm/format.cc
+  sfm/colmap.cc
+  sfm/openmvg.cc
+  sfm/opensfm.cc
+  sfm/bundler.cc
+  sfm/ply.cc
+  sfm/las.cc)
 set(GEOLIFT_SFM_TEST_SOURCES
-  sfm/format_test.cc)
+  sfm/test_util.h
+  sfm/format_test.cc
+  sfm/colmap_test.cc
+  sfm/las_test.cc)

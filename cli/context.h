@@ -1,0 +1,40 @@
+// What every command shares: the global flags and the way to reach the database.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+#include <functional>
+#include <optional>
+#include <string>
+
+#include "sql/connection.h"
+
+namespace geolift::cli {
+
+struct GlobalOptions {
+  std::optional<std::string> db_url;  // --db; else $GEOLIFT_DB; else the embedded cluster
+  bool quiet = false;
+  bool verbose = false;
+};
+
+// The command chosen on the command line, run after parsing succeeds.
+using Action = std::function<int()>;
+
+struct Context {
+  GlobalOptions global;
+  Action action;
+
+  // Connects (starting the embedded cluster if that is the database) and migrates the schema.
+  sql::Connection Connect() const;
+};
+
+// Each file registers its subcommands on the app; the callback stores the action in `ctx`.
+void RegisterDbCommands(CLI::App& app, Context& ctx);
+void RegisterInitCommand(CLI::App& app, Context& ctx);
+void RegisterInfoCommand(CLI::App& app, Context& ctx);
+void RegisterIngestCommands(CLI::App& app, Context& ctx);
+
+// Prints JSON to stdout, pretty, with a final newline.
+void PrintJson(const nlohmann::json& json);
+
+}  // namespace geolift::cli

@@ -1,0 +1,299 @@
+#include "ingest/sfm_ingest.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "core/hash.h"
+#include "core/progress.h"
+#include "ingest/crs.h"
+#include "ingest/gis.h"
+#include "sql/project.h"
+
+namespace fs = std::filesystem;
+
+namespace geolift::ingest {
+
+void SfmIngestOptions::Check() const {
+  if (path.empty()) FailUsage("no input path given");
+  if (name.empty()) FailUsage("--name is required: the reconstruction's name in the project");
+  if (name.size() > 200) FailUsage("--name: at most 200 characters");
+  for (unsigned char c : name) {
+    if (c < 0x20 || c == 0x7f) FailUsage("--name: control characters are not allowed");
+  }
+  if (crs) ParseEpsgCode(*crs);
+  if (batch_points == 0) FailUsage("the point batch size must be positive");
+}
+
+namespace {
+
+struct Bounds {
+  Eigen::Vector3d min = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d max = Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity());
+  void Add(const Eigen::Vector3d& p) {
+    min = min.cwiseMin(p);
+    max = max.cwiseMax(p);
+  }
+  bool empty() const { return !(min.x() <= max.x()); }
+};
+
+void CopyCameras(sql::Connection& conn, int64_t recon_id, const Reconstruction& rec) {
+  sql::BinaryCopyWriter copy(conn,
+                             "COPY sfm_cameras (recon_id, camera_id, model, width, height, params) "
+                             "FROM STDIN (FORMAT binary)");
+  for (const SfmCamera& c : rec.cameras) {
+    copy.BeginRow(6);
+    copy.Int32(static_cast<int32_t>(recon_id));
+    copy.Int64(c.camera_id);
+    copy.Text(c.model);
+    if (c.width) copy.Int32(*c.width); else copy.Null();
+    if (c.height) copy.Int32(*c.height); else copy.Null();
+    copy.Float8Array(c.params);
+  }
+  copy.Finish();
+}
+
+void CopyImages(sql::Connection& conn, int64_t recon_id, const Reconstruction& rec) {
+  sql::BinaryCopyWriter copy(conn,
+                             "COPY sfm_images (recon_id, image_id, name, camera_id, qw, qx, qy, qz, "
+                             "tx, ty, tz, gps_lat, gps_lon, gps_alt) FROM STDIN (FORMAT binary)");
+  for (const SfmImage& im : rec.images) {
+    copy.BeginRow(14);
+    copy.Int32(static_cast<int32_t>(recon_id));
+    copy.Int64(im.image_id);
+    copy.Text(im.name);
+    copy.Int64(im.camera_id);
+    const Eigen::Quaterniond& q = im.cam_from_world_rotation;
+    copy.Float8(q.w());
+    copy.Float8(q.x());
+    copy.Float8(q.y());
+    copy.Float8(q.z());
+    const Eigen::Vector3d& t = im.cam_from_world_translation;
+    copy.Float8(t.x());
+    copy.Float8(t.y());
+    copy.Float8(t.z());
+    if (im.gps_lat_lon_alt) {
+      copy.Float8(im.gps_lat_lon_alt->x());
+      copy.Float8(im.gps_lat_lon_alt->y());
+      copy.Float8(im.gps_lat_lon_alt->z());
+    } else {
+      copy.Null();
+      copy.Null();
+      copy.Null();
+    }
+  }
+  copy.Finish();
+}
+
+void CopyObservations(sql::Connection& conn, int64_t recon_id, const std::string& table,
+                      const Reconstruction& rec) {
+  sql::BinaryCopyWriter copy(conn, "COPY " + conn.QuoteIdentifier(table) +
+                                       " (recon_id, image_id, point2d_idx, x_px, y_px, point_id) "
+                                       "FROM STDIN (FORMAT binary, FREEZE)");
+  for (const SfmObservation& o : rec.observations) {
+    copy.BeginRow(6);
+    copy.Int32(static_cast<int32_t>(recon_id));
+    copy.Int64(o.image_id);
+    copy.Int32(o.point2d_idx);
+    copy.Float8(o.x_px);
+    copy.Float8(o.y_px);
+    copy.Int64(o.point_id);
+  }
+  copy.Finish();
+}
+
+// Streams the points into the reconstruction's partition; reprojects them when `to_project` is set.
+int64_t CopyPoints(sql::Connection& conn, int64_t recon_id, const std::string& table,
+                   Reconstruction& rec, OGRCoordinateTransformation* to_project,
+                   const SfmIngestOptions& options, Bounds& bounds) {
+  if (!rec.points) return 0;
+  const std::optional<uint64_t> total = rec.points->TotalHint();
+  Progress progress("ingest " + options.name, total.value_or(0), "points");
+  sql::BinaryCopyWriter copy(conn, "COPY " + conn.QuoteIdentifier(table) +
+                                       " (recon_id, point_id, x, y, z, r, g, b, error, "
+                                       "track_length, classification, intensity) "
+                                       "FROM STDIN (FORMAT binary, FREEZE)");
+  std::vector<SfmPoint> batch;
+  batch.reserve(options.batch_points);
+  std::vector<double> xs, ys, zs;
+  std::vector<int> ok;
+  int64_t count = 0;
+  while (true) {
+    batch.clear();
+    if (rec.points->Read(batch, options.batch_points) == 0) break;
+    if (to_project) {
+      const size_t n = batch.size();
+      xs.resize(n);
+      ys.resize(n);
+      zs.resize(n);
+      ok.resize(n);
+      for (size_t i = 0; i < n; ++i) {
+        xs[i] = batch[i].xyz.x();
+        ys[i] = batch[i].xyz.y();
+        zs[i] = batch[i].xyz.z();
+      }
+      if (!to_project->Transform(static_cast<int>(n), xs.data(), ys.data(), zs.data(), ok.data())) {
+        for (size_t i = 0; i < n; ++i) {
+          if (!ok[i]) {
+            Fail("{}: point {} cannot be reprojected to the project CRS", options.path.string(),
+                 batch[i].point_id);
+          }
+        }
+      }
+      for (size_t i = 0; i < n; ++i) batch[i].xyz = {xs[i], ys[i], zs[i]};
+    }
+    for (const SfmPoint& p : batch) {
+      if (!p.xyz.allFinite()) {
+        Fail("{}: point {} has a non-finite coordinate", options.path.string(), p.point_id);
+      }
+      bounds.Add(p.xyz);
+      copy.BeginRow(12);
+      copy.Int32(static_cast<int32_t>(recon_id));
+      copy.Int64(p.point_id);
+      copy.Float8(p.xyz.x());
+      copy.Float8(p.xyz.y());
+      copy.Float8(p.xyz.z());
+      if (p.rgb) {
+        copy.Int16((*p.rgb)[0]);
+        copy.Int16((*p.rgb)[1]);
+        copy.Int16((*p.rgb)[2]);
+      } else {
+        copy.Null();
+        copy.Null();
+        copy.Null();
+      }
+      if (p.error && std::isfinite(*p.error)) copy.Float4(*p.error); else copy.Null();
+      copy.Int32(p.track_length);
+      if (p.classification) copy.Int16(*p.classification); else copy.Null();
+      if (p.intensity) copy.Int32(*p.intensity); else copy.Null();
+    }
+    count += static_cast<int64_t>(batch.size());
+    progress.Set(static_cast<uint64_t>(count));
+  }
+  copy.Finish();
+  return count;
+}
+
+}  // namespace
+
+SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options) {
+  options.Check();
+  const auto start = std::chrono::steady_clock::now();
+  if (!fs::exists(options.path)) Fail("{}: no such file or directory", options.path.string());
+  Reconstruction rec = ReadReconstruction(options.path, options.format);
+  SfmIngestReport report;
+  report.name = options.name;
+  report.format = rec.format;
+  report.warnings = rec.warnings;
+  for (const auto& w : rec.warnings) spdlog::warn("{}: {}", options.path.string(), w);
+  const std::string hash = Sha256OfFiles(rec.source_files);
+  const std::string source = fs::absolute(options.path).lexically_normal().string();
+
+  // Same name or same content: refuse, or replace.
+  sql::Result earlier = conn.Query(
+      "SELECT id, name, content_hash = $1 FROM reconstructions WHERE content_hash = $1 OR name = $2 "
+      "ORDER BY id",
+      hash, options.name);
+  if (earlier.Rows() > 0) {
+    if (!options.replace) {
+      if (earlier.Text(0, 1) == options.name) {
+        Fail("a reconstruction named '{}' exists already (id {}); use --replace to swap it, or "
+             "another --name",
+             options.name, earlier.Int(0, 0));
+      }
+      Fail("{}: this content was ingested before as '{}' (id {}); use --replace to swap it",
+           options.path.string(), earlier.Text(0, 1), earlier.Int(0, 0));
+    }
+    report.replaced_id = earlier.Int(0, 0);
+    for (int i = 0; i < earlier.Rows(); ++i) {
+      conn.Query("DELETE FROM reconstructions WHERE id = $1", earlier.Int(i, 0));
+    }
+  }
+
+  // Map coordinates: --crs, or a CRS the file declares.
+  std::optional<std::string> crs_text = options.crs;
+  if (!crs_text && rec.declared_crs) {
+    crs_text = rec.declared_crs;
+    spdlog::info("{}: the file declares its CRS; its points are taken as map coordinates",
+                 options.path.string());
+  }
+  TransformPtr to_project;
+  if (crs_text) {
+    SrsPtr cloud_srs = SrsFromUserText(*crs_text);
+    auto project = sql::LoadProject(conn);
+    if (!project) {
+      const std::optional<int> epsg = HorizontalEpsg(*cloud_srs);
+      if (!epsg) Fail("{}: its CRS has no EPSG code; set the project CRS first with geolift init --crs", options.path.string());
+      InitProject(conn, *epsg);
+      project = sql::LoadProject(conn);
+      spdlog::info("project CRS set to {} from {}", project->crs, options.path.string());
+    }
+    SrsPtr project_srs = SrsFromEpsg(project->srid);
+    // A compound CRS whose horizontal part is the project CRS needs no transformation: the heights
+    // are kept as they are.
+    SrsPtr horizontal = CloneSrs(*cloud_srs);
+    if (horizontal->IsCompound()) horizontal->StripVertical();
+    if (HorizontalEpsg(*horizontal) != project->srid) {
+      to_project = MakeTransform(*cloud_srs, *project_srs, options.path.string());
+    }
+    report.crs = DescribeSrs(*cloud_srs);
+    if (report.crs->size() > 40) report.crs = "custom";
+  }
+
+  nlohmann::json metadata = nlohmann::json::object();
+  if (!rec.warnings.empty()) metadata["warnings"] = rec.warnings;
+  sql::Result inserted = conn.Query(
+      "INSERT INTO reconstructions (name, format, source_path, content_hash, crs, reference_lat, "
+      "reference_lon, reference_alt, metadata) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9::jsonb) "
+      "RETURNING id",
+      options.name, rec.format, source, hash, report.crs,
+      rec.reference_lla ? std::optional<double>(rec.reference_lla->latitude_deg) : std::nullopt,
+      rec.reference_lla ? std::optional<double>(rec.reference_lla->longitude_deg) : std::nullopt,
+      rec.reference_lla ? std::optional<double>(rec.reference_lla->altitude_m) : std::nullopt,
+      metadata.dump());
+  report.recon_id = inserted.Int(0, 0);
+  const std::string id = std::to_string(report.recon_id);
+  const std::string points_table = "sfm_points_" + id;
+  const std::string observations_table = "sfm_observations_" + id;
+  // Partitions created in this transaction: COPY FREEZE, and no WAL with wal_level = minimal.
+  conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(points_table) +
+            " PARTITION OF sfm_points FOR VALUES IN (" + id + ")");
+  conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(observations_table) +
+            " PARTITION OF sfm_observations FOR VALUES IN (" + id + ")");
+
+  if (!rec.cameras.empty()) CopyCameras(conn, report.recon_id, rec);
+  if (!rec.images.empty()) CopyImages(conn, report.recon_id, rec);
+  if (!rec.observations.empty()) CopyObservations(conn, report.recon_id, observations_table, rec);
+  Bounds bounds;
+  report.points = CopyPoints(conn, report.recon_id, points_table, rec, to_project.get(), options, bounds);
+  report.cameras = static_cast<int64_t>(rec.cameras.size());
+  report.images = static_cast<int64_t>(rec.images.size());
+  report.observations = static_cast<int64_t>(rec.observations.size());
+
+  std::optional<double> bmin[3], bmax[3];
+  if (!bounds.empty()) {
+    for (int k = 0; k < 3; ++k) {
+      bmin[k] = bounds.min[k];
+      bmax[k] = bounds.max[k];
+    }
+  }
+  conn.Query(
+      "UPDATE reconstructions SET camera_count = $2, image_count = $3, point_count = $4, "
+      "observation_count = $5, min_x = $6, min_y = $7, min_z = $8, max_x = $9, max_y = $10, "
+      "max_z = $11 WHERE id = $1",
+      report.recon_id, report.cameras, report.images, report.points, report.observations, bmin[0],
+      bmin[1], bmin[2], bmax[0], bmax[1], bmax[2]);
+  if (report.crs && !bounds.empty()) {
+    sql::EnsureProjectOrigin(conn, sql::RoundedOrigin((bounds.min + bounds.max) / 2));
+  }
+  conn.Exec("ANALYZE " + conn.QuoteIdentifier(points_table));
+  report.read_and_load_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return report;
+}
+
+}  // namespace geolift::ingest

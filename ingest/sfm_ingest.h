@@ -1,0 +1,48 @@
+// Ingest of SfM reconstructions and point clouds into the sfm_* tables.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "ingest/sfm/reconstruction.h"
+#include "sql/connection.h"
+
+namespace geolift::ingest {
+
+struct SfmIngestOptions {
+  std::filesystem::path path;
+  std::string name;  // the reconstruction's name in the project (unique)
+  SfmFormat format = SfmFormat::kAuto;
+  // Marks a cloud (e.g. lidar) as already in map coordinates of this CRS; its points are reprojected
+  // to the project CRS if it differs.
+  std::optional<std::string> crs;
+  // Swap an earlier reconstruction of the same name or content for this one.
+  bool replace = false;
+  // Points per COPY batch.
+  size_t batch_points = 1 << 16;
+
+  void Check() const;
+};
+
+struct SfmIngestReport {
+  std::string name;
+  std::string format;
+  int64_t recon_id = 0;
+  int64_t cameras = 0;
+  int64_t images = 0;
+  int64_t points = 0;
+  int64_t observations = 0;
+  std::optional<std::string> crs;  // set when the points are in map coordinates
+  std::optional<int64_t> replaced_id;
+  std::vector<std::string> warnings;
+  double read_and_load_s = 0;  // wall time of reading + COPY
+};
+
+// Reads options.path and stores it. Runs inside the caller's transaction: on error it throws and
+// nothing remains after the caller rolls back.
+SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options);
+
+}  // namespace geolift::ingest

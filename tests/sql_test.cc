@@ -1,0 +1,139 @@
+// The libpq layer and the schema against a real PostGIS server.
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "sql/connection.h"
+#include "sql/migrate.h"
+#include "tests/support/pg_test.h"
+
+namespace geolift {
+namespace {
+
+using testing::TestDatabase;
+
+TEST(Sql, MigrationsAreAppliedAndRecorded) {
+  TestDatabase db;
+  EXPECT_EQ(db.Scalar("SELECT max(version) FROM geolift.schema_version"),
+            std::to_string(sql::LatestSchemaVersion()));
+  sql::Connection conn = db.Connect();
+  EXPECT_EQ(sql::Migrate(conn), 0) << "a second run has nothing to do";
+  EXPECT_EQ(db.Scalar("SELECT extversion IS NOT NULL FROM pg_extension WHERE extname = 'postgis'"), "t");
+  for (const char* table : {"project", "labels", "layers", "features", "reconstructions", "sfm_cameras",
+                            "sfm_images", "sfm_points", "sfm_observations"}) {
+    EXPECT_EQ(db.Scalar(std::string("SELECT to_regclass('geolift.") + table + "') IS NOT NULL"), "t") << table;
+  }
+  EXPECT_EQ(db.Count("labels"), 6);
+  EXPECT_EQ(db.Scalar("SELECT indexdef LIKE '%gist%' FROM pg_indexes WHERE indexname = 'features_geom_idx'"), "t");
+}
+
+TEST(Sql, NewerSchemaIsRefused) {
+  TestDatabase db;
+  sql::Connection conn = db.Connect();
+  conn.Query("INSERT INTO geolift.schema_version (version, name) VALUES ($1, 'future')",
+             sql::LatestSchemaVersion() + 1);
+  EXPECT_THROW(sql::Migrate(conn), Error);
+}
+
+TEST(Sql, ParametersCarryHostileTextVerbatim) {
+  TestDatabase db;
+  sql::Connection conn = db.Connect();
+  const std::string hostile = "x'); DROP TABLE geolift.features; --\n\"é\\";
+  sql::Result r = conn.Query("SELECT $1::text, length($1::text)", hostile);
+  EXPECT_EQ(r.Text(0, 0), hostile);
+  EXPECT_EQ(db.Scalar("SELECT to_regclass('geolift.features') IS NOT NULL"), "t");
+  const std::string ident = conn.QuoteIdentifier("we\"ird name");
+  EXPECT_EQ(ident, "\"we\"\"ird name\"");
+  conn.Exec("CREATE TABLE " + ident + " (a int)");
+  EXPECT_EQ(db.Scalar("SELECT count(*) FROM pg_tables WHERE tablename = 'we\"ird name'"), "1");
+}
+
+TEST(Sql, NonFiniteNumbersAreRefused) {
+  EXPECT_THROW(sql::ToParam(std::numeric_limits<double>::quiet_NaN()), Error);
+  EXPECT_THROW(sql::ToParam(std::numeric_limits<double>::infinity()), Error);
+  EXPECT_EQ(*sql::ToParam(0.1), "0.1");
+  EXPECT_EQ(std::stod(*sql::ToParam(1.0 / 3.0)), 1.0 / 3.0) << "doubles round-trip";
+}
+
+TEST(Sql, TransactionRollsBackUnlessCommitted) {
+  TestDatabase db;
+  sql::Connection conn = db.Connect();
+  conn.Exec("CREATE TABLE t (a int)");
+  {
+    sql::Transaction tx(conn);
+    conn.Exec("INSERT INTO t VALUES (1)");
+  }
+  EXPECT_EQ(db.Count("t"), 0);
+  {
+    sql::Transaction tx(conn);
+    conn.Exec("INSERT INTO t VALUES (2)");
+    tx.Commit();
+  }
+  EXPECT_EQ(db.Count("t"), 1);
+}
+
+TEST(Sql, BinaryCopyRoundTripsEveryType) {
+  TestDatabase db;
+  sql::Connection conn = db.Connect();
+  conn.Exec("CREATE TABLE c (a int2, b int4, c int8, d real, e float8, f text, g jsonb, h float8[], i float8[], j geometry, k int4)");
+  {
+    sql::BinaryCopyWriter copy(conn, "COPY c FROM STDIN (FORMAT binary)");
+    for (int row = 0; row < 3; ++row) {
+      copy.BeginRow(11);
+      copy.Int16(-7);
+      copy.Int32(123456789);
+      copy.Int64(-1234567890123LL + row);
+      copy.Float4(1.5f);
+      copy.Float8(1.0 / 3.0);
+      copy.Text("grüße 'x'");
+      copy.Jsonb(R"({"k": [1, 2.5, null]})");
+      copy.Float8Array({1.25, -2.0, 1e300});
+      copy.Float8Array({});
+      // EWKB POINT(1 2) SRID 4326, little endian.
+      const unsigned char ewkb[] = {1, 1, 0, 0, 0x20, 0xE6, 0x10, 0, 0, 0, 0, 0, 0, 0, 0, 0xF0, 0x3F,
+                                    0, 0, 0, 0, 0, 0, 0, 0x40};
+      copy.Bytes(ewkb, sizeof(ewkb));
+      copy.Null();
+    }
+    copy.Finish();
+  }
+  EXPECT_EQ(db.Count("c"), 3);
+  EXPECT_EQ(db.Scalar("SELECT a || ' ' || b || ' ' || c FROM c ORDER BY c LIMIT 1"), "-7 123456789 -1234567890123");
+  EXPECT_EQ(db.Scalar("SELECT e = 1.0/3.0 AND d = 1.5 FROM c LIMIT 1"), "t");
+  EXPECT_EQ(db.Scalar("SELECT f FROM c LIMIT 1"), "grüße 'x'");
+  EXPECT_EQ(db.Scalar("SELECT g->>'k' FROM c LIMIT 1"), "[1, 2.5, null]");
+  EXPECT_EQ(db.Scalar("SELECT h::text || cardinality(i) FROM c LIMIT 1"), "{1.25,-2,1e+300}0");
+  EXPECT_EQ(db.Scalar("SELECT ST_AsEWKT(j) FROM c LIMIT 1"), "SRID=4326;POINT(1 2)");
+  EXPECT_EQ(db.Scalar("SELECT count(*) FROM c WHERE k IS NULL"), "3");
+}
+
+TEST(Sql, CopyErrorNamesTheProblemAndLeavesNothing) {
+  TestDatabase db;
+  sql::Connection conn = db.Connect();
+  conn.Exec("CREATE TABLE n (a int4 NOT NULL)");
+  try {
+    sql::Transaction tx(conn);
+    sql::BinaryCopyWriter copy(conn, "COPY n FROM STDIN (FORMAT binary)");
+    copy.BeginRow(1);
+    copy.Int32(1);
+    copy.BeginRow(1);
+    copy.Null();
+    copy.Finish();
+    tx.Commit();
+    FAIL() << "COPY of a NULL into a NOT NULL column succeeded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("null value"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(db.Count("n"), 0);
+}
+
+TEST(Sql, BadUrlGivesAClearError) {
+  try {
+    sql::Connection::Open("postgresql://nobody@/nodb?host=/nonexistent-dir&connect_timeout=2");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot connect"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace geolift

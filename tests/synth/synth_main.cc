@@ -1,0 +1,137 @@
+// geolift-synth: writes a synthetic campus (map, COLMAP model, ground truth) to a folder.
+#include <fmt/format.h>
+
+#include <charconv>
+#include <cstdio>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <vector>
+
+#include "core/error.h"
+#include "tests/synth/synthetic_campus.h"
+
+namespace {
+
+constexpr std::string_view kUsage =
+    "usage: geolift-synth --out DIR [--seed N] [--epsg N] [--origin E,N] [--cameras N]\n"
+    "                     [--buildings N] [--aerial-cameras N]\n"
+    "\n"
+    "Writes a synthetic campus with exact ground truth to DIR: map.geojson, sfm/{cameras,images,\n"
+    "points3D}.txt (COLMAP text, SfM frame), gcp.csv, ground_truth.json, cameras/NAME.json and\n"
+    "README.md.\n"
+    "\n"
+    "  --out DIR            output folder (created)\n"
+    "  --seed N             random seed (default 1); the same seed gives the same files\n"
+    "  --epsg N             CRS of the map coordinates (default 28992)\n"
+    "  --origin E,N         map coordinates of the site's south-west corner (default 90000,450000)\n"
+    "  --cameras N          ground-level cameras (default 20)\n"
+    "  --buildings N        buildings, at least 2 (default 12)\n"
+    "  --aerial-cameras N   cameras high above the site, which also see roofs (default 0)\n";
+
+template <typename T>
+T ParseNumber(std::string_view flag, std::string_view text) {
+  T value{};
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (ec != std::errc() || ptr != end || text.empty()) {
+    geolift::FailUsage("{}: '{}' is not a valid number", flag, text);
+  }
+  return value;
+}
+
+std::string Quoted(std::string_view arg) {
+  if (!arg.empty() && arg.find_first_of(" \t'\"\\$") == std::string_view::npos) {
+    return std::string(arg);
+  }
+  std::string out = "'";
+  for (char c : arg) {
+    if (c == '\'') {
+      out += "'\\''";
+    } else {
+      out += c;
+    }
+  }
+  return out + "'";
+}
+
+int Run(int argc, char** argv) {
+  geolift::synth::SynthOptions options;
+  std::optional<std::string> out_dir;
+  std::string command_line = "geolift-synth";
+  for (int i = 1; i < argc; ++i) command_line += " " + Quoted(argv[i]);
+
+  for (int i = 1; i < argc; ++i) {
+    std::string_view arg = argv[i];
+    if (arg == "--help" || arg == "-h") {
+      std::fputs(kUsage.data(), stdout);
+      return 0;
+    }
+    std::string_view flag = arg, value;
+    bool has_value = false;
+    if (const size_t eq = arg.find('='); arg.starts_with("--") && eq != std::string_view::npos) {
+      flag = arg.substr(0, eq);
+      value = arg.substr(eq + 1);
+      has_value = true;
+    }
+    auto next_value = [&]() -> std::string_view {
+      if (has_value) return value;
+      if (i + 1 >= argc) geolift::FailUsage("{} needs a value", flag);
+      return argv[++i];
+    };
+    if (flag == "--out") {
+      out_dir = std::string(next_value());
+      if (out_dir->empty()) geolift::FailUsage("--out needs a folder");
+    } else if (flag == "--seed") {
+      options.seed = ParseNumber<uint64_t>(flag, next_value());
+    } else if (flag == "--epsg") {
+      options.epsg = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--origin") {
+      const std::string_view text = next_value();
+      const size_t comma = text.find(',');
+      if (comma == std::string_view::npos) geolift::FailUsage("--origin wants E,N, got '{}'", text);
+      options.site_origin_m.x() = ParseNumber<double>(flag, text.substr(0, comma));
+      options.site_origin_m.y() = ParseNumber<double>(flag, text.substr(comma + 1));
+    } else if (flag == "--cameras") {
+      options.cameras = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--buildings") {
+      options.buildings = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--aerial-cameras") {
+      options.aerial_cameras = ParseNumber<int>(flag, next_value());
+    } else {
+      geolift::FailUsage("unknown argument '{}'\n\n{}", arg, kUsage);
+    }
+  }
+  if (!out_dir) geolift::FailUsage("--out DIR is required\n\n{}", kUsage);
+  try {
+    options.Check();
+  } catch (const geolift::Error& error) {
+    throw geolift::UsageError(error.what());
+  }
+
+  const geolift::synth::SynthScene scene = geolift::synth::GenerateSyntheticCampus(options);
+  geolift::synth::WriteScene(scene, *out_dir, command_line);
+  const geolift::synth::SceneStats stats = geolift::synth::ComputeStats(scene);
+  fmt::print("wrote {}: {} polygons ({} buildings), {} cameras, {} points, {} observations\n",
+             *out_dir, stats.polygons, stats.buildings, stats.cameras, stats.points,
+             stats.observations);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return Run(argc, argv);
+  } catch (const geolift::UsageError& error) {
+    fmt::print(stderr, "geolift-synth: {}\n", error.what());
+    return 2;
+  } catch (const geolift::Error& error) {
+    fmt::print(stderr, "geolift-synth: {}\n", error.what());
+    return 1;
+  } catch (const std::exception& error) {
+    fmt::print(stderr, "geolift-synth: unexpected error: {}\n", error.what());
+    return 1;
+  }
+}

@@ -1,0 +1,279 @@
+// Synthetic campus scenes with exact ground truth, for tests and examples.
+//
+// A scene is a 2D GIS map of a campus (labelled polygons in a projected CRS: buildings as vertical
+// prisms, roads, sidewalks, lawns, a pond and a raised plaza), cameras standing on the pavement at eye
+// height, and 3D points sampled on facades, roofs and the ground with their observations in the
+// cameras that see them (in front, inside the image, not occluded by a building). Every quantity is
+// given in the map frame (CRS easting/northing/height in metres) and in an "SfM frame" that a
+// similarity transform away, as a Structure-from-Motion reconstruction of the same scene would be.
+//
+// Conventions (COLMAP's): a pose cam_from_x maps x_cam = R * x + t; the camera looks along +z with x
+// to the right and y down; the centre of the top-left pixel is (0.5, 0.5). A similarity b_from_a maps
+// x_b = scale * R * x_a + translation.
+//
+// Polygon vertices lie on a 1/64 m grid in absolute map coordinates, so orientation tests on them are
+// exact in double precision. Generation is deterministic for a seed: the random numbers come from
+// std::mt19937_64 through this file's own uniform/normal transforms, not the standard distributions.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace geolift::synth {
+
+// x_to = scale * rotation * x_from + translation.
+struct Similarity3 {
+  double scale = 1.0;
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+
+  Eigen::Vector3d Apply(const Eigen::Vector3d& x_from) const;
+  Similarity3 Inverse() const;
+};
+
+// A rigid pose as COLMAP stores one: x_to = R(rotation) * x_from + translation.
+struct RigidPose {
+  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();  // unit, w >= 0
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+
+  Eigen::Matrix3d RotationMatrix() const;
+  Eigen::Vector3d Apply(const Eigen::Vector3d& x_from) const;
+  // The origin of the "to" frame in the "from" frame (the camera centre): -R^T * t.
+  Eigen::Vector3d Center() const;
+};
+
+enum class CameraModel { kPinhole, kSimpleRadial };
+// COLMAP's model name: "PINHOLE" or "SIMPLE_RADIAL".
+std::string_view CameraModelName(CameraModel model);
+
+struct Intrinsics {
+  CameraModel model = CameraModel::kPinhole;
+  int width_px = 1024;
+  int height_px = 768;
+  // COLMAP order: PINHOLE fx, fy, cx, cy; SIMPLE_RADIAL f, cx, cy, k.
+  std::vector<double> params;
+
+  // The pixel of a point given in camera coordinates (COLMAP's projection, distortion included), or
+  // nullopt when the point is not in front of the camera (z <= 0).
+  std::optional<Eigen::Vector2d> Project(const Eigen::Vector3d& x_cam) const;
+  // True for 0 <= x < width and 0 <= y < height.
+  bool Contains(const Eigen::Vector2d& pixel) const;
+};
+
+// When a camera sees a point.
+struct ViewLimits {
+  double min_depth_m = 1.0;             // along the optical axis
+  double max_distance_m = 150.0;        // from the camera centre
+  double max_facade_incidence_deg = 80.0;  // angle between view ray and surface normal: facades, roofs
+  double max_ground_incidence_deg = 87.0;  // ... and the ground (grazing views are not matched)
+};
+
+enum class CameraModelChoice { kPinhole, kSimpleRadial, kAlternating };
+
+struct SynthOptions {
+  uint64_t seed = 1;
+  int epsg = 28992;
+  // Map coordinates (easting, northing) of the site's south-west corner; snapped to the 1/64 m grid.
+  Eigen::Vector2d site_origin_m{90000.0, 450000.0};
+  Eigen::Vector2d site_size_m{300.0, 300.0};  // east-west, north-south
+
+  // Layout: a grid of roads (about one per 100 m) with sidewalks around every block.
+  double road_width_m = 8.0;
+  double sidewalk_width_m = 3.0;
+  bool raised_plaza = true;  // one plaza block strip raised above the ground
+  double plaza_height_m = 1.0;
+  bool pond = true;
+
+  // Buildings: the first has a courtyard, the second is L-shaped, the rest are rectangles.
+  int buildings = 12;
+  double min_building_height_m = 6.0;
+  double max_building_height_m = 30.0;
+  double levels_probability = 0.75;  // chance that a building carries a `levels` attribute
+
+  // Points sampled before the visibility filter: per building on facades and roof, and on the ground
+  // in front of the cameras (within ground_point_radius_m of the place that far ahead of a camera).
+  // Points seen by fewer than min_track_length cameras are dropped; with ground-level cameras only,
+  // no roof is ever seen.
+  int points_per_building = 800;
+  double roof_point_fraction = 0.15;
+  int ground_points = 1500;
+  double ground_point_radius_m = 15.0;
+  int min_track_length = 2;
+
+  // Cameras: `cameras` at eye height on sidewalks and the plaza, looking roughly horizontally at a
+  // building, in walks of cameras_per_building a few metres (up to camera_step_m) apart;
+  // `aerial_cameras` more (0 by default) high above the site looking down, which see roofs.
+  int cameras = 20;
+  int cameras_per_building = 3;
+  double camera_step_m = 8.0;
+  int aerial_cameras = 0;
+  int image_width_px = 1024;
+  int image_height_px = 768;
+  double focal_length_px = 880.0;   // each camera varies it by up to 5%
+  CameraModelChoice camera_model = CameraModelChoice::kAlternating;  // even images PINHOLE
+  double max_radial_k = 0.03;       // SIMPLE_RADIAL k is uniform in [-max, max]
+  double min_eye_height_m = 1.5;
+  double max_eye_height_m = 1.7;
+  double max_tilt_deg = 8.0;        // optical axis within [-max/2, max] of the horizon
+  double max_roll_deg = 2.0;
+  double min_aerial_height_m = 40.0;
+  double max_aerial_height_m = 60.0;
+  int min_facade_points_per_camera = 40;  // a camera must see this many facade points
+  ViewLimits view;
+
+  // The SfM frame: sfm_from_map, or (nullopt) a random one: a uniformly random rotation, a
+  // log-uniform scale in [min_sfm_scale, max_sfm_scale], and the SfM origin at a random place within
+  // sfm_origin_offset_m of the site centre (so the translation is far away, about scale * 460 km).
+  std::optional<Similarity3> sfm_from_map;
+  double min_sfm_scale = 0.1;
+  double max_sfm_scale = 10.0;
+  double sfm_origin_offset_m = 200.0;
+
+  // Noise, none by default. Point noise (map metres, isotropic) moves the SfM-frame points away from
+  // the exact ones; pixel noise moves the stored observations. The map-frame points stay exact.
+  double point_noise_sigma_m = 0.0;
+  double pixel_noise_sigma_px = 0.0;
+
+  // Throws geolift::Error naming the first option that makes no sense.
+  void Check() const;
+};
+
+enum class Surface { kFacade, kRoof, kGround };
+std::string_view SurfaceName(Surface surface);  // "facade", "roof", "ground"
+
+struct MapPolygon {
+  int id = 0;
+  std::string label;       // canonical label: building, plants, pavement, water
+  std::string class_name;  // the source's `class` attribute: building, road, sidewalk, plaza, lawn, pond
+  std::vector<Eigen::Vector2d> exterior;            // map frame; counter-clockwise; not closed
+  std::vector<std::vector<Eigen::Vector2d>> holes;  // clockwise; not closed
+  std::optional<double> height_m;  // buildings: roof above the base
+  double base_height_m = 0.0;      // the ground (or the building's foot) above the map's zero
+  std::optional<int> levels;
+
+  bool IsBuilding() const { return height_m.has_value(); }
+};
+
+struct SynthCamera {
+  int image_id = 0;   // COLMAP image id, 1-based; the COLMAP camera id is the same
+  std::string name;   // image file name, e.g. "img_0001.jpg"
+  Intrinsics intrinsics;
+  RigidPose cam_from_map;
+  RigidPose cam_from_sfm;
+  Eigen::Vector3d center_map = Eigen::Vector3d::Zero();
+  bool aerial = false;
+  int ground_polygon_id = 0;  // the polygon the camera stands on (or hovers over)
+};
+
+struct Observation {
+  int camera_index = 0;   // into SynthScene::cameras
+  int point2d_index = 0;  // index in that image's POINTS2D
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+};
+
+struct SynthPoint {
+  int point3d_id = 0;  // COLMAP id, 1-based
+  Surface surface = Surface::kGround;
+  int polygon_id = 0;             // the building (facade, roof) or the ground polygon
+  std::optional<int> ring_index;  // facades: 0 the exterior, 1... the holes
+  std::optional<int> edge_index;  // facades: the edge from vertex i to vertex i + 1 of that ring
+  Eigen::Vector3d xyz_map = Eigen::Vector3d::Zero();     // exactly on the surface
+  Eigen::Vector3d normal_map = Eigen::Vector3d::UnitZ();  // outward unit normal of the surface
+  Eigen::Vector3d xyz_sfm = Eigen::Vector3d::Zero();     // sfm_from_map(xyz_map) + point noise
+  std::array<uint8_t, 3> rgb{};
+  std::vector<Observation> observations;  // by camera index, increasing
+};
+
+struct SynthScene {
+  SynthOptions options;
+  Eigen::Vector2d site_min_map = Eigen::Vector2d::Zero();  // the snapped origin
+  Eigen::Vector2d site_max_map = Eigen::Vector2d::Zero();
+  std::vector<MapPolygon> polygons;  // ids 1..n in order
+  std::vector<SynthCamera> cameras;
+  std::vector<SynthPoint> points;    // ids 1..n in order
+  Similarity3 sfm_from_map;
+  Similarity3 map_from_sfm;
+
+  const MapPolygon& Polygon(int id) const;  // throws geolift::Error for an unknown id
+};
+
+// The campus for these options (which are checked first).
+SynthScene GenerateSyntheticCampus(const SynthOptions& options);
+
+// Occlusion: true when the segment from `from_map` to just short of `to_map` passes through the
+// interior of a building prism (footprint x [base, base + height]) or of a raised ground polygon
+// (footprint x [0, base]).
+bool SegmentBlocked(const std::vector<MapPolygon>& polygons, const Eigen::Vector3d& from_map,
+                    const Eigen::Vector3d& to_map);
+
+// The pixel at which `camera` sees a surface point with outward normal `normal_map`, or nullopt when
+// it does not: behind or too close or too far, outside the image, seen from behind or at too grazing
+// an angle, or occluded (SegmentBlocked).
+std::optional<Eigen::Vector2d> ObservePoint(const std::vector<MapPolygon>& polygons,
+                                            const SynthCamera& camera,
+                                            const Eigen::Vector3d& xyz_map,
+                                            const Eigen::Vector3d& normal_map, Surface surface,
+                                            const ViewLimits& limits);
+
+// The rotation of a camera at `center` looking at `target` with x right and y down (the image's up
+// is as near the map's +z as it can be), turned by `roll_rad` about the optical axis.
+Eigen::Quaterniond CamFromMapRotationLookingAt(const Eigen::Vector3d& center,
+                                               const Eigen::Vector3d& target, double roll_rad = 0.0);
+
+struct SceneStats {
+  int polygons = 0;
+  int buildings = 0;
+  std::map<std::string, int> polygons_per_label;
+  std::map<std::string, int> polygons_per_class;
+  int cameras = 0;
+  int aerial_cameras = 0;
+  int points = 0;
+  std::map<std::string, int> points_per_surface;
+  int observations = 0;
+  double mean_track_length = 0.0;
+};
+SceneStats ComputeStats(const SynthScene& scene);
+
+// ---- Writers. Doubles are written in their shortest round-trip form.
+
+// GeoJSON FeatureCollection with a named CRS (urn:ogc:def:crs:EPSG::N) and per feature the
+// properties id, class, height_m (buildings), levels (where set), base_height_m (where not 0).
+std::string MapGeoJson(const SynthScene& scene);
+
+// COLMAP text model in the SfM frame; camera id == image id; only tracked points.
+struct ColmapText {
+  std::string cameras;
+  std::string images;
+  std::string points3d;
+};
+ColmapText ColmapTextModel(const SynthScene& scene);
+
+// sfm_x,sfm_y,sfm_z,map_x,map_y,map_z: every building's exterior corners at its foot and roof.
+std::string GcpCsv(const SynthScene& scene);
+
+// map_from_sfm at the top level ({"scale", "rotation", "translation"}: x_map = scale * R * x_sfm + t),
+// sfm_from_map, and per camera its map-frame pose.
+std::string GroundTruthJson(const SynthScene& scene);
+
+// {"name", "width", "height", "model", "params", "qvec", "tvec", "crs"}: x_cam = R(qvec) * x_map + tvec.
+std::string CameraJson(const SynthScene& scene, const SynthCamera& camera);
+// The per-camera file's name: the image name's stem plus ".json".
+std::string CameraJsonFileName(const SynthCamera& camera);
+
+std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_line);
+
+// Writes out_dir/map.geojson, out_dir/sfm/{cameras,images,points3D}.txt, out_dir/gcp.csv,
+// out_dir/ground_truth.json, out_dir/cameras/<stem>.json and out_dir/README.md, creating folders.
+void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
+                std::string_view command_line);
+
+}  // namespace geolift::synth

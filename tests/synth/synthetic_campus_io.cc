@@ -1,0 +1,305 @@
+// Writers of a synthetic scene: GeoJSON map, COLMAP text model, GCPs, ground truth, per-camera JSON.
+#include "tests/synth/synthetic_campus.h"
+
+#include <fmt/format.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+
+namespace geolift::synth {
+namespace {
+
+using Json = nlohmann::ordered_json;
+
+// Shortest round-trip form of a double.
+std::string Num(double v) { return fmt::format("{}", v); }
+
+Json ArrayOf(const Eigen::Vector2d& v) { return Json::array({v.x(), v.y()}); }
+Json ArrayOf(const Eigen::Vector3d& v) { return Json::array({v.x(), v.y(), v.z()}); }
+Json ArrayOf(const Eigen::Quaterniond& q) { return Json::array({q.w(), q.x(), q.y(), q.z()}); }
+Json ArrayOf(const Eigen::Matrix3d& m) {
+  Json rows = Json::array();
+  for (int r = 0; r < 3; ++r) rows.push_back(Json::array({m(r, 0), m(r, 1), m(r, 2)}));
+  return rows;
+}
+
+Json SimilarityJson(const Similarity3& similarity) {
+  Json json;
+  json["scale"] = similarity.scale;
+  json["rotation"] = ArrayOf(similarity.rotation);
+  json["translation"] = ArrayOf(similarity.translation);
+  return json;
+}
+
+Json RingJson(const std::vector<Eigen::Vector2d>& ring) {
+  Json coordinates = Json::array();
+  for (const Eigen::Vector2d& p : ring) coordinates.push_back(ArrayOf(p));
+  coordinates.push_back(ArrayOf(ring.front()));  // GeoJSON rings are closed
+  return coordinates;
+}
+
+std::string CrsName(int epsg) { return fmt::format("EPSG:{}", epsg); }
+
+void WriteFile(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) Fail("cannot write {}: {}", path.string(), std::strerror(errno));
+  out << text;
+  out.close();
+  if (!out) Fail("cannot write {}: {}", path.string(), std::strerror(errno));
+}
+
+}  // namespace
+
+std::string MapGeoJson(const SynthScene& scene) {
+  std::string text = "{\n\"type\": \"FeatureCollection\",\n\"name\": \"synthetic_campus\",\n";
+  Json crs;
+  crs["type"] = "name";
+  crs["properties"]["name"] = fmt::format("urn:ogc:def:crs:EPSG::{}", scene.options.epsg);
+  text += "\"crs\": " + crs.dump() + ",\n\"features\": [\n";
+  for (size_t i = 0; i < scene.polygons.size(); ++i) {
+    const MapPolygon& polygon = scene.polygons[i];
+    Json feature;
+    feature["type"] = "Feature";
+    feature["id"] = polygon.id;
+    Json& properties = feature["properties"];
+    properties["id"] = polygon.id;
+    properties["class"] = polygon.class_name;
+    if (polygon.height_m) properties["height_m"] = *polygon.height_m;
+    if (polygon.levels) properties["levels"] = *polygon.levels;
+    if (polygon.base_height_m != 0.0) properties["base_height_m"] = polygon.base_height_m;
+    Json& geometry = feature["geometry"];
+    geometry["type"] = "Polygon";
+    geometry["coordinates"] = Json::array({RingJson(polygon.exterior)});
+    for (const auto& hole : polygon.holes) geometry["coordinates"].push_back(RingJson(hole));
+    text += feature.dump();
+    text += i + 1 < scene.polygons.size() ? ",\n" : "\n";
+  }
+  text += "]\n}\n";
+  return text;
+}
+
+ColmapText ColmapTextModel(const SynthScene& scene) {
+  ColmapText model;
+  const size_t image_count = scene.cameras.size();
+
+  model.cameras = fmt::format(
+      "# Camera list with one line of data per camera:\n"
+      "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
+      "# Number of cameras: {}\n",
+      image_count);
+  for (const SynthCamera& camera : scene.cameras) {
+    const Intrinsics& in = camera.intrinsics;
+    model.cameras += fmt::format("{} {} {} {}", camera.image_id, CameraModelName(in.model),
+                                 in.width_px, in.height_px);
+    for (double p : in.params) model.cameras += " " + Num(p);
+    model.cameras += "\n";
+  }
+
+  // Each image's POINTS2D, in point2d_index order.
+  struct Point2d {
+    Eigen::Vector2d pixel;
+    int point3d_id;
+  };
+  std::vector<std::vector<Point2d>> points2d(image_count);
+  size_t observations = 0;
+  for (const SynthPoint& point : scene.points) {
+    for (const Observation& observation : point.observations) {
+      auto& list = points2d[observation.camera_index];
+      if (list.size() <= static_cast<size_t>(observation.point2d_index)) {
+        list.resize(observation.point2d_index + 1, Point2d{Eigen::Vector2d::Zero(), -1});
+      }
+      list[observation.point2d_index] = Point2d{observation.pixel, point.point3d_id};
+      ++observations;
+    }
+  }
+
+  model.images = fmt::format(
+      "# Image list with two lines of data per image:\n"
+      "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
+      "#   POINTS2D[] as (X, Y, POINT3D_ID)\n"
+      "# Number of images: {}, mean observations per image: {}\n",
+      image_count,
+      Num(image_count > 0 ? static_cast<double>(observations) / image_count : 0.0));
+  for (size_t i = 0; i < image_count; ++i) {
+    const SynthCamera& camera = scene.cameras[i];
+    const Eigen::Quaterniond& q = camera.cam_from_sfm.rotation;
+    const Eigen::Vector3d& t = camera.cam_from_sfm.translation;
+    model.images += fmt::format("{} {} {} {} {} {} {} {} {} {}\n", camera.image_id, Num(q.w()),
+                                Num(q.x()), Num(q.y()), Num(q.z()), Num(t.x()), Num(t.y()),
+                                Num(t.z()), camera.image_id, camera.name);
+    std::string line;
+    for (const Point2d& p : points2d[i]) {
+      if (!line.empty()) line += ' ';
+      line += fmt::format("{} {} {}", Num(p.pixel.x()), Num(p.pixel.y()), p.point3d_id);
+    }
+    model.images += line + "\n";
+  }
+
+  model.points3d = fmt::format(
+      "# 3D point list with one line of data per point:\n"
+      "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n"
+      "# Number of points: {}, mean track length: {}\n",
+      scene.points.size(),
+      Num(scene.points.empty() ? 0.0 : static_cast<double>(observations) / scene.points.size()));
+  const bool noisy =
+      scene.options.point_noise_sigma_m > 0.0 || scene.options.pixel_noise_sigma_px > 0.0;
+  for (const SynthPoint& point : scene.points) {
+    // ERROR: the mean reprojection error in the SfM frame; exactly 0 without noise, where the
+    // observations are the exact projections (up to double rounding, some 1e-12 px).
+    double error = 0.0;
+    if (noisy && !point.observations.empty()) {
+      for (const Observation& observation : point.observations) {
+        const SynthCamera& camera = scene.cameras[observation.camera_index];
+        const auto pixel = camera.intrinsics.Project(camera.cam_from_sfm.Apply(point.xyz_sfm));
+        error += pixel ? (*pixel - observation.pixel).norm() : 0.0;
+      }
+      error /= static_cast<double>(point.observations.size());
+    }
+    model.points3d += fmt::format("{} {} {} {} {} {} {} {}", point.point3d_id, Num(point.xyz_sfm.x()),
+                                  Num(point.xyz_sfm.y()), Num(point.xyz_sfm.z()), point.rgb[0],
+                                  point.rgb[1], point.rgb[2], Num(error));
+    for (const Observation& observation : point.observations) {
+      model.points3d += fmt::format(" {} {}", scene.cameras[observation.camera_index].image_id,
+                                    observation.point2d_index);
+    }
+    model.points3d += "\n";
+  }
+  return model;
+}
+
+std::string GcpCsv(const SynthScene& scene) {
+  std::string text = "sfm_x,sfm_y,sfm_z,map_x,map_y,map_z\n";
+  for (const MapPolygon& polygon : scene.polygons) {
+    if (!polygon.IsBuilding()) continue;
+    for (double z : {polygon.base_height_m, polygon.base_height_m + *polygon.height_m}) {
+      for (const Eigen::Vector2d& corner : polygon.exterior) {
+        const Eigen::Vector3d map(corner.x(), corner.y(), z);
+        const Eigen::Vector3d sfm = scene.sfm_from_map.Apply(map);
+        text += fmt::format("{},{},{},{},{},{}\n", Num(sfm.x()), Num(sfm.y()), Num(sfm.z()),
+                            Num(map.x()), Num(map.y()), Num(map.z()));
+      }
+    }
+  }
+  return text;
+}
+
+std::string GroundTruthJson(const SynthScene& scene) {
+  Json json;
+  json["description"] =
+      "Ground truth of a synthetic campus. Top level: map_from_sfm, x_map = scale * rotation * x_sfm "
+      "+ translation. Cameras: x_cam = R(qvec) * x_map + tvec (COLMAP convention), x_map in the CRS.";
+  json["crs"] = CrsName(scene.options.epsg);
+  const Json map_from_sfm = SimilarityJson(scene.map_from_sfm);
+  json["scale"] = map_from_sfm["scale"];
+  json["rotation"] = map_from_sfm["rotation"];
+  json["translation"] = map_from_sfm["translation"];
+  json["sfm_from_map"] = SimilarityJson(scene.sfm_from_map);
+  json["seed"] = scene.options.seed;
+  json["site_min"] = ArrayOf(scene.site_min_map);
+  json["site_max"] = ArrayOf(scene.site_max_map);
+  Json cameras = Json::array();
+  for (const SynthCamera& camera : scene.cameras) {
+    Json c;
+    c["name"] = camera.name;
+    c["image_id"] = camera.image_id;
+    c["aerial"] = camera.aerial;
+    c["ground_polygon_id"] = camera.ground_polygon_id;
+    c["qvec"] = ArrayOf(camera.cam_from_map.rotation);
+    c["tvec"] = ArrayOf(camera.cam_from_map.translation);
+    c["center"] = ArrayOf(camera.center_map);
+    cameras.push_back(std::move(c));
+  }
+  json["cameras"] = std::move(cameras);
+  return json.dump(1) + "\n";
+}
+
+std::string CameraJson(const SynthScene& scene, const SynthCamera& camera) {
+  Json json;
+  json["name"] = camera.name;
+  json["width"] = camera.intrinsics.width_px;
+  json["height"] = camera.intrinsics.height_px;
+  json["model"] = std::string(CameraModelName(camera.intrinsics.model));
+  json["params"] = camera.intrinsics.params;
+  json["qvec"] = ArrayOf(camera.cam_from_map.rotation);
+  json["tvec"] = ArrayOf(camera.cam_from_map.translation);
+  json["crs"] = CrsName(scene.options.epsg);
+  return json.dump(2) + "\n";
+}
+
+std::string CameraJsonFileName(const SynthCamera& camera) {
+  return std::filesystem::path(camera.name).stem().string() + ".json";
+}
+
+std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_line) {
+  const SceneStats stats = ComputeStats(scene);
+  auto counts = [](const std::map<std::string, int>& map) {
+    std::string text;
+    for (const auto& [name, count] : map) {
+      text += fmt::format("{}{} {}", text.empty() ? "" : ", ", count, name);
+    }
+    return text;
+  };
+  const SynthOptions& o = scene.options;
+  std::string text = fmt::format(
+      "# Synthetic campus\n\n"
+      "A synthetic test scene made by geolift's generator (tests/synth): a GIS map of a campus, "
+      "a Structure-from-Motion reconstruction of it in an arbitrary similarity frame, and the exact "
+      "ground truth that relates the two. Nothing here was measured; every number is exact up to "
+      "double rounding.\n\n"
+      "Made by:\n\n    {}\n\n"
+      "## Scene\n\n"
+      "- site: {} m x {} m, south-west corner at ({}, {}) in {}\n"
+      "- {} polygons: {} (by class: {})\n"
+      "- {} cameras ({} aerial), {} x {} px\n"
+      "- {} points ({}), {} observations, mean track length {:.2f}\n"
+      "- SfM frame: x_map = {} * R * x_sfm + t (see ground_truth.json)\n\n"
+      "## Files\n\n"
+      "- `map.geojson`: the map, a GeoJSON FeatureCollection in {} (named CRS). Properties: `id`, "
+      "`class` (building, road, sidewalk, plaza, lawn, pond), `height_m` (buildings: roof above the "
+      "foot), `levels` (some buildings), `base_height_m` (the raised plaza). Exteriors are "
+      "counter-clockwise, holes clockwise; vertices lie on a 1/64 m grid.\n"
+      "- `sfm/cameras.txt`, `sfm/images.txt`, `sfm/points3D.txt`: a COLMAP text model in the SfM "
+      "frame (camera id = image id). Points are on facades, roofs and the ground; each observed by "
+      "at least {} images, unoccluded by the buildings.\n"
+      "- `gcp.csv`: ground control points, building corners at foot and roof level, "
+      "`sfm_x,sfm_y,sfm_z,map_x,map_y,map_z`.\n"
+      "- `ground_truth.json`: the similarity map_from_sfm at the top level (`scale`, `rotation`, "
+      "`translation`: x_map = scale * rotation * x_sfm + translation), `sfm_from_map`, and each "
+      "camera's map-frame pose.\n"
+      "- `cameras/<image stem>.json`: per camera its intrinsics (COLMAP model and parameter order) "
+      "and map-frame pose: x_cam = R(qvec) * x_map + tvec, qvec = [qw, qx, qy, qz].\n\n"
+      "Conventions are COLMAP's: camera x right, y down, z forward; the centre of the top-left pixel "
+      "is (0.5, 0.5).\n",
+      command_line, o.site_size_m.x(), o.site_size_m.y(), Num(scene.site_min_map.x()),
+      Num(scene.site_min_map.y()), CrsName(o.epsg), stats.polygons, counts(stats.polygons_per_label),
+      counts(stats.polygons_per_class), stats.cameras, stats.aerial_cameras, o.image_width_px,
+      o.image_height_px, stats.points, counts(stats.points_per_surface), stats.observations,
+      stats.mean_track_length, Num(scene.map_from_sfm.scale), CrsName(o.epsg), o.min_track_length);
+  return text;
+}
+
+void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
+                std::string_view command_line) {
+  std::error_code error;
+  for (const auto& dir : {out_dir, out_dir / "sfm", out_dir / "cameras"}) {
+    std::filesystem::create_directories(dir, error);
+    if (error) Fail("cannot create {}: {}", dir.string(), error.message());
+  }
+  WriteFile(out_dir / "map.geojson", MapGeoJson(scene));
+  const ColmapText model = ColmapTextModel(scene);
+  WriteFile(out_dir / "sfm" / "cameras.txt", model.cameras);
+  WriteFile(out_dir / "sfm" / "images.txt", model.images);
+  WriteFile(out_dir / "sfm" / "points3D.txt", model.points3d);
+  WriteFile(out_dir / "gcp.csv", GcpCsv(scene));
+  WriteFile(out_dir / "ground_truth.json", GroundTruthJson(scene));
+  for (const SynthCamera& camera : scene.cameras) {
+    WriteFile(out_dir / "cameras" / CameraJsonFileName(camera), CameraJson(scene, camera));
+  }
+  WriteFile(out_dir / "README.md", ReadmeMarkdown(scene, command_line));
+}
+
+}  // namespace geolift::synth
