@@ -15,3 +15,6 @@ geolift_add_test(synth_test
   SOURCES synthetic_campus_test.cc
   DEPS geolift_synth nlohmann_json::nlohmann_json
   LABELS unit)
+if(TARGET synth_test)
+  add_dependencies(synth_test geolift-synth)  # SynthCommandTest runs it
+endif()

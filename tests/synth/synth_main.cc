@@ -25,7 +25,8 @@ constexpr std::string_view kUsage =
     "  --out DIR            output folder (created)\n"
     "  --seed N             random seed (default 1); the same seed gives the same files\n"
     "  --epsg N             CRS of the map coordinates (default 28992)\n"
-    "  --origin E,N         map coordinates of the site's south-west corner (default 90000,450000)\n"
+    "  --origin E,N         map coordinates of the site's south-west corner (default "
+    "90000,450000)\n"
     "  --cameras N          ground-level cameras (default 20)\n"
     "  --buildings N        buildings, at least 2 (default 12)\n"
     "  --aerial-cameras N   cameras high above the site, which also see roofs (default 0)\n";

@@ -109,7 +109,8 @@ double Cross(const Vector2d& a, const Vector2d& b) { return a.x() * b.y() - a.y(
 
 double SignedArea(const Ring& ring) {
   double sum = 0.0;
-  for (size_t i = 1; i + 1 < ring.size(); ++i) sum += Cross(ring[i] - ring[0], ring[i + 1] - ring[0]);
+  for (size_t i = 1; i + 1 < ring.size(); ++i)
+    sum += Cross(ring[i] - ring[0], ring[i + 1] - ring[0]);
   return 0.5 * sum;
 }
 
@@ -221,9 +222,10 @@ struct Prism {
   Eigen::AlignedBox2d box;
 };
 
-// Whether a + t (b - a), 0 <= t <= t_end, passes through the prism's interior. The part of the segment
-// within the prism's height range is cut at every crossing with a footprint edge, and each piece is
-// tested at its midpoint: a proper test for any footprint, also when the segment touches an edge.
+// Whether a + t (b - a), 0 <= t <= t_end, passes through the prism's interior. The part of the
+// segment within the prism's height range is cut at every crossing with a footprint edge, and each
+// piece is tested at its midpoint: a proper test for any footprint, also when the segment touches
+// an edge.
 bool SegmentEntersPrism(const Prism& prism, const Vector3d& a, const Vector3d& b, double t_end) {
   double t0 = 0.0, t1 = t_end;
   const double dz = b.z() - a.z();
@@ -325,10 +327,8 @@ std::optional<Vector2d> ObserveInFrame(const Intrinsics& intrinsics, const Matri
   if (x_cam.z() < limits.min_depth_m) return std::nullopt;
   // Far outside the field of view a distortion polynomial can fold points back into the image.
   const PinholePart pin = PinholeOf(intrinsics);
-  const double bound_x =
-      1.25 * std::max(pin.cx, intrinsics.width_px - pin.cx) / std::abs(pin.fx);
-  const double bound_y =
-      1.25 * std::max(pin.cy, intrinsics.height_px - pin.cy) / std::abs(pin.fy);
+  const double bound_x = 1.25 * std::max(pin.cx, intrinsics.width_px - pin.cx) / std::abs(pin.fx);
+  const double bound_y = 1.25 * std::max(pin.cy, intrinsics.height_px - pin.cy) / std::abs(pin.fy);
   if (std::abs(x_cam.x()) > bound_x * x_cam.z() || std::abs(x_cam.y()) > bound_y * x_cam.z()) {
     return std::nullopt;
   }
@@ -485,8 +485,8 @@ class CampusBuilder {
       for (const auto& [x0, x1] : x_blocks) {
         Block block;
         block.outer = Eigen::AlignedBox2d(Vector2d(x0, y0), Vector2d(x1, y1));
-        block.interior = Eigen::AlignedBox2d(Snap(block.outer.min() + inset),
-                                             Snap(block.outer.max() - inset));
+        block.interior =
+            Eigen::AlignedBox2d(Snap(block.outer.min() + inset), Snap(block.outer.max() - inset));
         block.lawn = block.interior;
         PolygonDraft sidewalk;
         sidewalk.label = "pavement";
@@ -508,11 +508,11 @@ class CampusBuilder {
       plaza.label = "pavement";
       plaza.class_name = "plaza";
       plaza.base_height_m = options_.plaza_height_m;
-      plaza.shape.exterior = BoxRing(Eigen::AlignedBox2d(
-          block.interior.min(), Vector2d(block.interior.max().x(), split)));
+      plaza.shape.exterior = BoxRing(
+          Eigen::AlignedBox2d(block.interior.min(), Vector2d(block.interior.max().x(), split)));
       AddDraft(std::move(plaza));
-      block.lawn = Eigen::AlignedBox2d(Vector2d(block.interior.min().x(), split),
-                                       block.interior.max());
+      block.lawn =
+          Eigen::AlignedBox2d(Vector2d(block.interior.min().x(), split), block.interior.max());
     }
     if (options_.pond) {
       int index = rng_.Index(static_cast<int>(blocks_.size()) - (plaza_block ? 1 : 0));
@@ -525,7 +525,8 @@ class CampusBuilder {
           rng_.Uniform(block.lawn.min().x() + margin, block.lawn.max().x() - margin),
           rng_.Uniform(block.lawn.min().y() + margin, block.lawn.max().y() - margin));
       // 16 directions 22.5 degrees apart, from square roots only.
-      const double c1 = std::sqrt(2.0 + std::sqrt(2.0)) / 2.0, s1 = std::sqrt(2.0 - std::sqrt(2.0)) / 2.0;
+      const double c1 = std::sqrt(2.0 + std::sqrt(2.0)) / 2.0,
+                   s1 = std::sqrt(2.0 - std::sqrt(2.0)) / 2.0;
       const double c2 = std::sqrt(2.0) / 2.0;
       const Vector2d first_quadrant[4] = {{1.0, 0.0}, {c1, s1}, {c2, c2}, {s1, c1}};
       PolygonDraft pond;
@@ -551,7 +552,8 @@ class CampusBuilder {
         const double w = rng_.Uniform(38.0, 52.0) * shrink, d = rng_.Uniform(38.0, 52.0) * shrink;
         const double wall = std::min(rng_.Uniform(10.0, 13.0), (std::min(w, d) - 10.0) / 2.0);
         if (wall < 6.0) return std::nullopt;
-        shape.exterior = BoxRing(Eigen::AlignedBox2d(Vector2d(-w / 2, -d / 2), Vector2d(w / 2, d / 2)));
+        shape.exterior =
+            BoxRing(Eigen::AlignedBox2d(Vector2d(-w / 2, -d / 2), Vector2d(w / 2, d / 2)));
         shape.holes.push_back(Reversed(BoxRing(Eigen::AlignedBox2d(
             Vector2d(-w / 2 + wall, -d / 2 + wall), Vector2d(w / 2 - wall, d / 2 - wall)))));
         break;
@@ -560,18 +562,16 @@ class CampusBuilder {
         const double w = rng_.Uniform(26.0, 42.0) * shrink, d = rng_.Uniform(26.0, 42.0) * shrink;
         const double cut_w = w * rng_.Uniform(0.4, 0.6), cut_d = d * rng_.Uniform(0.4, 0.6);
         if (w - cut_w < 8.0 || d - cut_d < 8.0) return std::nullopt;
-        shape.exterior = {{-w / 2, -d / 2},
-                          {w / 2, -d / 2},
-                          {w / 2, d / 2 - cut_d},
-                          {w / 2 - cut_w, d / 2 - cut_d},
-                          {w / 2 - cut_w, d / 2},
-                          {-w / 2, d / 2}};
+        shape.exterior = {{-w / 2, -d / 2},       {w / 2, -d / 2},
+                          {w / 2, d / 2 - cut_d}, {w / 2 - cut_w, d / 2 - cut_d},
+                          {w / 2 - cut_w, d / 2}, {-w / 2, d / 2}};
         break;
       }
       case BuildingKind::kRectangle: {
         const double w = rng_.Uniform(16.0, 40.0) * shrink, d = rng_.Uniform(12.0, 24.0) * shrink;
         if (std::min(w, d) < 6.0) return std::nullopt;
-        shape.exterior = BoxRing(Eigen::AlignedBox2d(Vector2d(-w / 2, -d / 2), Vector2d(w / 2, d / 2)));
+        shape.exterior =
+            BoxRing(Eigen::AlignedBox2d(Vector2d(-w / 2, -d / 2), Vector2d(w / 2, d / 2)));
         break;
       }
     }
@@ -610,7 +610,8 @@ class CampusBuilder {
     building.label = "building";
     building.class_name = "building";
     building.shape = std::move(*shape);
-    const double height = rng_.Uniform(options_.min_building_height_m, options_.max_building_height_m);
+    const double height =
+        rng_.Uniform(options_.min_building_height_m, options_.max_building_height_m);
     building.height_m = std::clamp(std::round(height * 4.0) / 4.0, options_.min_building_height_m,
                                    options_.max_building_height_m);
     if (rng_.Chance(options_.levels_probability)) {
@@ -657,9 +658,10 @@ class CampusBuilder {
         }
       }
       if (!placed) {
-        Fail("synthetic campus: no room for building {} of {} on a {} m x {} m site with {} m roads;"
-             " ask for fewer buildings or a larger site",
-             k + 1, options_.buildings, size_.x(), size_.y(), options_.road_width_m);
+        Fail(
+            "synthetic campus: no room for building {} of {} on a {} m x {} m site with {} m roads;"
+            " ask for fewer buildings or a larger site",
+            k + 1, options_.buildings, size_.x(), size_.y(), options_.road_width_m);
       }
     }
   }
@@ -691,7 +693,8 @@ class CampusBuilder {
     for (const PolygonDraft& draft : drafts_) {
       bool ok = SignedArea(draft.shape.exterior) > 0.0;
       for (const Ring& hole : draft.shape.holes) ok = ok && SignedArea(hole) < 0.0;
-      if (!ok) Fail("synthetic campus: internal error, a {} polygon is mis-oriented", draft.class_name);
+      if (!ok)
+        Fail("synthetic campus: internal error, a {} polygon is mis-oriented", draft.class_name);
     }
   }
 
@@ -749,8 +752,10 @@ class CampusBuilder {
       }
       for (int i = 0; i < facade_points; ++i) {
         const double at = rng_.Uniform(0.0, total_m);
-        const size_t e = std::min(edges.size() - 1, static_cast<size_t>(
-            std::upper_bound(cumulative_m.begin(), cumulative_m.end(), at) - cumulative_m.begin()));
+        const size_t e = std::min(
+            edges.size() - 1,
+            static_cast<size_t>(std::upper_bound(cumulative_m.begin(), cumulative_m.end(), at) -
+                                cumulative_m.begin()));
         const Edge& edge = edges[e];
         const double s = rng_.Uniform(0.02, 0.98), z = base + height * rng_.Uniform(0.02, 0.98);
         const Vector2d along = edge.b - edge.a;
@@ -761,7 +766,8 @@ class CampusBuilder {
         point.ring_index = edge.ring;
         point.edge_index = edge.index;
         point.x_local = Vector3d(xy.x(), xy.y(), z);
-        // Material is on the left of every ring's edges (counter-clockwise exterior, clockwise holes).
+        // Material is on the left of every ring's edges (counter-clockwise exterior, clockwise
+        // holes).
         point.normal = Vector3d(along.y(), -along.x(), 0.0).normalized();
         point.rgb = Vary(building.rgb, 25.0);
         points_.push_back(std::move(point));
@@ -818,10 +824,15 @@ class CampusBuilder {
     intrinsics.width_px = options_.image_width_px;
     intrinsics.height_px = options_.image_height_px;
     switch (options_.camera_model) {
-      case CameraModelChoice::kPinhole: intrinsics.model = CameraModel::kPinhole; break;
-      case CameraModelChoice::kSimpleRadial: intrinsics.model = CameraModel::kSimpleRadial; break;
+      case CameraModelChoice::kPinhole:
+        intrinsics.model = CameraModel::kPinhole;
+        break;
+      case CameraModelChoice::kSimpleRadial:
+        intrinsics.model = CameraModel::kSimpleRadial;
+        break;
       case CameraModelChoice::kAlternating:
-        intrinsics.model = image_index % 2 == 0 ? CameraModel::kPinhole : CameraModel::kSimpleRadial;
+        intrinsics.model =
+            image_index % 2 == 0 ? CameraModel::kPinhole : CameraModel::kSimpleRadial;
         break;
     }
     const double f = options_.focal_length_px * rng_.Uniform(0.95, 1.05);
@@ -857,8 +868,10 @@ class CampusBuilder {
     return best;
   }
 
-  // Observations of every point so far by a candidate camera; with the number of facade points seen.
-  std::vector<std::pair<int, Vector2d>> Observe(const CameraDraft& camera, int* facade_count) const {
+  // Observations of every point so far by a candidate camera; with the number of facade points
+  // seen.
+  std::vector<std::pair<int, Vector2d>> Observe(const CameraDraft& camera,
+                                                int* facade_count) const {
     std::vector<std::pair<int, Vector2d>> seen;
     const Matrix3d r = camera.cam_from_local.toRotationMatrix();
     *facade_count = 0;
@@ -910,7 +923,8 @@ class CampusBuilder {
       } else {
         p = centroid + rng_.Uniform(target_radius + 6.0, target_radius + 50.0) * rng_.UnitVector2();
       }
-      if (p.x() < 0.5 || p.y() < 0.5 || p.x() > size_.x() - 0.5 || p.y() > size_.y() - 0.5) continue;
+      if (p.x() < 0.5 || p.y() < 0.5 || p.x() > size_.x() - 0.5 || p.y() > size_.y() - 0.5)
+        continue;
       const std::optional<int> ground = GroundDraftAt(p, 0.3, [](const PolygonDraft& d) {
         return d.class_name == "sidewalk" || d.class_name == "plaza";
       });
@@ -930,36 +944,48 @@ class CampusBuilder {
       Accept(std::move(camera), seen);
       return;
     }
-    Fail("synthetic campus: found no place for camera {} that sees {} facade points; lower "
-         "min_facade_points_per_camera or sample more points",
-         i + 1, options_.min_facade_points_per_camera);
+    Fail(
+        "synthetic campus: found no place for camera {} that sees {} facade points; lower "
+        "min_facade_points_per_camera or sample more points",
+        i + 1, options_.min_facade_points_per_camera);
   }
 
+  // Aerial cameras orbit one building, 30 degrees apart, looking at its foot from 35-70 m away.
   void PlaceAerialCamera(int i) {
     constexpr int kAttempts = 1000;
+    if (i == 0) {
+      aerial_target_ = RingCentroid(
+          drafts_[buildings_[rng_.Index(static_cast<int>(buildings_.size()))]].shape.exterior);
+      aerial_direction_ = rng_.UnitVector2();
+    }
     CameraDraft camera;
     camera.aerial = true;
     camera.intrinsics = MakeIntrinsics(static_cast<int>(cameras_.size()));
-    const double pitch_lo = HalfTan(-60.0), pitch_hi = HalfTan(-35.0);
-    const double roll_t = HalfTan(options_.max_roll_deg);
+    const double jitter_t = HalfTan(10.0), roll_t = HalfTan(options_.max_roll_deg);
+    const Vector2d step = RationalTurn(HalfTan(30.0));
     for (int attempt = 0; attempt < kAttempts; ++attempt) {
-      const Vector2d p(rng_.Uniform(0.15, 0.85) * size_.x(), rng_.Uniform(0.15, 0.85) * size_.y());
+      if (attempt > 0 && attempt % 100 == 0) aerial_direction_ = rng_.UnitVector2();
+      const Vector2d dir = Turn(aerial_direction_, RationalTurn(rng_.Uniform(-jitter_t, jitter_t)));
+      const Vector2d p = aerial_target_ + rng_.Uniform(35.0, 70.0) * dir;
+      if (p.x() < 0.5 || p.y() < 0.5 || p.x() > size_.x() - 0.5 || p.y() > size_.y() - 0.5)
+        continue;
       const std::optional<int> ground =
           GroundDraftAt(p, 0.3, [](const PolygonDraft&) { return true; });
       if (!ground) continue;
-      const double height_m = rng_.Uniform(options_.min_aerial_height_m, options_.max_aerial_height_m);
+      const double height_m =
+          rng_.Uniform(options_.min_aerial_height_m, options_.max_aerial_height_m);
       camera.center_local = Vector3d(p.x(), p.y(), drafts_[*ground].base_height_m + height_m);
       camera.ground_draft = *ground;
-      const Vector2d target(rng_.Uniform(0.3, 0.7) * size_.x(), rng_.Uniform(0.3, 0.7) * size_.y());
-      const Vector2d heading =
-          (target - p).norm() > 5.0 ? Vector2d((target - p).normalized()) : rng_.UnitVector2();
-      const Vector2d pitch = RationalTurn(rng_.Uniform(pitch_lo, pitch_hi));
-      const Vector3d forward(pitch.x() * heading.x(), pitch.x() * heading.y(), pitch.y());
-      camera.cam_from_local = RotationFromForward(forward, RationalTurn(rng_.Uniform(-roll_t, roll_t)));
+      const Vector3d forward =
+          (Vector3d(aerial_target_.x(), aerial_target_.y(), 0.0) - camera.center_local)
+              .normalized();
+      camera.cam_from_local =
+          RotationFromForward(forward, RationalTurn(rng_.Uniform(-roll_t, roll_t)));
       int facade_count = 0;
       const auto seen = Observe(camera, &facade_count);
       if (facade_count < options_.min_facade_points_per_camera) continue;
       Accept(std::move(camera), seen);
+      aerial_direction_ = Turn(dir, step);
       return;
     }
     Fail("synthetic campus: found no place for aerial camera {} that sees {} facade points", i + 1,
@@ -998,9 +1024,9 @@ class CampusBuilder {
         point.rgb = Vary(rgb, 15.0);
         for (size_t c = 0; c < cameras_.size(); ++c) {
           const CameraDraft& camera = cameras_[c];
-          if (auto pixel = ObserveInFrame(camera.intrinsics, camera.cam_from_local.toRotationMatrix(),
-                                          camera.center_local, point.x_local, point.normal,
-                                          point.surface, prisms_, options_.view)) {
+          if (auto pixel = ObserveInFrame(
+                  camera.intrinsics, camera.cam_from_local.toRotationMatrix(), camera.center_local,
+                  point.x_local, point.normal, point.surface, prisms_, options_.view)) {
             point.observations.emplace_back(static_cast<int>(c), *pixel);
           }
         }
@@ -1046,9 +1072,11 @@ class CampusBuilder {
       camera.ground_polygon_id = draft.ground_draft + 1;
       camera.center_map = origin3 + draft.center_local;
       camera.cam_from_map.rotation = draft.cam_from_local;
-      camera.cam_from_map.translation = -(draft.cam_from_local.toRotationMatrix() * camera.center_map);
+      camera.cam_from_map.translation =
+          -(draft.cam_from_local.toRotationMatrix() * camera.center_map);
       // x_cam (scaled by the SfM scale) = R_cam * R_sfm^T * (x_sfm - centre_sfm).
-      camera.cam_from_sfm.rotation = CanonicalQuaternion(draft.cam_from_local * sfm_rotation_.conjugate());
+      camera.cam_from_sfm.rotation =
+          CanonicalQuaternion(draft.cam_from_local * sfm_rotation_.conjugate());
       const Vector3d center_sfm = SfmFromLocal(draft.center_local);
       camera.cam_from_sfm.translation =
           -(camera.cam_from_sfm.rotation.toRotationMatrix() * center_sfm);
@@ -1098,6 +1126,8 @@ class CampusBuilder {
   std::vector<PointDraft> points_;
   std::vector<CameraDraft> cameras_;
   std::vector<int> target_order_;
+  Vector2d aerial_target_ = Vector2d::Zero();
+  Vector2d aerial_direction_ = Vector2d::UnitX();
   Quaterniond sfm_rotation_ = Quaterniond::Identity();
   double sfm_scale_ = 1.0;
   Vector3d sfm_translation_local_ = Vector3d::Zero();  // sfm_from_local's translation
@@ -1159,9 +1189,12 @@ bool Intrinsics::Contains(const Eigen::Vector2d& pixel) const {
 
 std::string_view SurfaceName(Surface surface) {
   switch (surface) {
-    case Surface::kFacade: return "facade";
-    case Surface::kRoof: return "roof";
-    case Surface::kGround: return "ground";
+    case Surface::kFacade:
+      return "facade";
+    case Surface::kRoof:
+      return "roof";
+    case Surface::kGround:
+      return "ground";
   }
   return "ground";
 }

@@ -1,24 +1,24 @@
 // Synthetic campus scenes with exact ground truth, for tests and examples.
 //
 // A scene is a 2D GIS map of a campus (labelled polygons in a projected CRS: buildings as vertical
-// prisms, roads, sidewalks, lawns, a pond and a raised plaza), cameras standing on the pavement at eye
-// height, and 3D points sampled on facades, roofs and the ground with their observations in the
+// prisms, roads, sidewalks, lawns, a pond and a raised plaza), cameras standing on the pavement at
+// eye height, and 3D points sampled on facades, roofs and the ground with their observations in the
 // cameras that see them (in front, inside the image, not occluded by a building). Every quantity is
 // given in the map frame (CRS easting/northing/height in metres) and in an "SfM frame" that a
 // similarity transform away, as a Structure-from-Motion reconstruction of the same scene would be.
 //
-// Conventions (COLMAP's): a pose cam_from_x maps x_cam = R * x + t; the camera looks along +z with x
-// to the right and y down; the centre of the top-left pixel is (0.5, 0.5). A similarity b_from_a maps
-// x_b = scale * R * x_a + translation.
+// Conventions (COLMAP's): a pose cam_from_x maps x_cam = R * x + t; the camera looks along +z with
+// x to the right and y down; the centre of the top-left pixel is (0.5, 0.5). A similarity b_from_a
+// maps x_b = scale * R * x_a + translation.
 //
-// Polygon vertices lie on a 1/64 m grid in absolute map coordinates, so orientation tests on them are
-// exact in double precision. Generation is deterministic for a seed: the random numbers come from
-// std::mt19937_64 through this file's own uniform/normal transforms, not the standard distributions.
+// Polygon vertices lie on a 1/64 m grid in absolute map coordinates, so orientation tests on them
+// are exact in double precision. Generation is deterministic for a seed: the random numbers come
+// from std::mt19937_64 through this file's own uniform/normal transforms, not the standard
+// distributions.
 #pragma once
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-
 #include <array>
 #include <cstdint>
 #include <filesystem>
@@ -71,10 +71,12 @@ struct Intrinsics {
 
 // When a camera sees a point.
 struct ViewLimits {
-  double min_depth_m = 1.0;             // along the optical axis
-  double max_distance_m = 150.0;        // from the camera centre
-  double max_facade_incidence_deg = 80.0;  // angle between view ray and surface normal: facades, roofs
-  double max_ground_incidence_deg = 87.0;  // ... and the ground (grazing views are not matched)
+  double min_depth_m = 1.0;       // along the optical axis
+  double max_distance_m = 150.0;  // from the camera centre
+  // The largest angle between the view ray and the surface normal, for facades and roofs, and for
+  // the ground (grazing views are not matched).
+  double max_facade_incidence_deg = 80.0;
+  double max_ground_incidence_deg = 87.0;
 };
 
 enum class CameraModelChoice { kPinhole, kSimpleRadial, kAlternating };
@@ -82,7 +84,8 @@ enum class CameraModelChoice { kPinhole, kSimpleRadial, kAlternating };
 struct SynthOptions {
   uint64_t seed = 1;
   int epsg = 28992;
-  // Map coordinates (easting, northing) of the site's south-west corner; snapped to the 1/64 m grid.
+  // Map coordinates (easting, northing) of the site's south-west corner; snapped to the 1/64 m
+  // grid.
   Eigen::Vector2d site_origin_m{90000.0, 450000.0};
   Eigen::Vector2d site_size_m{300.0, 300.0};  // east-west, north-south
 
@@ -99,10 +102,10 @@ struct SynthOptions {
   double max_building_height_m = 30.0;
   double levels_probability = 0.75;  // chance that a building carries a `levels` attribute
 
-  // Points sampled before the visibility filter: per building on facades and roof, and on the ground
-  // in front of the cameras (within ground_point_radius_m of the place that far ahead of a camera).
-  // Points seen by fewer than min_track_length cameras are dropped; with ground-level cameras only,
-  // no roof is ever seen.
+  // Points sampled before the visibility filter: per building on facades and roof, and on the
+  // ground in front of the cameras (within ground_point_radius_m of the place that far ahead of a
+  // camera). Points seen by fewer than min_track_length cameras are dropped; with ground-level
+  // cameras only, no roof is ever seen.
   int points_per_building = 800;
   double roof_point_fraction = 0.15;
   int ground_points = 1500;
@@ -111,19 +114,20 @@ struct SynthOptions {
 
   // Cameras: `cameras` at eye height on sidewalks and the plaza, looking roughly horizontally at a
   // building, in walks of cameras_per_building a few metres (up to camera_step_m) apart;
-  // `aerial_cameras` more (0 by default) high above the site looking down, which see roofs.
+  // `aerial_cameras` more (0 by default) high above the site, orbiting one building and looking
+  // down at it, which see roofs.
   int cameras = 20;
   int cameras_per_building = 3;
   double camera_step_m = 8.0;
   int aerial_cameras = 0;
   int image_width_px = 1024;
   int image_height_px = 768;
-  double focal_length_px = 880.0;   // each camera varies it by up to 5%
+  double focal_length_px = 880.0;  // each camera varies it by up to 5%
   CameraModelChoice camera_model = CameraModelChoice::kAlternating;  // even images PINHOLE
-  double max_radial_k = 0.03;       // SIMPLE_RADIAL k is uniform in [-max, max]
+  double max_radial_k = 0.03;  // SIMPLE_RADIAL k is uniform in [-max, max]
   double min_eye_height_m = 1.5;
   double max_eye_height_m = 1.7;
-  double max_tilt_deg = 8.0;        // optical axis within [-max/2, max] of the horizon
+  double max_tilt_deg = 8.0;  // optical axis within [-max/2, max] of the horizon
   double max_roll_deg = 2.0;
   double min_aerial_height_m = 40.0;
   double max_aerial_height_m = 60.0;
@@ -131,15 +135,16 @@ struct SynthOptions {
   ViewLimits view;
 
   // The SfM frame: sfm_from_map, or (nullopt) a random one: a uniformly random rotation, a
-  // log-uniform scale in [min_sfm_scale, max_sfm_scale], and the SfM origin at a random place within
-  // sfm_origin_offset_m of the site centre (so the translation is far away, about scale * 460 km).
+  // log-uniform scale in [min_sfm_scale, max_sfm_scale], and the SfM origin at a random place
+  // within sfm_origin_offset_m of the site centre (so the translation is far away: about
+  // scale * 460 km at the default origin).
   std::optional<Similarity3> sfm_from_map;
   double min_sfm_scale = 0.1;
   double max_sfm_scale = 10.0;
   double sfm_origin_offset_m = 200.0;
 
-  // Noise, none by default. Point noise (map metres, isotropic) moves the SfM-frame points away from
-  // the exact ones; pixel noise moves the stored observations. The map-frame points stay exact.
+  // Noise, none by default. Point noise (map metres, isotropic) moves the SfM-frame points away
+  // from the exact ones; pixel noise moves the stored observations. Map-frame points stay exact.
   double point_noise_sigma_m = 0.0;
   double pixel_noise_sigma_px = 0.0;
 
@@ -152,20 +157,22 @@ std::string_view SurfaceName(Surface surface);  // "facade", "roof", "ground"
 
 struct MapPolygon {
   int id = 0;
-  std::string label;       // canonical label: building, plants, pavement, water
-  std::string class_name;  // the source's `class` attribute: building, road, sidewalk, plaza, lawn, pond
+  // The canonical label (building, plants, pavement, water) and the source's `class` attribute
+  // (building, road, sidewalk, plaza, lawn, pond).
+  std::string label;
+  std::string class_name;
   std::vector<Eigen::Vector2d> exterior;            // map frame; counter-clockwise; not closed
   std::vector<std::vector<Eigen::Vector2d>> holes;  // clockwise; not closed
-  std::optional<double> height_m;  // buildings: roof above the base
-  double base_height_m = 0.0;      // the ground (or the building's foot) above the map's zero
+  std::optional<double> height_m;                   // buildings: roof above the base
+  double base_height_m = 0.0;  // the ground (or the building's foot) above the map's zero
   std::optional<int> levels;
 
   bool IsBuilding() const { return height_m.has_value(); }
 };
 
 struct SynthCamera {
-  int image_id = 0;   // COLMAP image id, 1-based; the COLMAP camera id is the same
-  std::string name;   // image file name, e.g. "img_0001.jpg"
+  int image_id = 0;  // COLMAP image id, 1-based; the COLMAP camera id is the same
+  std::string name;  // image file name, e.g. "img_0001.jpg"
   Intrinsics intrinsics;
   RigidPose cam_from_map;
   RigidPose cam_from_sfm;
@@ -186,9 +193,9 @@ struct SynthPoint {
   int polygon_id = 0;             // the building (facade, roof) or the ground polygon
   std::optional<int> ring_index;  // facades: 0 the exterior, 1... the holes
   std::optional<int> edge_index;  // facades: the edge from vertex i to vertex i + 1 of that ring
-  Eigen::Vector3d xyz_map = Eigen::Vector3d::Zero();     // exactly on the surface
+  Eigen::Vector3d xyz_map = Eigen::Vector3d::Zero();      // exactly on the surface
   Eigen::Vector3d normal_map = Eigen::Vector3d::UnitZ();  // outward unit normal of the surface
-  Eigen::Vector3d xyz_sfm = Eigen::Vector3d::Zero();     // sfm_from_map(xyz_map) + point noise
+  Eigen::Vector3d xyz_sfm = Eigen::Vector3d::Zero();      // sfm_from_map(xyz_map) + point noise
   std::array<uint8_t, 3> rgb{};
   std::vector<Observation> observations;  // by camera index, increasing
 };
@@ -199,7 +206,7 @@ struct SynthScene {
   Eigen::Vector2d site_max_map = Eigen::Vector2d::Zero();
   std::vector<MapPolygon> polygons;  // ids 1..n in order
   std::vector<SynthCamera> cameras;
-  std::vector<SynthPoint> points;    // ids 1..n in order
+  std::vector<SynthPoint> points;  // ids 1..n in order
   Similarity3 sfm_from_map;
   Similarity3 map_from_sfm;
 
@@ -215,9 +222,9 @@ SynthScene GenerateSyntheticCampus(const SynthOptions& options);
 bool SegmentBlocked(const std::vector<MapPolygon>& polygons, const Eigen::Vector3d& from_map,
                     const Eigen::Vector3d& to_map);
 
-// The pixel at which `camera` sees a surface point with outward normal `normal_map`, or nullopt when
-// it does not: behind or too close or too far, outside the image, seen from behind or at too grazing
-// an angle, or occluded (SegmentBlocked).
+// The pixel at which `camera` sees a surface point with outward normal `normal_map`, or nullopt
+// when it does not: behind or too close or too far, outside the image, seen from behind or at too
+// grazing an angle, or occluded (SegmentBlocked).
 std::optional<Eigen::Vector2d> ObservePoint(const std::vector<MapPolygon>& polygons,
                                             const SynthCamera& camera,
                                             const Eigen::Vector3d& xyz_map,
@@ -227,7 +234,8 @@ std::optional<Eigen::Vector2d> ObservePoint(const std::vector<MapPolygon>& polyg
 // The rotation of a camera at `center` looking at `target` with x right and y down (the image's up
 // is as near the map's +z as it can be), turned by `roll_rad` about the optical axis.
 Eigen::Quaterniond CamFromMapRotationLookingAt(const Eigen::Vector3d& center,
-                                               const Eigen::Vector3d& target, double roll_rad = 0.0);
+                                               const Eigen::Vector3d& target,
+                                               double roll_rad = 0.0);
 
 struct SceneStats {
   int polygons = 0;
@@ -260,11 +268,12 @@ ColmapText ColmapTextModel(const SynthScene& scene);
 // sfm_x,sfm_y,sfm_z,map_x,map_y,map_z: every building's exterior corners at its foot and roof.
 std::string GcpCsv(const SynthScene& scene);
 
-// map_from_sfm at the top level ({"scale", "rotation", "translation"}: x_map = scale * R * x_sfm + t),
-// sfm_from_map, and per camera its map-frame pose.
+// map_from_sfm at the top level ({"scale", "rotation", "translation"}: x_map = scale * R * x_sfm +
+// t), sfm_from_map, and per camera its map-frame pose.
 std::string GroundTruthJson(const SynthScene& scene);
 
-// {"name", "width", "height", "model", "params", "qvec", "tvec", "crs"}: x_cam = R(qvec) * x_map + tvec.
+// {"name", "width", "height", "model", "params", "qvec", "tvec", "crs"}: x_cam = R(qvec) * x_map +
+// tvec.
 std::string CameraJson(const SynthScene& scene, const SynthCamera& camera);
 // The per-camera file's name: the image name's stem plus ".json".
 std::string CameraJsonFileName(const SynthCamera& camera);

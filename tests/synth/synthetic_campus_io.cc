@@ -1,6 +1,5 @@
-// Writers of a synthetic scene: GeoJSON map, COLMAP text model, GCPs, ground truth, per-camera JSON.
-#include "tests/synth/synthetic_campus.h"
-
+// Writers of a synthetic scene: GeoJSON map, COLMAP text model, GCPs, ground truth, per-camera
+// JSON.
 #include <fmt/format.h>
 
 #include <cerrno>
@@ -9,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "tests/synth/synthetic_campus.h"
 
 namespace geolift::synth {
 namespace {
@@ -122,8 +122,7 @@ ColmapText ColmapTextModel(const SynthScene& scene) {
       "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
       "#   POINTS2D[] as (X, Y, POINT3D_ID)\n"
       "# Number of images: {}, mean observations per image: {}\n",
-      image_count,
-      Num(image_count > 0 ? static_cast<double>(observations) / image_count : 0.0));
+      image_count, Num(image_count > 0 ? static_cast<double>(observations) / image_count : 0.0));
   for (size_t i = 0; i < image_count; ++i) {
     const SynthCamera& camera = scene.cameras[i];
     const Eigen::Quaterniond& q = camera.cam_from_sfm.rotation;
@@ -159,9 +158,9 @@ ColmapText ColmapTextModel(const SynthScene& scene) {
       }
       error /= static_cast<double>(point.observations.size());
     }
-    model.points3d += fmt::format("{} {} {} {} {} {} {} {}", point.point3d_id, Num(point.xyz_sfm.x()),
-                                  Num(point.xyz_sfm.y()), Num(point.xyz_sfm.z()), point.rgb[0],
-                                  point.rgb[1], point.rgb[2], Num(error));
+    model.points3d += fmt::format(
+        "{} {} {} {} {} {} {} {}", point.point3d_id, Num(point.xyz_sfm.x()), Num(point.xyz_sfm.y()),
+        Num(point.xyz_sfm.z()), point.rgb[0], point.rgb[1], point.rgb[2], Num(error));
     for (const Observation& observation : point.observations) {
       model.points3d += fmt::format(" {} {}", scene.cameras[observation.camera_index].image_id,
                                     observation.point2d_index);
@@ -190,8 +189,10 @@ std::string GcpCsv(const SynthScene& scene) {
 std::string GroundTruthJson(const SynthScene& scene) {
   Json json;
   json["description"] =
-      "Ground truth of a synthetic campus. Top level: map_from_sfm, x_map = scale * rotation * x_sfm "
-      "+ translation. Cameras: x_cam = R(qvec) * x_map + tvec (COLMAP convention), x_map in the CRS.";
+      "Ground truth of a synthetic campus. Top level: map_from_sfm, x_map = scale * rotation * "
+      "x_sfm "
+      "+ translation. Cameras: x_cam = R(qvec) * x_map + tvec (COLMAP convention), x_map in the "
+      "CRS.";
   json["crs"] = CrsName(scene.options.epsg);
   const Json map_from_sfm = SimilarityJson(scene.map_from_sfm);
   json["scale"] = map_from_sfm["scale"];
@@ -244,10 +245,17 @@ std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_lin
     return text;
   };
   const SynthOptions& o = scene.options;
+  std::string surfaces;
+  for (const auto& [surface, count] : stats.points_per_surface) {
+    if (!surfaces.empty()) surfaces += ", ";
+    surfaces += surface == "facade" ? "facades" : surface == "roof" ? "roofs" : "the ground";
+  }
+  if (stats.points_per_surface.count("roof") == 0) surfaces += " (roofs need aerial cameras)";
   std::string text = fmt::format(
       "# Synthetic campus\n\n"
       "A synthetic test scene made by geolift's generator (tests/synth): a GIS map of a campus, "
-      "a Structure-from-Motion reconstruction of it in an arbitrary similarity frame, and the exact "
+      "a Structure-from-Motion reconstruction of it in an arbitrary similarity frame, and the "
+      "exact "
       "ground truth that relates the two. Nothing here was measured; every number is exact up to "
       "double rounding.\n\n"
       "Made by:\n\n    {}\n\n"
@@ -259,12 +267,14 @@ std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_lin
       "- SfM frame: x_map = {} * R * x_sfm + t (see ground_truth.json)\n\n"
       "## Files\n\n"
       "- `map.geojson`: the map, a GeoJSON FeatureCollection in {} (named CRS). Properties: `id`, "
-      "`class` (building, road, sidewalk, plaza, lawn, pond), `height_m` (buildings: roof above the "
+      "`class` (building, road, sidewalk, plaza, lawn, pond), `height_m` (buildings: roof above "
+      "the "
       "foot), `levels` (some buildings), `base_height_m` (the raised plaza). Exteriors are "
       "counter-clockwise, holes clockwise; vertices lie on a 1/64 m grid.\n"
       "- `sfm/cameras.txt`, `sfm/images.txt`, `sfm/points3D.txt`: a COLMAP text model in the SfM "
-      "frame (camera id = image id). Points are on facades, roofs and the ground; each observed by "
-      "at least {} images, unoccluded by the buildings.\n"
+      "frame (camera id = image id). Points lie on {}; each is observed, unoccluded, by at least "
+      "{} "
+      "images.\n"
       "- `gcp.csv`: ground control points, building corners at foot and roof level, "
       "`sfm_x,sfm_y,sfm_z,map_x,map_y,map_z`.\n"
       "- `ground_truth.json`: the similarity map_from_sfm at the top level (`scale`, `rotation`, "
@@ -272,13 +282,14 @@ std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_lin
       "camera's map-frame pose.\n"
       "- `cameras/<image stem>.json`: per camera its intrinsics (COLMAP model and parameter order) "
       "and map-frame pose: x_cam = R(qvec) * x_map + tvec, qvec = [qw, qx, qy, qz].\n\n"
-      "Conventions are COLMAP's: camera x right, y down, z forward; the centre of the top-left pixel "
-      "is (0.5, 0.5).\n",
+      "Conventions are COLMAP's: camera x right, y down, z forward; the centre of the top-left "
+      "pixel is (0.5, 0.5).\n",
       command_line, o.site_size_m.x(), o.site_size_m.y(), Num(scene.site_min_map.x()),
-      Num(scene.site_min_map.y()), CrsName(o.epsg), stats.polygons, counts(stats.polygons_per_label),
-      counts(stats.polygons_per_class), stats.cameras, stats.aerial_cameras, o.image_width_px,
-      o.image_height_px, stats.points, counts(stats.points_per_surface), stats.observations,
-      stats.mean_track_length, Num(scene.map_from_sfm.scale), CrsName(o.epsg), o.min_track_length);
+      Num(scene.site_min_map.y()), CrsName(o.epsg), stats.polygons,
+      counts(stats.polygons_per_label), counts(stats.polygons_per_class), stats.cameras,
+      stats.aerial_cameras, o.image_width_px, o.image_height_px, stats.points,
+      counts(stats.points_per_surface), stats.observations, stats.mean_track_length,
+      Num(scene.map_from_sfm.scale), CrsName(o.epsg), surfaces, o.min_track_length);
   return text;
 }
 

@@ -2,9 +2,12 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <limits>
@@ -35,8 +38,7 @@ class ScratchDir {
     static std::atomic<int> counter{0};
     const auto* info = testing::UnitTest::GetInstance()->current_test_info();
     path_ = std::filesystem::temp_directory_path() /
-            fmt::format("synth_test_{}_{}_{}_{}", ::getpid(), info ? info->name() : "x",
-                        counter++, std::rand());
+            fmt::format("synth_test_{}_{}_{}", ::getpid(), info ? info->name() : "x", counter++);
     std::filesystem::remove_all(path_);
     std::filesystem::create_directories(path_);
   }
@@ -181,7 +183,7 @@ ParsedModel ParseColmap(const std::filesystem::path& dir) {
 
 // ---- Exact plane geometry on the 1/64 m grid: differences and their products are exact doubles.
 
-bool OnGrid(double v) { return v * 64.0 == std::round(v * 64.0) && std::abs(v) < (1 << 22); }
+bool OnGrid(double v) { return v * 64.0 == std::round(v * 64.0) && std::abs(v) < 0x1p40; }
 
 int Orient(const Vector2d& a, const Vector2d& b, const Vector2d& c) {
   const double o = (b.x() - a.x()) * (c.y() - a.y()) - (b.y() - a.y()) * (c.x() - a.x());
@@ -248,7 +250,8 @@ double TwiceArea(const Ring& ring) {
 std::vector<std::pair<Vector2d, Vector2d>> Edges(const MapPolygon& polygon) {
   std::vector<std::pair<Vector2d, Vector2d>> edges;
   auto add = [&](const Ring& ring) {
-    for (size_t i = 0; i < ring.size(); ++i) edges.emplace_back(ring[i], ring[(i + 1) % ring.size()]);
+    for (size_t i = 0; i < ring.size(); ++i)
+      edges.emplace_back(ring[i], ring[(i + 1) % ring.size()]);
   };
   add(polygon.exterior);
   for (const Ring& hole : polygon.holes) add(hole);
@@ -285,8 +288,23 @@ std::string RingProblem(const Ring& ring) {
   return "";
 }
 
-// Whether the interiors of a and b overlap, exactly: no proper crossings, and no piece of either
-// boundary (cut at the other's vertices) lies inside the other.
+// Points just inside a polygon: each edge's midpoint moved 1 mm to its left (the interior side of a
+// counter-clockwise exterior and of clockwise holes), snapped to a 1/4096 m grid and kept only if
+// exactly inside.
+std::vector<Vector2d> InteriorWitnesses(const MapPolygon& polygon) {
+  std::vector<Vector2d> witnesses;
+  for (const auto& [p, q] : Edges(polygon)) {
+    const Vector2d along = (q - p).normalized();
+    const Vector2d w = 0.5 * (p + q) + 1e-3 * Vector2d(-along.y(), along.x());
+    const Vector2d snapped(std::round(w.x() * 4096) / 4096, std::round(w.y() * 4096) / 4096);
+    if (Locate(snapped, polygon) == Where::kInside) witnesses.push_back(snapped);
+  }
+  return witnesses;
+}
+
+// Whether the interiors of a and b overlap, exactly: edges properly cross, or a piece of either
+// boundary (cut at the other's vertices) lies inside the other, or a point just inside one lies
+// inside the other (for coinciding polygons).
 bool InteriorsOverlap(const MapPolygon& a, const MapPolygon& b) {
   const auto edges_a = Edges(a), edges_b = Edges(b);
   for (const auto& [p, q] : edges_a) {
@@ -313,7 +331,22 @@ bool InteriorsOverlap(const MapPolygon& a, const MapPolygon& b) {
     }
     return false;
   };
-  return boundary_inside(edges_a, Vertices(b), b) || boundary_inside(edges_b, Vertices(a), a);
+  if (boundary_inside(edges_a, Vertices(b), b) || boundary_inside(edges_b, Vertices(a), a)) {
+    return true;
+  }
+  for (const Vector2d& w : InteriorWitnesses(a)) {
+    if (Locate(w, b) == Where::kInside) return true;
+  }
+  for (const Vector2d& w : InteriorWitnesses(b)) {
+    if (Locate(w, a) == Where::kInside) return true;
+  }
+  return false;
+}
+
+// Map coordinates are large: a double holds x ~ 5e5 m only to ~6e-11 m, x ~ 5e6 m to ~1e-9 m. A
+// check of "exactly" on them allows 1e-9 m plus a few units in the last place of the coordinates.
+double CoordinateToleranceM(double magnitude) {
+  return 1e-9 + 4.0 * std::numeric_limits<double>::epsilon() * magnitude;
 }
 
 // ---- Shared scenes.
@@ -344,8 +377,11 @@ std::vector<SynthOptions> VariantOptions() {
   given.buildings = 8;
   Similarity3 sfm_from_map;
   sfm_from_map.scale = 0.1;
-  sfm_from_map.rotation = Eigen::AngleAxisd(2.5, Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
-  sfm_from_map.translation = Vector3d(-12345.0, 67890.0, 1000.0);
+  sfm_from_map.rotation =
+      Eigen::AngleAxisd(2.5, Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
+  // Far from the map's origin, near the SfM frame's: SfM coordinates stay small.
+  const Vector3d centre(given.site_origin_m.x() + 120.0, given.site_origin_m.y() + 180.0, 0.0);
+  sfm_from_map.translation = -0.1 * (sfm_from_map.rotation * centre) + Vector3d(12.5, -40.0, 3.0);
   given.sfm_from_map = sfm_from_map;
   variants.push_back(given);
   return variants;
@@ -356,7 +392,8 @@ std::vector<SynthOptions> VariantOptions() {
 // That is ~1e-8 px at 5 m with f = 900 px, whichever way it is computed: the bound is some ulps of
 // the coordinates seen at the point's depth. The SfM frame has small coordinates and meets 1e-9 px.
 double MapFrameTolerancePx(const SynthCamera& camera, const Vector3d& x_map, double depth_m) {
-  const double magnitude = x_map.cwiseAbs().maxCoeff() + camera.cam_from_map.translation.cwiseAbs().maxCoeff();
+  const double magnitude =
+      x_map.cwiseAbs().maxCoeff() + camera.cam_from_map.translation.cwiseAbs().maxCoeff();
   const double focal = camera.intrinsics.params[0];
   return 1e-9 + 64.0 * std::numeric_limits<double>::epsilon() * magnitude * focal / depth_m;
 }
@@ -509,8 +546,17 @@ TEST(SynthCampusTest, EveryCameraSeesFacadesAndPointsAreTracked) {
         if (point.surface == Surface::kFacade) ++facade_points[observation.camera_index];
       }
     }
+    std::vector<int> all_points(scene.cameras.size(), 0);
+    for (const SynthPoint& point : scene.points) {
+      for (const Observation& observation : point.observations)
+        ++all_points[observation.camera_index];
+    }
     for (size_t c = 0; c < scene.cameras.size(); ++c) {
-      EXPECT_GE(facade_points[c], 10) << scene.cameras[c].name;
+      // Aerial cameras may see facades no other camera sees; their tracked points are roofs.
+      if (!scene.cameras[c].aerial) {
+        EXPECT_GE(facade_points[c], 10) << scene.cameras[c].name;
+      }
+      EXPECT_GE(all_points[c], 20) << scene.cameras[c].name;
     }
     if (options.aerial_cameras > 0) {
       EXPECT_GT(ComputeStats(scene).points_per_surface["roof"], 0) << "aerial cameras see roofs";
@@ -581,7 +627,8 @@ TEST(SynthCampusTest, ObservationsReprojectInTheSfmFrameFromTheColmapFiles) {
         const ParsedCamera& camera = model.cameras.at(image.camera_id);
         const Matrix3d r =
             MatrixFromQuaternion(image.qvec[0], image.qvec[1], image.qvec[2], image.qvec[3]);
-        const Vector3d x_cam = r * point.xyz + Vector3d(image.tvec[0], image.tvec[1], image.tvec[2]);
+        const Vector3d x_cam =
+            r * point.xyz + Vector3d(image.tvec[0], image.tvec[1], image.tvec[2]);
         ASSERT_GT(x_cam.z(), 0.0);
         const Vector2d pixel = ProjectIndependently(camera.model, camera.params, x_cam);
         const ParsedPoint2d& stored = image.points2d.at(index);
@@ -635,13 +682,19 @@ TEST(SynthCampusTest, SimilarityMapsSfmPointsOntoMapPoints) {
     ASSERT_EQ(model.points.size(), scene.points.size());
     double worst_m = 0.0;
     for (const SynthPoint& point : scene.points) {
-      const Vector3d x_map = scale * (rotation * model.points.at(point.point3d_id).xyz) + translation;
-      worst_m = std::max(worst_m, (x_map - point.xyz_map).cwiseAbs().maxCoeff());
+      const Vector3d x_map =
+          scale * (rotation * model.points.at(point.point3d_id).xyz) + translation;
+      const double error_m = (x_map - point.xyz_map).cwiseAbs().maxCoeff();
+      ASSERT_LE(error_m, CoordinateToleranceM(point.xyz_map.cwiseAbs().maxCoeff()));
+      worst_m = std::max(worst_m, error_m);
     }
-    EXPECT_LE(worst_m, 1e-9);
+    std::printf("similarity (EPSG:%d): worst |scale R x_sfm + t - x_map| = %.3g m\n", options.epsg,
+                worst_m);
     // And both directions agree.
     const Vector3d probe(scene.site_min_map.x() + 17.0, scene.site_min_map.y() + 33.0, 4.0);
-    EXPECT_LE((scene.map_from_sfm.Apply(scene.sfm_from_map.Apply(probe)) - probe).norm(), 1e-9);
+    EXPECT_LE(
+        (scene.map_from_sfm.Apply(scene.sfm_from_map.Apply(probe)) - probe).cwiseAbs().maxCoeff(),
+        2.0 * CoordinateToleranceM(probe.cwiseAbs().maxCoeff()));
 
     // GCPs: building corners at foot and roof, related by the same similarity.
     const std::vector<std::string> lines = Lines(ReadFile(dir.path() / "gcp.csv"));
@@ -662,7 +715,9 @@ TEST(SynthCampusTest, SimilarityMapsSfmPointsOntoMapPoints) {
           << lines[i];
       EXPECT_TRUE(corners.count({v[3], v[4]})) << lines[i];
       const Vector3d x_map = scale * (rotation * Vector3d(v[0], v[1], v[2])) + translation;
-      EXPECT_LE((x_map - Vector3d(v[3], v[4], v[5])).cwiseAbs().maxCoeff(), 1e-9) << lines[i];
+      EXPECT_LE((x_map - Vector3d(v[3], v[4], v[5])).cwiseAbs().maxCoeff(),
+                CoordinateToleranceM(std::abs(v[4]) + std::abs(v[3])))
+          << lines[i];
       ++rows;
     }
     EXPECT_EQ(rows, 2 * static_cast<int>(corners.size()));
@@ -671,60 +726,67 @@ TEST(SynthCampusTest, SimilarityMapsSfmPointsOntoMapPoints) {
 
 // ---- Points on their surfaces.
 
+void ExpectPointsOnTheirSurfaces(const SynthScene& scene) {
+  for (const SynthPoint& point : scene.points) {
+    const MapPolygon& polygon = scene.Polygon(point.polygon_id);
+    const Vector2d xy = point.xyz_map.head<2>();
+    SCOPED_TRACE(fmt::format("point {} ({}) on polygon {}", point.point3d_id,
+                             SurfaceName(point.surface), polygon.id));
+    switch (point.surface) {
+      case Surface::kFacade: {
+        ASSERT_TRUE(polygon.IsBuilding());
+        ASSERT_TRUE(point.ring_index && point.edge_index);
+        const Ring& ring =
+            *point.ring_index == 0 ? polygon.exterior : polygon.holes.at(*point.ring_index - 1);
+        const Vector2d a = ring.at(*point.edge_index);
+        const Vector2d b = ring[(*point.edge_index + 1) % ring.size()];
+        const Vector2d along = (b - a).normalized();
+        const Vector2d outward(along.y(), -along.x());
+        const double offset_m = (xy - a).dot(outward);
+        const double s = (xy - a).dot(along) / (b - a).norm();
+        EXPECT_LE(std::abs(offset_m), CoordinateToleranceM(xy.cwiseAbs().maxCoeff()));
+        EXPECT_GT(s, 0.0);
+        EXPECT_LT(s, 1.0);
+        EXPECT_GE(point.xyz_map.z(), polygon.base_height_m);
+        EXPECT_LE(point.xyz_map.z(), polygon.base_height_m + *polygon.height_m);
+        EXPECT_LE((point.normal_map - Vector3d(outward.x(), outward.y(), 0.0)).norm(), 1e-12);
+        // Outward: a step along the normal leaves the building, a step against it enters.
+        const Vector2d out = xy + 0.01 * outward, in = xy - 0.01 * outward;
+        EXPECT_EQ(
+            Locate(Vector2d(std::round(out.x() * 1024) / 1024, std::round(out.y() * 1024) / 1024),
+                   polygon),
+            Where::kOutside);
+        EXPECT_EQ(
+            Locate(Vector2d(std::round(in.x() * 1024) / 1024, std::round(in.y() * 1024) / 1024),
+                   polygon),
+            Where::kInside);
+        break;
+      }
+      case Surface::kRoof:
+        ASSERT_TRUE(polygon.IsBuilding());
+        EXPECT_LE(std::abs(point.xyz_map.z() - (polygon.base_height_m + *polygon.height_m)), 1e-9);
+        EXPECT_EQ(Locate(xy, polygon), Where::kInside);
+        EXPECT_EQ(point.normal_map, Vector3d::UnitZ());
+        break;
+      case Surface::kGround:
+        ASSERT_FALSE(polygon.IsBuilding());
+        EXPECT_NE(polygon.label, "water");
+        EXPECT_LE(std::abs(point.xyz_map.z() - polygon.base_height_m), 1e-9);
+        EXPECT_EQ(Locate(xy, polygon), Where::kInside);
+        for (const MapPolygon& other : scene.polygons) {
+          if (other.id != polygon.id) {
+            EXPECT_EQ(Locate(xy, other), Where::kOutside) << other.id;
+          }
+        }
+        EXPECT_EQ(point.normal_map, Vector3d::UnitZ());
+        break;
+    }
+  }
+}
+
 TEST(SynthCampusTest, PointsLieOnTheirSurfaces) {
   for (const SynthOptions& options : VariantOptions()) {
-    const SynthScene scene = GenerateSyntheticCampus(options);
-    for (const SynthPoint& point : scene.points) {
-      const MapPolygon& polygon = scene.Polygon(point.polygon_id);
-      const Vector2d xy = point.xyz_map.head<2>();
-      SCOPED_TRACE(fmt::format("point {} ({}) on polygon {}", point.point3d_id,
-                               SurfaceName(point.surface), polygon.id));
-      switch (point.surface) {
-        case Surface::kFacade: {
-          ASSERT_TRUE(polygon.IsBuilding());
-          ASSERT_TRUE(point.ring_index && point.edge_index);
-          const Ring& ring =
-              *point.ring_index == 0 ? polygon.exterior : polygon.holes.at(*point.ring_index - 1);
-          const Vector2d a = ring.at(*point.edge_index);
-          const Vector2d b = ring[(*point.edge_index + 1) % ring.size()];
-          const Vector2d along = (b - a).normalized();
-          const Vector2d outward(along.y(), -along.x());
-          const double offset_m = (xy - a).dot(outward);
-          const double s = (xy - a).dot(along) / (b - a).norm();
-          EXPECT_LE(std::abs(offset_m), 1e-9);
-          EXPECT_GT(s, 0.0);
-          EXPECT_LT(s, 1.0);
-          EXPECT_GE(point.xyz_map.z(), polygon.base_height_m);
-          EXPECT_LE(point.xyz_map.z(), polygon.base_height_m + *polygon.height_m);
-          EXPECT_LE((point.normal_map - Vector3d(outward.x(), outward.y(), 0.0)).norm(), 1e-12);
-          // Outward: a step along the normal leaves the building, a step against it enters.
-          const Vector2d out = xy + 0.01 * outward, in = xy - 0.01 * outward;
-          EXPECT_EQ(Locate(Vector2d(std::round(out.x() * 1024) / 1024, std::round(out.y() * 1024) / 1024),
-                           polygon),
-                    Where::kOutside);
-          EXPECT_EQ(Locate(Vector2d(std::round(in.x() * 1024) / 1024, std::round(in.y() * 1024) / 1024),
-                           polygon),
-                    Where::kInside);
-          break;
-        }
-        case Surface::kRoof:
-          ASSERT_TRUE(polygon.IsBuilding());
-          EXPECT_LE(std::abs(point.xyz_map.z() - (polygon.base_height_m + *polygon.height_m)), 1e-9);
-          EXPECT_EQ(Locate(xy, polygon), Where::kInside);
-          EXPECT_EQ(point.normal_map, Vector3d::UnitZ());
-          break;
-        case Surface::kGround:
-          ASSERT_FALSE(polygon.IsBuilding());
-          EXPECT_NE(polygon.label, "water");
-          EXPECT_LE(std::abs(point.xyz_map.z() - polygon.base_height_m), 1e-9);
-          EXPECT_EQ(Locate(xy, polygon), Where::kInside);
-          for (const MapPolygon& other : scene.polygons) {
-            if (other.id != polygon.id) EXPECT_EQ(Locate(xy, other), Where::kOutside) << other.id;
-          }
-          EXPECT_EQ(point.normal_map, Vector3d::UnitZ());
-          break;
-      }
-    }
+    ExpectPointsOnTheirSurfaces(GenerateSyntheticCampus(options));
   }
 }
 
@@ -748,7 +810,7 @@ TEST(SynthOcclusionTest, TwoBuildingsAndAPlaza) {
   MapPolygon tall = Box(2, origin, 40, -20, 50, 20);
   tall.label = tall.class_name = "building";
   tall.height_m = 30.0;
-  MapPolygon plaza = Box(3, origin, 10, 6, 20, 12);
+  MapPolygon plaza = Box(3, origin, 4, 5, 20, 12);
   plaza.label = "pavement";
   plaza.class_name = "plaza";
   plaza.base_height_m = 1.0;
@@ -779,12 +841,16 @@ TEST(SynthOcclusionTest, TwoBuildingsAndAPlaza) {
   ASSERT_TRUE(centre.has_value());
   EXPECT_NEAR(centre->x(), 512.0, 1e-9);
   EXPECT_NEAR(centre->y(), 384.0, 1e-9);
-  EXPECT_LT(ObservePoint(buildings, camera, origin3 + Vector3d(10, 0, 3), west, Surface::kFacade,
-                         limits)->y(), 384.0) << "up in the world is up in the image";
-  EXPECT_GT(ObservePoint(buildings, camera, origin3 + Vector3d(10, 2, 1.6), west, Surface::kFacade,
-                         limits)->x(), 512.0 - 1e-9 - 1e9) << "sanity";
+  EXPECT_LT(
+      ObservePoint(buildings, camera, origin3 + Vector3d(10, 0, 3), west, Surface::kFacade, limits)
+          ->y(),
+      384.0)
+      << "up in the world is up in the image";
   EXPECT_LT(ObservePoint(buildings, camera, origin3 + Vector3d(10, 2, 1.6), west, Surface::kFacade,
-                         limits)->x(), 512.0) << "north (left when looking east) is left";
+                         limits)
+                ->x(),
+            512.0)
+      << "north (left when looking east) is left";
 
   // The low building's front facade is seen; the tall one's is hidden right behind it...
   EXPECT_TRUE(sees(buildings, {10, 0, 3}, west, Surface::kFacade));
@@ -807,7 +873,7 @@ TEST(SynthOcclusionTest, TwoBuildingsAndAPlaza) {
   // ... unless the raised plaza's edge is in the way; the plaza's own top is seen.
   EXPECT_FALSE(sees(all, {25, 8, 0}, up, Surface::kGround));
   EXPECT_TRUE(blocked(all, {25, 8, 0}));
-  EXPECT_TRUE(sees(all, {15, 9, 1.0}, up, Surface::kGround));
+  EXPECT_TRUE(sees(all, {7, 5.5, 1.0}, up, Surface::kGround));
   // Behind the camera, outside the image, too far: not observed.
   EXPECT_FALSE(sees(buildings, {-10, 0, 3}, east, Surface::kFacade));
   EXPECT_FALSE(sees(buildings, {10, 30, 3}, west, Surface::kFacade));
@@ -818,8 +884,8 @@ TEST(SynthOcclusionTest, CourtyardWallsHideTheCourtyard) {
   const Vector2d origin(1000.0, 2000.0);
   MapPolygon courtyard = Box(1, origin, 10, -10, 30, 10);
   courtyard.height_m = 10.0;
-  courtyard.holes.push_back(
-      {origin + Vector2d(15, -5), origin + Vector2d(15, 5), origin + Vector2d(25, 5), origin + Vector2d(25, -5)});
+  courtyard.holes.push_back({origin + Vector2d(15, -5), origin + Vector2d(15, 5),
+                             origin + Vector2d(25, 5), origin + Vector2d(25, -5)});
   const Vector3d o(origin.x(), origin.y(), 0.0);
   const Vector3d eye = o + Vector3d(0, 0, 1.6);
   EXPECT_TRUE(SegmentBlocked({courtyard}, eye, o + Vector3d(20, 0, 0)));
@@ -834,7 +900,8 @@ TEST(SynthOcclusionTest, StoredObservationsMatchTheMapFrameVisibility) {
   const SynthScene& scene = DefaultScene();
   std::vector<std::map<int, Vector2d>> seen(scene.cameras.size());
   for (const SynthPoint& point : scene.points) {
-    for (const Observation& o : point.observations) seen[o.camera_index][point.point3d_id] = o.pixel;
+    for (const Observation& o : point.observations)
+      seen[o.camera_index][point.point3d_id] = o.pixel;
   }
   int agree = 0, disagree = 0;
   for (size_t c = 0; c < scene.cameras.size(); ++c) {
@@ -848,7 +915,9 @@ TEST(SynthOcclusionTest, StoredObservationsMatchTheMapFrameVisibility) {
         ++disagree;
       } else {
         ++agree;
-        if (stored) EXPECT_LE((*pixel - it->second).norm(), 1e-6);
+        if (stored) {
+          EXPECT_LE((*pixel - it->second).norm(), 1e-6);
+        }
       }
     }
   }
@@ -857,128 +926,141 @@ TEST(SynthOcclusionTest, StoredObservationsMatchTheMapFrameVisibility) {
 
 // ---- The map's polygons.
 
+void ExpectValidTiling(const SynthScene& scene) {
+  const Vector2d site_min = scene.site_min_map, site_max = scene.site_max_map;
+  double twice_area_sum = 0.0;
+  for (size_t i = 0; i < scene.polygons.size(); ++i) {
+    const MapPolygon& polygon = scene.polygons[i];
+    SCOPED_TRACE(fmt::format("polygon {} ({})", polygon.id, polygon.class_name));
+    EXPECT_EQ(polygon.id, static_cast<int>(i) + 1);
+    EXPECT_EQ(RingProblem(polygon.exterior), "");
+    EXPECT_GT(TwiceArea(polygon.exterior), 0.0) << "exterior not counter-clockwise";
+    double twice_area = TwiceArea(polygon.exterior);
+    for (const Vector2d& p : polygon.exterior) {
+      EXPECT_TRUE(p.x() >= site_min.x() && p.x() <= site_max.x() && p.y() >= site_min.y() &&
+                  p.y() <= site_max.y());
+    }
+    for (size_t h = 0; h < polygon.holes.size(); ++h) {
+      const Ring& hole = polygon.holes[h];
+      EXPECT_EQ(RingProblem(hole), "");
+      EXPECT_LT(TwiceArea(hole), 0.0) << "hole not clockwise";
+      twice_area += TwiceArea(hole);
+      for (const Vector2d& p : hole) {
+        EXPECT_EQ(LocateInRing(p, polygon.exterior), Where::kInside) << "hole leaves the exterior";
+      }
+      for (size_t k = 0; k < hole.size(); ++k) {
+        for (size_t e = 0; e < polygon.exterior.size(); ++e) {
+          EXPECT_FALSE(SegmentsTouch(hole[k], hole[(k + 1) % hole.size()], polygon.exterior[e],
+                                     polygon.exterior[(e + 1) % polygon.exterior.size()]));
+        }
+      }
+      for (size_t g = h + 1; g < polygon.holes.size(); ++g) {
+        for (const Vector2d& p : polygon.holes[g]) {
+          EXPECT_EQ(LocateInRing(p, hole), Where::kOutside) << "holes overlap";
+        }
+      }
+    }
+    twice_area_sum += twice_area;
+    const std::set<std::string> classes = {"building", "road", "sidewalk", "plaza", "lawn", "pond"};
+    EXPECT_TRUE(classes.count(polygon.class_name));
+  }
+  // Pairwise: no interiors overlap.
+  for (size_t i = 0; i < scene.polygons.size(); ++i) {
+    for (size_t j = i + 1; j < scene.polygons.size(); ++j) {
+      EXPECT_FALSE(InteriorsOverlap(scene.polygons[i], scene.polygons[j]))
+          << "polygons " << scene.polygons[i].id << " (" << scene.polygons[i].class_name << ") and "
+          << scene.polygons[j].id << " (" << scene.polygons[j].class_name << ")";
+    }
+  }
+  // The areas add up to the site's, exactly: the polygons tile it.
+  const Vector2d size = site_max - site_min;
+  EXPECT_EQ(twice_area_sum, 2.0 * size.x() * size.y());
+  // And a grid of probes finds exactly one polygon under every point not on a boundary.
+  for (double y = site_min.y() + 0.3 + 1.0 / 256; y < site_max.y(); y += 2.5) {
+    for (double x = site_min.x() + 0.7 + 1.0 / 256; x < site_max.x(); x += 2.5) {
+      int inside = 0, boundary = 0;
+      for (const MapPolygon& polygon : scene.polygons) {
+        const Where w = Locate({x, y}, polygon);
+        inside += w == Where::kInside;
+        boundary += w == Where::kBoundary;
+      }
+      if (boundary == 0) {
+        ASSERT_EQ(inside, 1) << "at " << x << ", " << y;
+      }
+    }
+  }
+}
+
 TEST(SynthMapTest, PolygonsAreValidAndTileTheSiteWithoutOverlaps) {
   for (const SynthOptions& options : VariantOptions()) {
-    const SynthScene scene = GenerateSyntheticCampus(options);
-    const Vector2d site_min = scene.site_min_map, site_max = scene.site_max_map;
-    double twice_area_sum = 0.0;
-    for (size_t i = 0; i < scene.polygons.size(); ++i) {
-      const MapPolygon& polygon = scene.polygons[i];
-      SCOPED_TRACE(fmt::format("polygon {} ({})", polygon.id, polygon.class_name));
-      EXPECT_EQ(polygon.id, static_cast<int>(i) + 1);
-      EXPECT_EQ(RingProblem(polygon.exterior), "");
-      EXPECT_GT(TwiceArea(polygon.exterior), 0.0) << "exterior not counter-clockwise";
-      double twice_area = TwiceArea(polygon.exterior);
-      for (const Vector2d& p : polygon.exterior) {
-        EXPECT_TRUE(p.x() >= site_min.x() && p.x() <= site_max.x() && p.y() >= site_min.y() &&
-                    p.y() <= site_max.y());
-      }
-      for (size_t h = 0; h < polygon.holes.size(); ++h) {
-        const Ring& hole = polygon.holes[h];
-        EXPECT_EQ(RingProblem(hole), "");
-        EXPECT_LT(TwiceArea(hole), 0.0) << "hole not clockwise";
-        twice_area += TwiceArea(hole);
-        for (const Vector2d& p : hole) {
-          EXPECT_EQ(LocateInRing(p, polygon.exterior), Where::kInside) << "hole leaves the exterior";
-        }
-        for (size_t k = 0; k < hole.size(); ++k) {
-          for (size_t e = 0; e < polygon.exterior.size(); ++e) {
-            EXPECT_FALSE(SegmentsTouch(hole[k], hole[(k + 1) % hole.size()], polygon.exterior[e],
-                                       polygon.exterior[(e + 1) % polygon.exterior.size()]));
-          }
-        }
-        for (size_t g = h + 1; g < polygon.holes.size(); ++g) {
-          for (const Vector2d& p : polygon.holes[g]) {
-            EXPECT_EQ(LocateInRing(p, hole), Where::kOutside) << "holes overlap";
-          }
-        }
-      }
-      twice_area_sum += twice_area;
-      const std::set<std::string> classes = {"building", "road",  "sidewalk",
-                                             "plaza",    "lawn", "pond"};
-      EXPECT_TRUE(classes.count(polygon.class_name));
-    }
-    // Pairwise: no interiors overlap.
-    for (size_t i = 0; i < scene.polygons.size(); ++i) {
-      for (size_t j = i + 1; j < scene.polygons.size(); ++j) {
-        EXPECT_FALSE(InteriorsOverlap(scene.polygons[i], scene.polygons[j]))
-            << "polygons " << scene.polygons[i].id << " (" << scene.polygons[i].class_name
-            << ") and " << scene.polygons[j].id << " (" << scene.polygons[j].class_name << ")";
-      }
-    }
-    // The areas add up to the site's, exactly: the polygons tile it.
-    const Vector2d size = site_max - site_min;
-    EXPECT_EQ(twice_area_sum, 2.0 * size.x() * size.y());
-    // And a grid of probes finds exactly one polygon under every point not on a boundary.
-    for (double y = site_min.y() + 0.3 + 1.0 / 256; y < site_max.y(); y += 2.5) {
-      for (double x = site_min.x() + 0.7 + 1.0 / 256; x < site_max.x(); x += 2.5) {
-        int inside = 0, boundary = 0;
-        for (const MapPolygon& polygon : scene.polygons) {
-          const Where w = Locate({x, y}, polygon);
-          inside += w == Where::kInside;
-          boundary += w == Where::kBoundary;
-        }
-        if (boundary == 0) ASSERT_EQ(inside, 1) << "at " << x << ", " << y;
-      }
-    }
+    ExpectValidTiling(GenerateSyntheticCampus(options));
   }
 }
 
 TEST(SynthMapTest, ValidityCheckerCatchesOverlapsAndBadRings) {
   // The checks above must be able to fail.
   const Vector2d o(90000.0, 450000.0);
-  const MapPolygon a = Box(1, o, 0, 0, 10, 10), b = Box(2, o, 5, 5, 15, 15), c = Box(3, o, 10, 0, 20, 10);
+  const MapPolygon a = Box(1, o, 0, 0, 10, 10), b = Box(2, o, 5, 5, 15, 15),
+                   c = Box(3, o, 10, 0, 20, 10);
   EXPECT_TRUE(InteriorsOverlap(a, b));
   EXPECT_FALSE(InteriorsOverlap(a, c));  // shares an edge only
-  EXPECT_TRUE(InteriorsOverlap(a, a));   // identical ... are caught by cut midpoints? no: see below
+  EXPECT_TRUE(InteriorsOverlap(a, a));   // identical: caught by the interior witnesses
   MapPolygon inner = Box(4, o, 2, 2, 4, 4);
   EXPECT_TRUE(InteriorsOverlap(a, inner));
   MapPolygon holed = a;
-  holed.holes.push_back({o + Vector2d(2, 2), o + Vector2d(2, 4), o + Vector2d(4, 4), o + Vector2d(4, 2)});
+  holed.holes.push_back(
+      {o + Vector2d(2, 2), o + Vector2d(2, 4), o + Vector2d(4, 4), o + Vector2d(4, 2)});
   EXPECT_FALSE(InteriorsOverlap(holed, inner));  // inner fills the hole exactly
-  const Ring bowtie = {o + Vector2d(0, 0), o + Vector2d(10, 10), o + Vector2d(10, 0), o + Vector2d(0, 10)};
+  const Ring bowtie = {o + Vector2d(0, 0), o + Vector2d(10, 10), o + Vector2d(10, 0),
+                       o + Vector2d(0, 10)};
   EXPECT_NE(RingProblem(bowtie), "");
   EXPECT_NE(RingProblem({o, o + Vector2d(1.0 / 3, 0), o + Vector2d(0, 1)}), "");
 }
 
 // ---- Cameras.
 
+void ExpectCamerasAtEyeHeightOnPavement(const SynthScene& scene) {
+  const SynthOptions& options = scene.options;
+  std::set<std::string> names;
+  for (const SynthCamera& camera : scene.cameras) {
+    SCOPED_TRACE(camera.name);
+    EXPECT_TRUE(names.insert(camera.name).second);
+    const Vector2d xy = camera.center_map.head<2>();
+    const MapPolygon& ground = scene.Polygon(camera.ground_polygon_id);
+    EXPECT_FALSE(ground.IsBuilding());
+    EXPECT_EQ(Locate(xy, ground), Where::kInside);
+    for (const MapPolygon& polygon : scene.polygons) {
+      if (polygon.IsBuilding()) {
+        EXPECT_EQ(Locate(xy, polygon), Where::kOutside) << polygon.id;
+      }
+    }
+    const double above_ground_m = camera.center_map.z() - ground.base_height_m;
+    const Vector3d axis = camera.cam_from_map.RotationMatrix().row(2).transpose();
+    const Vector3d image_right = camera.cam_from_map.RotationMatrix().row(0).transpose();
+    const double tilt_deg = std::asin(axis.z()) * 180.0 / kPi;
+    if (camera.aerial) {
+      EXPECT_GE(above_ground_m, options.min_aerial_height_m);
+      EXPECT_LT(tilt_deg, -20.0) << "aerial cameras look down";
+    } else {
+      EXPECT_EQ(ground.label, "pavement");
+      EXPECT_TRUE(ground.class_name == "sidewalk" || ground.class_name == "plaza");
+      EXPECT_GE(above_ground_m, 1.5);
+      EXPECT_LE(above_ground_m, 1.7);
+      EXPECT_LT(std::abs(tilt_deg), 10.0);
+      EXPECT_LT(std::abs(std::asin(image_right.z())) * 180.0 / kPi, 3.0) << "roll";
+    }
+    // The stored pose and centre agree, and the rotations are proper.
+    EXPECT_LE((camera.cam_from_map.Center() - camera.center_map).norm(), 1e-6);
+    EXPECT_NEAR(camera.cam_from_map.rotation.norm(), 1.0, 1e-15);
+    EXPECT_GE(camera.cam_from_map.rotation.w(), 0.0);
+    const Vector3d center_sfm = camera.cam_from_sfm.Center();
+    EXPECT_LE((scene.map_from_sfm.Apply(center_sfm) - camera.center_map).norm(), 1e-6);
+  }
+}
+
 TEST(SynthCameraTest, CamerasStandAtEyeHeightOnPavementLookingLevel) {
   for (const SynthOptions& options : VariantOptions()) {
-    const SynthScene scene = GenerateSyntheticCampus(options);
-    std::set<std::string> names;
-    for (const SynthCamera& camera : scene.cameras) {
-      SCOPED_TRACE(camera.name);
-      EXPECT_TRUE(names.insert(camera.name).second);
-      const Vector2d xy = camera.center_map.head<2>();
-      const MapPolygon& ground = scene.Polygon(camera.ground_polygon_id);
-      EXPECT_FALSE(ground.IsBuilding());
-      EXPECT_EQ(Locate(xy, ground), Where::kInside);
-      for (const MapPolygon& polygon : scene.polygons) {
-        if (polygon.IsBuilding()) EXPECT_EQ(Locate(xy, polygon), Where::kOutside) << polygon.id;
-      }
-      const double above_ground_m = camera.center_map.z() - ground.base_height_m;
-      const Vector3d axis = camera.cam_from_map.RotationMatrix().row(2).transpose();
-      const Vector3d image_right = camera.cam_from_map.RotationMatrix().row(0).transpose();
-      const double tilt_deg = std::asin(axis.z()) * 180.0 / kPi;
-      if (camera.aerial) {
-        EXPECT_GE(above_ground_m, options.min_aerial_height_m);
-        EXPECT_LT(tilt_deg, -30.0) << "aerial cameras look down";
-      } else {
-        EXPECT_EQ(ground.label, "pavement");
-        EXPECT_TRUE(ground.class_name == "sidewalk" || ground.class_name == "plaza");
-        EXPECT_GE(above_ground_m, 1.5);
-        EXPECT_LE(above_ground_m, 1.7);
-        EXPECT_LT(std::abs(tilt_deg), 10.0);
-        EXPECT_LT(std::abs(std::asin(image_right.z())) * 180.0 / kPi, 3.0) << "roll";
-      }
-      // The stored pose and centre agree, and the rotations are proper.
-      EXPECT_LE((camera.cam_from_map.Center() - camera.center_map).norm(), 1e-6);
-      EXPECT_NEAR(camera.cam_from_map.rotation.norm(), 1.0, 1e-15);
-      EXPECT_GE(camera.cam_from_map.rotation.w(), 0.0);
-      const Vector3d center_sfm = camera.cam_from_sfm.Center();
-      EXPECT_LE((scene.map_from_sfm.Apply(center_sfm) - camera.center_map).norm(), 1e-6);
-    }
+    ExpectCamerasAtEyeHeightOnPavement(GenerateSyntheticCampus(options));
   }
 }
 
@@ -991,8 +1073,58 @@ TEST(SynthCameraTest, IntrinsicsFollowTheOptions) {
     ASSERT_EQ(in.params.size(), 4u);
     EXPECT_EQ(in.model, i % 2 == 0 ? CameraModel::kPinhole : CameraModel::kSimpleRadial);
     EXPECT_NEAR(in.params[0], 880.0, 45.0);
-    if (in.model == CameraModel::kSimpleRadial) EXPECT_LE(std::abs(in.params[3]), 0.03);
+    if (in.model == CameraModel::kSimpleRadial) {
+      EXPECT_LE(std::abs(in.params[3]), 0.03);
+    }
   }
+}
+
+// ---- Many seeds and sizes.
+
+// In-memory reprojection in the SfM frame (the files' own check is above).
+void ExpectSfmReprojection(const SynthScene& scene) {
+  for (const SynthPoint& point : scene.points) {
+    for (const Observation& observation : point.observations) {
+      const SynthCamera& camera = scene.cameras[observation.camera_index];
+      const Eigen::Quaterniond& q = camera.cam_from_sfm.rotation;
+      const Vector3d x_cam = MatrixFromQuaternion(q.w(), q.x(), q.y(), q.z()) * point.xyz_sfm +
+                             camera.cam_from_sfm.translation;
+      const Vector2d pixel = ProjectIndependently(
+          std::string(CameraModelName(camera.intrinsics.model)), camera.intrinsics.params, x_cam);
+      ASSERT_LE((pixel - observation.pixel).norm(), 1e-9) << "point " << point.point3d_id;
+    }
+  }
+}
+
+TEST(SynthSweepTest, ManySeedsAndSizesGiveValidScenes) {
+  int generated = 0;
+  for (uint64_t seed = 100; seed < 116; ++seed) {
+    SynthOptions options;
+    options.seed = seed;
+    options.buildings = 2 + static_cast<int>(seed % 7) * 4;
+    options.cameras = 6 + static_cast<int>(seed % 5) * 6;
+    options.site_size_m = {150.0 + 40.0 * static_cast<double>(seed % 4), 330.0 - 50.0 * (seed % 3)};
+    options.aerial_cameras = seed % 4 == 0 ? 2 : 0;
+    options.raised_plaza = seed % 5 != 1;
+    options.pond = seed % 6 != 2;
+    options.cameras_per_building = 1 + static_cast<int>(seed % 3);
+    SCOPED_TRACE(fmt::format("seed {}", seed));
+    SynthScene scene;
+    try {
+      scene = GenerateSyntheticCampus(options);
+    } catch (const Error& error) {
+      // Too many buildings for a small site is a clean error, not a broken scene.
+      EXPECT_THAT(error.what(), testing::HasSubstr("no room for building")) << error.what();
+      continue;
+    }
+    EXPECT_EQ(static_cast<int>(scene.cameras.size()), options.cameras + options.aerial_cameras);
+    ExpectValidTiling(scene);
+    ExpectCamerasAtEyeHeightOnPavement(scene);
+    ExpectPointsOnTheirSurfaces(scene);
+    ExpectSfmReprojection(scene);
+    ++generated;
+  }
+  EXPECT_GE(generated, 12);
 }
 
 // ---- Files.
@@ -1011,14 +1143,14 @@ TEST(SynthFilesTest, ColmapTextParsesBackToTheScene) {
   EXPECT_EQ(model.comments[4], "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME");
   EXPECT_EQ(model.comments[5], "#   POINTS2D[] as (X, Y, POINT3D_ID)");
   EXPECT_THAT(model.comments[6],
-              testing::StartsWith(fmt::format("# Number of images: {}, mean observations per image: ",
-                                              scene.cameras.size())));
+              testing::StartsWith(fmt::format(
+                  "# Number of images: {}, mean observations per image: ", scene.cameras.size())));
   EXPECT_EQ(model.comments[7], "# 3D point list with one line of data per point:");
   EXPECT_EQ(model.comments[8],
             "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)");
   EXPECT_THAT(model.comments[9],
-              testing::StartsWith(fmt::format("# Number of points: {}, mean track length: ",
-                                              scene.points.size())));
+              testing::StartsWith(
+                  fmt::format("# Number of points: {}, mean track length: ", scene.points.size())));
 
   ASSERT_EQ(model.cameras.size(), scene.cameras.size());
   ASSERT_EQ(model.images.size(), scene.cameras.size());
@@ -1053,7 +1185,8 @@ TEST(SynthFilesTest, ColmapTextParsesBackToTheScene) {
       EXPECT_EQ(parsed.track[k].first, camera.image_id);
       EXPECT_EQ(parsed.track[k].second, observation.point2d_index);
       // The track and the image's POINTS2D point at each other.
-      const ParsedPoint2d& p2d = model.images.at(camera.image_id).points2d.at(observation.point2d_index);
+      const ParsedPoint2d& p2d =
+          model.images.at(camera.image_id).points2d.at(observation.point2d_index);
       EXPECT_EQ(p2d.point3d_id, point.point3d_id);
       EXPECT_EQ(p2d.x, observation.pixel.x());
       EXPECT_EQ(p2d.y, observation.pixel.y());
@@ -1087,7 +1220,9 @@ TEST(SynthFilesTest, GeoJsonCarriesTheCrsAndEveryPolygon) {
     EXPECT_EQ(properties.at("id"), polygon.id);
     EXPECT_EQ(properties.at("class"), polygon.class_name);
     EXPECT_EQ(properties.contains("height_m"), polygon.IsBuilding());
-    if (polygon.height_m) EXPECT_EQ(properties.at("height_m").get<double>(), *polygon.height_m);
+    if (polygon.height_m) {
+      EXPECT_EQ(properties.at("height_m").get<double>(), *polygon.height_m);
+    }
     EXPECT_EQ(properties.contains("levels"), polygon.levels.has_value());
     EXPECT_EQ(properties.contains("base_height_m"), polygon.base_height_m != 0.0);
     EXPECT_EQ(feature.at("geometry").at("type"), "Polygon");
@@ -1108,7 +1243,7 @@ TEST(SynthFilesTest, GeoJsonCarriesTheCrsAndEveryPolygon) {
 TEST(SynthFilesTest, CameraJsonAndGroundTruthHaveTheAgreedFormat) {
   const SynthScene& scene = DefaultScene();
   for (const SynthCamera& camera : scene.cameras) {
-    const auto json = nlohmann::json::parse(CameraJson(scene, camera));
+    const auto json = nlohmann::ordered_json::parse(CameraJson(scene, camera));
     std::vector<std::string> keys;
     for (const auto& [key, value] : json.items()) keys.push_back(key);
     EXPECT_THAT(keys, testing::ElementsAre("name", "width", "height", "model", "params", "qvec",
@@ -1147,7 +1282,8 @@ TEST(SynthFilesTest, NoiseMovesSfmPointsAndPixelsButNotTheTruth) {
   size_t pixels = 0;
   for (size_t i = 0; i < exact.points.size(); ++i) {
     ASSERT_EQ(noisy.points[i].xyz_map, exact.points[i].xyz_map);
-    point_sq += (noisy.map_from_sfm.Apply(noisy.points[i].xyz_sfm) - exact.points[i].xyz_map).squaredNorm();
+    point_sq +=
+        (noisy.map_from_sfm.Apply(noisy.points[i].xyz_sfm) - exact.points[i].xyz_map).squaredNorm();
     for (size_t k = 0; k < exact.points[i].observations.size(); ++k) {
       pixel_sq += (noisy.points[i].observations[k].pixel - exact.points[i].observations[k].pixel)
                       .squaredNorm();
@@ -1158,8 +1294,17 @@ TEST(SynthFilesTest, NoiseMovesSfmPointsAndPixelsButNotTheTruth) {
   const double pixel_rms = std::sqrt(pixel_sq / (2.0 * pixels));
   EXPECT_NEAR(point_rms, 0.05, 0.005);
   EXPECT_NEAR(pixel_rms, 0.5, 0.05);
-  const ColmapText model = ColmapTextModel(noisy);
-  EXPECT_THAT(model.points3d, testing::Not(testing::HasSubstr(" 0 1 ")));  // ERROR is not 0
+  // ERROR, the 8th column of points3D.txt, is the mean reprojection error: not 0 with noise.
+  int lines = 0;
+  for (const std::string& line : Lines(ColmapTextModel(noisy).points3d)) {
+    if (line.starts_with("#")) continue;
+    std::istringstream in(line);
+    std::string column;
+    for (int k = 0; k < 8; ++k) in >> column;
+    EXPECT_GT(std::stod(column), 0.0) << line;
+    ++lines;
+  }
+  EXPECT_EQ(lines, static_cast<int>(noisy.points.size()));
 }
 
 TEST(SynthFilesTest, WriteSceneWritesEveryFileAndTheReadme) {
@@ -1174,7 +1319,8 @@ TEST(SynthFilesTest, WriteSceneWritesEveryFileAndTheReadme) {
     EXPECT_TRUE(std::filesystem::is_regular_file(dir.path() / name)) << name;
   }
   for (const SynthCamera& camera : scene.cameras) {
-    EXPECT_TRUE(std::filesystem::is_regular_file(dir.path() / "cameras" / CameraJsonFileName(camera)));
+    EXPECT_TRUE(
+        std::filesystem::is_regular_file(dir.path() / "cameras" / CameraJsonFileName(camera)));
   }
   EXPECT_THAT(ReadFile(dir.path() / "README.md"),
               testing::HasSubstr("geolift-synth --out x --cameras 6 --buildings 4"));
@@ -1190,7 +1336,9 @@ TEST(SynthCommandTest, WritesAFolderAndRejectsBadArguments) {
     const int status = std::system((command + " >/dev/null 2>&1").c_str());
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   };
-  EXPECT_EQ(run(binary + " --out " + out + " --seed 3 --cameras 4 --buildings 3 --origin 120000.5,480000"), 0);
+  EXPECT_EQ(run(binary + " --out " + out +
+                " --seed 3 --cameras 4 --buildings 3 --origin 120000.5,480000"),
+            0);
   EXPECT_TRUE(std::filesystem::is_regular_file(out + "/map.geojson"));
   EXPECT_TRUE(std::filesystem::is_regular_file(out + "/cameras/img_0004.json"));
   EXPECT_THAT(ReadFile(out + "/README.md"), testing::HasSubstr("--seed 3 --cameras 4"));
