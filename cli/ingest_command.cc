@@ -2,6 +2,7 @@
 // per command.
 #include <fmt/format.h>
 
+#include <chrono>
 #include <iostream>
 
 #include "cli/context.h"
@@ -109,6 +110,7 @@ struct SfmCommandOptions {
 };
 
 int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
   ingest::SfmIngestOptions options;
   options.path = o.path;
   options.name = o.name;
@@ -120,6 +122,8 @@ int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
   sql::Transaction tx(conn);
   const ingest::SfmIngestReport r = ingest::IngestSfm(conn, options);
   tx.Commit();
+  // The whole command, connection and commit (the fsync of the new partition) included.
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (o.json) {
     PrintJson({{"name", r.name},
                {"id", r.recon_id},
@@ -131,15 +135,14 @@ int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
                {"crs", r.crs ? nlohmann::json(*r.crs) : nlohmann::json()},
                {"replaced_id", r.replaced_id ? nlohmann::json(*r.replaced_id) : nlohmann::json()},
                {"warnings", r.warnings},
-               {"seconds", r.read_and_load_s}});
+               {"seconds", seconds}});
   } else {
     std::cout << fmt::format("{} ({}): {} cameras, {} images, {} points, {} observations{}{}\n", r.name,
                              r.format, r.cameras, r.images, r.points, r.observations,
                              r.crs ? " in " + *r.crs : std::string(" in its own frame"),
                              r.replaced_id ? fmt::format(" (replaced reconstruction {})", *r.replaced_id) : "");
-    if (r.points > 0 && r.read_and_load_s > 0) {
-      std::cout << fmt::format("  {:.2f} s, {:.2f} M points/s\n", r.read_and_load_s,
-                               r.points / r.read_and_load_s / 1e6);
+    if (r.points > 0 && seconds > 0) {
+      std::cout << fmt::format("  {:.2f} s, {:.2f} M points/s\n", seconds, r.points / seconds / 1e6);
     }
   }
   return 0;

@@ -89,14 +89,13 @@ void CopyImages(sql::Connection& conn, int64_t recon_id, const Reconstruction& r
   copy.Finish();
 }
 
-void CopyObservations(sql::Connection& conn, int64_t recon_id, const std::string& table,
-                      const Reconstruction& rec) {
+void CopyObservations(sql::Connection& conn, const std::string& table, const Reconstruction& rec) {
+  // recon_id comes from the partition's default.
   sql::BinaryCopyWriter copy(conn, "COPY " + conn.QuoteIdentifier(table) +
-                                       " (recon_id, image_id, point2d_idx, x_px, y_px, point_id) "
+                                       " (image_id, point2d_idx, x_px, y_px, point_id) "
                                        "FROM STDIN (FORMAT binary, FREEZE)");
   for (const SfmObservation& o : rec.observations) {
-    copy.BeginRow(6);
-    copy.Int32(static_cast<int32_t>(recon_id));
+    copy.BeginRow(5);
     copy.Int64(o.image_id);
     copy.Int32(o.point2d_idx);
     copy.Float8(o.x_px);
@@ -107,16 +106,20 @@ void CopyObservations(sql::Connection& conn, int64_t recon_id, const std::string
 }
 
 // Streams the points into the reconstruction's partition; reprojects them when `to_project` is set.
-int64_t CopyPoints(sql::Connection& conn, int64_t recon_id, const std::string& table,
+int64_t CopyPoints(sql::Connection& conn, const std::string& table,
                    Reconstruction& rec, OGRCoordinateTransformation* to_project,
                    const SfmIngestOptions& options, Bounds& bounds) {
   if (!rec.points) return 0;
   const std::optional<uint64_t> total = rec.points->TotalHint();
   Progress progress("ingest " + options.name, total.value_or(0), "points");
-  sql::BinaryCopyWriter copy(conn, "COPY " + conn.QuoteIdentifier(table) +
-                                       " (recon_id, point_id, x, y, z, r, g, b, error, "
-                                       "track_length, classification, intensity) "
-                                       "FROM STDIN (FORMAT binary, FREEZE)");
+  // Narrow rows load faster: recon_id comes from the partition's default, and a point cloud sends
+  // no SfM fields (error, track) while an SfM model sends no lidar fields.
+  const bool cloud = rec.images.empty();
+  sql::BinaryCopyWriter copy(
+      conn, "COPY " + conn.QuoteIdentifier(table) +
+                (cloud ? " (point_id, x, y, z, rgb, classification, intensity)"
+                       : " (point_id, x, y, z, rgb, error, track_length)") +
+                " FROM STDIN (FORMAT binary, FREEZE)");
   std::vector<SfmPoint> batch;
   batch.reserve(options.batch_points);
   std::vector<double> xs, ys, zs;
@@ -151,25 +154,23 @@ int64_t CopyPoints(sql::Connection& conn, int64_t recon_id, const std::string& t
         Fail("{}: point {} has a non-finite coordinate", options.path.string(), p.point_id);
       }
       bounds.Add(p.xyz);
-      copy.BeginRow(12);
-      copy.Int32(static_cast<int32_t>(recon_id));
+      copy.BeginRow(7);
       copy.Int64(p.point_id);
       copy.Float8(p.xyz.x());
       copy.Float8(p.xyz.y());
       copy.Float8(p.xyz.z());
       if (p.rgb) {
-        copy.Int16((*p.rgb)[0]);
-        copy.Int16((*p.rgb)[1]);
-        copy.Int16((*p.rgb)[2]);
+        copy.Int32(((*p.rgb)[0] << 16) | ((*p.rgb)[1] << 8) | (*p.rgb)[2]);
       } else {
         copy.Null();
-        copy.Null();
-        copy.Null();
       }
-      if (p.error && std::isfinite(*p.error)) copy.Float4(*p.error); else copy.Null();
-      copy.Int32(p.track_length);
-      if (p.classification) copy.Int16(*p.classification); else copy.Null();
-      if (p.intensity) copy.Int32(*p.intensity); else copy.Null();
+      if (cloud) {
+        if (p.classification) copy.Int16(*p.classification); else copy.Null();
+        if (p.intensity) copy.Int32(*p.intensity); else copy.Null();
+      } else {
+        if (p.error && std::isfinite(*p.error)) copy.Float4(*p.error); else copy.Null();
+        copy.Int32(p.track_length);
+      }
     }
     count += static_cast<int64_t>(batch.size());
     progress.Set(static_cast<uint64_t>(count));
@@ -262,14 +263,16 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   // Partitions created in this transaction: COPY FREEZE, and no WAL with wal_level = minimal.
   conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(points_table) +
             " PARTITION OF sfm_points FOR VALUES IN (" + id + ")");
+  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(points_table) + " ALTER COLUMN recon_id SET DEFAULT " + id);
   conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(observations_table) +
             " PARTITION OF sfm_observations FOR VALUES IN (" + id + ")");
+  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(observations_table) + " ALTER COLUMN recon_id SET DEFAULT " + id);
 
   if (!rec.cameras.empty()) CopyCameras(conn, report.recon_id, rec);
   if (!rec.images.empty()) CopyImages(conn, report.recon_id, rec);
-  if (!rec.observations.empty()) CopyObservations(conn, report.recon_id, observations_table, rec);
+  if (!rec.observations.empty()) CopyObservations(conn, observations_table, rec);
   Bounds bounds;
-  report.points = CopyPoints(conn, report.recon_id, points_table, rec, to_project.get(), options, bounds);
+  report.points = CopyPoints(conn, points_table, rec, to_project.get(), options, bounds);
   report.cameras = static_cast<int64_t>(rec.cameras.size());
   report.images = static_cast<int64_t>(rec.images.size());
   report.observations = static_cast<int64_t>(rec.observations.size());
@@ -290,7 +293,8 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   if (report.crs && !bounds.empty()) {
     sql::EnsureProjectOrigin(conn, sql::RoundedOrigin((bounds.min + bounds.max) / 2));
   }
-  conn.Exec("ANALYZE " + conn.QuoteIdentifier(points_table));
+  // No ANALYZE here: it would add ~30 ms per million points to every ingest; autovacuum analyzes
+  // the new partition shortly after the commit.
   report.read_and_load_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;

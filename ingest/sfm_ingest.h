@@ -38,7 +38,7 @@ struct SfmIngestReport {
   std::optional<std::string> crs;  // set when the points are in map coordinates
   std::optional<int64_t> replaced_id;
   std::vector<std::string> warnings;
-  double read_and_load_s = 0;  // wall time of reading + COPY
+  double read_and_load_s = 0;  // wall time of reading + COPY (the caller's commit not included)
 };
 
 // Reads options.path and stores it. Runs inside the caller's transaction: on error it throws and

@@ -202,8 +202,9 @@ TEST(GisIngest, LayersInAnotherCrsAreReprojectedToTheProjectCrs) {
   o.label = "water";
   Ingest(db, o);
   // RD New of (4.37 E, 52.0 N), from `echo 4.37 52.0 | gdaltransform -s_srs EPSG:4326 -t_srs EPSG:28992`.
-  EXPECT_NEAR(std::stod(db.Scalar("SELECT ST_XMin(geom) FROM geolift.features")), 85148.222, 0.01);
-  EXPECT_NEAR(std::stod(db.Scalar("SELECT ST_YMin(geom) FROM geolift.features")), 446224.683, 0.01);
+  const std::string first = "ST_PointN(ST_ExteriorRing(ST_GeometryN(geom, 1)), 1)";
+  EXPECT_NEAR(std::stod(db.Scalar("SELECT ST_X(" + first + ") FROM geolift.features")), 85148.222, 0.01);
+  EXPECT_NEAR(std::stod(db.Scalar("SELECT ST_Y(" + first + ") FROM geolift.features")), 446224.683, 0.01);
   EXPECT_EQ(db.Scalar("SELECT ST_SRID(geom) FROM geolift.features"), "28992");
 }
 

@@ -41,7 +41,8 @@ class Tokens {
   T Number(const char* what) {
     const std::string_view token = Next(what);
     T value{};
-    if (!ParseNumber(token, value)) Fail("{}:{}: cannot parse {} from \"{}\"", file_, line_, what, token);
+    if (!ParseNumber(token, value))
+      Fail("{}:{}: cannot parse {} from \"{}\"", file_, line_, what, token);
     if constexpr (std::is_floating_point_v<T>) {
       if (!std::isfinite(value)) Fail("{}:{}: {} is {}", file_, line_, what, token);
     }
@@ -103,8 +104,8 @@ std::optional<std::pair<int, int>> ReadImageSize(const fs::path& path) {
     if (std::fread(len_bytes, 1, 2, file.get()) != 2) return std::nullopt;
     const int length = (len_bytes[0] << 8) | len_bytes[1];
     if (length < 2) return std::nullopt;
-    const bool sof = marker >= 0xc0 && marker <= 0xcf && marker != 0xc4 && marker != 0xc8 &&
-                     marker != 0xcc;
+    const bool sof =
+        marker >= 0xc0 && marker <= 0xcf && marker != 0xc4 && marker != 0xc8 && marker != 0xcc;
     if (sof) {
       unsigned char frame[5];
       if (length < 7 || std::fread(frame, 1, 5, file.get()) != 5) return std::nullopt;
@@ -146,7 +147,8 @@ Reconstruction ReadBundler(const fs::path& bundle_out) {
          DescribeStart(text));
   }
   if (first != "# Bundle file v0.3") {
-    out.warnings.push_back(fmt::format("{}: the header is \"{}\"; reading it as v0.3", file, first));
+    out.warnings.push_back(
+        fmt::format("{}: the header is \"{}\"; reading it as v0.3", file, first));
   }
   const int64_t num_cameras = tokens.Number<int64_t>("the camera count");
   const int64_t num_points = tokens.Number<int64_t>("the point count");
@@ -177,9 +179,8 @@ Reconstruction ReadBundler(const fs::path& bundle_out) {
   std::vector<fs::path> search_dirs;
   std::vector<std::string> names(cameras.size());
   const fs::path bundle_dir = bundle_out.parent_path();
-  const std::optional<fs::path> list =
-      FindFile({bundle_dir, bundle_dir.empty() ? fs::path("..") : bundle_dir.parent_path()},
-               "list.txt");
+  const std::optional<fs::path> list = FindFile(
+      {bundle_dir, bundle_dir.empty() ? fs::path("..") : bundle_dir.parent_path()}, "list.txt");
   if (list) {
     out.source_files.push_back(*list);
     search_dirs.push_back(list->parent_path());
@@ -198,18 +199,21 @@ Reconstruction ReadBundler(const fs::path& bundle_out) {
            cameras.size());
     }
     if (listed.size() > cameras.size()) {
-      out.warnings.push_back(fmt::format("{}: names {} images, but {} has only {} cameras; the "
-                                         "extra names are ignored",
-                                         list->string(), listed.size(), file, cameras.size()));
+      out.warnings.push_back(
+          fmt::format("{}: names {} images, but {} has only {} cameras; the "
+                      "extra names are ignored",
+                      list->string(), listed.size(), file, cameras.size()));
     }
     for (size_t i = 0; i < cameras.size(); ++i) {
-      if (listed[i].empty()) Fail("{}:{}: an empty line where an image name belongs", list->string(), i + 1);
+      if (listed[i].empty())
+        Fail("{}:{}: an empty line where an image name belongs", list->string(), i + 1);
       names[i] = listed[i];
     }
   } else {
-    out.warnings.push_back(fmt::format("{}: no list.txt beside it or in its parent directory; "
-                                       "images are named by camera index",
-                                       file));
+    out.warnings.push_back(
+        fmt::format("{}: no list.txt beside it or in its parent directory; "
+                    "images are named by camera index",
+                    file));
     for (size_t i = 0; i < cameras.size(); ++i) names[i] = fmt::format("camera_{}", i);
   }
   for (const fs::path& dir : {bundle_dir, bundle_dir.parent_path()}) {
@@ -276,7 +280,8 @@ Reconstruction ReadBundler(const fs::path& bundle_out) {
     std::array<uint8_t, 3> rgb;
     for (auto& c : rgb) {
       const int v = tokens.Number<int>("a colour component");
-      if (v < 0 || v > 255) Fail("{}:{} (point {}): colour component {} is outside 0-255", file, tokens.line(), p, v);
+      if (v < 0 || v > 255)
+        Fail("{}:{} (point {}): colour component {} is outside 0-255", file, tokens.line(), p, v);
       c = static_cast<uint8_t>(v);
     }
     point.rgb = rgb;
@@ -295,12 +300,12 @@ Reconstruction ReadBundler(const fs::path& bundle_out) {
              tokens.line(), p, v, camera, num_cameras);
       }
       if (!principal_point[camera]) {
-        Fail("{}:{} (point {}): view {} refers to camera {}, which is not registered (f = 0)",
-             file, tokens.line(), p, v, camera);
+        Fail("{}:{} (point {}): view {} refers to camera {}, which is not registered (f = 0)", file,
+             tokens.line(), p, v, camera);
       }
       if (key < 0 || key > std::numeric_limits<int32_t>::max()) {
-        Fail("{}:{} (point {}): view {} has key index {} out of range", file, tokens.line(), p,
-             v, key);
+        Fail("{}:{} (point {}): view {} has key index {} out of range", file, tokens.line(), p, v,
+             key);
       }
       const Eigen::Vector2d& pp = *principal_point[camera];
       out.observations.push_back({camera, static_cast<int32_t>(key), pp.x() + x, pp.y() - y, p});

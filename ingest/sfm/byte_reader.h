@@ -93,8 +93,8 @@ class ByteReader {
   std::string ReadCString(const char* what) {
     const size_t nul = data_.find('\0', pos_);
     if (nul == std::string_view::npos) {
-      FailAt(pos_, fmt::format("the {} has no terminating NUL byte before the end of the file",
-                               what));
+      FailAt(pos_,
+             fmt::format("the {} has no terminating NUL byte before the end of the file", what));
     }
     std::string s(data_.substr(pos_, nul - pos_));
     pos_ = nul + 1;

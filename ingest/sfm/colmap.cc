@@ -1,7 +1,7 @@
-// COLMAP sparse models: cameras/images/points3D as .txt or .bin (https://colmap.github.io/format.html).
-// Both encodings fill the same ColmapModel, which is then cross-checked (every camera, image and
-// track reference resolves; every 2D point with a 3D point appears in that point's track and vice
-// versa) and turned into a Reconstruction.
+// COLMAP sparse models: cameras/images/points3D as .txt or .bin
+// (https://colmap.github.io/format.html). Both encodings fill the same ColmapModel, which is then
+// cross-checked (every camera, image and track reference resolves; every 2D point with a 3D point
+// appears in that point's track and vice versa) and turned into a Reconstruction.
 #include <limits>
 #include <unordered_map>
 
@@ -13,13 +13,11 @@ namespace geolift::ingest::sfm_internal {
 
 namespace {
 
-constexpr int64_t kNoPoint3d = -1;
-
 struct Keypoint {
   double x_px = 0;
   double y_px = 0;
-  int64_t point3d_id = kNoPoint3d;
-  bool in_track = false;  // set while checking the tracks
+  std::optional<int64_t> point3d_id;  // the 3D point it observes, if any
+  bool in_track = false;              // set while checking the tracks
 };
 
 struct ImageEntry {
@@ -55,7 +53,8 @@ struct ColmapModel {
 // Validates a camera's model, parameter count, size and values; `where` prefixes messages.
 void CheckCamera(const SfmCamera& camera, const std::string& where) {
   const std::optional<int> expected = ColmapModelParamCount(camera.model);
-  if (!expected) Fail("{}: camera {}: unknown camera model \"{}\"", where, camera.camera_id, camera.model);
+  if (!expected)
+    Fail("{}: camera {}: unknown camera model \"{}\"", where, camera.camera_id, camera.model);
   if (static_cast<int>(camera.params.size()) != *expected) {
     Fail("{}: camera {}: model {} takes {} parameters, but {} are given", where, camera.camera_id,
          camera.model, *expected, camera.params.size());
@@ -104,15 +103,22 @@ void AddImage(ColmapModel& model, ImageEntry entry, double qw, double qx, double
   model.images.push_back(std::move(entry));
 }
 
-void CheckKeypoint(const Keypoint& kp, int64_t image_id, size_t k, const std::string& where) {
-  if (!std::isfinite(kp.x_px) || !std::isfinite(kp.y_px)) {
-    Fail("{}: image {}: point2D {} has coordinates ({}, {})", where, image_id, k, Num(kp.x_px),
-         Num(kp.y_px));
+// A keypoint from its file values; COLMAP writes point3D id -1 (UINT64_MAX in binary) for none.
+Keypoint MakeKeypoint(double x_px, double y_px, int64_t point3d_id, int64_t image_id, size_t k,
+                      const std::string& where) {
+  if (!std::isfinite(x_px) || !std::isfinite(y_px)) {
+    Fail("{}: image {}: point2D {} has coordinates ({}, {})", where, image_id, k, Num(x_px),
+         Num(y_px));
   }
-  if (kp.point3d_id < kNoPoint3d) {
+  if (point3d_id < -1) {
     Fail("{}: image {}: point2D {} has point3D id {} (expected -1 or an id)", where, image_id, k,
-         kp.point3d_id);
+         point3d_id);
   }
+  Keypoint kp;
+  kp.x_px = x_px;
+  kp.y_px = y_px;
+  if (point3d_id != -1) kp.point3d_id = point3d_id;
+  return kp;
 }
 
 // Checks a 3D point's values and its track against the images, marking the keypoints it claims.
@@ -137,17 +143,18 @@ void AddPoint(ColmapModel& model, SfmPoint point,
     }
     ImageEntry& entry = model.images[it->second];
     if (point2d_idx < 0 || point2d_idx >= static_cast<int64_t>(entry.keypoints.size())) {
-      Fail("{}: point {}: track element {} refers to point2D {} of image {}, which has only {} "
-           "points2D",
-           where, point.point_id, t, point2d_idx, image_id, entry.keypoints.size());
+      Fail(
+          "{}: point {}: track element {} refers to point2D {} of image {}, which has only {} "
+          "points2D",
+          where, point.point_id, t, point2d_idx, image_id, entry.keypoints.size());
     }
     Keypoint& kp = entry.keypoints[point2d_idx];
     if (kp.point3d_id != point.point_id) {
-      Fail("{}: point {}: track element {} is image {} point2D {}, but {} assigns that point2D to "
-           "{}",
-           where, point.point_id, t, image_id, point2d_idx, model.images_name,
-           kp.point3d_id == kNoPoint3d ? std::string("no 3D point")
-                                       : fmt::format("point {}", kp.point3d_id));
+      Fail(
+          "{}: point {}: track element {} is image {} point2D {}, but {} assigns that point2D to "
+          "{}",
+          where, point.point_id, t, image_id, point2d_idx, model.images_name,
+          kp.point3d_id ? fmt::format("point {}", *kp.point3d_id) : std::string("no 3D point"));
     }
     if (kp.in_track) {
       Fail("{}: point {}: track element {} repeats image {} point2D {}", where, point.point_id, t,
@@ -166,17 +173,17 @@ Reconstruction Finish(ColmapModel& model) {
   for (const ImageEntry& entry : model.images) {
     for (size_t k = 0; k < entry.keypoints.size(); ++k) {
       const Keypoint& kp = entry.keypoints[k];
-      if (kp.point3d_id == kNoPoint3d) continue;
+      if (!kp.point3d_id) continue;
       if (!kp.in_track) {
-        if (!model.point_index.count(kp.point3d_id)) {
+        if (!model.point_index.count(*kp.point3d_id)) {
           Fail("{}: refers to 3D point {}, which {} does not have", model.KeypointWhere(entry, k),
-               kp.point3d_id, model.points_name);
+               *kp.point3d_id, model.points_name);
         }
         Fail("{}: refers to 3D point {}, but that point's track in {} does not list it",
-             model.KeypointWhere(entry, k), kp.point3d_id, model.points_name);
+             model.KeypointWhere(entry, k), *kp.point3d_id, model.points_name);
       }
-      out.observations.push_back({entry.image.image_id, static_cast<int32_t>(k), kp.x_px,
-                                  kp.y_px, kp.point3d_id});
+      out.observations.push_back(
+          {entry.image.image_id, static_cast<int32_t>(k), kp.x_px, kp.y_px, *kp.point3d_id});
     }
   }
   out.cameras = std::move(model.cameras);
@@ -264,12 +271,11 @@ void ReadImagesText(ColmapModel& model, std::string_view text) {
     }
     entry.keypoints.reserve(tokens.size() / 3);
     for (size_t i = 0; i < tokens.size(); i += 3) {
-      Keypoint kp;
-      kp.x_px = Field<double>(tokens, i, "X", points_where);
-      kp.y_px = Field<double>(tokens, i + 1, "Y", points_where);
-      kp.point3d_id = Field<int64_t>(tokens, i + 2, "POINT3D_ID", points_where);
-      CheckKeypoint(kp, image.image_id, entry.keypoints.size(), points_where);
-      entry.keypoints.push_back(kp);
+      const double x_px = Field<double>(tokens, i, "X", points_where);
+      const double y_px = Field<double>(tokens, i + 1, "Y", points_where);
+      const int64_t point3d_id = Field<int64_t>(tokens, i + 2, "POINT3D_ID", points_where);
+      entry.keypoints.push_back(MakeKeypoint(x_px, y_px, point3d_id, image.image_id,
+                                             entry.keypoints.size(), points_where));
     }
     AddImage(model, std::move(entry), qw, qx, qy, qz, where);
   }
@@ -284,9 +290,10 @@ void ReadPointsText(ColmapModel& model, std::string_view text) {
     const std::string where = LineWhere(model.points_file, lines);
     SplitWhitespace(line, tokens);
     if (tokens.size() < 8 || (tokens.size() - 8) % 2 != 0) {
-      Fail("{}: expected POINT3D_ID X Y Z R G B ERROR followed by IMAGE_ID POINT2D_IDX pairs, got "
-           "{} values",
-           where, tokens.size());
+      Fail(
+          "{}: expected POINT3D_ID X Y Z R G B ERROR followed by IMAGE_ID POINT2D_IDX pairs, got "
+          "{} values",
+          where, tokens.size());
     }
     SfmPoint point;
     point.point_id = Field<int64_t>(tokens, 0, "POINT3D_ID", where);
@@ -296,12 +303,14 @@ void ReadPointsText(ColmapModel& model, std::string_view text) {
     std::array<uint8_t, 3> rgb;
     for (int c = 0; c < 3; ++c) {
       const int v = Field<int>(tokens, 4 + c, "a colour component (R, G or B)", where);
-      if (v < 0 || v > 255) Fail("{}: point {}: colour component {} is outside 0-255", where, point.point_id, v);
+      if (v < 0 || v > 255)
+        Fail("{}: point {}: colour component {} is outside 0-255", where, point.point_id, v);
       rgb[c] = static_cast<uint8_t>(v);
     }
     point.rgb = rgb;
     const double error = Field<double>(tokens, 7, "ERROR", where);
-    if (!std::isfinite(error)) Fail("{}: point {} has reprojection error {}", where, point.point_id, Num(error));
+    if (!std::isfinite(error))
+      Fail("{}: point {} has reprojection error {}", where, point.point_id, Num(error));
     if (error >= 0) point.error = static_cast<float>(error);  // COLMAP writes -1 for "unknown"
     track.clear();
     for (size_t i = 8; i < tokens.size(); i += 2) {
@@ -346,8 +355,8 @@ void ReadCamerasBinary(ColmapModel& model, std::string_view data) {
   }
   if (!in.AtEnd()) {
     in.ClearRecord();
-    in.FailAt(in.offset(), fmt::format("{} bytes follow the last of the {} cameras",
-                                       in.remaining(), count));
+    in.FailAt(in.offset(),
+              fmt::format("{} bytes follow the last of the {} cameras", in.remaining(), count));
   }
 }
 
@@ -379,21 +388,21 @@ void ReadImagesBinary(ColmapModel& model, std::string_view data) {
       in.FailAt(num_points2d_at, fmt::format("{} points2D is more than supported", num_points2d));
     }
     entry.keypoints_location = in.offset();
-    entry.keypoints.resize(num_points2d);
+    entry.keypoints.reserve(num_points2d);
     for (uint64_t k = 0; k < num_points2d; ++k) {
-      Keypoint& kp = entry.keypoints[k];
-      kp.x_px = in.Read<double>("point2D");
-      kp.y_px = in.Read<double>("point2D");
-      kp.point3d_id = in.Read<int64_t>("point2D");  // -1 (== UINT64_MAX) for none
-      CheckKeypoint(kp, image.image_id, k,
-                    ByteWhere(model.images_file, entry.keypoints_location + 24 * k));
+      const uint64_t at = in.offset();
+      const double x_px = in.Read<double>("point2D");
+      const double y_px = in.Read<double>("point2D");
+      const int64_t point3d_id = in.Read<int64_t>("point2D");
+      entry.keypoints.push_back(MakeKeypoint(x_px, y_px, point3d_id, image.image_id, k,
+                                             ByteWhere(model.images_file, at)));
     }
     AddImage(model, std::move(entry), qw, qx, qy, qz, ByteWhere(model.images_file, start));
   }
   if (!in.AtEnd()) {
     in.ClearRecord();
-    in.FailAt(in.offset(), fmt::format("{} bytes follow the last of the {} images",
-                                       in.remaining(), count));
+    in.FailAt(in.offset(),
+              fmt::format("{} bytes follow the last of the {} images", in.remaining(), count));
   }
 }
 
@@ -437,8 +446,8 @@ void ReadPointsBinary(ColmapModel& model, std::string_view data) {
   }
   if (!in.AtEnd()) {
     in.ClearRecord();
-    in.FailAt(in.offset(), fmt::format("{} bytes follow the last of the {} points",
-                                       in.remaining(), count));
+    in.FailAt(in.offset(),
+              fmt::format("{} bytes follow the last of the {} points", in.remaining(), count));
   }
 }
 
@@ -447,9 +456,10 @@ void ReadPointsBinary(ColmapModel& model, std::string_view data) {
 Reconstruction ReadColmap(const fs::path& model_dir) {
   const std::optional<ColmapModelFiles> files = FindColmapModelIn(model_dir);
   if (!files) {
-    Fail("{}: not a COLMAP model directory: it needs cameras, images and points3D, all .bin or "
-         "all .txt",
-         model_dir.string());
+    Fail(
+        "{}: not a COLMAP model directory: it needs cameras, images and points3D, all .bin or "
+        "all .txt",
+        model_dir.string());
   }
   const char* ext = files->binary ? ".bin" : ".txt";
   const fs::path cameras_path = model_dir / (std::string("cameras") + ext);

@@ -51,12 +51,18 @@ struct GtModel {
 };
 
 const std::vector<std::pair<std::string, int>> kModels = {
-    {"SIMPLE_PINHOLE", 3},      {"PINHOLE", 4},
-    {"SIMPLE_RADIAL", 4},       {"RADIAL", 5},
-    {"OPENCV", 8},              {"OPENCV_FISHEYE", 8},
-    {"FULL_OPENCV", 12},        {"FOV", 5},
-    {"SIMPLE_RADIAL_FISHEYE", 4}, {"RADIAL_FISHEYE", 5},
-    {"THIN_PRISM_FISHEYE", 12}, {"RAD_TAN_THIN_PRISM_FISHEYE", 16},
+    {"SIMPLE_PINHOLE", 3},
+    {"PINHOLE", 4},
+    {"SIMPLE_RADIAL", 4},
+    {"RADIAL", 5},
+    {"OPENCV", 8},
+    {"OPENCV_FISHEYE", 8},
+    {"FULL_OPENCV", 12},
+    {"FOV", 5},
+    {"SIMPLE_RADIAL_FISHEYE", 4},
+    {"RADIAL_FISHEYE", 5},
+    {"THIN_PRISM_FISHEYE", 12},
+    {"RAD_TAN_THIN_PRISM_FISHEYE", 16},
 };
 
 GtModel MakeModel() {
@@ -66,10 +72,27 @@ GtModel MakeModel() {
     for (int p = 0; p < kModels[id].second; ++p) c.params.push_back(100.125 * (p + 1) + id / 7.0);
     m.cameras.push_back(c);
   }
-  m.images.push_back({1, 2, 0, 0, 0, {0.1, -0.2, 0.30000000000000004}, 10, "a.jpg",
-                      {{10.5, 20.25, 100}, {11.5, 21.25, -1}, {1e-3, 479.999, 101},
-                       {320.125, 240.0625, 205}, {5, 6, -1}}});
-  m.images.push_back({2, 0.9, 0.1, -0.2, 0.3, {1.0 / 3, 2.0 / 3, -7.25}, 13, "dir/b with space.png",
+  m.images.push_back({1,
+                      2,
+                      0,
+                      0,
+                      0,
+                      {0.1, -0.2, 0.30000000000000004},
+                      10,
+                      "a.jpg",
+                      {{10.5, 20.25, 100},
+                       {11.5, 21.25, -1},
+                       {1e-3, 479.999, 101},
+                       {320.125, 240.0625, 205},
+                       {5, 6, -1}}});
+  m.images.push_back({2,
+                      0.9,
+                      0.1,
+                      -0.2,
+                      0.3,
+                      {1.0 / 3, 2.0 / 3, -7.25},
+                      13,
+                      "dir/b with space.png",
                       {{1, 2, 101}, {3, 4, 100}, {5.5, 6.5, 300}, {7, 8, 205}}});
   m.images.push_back({7, 0.5, 0.5, 0.5, 0.5, {0, 0, 0}, 21, "c.jpg", {}});
   m.points = {
@@ -99,17 +122,19 @@ struct TextFiles {
 
 TextFiles EncodeText(const GtModel& m) {
   TextFiles t;
-  t.cameras = "# Camera list with one line of data per camera:\n"
-              "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
-              "# Number of cameras: 12\n";
+  t.cameras =
+      "# Camera list with one line of data per camera:\n"
+      "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
+      "# Number of cameras: 12\n";
   for (const GtCamera& c : m.cameras) {
     t.cameras += fmt::format("{} {} {} {}", c.id, c.model, c.width, c.height);
     for (double p : c.params) t.cameras += fmt::format(" {}", p);
     t.cameras += "\n";
   }
-  t.images = "# Image list with two lines of data per image:\n"
-             "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
-             "#   POINTS2D[] as (X, Y, POINT3D_ID)\n";
+  t.images =
+      "# Image list with two lines of data per image:\n"
+      "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
+      "#   POINTS2D[] as (X, Y, POINT3D_ID)\n";
   for (const GtImage& i : m.images) {
     t.images += fmt::format("{} {} {} {} {} {} {} {} {} {}\n", i.id, i.qw, i.qx, i.qy, i.qz,
                             i.t.x(), i.t.y(), i.t.z(), i.camera_id, i.name);
@@ -119,8 +144,9 @@ TextFiles EncodeText(const GtModel& m) {
     }
     t.images += line + "\n";
   }
-  t.points = "# 3D point list with one line of data per point:\n"
-             "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n";
+  t.points =
+      "# 3D point list with one line of data per point:\n"
+      "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n";
   for (const GtPoint& p : m.points) {
     t.points += fmt::format("{} {} {} {} {} {} {} {}", p.id, p.xyz.x(), p.xyz.y(), p.xyz.z(),
                             p.rgb[0], p.rgb[1], p.rgb[2], p.error);
@@ -139,7 +165,10 @@ BinaryFiles EncodeBinary(const GtModel& m) {
   Bytes cameras;
   cameras.Put<uint64_t>(m.cameras.size());
   for (const GtCamera& c : m.cameras) {
-    cameras.Put<uint32_t>(c.id).Put<int32_t>(c.model_id).Put<uint64_t>(c.width).Put<uint64_t>(c.height);
+    cameras.Put<uint32_t>(c.id)
+        .Put<int32_t>(c.model_id)
+        .Put<uint64_t>(c.width)
+        .Put<uint64_t>(c.height);
     for (double p : c.params) cameras.Put<double>(p);
   }
   b.cameras = cameras.str();
@@ -206,8 +235,8 @@ void ExpectMatches(const GtModel& m, Reconstruction& r) {
     EXPECT_FALSE(image.gps_lat_lon_alt.has_value());
     for (size_t k = 0; k < gt.keypoints.size(); ++k) {
       if (gt.keypoints[k].point3d_id < 0) continue;
-      expected_obs.push_back({gt.id, static_cast<int32_t>(k), gt.keypoints[k].x,
-                              gt.keypoints[k].y, gt.keypoints[k].point3d_id});
+      expected_obs.push_back({gt.id, static_cast<int32_t>(k), gt.keypoints[k].x, gt.keypoints[k].y,
+                              gt.keypoints[k].point3d_id});
     }
   }
   ASSERT_EQ(r.observations.size(), expected_obs.size());
@@ -257,8 +286,8 @@ TEST(ColmapReader, TextRoundTrip) {
   WriteText(dir.path(), EncodeText(m));
   Reconstruction r = ReadReconstruction(dir.path(), SfmFormat::kColmap);
   ExpectMatches(m, r);
-  EXPECT_EQ(r.source_files, (std::vector<fs::path>{dir / "cameras.txt", dir / "images.txt",
-                                                   dir / "points3D.txt"}));
+  EXPECT_EQ(r.source_files,
+            (std::vector<fs::path>{dir / "cameras.txt", dir / "images.txt", dir / "points3D.txt"}));
   EXPECT_TRUE(r.warnings.empty());
 }
 
@@ -268,8 +297,8 @@ TEST(ColmapReader, BinaryRoundTrip) {
   WriteBinary(dir.path(), EncodeBinary(m));
   Reconstruction r = ReadReconstruction(dir.path(), SfmFormat::kAuto);
   ExpectMatches(m, r);
-  EXPECT_EQ(r.source_files, (std::vector<fs::path>{dir / "cameras.bin", dir / "images.bin",
-                                                   dir / "points3D.bin"}));
+  EXPECT_EQ(r.source_files,
+            (std::vector<fs::path>{dir / "cameras.bin", dir / "images.bin", dir / "points3D.bin"}));
 }
 
 TEST(ColmapReader, BinaryPreferredOverText) {
@@ -294,8 +323,9 @@ TEST(ColmapReader, ModelInSparseSubfolder) {
   EXPECT_EQ(r.source_files[0], dir / "sparse/0/cameras.bin");
   // A second model makes the choice ambiguous.
   WriteBinary(dir / "sparse/1", EncodeBinary(m));
-  EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kAuto); })
-                .find("holds 2 COLMAP models"),
+  EXPECT_NE(ErrorOf([&] {
+              ReadReconstruction(dir.path(), SfmFormat::kAuto);
+            }).find("holds 2 COLMAP models"),
             std::string::npos);
 }
 
@@ -324,8 +354,8 @@ TEST(ColmapErrors, TruncatedBinaryFilesAtEveryOffset) {
       WriteFile(dir / name, data.substr(0, cut));
       const std::string message =
           ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); });
-      EXPECT_NE(message.find(name), std::string::npos) << name << " cut at " << cut << ": "
-                                                       << message;
+      EXPECT_NE(message.find(name), std::string::npos)
+          << name << " cut at " << cut << ": " << message;
       ++cuts;
     }
     WriteFile(dir / name, data);
@@ -356,8 +386,9 @@ TEST(ColmapErrors, TrailingBytes) {
   BinaryFiles b = EncodeBinary(MakeModel());
   b.points += "xyz";
   WriteBinary(dir.path(), b);
-  EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                .find("3 bytes follow the last of the 4 points"),
+  EXPECT_NE(ErrorOf([&] {
+              ReadReconstruction(dir.path(), SfmFormat::kColmap);
+            }).find("3 bytes follow the last of the 4 points"),
             std::string::npos);
 }
 
@@ -372,13 +403,13 @@ TEST(ColmapErrors, HugeCountsFailBeforeAllocating) {
   };
   const size_t num_points2d_offset = 8 + 4 + 56 + 4 + m.images[0].name.size() + 1;
   const size_t track_length_offset = 8 + 8 + 24 + 3 + 8;
-  for (const Case& c : {Case{"cameras.bin", 0}, Case{"images.bin", 0},
-                        Case{"images.bin", num_points2d_offset}, Case{"points3D.bin", 0},
-                        Case{"points3D.bin", track_length_offset}}) {
+  for (const Case& c :
+       {Case{"cameras.bin", 0}, Case{"images.bin", 0}, Case{"images.bin", num_points2d_offset},
+        Case{"points3D.bin", 0}, Case{"points3D.bin", track_length_offset}}) {
     BinaryFiles b = good;
-    std::string& data = std::string(c.file) == "cameras.bin" ? b.cameras
+    std::string& data = std::string(c.file) == "cameras.bin"  ? b.cameras
                         : std::string(c.file) == "images.bin" ? b.images
-                                                               : b.points;
+                                                              : b.points;
     Bytes patched;
     patched.Append(data);
     patched.PutAt<uint64_t>(c.offset, huge);
@@ -458,24 +489,25 @@ TEST(ColmapErrors, NanCoordinates) {
     binary ? WriteBinary(dir.path(), EncodeBinary(m)) : WriteText(dir.path(), EncodeText(m));
     const std::string message =
         ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); });
-    EXPECT_NE(message.find("point 205 has coordinates (0, nan, 1)"), std::string::npos)
-        << message;
+    EXPECT_NE(message.find("point 205 has coordinates (0, nan, 1)"), std::string::npos) << message;
   }
   for (bool binary : {true, false}) {
     TempDir dir;
     GtModel m = MakeModel();
     m.images[1].keypoints[0].x = std::numeric_limits<double>::infinity();
     binary ? WriteBinary(dir.path(), EncodeBinary(m)) : WriteText(dir.path(), EncodeText(m));
-    EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                  .find("image 2: point2D 0 has coordinates (inf, 2)"),
+    EXPECT_NE(ErrorOf([&] {
+                ReadReconstruction(dir.path(), SfmFormat::kColmap);
+              }).find("image 2: point2D 0 has coordinates (inf, 2)"),
               std::string::npos);
   }
   TempDir dir;
   GtModel m = MakeModel();
   m.images[2].t.z() = std::numeric_limits<double>::quiet_NaN();
   WriteBinary(dir.path(), EncodeBinary(m));
-  EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                .find("image 7: the translation (0, 0, nan) is not finite"),
+  EXPECT_NE(ErrorOf([&] {
+              ReadReconstruction(dir.path(), SfmFormat::kColmap);
+            }).find("image 7: the translation (0, 0, nan) is not finite"),
             std::string::npos);
 }
 
@@ -499,22 +531,25 @@ TEST(ColmapErrors, DuplicateIds) {
     GtModel m = MakeModel();
     m.cameras[3].id = m.cameras[1].id;
     binary ? WriteBinary(dir.path(), EncodeBinary(m)) : WriteText(dir.path(), EncodeText(m));
-    EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                  .find("duplicate camera id 11"),
+    EXPECT_NE(ErrorOf([&] {
+                ReadReconstruction(dir.path(), SfmFormat::kColmap);
+              }).find("duplicate camera id 11"),
               std::string::npos);
     m = MakeModel();
     m.images[2].id = 1;
     binary ? WriteBinary(dir.path(), EncodeBinary(m)) : WriteText(dir.path(), EncodeText(m));
-    EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                  .find("duplicate image id 1"),
+    EXPECT_NE(ErrorOf([&] {
+                ReadReconstruction(dir.path(), SfmFormat::kColmap);
+              }).find("duplicate image id 1"),
               std::string::npos);
     m = MakeModel();
     m.points[3].id = 205;
     m.points[3].track.clear();
     m.images[1].keypoints[2].point3d_id = -1;
     binary ? WriteBinary(dir.path(), EncodeBinary(m)) : WriteText(dir.path(), EncodeText(m));
-    EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                  .find("duplicate point3D id 205"),
+    EXPECT_NE(ErrorOf([&] {
+                ReadReconstruction(dir.path(), SfmFormat::kColmap);
+              }).find("duplicate point3D id 205"),
               std::string::npos);
   }
 }
@@ -530,8 +565,9 @@ TEST(ColmapErrors, WrongParamCountAndUnknownModel) {
   m = MakeModel();
   m.cameras[0].model = "PINHOLEX";
   WriteText(dir.path(), EncodeText(m));
-  EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                .find("unknown camera model \"PINHOLEX\""),
+  EXPECT_NE(ErrorOf([&] {
+              ReadReconstruction(dir.path(), SfmFormat::kColmap);
+            }).find("unknown camera model \"PINHOLEX\""),
             std::string::npos);
   m = MakeModel();
   m.cameras[0].model_id = 42;
@@ -547,13 +583,15 @@ TEST(ColmapErrors, QuaternionThatCannotBeNormalised) {
     GtModel m = MakeModel();
     m.images[1].qw = m.images[1].qx = m.images[1].qy = m.images[1].qz = 0;
     binary ? WriteBinary(dir.path(), EncodeBinary(m)) : WriteText(dir.path(), EncodeText(m));
-    EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                  .find("image 2: the rotation quaternion (0, 0, 0, 0) cannot be normalised"),
+    EXPECT_NE(ErrorOf([&] {
+                ReadReconstruction(dir.path(), SfmFormat::kColmap);
+              }).find("image 2: the rotation quaternion (0, 0, 0, 0) cannot be normalised"),
               std::string::npos);
     m.images[1].qw = std::numeric_limits<double>::quiet_NaN();
     binary ? WriteBinary(dir.path(), EncodeBinary(m)) : WriteText(dir.path(), EncodeText(m));
-    EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                  .find("cannot be normalised"),
+    EXPECT_NE(ErrorOf([&] {
+                ReadReconstruction(dir.path(), SfmFormat::kColmap);
+              }).find("cannot be normalised"),
               std::string::npos);
   }
 }
@@ -604,8 +642,9 @@ TEST(ColmapErrors, IncompleteModelDirectory) {
                 .find("an incomplete COLMAP model: it has cameras.bin, points3D.bin but not "
                       "images.bin"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir.path(), SfmFormat::kColmap); })
-                .find("not a COLMAP model directory"),
+  EXPECT_NE(ErrorOf([&] {
+              ReadReconstruction(dir.path(), SfmFormat::kColmap);
+            }).find("not a COLMAP model directory"),
             std::string::npos);
 }
 

@@ -107,12 +107,14 @@ std::string DescribeStart(std::string_view bytes) {
 }
 
 ChunkedFile::ChunkedFile(const fs::path& path, size_t chunk_bytes)
-    : path_(path), file_(OpenFile(path)), buffer_(chunk_bytes) {
+    : path_(path), file_(OpenFile(path)) {
   // Our buffer is the only one needed.
   std::setvbuf(file_.get(), nullptr, _IONBF, 0);
   std::error_code ec;
   size_ = fs::file_size(path, ec);
   if (ec) Fail("{}: cannot read its size: {}", path.string(), ec.message());
+  // No larger than the file (small files are common in tests and tools), grown by Fill if needed.
+  buffer_.resize(static_cast<size_t>(std::clamp<uint64_t>(size_, 4096, chunk_bytes)));
 }
 
 size_t ChunkedFile::Fill(size_t min_bytes) {

@@ -1,9 +1,10 @@
 // Format names, COLMAP's camera model table, format detection and dispatch to the readers.
+#include <fmt/ranges.h>
+
 #include <algorithm>
 #include <array>
 #include <cctype>
 #include <fstream>
-#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
@@ -125,9 +126,10 @@ SfmFormat DetectJson(const fs::path& path) {
   JsonSniffer sniffer;
   nlohmann::json::sax_parse(in, &sniffer, nlohmann::json::input_format_t::json, false);
   if (sniffer.result) return *sniffer.result;
-  Fail("{}: a JSON file that is neither an OpenMVG sfm_data.json (an object with \"views\" and "
-       "\"intrinsics\") nor an OpenSfM reconstruction.json (an array of objects with \"shots\")",
-       path.string());
+  Fail(
+      "{}: a JSON file that is neither an OpenMVG sfm_data.json (an object with \"views\" and "
+      "\"intrinsics\") nor an OpenSfM reconstruction.json (an array of objects with \"shots\")",
+      path.string());
 }
 
 std::optional<fs::path> BundleOutIn(const fs::path& dir) {
@@ -166,9 +168,10 @@ SfmFormat DetectDirectory(const fs::path& dir) {
     }
   }
   if (sfm_internal::FindColmapModel(dir)) return SfmFormat::kColmap;
-  Fail("{}: a directory without a COLMAP model (cameras, images, points3D as .bin or .txt), "
-       "reconstruction.json (OpenSfM), sfm_data.json (OpenMVG) or bundle.out (Bundler)",
-       dir.string());
+  Fail(
+      "{}: a directory without a COLMAP model (cameras, images, points3D as .bin or .txt), "
+      "reconstruction.json (OpenSfM), sfm_data.json (OpenMVG) or bundle.out (Bundler)",
+      dir.string());
 }
 
 SfmFormat DetectFile(const fs::path& path) {
@@ -184,8 +187,8 @@ SfmFormat DetectFile(const fs::path& path) {
   }
   if (ext == ".ply") {
     if (!IsPlyMagic(head)) {
-      Fail("{}: not a PLY file ({}; a PLY file starts with \"ply\" on its own line)",
-           path.string(), DescribeStart(head));
+      Fail("{}: not a PLY file ({}; a PLY file starts with \"ply\" on its own line)", path.string(),
+           DescribeStart(head));
     }
     return SfmFormat::kPly;
   }
@@ -210,9 +213,10 @@ SfmFormat DetectFile(const fs::path& path) {
   if (first != std::string::npos && (head[first] == '{' || head[first] == '[')) {
     return DetectJson(path);
   }
-  Fail("{}: not a recognised reconstruction or point cloud ({}); expected a COLMAP model "
-       "directory, sfm_data.json, reconstruction.json, bundle.out, .ply or .las",
-       path.string(), DescribeStart(head));
+  Fail(
+      "{}: not a recognised reconstruction or point cloud ({}); expected a COLMAP model "
+      "directory, sfm_data.json, reconstruction.json, bundle.out, .ply or .las",
+      path.string(), DescribeStart(head));
 }
 
 // The file of `format` that `path` names, when `path` is a directory holding it.
@@ -239,9 +243,10 @@ SfmFormat ParseSfmFormat(const std::string& name) {
   for (const auto& entry : kFormatNames) {
     if (lower == entry.name) return entry.format;
   }
-  FailUsage("unknown reconstruction format \"{}\" (expected auto, colmap, openmvg, opensfm, "
-            "bundler, ply or las)",
-            name);
+  FailUsage(
+      "unknown reconstruction format \"{}\" (expected auto, colmap, openmvg, opensfm, "
+      "bundler, ply or las)",
+      name);
 }
 
 const char* SfmFormatName(SfmFormat format) {
@@ -278,9 +283,10 @@ Reconstruction ReadReconstruction(const fs::path& path, SfmFormat format) {
   switch (format) {
     case SfmFormat::kColmap: {
       if (!fs::is_directory(path, ec)) {
-        Fail("{}: COLMAP models are directories (with cameras, images and points3D .bin or "
-             ".txt); give the directory",
-             path.string());
+        Fail(
+            "{}: COLMAP models are directories (with cameras, images and points3D .bin or "
+            ".txt); give the directory",
+            path.string());
       }
       auto model = sfm_internal::FindColmapModel(path);
       return sfm_internal::ReadColmap(model ? model->dir : path);

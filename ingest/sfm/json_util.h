@@ -84,7 +84,8 @@ class JsonDoc {
   }
 
   std::string String(const Json& value, const std::string& where) const {
-    if (!value.is_string()) FailAt(where, fmt::format("expected a string, got {}", Describe(value)));
+    if (!value.is_string())
+      FailAt(where, fmt::format("expected a string, got {}", Describe(value)));
     return value.get<std::string>();
   }
 

@@ -39,7 +39,7 @@ struct LasHeader {
   uint64_t num_points = 0;
   double scale[3] = {1, 1, 1};
   double offset[3] = {0, 0, 0};
-  uint64_t start_of_waveform = 0;  // 1.3+
+  uint64_t start_of_waveform = 0;    // 1.3+
   uint64_t start_of_first_evlr = 0;  // 1.4
   uint32_t num_evlrs = 0;            // 1.4
 };
@@ -64,8 +64,8 @@ std::optional<std::string> EpsgFromGeoKeys(std::string_view payload, const std::
   if (payload.size() < 8) Fail("{}: the GeoKeyDirectory record is shorter than its header", where);
   const uint16_t num_keys = LoadLittleEndian<uint16_t>(payload.data() + 6);
   if (payload.size() < 8 + 8 * static_cast<size_t>(num_keys)) {
-    Fail("{}: the GeoKeyDirectory record declares {} keys but holds only {} bytes", where,
-         num_keys, payload.size());
+    Fail("{}: the GeoKeyDirectory record declares {} keys but holds only {} bytes", where, num_keys,
+         payload.size());
   }
   std::optional<uint16_t> projected, geographic;
   for (size_t k = 0; k < num_keys; ++k) {
@@ -107,7 +107,8 @@ class LasPointSource : public PointSource {
   std::optional<uint64_t> TotalHint() const override { return header_.num_points; }
 
   size_t Read(std::vector<SfmPoint>& out, size_t max_points) override {
-    const size_t n = static_cast<size_t>(std::min<uint64_t>(max_points, header_.num_points - next_));
+    const size_t n =
+        static_cast<size_t>(std::min<uint64_t>(max_points, header_.num_points - next_));
     if (n == 0) return 0;
     out.reserve(out.size() + n);
     const size_t length = header_.record_length;
@@ -136,11 +137,11 @@ class LasPointSource : public PointSource {
   // 16-bit colour (>> 8) when any component of the points in the first chunk exceeds 255.
   void DecideColourShift(size_t records_in_buffer) {
     colour_shift_ = 0;
-    if (rgb_offset_ == 0) return;
+    if (!rgb_offset_) return;
     const size_t k = std::min<uint64_t>(records_in_buffer, header_.num_points - next_);
     const char* data = file_.data();
     for (size_t i = 0; i < k; ++i) {
-      const char* rgb = data + i * header_.record_length + rgb_offset_;
+      const char* rgb = data + i * header_.record_length + *rgb_offset_;
       if (LoadLittleEndian<uint16_t>(rgb) > 255 || LoadLittleEndian<uint16_t>(rgb + 2) > 255 ||
           LoadLittleEndian<uint16_t>(rgb + 4) > 255) {
         colour_shift_ = 8;
@@ -154,7 +155,8 @@ class LasPointSource : public PointSource {
     const size_t length = header_.record_length;
     const double sx = header_.scale[0], sy = header_.scale[1], sz = header_.scale[2];
     const double ox = header_.offset[0], oy = header_.offset[1], oz = header_.offset[2];
-    const size_t rgb_offset = rgb_offset_;
+    const bool has_rgb = rgb_offset_.has_value();
+    const size_t rgb_offset = rgb_offset_.value_or(0);
     const int shift = *colour_shift_;
     int64_t id = static_cast<int64_t>(next_);
     for (size_t i = 0; i < k; ++i, ++id) {
@@ -170,7 +172,7 @@ class LasPointSource : public PointSource {
       } else {
         point.classification = static_cast<uint8_t>(p[15] & 0x1f);
       }
-      if (rgb_offset != 0) {
+      if (has_rgb) {
         const char* rgb = p + rgb_offset;
         point.rgb = std::array<uint8_t, 3>{
             static_cast<uint8_t>(std::min<int>(LoadLittleEndian<uint16_t>(rgb) >> shift, 255)),
@@ -183,7 +185,7 @@ class LasPointSource : public PointSource {
   ChunkedFile file_;
   std::string name_;
   LasHeader header_;
-  size_t rgb_offset_ = 0;  // 0: no colour
+  std::optional<size_t> rgb_offset_;  // formats with RGB
   std::optional<int> colour_shift_;
   uint64_t next_ = 0;
 };
@@ -199,14 +201,14 @@ LasHeader ParseHeader(std::string_view bytes, uint64_t file_size, const std::str
   h.version_major = static_cast<uint8_t>(bytes[24]);
   h.version_minor = static_cast<uint8_t>(bytes[25]);
   if (h.version_major != 1 || h.version_minor > 4) {
-    Fail("{}: byte 24: unsupported LAS version {}.{} (1.0 to 1.4 are read)", name,
-         h.version_major, h.version_minor);
+    Fail("{}: byte 24: unsupported LAS version {}.{} (1.0 to 1.4 are read)", name, h.version_major,
+         h.version_minor);
   }
   h.header_size = LoadLittleEndian<uint16_t>(bytes.data() + 94);
   const size_t needed_header = h.version_minor >= 4 ? 375 : h.version_minor == 3 ? 235 : 227;
   if (h.header_size < needed_header) {
-    Fail("{}: byte 94: header size {} is smaller than LAS 1.{} requires ({})", name,
-         h.header_size, h.version_minor, needed_header);
+    Fail("{}: byte 94: header size {} is smaller than LAS 1.{} requires ({})", name, h.header_size,
+         h.version_minor, needed_header);
   }
   if (h.header_size > file_size || bytes.size() < needed_header) {
     Fail("{}: the file ends inside the LAS header ({} bytes, header size {})", name, file_size,
@@ -216,15 +218,17 @@ LasHeader ParseHeader(std::string_view bytes, uint64_t file_size, const std::str
   h.num_vlrs = LoadLittleEndian<uint32_t>(bytes.data() + 100);
   const uint8_t format_byte = static_cast<uint8_t>(bytes[104]);
   if (format_byte & 0xc0) {
-    Fail("{}: LAZ is not supported; decompress with laszip/pdal first (the point data format byte "
-         "is {:#04x}: it is compressed)",
-         name, format_byte);
+    Fail(
+        "{}: LAZ is not supported; decompress with laszip/pdal first (the point data format byte "
+        "is {:#04x}: it is compressed)",
+        name, format_byte);
   }
   h.format = format_byte & 0x3f;
   if (h.format == 4 || h.format == 5 || h.format == 9 || h.format == 10) {
-    Fail("{}: byte 104: point data format {} (with waveform packets) is not supported; formats "
-         "0-3 and 6-8 are read",
-         name, h.format);
+    Fail(
+        "{}: byte 104: point data format {} (with waveform packets) is not supported; formats "
+        "0-3 and 6-8 are read",
+        name, h.format);
   }
   if (h.format > 10) {
     Fail("{}: byte 104: unknown point data format {}", name, h.format);
@@ -239,9 +243,10 @@ LasHeader ParseHeader(std::string_view bytes, uint64_t file_size, const std::str
     const uint64_t count64 = LoadLittleEndian<uint64_t>(bytes.data() + 247);
     if (count64 != 0) {
       if (h.num_points != 0 && h.num_points != count64) {
-        warnings.push_back(fmt::format("{}: the legacy point count {} differs from the LAS 1.4 "
-                                       "count {}; using the latter",
-                                       name, h.num_points, count64));
+        warnings.push_back(
+            fmt::format("{}: the legacy point count {} differs from the LAS 1.4 "
+                        "count {}; using the latter",
+                        name, h.num_points, count64));
       }
       h.num_points = count64;
     }
@@ -263,9 +268,10 @@ LasHeader ParseHeader(std::string_view bytes, uint64_t file_size, const std::str
     h.num_evlrs = LoadLittleEndian<uint32_t>(bytes.data() + 243);
   }
   if (h.offset_to_points < h.header_size || h.offset_to_points > file_size) {
-    Fail("{}: byte 96: the point data offset {} lies outside the file (header size {}, file size "
-         "{})",
-         name, h.offset_to_points, h.header_size, file_size);
+    Fail(
+        "{}: byte 96: the point data offset {} lies outside the file (header size {}, file size "
+        "{})",
+        name, h.offset_to_points, h.header_size, file_size);
   }
   return h;
 }
@@ -279,33 +285,37 @@ void CheckPointCount(const LasHeader& h, uint64_t file_size, const std::string& 
   const uint64_t length = h.record_length;
   if (h.num_points > room / length) {
     const uint64_t whole = room / length;
-    Fail("{}: byte {} (point {}): the file is truncated: the header declares {} points of {} "
-         "bytes from byte {}, but the file ends {} point {}",
-         name, file_size, whole, h.num_points, length, h.offset_to_points,
-         room % length == 0 ? "before" : "inside", whole);
+    Fail(
+        "{}: byte {} (point {}): the file is truncated: the header declares {} points of {} "
+        "bytes from byte {}, but the file ends {} point {}",
+        name, file_size, whole, h.num_points, length, h.offset_to_points,
+        room % length == 0 ? "before" : "inside", whole);
   }
   const uint64_t points_end = h.offset_to_points + h.num_points * length;
   uint64_t data_end = file_size;  // where whatever follows the points begins
   if (h.version_minor >= 4 && h.num_evlrs > 0 && h.start_of_first_evlr != 0) {
     data_end = std::min(data_end, h.start_of_first_evlr);
   }
-  if (h.version_minor >= 3 && h.start_of_waveform != 0) {
+  // Waveform packets in the file itself (global encoding bit 1).
+  if (h.version_minor >= 3 && (h.global_encoding & 0x2) && h.start_of_waveform != 0) {
     data_end = std::min(data_end, h.start_of_waveform);
   }
   if (data_end < points_end) {
-    Fail("{}: the header declares {} points ending at byte {}, but extended records or waveform "
-         "data start at byte {}",
-         name, h.num_points, points_end, data_end);
+    Fail(
+        "{}: the header declares {} points ending at byte {}, but extended records or waveform "
+        "data start at byte {}",
+        name, h.num_points, points_end, data_end);
   }
   const uint64_t extra = data_end - points_end;
   if (extra >= length) {
-    Fail("{}: the header declares {} points, but the file holds {} point records: the point "
-         "count is wrong",
-         name, h.num_points, h.num_points + extra / length);
+    Fail(
+        "{}: the header declares {} points, but the file holds {} point records: the point "
+        "count is wrong",
+        name, h.num_points, h.num_points + extra / length);
   }
   if (extra > 0) {
-    warnings.push_back(fmt::format("{}: {} bytes after the last point record are ignored", name,
-                                   extra));
+    warnings.push_back(
+        fmt::format("{}: {} bytes after the last point record are ignored", name, extra));
   }
 }
 
@@ -316,9 +326,10 @@ std::optional<std::string> ReadCrs(std::FILE* file, const LasHeader& h, uint64_t
   uint64_t pos = h.header_size;
   for (uint32_t i = 0; i < h.num_vlrs; ++i) {
     if (pos + kVlrHeaderSize > h.offset_to_points) {
-      Fail("{}: byte {} (VLR {}): the header declares {} variable length records, but VLR {} runs "
-           "into the point data at byte {}",
-           name, pos, i, h.num_vlrs, i, h.offset_to_points);
+      Fail(
+          "{}: byte {} (VLR {}): the header declares {} variable length records, but VLR {} runs "
+          "into the point data at byte {}",
+          name, pos, i, h.num_vlrs, i, h.offset_to_points);
     }
     const std::string vlr = ReadAt(file, name, pos, kVlrHeaderSize);
     const std::string user_id = TrimNuls(vlr.substr(2, 16));
@@ -344,9 +355,10 @@ std::optional<std::string> ReadCrs(std::FILE* file, const LasHeader& h, uint64_t
     pos = h.start_of_first_evlr;
     for (uint32_t i = 0; i < h.num_evlrs; ++i) {
       if (pos > file_size || file_size - pos < kEvlrHeaderSize) {
-        Fail("{}: byte {} (EVLR {}): the file ends inside the extended variable length records "
-             "({} declared)",
-             name, pos, i, h.num_evlrs);
+        Fail(
+            "{}: byte {} (EVLR {}): the file ends inside the extended variable length records "
+            "({} declared)",
+            name, pos, i, h.num_evlrs);
       }
       const std::string evlr = ReadAt(file, name, pos, kEvlrHeaderSize);
       const std::string user_id = TrimNuls(evlr.substr(2, 16));

@@ -99,13 +99,14 @@ TEST(LasReader, DtccPointCloudWithGeoKeys) {
 }
 
 TEST(LasReader, RealLazFilesAreRefused) {
-  for (const char* file : {"delft/ahn3_laz/ahn3_cropped_1.laz", "delft/ahn3_laz/ahn3_cropped_2.laz"}) {
+  for (const char* file :
+       {"delft/ahn3_laz/ahn3_cropped_1.laz", "delft/ahn3_laz/ahn3_cropped_2.laz"}) {
     const fs::path path = kData / file;
     EXPECT_EQ(DetectSfmFormat(path), SfmFormat::kLas);
     const std::string message = ErrorOf([&] { ReadReconstruction(path, SfmFormat::kAuto); });
-    EXPECT_NE(message.find(path.string() +
-                           ": LAZ is not supported; decompress with laszip/pdal first"),
-              std::string::npos)
+    EXPECT_NE(
+        message.find(path.string() + ": LAZ is not supported; decompress with laszip/pdal first"),
+        std::string::npos)
         << message;
   }
 }
@@ -135,7 +136,7 @@ struct LasSpec {
   double offset[3] = {1000.5, -20, 3};
   std::vector<LasPoint> points;
   std::vector<Vlr> vlrs;
-  std::vector<Vlr> evlrs;  // 1.4 only
+  std::vector<Vlr> evlrs;                  // 1.4 only
   std::optional<uint64_t> declared_count;  // default: points.size()
 };
 
@@ -157,7 +158,10 @@ std::string EncodeLas(const LasSpec& s) {
   Bytes h;
   h.Append("LASF").Put<uint16_t>(0).Put<uint16_t>(s.global_encoding).Zeros(16);
   h.Put<uint8_t>(1).Put<uint8_t>(s.minor).Fixed("geolift test", 32).Fixed("las_test", 32);
-  h.Put<uint16_t>(100).Put<uint16_t>(2024).Put<uint16_t>(header_size).Put<uint32_t>(offset_to_points);
+  h.Put<uint16_t>(100)
+      .Put<uint16_t>(2024)
+      .Put<uint16_t>(header_size)
+      .Put<uint32_t>(offset_to_points);
   h.Put<uint32_t>(s.vlrs.size()).Put<uint8_t>(s.format | s.format_flags);
   h.Put<uint16_t>(record_length);
   h.Put<uint32_t>(s.minor >= 4 && s.format >= 6 ? 0 : count).Zeros(20);
@@ -185,8 +189,8 @@ std::string EncodeLas(const LasSpec& s) {
     Bytes r;
     r.Put(p.x).Put(p.y).Put(p.z).Put(p.intensity);
     if (s.format < 6) {
-      r.Put<uint8_t>(0x11);                                   // return bits
-      r.Put<uint8_t>(p.classification | 0xe0);                // flags in the top 3 bits
+      r.Put<uint8_t>(0x11);                                  // return bits
+      r.Put<uint8_t>(p.classification | 0xe0);               // flags in the top 3 bits
       r.Put<int8_t>(-5).Put<uint8_t>(7).Put<uint16_t>(321);  // scan angle, user data, source
       if (s.format == 1 || s.format == 3) r.Put<double>(123.25);
       if (s.format == 2 || s.format == 3) r.Put(p.r).Put(p.g).Put(p.b);
@@ -213,7 +217,8 @@ std::vector<LasPoint> SamplePoints(bool sixteen_bit_colour) {
     LasPoint p{i * 1000 - 3000, -i * 77, i * i, static_cast<uint16_t>(i * 9000),
                static_cast<uint8_t>(i == 6 ? 31 : i + 1)};
     if (sixteen_bit_colour) {
-      p.r = static_cast<uint16_t>(i * 10000), p.g = 65535, p.b = static_cast<uint16_t>(i * 256 + 255);
+      p.r = static_cast<uint16_t>(i * 10000), p.g = 65535,
+      p.b = static_cast<uint16_t>(i * 256 + 255);
     } else {
       p.r = static_cast<uint16_t>(i * 30), p.g = 255, p.b = static_cast<uint16_t>(i);
     }
@@ -250,12 +255,12 @@ TEST(LasReader, SyntheticFormatsAndVersions) {
     int minor, format;
     bool colour;
   };
-  for (const Case c : {Case{2, 0, false}, Case{2, 1, false}, Case{2, 2, true}, Case{2, 3, true},
-                       Case{3, 3, true}, Case{4, 6, false}, Case{4, 7, true}, Case{4, 8, true},
-                       Case{4, 1, false}}) {
+  for (const Case c :
+       {Case{2, 0, false}, Case{2, 1, false}, Case{2, 2, true}, Case{2, 3, true}, Case{3, 3, true},
+        Case{4, 6, false}, Case{4, 7, true}, Case{4, 8, true}, Case{4, 1, false}}) {
     for (bool sixteen_bit : {true, false}) {
-      SCOPED_TRACE(fmt::format("LAS 1.{} format {} 16-bit colour {}", c.minor, c.format,
-                               sixteen_bit));
+      SCOPED_TRACE(
+          fmt::format("LAS 1.{} format {} 16-bit colour {}", c.minor, c.format, sixteen_bit));
       TempDir dir;
       LasSpec spec;
       spec.minor = c.minor;
@@ -349,8 +354,9 @@ TEST(LasReader, GeoKeyRecord) {
   // A GeoKey directory claiming more keys than it holds.
   spec.vlrs = {{"LASF_Projection", 34735, GeoKeys({{3072, 0, 1, 28992}}).substr(0, 10)}};
   WriteFile(dir / "short.las", EncodeLas(spec));
-  EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir / "short.las", SfmFormat::kAuto); })
-                .find("the GeoKeyDirectory record declares 1 keys but holds only 10 bytes"),
+  EXPECT_NE(ErrorOf([&] {
+              ReadReconstruction(dir / "short.las", SfmFormat::kAuto);
+            }).find("the GeoKeyDirectory record declares 1 keys but holds only 10 bytes"),
             std::string::npos);
 }
 
@@ -387,8 +393,7 @@ TEST(LasErrors, TruncatedFile) {
   // Every cut fails with an error, none crashes.
   for (size_t n = 0; n < full.size(); ++n) {
     WriteFile(dir / "cut.las", full.substr(0, n));
-    const std::string message =
-        ErrorOf([&] { test::ReadFully(dir / "cut.las", SfmFormat::kLas); });
+    const std::string message = ErrorOf([&] { test::ReadFully(dir / "cut.las", SfmFormat::kLas); });
     EXPECT_NE(message.find("cut.las"), std::string::npos) << n << ": " << message;
   }
 }
@@ -407,8 +412,9 @@ TEST(LasErrors, PointCountDisagreesWithFileSize) {
   spec.minor = 4;
   spec.format = 6;
   WriteFile(dir / "huge.las", EncodeLas(spec));
-  EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir / "huge.las", SfmFormat::kAuto); })
-                .find("the file is truncated: the header declares 1099511627776 points"),
+  EXPECT_NE(ErrorOf([&] {
+              ReadReconstruction(dir / "huge.las", SfmFormat::kAuto);
+            }).find("the file is truncated: the header declares 1099511627776 points"),
             std::string::npos);
 }
 
@@ -426,13 +432,15 @@ TEST(LasErrors, WrongMagic) {
   EXPECT_EQ(ErrorOf([&] { DetectSfmFormat(dir / "bad.las"); }), expected);
   EXPECT_EQ(ErrorOf([&] { ReadReconstruction(dir / "bad.las", SfmFormat::kLas); }), expected);
   WriteFile(dir / "text.las", "x,y,z\n1,2,3\n");
-  EXPECT_EQ(ErrorOf([&] { ReadReconstruction(dir / "text.las", SfmFormat::kAuto); }),
-            fmt::format("{}: not a LAS file (it starts with \"x,y,z\\n1,2,3\\n\"; a LAS file starts "
-                        "with \"LASF\")",
-                        (dir / "text.las").string()));
+  EXPECT_EQ(
+      ErrorOf([&] { ReadReconstruction(dir / "text.las", SfmFormat::kAuto); }),
+      fmt::format("{}: not a LAS file (it starts with \"x,y,z\\n1,2,3\\n\"; a LAS file starts "
+                  "with \"LASF\")",
+                  (dir / "text.las").string()));
   WriteFile(dir / "empty.las", "");
-  EXPECT_NE(ErrorOf([&] { ReadReconstruction(dir / "empty.las", SfmFormat::kAuto); })
-                .find("not a LAS file (it is empty"),
+  EXPECT_NE(ErrorOf([&] {
+              ReadReconstruction(dir / "empty.las", SfmFormat::kAuto);
+            }).find("not a LAS file (it is empty"),
             std::string::npos);
 }
 

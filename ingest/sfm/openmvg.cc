@@ -57,14 +57,14 @@ class CerealReader {
       if (id == kCerealBaseTypeId) {
         // Base type: no name.
       } else if (id & kCerealNewBit) {
-        out.type = doc_.String(doc_.Member(value, "polymorphic_name", where),
-                               where + ".polymorphic_name");
+        out.type =
+            doc_.String(doc_.Member(value, "polymorphic_name", where), where + ".polymorphic_name");
         type_names_[id & ~kCerealNewBit] = out.type;
       } else {
         const auto it = type_names_.find(id);
         if (it == type_names_.end()) {
-          doc_.FailAt(where, fmt::format("polymorphic_id {} refers to a type not named before",
-                                         id));
+          doc_.FailAt(where,
+                      fmt::format("polymorphic_id {} refers to a type not named before", id));
         }
         out.type = it->second;
       }
@@ -105,7 +105,8 @@ const Json* FindField(const Json& obj, const char* key) {
 }
 
 const Json& Field(const JsonDoc& doc, const Json& obj, const char* key, const std::string& where) {
-  if (!obj.is_object()) doc.FailAt(where, fmt::format("expected an object, got {}", obj.type_name()));
+  if (!obj.is_object())
+    doc.FailAt(where, fmt::format("expected an object, got {}", obj.type_name()));
   const Json* v = FindField(obj, key);
   if (!v) doc.FailAt(where, fmt::format("missing key \"{}\"", key));
   return *v;
@@ -125,13 +126,13 @@ SfmCamera ConvertIntrinsic(const JsonDoc& doc, const std::string& type, const Js
   camera.height = static_cast<int>(height);
   if (type == "spherical") {
     camera.model = "SPHERICAL";
-    warnings.push_back(fmt::format("{}: intrinsic {} is spherical: stored as model SPHERICAL "
-                                   "without parameters",
-                                   doc.file(), key));
+    warnings.push_back(
+        fmt::format("{}: intrinsic {} is spherical: stored as model SPHERICAL "
+                    "without parameters",
+                    doc.file(), key));
     return camera;
   }
-  const double f =
-      doc.Number(Field(doc, data, "focal_length", where), where + ".focal_length");
+  const double f = doc.Number(Field(doc, data, "focal_length", where), where + ".focal_length");
   const std::vector<double> pp =
       doc.Numbers(Field(doc, data, "principal_point", where), 2, where + ".principal_point");
   const double cx = pp[0], cy = pp[1];
@@ -294,9 +295,10 @@ Reconstruction ReadOpenMvg(const fs::path& sfm_data_json) {
     out.images.push_back(std::move(image));
   }
   if (without_pose > 0) {
-    out.warnings.push_back(fmt::format("{}: {} of {} views have no pose (not registered) and are "
-                                       "skipped",
-                                       doc.file(), without_pose, view_order.size()));
+    out.warnings.push_back(
+        fmt::format("{}: {} of {} views have no pose (not registered) and are "
+                    "skipped",
+                    doc.file(), without_pose, view_order.size()));
   }
   if (without_intrinsic > 0) {
     out.warnings.push_back(fmt::format("{}: {} posed views have no intrinsic and are skipped",
@@ -315,7 +317,8 @@ Reconstruction ReadOpenMvg(const fs::path& sfm_data_json) {
       const Json& value = doc.Member(structure[i], "value", lw);
       SfmPoint point;
       point.point_id = key;
-      if (!seen.emplace(key, i).second) doc.FailAt(lw, fmt::format("duplicate landmark id {}", key));
+      if (!seen.emplace(key, i).second)
+        doc.FailAt(lw, fmt::format("duplicate landmark id {}", key));
       const auto x = doc.Numbers(Field(doc, value, "X", lw), 3, lw + ".X");
       point.xyz = {x[0], x[1], x[2]};
       const Json& observations =
@@ -331,8 +334,7 @@ Reconstruction ReadOpenMvg(const fs::path& sfm_data_json) {
                                      view_id));
         }
         if (!it->second) {
-          doc.FailAt(ow, fmt::format("observation refers to view {}, which has no pose",
-                                     view_id));
+          doc.FailAt(ow, fmt::format("observation refers to view {}, which has no pose", view_id));
         }
         const int64_t feature = doc.Integer(Field(doc, obs, "id_feat", ow), ow + ".id_feat");
         if (feature < 0 || feature > std::numeric_limits<int32_t>::max()) {

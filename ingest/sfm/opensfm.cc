@@ -5,11 +5,11 @@
 //   perspective   focal, k1, k2                           -> RADIAL f*size, w/2, h/2, k1, k2
 //   brown         focal_x/_y, c_x/_y, k1, k2, p1, p2, k3  -> OPENCV (k3 == 0) or FULL_OPENCV,
 //                                                            cx = w/2 + c_x*size, ...
-//   fisheye       focal, k1, k2                           -> RADIAL_FISHEYE f*size, w/2, h/2, k1, k2
-//   fisheye_opencv focal_x/_y, c_x/_y, k1..k4             -> OPENCV_FISHEYE
-//   radial        focal_x/_y, c_x/_y, k1, k2              -> OPENCV with p1 = p2 = 0
-//   simple_radial focal_x/_y, c_x/_y, k1                  -> OPENCV with k2 = p1 = p2 = 0
-//   spherical, equirectangular                            -> "SPHERICAL", no params (a warning)
+//   fisheye       focal, k1, k2                           -> RADIAL_FISHEYE f*size, w/2, h/2, k1,
+//   k2 fisheye_opencv focal_x/_y, c_x/_y, k1..k4             -> OPENCV_FISHEYE radial focal_x/_y,
+//   c_x/_y, k1, k2              -> OPENCV with p1 = p2 = 0 simple_radial focal_x/_y, c_x/_y, k1 ->
+//   OPENCV with k2 = p1 = p2 = 0 spherical, equirectangular                            ->
+//   "SPHERICAL", no params (a warning)
 // Every model maps exactly (OpenSfM's distortion formulas are COLMAP's). Camera ids are 1..M in
 // the order of sorted camera names, image ids 1..N in the order of sorted shot names.
 // Shots: "rotation" is the axis-angle vector of cam_from_world, "translation" its t. Their
@@ -36,8 +36,8 @@ constexpr double kDegToRad = std::numbers::pi / 180.0;
 Eigen::Vector3d EcefFromLla(double lat_deg, double lon_deg, double alt_m) {
   const double a2 = kWgs84A * kWgs84A, b2 = kWgs84B * kWgs84B;
   const double lat = lat_deg * kDegToRad, lon = lon_deg * kDegToRad;
-  const double l = 1.0 / std::sqrt(a2 * std::cos(lat) * std::cos(lat) +
-                                   b2 * std::sin(lat) * std::sin(lat));
+  const double l =
+      1.0 / std::sqrt(a2 * std::cos(lat) * std::cos(lat) + b2 * std::sin(lat) * std::sin(lat));
   return {(a2 * l + alt_m) * std::cos(lat) * std::cos(lon),
           (a2 * l + alt_m) * std::cos(lat) * std::sin(lon), (b2 * l + alt_m) * std::sin(lat)};
 }
@@ -77,7 +77,8 @@ SfmCamera ConvertCamera(const JsonDoc& doc, const Json& j, const std::string& na
                         std::vector<std::string>& warnings) {
   SfmCamera camera;
   camera.camera_id = camera_id;
-  const std::string type = doc.String(doc.Member(j, "projection_type", where), where + ".projection_type");
+  const std::string type =
+      doc.String(doc.Member(j, "projection_type", where), where + ".projection_type");
   const int64_t width = doc.Integer(j, "width", where);
   const int64_t height = doc.Integer(j, "height", where);
   if (width <= 0 || height <= 0 || width > 1000000 || height > 1000000) {
@@ -111,18 +112,30 @@ SfmCamera ConvertCamera(const JsonDoc& doc, const Json& j, const std::string& na
     camera.params = {num("focal") * size, half_w, half_h, opt("k1"), opt("k2")};
   } else if (type == "fisheye_opencv") {
     camera.model = "OPENCV_FISHEYE";
-    camera.params = {num("focal_x") * size, num("focal_y") * size, half_w + opt("c_x") * size,
-                     half_h + opt("c_y") * size, opt("k1"), opt("k2"), opt("k3"), opt("k4")};
+    camera.params = {num("focal_x") * size,
+                     num("focal_y") * size,
+                     half_w + opt("c_x") * size,
+                     half_h + opt("c_y") * size,
+                     opt("k1"),
+                     opt("k2"),
+                     opt("k3"),
+                     opt("k4")};
   } else if (type == "radial" || type == "simple_radial") {
     camera.model = "OPENCV";
-    camera.params = {num("focal_x") * size, num("focal_y") * size, half_w + opt("c_x") * size,
-                     half_h + opt("c_y") * size, opt("k1"), type == "radial" ? opt("k2") : 0.0,
-                     0, 0};
+    camera.params = {num("focal_x") * size,
+                     num("focal_y") * size,
+                     half_w + opt("c_x") * size,
+                     half_h + opt("c_y") * size,
+                     opt("k1"),
+                     type == "radial" ? opt("k2") : 0.0,
+                     0,
+                     0};
   } else if (type == "spherical" || type == "equirectangular") {
     camera.model = "SPHERICAL";
-    warnings.push_back(fmt::format("{}: camera \"{}\" is {}: stored as model SPHERICAL without "
-                                   "parameters",
-                                   doc.file(), name, type));
+    warnings.push_back(
+        fmt::format("{}: camera \"{}\" is {}: stored as model SPHERICAL without "
+                    "parameters",
+                    doc.file(), name, type));
   } else {
     doc.FailAt(where, fmt::format("camera \"{}\": unsupported projection_type \"{}\" (perspective, "
                                   "brown, fisheye, fisheye_opencv, radial, simple_radial, "
@@ -155,9 +168,9 @@ Reconstruction ReadOpenSfm(const fs::path& reconstruction_json) {
   const Json* reference = doc.OptionalMember(rec, "reference_lla");
   if (reference) {
     const std::string w = where + ".reference_lla";
-    out.reference_lla = GeoReference{doc.Number(*reference, "latitude", w),
-                                     doc.Number(*reference, "longitude", w),
-                                     doc.Number(*reference, "altitude", w)};
+    out.reference_lla =
+        GeoReference{doc.Number(*reference, "latitude", w), doc.Number(*reference, "longitude", w),
+                     doc.Number(*reference, "altitude", w)};
   }
 
   // Cameras, ids 1..M by sorted name.
@@ -208,9 +221,10 @@ Reconstruction ReadOpenSfm(const fs::path& reconstruction_json) {
       if (out.reference_lla) {
         image.gps_lat_lon_alt = LlaFromTopocentric({enu[0], enu[1], enu[2]}, *out.reference_lla);
       } else if (!warned_gps) {
-        out.warnings.push_back(fmt::format("{}: shots have gps_position but the reconstruction "
-                                           "has no reference_lla; the GPS positions are dropped",
-                                           doc.file()));
+        out.warnings.push_back(
+            fmt::format("{}: shots have gps_position but the reconstruction "
+                        "has no reference_lla; the GPS positions are dropped",
+                        doc.file()));
         warned_gps = true;
       }
     }
@@ -254,9 +268,10 @@ Reconstruction ReadOpenSfm(const fs::path& reconstruction_json) {
       points.push_back(std::move(point));
     }
     if (!numeric_ids) {
-      out.warnings.push_back(fmt::format("{}: point ids are not all integers; numbered 0..{} in "
-                                         "the file's key order",
-                                         doc.file(), points.size() - 1));
+      out.warnings.push_back(
+          fmt::format("{}: point ids are not all integers; numbered 0..{} in "
+                      "the file's key order",
+                      doc.file(), points.size() - 1));
     }
     std::sort(points.begin(), points.end(),
               [](const SfmPoint& a, const SfmPoint& b) { return a.point_id < b.point_id; });

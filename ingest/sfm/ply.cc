@@ -45,11 +45,11 @@ std::optional<PlyType> ParseType(std::string_view name) {
     PlyType type;
   };
   static constexpr Entry kTypes[] = {
-      {"char", PlyType::kInt8},     {"int8", PlyType::kInt8},       {"uchar", PlyType::kUint8},
-      {"uint8", PlyType::kUint8},   {"short", PlyType::kInt16},     {"int16", PlyType::kInt16},
-      {"ushort", PlyType::kUint16}, {"uint16", PlyType::kUint16},   {"int", PlyType::kInt32},
-      {"int32", PlyType::kInt32},   {"uint", PlyType::kUint32},     {"uint32", PlyType::kUint32},
-      {"float", PlyType::kFloat32}, {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
+      {"char", PlyType::kInt8},       {"int8", PlyType::kInt8},       {"uchar", PlyType::kUint8},
+      {"uint8", PlyType::kUint8},     {"short", PlyType::kInt16},     {"int16", PlyType::kInt16},
+      {"ushort", PlyType::kUint16},   {"uint16", PlyType::kUint16},   {"int", PlyType::kInt32},
+      {"int32", PlyType::kInt32},     {"uint", PlyType::kUint32},     {"uint32", PlyType::kUint32},
+      {"float", PlyType::kFloat32},   {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
       {"float64", PlyType::kFloat64},
   };
   for (const Entry& e : kTypes) {
@@ -144,12 +144,11 @@ struct PlyHeader {
   int64_t header_lines = 0;
 };
 
-// Indices into the vertex element's properties of the fields we use; -1 when absent.
+// Indices into the vertex element's properties of the fields we use.
 struct VertexFields {
-  int x = -1, y = -1, z = -1;
-  int red = -1, green = -1, blue = -1;
-  int intensity = -1, classification = -1;
-  bool HasColour() const { return red >= 0 && green >= 0 && blue >= 0; }
+  int x = 0, y = 0, z = 0;
+  std::optional<std::array<int, 3>> colour;  // red, green, blue
+  std::optional<int> intensity, classification;
 };
 
 PlyHeader ParseHeader(ChunkedFile& file) {
@@ -236,9 +235,10 @@ PlyHeader ParseHeader(ChunkedFile& file) {
         property.type = *type;
         property.name = std::string(tokens[2]);
       } else {
-        Fail("{}: expected \"property TYPE NAME\" or \"property list COUNT_TYPE TYPE NAME\", got "
-             "\"{}\"",
-             where, line);
+        Fail(
+            "{}: expected \"property TYPE NAME\" or \"property list COUNT_TYPE TYPE NAME\", got "
+            "\"{}\"",
+            where, line);
       }
       header.elements.back().properties.push_back(std::move(property));
     } else if (keyword == "end_header") {
@@ -256,47 +256,43 @@ PlyHeader ParseHeader(ChunkedFile& file) {
 
 VertexFields FindVertexFields(const PlyElement& vertex, const std::string& name,
                               std::vector<std::string>& warnings) {
-  VertexFields fields;
-  auto find = [&](std::initializer_list<const char*> names) {
+  // The first scalar property with one of `names`.
+  auto find = [&](std::initializer_list<const char*> names) -> std::optional<int> {
     for (const char* wanted : names) {
       for (size_t i = 0; i < vertex.properties.size(); ++i) {
-        if (vertex.properties[i].name == wanted) return static_cast<int>(i);
+        if (vertex.properties[i].name == wanted && !vertex.properties[i].is_list) {
+          return static_cast<int>(i);
+        }
       }
     }
-    return -1;
+    return std::nullopt;
   };
-  fields.x = find({"x"});
-  fields.y = find({"y"});
-  fields.z = find({"z"});
-  for (const auto& [index, axis] : {std::pair{fields.x, "x"}, {fields.y, "y"}, {fields.z, "z"}}) {
-    if (index < 0) {
-      Fail("{}: the vertex element (header line {}) has no {} property", name,
+  VertexFields fields;
+  for (const auto& [index, axis] :
+       {std::pair{&fields.x, "x"}, {&fields.y, "y"}, {&fields.z, "z"}}) {
+    const std::optional<int> found = find({axis});
+    if (!found) {
+      Fail("{}: the vertex element (header line {}) has no scalar {} property", name,
            vertex.header_line, axis);
     }
-    if (vertex.properties[index].is_list) {
-      Fail("{}: the vertex property {} is a list, not a number", name, axis);
-    }
+    *index = *found;
   }
-  fields.red = find({"red", "diffuse_red", "r"});
-  fields.green = find({"green", "diffuse_green", "g"});
-  fields.blue = find({"blue", "diffuse_blue", "b"});
-  for (int* index : {&fields.red, &fields.green, &fields.blue}) {
-    if (*index >= 0 && vertex.properties[*index].is_list) *index = -1;
+  const auto red = find({"red", "diffuse_red", "r"});
+  const auto green = find({"green", "diffuse_green", "g"});
+  const auto blue = find({"blue", "diffuse_blue", "b"});
+  if (red && green && blue) {
+    fields.colour = std::array<int, 3>{*red, *green, *blue};
+  } else if (red || green || blue) {
+    warnings.push_back(
+        fmt::format("{}: the vertices have only some of red, green and blue; "
+                    "reading them without colour",
+                    name));
   }
-  if (!fields.HasColour() && (fields.red >= 0 || fields.green >= 0 || fields.blue >= 0)) {
-    warnings.push_back(fmt::format("{}: the vertices have only some of red, green and blue; "
-                                   "reading them without colour",
-                                   name));
-    fields.red = fields.green = fields.blue = -1;
-  }
-  fields.intensity = find({"intensity", "scalar_intensity", "scalar_Intensity"});
-  fields.classification = find({"classification", "scalar_classification", "class"});
-  for (int* index : {&fields.intensity, &fields.classification}) {
-    if (*index >= 0 && (vertex.properties[*index].is_list ||
-                        !IsInteger(vertex.properties[*index].type))) {
-      *index = -1;
-    }
-  }
+  auto integer = [&](std::optional<int> index) {
+    return index && IsInteger(vertex.properties[*index].type) ? index : std::nullopt;
+  };
+  fields.intensity = integer(find({"intensity", "scalar_intensity", "scalar_Intensity"}));
+  fields.classification = integer(find({"classification", "scalar_classification", "class"}));
   return fields;
 }
 
@@ -310,7 +306,7 @@ class PlyPointSource : public PointSource {
         fields_(fields),
         line_number_(header_.header_lines) {
     if (auto size = vertex_.FixedSize()) {
-      fixed_size_ = *size;
+      fixed_size_ = *size;  // x, y and z: at least 3 bytes
       size_t offset = 0;
       offsets_.reserve(vertex_.properties.size());
       for (const PlyProperty& p : vertex_.properties) {
@@ -347,8 +343,8 @@ class PlyPointSource : public PointSource {
  private:
   [[noreturn]] void FailTruncated(const PlyElement& element, uint64_t index) const {
     if (header_.encoding == PlyEncoding::kAscii) {
-      Fail("{}:{}: the file ends inside the {} element: {} {} of {} ({} declared)", name_,
-           line_number_, element.name, element.name, index, element.count, element.count);
+      Fail("{}:{}: the file ends before {} {} (the header declares {})", name_, line_number_ + 1,
+           element.name, index, element.count);
     }
     Fail("{}: byte {} ({} {}): the file ends inside the {} element ({} declared)", name_,
          file_->offset(), element.name, index, element.name, element.count);
@@ -375,7 +371,12 @@ class PlyPointSource : public PointSource {
         Fail("{}: byte {} ({} {}): list property {} has a negative length {}", name_,
              file_->offset() + size, element.name, index, p.name, count);
       }
+      // Checked against the bytes left before anything is buffered: a corrupt count must not
+      // make us allocate gigabytes.
+      const uint64_t left = file_->size() - file_->offset();
+      if (count > static_cast<double>(left)) FailTruncated(element, index);
       size += count_size + static_cast<size_t>(count) * TypeSize(p.type);
+      if (size > left) FailTruncated(element, index);
     }
     if (file_->Fill(size) < size) FailTruncated(element, index);
     return size;
@@ -388,7 +389,10 @@ class PlyPointSource : public PointSource {
       if (element.count != 0 && bytes / element.count != *size) {
         Fail("{}: element {} is too large", name_, element.name);
       }
-      if (file_->offset() + bytes > file_->size()) FailTruncated(element, (file_->size() - file_->offset()) / std::max<size_t>(*size, 1));
+      if (file_->offset() + bytes > file_->size()) {
+        Fail("{}: byte {}: the file ends inside the {} element ({} records of {} bytes declared)",
+             name_, file_->size(), element.name, element.count, *size);
+      }
       file_->Seek(file_->offset() + bytes);
       return;
     }
@@ -410,40 +414,41 @@ class PlyPointSource : public PointSource {
         !std::isfinite(point.xyz.z())) {
       FailNotFinite(index, point.xyz);
     }
-    if (fields_.HasColour()) {
+    if (fields_.colour) {
       std::array<uint8_t, 3> rgb;
-      const int channels[3] = {fields_.red, fields_.green, fields_.blue};
       for (int c = 0; c < 3; ++c) {
-        const PlyType type = props[channels[c]].type;
-        rgb[c] = ColourByte(LoadAsDouble<kBigEndian>(record + offsets[channels[c]], type), type);
+        const int channel = (*fields_.colour)[c];
+        const PlyType type = props[channel].type;
+        rgb[c] = ColourByte(LoadAsDouble<kBigEndian>(record + offsets[channel], type), type);
       }
       point.rgb = rgb;
     }
-    if (fields_.intensity >= 0) {
-      const double v = LoadAsDouble<kBigEndian>(record + offsets[fields_.intensity],
-                                                props[fields_.intensity].type);
+    if (fields_.intensity) {
+      const double v = LoadAsDouble<kBigEndian>(record + offsets[*fields_.intensity],
+                                                props[*fields_.intensity].type);
       point.intensity = static_cast<uint16_t>(std::clamp(v, 0.0, 65535.0));
     }
-    if (fields_.classification >= 0) {
-      const double v = LoadAsDouble<kBigEndian>(record + offsets[fields_.classification],
-                                                props[fields_.classification].type);
+    if (fields_.classification) {
+      const double v = LoadAsDouble<kBigEndian>(record + offsets[*fields_.classification],
+                                                props[*fields_.classification].type);
       point.classification = static_cast<uint8_t>(std::clamp(v, 0.0, 255.0));
     }
   }
 
   template <bool kBigEndian>
   void ReadBinary(std::vector<SfmPoint>& out, size_t n) {
-    if (fixed_size_ > 0) {
+    if (fixed_size_) {
+      const size_t record_size = *fixed_size_;
       size_t done = 0;
       while (done < n) {
-        const size_t available = file_->Fill(fixed_size_);
-        if (available < fixed_size_) FailTruncated(vertex_, next_);
-        const size_t k = std::min(available / fixed_size_, n - done);
+        const size_t available = file_->Fill(record_size);
+        if (available < record_size) FailTruncated(vertex_, next_);
+        const size_t k = std::min(available / record_size, n - done);
         const char* data = file_->data();
         for (size_t i = 0; i < k; ++i) {
-          DecodeVertex<kBigEndian>(data + i * fixed_size_, offsets_.data(), next_ + i, out);
+          DecodeVertex<kBigEndian>(data + i * record_size, offsets_.data(), next_ + i, out);
         }
-        file_->Consume(k * fixed_size_);
+        file_->Consume(k * record_size);
         next_ += k;
         done += k;
       }
@@ -459,6 +464,8 @@ class PlyPointSource : public PointSource {
 
   // --- ASCII ---
 
+  static constexpr size_t kMaxLineBytes = 64 << 20;
+
   // The next non-empty line, or false at the end of the file.
   bool NextLine(std::string_view& line) {
     for (;;) {
@@ -468,6 +475,10 @@ class PlyPointSource : public PointSource {
       const char* nl = static_cast<const char*>(std::memchr(data, '\n', available));
       while (nl == nullptr) {
         const size_t before = available;
+        if (before > kMaxLineBytes) {
+          Fail("{}:{}: a line longer than {} MB: not an ascii PLY body", name_, line_number_ + 1,
+               kMaxLineBytes >> 20);
+        }
         available = file_->Fill(available + 1);
         data = file_->data();
         if (available == before) break;  // the last line has no newline
@@ -496,7 +507,7 @@ class PlyPointSource : public PointSource {
         continue;
       }
       uint64_t count = 0;
-      if (!ParseNumber(tokens[t], count)) return false;
+      if (!ParseNumber(tokens[t], count) || count > tokens.size() - t - 1) return false;
       t += 1 + count;
     }
     return t <= tokens.size();
@@ -527,22 +538,22 @@ class PlyPointSource : public PointSource {
                    AsciiValue(tokens_[offsets_[fields_.y]], "y", next_),
                    AsciiValue(tokens_[offsets_[fields_.z]], "z", next_)};
       if (!point.xyz.allFinite()) FailNotFinite(next_, point.xyz);
-      if (fields_.HasColour()) {
+      if (fields_.colour) {
         std::array<uint8_t, 3> rgb;
-        const int channels[3] = {fields_.red, fields_.green, fields_.blue};
         for (int c = 0; c < 3; ++c) {
-          rgb[c] = ColourByte(AsciiValue(tokens_[offsets_[channels[c]]], "a colour", next_),
-                              props[channels[c]].type);
+          const int channel = (*fields_.colour)[c];
+          rgb[c] = ColourByte(AsciiValue(tokens_[offsets_[channel]], "a colour", next_),
+                              props[channel].type);
         }
         point.rgb = rgb;
       }
-      if (fields_.intensity >= 0) {
+      if (fields_.intensity) {
         point.intensity = static_cast<uint16_t>(std::clamp(
-            AsciiValue(tokens_[offsets_[fields_.intensity]], "intensity", next_), 0.0, 65535.0));
+            AsciiValue(tokens_[offsets_[*fields_.intensity]], "intensity", next_), 0.0, 65535.0));
       }
-      if (fields_.classification >= 0) {
+      if (fields_.classification) {
         point.classification = static_cast<uint8_t>(std::clamp(
-            AsciiValue(tokens_[offsets_[fields_.classification]], "classification", next_), 0.0,
+            AsciiValue(tokens_[offsets_[*fields_.classification]], "classification", next_), 0.0,
             255.0));
       }
       ++next_;
@@ -586,8 +597,8 @@ class PlyPointSource : public PointSource {
   PlyHeader header_;
   const PlyElement& vertex_;
   VertexFields fields_;
-  size_t fixed_size_ = 0;       // 0: the vertex element has list properties
-  std::vector<size_t> offsets_;  // byte offsets (binary) or token indices (ascii) per property
+  std::optional<size_t> fixed_size_;  // nullopt: the vertex element has list properties
+  std::vector<size_t> offsets_;       // byte offsets (binary) or token indices (ascii) per property
   std::vector<std::string_view> tokens_;
   std::string line_;
   int64_t line_number_ = 0;
@@ -641,9 +652,10 @@ Reconstruction ReadPly(const fs::path& ply_file) {
     const uint64_t after_header = file->size() - header.data_offset;
     if (fixed && bytes > after_header) {
       const PlyElement& vertex = header.elements[header.vertex_element];
-      Fail("{}: the header declares {} vertices ({} bytes with the elements before them), but "
-           "only {} bytes follow the header: the file is truncated or the count is wrong",
-           name, vertex.count, bytes, after_header);
+      Fail(
+          "{}: the header declares {} vertices ({} bytes with the elements before them), but "
+          "only {} bytes follow the header: the file is truncated or the count is wrong",
+          name, vertex.count, bytes, after_header);
     }
   }
   out.points = std::make_unique<PlyPointSource>(std::move(file), std::move(header), fields);

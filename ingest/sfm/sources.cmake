@@ -16,4 +16,8 @@ set(GEOLIFT_SFM_TEST_SOURCES
   sfm/test_util.h
   sfm/format_test.cc
   sfm/colmap_test.cc
+  sfm/openmvg_test.cc
+  sfm/opensfm_test.cc
+  sfm/bundler_test.cc
+  sfm/ply_test.cc
   sfm/las_test.cc)

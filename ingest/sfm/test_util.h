@@ -32,9 +32,8 @@ class TempDir {
     for (char& c : name) {
       if (c == '/') c = '_';
     }
-    path_ = fs::temp_directory_path() /
-            ("geolift_sfm_" + name + "_" + std::to_string(::getpid()) + "_" +
-             std::to_string(counter++));
+    path_ = fs::temp_directory_path() / ("geolift_sfm_" + name + "_" + std::to_string(::getpid()) +
+                                         "_" + std::to_string(counter++));
     fs::remove_all(path_);
     fs::create_directories(path_);
   }
@@ -54,6 +53,9 @@ class TempDir {
 
 inline void WriteFile(const fs::path& path, std::string_view data) {
   fs::create_directories(path.parent_path());
+  // A new file rather than a truncated one: ext4 flushes files rewritten after truncation to disk
+  // on close (auto_da_alloc), which makes the cut-at-every-offset loops crawl.
+  fs::remove(path);
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   out.write(data.data(), static_cast<std::streamsize>(data.size()));
   if (!out) throw std::runtime_error("cannot write " + path.string());

@@ -122,16 +122,15 @@ CREATE TABLE sfm_images (
 );
 
 -- Points and observations are partitioned by reconstruction: each ingest bulk-loads a fresh partition
--- (fast, and dropped whole when the reconstruction is replaced or deleted).
+-- (fast, and dropped whole when the reconstruction is replaced or deleted). Colour is packed as
+-- 0xRRGGBB (rgb >> 16 & 255 is red) to keep rows narrow: millions of them are loaded per second.
 CREATE TABLE sfm_points (
   recon_id integer NOT NULL,
   point_id bigint NOT NULL,
   x double precision NOT NULL,
   y double precision NOT NULL,
   z double precision NOT NULL,
-  r smallint,
-  g smallint,
-  b smallint,
+  rgb integer,
   error real,
   track_length integer NOT NULL DEFAULT 0,
   classification smallint,
