@@ -141,8 +141,10 @@ int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
                              r.format, r.cameras, r.images, r.points, r.observations,
                              r.crs ? " in " + *r.crs : std::string(" in its own frame"),
                              r.replaced_id ? fmt::format(" (replaced reconstruction {})", *r.replaced_id) : "");
-    if (r.points > 0 && seconds > 0) {
+    if (r.points >= 100000 && seconds > 0) {
       std::cout << fmt::format("  {:.2f} s, {:.2f} M points/s\n", seconds, r.points / seconds / 1e6);
+    } else {
+      std::cout << fmt::format("  {:.2f} s\n", seconds);
     }
   }
   return 0;

@@ -212,6 +212,18 @@ TEST(BundlerReader, WithoutImagesOrListTxt) {
   EXPECT_NE(r.warnings.at(0).find("no list.txt"), std::string::npos);
 }
 
+TEST(BundlerErrors, RandomByteChangesNeverCrash) {
+  TempDir dir;
+  const Fixture fx = MakeFixture();
+  WriteProject(dir.path(), fx);
+  EXPECT_GT(test::FuzzBytes(dir / "bundle/bundle.out", fx.bundle_out, 500, dir.path(),
+                            SfmFormat::kBundler),
+            100);
+  test::FuzzBytes(dir / "list.txt", fx.list_txt, 100, dir.path(), SfmFormat::kBundler);
+  test::FuzzBytes(dir / "b.jpg", JpegHeader(800, 600), 300, dir.path(), SfmFormat::kBundler);
+  test::FuzzBytes(dir / "a.png", PngHeader(640, 480), 100, dir.path(), SfmFormat::kBundler);
+}
+
 TEST(BundlerErrors, BadFiles) {
   TempDir dir;
   const fs::path path = dir / "bundle.out";

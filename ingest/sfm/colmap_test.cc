@@ -381,6 +381,24 @@ TEST(ColmapErrors, TruncatedBinaryFilesAtEveryOffset) {
                         (dir / "images.bin").string()));
 }
 
+TEST(ColmapErrors, RandomByteChangesNeverCrash) {
+  TempDir dir;
+  const BinaryFiles b = EncodeBinary(MakeModel());
+  const TextFiles t = EncodeText(MakeModel());
+  WriteBinary(dir / "bin", b);
+  WriteText(dir / "txt", t);
+  int errors = 0;
+  for (const auto& [name, data] : std::vector<std::pair<std::string, std::string>>{
+           {"cameras.bin", b.cameras}, {"images.bin", b.images}, {"points3D.bin", b.points}}) {
+    errors += test::FuzzBytes(dir / "bin" / name, data, 300, dir / "bin", SfmFormat::kColmap);
+  }
+  for (const auto& [name, data] : std::vector<std::pair<std::string, std::string>>{
+           {"cameras.txt", t.cameras}, {"images.txt", t.images}, {"points3D.txt", t.points}}) {
+    errors += test::FuzzBytes(dir / "txt" / name, data, 300, dir / "txt", SfmFormat::kColmap);
+  }
+  EXPECT_GT(errors, 900);  // most changes are caught
+}
+
 TEST(ColmapErrors, TrailingBytes) {
   TempDir dir;
   BinaryFiles b = EncodeBinary(MakeModel());

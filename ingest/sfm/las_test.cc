@@ -398,6 +398,22 @@ TEST(LasErrors, TruncatedFile) {
   }
 }
 
+TEST(LasErrors, RandomByteChangesNeverCrash) {
+  TempDir dir;
+  LasSpec spec;
+  spec.minor = 4;
+  spec.format = 7;
+  spec.points = SamplePoints(true);
+  spec.vlrs = {{"LASF_Projection", 34735, GeoKeys({{3072, 0, 1, 28992}})}};
+  spec.evlrs = {{"LASF_Projection", 2112, "GEOGCS[\"WGS 84\"]"}};
+  const std::string data = EncodeLas(spec);
+  // Changes in the header's first 400 bytes, where they matter most, and anywhere.
+  const fs::path f = dir / "f.las";
+  const int errors = test::FuzzBytes(f, data, 1000, f, SfmFormat::kLas, 480) +
+                     test::FuzzBytes(f, data, 1000, f, SfmFormat::kLas);
+  EXPECT_GT(errors, 50);
+}
+
 TEST(LasErrors, PointCountDisagreesWithFileSize) {
   TempDir dir;
   LasSpec spec;

@@ -286,6 +286,12 @@ TEST(OpenMvgReader, DetectedByContentUnderAnyName) {
   EXPECT_EQ(ReadReconstruction(dir / "model.json", SfmFormat::kAuto).images.size(), 2u);
 }
 
+TEST(OpenMvgErrors, RandomStructureChangesNeverCrash) {
+  TempDir dir;
+  EXPECT_GT(test::FuzzJson(MakeFixture().doc, dir / "sfm_data.json", 600, SfmFormat::kOpenMvg),
+            300);
+}
+
 TEST(OpenMvgErrors, MissingKeysAndBadValues) {
   TempDir dir;
   const fs::path path = dir / "sfm_data.json";

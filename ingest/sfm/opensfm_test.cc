@@ -230,6 +230,13 @@ TEST(OpenSfmReader, CameraModels) {
   EXPECT_FALSE(r.images[0].gps_lat_lon_alt.has_value());
 }
 
+TEST(OpenSfmErrors, RandomStructureChangesNeverCrash) {
+  TempDir dir;
+  Json doc = Json::parse(test::ReadFile(kBerlin));
+  doc[0]["points"] = Json::object({{"1", doc[0]["points"]["1"]}, {"2", doc[0]["points"]["2"]}});
+  EXPECT_GT(test::FuzzJson(doc, dir / "reconstruction.json", 600, SfmFormat::kOpenSfm), 100);
+}
+
 TEST(OpenSfmErrors, BadFiles) {
   TempDir dir;
   const fs::path path = dir / "reconstruction.json";

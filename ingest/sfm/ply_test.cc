@@ -281,6 +281,19 @@ TEST(PlyErrors, TruncatedFiles) {
                         (dir / "cut.ply").string()));
 }
 
+TEST(PlyErrors, RandomByteChangesNeverCrash) {
+  TempDir dir;
+  int errors = 0;
+  for (Encoding enc : {Encoding::kAscii, Encoding::kLittle, Encoding::kBig}) {
+    PlyOptions o;
+    o.encoding = enc;
+    o.faces_before = true;
+    o.vertex_list = true;
+    errors += test::FuzzBytes(dir / "f.ply", MakePly(20, o), 400, dir / "f.ply", SfmFormat::kPly);
+  }
+  EXPECT_GT(errors, 100);
+}
+
 TEST(PlyErrors, NanCoordinates) {
   TempDir dir;
   for (Encoding enc : {Encoding::kLittle, Encoding::kBig}) {

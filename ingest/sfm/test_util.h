@@ -11,6 +11,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -146,6 +148,77 @@ inline Reconstruction ReadFully(const fs::path& path, SfmFormat format = SfmForm
     while (r.points->Read(chunk, 1 << 16) > 0) chunk.clear();
   }
   return r;
+}
+
+// Rewrites `path` `iterations` times with a few random bytes of `original` (within its first
+// `region` bytes; 0: anywhere) replaced, with a fixed seed, and reads `read_path` fully each time:
+// the reader may accept the input or throw geolift::Error, but any other exception (or a crash,
+// under the sanitizers) fails the test. Returns how many reads failed.
+inline int FuzzBytes(const fs::path& path, const std::string& original, int iterations,
+                     const fs::path& read_path, SfmFormat format, size_t region = 0) {
+  uint32_t state = 12345;
+  auto next = [&] {
+    state = state * 1664525u + 1013904223u;
+    return state >> 8;
+  };
+  const size_t span = region == 0 ? original.size() : std::min(region, original.size());
+  int errors = 0;
+  for (int i = 0; i < iterations && span > 0; ++i) {
+    std::string data = original;
+    const int flips = 1 + static_cast<int>(next() % 4);
+    for (int f = 0; f < flips; ++f) data[next() % span] = static_cast<char>(next() & 0xff);
+    WriteFile(path, data);
+    try {
+      ReadFully(read_path, format);
+    } catch (const geolift::Error&) {
+      ++errors;
+    }
+  }
+  WriteFile(path, original);
+  return errors;
+}
+
+// Like FuzzBytes for JSON formats: replaces random nodes of `doc` (objects, arrays and leaves) by
+// values of other types or removes object members, writes it to `path` and reads it.
+inline int FuzzJson(const nlohmann::json& doc, const fs::path& path, int iterations,
+                    SfmFormat format) {
+  using Json = nlohmann::json;
+  std::vector<Json::json_pointer> nodes;
+  std::function<void(const Json&, const Json::json_pointer&)> collect =
+      [&](const Json& j, const Json::json_pointer& at) {
+        nodes.push_back(at);
+        if (j.is_object()) {
+          for (const auto& [key, value] : j.items()) collect(value, at / key);
+        } else if (j.is_array()) {
+          for (size_t i = 0; i < j.size(); ++i) collect(j[i], at / i);
+        }
+      };
+  collect(doc, Json::json_pointer());
+  const Json replacements[] = {
+      nullptr, "text", -1, 4294967295u, 1e300, Json::array(), Json::object(), Json::array({1, 2}),
+      true,    0.5};
+  uint32_t state = 777;
+  auto next = [&] {
+    state = state * 1664525u + 1013904223u;
+    return state >> 8;
+  };
+  int errors = 0;
+  for (int i = 0; i < iterations; ++i) {
+    Json mutated = doc;
+    const Json::json_pointer& at = nodes[1 + next() % (nodes.size() - 1)];
+    if (next() % 4 == 0 && mutated.at(at.parent_pointer()).is_object()) {
+      mutated.at(at.parent_pointer()).erase(at.back());
+    } else {
+      mutated.at(at) = replacements[next() % std::size(replacements)];
+    }
+    WriteFile(path, mutated.dump());
+    try {
+      ReadFully(path, format);
+    } catch (const geolift::Error&) {
+      ++errors;
+    }
+  }
+  return errors;
 }
 
 }  // namespace geolift::ingest::test

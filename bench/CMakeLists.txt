@@ -1,0 +1,4 @@
+# Benchmark helpers; the benchmarks themselves are the scripts beside this file.
+add_executable(geolift-bench-points make_points.cc)
+target_link_libraries(geolift-bench-points PRIVATE fmt::fmt)
+geolift_set_warnings(geolift-bench-points)

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Command (1): installs what is missing, builds, and runs the main job on the bundled examples with
+# geolift's embedded database ($GEOLIFT_HOME, default ~/.geolift). Safe to run again: every ingest
+# replaces its earlier copy.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/build.sh
+geolift=build/bin/geolift
+run() { echo "+ geolift $*" >&2; "$geolift" "$@"; }
+
+# The project: Dutch RD New, where both example sites lie.
+run init --crs EPSG:28992
+
+# Delft: the BGT map (12 layers) and a thinned copy of its AHN3 lidar (RD New + NAP heights).
+run ingest gis examples/delft/bgt/*.sqlite --replace
+run ingest sfm examples/delft/ahn3_thinned_1.las --name ahn3_delft_1 --crs EPSG:7415 --replace
+run ingest sfm examples/delft/ahn3_thinned_2.las --name ahn3_delft_2 --crs EPSG:7415 --replace
+
+# The synthetic campus: its map and its SfM reconstruction (COLMAP, in its own frame).
+run ingest gis examples/synthetic_campus/map.geojson --label-field class --height-field height_m --replace
+run ingest sfm examples/synthetic_campus/sfm --name synthetic_campus --replace
+
+run info
+echo >&2
+echo "The project database: psql \"\$($geolift db url)\"" >&2
