@@ -3,7 +3,9 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <fcntl.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -215,6 +217,19 @@ TEST(Cli, SigkillMidIngestLeavesTheDatabaseAsItWas) {
   EXPECT_EQ(db.Count("geolift.sfm_points"), 6'000'000);
 }
 
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
+  socklen_t len = sizeof(addr);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
+  close(fd);
+  return ntohs(addr.sin_port);
+}
+
 // The embedded cluster, in its own GEOLIFT_HOME: created on first use, socket only, not root.
 TEST(Cli, EmbeddedClusterLifecycle) {
   TempDir dir;
@@ -250,8 +265,26 @@ TEST(Cli, EmbeddedClusterLifecycle) {
   RunResult tables = RunProcess({"/usr/bin/psql", u, "-XAtc", "SELECT count(*) FROM labels"});
   EXPECT_EQ(tables.output, "6\n") << "search_path reaches the geolift schema: " << tables.output;
 
-  // Twice is harmless; stop stops.
+  // Twice is harmless.
   EXPECT_EQ(RunGeolift(unused, {"db", "start"}, env).exit_code, 0);
+
+  // TCP only when asked: restart on a free port with --tcp; the password URL works from psql.
+  ASSERT_EQ(RunGeolift(unused, {"db", "stop"}, env).exit_code, 0);
+  const int port = FreePort();
+  const CliResult tcp = RunGeolift(unused, {"db", "start", "--tcp", "--port", std::to_string(port)}, env);
+  ASSERT_EQ(tcp.exit_code, 0) << tcp.err;
+  const auto ts = nlohmann::json::parse(RunGeolift(unused, {"db", "status", "--json"}, env).out);
+  EXPECT_TRUE(ts["tcp"].get<bool>());
+  EXPECT_EQ(ts["port"], port);
+  std::string tcp_url = RunGeolift(unused, {"db", "url", "--tcp"}, env).out;
+  while (!tcp_url.empty() && tcp_url.back() == '\n') tcp_url.pop_back();
+  EXPECT_NE(tcp_url.find("localhost:" + std::to_string(port)), std::string::npos) << tcp_url;
+  RunResult over_tcp = RunProcess({"/usr/bin/psql", tcp_url, "-XAtc", "SHOW listen_addresses"});
+  EXPECT_EQ(over_tcp.output, "localhost\n") << over_tcp.output;
+  const std::string wrong = tcp_url.substr(0, tcp_url.find(':', 13) + 1) + "wrong@localhost:" + std::to_string(port) + "/geolift";
+  EXPECT_NE(RunProcess({"/usr/bin/psql", wrong, "-XAtc", "SELECT 1"}).exit_code, 0) << "a wrong password is refused";
+
+  // Stop stops; the next start is socket-only again.
   const CliResult stop = RunGeolift(unused, {"db", "stop"}, env);
   EXPECT_EQ(stop.exit_code, 0) << stop.err;
   const CliResult after = RunGeolift(unused, {"db", "status"}, env);
