@@ -1,6 +1,7 @@
 // Ingest of GIS layers against a real PostGIS server: the real Delft, TU Delft campus and DTCC data,
 // synthetic layers with known answers, and the bad-input corpora.
 #include <gtest/gtest.h>
+#include <gdal_utils.h>
 #include <ogrsf_frmts.h>
 
 #include <cstring>
@@ -418,6 +419,53 @@ TEST(GisIngest, UnknownFixedLabelIsRefused) {
   o.label = "bridge";
   const std::string message = IngestMustFail(db, o);
   EXPECT_NE(message.find("'bridge' is not in the label set"), std::string::npos) << message;
+}
+
+// Converts a vector file with GDAL's own translator (what `ogr2ogr -f FORMAT OUT IN` does).
+void Translate(const fs::path& in, const fs::path& out, const char* format, const char* layer_name) {
+  GDALAllRegister();
+  GDALDatasetH src = GDALOpenEx(in.c_str(), GDAL_OF_VECTOR, nullptr, nullptr, nullptr);
+  ASSERT_NE(src, nullptr);
+  const char* args[] = {"-f", format, "-nln", layer_name, nullptr};
+  GDALVectorTranslateOptions* options = GDALVectorTranslateOptionsNew(const_cast<char**>(args), nullptr);
+  const bool append = fs::exists(out);
+  GDALDatasetH dst = GDALVectorTranslate(append ? nullptr : out.c_str(), append ? GDALOpenEx(out.c_str(), GDAL_OF_VECTOR | GDAL_OF_UPDATE, nullptr, nullptr, nullptr) : nullptr, 1, &src, options, nullptr);
+  ASSERT_NE(dst, nullptr);
+  GDALClose(dst);
+  GDALVectorTranslateOptionsFree(options);
+  GDALClose(src);
+}
+
+TEST(GisIngest, FlatGeobufAndMultiLayerGeoPackageWithLayerSelection) {
+  TempDir dir;
+  WriteFile(dir / "a.geojson", GeoJson(Square(R"({"kind": "lawn"})", 0, 0, 10) + "," + Square(R"({"kind": "road"})", 10, 0, 10)));
+  WriteFile(dir / "b.geojson", GeoJson(Square(R"({"kind": "pond"})", 0, 20, 5)));
+  Translate(dir / "a.geojson", dir / "a.fgb", "FlatGeobuf", "a");
+  Translate(dir / "a.geojson", dir / "two.gpkg", "GPKG", "ground");
+  Translate(dir / "b.geojson", dir / "two.gpkg", "GPKG", "water_bodies");
+  TestDatabase db;
+  GisIngestOptions fgb = Options(dir / "a.fgb");
+  fgb.label_field = "kind";
+  const GisIngestReport r = Ingest(db, fgb);
+  EXPECT_EQ(r.layers[0].labels.at("plants"), 1);
+  EXPECT_EQ(r.layers[0].labels.at("pavement"), 1);
+  GisIngestOptions one = Options(dir / "two.gpkg");
+  one.layers = {"water_bodies"};
+  one.label_field = "kind";
+  const GisIngestReport w = Ingest(db, one);
+  ASSERT_EQ(w.layers.size(), 1u);
+  EXPECT_EQ(w.layers[0].labels.at("water"), 1);
+  GisIngestOptions missing = Options(dir / "two.gpkg");
+  missing.layers = {"nope"};
+  const std::string message = IngestMustFail(db, missing);
+  EXPECT_NE(message.find("no layer 'nope'"), std::string::npos) << message;
+  EXPECT_NE(message.find("ground"), std::string::npos) << "the message lists the layers: " << message;
+  GisIngestOptions all = Options(dir / "two.gpkg");
+  all.label_field = "kind";
+  all.replace = true;
+  const GisIngestReport both = Ingest(db, all);
+  EXPECT_EQ(both.layers.size(), 2u);
+  EXPECT_EQ(db.Count("geolift.layers"), 3) << "fgb + the gpkg's two layers (water_bodies replaced)";
 }
 
 // ---------------------------------------------------------------------------------------------------

@@ -294,6 +294,17 @@ TEST(SfmIngest, LidarSetsTheProjectCrsFromItsHorizontalPart) {
   EXPECT_EQ(db.Scalar("SELECT min(z) > -20 AND max(z) < 100 FROM geolift.sfm_points"), "t");
 }
 
+TEST(SfmIngest, DtccLidarInWebMercator) {
+  GEOLIFT_REQUIRE_SHARED_DATA("dtcc_minimal/pointcloud.las");
+  TestDatabase db;
+  SfmIngestOptions o = Options(SharedDataDir() / "dtcc_minimal/pointcloud.las", "dtcc");
+  o.crs = "EPSG:3857";
+  const SfmIngestReport r = Ingest(db, o);
+  EXPECT_EQ(r.points, 8148);
+  EXPECT_EQ(db.Scalar("SELECT crs FROM geolift.project"), "EPSG:3857");
+  EXPECT_EQ(db.Count("geolift.sfm_points"), 8148);
+}
+
 TEST(SfmIngest, NamesAndContentAreUniqueUnlessReplaced) {
   const synth::SynthScene scene = SmallCampus();
   TempDir dir;

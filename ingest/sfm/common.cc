@@ -114,19 +114,26 @@ ChunkedFile::ChunkedFile(const fs::path& path, size_t chunk_bytes)
   size_ = fs::file_size(path, ec);
   if (ec) Fail("{}: cannot read its size: {}", path.string(), ec.message());
   // No larger than the file (small files are common in tests and tools), grown by Fill if needed.
-  buffer_.resize(static_cast<size_t>(std::clamp<uint64_t>(size_, 4096, chunk_bytes)));
+  capacity_ = static_cast<size_t>(std::clamp<uint64_t>(size_, 4096, chunk_bytes));
+  buffer_ = std::make_unique_for_overwrite<char[]>(capacity_);
 }
 
 size_t ChunkedFile::Fill(size_t min_bytes) {
   if (available() >= min_bytes || eof_) return available();
   if (begin_ > 0) {
-    std::memmove(buffer_.data(), buffer_.data() + begin_, available());
+    std::memmove(buffer_.get(), buffer_.get() + begin_, available());
     end_ -= begin_;
     begin_ = 0;
   }
-  if (buffer_.size() < min_bytes) buffer_.resize(std::max(min_bytes, 2 * buffer_.size()));
+  if (capacity_ < min_bytes) {
+    const size_t capacity = std::max(min_bytes, 2 * capacity_);
+    auto larger = std::make_unique_for_overwrite<char[]>(capacity);
+    std::memcpy(larger.get(), buffer_.get(), end_);
+    buffer_ = std::move(larger);
+    capacity_ = capacity;
+  }
   while (end_ < min_bytes && !eof_) {
-    const size_t n = std::fread(buffer_.data() + end_, 1, buffer_.size() - end_, file_.get());
+    const size_t n = std::fread(buffer_.get() + end_, 1, capacity_ - end_, file_.get());
     if (n == 0) {
       if (std::ferror(file_.get())) {
         Fail("{}: read error at byte {}: {}", path_.string(), offset_ + available(),

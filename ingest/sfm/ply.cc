@@ -389,7 +389,7 @@ class PlyPointSource : public PointSource {
       if (element.count != 0 && bytes / element.count != *size) {
         Fail("{}: element {} is too large", name_, element.name);
       }
-      if (file_->offset() + bytes > file_->size()) {
+      if (bytes > file_->size() - std::min(file_->offset(), file_->size())) {
         Fail("{}: byte {}: the file ends inside the {} element ({} records of {} bytes declared)",
              name_, file_->size(), element.name, element.count, *size);
       }

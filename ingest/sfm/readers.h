@@ -72,7 +72,7 @@ class ChunkedFile {
   // Makes at least `min_bytes` available at data() unless the file ends first; reads a whole
   // chunk when it reads at all. Returns available().
   size_t Fill(size_t min_bytes);
-  const char* data() const { return buffer_.data() + begin_; }
+  const char* data() const { return buffer_.get() + begin_; }
   size_t available() const { return end_ - begin_; }
   void Consume(size_t bytes) {
     begin_ += bytes;
@@ -88,7 +88,8 @@ class ChunkedFile {
  private:
   fs::path path_;
   UniqueFile file_;
-  std::vector<char> buffer_;
+  std::unique_ptr<char[]> buffer_;  // not zero-filled
+  size_t capacity_ = 0;
   size_t begin_ = 0;
   size_t end_ = 0;
   uint64_t offset_ = 0;
