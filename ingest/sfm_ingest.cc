@@ -190,7 +190,7 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   report.name = options.name;
   report.format = rec.format;
   report.warnings = rec.warnings;
-  for (const auto& w : rec.warnings) spdlog::warn("{}: {}", options.path.string(), w);
+  for (const auto& w : rec.warnings) spdlog::warn("{}", w);  // readers name the file
   const std::string hash = Sha256OfFiles(rec.source_files);
   const std::string source = fs::absolute(options.path).lexically_normal().string();
 
