@@ -19,7 +19,7 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
 include(GeoliftHelpers)
 
 # Every dependency comes from Debian 12 packages (scripts/install-deps.sh) through its real CMake config,
-# or pkg-config where the package ships no config (GeographicLib).
+# or pkg-config where the package ships no config (GeographicLib, xxHash).
 find_package(PkgConfig REQUIRED)
 find_package(Threads REQUIRED)
 find_package(GDAL CONFIG REQUIRED)
@@ -35,8 +35,8 @@ find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(yaml-cpp CONFIG REQUIRED)
 find_package(spdlog CONFIG REQUIRED)
 find_package(fmt CONFIG REQUIRED)
-find_package(OpenSSL REQUIRED)
 pkg_check_modules(GeographicLib REQUIRED IMPORTED_TARGET geographiclib)
+pkg_check_modules(xxHash REQUIRED IMPORTED_TARGET libxxhash)
 
 if(GEOLIFT_BUILD_TESTS)
   find_package(GTest CONFIG REQUIRED)

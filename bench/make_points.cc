@@ -1,7 +1,7 @@
 // Writes the same N synthetic SfM-like points three ways, for the ingest benchmark:
-//   OUT.ply  binary little-endian PLY (x, y, z double; red, green, blue uchar) for `geolift ingest sfm`
-//   OUT.csv  CSV of the columns geolift's point partition receives (point_id,x,y,z,rgb) for psql \copy
-//   OUT.bin  PostgreSQL binary COPY of the same columns for psql \copy (FORMAT binary)
+//   OUT.ply  binary little-endian PLY (x, y, z double; red, green, blue uchar) for `geolift ingest
+//   sfm` OUT.csv  CSV of the columns geolift's point partition receives (point_id,x,y,z,rgb) for
+//   psql \copy OUT.bin  PostgreSQL binary COPY of the same columns for psql \copy (FORMAT binary)
 // Usage: geolift-bench-points N OUT
 #include <fmt/format.h>
 

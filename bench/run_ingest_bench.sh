@@ -35,17 +35,28 @@ bgt=("$data"/delft/bgt_sqlite/*.sqlite)
 campus="$data/tudcampus/tudcampus.geojson"
 
 declare -A result
-time_trials() {  # time_trials KEY N PREPARE_FN RUN_FN
-  local key=$1 n=$2 prep=$3 run=$4 times=()
+# time_trials N KEY:PREPARE:RUN ... — runs the variants interleaved (trial 1 of each, then trial 2 of
+# each, ...) so that drifts of this noisy machine hit them alike; each trial starts after `sync` so
+# that no variant pays for another's dirty pages. Stores the median per KEY.
+time_trials() {
+  local n=$1; shift
+  declare -A times
   for ((i = 0; i < n; i++)); do
-    $prep
-    local t0; t0=$(now)
-    $run
-    local t1; t1=$(now)
-    times+=("$(awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.3f", b - a}')")
+    for spec in "$@"; do
+      IFS=: read -r key prep run <<<"$spec"
+      $prep
+      sync
+      local t0; t0=$(now)
+      $run
+      local t1; t1=$(now)
+      times[$key]+="$(awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.3f", b - a}') "
+    done
   done
-  result[$key]=$(printf '%s\n' "${times[@]}" | median)
-  echo "$key: ${result[$key]} s (median of $n: ${times[*]})" >&2
+  for spec in "$@"; do
+    IFS=: read -r key prep run <<<"$spec"
+    result[$key]=$(printf '%s\n' ${times[$key]} | median)
+    echo "$key: ${result[$key]} s (median of $n: ${times[$key]})" >&2
+  done
 }
 
 # --- Layers ----------------------------------------------------------------------------------------
@@ -61,12 +72,11 @@ run_geolift_layers_each() {
 }
 run_ogr2ogr_layers() {
   for f in "${bgt[@]}" "$campus"; do
-    PG_USE_COPY=YES ogr2ogr -f PostgreSQL "PG:$(db_url bench)" "$f" -lco SCHEMA=geolift -overwrite -q
+    PG_USE_COPY=YES ogr2ogr -f PostgreSQL "PG:$(db_url bench)" "$f" -lco SCHEMA=geolift -nlt PROMOTE_TO_MULTI -overwrite -q
   done
 }
-time_trials layers_geolift "$trials" prep_geolift run_geolift_layers
-time_trials layers_geolift_each "$trials" prep_geolift run_geolift_layers_each
-time_trials layers_ogr2ogr "$trials" prep_postgis run_ogr2ogr_layers
+time_trials "$trials" layers_geolift:prep_geolift:run_geolift_layers \
+  layers_geolift_each:prep_geolift:run_geolift_layers_each layers_ogr2ogr:prep_postgis:run_ogr2ogr_layers
 
 # --- Points ----------------------------------------------------------------------------------------
 for n in 1000000 10000000; do
@@ -81,9 +91,8 @@ for n in 1000000 10000000; do
   run_geolift_points() { "$geolift" --db "$(db_url bench)" -q ingest sfm "$pts.ply" --name bench >/dev/null; }
   run_psql_csv() { psql "$(db_url bench)" -XqAt -c "\\copy geolift.bench_points (point_id, x, y, z, rgb) FROM '$pts.csv' WITH (FORMAT csv)"; }
   run_psql_bin() { psql "$(db_url bench)" -XqAt -c "\\copy geolift.bench_points (point_id, x, y, z, rgb) FROM '$pts.bin' WITH (FORMAT binary)"; }
-  time_trials "points_${n}_geolift" "$t" prep_geolift run_geolift_points
-  time_trials "points_${n}_psql_csv" "$t" prep_table run_psql_csv
-  time_trials "points_${n}_psql_binary" "$t" prep_table run_psql_bin
+  time_trials "$t" "points_${n}_geolift:prep_geolift:run_geolift_points" \
+    "points_${n}_psql_csv:prep_table:run_psql_csv" "points_${n}_psql_binary:prep_table:run_psql_bin"
 done
 
 "$geolift" db stop >/dev/null

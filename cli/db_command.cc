@@ -23,8 +23,9 @@ bool ExternalDatabase(const Context& ctx) {
 
 int RunStart(const Context& ctx, const DbOptions& options) {
   if (ExternalDatabase(ctx)) {
-    FailUsage("--db or GEOLIFT_DB names an external database; 'geolift db start' manages only the "
-              "embedded one");
+    FailUsage(
+        "--db or GEOLIFT_DB names an external database; 'geolift db start' manages only the "
+        "embedded one");
   }
   sql::EmbeddedCluster cluster(sql::DefaultGeoliftHome());
   const bool was_running = cluster.Status().running;
@@ -76,7 +77,8 @@ int RunStatus(const Context& ctx, const DbOptions& options) {
             << (s.tcp ? " (and TCP on localhost)" : " (no TCP)") << "\n"
             << "url:       " << cluster.Url() << "\n"
             << "log:       " << cluster.log_file().string() << "\n";
-  if (ExternalDatabase(ctx)) std::cout << "note:      --db/GEOLIFT_DB is set; commands use that database\n";
+  if (ExternalDatabase(ctx))
+    std::cout << "note:      --db/GEOLIFT_DB is set; commands use that database\n";
   return s.running ? 0 : 1;
 }
 
@@ -99,7 +101,8 @@ void RegisterDbCommands(CLI::App& app, Context& ctx) {
       "db", "Manage geolift's embedded PostgreSQL + PostGIS cluster (under $GEOLIFT_HOME)");
   db->require_subcommand(1);
   db->footer(
-      "\nThe cluster lives in $GEOLIFT_HOME (default ~/.geolift): pgdata/ (data), run/ (unix socket),\n"
+      "\nThe cluster lives in $GEOLIFT_HOME (default ~/.geolift): pgdata/ (data), run/ (unix "
+      "socket),\n"
       "log/postgres.log. It listens on the socket only; 'db start --tcp' adds localhost:PORT with\n"
       "the password kept in $GEOLIFT_HOME/password. As root, the server runs as the OS user\n"
       "'postgres' (or $GEOLIFT_SERVER_USER). Commands start it on demand.\n\n"
@@ -108,19 +111,25 @@ void RegisterDbCommands(CLI::App& app, Context& ctx) {
 
   CLI::App* start = db->add_subcommand("start", "Create (first time) and start the cluster");
   start->add_flag("--tcp", options->tcp, "Also listen on localhost:PORT (password authentication)");
-  start->add_option("--port", options->port, "Port for the socket name and TCP")->capture_default_str();
-  start->callback([&ctx, options] { ctx.action = [&ctx, options] { return RunStart(ctx, *options); }; });
+  start->add_option("--port", options->port, "Port for the socket name and TCP")
+      ->capture_default_str();
+  start->callback(
+      [&ctx, options] { ctx.action = [&ctx, options] { return RunStart(ctx, *options); }; });
 
   CLI::App* stop = db->add_subcommand("stop", "Stop the cluster (open transactions roll back)");
   stop->callback([&ctx] { ctx.action = [&ctx] { return RunStop(ctx); }; });
 
-  CLI::App* status = db->add_subcommand("status", "Say whether the cluster runs, where, as whom (exit 1 if not running)");
+  CLI::App* status = db->add_subcommand(
+      "status", "Say whether the cluster runs, where, as whom (exit 1 if not running)");
   status->add_flag("--json", options->json, "Machine-readable output");
-  status->callback([&ctx, options] { ctx.action = [&ctx, options] { return RunStatus(ctx, *options); }; });
+  status->callback(
+      [&ctx, options] { ctx.action = [&ctx, options] { return RunStatus(ctx, *options); }; });
 
-  CLI::App* url = db->add_subcommand("url", "Print a connection URL for psql, QGIS or libpq (starts the cluster)");
+  CLI::App* url = db->add_subcommand(
+      "url", "Print a connection URL for psql, QGIS or libpq (starts the cluster)");
   url->add_flag("--tcp", options->tcp, "The TCP URL with the password (after 'db start --tcp')");
-  url->callback([&ctx, options] { ctx.action = [&ctx, options] { return RunUrl(ctx, *options); }; });
+  url->callback(
+      [&ctx, options] { ctx.action = [&ctx, options] { return RunUrl(ctx, *options); }; });
 }
 
 }  // namespace geolift::cli

@@ -10,8 +10,9 @@ void RegisterInfoCommand(CLI::App& app, Context& ctx) {
   auto json = std::make_shared<bool>(false);
   CLI::App* info = app.add_subcommand(
       "info", "Show the project: CRS, layers, features per label, reconstructions");
-  info->add_flag("--json", *json,
-                 "Stable JSON for scripts: {crs, origin, features, labels, layers, reconstructions}");
+  info->add_flag(
+      "--json", *json,
+      "Stable JSON for scripts: {crs, origin, features, labels, layers, reconstructions}");
   info->callback([&ctx, json] {
     ctx.action = [&ctx, json] {
       sql::Connection conn = ctx.Connect();

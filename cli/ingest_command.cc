@@ -22,17 +22,15 @@ struct GisCommandOptions {
 };
 
 nlohmann::json ReportJson(const ingest::LayerIngestReport& r) {
-  nlohmann::json j = {{"source", r.source},
-                      {"layer", r.layer},
-                      {"layer_id", r.layer_id},
-                      {"features", r.features},
-                      {"skipped", r.skipped},
-                      {"repaired_ids", r.repaired_ids},
-                      {"labels", r.labels},
-                      {"unmapped_values", r.unmapped_values},
+  nlohmann::json j = {{"source", r.source},        {"layer", r.layer},
+                      {"layer_id", r.layer_id},    {"features", r.features},
+                      {"skipped", r.skipped},      {"repaired_ids", r.repaired_ids},
+                      {"labels", r.labels},        {"unmapped_values", r.unmapped_values},
                       {"label_rule", r.label_rule}};
-  j["reprojected_from"] = r.reprojected_from ? nlohmann::json(*r.reprojected_from) : nlohmann::json();
-  j["replaced_layer_id"] = r.replaced_layer_id ? nlohmann::json(*r.replaced_layer_id) : nlohmann::json();
+  j["reprojected_from"] =
+      r.reprojected_from ? nlohmann::json(*r.reprojected_from) : nlohmann::json();
+  j["replaced_layer_id"] =
+      r.replaced_layer_id ? nlohmann::json(*r.replaced_layer_id) : nlohmann::json();
   return j;
 }
 
@@ -48,13 +46,15 @@ void PrintLayerReport(const ingest::LayerIngestReport& r) {
   }
   if (!r.repaired_ids.empty()) {
     std::cout << fmt::format("  repaired {} invalid polygon(s):", r.repaired_ids.size());
-    for (size_t i = 0; i < r.repaired_ids.size() && i < 20; ++i) std::cout << " " << r.repaired_ids[i];
+    for (size_t i = 0; i < r.repaired_ids.size() && i < 20; ++i)
+      std::cout << " " << r.repaired_ids[i];
     if (r.repaired_ids.size() > 20) std::cout << " ...";
     std::cout << "\n";
   }
   if (!r.unmapped_values.empty()) {
     std::cout << "  unmapped values (labelled unknown):";
-    for (const auto& [value, n] : r.unmapped_values) std::cout << fmt::format(" '{}' x{}", value, n);
+    for (const auto& [value, n] : r.unmapped_values)
+      std::cout << fmt::format(" '{}' x{}", value, n);
     std::cout << "\n";
   }
 }
@@ -95,7 +95,9 @@ int RunIngestGis(const Context& ctx, GisCommandOptions& o) {
     }
   }
   if (o.json) {
-    PrintJson({{"crs", reports.empty() ? "" : reports.back().project_crs}, {"layers", all}, {"features", total}});
+    PrintJson({{"crs", reports.empty() ? "" : reports.back().project_crs},
+               {"layers", all},
+               {"features", total}});
   } else {
     std::cout << fmt::format("ingested {} features into project {}\n", total,
                              reports.empty() ? "" : reports.back().project_crs);
@@ -123,7 +125,8 @@ int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
   const ingest::SfmIngestReport r = ingest::IngestSfm(conn, options);
   tx.Commit();
   // The whole command, connection and commit (the fsync of the new partition) included.
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (o.json) {
     PrintJson({{"name", r.name},
                {"id", r.recon_id},
@@ -137,12 +140,14 @@ int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
                {"warnings", r.warnings},
                {"seconds", seconds}});
   } else {
-    std::cout << fmt::format("{} ({}): {} cameras, {} images, {} points, {} observations{}{}\n", r.name,
-                             r.format, r.cameras, r.images, r.points, r.observations,
-                             r.crs ? " in " + *r.crs : std::string(" in its own frame"),
-                             r.replaced_id ? fmt::format(" (replaced reconstruction {})", *r.replaced_id) : "");
+    std::cout << fmt::format(
+        "{} ({}): {} cameras, {} images, {} points, {} observations{}{}\n", r.name, r.format,
+        r.cameras, r.images, r.points, r.observations,
+        r.crs ? " in " + *r.crs : std::string(" in its own frame"),
+        r.replaced_id ? fmt::format(" (replaced reconstruction {})", *r.replaced_id) : "");
     if (r.points >= 100000 && seconds > 0) {
-      std::cout << fmt::format("  {:.2f} s, {:.2f} M points/s\n", seconds, r.points / seconds / 1e6);
+      std::cout << fmt::format("  {:.2f} s, {:.2f} M points/s\n", seconds,
+                               r.points / seconds / 1e6);
     } else {
       std::cout << fmt::format("  {:.2f} s\n", seconds);
     }
@@ -153,44 +158,72 @@ int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
 }  // namespace
 
 void RegisterIngestCommands(CLI::App& app, Context& ctx) {
-  CLI::App* ingest = app.add_subcommand("ingest", "Bring GIS layers or SfM reconstructions / point clouds into the project");
+  CLI::App* ingest = app.add_subcommand(
+      "ingest", "Bring GIS layers or SfM reconstructions / point clouds into the project");
   ingest->require_subcommand(1);
 
   auto gis = std::make_shared<GisCommandOptions>();
-  CLI::App* g = ingest->add_subcommand("gis", "Ingest polygon layers from any OGR source (Shapefile, GeoJSON, GeoPackage, SQLite, FlatGeobuf, ...)");
-  g->add_option("FILE", gis->files, "Vector source(s); all in one transaction")->required()->check(CLI::ExistingPath);
+  CLI::App* g = ingest->add_subcommand("gis",
+                                       "Ingest polygon layers from any OGR source (Shapefile, "
+                                       "GeoJSON, GeoPackage, SQLite, FlatGeobuf, ...)");
+  g->add_option("FILE", gis->files, "Vector source(s); all in one transaction")
+      ->required()
+      ->check(CLI::ExistingPath);
   g->add_option("--layer", gis->layers, "Only this layer (repeatable); default all layers");
-  g->add_option("--label-field", gis->label_field, "Attribute whose values give the label (through --label-map and the default synonyms)");
-  g->add_option("--label", gis->label, "One label for every feature (unknown, building, plants, pavement, water, sky, ...)");
-  g->add_option("--label-map", gis->label_map, "YAML mapping field values to labels (may add new labels)")->check(CLI::ExistingFile);
-  g->add_option("--height-field", gis->height_field, "Numeric attribute with the feature's height in metres");
-  g->add_option("--id-field", gis->id_field, "Attribute with a unique source id (default: the OGR feature id)");
-  g->add_option("--crs", gis->crs, "CRS of a source that declares none, as EPSG:N (overrides a declared one)");
-  g->add_flag("--replace", gis->ingest.replace, "Swap an earlier ingest of the same layer (same content, or same file and layer name)");
+  g->add_option(
+      "--label-field", gis->label_field,
+      "Attribute whose values give the label (through --label-map and the default synonyms)");
+  g->add_option(
+      "--label", gis->label,
+      "One label for every feature (unknown, building, plants, pavement, water, sky, ...)");
+  g->add_option("--label-map", gis->label_map,
+                "YAML mapping field values to labels (may add new labels)")
+      ->check(CLI::ExistingFile);
+  g->add_option("--height-field", gis->height_field,
+                "Numeric attribute with the feature's height in metres");
+  g->add_option("--id-field", gis->id_field,
+                "Attribute with a unique source id (default: the OGR feature id)");
+  g->add_option("--crs", gis->crs,
+                "CRS of a source that declares none, as EPSG:N (overrides a declared one)");
+  g->add_flag(
+      "--replace", gis->ingest.replace,
+      "Swap an earlier ingest of the same layer (same content, or same file and layer name)");
   g->add_flag("--json", gis->json, "Print the report as JSON");
   g->footer(
-      "\nLabels: without --label-field or --label, the layer name (then the file name) goes through the\n"
+      "\nLabels: without --label-field or --label, the layer name (then the file name) goes "
+      "through the\n"
       "synonyms: pand/buildingpart -> building, wegdeel/trafficarea/road/sidewalk -> pavement,\n"
-      "begroeidterreindeel/plantcover/lawn/grass -> plants, waterdeel/pond -> water. Values no rule\n"
+      "begroeidterreindeel/plantcover/lawn/grass -> plants, waterdeel/pond -> water. Values no "
+      "rule\n"
       "maps become 'unknown' and are counted in the report.\n"
-      "Geometry: polygons and multipolygons are stored in the project CRS (reprojected as needed);\n"
+      "Geometry: polygons and multipolygons are stored in the project CRS (reprojected as "
+      "needed);\n"
       "other types are counted and skipped; invalid polygons are repaired and reported.\n\n"
-      "  geolift ingest gis campus.gpkg --layer landuse --label-field class --label-map labels.yaml\n"
+      "  geolift ingest gis campus.gpkg --layer landuse --label-field class --label-map "
+      "labels.yaml\n"
       "  geolift ingest gis footprints.geojson --label building --height-field height");
   g->callback([&ctx, gis] { ctx.action = [&ctx, gis] { return RunIngestGis(ctx, *gis); }; });
 
   auto sfm = std::make_shared<SfmCommandOptions>();
-  CLI::App* s = ingest->add_subcommand("sfm", "Ingest an SfM reconstruction (COLMAP, OpenMVG, OpenSfM, Bundler) or a point cloud (PLY, LAS)");
+  CLI::App* s = ingest->add_subcommand("sfm",
+                                       "Ingest an SfM reconstruction (COLMAP, OpenMVG, OpenSfM, "
+                                       "Bundler) or a point cloud (PLY, LAS)");
   s->add_option("PATH", sfm->path, "Model directory or file")->required()->check(CLI::ExistingPath);
-  s->add_option("--name", sfm->name, "Name of the reconstruction in the project (unique)")->required();
-  s->add_option("--format", sfm->format, "colmap|openmvg|opensfm|bundler|ply|las (default: detected)")
+  s->add_option("--name", sfm->name, "Name of the reconstruction in the project (unique)")
+      ->required();
+  s->add_option("--format", sfm->format,
+                "colmap|openmvg|opensfm|bundler|ply|las (default: detected)")
       ->check(CLI::IsMember({"auto", "colmap", "openmvg", "opensfm", "bundler", "ply", "las"}));
-  s->add_option("--crs", sfm->crs, "The cloud is already in map coordinates of this CRS (lidar), e.g. EPSG:7415");
-  s->add_flag("--replace", sfm->replace, "Swap an earlier reconstruction of the same name or content");
+  s->add_option("--crs", sfm->crs,
+                "The cloud is already in map coordinates of this CRS (lidar), e.g. EPSG:7415");
+  s->add_flag("--replace", sfm->replace,
+              "Swap an earlier reconstruction of the same name or content");
   s->add_flag("--json", sfm->json, "Print the report as JSON");
   s->footer(
-      "\nCOLMAP: a sparse model directory (cameras/images/points3D, .bin or .txt). OpenMVG: sfm_data.json.\n"
-      "OpenSfM: reconstruction.json (its reference_lla is kept). Bundler: bundle.out with list.txt.\n"
+      "\nCOLMAP: a sparse model directory (cameras/images/points3D, .bin or .txt). OpenMVG: "
+      "sfm_data.json.\n"
+      "OpenSfM: reconstruction.json (its reference_lla is kept). Bundler: bundle.out with "
+      "list.txt.\n"
       "PLY (ascii/binary) and LAS 1.2-1.4 (uncompressed) load as point-only reconstructions.\n\n"
       "  geolift ingest sfm sparse/0 --name campus_sfm\n"
       "  geolift ingest sfm tile.las --name ahn3 --crs EPSG:7415");

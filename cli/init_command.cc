@@ -51,9 +51,11 @@ void RegisterInitCommand(CLI::App& app, Context& ctx) {
       ->delimiter(',')
       ->expected(2, 3);
   init->footer(
-      "\nWithout init, the first ingested layer sets the project CRS (a geographic layer picks its\n"
+      "\nWithout init, the first ingested layer sets the project CRS (a geographic layer picks "
+      "its\n"
       "UTM zone). Running init again with the same CRS is harmless; another CRS is refused.");
-  init->callback([&ctx, options] { ctx.action = [&ctx, options] { return RunInit(ctx, *options); }; });
+  init->callback(
+      [&ctx, options] { ctx.action = [&ctx, options] { return RunInit(ctx, *options); }; });
 }
 
 }  // namespace geolift::cli

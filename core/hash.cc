@@ -1,8 +1,7 @@
 #include "core/hash.h"
 
-#include <openssl/evp.h>
+#include <xxhash.h>
 
-#include <array>
 #include <cstdio>
 #include <memory>
 
@@ -11,60 +10,59 @@
 namespace geolift {
 namespace {
 
-struct MdCtxDeleter {
-  void operator()(EVP_MD_CTX* ctx) const { EVP_MD_CTX_free(ctx); }
+struct StateDeleter {
+  void operator()(XXH3_state_t* state) const { XXH3_freeState(state); }
 };
 struct FileCloser {
   void operator()(std::FILE* f) const { std::fclose(f); }
 };
 
-class Sha256 {
+class Hasher {
  public:
-  Sha256() : ctx_(EVP_MD_CTX_new()) {
-    if (!ctx_ || EVP_DigestInit_ex(ctx_.get(), EVP_sha256(), nullptr) != 1) {
-      Fail("cannot initialise SHA-256");
-    }
+  Hasher() : state_(XXH3_createState()) {
+    if (!state_ || XXH3_128bits_reset(state_.get()) != XXH_OK)
+      Fail("cannot initialise the content hash");
   }
-  void Update(const void* data, size_t size) { EVP_DigestUpdate(ctx_.get(), data, size); }
+  void Update(const void* data, size_t size) { XXH3_128bits_update(state_.get(), data, size); }
   std::string HexDigest() {
-    std::array<unsigned char, EVP_MAX_MD_SIZE> digest{};
-    unsigned int size = 0;
-    EVP_DigestFinal_ex(ctx_.get(), digest.data(), &size);
+    XXH128_canonical_t canonical;
+    XXH128_canonicalFromHash(&canonical, XXH3_128bits_digest(state_.get()));
     static constexpr char kHex[] = "0123456789abcdef";
-    std::string out;
-    for (unsigned int i = 0; i < size; ++i) {
-      out.push_back(kHex[digest[i] >> 4]);
-      out.push_back(kHex[digest[i] & 15]);
+    std::string out = "xxh128:";
+    for (unsigned char byte : canonical.digest) {
+      out.push_back(kHex[byte >> 4]);
+      out.push_back(kHex[byte & 15]);
     }
     return out;
   }
 
  private:
-  std::unique_ptr<EVP_MD_CTX, MdCtxDeleter> ctx_;
+  std::unique_ptr<XXH3_state_t, StateDeleter> state_;
 };
 
 }  // namespace
 
-std::string Sha256OfFiles(const std::vector<std::filesystem::path>& files) {
-  Sha256 sha;
+std::string ContentHashOfFiles(const std::vector<std::filesystem::path>& files) {
+  Hasher hasher;
   std::vector<char> buffer(1 << 20);
   for (const auto& path : files) {
     std::unique_ptr<std::FILE, FileCloser> f(std::fopen(path.c_str(), "rb"));
     if (!f) Fail("{}: cannot be read", path.string());
     std::error_code ec;
     const uint64_t size = std::filesystem::file_size(path, ec);
-    sha.Update(&size, sizeof(size));
+    hasher.Update(&size, sizeof(size));
     size_t n;
-    while ((n = std::fread(buffer.data(), 1, buffer.size(), f.get())) > 0) sha.Update(buffer.data(), n);
+    while ((n = std::fread(buffer.data(), 1, buffer.size(), f.get())) > 0)
+      hasher.Update(buffer.data(), n);
     if (std::ferror(f.get())) Fail("{}: read error", path.string());
   }
-  return sha.HexDigest();
+  return hasher.HexDigest();
 }
 
-std::string Sha256OfBytes(std::string_view bytes) {
-  Sha256 sha;
-  sha.Update(bytes.data(), bytes.size());
-  return sha.HexDigest();
+std::string ContentHashOfBytes(std::string_view bytes) {
+  Hasher hasher;
+  hasher.Update(bytes.data(), bytes.size());
+  return hasher.HexDigest();
 }
 
 }  // namespace geolift

@@ -37,24 +37,96 @@ const std::unordered_map<std::string, std::string>& SynonymTable() {
     auto add = [&t](const char* label, std::initializer_list<const char*> words) {
       for (const char* w : words) t.emplace(w, label);
     };
-    add("building", {"building", "buildings", "bldg", "buildingpart", "building_part", "house", "houses",
-                     "roof", "pand", "panden", "gebouw", "overigbouwwerk", "bouwwerk", "hall", "dormitory"});
-    add("plants", {"plants", "plant", "lawn", "lawns", "grass", "grassland", "park", "parks",
-                   "vegetation", "tree", "trees", "forest", "wood", "woods", "garden", "gardens",
-                   "shrub", "shrubs", "bush", "bushes", "hedge", "green", "greenery", "meadow",
-                   "landscaping", "flowerbed", "planter", "plantcover", "begroeidterreindeel",
-                   "groenvoorziening", "gras", "grasland", "struiken", "bos", "houtwal"});
-    add("pavement",
-        {"pavement", "paved", "road", "roads", "roadway", "street", "streets", "sidewalk", "sidewalks",
-         "footway", "footpath", "path", "paths", "pathway", "walkway", "parking", "parkinglot",
-         "parking_lot", "plaza", "square", "firelane", "fire_lane", "driveway", "cycleway", "bikeway",
-         "highway", "lane", "asphalt", "concrete", "courtyard", "stairs", "steps", "ramp", "bridge",
-         "trafficarea", "auxiliarytrafficarea", "bridgeconstructionelement", "wegdeel",
-         "ondersteunendwegdeel", "onbegroeidterreindeel", "overbruggingsdeel", "verharding",
-         "rijbaan", "voetpad", "fietspad", "parkeervlak", "voetgangersgebied", "erf", "trap"});
-    add("water", {"water", "waterbody", "water_body", "river", "lake", "pond", "canal", "stream", "sea",
-                  "pool", "fountain", "waterway", "watercourse", "waterdeel", "ondersteunendwaterdeel",
-                  "watervlakte", "sloot", "gracht"});
+    add("building",
+        {"building", "buildings", "bldg", "buildingpart", "building_part", "house", "houses",
+         "roof", "pand", "panden", "gebouw", "overigbouwwerk", "bouwwerk", "hall", "dormitory"});
+    add("plants", {"plants",
+                   "plant",
+                   "lawn",
+                   "lawns",
+                   "grass",
+                   "grassland",
+                   "park",
+                   "parks",
+                   "vegetation",
+                   "tree",
+                   "trees",
+                   "forest",
+                   "wood",
+                   "woods",
+                   "garden",
+                   "gardens",
+                   "shrub",
+                   "shrubs",
+                   "bush",
+                   "bushes",
+                   "hedge",
+                   "green",
+                   "greenery",
+                   "meadow",
+                   "landscaping",
+                   "flowerbed",
+                   "planter",
+                   "plantcover",
+                   "begroeidterreindeel",
+                   "groenvoorziening",
+                   "gras",
+                   "grasland",
+                   "struiken",
+                   "bos",
+                   "houtwal"});
+    add("pavement", {"pavement",
+                     "paved",
+                     "road",
+                     "roads",
+                     "roadway",
+                     "street",
+                     "streets",
+                     "sidewalk",
+                     "sidewalks",
+                     "footway",
+                     "footpath",
+                     "path",
+                     "paths",
+                     "pathway",
+                     "walkway",
+                     "parking",
+                     "parkinglot",
+                     "parking_lot",
+                     "plaza",
+                     "square",
+                     "firelane",
+                     "fire_lane",
+                     "driveway",
+                     "cycleway",
+                     "bikeway",
+                     "highway",
+                     "lane",
+                     "asphalt",
+                     "concrete",
+                     "courtyard",
+                     "stairs",
+                     "steps",
+                     "ramp",
+                     "bridge",
+                     "trafficarea",
+                     "auxiliarytrafficarea",
+                     "bridgeconstructionelement",
+                     "wegdeel",
+                     "ondersteunendwegdeel",
+                     "onbegroeidterreindeel",
+                     "overbruggingsdeel",
+                     "verharding",
+                     "rijbaan",
+                     "voetpad",
+                     "fietspad",
+                     "parkeervlak",
+                     "voetgangersgebied",
+                     "erf",
+                     "trap"});
+    add("water", {"water", "waterbody", "water_body", "river", "lake", "pond", "canal", "stream",
+                  "sea", "pool", "fountain", "waterway", "watercourse", "waterdeel",
+                  "ondersteunendwaterdeel", "watervlakte", "sloot", "gracht"});
     add("sky", {"sky"});
     add("unknown", {"unknown"});
     return t;
@@ -96,22 +168,34 @@ std::array<uint8_t, 3> ColourForExtraLabel(int id) {
   const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
   double r = v, g = t, b = p;
   switch (sector) {
-    case 1: r = q, g = v, b = p; break;
-    case 2: r = p, g = v, b = t; break;
-    case 3: r = p, g = q, b = v; break;
-    case 4: r = t, g = p, b = v; break;
-    case 5: r = v, g = p, b = q; break;
-    default: break;
+    case 1:
+      r = q, g = v, b = p;
+      break;
+    case 2:
+      r = p, g = v, b = t;
+      break;
+    case 3:
+      r = p, g = q, b = v;
+      break;
+    case 4:
+      r = t, g = p, b = v;
+      break;
+    case 5:
+      r = v, g = p, b = q;
+      break;
+    default:
+      break;
   }
   auto to8 = [](double x) { return static_cast<uint8_t>(std::lround(x * 255)); };
   return {to8(r), to8(g), to8(b)};
 }
 
 bool IsValidLabelName(std::string_view name) {
-  if (name.empty() || name.size() > 63 || !std::islower(static_cast<unsigned char>(name[0]))) return false;
+  if (name.empty() || name.size() > 63 || !std::islower(static_cast<unsigned char>(name[0])))
+    return false;
   for (char c : name) {
-    if (!(std::islower(static_cast<unsigned char>(c)) || std::isdigit(static_cast<unsigned char>(c)) ||
-          c == '_' || c == '-'))
+    if (!(std::islower(static_cast<unsigned char>(c)) ||
+          std::isdigit(static_cast<unsigned char>(c)) || c == '_' || c == '-'))
       return false;
   }
   return true;

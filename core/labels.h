@@ -1,5 +1,5 @@
-// The semantic label set: the canonical labels of the paper, their legend colours, and the synonyms that
-// map map-attribute values and layer names onto them.
+// The semantic label set: the canonical labels of the paper, their legend colours, and the synonyms
+// that map map-attribute values and layer names onto them.
 #pragma once
 
 #include <array>
@@ -24,9 +24,9 @@ inline constexpr int kUnknownLabelId = 0;
 // Lower-case, trimmed, inner runs of white space folded to one space.
 std::string NormalizeLabelText(std::string_view text);
 
-// The canonical label a free-text value stands for ("Lawn" -> plants, "rijbaan lokale weg" -> pavement,
-// "bgt_pand" -> building), or nullopt when no synonym matches. The whole value is tried first, then its
-// words (split on anything not a letter or digit) in order.
+// The canonical label a free-text value stands for ("Lawn" -> plants, "rijbaan lokale weg" ->
+// pavement, "bgt_pand" -> building), or nullopt when no synonym matches. The whole value is tried
+// first, then its words (split on anything not a letter or digit) in order.
 std::optional<std::string> LabelFromSynonyms(std::string_view value);
 
 // A deterministic, distinct-enough colour for a label that a label map adds.

@@ -10,7 +10,8 @@ namespace {
 TEST(Labels, CanonicalSetWithThePapersLegend) {
   const auto& labels = CanonicalLabels();
   ASSERT_EQ(labels.size(), 6u);
-  const std::vector<std::string> names = {"unknown", "building", "plants", "pavement", "water", "sky"};
+  const std::vector<std::string> names = {"unknown",  "building", "plants",
+                                          "pavement", "water",    "sky"};
   for (size_t i = 0; i < labels.size(); ++i) {
     EXPECT_EQ(labels[i].id, static_cast<int>(i));
     EXPECT_EQ(labels[i].name, names[i]);
@@ -22,8 +23,10 @@ TEST(Labels, CanonicalSetWithThePapersLegend) {
 }
 
 TEST(Labels, SynonymsOfTheIssue) {
-  for (const char* v : {"lawn", "grass", "park", "vegetation", "tree"}) EXPECT_EQ(LabelFromSynonyms(v), "plants") << v;
-  for (const char* v : {"road", "roadway", "street", "sidewalk", "footway", "path", "parking", "plaza", "firelane"}) {
+  for (const char* v : {"lawn", "grass", "park", "vegetation", "tree"})
+    EXPECT_EQ(LabelFromSynonyms(v), "plants") << v;
+  for (const char* v : {"road", "roadway", "street", "sidewalk", "footway", "path", "parking",
+                        "plaza", "firelane"}) {
     EXPECT_EQ(LabelFromSynonyms(v), "pavement") << v;
   }
   EXPECT_EQ(LabelFromSynonyms("pand"), "building");

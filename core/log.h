@@ -11,7 +11,8 @@ enum class Verbosity { kQuiet, kNormal, kVerbose };
 void InitLogging(Verbosity verbosity);
 Verbosity CurrentVerbosity();
 
-// True when stderr is a terminal and the user did not ask for quiet: progress bars are drawn only then.
+// True when stderr is a terminal and the user did not ask for quiet: progress bars are drawn only
+// then.
 bool ShowProgress();
 
 }  // namespace geolift

@@ -87,8 +87,8 @@ RunResult RunProcess(const std::vector<std::string>& argv, const RunOptions& opt
   for (char** e = environ; e && *e; ++e) {
     const std::string entry(*e);
     const std::string name = entry.substr(0, entry.find('='));
-    const bool overridden =
-        std::any_of(overrides.begin(), overrides.end(), [&](const auto& p) { return p.first == name; });
+    const bool overridden = std::any_of(overrides.begin(), overrides.end(),
+                                        [&](const auto& p) { return p.first == name; });
     if (!overridden) env_strings.push_back(entry);
   }
   for (const auto& [name, entry] : overrides) {
@@ -104,7 +104,8 @@ RunResult RunProcess(const std::vector<std::string>& argv, const RunOptions& opt
   if (options.split_stderr && pipe2(err, O_CLOEXEC) != 0) Fail("pipe: {}", std::strerror(errno));
   const pid_t pid = fork();
   if (pid < 0) Fail("fork: {}", std::strerror(errno));
-  if (pid == 0) ExecChild(argv, options, out[1], options.split_stderr ? err[1] : out[1], envp.data());
+  if (pid == 0)
+    ExecChild(argv, options, out[1], options.split_stderr ? err[1] : out[1], envp.data());
   close(out[1]);
   if (options.split_stderr) close(err[1]);
 
@@ -123,7 +124,8 @@ RunResult RunProcess(const std::vector<std::string>& argv, const RunOptions& opt
       kill(pid, SIGKILL);
       break;
     }
-    const int ready = poll(pfds, options.split_stderr ? 2 : 1, static_cast<int>(std::min<long long>(left, 1000)));
+    const int ready =
+        poll(pfds, options.split_stderr ? 2 : 1, static_cast<int>(std::min<long long>(left, 1000)));
     if (ready < 0 && errno == EINTR) continue;
     if (ready <= 0) continue;
     for (int k = 0; k < 2; ++k) {

@@ -1,4 +1,5 @@
-// Running helper programs (initdb, pg_ctl) with their output captured, optionally as another OS user.
+// Running helper programs (initdb, pg_ctl) with their output captured, optionally as another OS
+// user.
 #pragma once
 
 #include <sys/types.h>
@@ -32,7 +33,7 @@ struct RunOptions {
 };
 
 struct RunResult {
-  int exit_code = -1;  // -1 when killed by a signal or the timeout
+  int exit_code = -1;        // -1 when killed by a signal or the timeout
   std::string output;        // stdout (and stderr unless split_stderr)
   std::string error_output;  // stderr with split_stderr
 };

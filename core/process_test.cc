@@ -27,8 +27,10 @@ TEST(Process, SplitsStderrWhenAsked) {
 TEST(Process, EnvironmentOverridesAndRemovals) {
   setenv("GEOLIFT_PROCESS_TEST_A", "parent", 1);
   RunOptions o;
-  o.env = {"GEOLIFT_PROCESS_TEST_B=first", "GEOLIFT_PROCESS_TEST_B=second", "GEOLIFT_PROCESS_TEST_A="};
-  RunResult r = RunProcess({"/bin/sh", "-c", "echo \"${GEOLIFT_PROCESS_TEST_A-unset}:$GEOLIFT_PROCESS_TEST_B\""}, o);
+  o.env = {"GEOLIFT_PROCESS_TEST_B=first", "GEOLIFT_PROCESS_TEST_B=second",
+           "GEOLIFT_PROCESS_TEST_A="};
+  RunResult r = RunProcess(
+      {"/bin/sh", "-c", "echo \"${GEOLIFT_PROCESS_TEST_A-unset}:$GEOLIFT_PROCESS_TEST_B\""}, o);
   EXPECT_EQ(r.output, "unset:second\n") << "the last entry wins; NAME= removes NAME";
 }
 

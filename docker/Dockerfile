@@ -19,7 +19,7 @@ RUN mkdir -p /etc/postgresql-common \
  && echo "create_main_cluster = false" > /etc/postgresql-common/createcluster.conf \
  && apt-get update \
  && apt-get install -y --no-install-recommends \
-      ca-certificates acl libgdal32 libpq5 libyaml-cpp0.7 libspdlog1.10 libfmt9 libssl3 \
+      ca-certificates acl libgdal32 libpq5 libyaml-cpp0.7 libspdlog1.10 libfmt9 libxxhash0 \
       postgresql-15 postgresql-15-postgis-3 postgresql-client-15 \
  && rm -rf /var/lib/apt/lists/*
 COPY --from=build /build/bin/geolift /usr/local/bin/geolift

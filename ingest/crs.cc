@@ -71,8 +71,7 @@ std::optional<int> HorizontalEpsg(const OGRSpatialReference& srs) {
   // Last resort: ask PROJ for an equivalent registered CRS (ESRI-flavoured .prj files).
   int count = 0;
   int* confidences = nullptr;
-  OGRSpatialReferenceH* matches =
-      horizontal->FindMatches(nullptr, &count, &confidences);
+  OGRSpatialReferenceH* matches = horizontal->FindMatches(nullptr, &count, &confidences);
   std::optional<int> found;
   for (int i = 0; i < count && !found; ++i) {
     if (confidences[i] >= 90) found = code_of(*OGRSpatialReference::FromHandle(matches[i]));
@@ -86,12 +85,17 @@ int UtmEpsgFor(double longitude_deg, double latitude_deg) {
   int zone = static_cast<int>(std::floor((longitude_deg + 180.0) / 6.0)) + 1;
   zone = std::clamp(zone, 1, 60);
   // The exceptions around Norway and Svalbard.
-  if (latitude_deg >= 56 && latitude_deg < 64 && longitude_deg >= 3 && longitude_deg < 12) zone = 32;
+  if (latitude_deg >= 56 && latitude_deg < 64 && longitude_deg >= 3 && longitude_deg < 12)
+    zone = 32;
   if (latitude_deg >= 72 && latitude_deg < 84) {
-    if (longitude_deg >= 0 && longitude_deg < 9) zone = 31;
-    else if (longitude_deg >= 9 && longitude_deg < 21) zone = 33;
-    else if (longitude_deg >= 21 && longitude_deg < 33) zone = 35;
-    else if (longitude_deg >= 33 && longitude_deg < 42) zone = 37;
+    if (longitude_deg >= 0 && longitude_deg < 9)
+      zone = 31;
+    else if (longitude_deg >= 9 && longitude_deg < 21)
+      zone = 33;
+    else if (longitude_deg >= 21 && longitude_deg < 33)
+      zone = 35;
+    else if (longitude_deg >= 33 && longitude_deg < 42)
+      zone = 37;
   }
   return (latitude_deg >= 0 ? 32600 : 32700) + zone;
 }
@@ -101,10 +105,11 @@ void CheckProjectEpsg(int epsg) {
   SrsPtr horizontal = CloneSrs(*srs);
   if (horizontal->IsCompound()) horizontal->StripVertical();
   if (horizontal->IsGeographic()) {
-    FailUsage("EPSG:{} is a geographic CRS (degrees); the project needs a projected, metric CRS "
-              "such as the UTM zone of the site (geolift picks one when the first layer is "
-              "geographic)",
-              epsg);
+    FailUsage(
+        "EPSG:{} is a geographic CRS (degrees); the project needs a projected, metric CRS "
+        "such as the UTM zone of the site (geolift picks one when the first layer is "
+        "geographic)",
+        epsg);
   }
   if (!horizontal->IsProjected()) FailUsage("EPSG:{} is not a projected CRS", epsg);
   const double metres_per_unit = horizontal->GetLinearUnits();
@@ -125,17 +130,19 @@ int ChooseProjectEpsg(const OGRSpatialReference& srs, double centre_x, double ce
     TransformPtr ct(OGRCreateCoordinateTransformation(horizontal.get(), wgs84.get()));
     if (ct) ct->Transform(1, &lon, &lat);
     if (!std::isfinite(lon) || !std::isfinite(lat) || std::abs(lat) > 84) {
-      Fail("{}: cannot pick a UTM zone for data centred at ({}, {}); give the project CRS with "
-           "geolift init --crs EPSG:N",
-           what, centre_x, centre_y);
+      Fail(
+          "{}: cannot pick a UTM zone for data centred at ({}, {}); give the project CRS with "
+          "geolift init --crs EPSG:N",
+          what, centre_x, centre_y);
     }
     return UtmEpsgFor(lon, lat);
   }
   const std::optional<int> epsg = HorizontalEpsg(*horizontal);
   if (!epsg) {
-    Fail("{}: its CRS has no EPSG code that geolift can use as the project CRS; set one with "
-         "geolift init --crs EPSG:N",
-         what);
+    Fail(
+        "{}: its CRS has no EPSG code that geolift can use as the project CRS; set one with "
+        "geolift init --crs EPSG:N",
+        what);
   }
   try {
     CheckProjectEpsg(*epsg);
@@ -150,7 +157,8 @@ std::string DescribeSrs(const OGRSpatialReference& srs) {
   const char* name = srs.GetAuthorityName(nullptr);
   const char* code = srs.GetAuthorityCode(nullptr);
   if (name && code) return std::string(name) + ":" + code;
-  if (auto epsg = HorizontalEpsg(srs); epsg && !srs.IsCompound()) return "EPSG:" + std::to_string(*epsg);
+  if (auto epsg = HorizontalEpsg(srs); epsg && !srs.IsCompound())
+    return "EPSG:" + std::to_string(*epsg);
   char* wkt = nullptr;
   srs.exportToWkt(&wkt);
   std::string out = wkt ? wkt : "unknown";

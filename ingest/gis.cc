@@ -45,7 +45,8 @@ DatasetPtr OpenVector(const fs::path& path) {
   InitGdal();
   if (!fs::exists(path)) Fail("{}: no such file", path.string());
   GdalErrorCapture capture;
-  DatasetPtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_VECTOR | GDAL_OF_READONLY | GDAL_OF_VERBOSE_ERROR));
+  DatasetPtr ds(
+      GDALDataset::Open(path.c_str(), GDAL_OF_VECTOR | GDAL_OF_READONLY | GDAL_OF_VERBOSE_ERROR));
   if (!ds) {
     const std::string why = capture.Failures();
     Fail("{}: not a vector dataset GDAL can read{}", path.string(),
@@ -167,7 +168,8 @@ nlohmann::json FieldValue(const OGRFeature& f, int i) {
       int n = 0;
       const double* values = f.GetFieldAsDoubleList(i, &n);
       nlohmann::json out = nlohmann::json::array();
-      for (int k = 0; k < n; ++k) out.push_back(std::isfinite(values[k]) ? nlohmann::json(values[k]) : nlohmann::json());
+      for (int k = 0; k < n; ++k)
+        out.push_back(std::isfinite(values[k]) ? nlohmann::json(values[k]) : nlohmann::json());
       return out;
     }
     case OFTStringList: {
@@ -177,7 +179,7 @@ nlohmann::json FieldValue(const OGRFeature& f, int i) {
     }
     case OFTBinary:
       return nullptr;  // not kept: binary blobs have no place in a JSON attribute
-    default:  // strings, dates, times
+    default:           // strings, dates, times
       return f.GetFieldAsString(i);
   }
 }
@@ -228,7 +230,8 @@ class Labeller {
         Fail("{} layer {}: no field '{}' to take labels from (fields: {})", path.string(),
              layer_name, *field, names.empty() ? "none" : names);
       }
-      report_.label_rule = "field " + *field + (map ? " through the label map" : " through the synonyms");
+      report_.label_rule =
+          "field " + *field + (map ? " through the label map" : " through the synonyms");
       return;
     }
     // Neither: the layer name, then the file name, through the synonyms.
@@ -258,7 +261,8 @@ class Labeller {
     if (cached == cache_.end()) {
       std::optional<std::string> label;
       if (map_) {
-        if (auto it = map_->value_to_label.find(key); it != map_->value_to_label.end()) label = it->second;
+        if (auto it = map_->value_to_label.find(key); it != map_->value_to_label.end())
+          label = it->second;
       }
       if (!label && (!map_ || map_->use_synonyms) && !key.empty()) label = LabelFromSynonyms(key);
       cached = cache_.emplace(key, label).first;
@@ -309,7 +313,8 @@ ProjectFrame EnsureProject(sql::Connection& conn, const OGRSpatialReference& lay
   if (layer.GetExtent(&env, TRUE) != OGRERR_NONE) {
     env.MinX = env.MaxX = env.MinY = env.MaxY = 0;
   }
-  const int epsg = ChooseProjectEpsg(layer_srs, (env.MinX + env.MaxX) / 2, (env.MinY + env.MaxY) / 2, what);
+  const int epsg =
+      ChooseProjectEpsg(layer_srs, (env.MinX + env.MaxX) / 2, (env.MinY + env.MaxY) / 2, what);
   InitProject(conn, epsg);
   created = true;
   spdlog::info("project CRS set to EPSG:{} from {}", epsg, what);
@@ -328,14 +333,17 @@ std::optional<int64_t> HandleEarlierIngest(sql::Connection& conn, const std::str
   if (same.Rows() == 0) return std::nullopt;
   if (!replace) {
     const bool same_content = same.Bool(0, 3);
-    Fail("{} layer {}: {} (layer id {}, from {}, ingested {} UTC); use --replace to swap it for "
-         "this one",
-         source, layer,
-         same_content ? "this content was ingested before" : "this file was ingested before with other content",
-         same.Int(0, 0), same.Text(0, 1), same.Text(0, 2));
+    Fail(
+        "{} layer {}: {} (layer id {}, from {}, ingested {} UTC); use --replace to swap it for "
+        "this one",
+        source, layer,
+        same_content ? "this content was ingested before"
+                     : "this file was ingested before with other content",
+        same.Int(0, 0), same.Text(0, 1), same.Text(0, 2));
   }
   const int64_t old_id = same.Int(0, 0);
-  for (int i = 0; i < same.Rows(); ++i) conn.Query("DELETE FROM layers WHERE id = $1", same.Int(i, 0));
+  for (int i = 0; i < same.Rows(); ++i)
+    conn.Query("DELETE FROM layers WHERE id = $1", same.Int(i, 0));
   return old_id;
 }
 
@@ -353,7 +361,8 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
     layer_srs = SrsFromUserText(*options.crs);
     if (const OGRSpatialReference* declared = layer.GetSpatialRef()) {
       if (!declared->IsSame(layer_srs.get())) {
-        spdlog::warn("{}: declares {}, taken as {} as --crs says", what, DescribeSrs(*declared), *options.crs);
+        spdlog::warn("{}: declares {}, taken as {} as --crs says", what, DescribeSrs(*declared),
+                     *options.crs);
       }
     }
   } else if (const OGRSpatialReference* declared = layer.GetSpatialRef()) {
@@ -369,7 +378,8 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
   TransformPtr to_project = MakeTransform(*layer_srs, *project.srs, what);
   if (to_project) report.reprojected_from = DescribeSrs(*layer_srs);
 
-  report.replaced_layer_id = HandleEarlierIngest(conn, hash, report.source, report.layer, options.replace);
+  report.replaced_layer_id =
+      HandleEarlierIngest(conn, hash, report.source, report.layer, options.replace);
 
   OGRFeatureDefn* defn = layer.GetLayerDefn();
   Labeller labeller(conn, options, label_map, report.layer, options.path, *defn, report);
@@ -398,10 +408,12 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
   report.layer_id = inserted.Int(0, 0);
 
   const GIntBig total = layer.GetFeatureCount(FALSE);
-  Progress progress("ingest " + report.layer, total > 0 ? static_cast<uint64_t>(total) : 0, "features");
-  sql::BinaryCopyWriter copy(conn,
-                             "COPY features (layer_id, source_id, label_id, source_label, height_m, "
-                             "attributes, geom) FROM STDIN (FORMAT binary)");
+  Progress progress("ingest " + report.layer, total > 0 ? static_cast<uint64_t>(total) : 0,
+                    "features");
+  sql::BinaryCopyWriter copy(
+      conn,
+      "COPY features (layer_id, source_id, label_id, source_label, height_m, "
+      "attributes, geom) FROM STDIN (FORMAT binary)");
   std::set<std::string> seen_ids;
   OGREnvelope extent;
   bool have_extent = false;
@@ -420,7 +432,8 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
     std::string source_id = std::to_string(feature->GetFID());
     if (id_index >= 0) {
       if (!feature->IsFieldSetAndNotNull(id_index)) {
-        Fail("{}: feature {} has no value in its id field {}", what, feature->GetFID(), *options.id_field);
+        Fail("{}: feature {} has no value in its id field {}", what, feature->GetFID(),
+             *options.id_field);
       }
       source_id = feature->GetFieldAsString(id_index);
     }
@@ -515,26 +528,31 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
       report.layer_id, report.features, skipped, static_cast<int64_t>(report.repaired_ids.size()),
       unmapped);
   if (have_extent) {
-    sql::EnsureProjectOrigin(conn, sql::RoundedOrigin(Eigen::Vector3d((extent.MinX + extent.MaxX) / 2,
-                                                                      (extent.MinY + extent.MaxY) / 2, 0)));
+    sql::EnsureProjectOrigin(
+        conn, sql::RoundedOrigin(Eigen::Vector3d((extent.MinX + extent.MaxX) / 2,
+                                                 (extent.MinY + extent.MaxY) / 2, 0)));
   }
   return report;
 }
 
 }  // namespace
 
-bool InitProject(sql::Connection& conn, int epsg, const std::optional<std::array<double, 3>>& origin) {
+bool InitProject(sql::Connection& conn, int epsg,
+                 const std::optional<std::array<double, 3>>& origin) {
   CheckProjectEpsg(epsg);
   if (auto existing = sql::LoadProject(conn)) {
     if (existing->srid != epsg) {
-      Fail("the project's CRS is already {}; a database holds one project (use another GEOLIFT_HOME "
-           "or --db for another)",
-           existing->crs);
+      Fail(
+          "the project's CRS is already {}; a database holds one project (use another GEOLIFT_HOME "
+          "or --db for another)",
+          existing->crs);
     }
     if (origin) {
-      if (existing->origin && (*existing->origin - Eigen::Vector3d((*origin)[0], (*origin)[1], (*origin)[2])).norm() > 1e-9) {
-        Fail("the project's origin is already ({}, {}, {})", existing->origin->x(), existing->origin->y(),
-             existing->origin->z());
+      if (existing->origin &&
+          (*existing->origin - Eigen::Vector3d((*origin)[0], (*origin)[1], (*origin)[2])).norm() >
+              1e-9) {
+        Fail("the project's origin is already ({}, {}, {})", existing->origin->x(),
+             existing->origin->y(), existing->origin->z());
       }
       sql::EnsureProjectOrigin(conn, Eigen::Vector3d((*origin)[0], (*origin)[1], (*origin)[2]));
     }
@@ -550,7 +568,8 @@ bool InitProject(sql::Connection& conn, int epsg, const std::optional<std::array
   CPLFree(wkt);
   CPLFree(proj4);
   sql::CreateProject(conn, epsg, wkt_text, proj4_text);
-  if (origin) sql::EnsureProjectOrigin(conn, Eigen::Vector3d((*origin)[0], (*origin)[1], (*origin)[2]));
+  if (origin)
+    sql::EnsureProjectOrigin(conn, Eigen::Vector3d((*origin)[0], (*origin)[1], (*origin)[2]));
   return true;
 }
 
@@ -561,12 +580,14 @@ GisIngestReport IngestGis(sql::Connection& conn, const GisIngestOptions& options
   if (label_map) {
     for (const std::string& extra : label_map->ExtraLabels()) {
       std::optional<std::array<uint8_t, 3>> colour;
-      if (auto c = label_map->new_label_colours.find(extra); c != label_map->new_label_colours.end()) colour = c->second;
+      if (auto c = label_map->new_label_colours.find(extra);
+          c != label_map->new_label_colours.end())
+        colour = c->second;
       sql::EnsureLabel(conn, extra, colour);
     }
   }
   DatasetPtr ds = OpenVector(options.path);
-  const std::string hash = Sha256OfFiles(SourceFiles(*ds, options.path));
+  const std::string hash = ContentHashOfFiles(SourceFiles(*ds, options.path));
 
   std::vector<OGRLayer*> layers;
   if (options.layers.empty()) {
@@ -576,7 +597,8 @@ GisIngestReport IngestGis(sql::Connection& conn, const GisIngestOptions& options
       OGRLayer* layer = ds->GetLayerByName(name.c_str());
       if (!layer) {
         std::string names;
-        for (int i = 0; i < ds->GetLayerCount(); ++i) names += (i ? ", " : "") + std::string(ds->GetLayer(i)->GetName());
+        for (int i = 0; i < ds->GetLayerCount(); ++i)
+          names += (i ? ", " : "") + std::string(ds->GetLayer(i)->GetName());
         Fail("{}: no layer '{}' (layers: {})", options.path.string(), name, names);
       }
       layers.push_back(layer);
@@ -586,7 +608,8 @@ GisIngestReport IngestGis(sql::Connection& conn, const GisIngestOptions& options
 
   GisIngestReport report;
   for (OGRLayer* layer : layers) {
-    report.layers.push_back(IngestLayer(conn, options, label_map ? &*label_map : nullptr, *ds, *layer, hash, report));
+    report.layers.push_back(
+        IngestLayer(conn, options, label_map ? &*label_map : nullptr, *ds, *layer, hash, report));
   }
   if (report.project_crs.empty()) {
     if (auto p = sql::LoadProject(conn)) report.project_crs = p->crs;

@@ -40,11 +40,11 @@ struct LayerIngestReport {
   std::string layer;
   int64_t layer_id = 0;
   int64_t features = 0;
-  std::map<std::string, int64_t> skipped;  // reason ("LineString", "no geometry") -> count
-  std::vector<std::string> repaired_ids;   // source ids of polygons made valid
-  std::map<std::string, int64_t> labels;   // label -> features
+  std::map<std::string, int64_t> skipped;          // reason ("LineString", "no geometry") -> count
+  std::vector<std::string> repaired_ids;           // source ids of polygons made valid
+  std::map<std::string, int64_t> labels;           // label -> features
   std::map<std::string, int64_t> unmapped_values;  // label-field value -> features (unknown)
-  std::string label_rule;                  // how labels were chosen, for the report
+  std::string label_rule;                          // how labels were chosen, for the report
   std::optional<std::string> reprojected_from;
   std::optional<int64_t> replaced_layer_id;
 };
@@ -55,9 +55,9 @@ struct GisIngestReport {
   bool project_created = false;
 };
 
-// Reads every selected layer of options.path and stores its polygons in the project CRS (setting the
-// project CRS and origin from it when the project has none). Runs inside the caller's transaction:
-// on any error it throws and the caller rolls back, so nothing of the source remains.
+// Reads every selected layer of options.path and stores its polygons in the project CRS (setting
+// the project CRS and origin from it when the project has none). Runs inside the caller's
+// transaction: on any error it throws and the caller rolls back, so nothing of the source remains.
 GisIngestReport IngestGis(sql::Connection& conn, const GisIngestOptions& options);
 
 // Sets the project CRS (geolift init). Throws when a project exists with another CRS; returns false

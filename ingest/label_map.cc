@@ -28,9 +28,10 @@ void AddEntries(const std::filesystem::path& path, const YAML::Node& map, LabelM
     const std::string value = NormalizeLabelText(ScalarOrFail(path, entry.first, "a field value"));
     const std::string label = NormalizeLabelText(ScalarOrFail(path, entry.second, "a label"));
     if (!IsValidLabelName(label)) {
-      Fail("{}: '{}' is not a valid label name (lower-case letters, digits, '_' or '-', starting "
-           "with a letter)",
-           Where(path, entry.second), label);
+      Fail(
+          "{}: '{}' is not a valid label name (lower-case letters, digits, '_' or '-', starting "
+          "with a letter)",
+          Where(path, entry.second), label);
     }
     if (!out.value_to_label.emplace(value, label).second) {
       Fail("{}: the value '{}' is mapped twice", Where(path, entry.first), value);
@@ -70,10 +71,12 @@ LabelMap LabelMap::Load(const std::filesystem::path& path) {
       }
     }
     if (const YAML::Node labels = root["labels"]) {
-      if (!labels.IsMap()) Fail("{}: labels must map label names to [r, g, b]", Where(path, labels));
+      if (!labels.IsMap())
+        Fail("{}: labels must map label names to [r, g, b]", Where(path, labels));
       for (const auto& entry : labels) {
         const std::string name = NormalizeLabelText(ScalarOrFail(path, entry.first, "a label"));
-        if (!IsValidLabelName(name)) Fail("{}: '{}' is not a valid label name", Where(path, entry.first), name);
+        if (!IsValidLabelName(name))
+          Fail("{}: '{}' is not a valid label name", Where(path, entry.first), name);
         const YAML::Node rgb = entry.second;
         if (!rgb.IsSequence() || rgb.size() != 3) {
           Fail("{}: the colour of '{}' must be [r, g, b]", Where(path, rgb), name);
@@ -85,7 +88,8 @@ LabelMap LabelMap::Load(const std::filesystem::path& path) {
             v = rgb[i].as<int>();
           } catch (const YAML::Exception&) {
           }
-          if (v < 0 || v > 255) Fail("{}: colour components are integers 0-255", Where(path, rgb[i]));
+          if (v < 0 || v > 255)
+            Fail("{}: colour components are integers 0-255", Where(path, rgb[i]));
           colour[i] = static_cast<uint8_t>(v);
         }
         out.new_label_colours[name] = colour;

@@ -2,9 +2,9 @@
 // synonyms, or the layer name through the synonyms.
 #pragma once
 
-#include <filesystem>
 #include <array>
 #include <cstdint>
+#include <filesystem>
 #include <map>
 #include <optional>
 #include <string>

@@ -50,17 +50,24 @@ void CopyCameras(sql::Connection& conn, int64_t recon_id, const Reconstruction& 
     copy.Int32(static_cast<int32_t>(recon_id));
     copy.Int64(c.camera_id);
     copy.Text(c.model);
-    if (c.width) copy.Int32(*c.width); else copy.Null();
-    if (c.height) copy.Int32(*c.height); else copy.Null();
+    if (c.width)
+      copy.Int32(*c.width);
+    else
+      copy.Null();
+    if (c.height)
+      copy.Int32(*c.height);
+    else
+      copy.Null();
     copy.Float8Array(c.params);
   }
   copy.Finish();
 }
 
 void CopyImages(sql::Connection& conn, int64_t recon_id, const Reconstruction& rec) {
-  sql::BinaryCopyWriter copy(conn,
-                             "COPY sfm_images (recon_id, image_id, name, camera_id, qw, qx, qy, qz, "
-                             "tx, ty, tz, gps_lat, gps_lon, gps_alt) FROM STDIN (FORMAT binary)");
+  sql::BinaryCopyWriter copy(
+      conn,
+      "COPY sfm_images (recon_id, image_id, name, camera_id, qw, qx, qy, qz, "
+      "tx, ty, tz, gps_lat, gps_lon, gps_alt) FROM STDIN (FORMAT binary)");
   for (const SfmImage& im : rec.images) {
     copy.BeginRow(14);
     copy.Int32(static_cast<int32_t>(recon_id));
@@ -106,20 +113,21 @@ void CopyObservations(sql::Connection& conn, const std::string& table, const Rec
 }
 
 // Streams the points into the reconstruction's partition; reprojects them when `to_project` is set.
-int64_t CopyPoints(sql::Connection& conn, const std::string& table,
-                   Reconstruction& rec, OGRCoordinateTransformation* to_project,
-                   const SfmIngestOptions& options, Bounds& bounds) {
+int64_t CopyPoints(sql::Connection& conn, const std::string& table, Reconstruction& rec,
+                   OGRCoordinateTransformation* to_project, const SfmIngestOptions& options,
+                   Bounds& bounds) {
   if (!rec.points) return 0;
   const std::optional<uint64_t> total = rec.points->TotalHint();
   Progress progress("ingest " + options.name, total.value_or(0), "points");
   // Narrow rows load faster: recon_id comes from the partition's default, and a point cloud sends
   // no SfM fields (error, track) while an SfM model sends no lidar fields.
   const bool cloud = rec.images.empty();
-  sql::BinaryCopyWriter copy(
-      conn, "COPY " + conn.QuoteIdentifier(table) +
-                (cloud ? " (point_id, x, y, z, rgb, classification, intensity)"
-                       : " (point_id, x, y, z, rgb, error, track_length)") +
-                " FROM STDIN (FORMAT binary, FREEZE)");
+  sql::BinaryCopyWriter copy(conn,
+                             "COPY " + conn.QuoteIdentifier(table) +
+                                 (cloud ? " (point_id, x, y, z, rgb, classification, intensity)"
+                                        : " (point_id, x, y, z, rgb, error, track_length)") +
+                                 " FROM STDIN (FORMAT binary, FREEZE)",
+                             /*background_send=*/true);
   std::vector<SfmPoint> batch;
   batch.reserve(options.batch_points);
   std::vector<double> xs, ys, zs;
@@ -165,10 +173,19 @@ int64_t CopyPoints(sql::Connection& conn, const std::string& table,
         copy.Null();
       }
       if (cloud) {
-        if (p.classification) copy.Int16(*p.classification); else copy.Null();
-        if (p.intensity) copy.Int32(*p.intensity); else copy.Null();
+        if (p.classification)
+          copy.Int16(*p.classification);
+        else
+          copy.Null();
+        if (p.intensity)
+          copy.Int32(*p.intensity);
+        else
+          copy.Null();
       } else {
-        if (p.error && std::isfinite(*p.error)) copy.Float4(*p.error); else copy.Null();
+        if (p.error && std::isfinite(*p.error))
+          copy.Float4(*p.error);
+        else
+          copy.Null();
         copy.Int32(p.track_length);
       }
     }
@@ -185,26 +202,38 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   if (!fs::exists(options.path)) Fail("{}: no such file or directory", options.path.string());
+  auto phase = [&, last = start](const char* what) mutable {
+    const auto now = std::chrono::steady_clock::now();
+    spdlog::debug("ingest sfm: {} took {:.3f} s", what,
+                  std::chrono::duration<double>(now - last).count());
+    last = now;
+  };
   Reconstruction rec = ReadReconstruction(options.path, options.format);
+  phase("reading the model (points stream later)");
   SfmIngestReport report;
   report.name = options.name;
   report.format = rec.format;
   report.warnings = rec.warnings;
   for (const auto& w : rec.warnings) spdlog::warn("{}", w);  // readers name the file
-  const std::string hash = Sha256OfFiles(rec.source_files);
+  // Hashing in a thread beside the load was tried: on two cores it slows the load more than it
+  // saves, so it runs first.
+  const std::string hash = ContentHashOfFiles(rec.source_files);
+  phase("hashing the source");
   const std::string source = fs::absolute(options.path).lexically_normal().string();
 
   // Same name or same content: refuse, or replace.
   sql::Result earlier = conn.Query(
-      "SELECT id, name, content_hash = $1 FROM reconstructions WHERE content_hash = $1 OR name = $2 "
+      "SELECT id, name, content_hash = $1 FROM reconstructions WHERE content_hash = $1 OR name = "
+      "$2 "
       "ORDER BY id",
       hash, options.name);
   if (earlier.Rows() > 0) {
     if (!options.replace) {
       if (earlier.Text(0, 1) == options.name) {
-        Fail("a reconstruction named '{}' exists already (id {}); use --replace to swap it, or "
-             "another --name",
-             options.name, earlier.Int(0, 0));
+        Fail(
+            "a reconstruction named '{}' exists already (id {}); use --replace to swap it, or "
+            "another --name",
+            options.name, earlier.Int(0, 0));
       }
       Fail("{}: this content was ingested before as '{}' (id {}); use --replace to swap it",
            options.path.string(), earlier.Text(0, 1), earlier.Int(0, 0));
@@ -228,7 +257,9 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
     auto project = sql::LoadProject(conn);
     if (!project) {
       const std::optional<int> epsg = HorizontalEpsg(*cloud_srs);
-      if (!epsg) Fail("{}: its CRS has no EPSG code; set the project CRS first with geolift init --crs", options.path.string());
+      if (!epsg)
+        Fail("{}: its CRS has no EPSG code; set the project CRS first with geolift init --crs",
+             options.path.string());
       InitProject(conn, *epsg);
       project = sql::LoadProject(conn);
       spdlog::info("project CRS set to {} from {}", project->crs, options.path.string());
@@ -263,16 +294,21 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   // Partitions created in this transaction: COPY FREEZE, and no WAL with wal_level = minimal.
   conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(points_table) +
             " PARTITION OF sfm_points FOR VALUES IN (" + id + ")");
-  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(points_table) + " ALTER COLUMN recon_id SET DEFAULT " + id);
+  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(points_table) +
+            " ALTER COLUMN recon_id SET DEFAULT " + id);
   conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(observations_table) +
             " PARTITION OF sfm_observations FOR VALUES IN (" + id + ")");
-  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(observations_table) + " ALTER COLUMN recon_id SET DEFAULT " + id);
+  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(observations_table) +
+            " ALTER COLUMN recon_id SET DEFAULT " + id);
 
+  phase("checks and partitions");
   if (!rec.cameras.empty()) CopyCameras(conn, report.recon_id, rec);
   if (!rec.images.empty()) CopyImages(conn, report.recon_id, rec);
   if (!rec.observations.empty()) CopyObservations(conn, observations_table, rec);
+  phase("cameras, images, observations");
   Bounds bounds;
   report.points = CopyPoints(conn, points_table, rec, to_project.get(), options, bounds);
+  phase("points");
   report.cameras = static_cast<int64_t>(rec.cameras.size());
   report.images = static_cast<int64_t>(rec.images.size());
   report.observations = static_cast<int64_t>(rec.observations.size());

@@ -16,8 +16,8 @@ struct SfmIngestOptions {
   std::filesystem::path path;
   std::string name;  // the reconstruction's name in the project (unique)
   SfmFormat format = SfmFormat::kAuto;
-  // Marks a cloud (e.g. lidar) as already in map coordinates of this CRS; its points are reprojected
-  // to the project CRS if it differs.
+  // Marks a cloud (e.g. lidar) as already in map coordinates of this CRS; its points are
+  // reprojected to the project CRS if it differs.
   std::optional<std::string> crs;
   // Swap an earlier reconstruction of the same name or content for this one.
   bool replace = false;

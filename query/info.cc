@@ -11,9 +11,10 @@ nlohmann::json ProjectInfo(sql::Connection& conn) {
   nlohmann::json info;
   const auto project = sql::LoadProject(conn);
   info["crs"] = project ? nlohmann::json(project->crs) : nlohmann::json();
-  info["origin"] = (project && project->origin)
-                       ? nlohmann::json({project->origin->x(), project->origin->y(), project->origin->z()})
-                       : nlohmann::json();
+  info["origin"] =
+      (project && project->origin)
+          ? nlohmann::json({project->origin->x(), project->origin->y(), project->origin->z()})
+          : nlohmann::json();
   info["schema_version"] = sql::CurrentSchemaVersion(conn);
 
   sql::Result total = conn.Exec("SELECT count(*) FROM features");
@@ -22,7 +23,8 @@ nlohmann::json ProjectInfo(sql::Connection& conn) {
   sql::Result per_label = conn.Exec(
       "SELECT l.name, count(f.id) FROM labels l LEFT JOIN features f ON f.label_id = l.id "
       "GROUP BY l.id, l.name ORDER BY l.id");
-  for (int i = 0; i < per_label.Rows(); ++i) labels[std::string(per_label.Text(i, 0))] = per_label.Int(i, 1);
+  for (int i = 0; i < per_label.Rows(); ++i)
+    labels[std::string(per_label.Text(i, 0))] = per_label.Int(i, 1);
   info["labels"] = labels;
 
   nlohmann::json layers = nlohmann::json::array();
@@ -59,11 +61,13 @@ nlohmann::json ProjectInfo(sql::Connection& conn) {
                         {"images", rr.Int(i, 6)},
                         {"points", rr.Int(i, 7)},
                         {"observations", rr.Int(i, 8)}};
-    r["reference_lla"] = rr.IsNull(i, 9) ? nlohmann::json()
-                                         : nlohmann::json({rr.Double(i, 9), rr.Double(i, 10), rr.Double(i, 11)});
-    r["bounds"] = rr.IsNull(i, 12) ? nlohmann::json()
-                                   : nlohmann::json({{rr.Double(i, 12), rr.Double(i, 13), rr.Double(i, 14)},
-                                                     {rr.Double(i, 15), rr.Double(i, 16), rr.Double(i, 17)}});
+    r["reference_lla"] =
+        rr.IsNull(i, 9) ? nlohmann::json()
+                        : nlohmann::json({rr.Double(i, 9), rr.Double(i, 10), rr.Double(i, 11)});
+    r["bounds"] = rr.IsNull(i, 12)
+                      ? nlohmann::json()
+                      : nlohmann::json({{rr.Double(i, 12), rr.Double(i, 13), rr.Double(i, 14)},
+                                        {rr.Double(i, 15), rr.Double(i, 16), rr.Double(i, 17)}});
     recons.push_back(r);
   }
   info["reconstructions"] = recons;
@@ -89,20 +93,24 @@ std::string FormatProjectInfo(const nlohmann::json& info) {
   out += fmt::format("layers: {}\n", info["layers"].size());
   for (const auto& l : info["layers"]) {
     std::string extra;
-    if (l["skipped"].get<int64_t>() > 0) extra += fmt::format(", {} skipped", l["skipped"].get<int64_t>());
-    if (l["repaired"].get<int64_t>() > 0) extra += fmt::format(", {} repaired", l["repaired"].get<int64_t>());
-    if (l["unmapped"].get<int64_t>() > 0) extra += fmt::format(", {} unknown label", l["unmapped"].get<int64_t>());
+    if (l["skipped"].get<int64_t>() > 0)
+      extra += fmt::format(", {} skipped", l["skipped"].get<int64_t>());
+    if (l["repaired"].get<int64_t>() > 0)
+      extra += fmt::format(", {} repaired", l["repaired"].get<int64_t>());
+    if (l["unmapped"].get<int64_t>() > 0)
+      extra += fmt::format(", {} unknown label", l["unmapped"].get<int64_t>());
     out += fmt::format("  [{}] {:<28} {:>6} features{}  ({})\n", l["id"].get<int64_t>(),
                        l["name"].get<std::string>(), l["features"].get<int64_t>(), extra,
                        l["source"].get<std::string>());
   }
   out += fmt::format("reconstructions: {}\n", info["reconstructions"].size());
   for (const auto& r : info["reconstructions"]) {
-    out += fmt::format("  [{}] {:<20} {:<8} {:>5} cameras {:>6} images {:>10} points {:>10} observations{}\n",
-                       r["id"].get<int64_t>(), r["name"].get<std::string>(), r["format"].get<std::string>(),
-                       r["cameras"].get<int64_t>(), r["images"].get<int64_t>(), r["points"].get<int64_t>(),
-                       r["observations"].get<int64_t>(),
-                       r["crs"].is_null() ? "  (own frame)" : "  (" + r["crs"].get<std::string>() + ")");
+    out += fmt::format(
+        "  [{}] {:<20} {:<8} {:>5} cameras {:>6} images {:>10} points {:>10} observations{}\n",
+        r["id"].get<int64_t>(), r["name"].get<std::string>(), r["format"].get<std::string>(),
+        r["cameras"].get<int64_t>(), r["images"].get<int64_t>(), r["points"].get<int64_t>(),
+        r["observations"].get<int64_t>(),
+        r["crs"].is_null() ? "  (own frame)" : "  (" + r["crs"].get<std::string>() + ")");
   }
   return out;
 }

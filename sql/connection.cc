@@ -6,7 +6,11 @@
 #include <bit>
 #include <charconv>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
+#include <deque>
+#include <mutex>
+#include <thread>
 #include <utility>
 
 #include "core/error.h"
@@ -133,7 +137,9 @@ Connection Connection::Open(const std::string& conninfo) {
   }
   PQsetNoticeReceiver(conn, IgnoreNotice, nullptr);
   Connection c(conn);
-  c.Exec("SET client_encoding = 'UTF8'; SET search_path = geolift, public; SET client_min_messages = warning");
+  c.Exec(
+      "SET client_encoding = 'UTF8'; SET search_path = geolift, public; SET client_min_messages = "
+      "warning");
   return c;
 }
 
@@ -149,7 +155,9 @@ Connection& Connection::operator=(Connection&& other) noexcept {
   return *this;
 }
 
-Result Connection::Exec(const std::string& sql) { return Check(PQexec(conn_, sql.c_str()), conn_, sql); }
+Result Connection::Exec(const std::string& sql) {
+  return Check(PQexec(conn_, sql.c_str()), conn_, sql);
+}
 
 Result Connection::ExecParams(const std::string& sql, const std::vector<Param>& params) {
   std::vector<const char*> values;
@@ -216,8 +224,50 @@ void Transaction::Commit() {
 }
 
 // ---------------------------------------------------------------------------------------------------
-BinaryCopyWriter::BinaryCopyWriter(Connection& conn, const std::string& copy_sql) : conn_(conn) {
+// Full chunks wait here for the sender thread, at most kDepth of them (bounded memory).
+struct BinaryCopyWriter::Sender {
+  static constexpr size_t kDepth = 4;
+  std::mutex mutex;
+  std::condition_variable changed;
+  std::deque<std::string> queue;
+  std::vector<std::string> spare;  // sent buffers, reused to avoid reallocating
+  bool stop = false;
+  bool busy = false;
+  std::string error;
+  std::thread thread;
+
+  explicit Sender(Connection& conn) {
+    thread = std::thread([this, &conn] {
+      std::unique_lock lock(mutex);
+      while (true) {
+        changed.wait(lock, [this] { return stop || !queue.empty(); });
+        if (queue.empty()) return;
+        std::string chunk = std::move(queue.front());
+        queue.pop_front();
+        busy = true;
+        lock.unlock();
+        std::string failure;
+        try {
+          conn.CopyPut(chunk.data(), chunk.size());
+        } catch (const std::exception& e) {
+          failure = e.what();
+        }
+        chunk.clear();
+        lock.lock();
+        busy = false;
+        spare.push_back(std::move(chunk));
+        if (!failure.empty() && error.empty()) error = failure;
+        changed.notify_all();
+      }
+    });
+  }
+};
+
+BinaryCopyWriter::BinaryCopyWriter(Connection& conn, const std::string& copy_sql,
+                                   bool background_send)
+    : conn_(conn) {
   conn_.CopyBegin(copy_sql);
+  if (background_send) sender_ = std::make_unique<Sender>(conn_);
   buffer_.reserve(kFlushBytes + 4096);
   static constexpr char kSignature[] = "PGCOPY\n\377\r\n";
   buffer_.append(kSignature, 11);
@@ -226,7 +276,21 @@ BinaryCopyWriter::BinaryCopyWriter(Connection& conn, const std::string& copy_sql
 }
 
 BinaryCopyWriter::~BinaryCopyWriter() {
+  StopSender();
   if (!finished_) conn_.CopyAbort("geolift: ingest aborted");
+}
+
+// Ends the sender thread; chunks still queued are dropped (Finish() waits for them first).
+void BinaryCopyWriter::StopSender() {
+  if (!sender_) return;
+  {
+    std::lock_guard lock(sender_->mutex);
+    sender_->stop = true;
+    sender_->queue.clear();
+  }
+  sender_->changed.notify_all();
+  sender_->thread.join();
+  sender_.reset();
 }
 
 void BinaryCopyWriter::PutBE16(uint16_t v) {
@@ -281,13 +345,40 @@ void BinaryCopyWriter::Float8Array(const std::vector<double>& values) {
 }
 
 void BinaryCopyWriter::Flush() {
-  conn_.CopyPut(buffer_.data(), buffer_.size());
-  buffer_.clear();
+  if (!sender_) {
+    conn_.CopyPut(buffer_.data(), buffer_.size());
+    buffer_.clear();
+    return;
+  }
+  std::unique_lock lock(sender_->mutex);
+  sender_->changed.wait(
+      lock, [this] { return sender_->queue.size() < Sender::kDepth || !sender_->error.empty(); });
+  if (!sender_->error.empty()) Fail("{}", sender_->error);
+  sender_->queue.push_back(std::move(buffer_));
+  if (!sender_->spare.empty()) {
+    buffer_ = std::move(sender_->spare.back());
+    sender_->spare.pop_back();
+  } else {
+    buffer_ = std::string();
+  }
+  buffer_.reserve(kFlushBytes + 4096);
+  lock.unlock();
+  sender_->changed.notify_all();
 }
 
 void BinaryCopyWriter::Finish() {
   PutBE16(0xFFFF);
   Flush();
+  if (sender_) {
+    std::unique_lock lock(sender_->mutex);
+    sender_->changed.wait(lock, [this] {
+      return (sender_->queue.empty() && !sender_->busy) || !sender_->error.empty();
+    });
+    const std::string error = sender_->error;
+    lock.unlock();
+    StopSender();
+    if (!error.empty()) Fail("{}", error);
+  }
   finished_ = true;
   conn_.CopyEnd();
 }

@@ -25,10 +25,7 @@ Param ToParam(const char* v);
 Param ToParam(bool v);
 Param ToParam(double v);  // shortest round-trip decimal; non-finite values are refused
 template <typename T>
-  requires std::is_integral_v<T>
-Param ToParam(T v) {
-  return std::to_string(v);
-}
+requires std::is_integral_v<T> Param ToParam(T v) { return std::to_string(v); }
 template <typename T>
 Param ToParam(const std::optional<T>& v) {
   return v ? ToParam(*v) : Param{};
@@ -112,11 +109,13 @@ class Transaction {
   bool open_ = true;
 };
 
-// Builds a COPY ... (FORMAT binary) stream and sends it in large chunks.
+// Builds a COPY ... (FORMAT binary) stream and sends it in large chunks. With `background_send`, a
+// second thread sends each full chunk while the caller encodes the next, so that reading and
+// encoding overlap with the server's work instead of alternating with it.
 class BinaryCopyWriter {
  public:
   // `copy_sql` is the full COPY statement, e.g. "COPY t (a, b) FROM STDIN (FORMAT binary)".
-  BinaryCopyWriter(Connection& conn, const std::string& copy_sql);
+  BinaryCopyWriter(Connection& conn, const std::string& copy_sql, bool background_send = false);
   ~BinaryCopyWriter();  // aborts the COPY if Finish() was not called
   BinaryCopyWriter(const BinaryCopyWriter&) = delete;
   BinaryCopyWriter& operator=(const BinaryCopyWriter&) = delete;
@@ -160,10 +159,14 @@ class BinaryCopyWriter {
   }
   void Flush();
 
+  void StopSender();
+
   static constexpr size_t kFlushBytes = 1 << 20;
   Connection& conn_;
   std::string buffer_;
   bool finished_ = false;
+  struct Sender;  // the background thread and its queue
+  std::unique_ptr<Sender> sender_;
 };
 
 }  // namespace geolift::sql

@@ -56,8 +56,9 @@ OsUser ServerUser() {
   for (const char* name : {"postgres", "nobody"}) {
     if (auto user = FindOsUser(name)) return *user;
   }
-  Fail("running as root and found no unprivileged OS user (postgres, nobody) to run the database "
-       "server as; set GEOLIFT_SERVER_USER");
+  Fail(
+      "running as root and found no unprivileged OS user (postgres, nobody) to run the database "
+      "server as; set GEOLIFT_SERVER_USER");
 }
 
 // The server user must be able to reach GEOLIFT_HOME. Grant exactly that (search permission, by ACL
@@ -77,15 +78,19 @@ void EnsureTraversable(const OsUser& user, const fs::path& home) {
     if (!granted) {
       struct stat st {};
       if (stat(partial.c_str(), &st) == 0 && chmod(partial.c_str(), st.st_mode | S_IXOTH) == 0) {
-        spdlog::warn("{}: added search permission for others so that the database server (user {}) "
-                     "can reach {}", partial.string(), user.name, home.string());
+        spdlog::warn(
+            "{}: added search permission for others so that the database server (user {}) "
+            "can reach {}",
+            partial.string(), user.name, home.string());
         granted = true;
       }
     }
     if (!granted || !UserCanTraverse(user, partial)) {
-      Fail("the database server runs as OS user '{}', which cannot reach {} (no search permission on "
-           "{}); set GEOLIFT_HOME to a directory it can reach",
-           user.name, home.string(), partial.string());
+      Fail(
+          "the database server runs as OS user '{}', which cannot reach {} (no search permission "
+          "on "
+          "{}); set GEOLIFT_HOME to a directory it can reach",
+          user.name, home.string(), partial.string());
     }
     spdlog::debug("granted user {} search permission on {}", user.name, partial.string());
   }
@@ -161,7 +166,8 @@ fs::path DefaultGeoliftHome() {
 
 fs::path PostgresBinDir() {
   if (const char* env = std::getenv("GEOLIFT_PG_BINDIR"); env && *env) {
-    if (!fs::exists(fs::path(env) / "postgres")) Fail("GEOLIFT_PG_BINDIR={}: no postgres there", env);
+    if (!fs::exists(fs::path(env) / "postgres"))
+      Fail("GEOLIFT_PG_BINDIR={}: no postgres there", env);
     return env;
   }
   fs::path fallback;
@@ -174,12 +180,14 @@ fs::path PostgresBinDir() {
     if (fallback.empty()) fallback = bin;
   }
   if (!fallback.empty()) {
-    Fail("PostgreSQL is installed ({}) but PostGIS is not; install postgresql-15-postgis-3 "
-         "(scripts/install-deps.sh)",
-         fallback.string());
+    Fail(
+        "PostgreSQL is installed ({}) but PostGIS is not; install postgresql-15-postgis-3 "
+        "(scripts/install-deps.sh)",
+        fallback.string());
   }
-  Fail("PostgreSQL is not installed (no /usr/lib/postgresql/N/bin/postgres); install postgresql-15 "
-       "and postgresql-15-postgis-3 (scripts/install-deps.sh), or give --db URL");
+  Fail(
+      "PostgreSQL is not installed (no /usr/lib/postgresql/N/bin/postgres); install postgresql-15 "
+      "and postgresql-15-postgis-3 (scripts/install-deps.sh), or give --db URL");
 }
 
 void ClusterStartOptions::Check() const {
@@ -189,9 +197,10 @@ void ClusterStartOptions::Check() const {
 
 EmbeddedCluster::EmbeddedCluster(fs::path home) : home_(fs::absolute(std::move(home))) {
   if (socket_dir().string().size() > kMaxSocketDirLength) {
-    Fail("GEOLIFT_HOME {} is too long for a unix socket path ({} characters at most); choose a "
-         "shorter one",
-         home_.string(), kMaxSocketDirLength - 4);
+    Fail(
+        "GEOLIFT_HOME {} is too long for a unix socket path ({} characters at most); choose a "
+        "shorter one",
+        home_.string(), kMaxSocketDirLength - 4);
   }
 }
 
@@ -254,14 +263,16 @@ void EmbeddedCluster::Initialise() {
     const fs::path path = home_ / "password";
     std::ofstream out(path, std::ios::trunc);
     out << password << "\n";
-    fs::permissions(path, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
+    fs::permissions(path, fs::perms::owner_read | fs::perms::owner_write,
+                    fs::perm_options::replace);
   }
   const fs::path pwfile = socket_dir() / "initdb.pw";
   {
     std::ofstream out(pwfile, std::ios::trunc);
     out << password << "\n";
   }
-  fs::permissions(pwfile, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
+  fs::permissions(pwfile, fs::perms::owner_read | fs::perms::owner_write,
+                  fs::perm_options::replace);
   if (geteuid() == 0 && chown(pwfile.c_str(), user.uid, user.gid) != 0) {
     Fail("{}: cannot hand it to {}", pwfile.string(), user.name);
   }
@@ -273,11 +284,11 @@ void EmbeddedCluster::Initialise() {
   run.work_dir = "/";
   run.timeout_s = 300;
   const fs::path bin = PostgresBinDir();
-  RunResult r = RunProcess({(bin / "initdb").string(), "-D", data_dir().string(), "-U", kRole,
-                            "--auth-local=trust", "--auth-host=scram-sha-256",
-                            "--pwfile=" + pwfile.string(), "-E", "UTF8", "--no-locale",
-                            "--no-instructions"},
-                           run);
+  RunResult r =
+      RunProcess({(bin / "initdb").string(), "-D", data_dir().string(), "-U", kRole,
+                  "--auth-local=trust", "--auth-host=scram-sha-256", "--pwfile=" + pwfile.string(),
+                  "-E", "UTF8", "--no-locale", "--no-instructions"},
+                 run);
   fs::remove(pwfile);
   if (r.exit_code != 0) {
     // Leave nothing half-made behind: the next attempt starts clean.
@@ -323,10 +334,10 @@ void EmbeddedCluster::Start(const ClusterStartOptions& options) {
   const std::string server_options =
       fmt::format("-c port={} -c listen_addresses={}", port, tcp ? "localhost" : "''");
   spdlog::debug("starting the database server ({})", data_dir().string());
-  RunResult r = RunProcess({(bin / "pg_ctl").string(), "-D", data_dir().string(), "-l",
-                            log_file().string(), "-w", "-t", std::to_string(options.timeout_s), "-o",
-                            server_options, "start"},
-                           run);
+  RunResult r =
+      RunProcess({(bin / "pg_ctl").string(), "-D", data_dir().string(), "-l", log_file().string(),
+                  "-w", "-t", std::to_string(options.timeout_s), "-o", server_options, "start"},
+                 run);
   if (r.exit_code != 0 || !Ping()) {
     Fail("the database server in {} did not start: {}\nlast lines of {}:{}", data_dir().string(),
          r.output, log_file().string(), LogTail(log_file()));
@@ -347,8 +358,8 @@ void EmbeddedCluster::CreateDatabase() {
   const bool exists = PQresultStatus(r) == PGRES_TUPLES_OK && PQntuples(r) == 1;
   PQclear(r);
   if (!exists) {
-    for (const char* sql : {"CREATE DATABASE geolift",
-                            "ALTER DATABASE geolift SET search_path = geolift, public"}) {
+    for (const char* sql :
+         {"CREATE DATABASE geolift", "ALTER DATABASE geolift SET search_path = geolift, public"}) {
       r = PQexec(conn, sql);
       if (PQresultStatus(r) != PGRES_COMMAND_OK) {
         std::string reason = PQresultErrorMessage(r);
@@ -372,15 +383,17 @@ std::string EmbeddedCluster::EnsureRunning(const ClusterStartOptions& options) {
   if (Ping() && wants_change) {
     const bool tcp_now = fs::exists(home_ / "tcp");
     if (options.port != ConfiguredPort() || options.tcp != tcp_now) {
-      Fail("the geolift database server is already running on port {} ({}); stop it first "
-           "(geolift db stop)",
-           ConfiguredPort(), tcp_now ? "socket and TCP" : "socket only");
+      Fail(
+          "the geolift database server is already running on port {} ({}); stop it first "
+          "(geolift db stop)",
+          ConfiguredPort(), tcp_now ? "socket and TCP" : "socket only");
     }
   }
   if (!Ping()) {
     // A server that is starting up or shutting down answers "reject" for a while; wait for it.
     if (fs::exists(data_dir() / "postmaster.pid")) {
-      for (int i = 0; i < 20 && !Ping(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      for (int i = 0; i < 20 && !Ping(); ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
     if (!Ping()) Start(options);
   }

@@ -1,6 +1,6 @@
 // geolift's own PostgreSQL + PostGIS cluster under $GEOLIFT_HOME: created on first use, started on
-// demand, reachable only through a unix socket inside GEOLIFT_HOME unless TCP is asked for, and run as
-// an unprivileged OS user when geolift runs as root.
+// demand, reachable only through a unix socket inside GEOLIFT_HOME unless TCP is asked for, and run
+// as an unprivileged OS user when geolift runs as root.
 #pragma once
 
 #include <filesystem>
@@ -38,7 +38,8 @@ class EmbeddedCluster {
   // Creates the cluster if there is none, starts it if it is not running, creates the `geolift`
   // database, and returns its connection URL. Safe to call from several processes at once.
   std::string EnsureRunning(const ClusterStartOptions& options = {});
-  // Stops the server if it runs (fast shutdown: open transactions roll back). Returns whether it ran.
+  // Stops the server if it runs (fast shutdown: open transactions roll back). Returns whether it
+  // ran.
   bool Stop();
   ClusterStatus Status() const;
 

@@ -8,7 +8,8 @@ namespace geolift::sql {
 std::map<std::string, int> LoadLabelIds(Connection& conn) {
   std::map<std::string, int> out;
   Result r = conn.Exec("SELECT name, id FROM labels");
-  for (int i = 0; i < r.Rows(); ++i) out.emplace(std::string(r.Text(i, 0)), static_cast<int>(r.Int(i, 1)));
+  for (int i = 0; i < r.Rows(); ++i)
+    out.emplace(std::string(r.Text(i, 0)), static_cast<int>(r.Int(i, 1)));
   return out;
 }
 
@@ -19,8 +20,10 @@ int EnsureLabel(Connection& conn, const std::string& name,
   if (existing.Rows() == 1) {
     const int id = static_cast<int>(existing.Int(0, 0));
     if (colour) {
-      conn.Query("UPDATE labels SET color_r = $2, color_g = $3, color_b = $4 WHERE id = $1 AND NOT canonical",
-                 id, (*colour)[0], (*colour)[1], (*colour)[2]);
+      conn.Query(
+          "UPDATE labels SET color_r = $2, color_g = $3, color_b = $4 WHERE id = $1 AND NOT "
+          "canonical",
+          id, (*colour)[0], (*colour)[1], (*colour)[2]);
     }
     return id;
   }

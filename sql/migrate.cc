@@ -25,9 +25,10 @@ int Migrate(Connection& conn) {
   int current = CurrentSchemaVersion(conn);
   if (current == latest) return 0;
   if (current > latest) {
-    Fail("the database schema is version {}, newer than this geolift understands ({}); "
-         "upgrade geolift",
-         current, latest);
+    Fail(
+        "the database schema is version {}, newer than this geolift understands ({}); "
+        "upgrade geolift",
+        current, latest);
   }
   Transaction tx(conn);
   // One key for all geolift processes: the second to arrive waits, then finds nothing to do.

@@ -12,7 +12,8 @@ std::optional<Project> LoadProject(Connection& conn) {
   Project p;
   p.crs = std::string(r.Text(0, 0));
   p.srid = static_cast<int>(r.Int(0, 1));
-  if (!r.IsNull(0, 2)) p.origin = Eigen::Vector3d(r.Double(0, 2), r.Double(0, 3), r.OptDouble(0, 4).value_or(0));
+  if (!r.IsNull(0, 2))
+    p.origin = Eigen::Vector3d(r.Double(0, 2), r.Double(0, 3), r.OptDouble(0, 4).value_or(0));
   return p;
 }
 
@@ -26,8 +27,8 @@ Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
         "VALUES ($1, 'EPSG', $1, $2, $3)",
         srid, srs_wkt, proj4);
   }
-  conn.Query("INSERT INTO project (id, crs, srid) VALUES (1, $1, $2)", "EPSG:" + std::to_string(srid),
-             srid);
+  conn.Query("INSERT INTO project (id, crs, srid) VALUES (1, $1, $2)",
+             "EPSG:" + std::to_string(srid), srid);
   // The typmod needs a literal; srid is an integer we produced, not user text.
   conn.Exec("ALTER TABLE features ALTER COLUMN geom TYPE geometry(MultiPolygon, " +
             std::to_string(srid) + ") USING ST_SetSRID(geom, " + std::to_string(srid) + ")");
@@ -36,7 +37,8 @@ Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
 
 Eigen::Vector3d EnsureProjectOrigin(Connection& conn, const Eigen::Vector3d& proposed) {
   conn.Query(
-      "UPDATE project SET origin_x = $1, origin_y = $2, origin_z = $3 WHERE id = 1 AND origin_x IS NULL",
+      "UPDATE project SET origin_x = $1, origin_y = $2, origin_z = $3 WHERE id = 1 AND origin_x IS "
+      "NULL",
       proposed.x(), proposed.y(), proposed.z());
   auto project = LoadProject(conn);
   if (!project || !project->origin) Fail("the project has no origin");

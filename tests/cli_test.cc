@@ -1,8 +1,8 @@
 // The geolift binary end to end: exit codes, messages, JSON, one transaction per command, SIGKILL
 // safety, and the embedded cluster's lifecycle.
+#include <fcntl.h>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
-#include <fcntl.h>
 #include <netinet/in.h>
 #include <signal.h>
 #include <sys/socket.h>
@@ -54,11 +54,13 @@ TEST(Cli, HelpTeachesTheCommands) {
   }
   const CliResult gis = RunGeolift(db, {"ingest", "gis", "--help"});
   EXPECT_EQ(gis.exit_code, 0);
-  for (const char* flag : {"--layer", "--label-field", "--label", "--label-map", "--height-field", "--crs", "--replace"}) {
+  for (const char* flag : {"--layer", "--label-field", "--label", "--label-map", "--height-field",
+                           "--crs", "--replace"}) {
     EXPECT_NE(gis.out.find(flag), std::string::npos) << flag;
   }
   const CliResult sfm = RunGeolift(db, {"ingest", "sfm", "--help"});
-  for (const char* flag : {"--name", "--format", "--crs", "colmap", "openmvg", "opensfm", "bundler", "ply", "las"}) {
+  for (const char* flag :
+       {"--name", "--format", "--crs", "colmap", "openmvg", "opensfm", "bundler", "ply", "las"}) {
     EXPECT_NE(sfm.out.find(flag), std::string::npos) << flag;
   }
 }
@@ -71,7 +73,8 @@ TEST(Cli, UsageErrorsExitWithTwo) {
   const CliResult geographic = RunGeolift(db, {"init", "--crs", "EPSG:4326"});
   EXPECT_EQ(geographic.exit_code, 2);
   EXPECT_NE(geographic.err.find("geographic"), std::string::npos) << geographic.err;
-  EXPECT_EQ(RunGeolift(db, {"ingest", "sfm", "/tmp", "--name", "x", "--format", "obj"}).exit_code, 2);
+  EXPECT_EQ(RunGeolift(db, {"ingest", "sfm", "/tmp", "--name", "x", "--format", "obj"}).exit_code,
+            2);
 }
 
 TEST(Cli, InfoJsonOnAnEmptyProject) {
@@ -128,7 +131,8 @@ TEST(Cli, DuplicateIngestIsRefusedThenReplaced) {
   TempDir dir;
   WriteFile(dir / "a.geojson", GeoJson(Square(85000, 447000, 10)));
   TestDatabase db;
-  const std::vector<std::string> args = {"ingest", "gis", (dir / "a.geojson").string(), "--label", "building"};
+  const std::vector<std::string> args = {"ingest", "gis", (dir / "a.geojson").string(), "--label",
+                                         "building"};
   ASSERT_EQ(RunGeolift(db, args).exit_code, 0);
   const CliResult again = RunGeolift(db, args);
   EXPECT_EQ(again.exit_code, 1);
@@ -143,9 +147,9 @@ TEST(Cli, DuplicateIngestIsRefusedThenReplaced) {
 TEST(Cli, NoProgressNoiseWhenNotATerminal) {
   GEOLIFT_REQUIRE_SHARED_DATA("tudcampus/tudcampus.geojson");
   TestDatabase db;
-  const CliResult r = RunGeolift(db, {"--quiet", "ingest", "gis",
-                                      (SharedDataDir() / "tudcampus/tudcampus.geojson").string(),
-                                      "--label", "building"});
+  const CliResult r = RunGeolift(
+      db, {"--quiet", "ingest", "gis", (SharedDataDir() / "tudcampus/tudcampus.geojson").string(),
+           "--label", "building"});
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(r.err.find('\r'), std::string::npos);
   EXPECT_TRUE(r.err.empty()) << r.err;
@@ -162,7 +166,8 @@ void WritePly(const fs::path& path, int64_t n) {
   for (int64_t i = 0; i < n; ++i) {
     const double xyz[3] = {static_cast<double>(i % 1000), static_cast<double>(i / 1000), 0.5};
     const unsigned char rgb[3] = {1, 2, 3};
-    buffer.insert(buffer.end(), reinterpret_cast<const char*>(xyz), reinterpret_cast<const char*>(xyz) + 24);
+    buffer.insert(buffer.end(), reinterpret_cast<const char*>(xyz),
+                  reinterpret_cast<const char*>(xyz) + 24);
     buffer.insert(buffer.end(), rgb, rgb + 3);
     if (buffer.size() >= 27 * 65536) {
       out.write(buffer.data(), static_cast<std::streamsize>(buffer.size()));
@@ -177,7 +182,9 @@ TEST(Cli, SigkillMidIngestLeavesTheDatabaseAsItWas) {
   WritePly(dir / "big.ply", 6'000'000);
   TestDatabase db;
   WriteFile(dir / "a.geojson", GeoJson(Square(85000, 447000, 10)));
-  ASSERT_EQ(RunGeolift(db, {"ingest", "gis", (dir / "a.geojson").string(), "--label", "building"}).exit_code, 0);
+  ASSERT_EQ(RunGeolift(db, {"ingest", "gis", (dir / "a.geojson").string(), "--label", "building"})
+                .exit_code,
+            0);
   const std::string before = db.Fingerprint();
 
   const pid_t pid = fork();
@@ -205,13 +212,19 @@ TEST(Cli, SigkillMidIngestLeavesTheDatabaseAsItWas) {
   ASSERT_TRUE(WIFSIGNALED(status)) << "the ingest finished before it could be killed";
   // The server notices the dead client and rolls back; give it a moment.
   for (int i = 0; i < 100; ++i) {
-    if (db.Count("SELECT 1 FROM pg_stat_activity WHERE datname = '" + db.name() + "' AND query LIKE 'COPY%'") == 0) break;
+    if (db.Count("SELECT 1 FROM pg_stat_activity WHERE datname = '" + db.name() +
+                 "' AND query LIKE 'COPY%'") == 0)
+      break;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   EXPECT_EQ(db.Fingerprint(), before);
-  EXPECT_EQ(db.Count("SELECT 1 FROM pg_tables WHERE schemaname = 'geolift' AND tablename LIKE 'sfm_points_%'"), 0);
+  EXPECT_EQ(
+      db.Count(
+          "SELECT 1 FROM pg_tables WHERE schemaname = 'geolift' AND tablename LIKE 'sfm_points_%'"),
+      0);
   // And the same ingest then goes through.
-  const CliResult r = RunGeolift(db, {"ingest", "sfm", (dir / "big.ply").string(), "--name", "big", "--json"});
+  const CliResult r =
+      RunGeolift(db, {"ingest", "sfm", (dir / "big.ply").string(), "--name", "big", "--json"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(nlohmann::json::parse(r.out)["points"], 6'000'000);
   EXPECT_EQ(db.Count("geolift.sfm_points"), 6'000'000);
@@ -271,7 +284,8 @@ TEST(Cli, EmbeddedClusterLifecycle) {
   // TCP only when asked: restart on a free port with --tcp; the password URL works from psql.
   ASSERT_EQ(RunGeolift(unused, {"db", "stop"}, env).exit_code, 0);
   const int port = FreePort();
-  const CliResult tcp = RunGeolift(unused, {"db", "start", "--tcp", "--port", std::to_string(port)}, env);
+  const CliResult tcp =
+      RunGeolift(unused, {"db", "start", "--tcp", "--port", std::to_string(port)}, env);
   ASSERT_EQ(tcp.exit_code, 0) << tcp.err;
   const auto ts = nlohmann::json::parse(RunGeolift(unused, {"db", "status", "--json"}, env).out);
   EXPECT_TRUE(ts["tcp"].get<bool>());
@@ -281,8 +295,10 @@ TEST(Cli, EmbeddedClusterLifecycle) {
   EXPECT_NE(tcp_url.find("localhost:" + std::to_string(port)), std::string::npos) << tcp_url;
   RunResult over_tcp = RunProcess({"/usr/bin/psql", tcp_url, "-XAtc", "SHOW listen_addresses"});
   EXPECT_EQ(over_tcp.output, "localhost\n") << over_tcp.output;
-  const std::string wrong = tcp_url.substr(0, tcp_url.find(':', 13) + 1) + "wrong@localhost:" + std::to_string(port) + "/geolift";
-  EXPECT_NE(RunProcess({"/usr/bin/psql", wrong, "-XAtc", "SELECT 1"}).exit_code, 0) << "a wrong password is refused";
+  const std::string wrong = tcp_url.substr(0, tcp_url.find(':', 13) + 1) +
+                            "wrong@localhost:" + std::to_string(port) + "/geolift";
+  EXPECT_NE(RunProcess({"/usr/bin/psql", wrong, "-XAtc", "SELECT 1"}).exit_code, 0)
+      << "a wrong password is refused";
 
   // Stop stops; the next start is socket-only again.
   const CliResult stop = RunGeolift(unused, {"db", "stop"}, env);

@@ -1,7 +1,7 @@
-// Ingest of GIS layers against a real PostGIS server: the real Delft, TU Delft campus and DTCC data,
-// synthetic layers with known answers, and the bad-input corpora.
-#include <gtest/gtest.h>
+// Ingest of GIS layers against a real PostGIS server: the real Delft, TU Delft campus and DTCC
+// data, synthetic layers with known answers, and the bad-input corpora.
 #include <gdal_utils.h>
+#include <gtest/gtest.h>
 #include <ogrsf_frmts.h>
 
 #include <cstring>
@@ -77,8 +77,9 @@ struct BgtLayer {
   int features;
   const char* label;
 };
-// Counts from ../shared/data/README.md (whose "4 empty layers" are the 4 with 0 below; kunstwerkdeel
-// holds one polygon, as ogrinfo shows); labels from the layer names through the synonyms.
+// Counts from ../shared/data/README.md (whose "4 empty layers" are the 4 with 0 below;
+// kunstwerkdeel holds one polygon, as ogrinfo shows); labels from the layer names through the
+// synonyms.
 const BgtLayer kBgt[] = {
     {"bgt_pand", "buildingpart", 160, "building"},
     {"bgt_wegdeel", "trafficarea", 151, "pavement"},
@@ -122,11 +123,16 @@ TEST(GisIngest, EveryDelftBgtSqliteLayer) {
   EXPECT_EQ(db.Scalar("SELECT origin_x || ',' || origin_y FROM geolift.project"), "84900,447500");
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features WHERE NOT ST_IsValid(geom)"), 0);
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features f JOIN geolift.labels l ON l.id = f.label_id "
-                     "WHERE l.name = 'building'"), 160);
+                     "WHERE l.name = 'building'"),
+            160);
   // Attributes survive as JSONB.
-  EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features WHERE attributes->>'class' = 'groenvoorziening'"), 126);
+  EXPECT_EQ(
+      db.Count("SELECT 1 FROM geolift.features WHERE attributes->>'class' = 'groenvoorziening'"),
+      126);
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features f JOIN geolift.layers l ON l.id = f.layer_id "
-                     "WHERE l.name = 'bridgeconstructionelement' AND attributes->>'relatievehoogteligging' = '1'"), 3)
+                     "WHERE l.name = 'bridgeconstructionelement' AND "
+                     "attributes->>'relatievehoogteligging' = '1'"),
+            3)
       << "the three bridge decks lie at relative height 1";
 }
 
@@ -149,7 +155,8 @@ TEST(GisIngest, TuDelftCampusFootprints) {
   ASSERT_EQ(r.layers.size(), 1u);
   EXPECT_EQ(r.layers[0].features, 1529);
   EXPECT_EQ(r.layers[0].labels.at("building"), 1529);
-  EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features WHERE attributes ? 'oorspronkelijkbouwjaar'"), 1529);
+  EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features WHERE attributes ? 'oorspronkelijkbouwjaar'"),
+            1529);
   // The null-geometry feature of domainBnd.geojson is counted and skipped, not an error.
   GisIngestOptions bnd = Options(SharedDataDir() / "tudcampus/domainBnd.geojson");
   bnd.label = "unknown";
@@ -198,22 +205,29 @@ TEST(GisIngest, LayersInAnotherCrsAreReprojectedToTheProjectCrs) {
     sql::Connection conn = db.Connect();
     ingest::InitProject(conn, 28992);
   }
-  WriteFile(dir / "wgs.geojson", GeoJson(Square(R"({"k": 1})", 4.37, 52.0, 0.001), "OGC:1.3:CRS84"));
+  WriteFile(dir / "wgs.geojson",
+            GeoJson(Square(R"({"k": 1})", 4.37, 52.0, 0.001), "OGC:1.3:CRS84"));
   GisIngestOptions o = Options(dir / "wgs.geojson");
   o.label = "water";
   Ingest(db, o);
-  // RD New of (4.37 E, 52.0 N), from `echo 4.37 52.0 | gdaltransform -s_srs EPSG:4326 -t_srs EPSG:28992`.
+  // RD New of (4.37 E, 52.0 N), from `echo 4.37 52.0 | gdaltransform -s_srs EPSG:4326 -t_srs
+  // EPSG:28992`.
   const std::string first = "ST_PointN(ST_ExteriorRing(ST_GeometryN(geom, 1)), 1)";
-  EXPECT_NEAR(std::stod(db.Scalar("SELECT ST_X(" + first + ") FROM geolift.features")), 85148.222, 0.01);
-  EXPECT_NEAR(std::stod(db.Scalar("SELECT ST_Y(" + first + ") FROM geolift.features")), 446224.683, 0.01);
+  EXPECT_NEAR(std::stod(db.Scalar("SELECT ST_X(" + first + ") FROM geolift.features")), 85148.222,
+              0.01);
+  EXPECT_NEAR(std::stod(db.Scalar("SELECT ST_Y(" + first + ") FROM geolift.features")), 446224.683,
+              0.01);
   EXPECT_EQ(db.Scalar("SELECT ST_SRID(geom) FROM geolift.features"), "28992");
 }
 
 TEST(GisIngest, OtherGeometryTypesAreCountedAndSkipped) {
   TempDir dir;
-  const std::string line = R"({"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": [[0, 0], [1, 1]]}})";
-  const std::string point = R"({"type": "Feature", "properties": {}, "geometry": {"type": "Point", "coordinates": [5, 5]}})";
-  WriteFile(dir / "mixed.geojson", GeoJson(Square("{}", 100, 100, 10) + "," + line + "," + point + "," + point));
+  const std::string line =
+      R"({"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": [[0, 0], [1, 1]]}})";
+  const std::string point =
+      R"({"type": "Feature", "properties": {}, "geometry": {"type": "Point", "coordinates": [5, 5]}})";
+  WriteFile(dir / "mixed.geojson",
+            GeoJson(Square("{}", 100, 100, 10) + "," + line + "," + point + "," + point));
   TestDatabase db;
   GisIngestOptions o = Options(dir / "mixed.geojson");
   o.label = "pavement";
@@ -227,21 +241,28 @@ TEST(GisIngest, OtherGeometryTypesAreCountedAndSkipped) {
 TEST(GisIngest, InvalidPolygonIsRepairedAndReported) {
   TempDir dir;
   // A bow tie: two triangles of area 25 each once repaired.
-  const std::string bowtie = R"({"type": "Feature", "properties": {"name": "bow"}, "geometry": {"type": "Polygon", "coordinates": [[[0, 0], [10, 10], [10, 0], [0, 10], [0, 0]]]}})";
+  const std::string bowtie =
+      R"({"type": "Feature", "properties": {"name": "bow"}, "geometry": {"type": "Polygon", "coordinates": [[[0, 0], [10, 10], [10, 0], [0, 10], [0, 0]]]}})";
   WriteFile(dir / "bad.geojson", GeoJson(bowtie + "," + Square(R"({"name": "ok"})", 20, 20, 5)));
   TestDatabase db;
   GisIngestOptions o = Options(dir / "bad.geojson");
   o.label = "plants";
   const GisIngestReport r = Ingest(db, o);
   ASSERT_EQ(r.layers[0].repaired_ids, std::vector<std::string>{"0"});
-  EXPECT_EQ(db.Scalar("SELECT ST_Area(geom) FROM geolift.features WHERE attributes->>'name' = 'bow'"), "50");
-  EXPECT_EQ(db.Scalar("SELECT ST_NumGeometries(geom) FROM geolift.features WHERE attributes->>'name' = 'bow'"), "2");
+  EXPECT_EQ(
+      db.Scalar("SELECT ST_Area(geom) FROM geolift.features WHERE attributes->>'name' = 'bow'"),
+      "50");
+  EXPECT_EQ(
+      db.Scalar(
+          "SELECT ST_NumGeometries(geom) FROM geolift.features WHERE attributes->>'name' = 'bow'"),
+      "2");
   EXPECT_EQ(db.Scalar("SELECT repaired_count FROM geolift.layers"), "1");
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features WHERE NOT ST_IsValid(geom)"), 0);
 }
 
 // Writes a shapefile with OGR (no .prj unless `epsg` is given), one polygon per ring.
-void WriteShapefile(const fs::path& path, const std::vector<std::vector<std::pair<double, double>>>& rings,
+void WriteShapefile(const fs::path& path,
+                    const std::vector<std::vector<std::pair<double, double>>>& rings,
                     std::optional<int> epsg) {
   GDALAllRegister();
   GDALDriver* driver = GetGDALDriverManager()->GetDriverByName("ESRI Shapefile");
@@ -249,7 +270,8 @@ void WriteShapefile(const fs::path& path, const std::vector<std::vector<std::pai
   ASSERT_NE(ds, nullptr);
   OGRSpatialReference srs;
   if (epsg) srs.importFromEPSG(*epsg);
-  OGRLayer* layer = ds->CreateLayer(path.stem().c_str(), epsg ? &srs : nullptr, wkbPolygon, nullptr);
+  OGRLayer* layer =
+      ds->CreateLayer(path.stem().c_str(), epsg ? &srs : nullptr, wkbPolygon, nullptr);
   OGRFieldDefn field("name", OFTString);
   layer->CreateField(&field);
   for (size_t i = 0; i < rings.size(); ++i) {
@@ -260,7 +282,7 @@ void WriteShapefile(const fs::path& path, const std::vector<std::vector<std::pai
     for (auto [x, y] : rings[i]) ring.addPoint(x, y);
     poly.addRing(&ring);
     f->SetGeometry(&poly);
-    layer->CreateFeature(f);
+    ASSERT_EQ(layer->CreateFeature(f), OGRERR_NONE);
     OGRFeature::DestroyFeature(f);
   }
   GDALClose(ds);
@@ -268,10 +290,14 @@ void WriteShapefile(const fs::path& path, const std::vector<std::vector<std::pai
 
 TEST(GisIngest, NonFiniteCoordinatesFailTheRunAndNameTheFeature) {
   TempDir dir;
-  // GDAL refuses to write NaN, so write a marker coordinate and patch its bytes into NaN / infinity.
+  // GDAL refuses to write NaN, so write a marker coordinate and patch its bytes into NaN /
+  // infinity.
   const double marker = 12345.671875;
-  for (const double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
-    WriteShapefile(dir / "nan.shp", {{{0, 0}, {10, 0}, {10, 10}, {0, 0}}, {{0, 0}, {marker, 0}, {10, 10}, {0, 0}}}, 28992);
+  for (const double bad :
+       {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    WriteShapefile(dir / "nan.shp",
+                   {{{0, 0}, {10, 0}, {10, 10}, {0, 0}}, {{0, 0}, {marker, 0}, {10, 10}, {0, 0}}},
+                   28992);
     std::string bytes;
     {
       std::ifstream in(dir / "nan.shp", std::ios::binary);
@@ -297,7 +323,9 @@ TEST(GisIngest, NonFiniteCoordinatesFailTheRunAndNameTheFeature) {
 
 TEST(GisIngest, SourceWithoutCrsIsRefusedUnlessCrsGiven) {
   TempDir dir;
-  WriteShapefile(dir / "nocrs.shp", {{{85000, 447000}, {85010, 447000}, {85010, 447010}, {85000, 447000}}}, std::nullopt);
+  WriteShapefile(dir / "nocrs.shp",
+                 {{{85000, 447000}, {85010, 447000}, {85010, 447010}, {85000, 447000}}},
+                 std::nullopt);
   TestDatabase db;
   GisIngestOptions o = Options(dir / "nocrs.shp");
   o.label = "building";
@@ -346,7 +374,8 @@ TEST(GisIngest, ChangedFileAtTheSamePathNeedsReplace) {
 TEST(GisIngest, LabelFieldThroughSynonymsCountsUnmappedValues) {
   GEOLIFT_REQUIRE_SHARED_DATA("delft/bgt_sqlite/bgt_onbegroeidterreindeel.sqlite");
   TestDatabase db;
-  GisIngestOptions o = Options(SharedDataDir() / "delft/bgt_sqlite/bgt_onbegroeidterreindeel.sqlite");
+  GisIngestOptions o =
+      Options(SharedDataDir() / "delft/bgt_sqlite/bgt_onbegroeidterreindeel.sqlite");
   o.label_field = "bgt_fysiekvoorkomen";
   const GisIngestReport r = Ingest(db, o);
   // erf (42), gesloten verharding (14), open verharding (21) are pavement; onverhard (4) maps to
@@ -366,13 +395,16 @@ TEST(GisIngest, LabelMapAddsLabelsAndMapsExplicitly) {
             "labels:\n  dirt: [139, 90, 43]\n"
             "map:\n  Onverhard: dirt\n  erf: plants\n");
   TestDatabase db;
-  GisIngestOptions o = Options(SharedDataDir() / "delft/bgt_sqlite/bgt_onbegroeidterreindeel.sqlite");
+  GisIngestOptions o =
+      Options(SharedDataDir() / "delft/bgt_sqlite/bgt_onbegroeidterreindeel.sqlite");
   o.label_map = dir / "labels.yaml";
   const GisIngestReport r = Ingest(db, o);
   EXPECT_EQ(r.layers[0].labels.at("dirt"), 4);
   EXPECT_EQ(r.layers[0].labels.at("plants"), 42) << "the map wins over the synonyms";
-  EXPECT_EQ(r.layers[0].labels.at("pavement"), 35) << "values the map lacks fall back on the synonyms";
-  EXPECT_EQ(db.Scalar("SELECT id || ':' || color_r || ',' || color_g || ',' || color_b FROM geolift.labels WHERE name = 'dirt'"),
+  EXPECT_EQ(r.layers[0].labels.at("pavement"), 35)
+      << "values the map lacks fall back on the synonyms";
+  EXPECT_EQ(db.Scalar("SELECT id || ':' || color_r || ',' || color_g || ',' || color_b FROM "
+                      "geolift.labels WHERE name = 'dirt'"),
             "16:139,90,43");
 }
 
@@ -422,14 +454,20 @@ TEST(GisIngest, UnknownFixedLabelIsRefused) {
 }
 
 // Converts a vector file with GDAL's own translator (what `ogr2ogr -f FORMAT OUT IN` does).
-void Translate(const fs::path& in, const fs::path& out, const char* format, const char* layer_name) {
+void Translate(const fs::path& in, const fs::path& out, const char* format,
+               const char* layer_name) {
   GDALAllRegister();
   GDALDatasetH src = GDALOpenEx(in.c_str(), GDAL_OF_VECTOR, nullptr, nullptr, nullptr);
   ASSERT_NE(src, nullptr);
   const char* args[] = {"-f", format, "-nln", layer_name, nullptr};
-  GDALVectorTranslateOptions* options = GDALVectorTranslateOptionsNew(const_cast<char**>(args), nullptr);
+  GDALVectorTranslateOptions* options =
+      GDALVectorTranslateOptionsNew(const_cast<char**>(args), nullptr);
   const bool append = fs::exists(out);
-  GDALDatasetH dst = GDALVectorTranslate(append ? nullptr : out.c_str(), append ? GDALOpenEx(out.c_str(), GDAL_OF_VECTOR | GDAL_OF_UPDATE, nullptr, nullptr, nullptr) : nullptr, 1, &src, options, nullptr);
+  GDALDatasetH dst = GDALVectorTranslate(
+      append ? nullptr : out.c_str(),
+      append ? GDALOpenEx(out.c_str(), GDAL_OF_VECTOR | GDAL_OF_UPDATE, nullptr, nullptr, nullptr)
+             : nullptr,
+      1, &src, options, nullptr);
   ASSERT_NE(dst, nullptr);
   GDALClose(dst);
   GDALVectorTranslateOptionsFree(options);
@@ -438,7 +476,8 @@ void Translate(const fs::path& in, const fs::path& out, const char* format, cons
 
 TEST(GisIngest, FlatGeobufAndMultiLayerGeoPackageWithLayerSelection) {
   TempDir dir;
-  WriteFile(dir / "a.geojson", GeoJson(Square(R"({"kind": "lawn"})", 0, 0, 10) + "," + Square(R"({"kind": "road"})", 10, 0, 10)));
+  WriteFile(dir / "a.geojson", GeoJson(Square(R"({"kind": "lawn"})", 0, 0, 10) + "," +
+                                       Square(R"({"kind": "road"})", 10, 0, 10)));
   WriteFile(dir / "b.geojson", GeoJson(Square(R"({"kind": "pond"})", 0, 20, 5)));
   Translate(dir / "a.geojson", dir / "a.fgb", "FlatGeobuf", "a");
   Translate(dir / "a.geojson", dir / "two.gpkg", "GPKG", "ground");
@@ -459,7 +498,8 @@ TEST(GisIngest, FlatGeobufAndMultiLayerGeoPackageWithLayerSelection) {
   missing.layers = {"nope"};
   const std::string message = IngestMustFail(db, missing);
   EXPECT_NE(message.find("no layer 'nope'"), std::string::npos) << message;
-  EXPECT_NE(message.find("ground"), std::string::npos) << "the message lists the layers: " << message;
+  EXPECT_NE(message.find("ground"), std::string::npos)
+      << "the message lists the layers: " << message;
   GisIngestOptions all = Options(dir / "two.gpkg");
   all.label_field = "kind";
   all.replace = true;
@@ -485,7 +525,8 @@ TEST(GisBadInputs, TruncatedShapefileFailsWithoutPartialRows) {
   GEOLIFT_REQUIRE_SHARED_DATA("bad_inputs/pyshp/tests/shapefiles/blockgroups.shp");
   TempDir dir;
   const fs::path src = SharedDataDir() / "bad_inputs/pyshp/tests/shapefiles";
-  for (const char* ext : {".shp", ".shx", ".dbf"}) fs::copy_file(src / (std::string("blockgroups") + ext), dir / (std::string("cut") + ext));
+  for (const char* ext : {".shp", ".shx", ".dbf"})
+    fs::copy_file(src / (std::string("blockgroups") + ext), dir / (std::string("cut") + ext));
   // Cut the .shp in the middle of the records.
   fs::resize_file(dir / "cut.shp", fs::file_size(dir / "cut.shp") / 2);
   TestDatabase db;
@@ -521,8 +562,10 @@ TEST(GisBadInputs, CorruptShapefilesNeverCrash) {
     std::string damaged = bytes;
     for (size_t i = cut; i < damaged.size(); i += 7) damaged[i] = static_cast<char>(i * 131);
     WriteFile(dir / "damaged.shp", damaged);
-    fs::copy_file(src / "blockgroups.shx", dir / "damaged.shx", fs::copy_options::overwrite_existing);
-    fs::copy_file(src / "blockgroups.dbf", dir / "damaged.dbf", fs::copy_options::overwrite_existing);
+    fs::copy_file(src / "blockgroups.shx", dir / "damaged.shx",
+                  fs::copy_options::overwrite_existing);
+    fs::copy_file(src / "blockgroups.dbf", dir / "damaged.dbf",
+                  fs::copy_options::overwrite_existing);
     GisIngestOptions d = Options(dir / "damaged.shp");
     d.label = "building";
     d.crs = "EPSG:4269";
@@ -542,9 +585,11 @@ TEST(GisBadInputs, Latin1AttributesAreDecoded) {
   TempDir dir;
   const fs::path src = SharedDataDir() / "bad_inputs/mbostock_shapefile/test";
   WriteShapefile(dir / "latin1-property.shp", {{{0, 0}, {1, 0}, {1, 1}, {0, 0}}}, 4326);
-  fs::copy_file(src / "latin1-property.dbf", dir / "latin1-property.dbf", fs::copy_options::overwrite_existing);
+  fs::copy_file(src / "latin1-property.dbf", dir / "latin1-property.dbf",
+                fs::copy_options::overwrite_existing);
   fs::remove(dir / "latin1-property.cpg");
-  if (fs::exists(src / "latin1-property.cpg")) fs::copy_file(src / "latin1-property.cpg", dir / "latin1-property.cpg");
+  if (fs::exists(src / "latin1-property.cpg"))
+    fs::copy_file(src / "latin1-property.cpg", dir / "latin1-property.cpg");
   TestDatabase db;
   GisIngestOptions o = Options(dir / "latin1-property.shp");
   o.label = "building";

@@ -1,6 +1,8 @@
 // Ingest of SfM reconstructions and point clouds against a real PostGIS server: synthetic COLMAP
 // models with exact ground truth (text and binary), the real Delft lidar and Berlin OpenSfM model,
 // and bad inputs that must leave the database as it was.
+#include "ingest/sfm_ingest.h"
+
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -9,7 +11,6 @@
 
 #include "core/error.h"
 #include "ingest/gis.h"
-#include "ingest/sfm_ingest.h"
 #include "sql/connection.h"
 #include "tests/support/pg_test.h"
 #include "tests/synth/synthetic_campus.h"
@@ -50,7 +51,8 @@ std::string MustFail(const TestDatabase& db, const SfmIngestOptions& options) {
     message = e.what();
   }
   EXPECT_EQ(db.Fingerprint(), before) << "a failed ingest changed the database: " << message;
-  EXPECT_EQ(db.Count("SELECT 1 FROM pg_tables WHERE schemaname = 'geolift' AND tablename ~ '^sfm_(points|observations)_'"),
+  EXPECT_EQ(db.Count("SELECT 1 FROM pg_tables WHERE schemaname = 'geolift' AND tablename ~ "
+                     "'^sfm_(points|observations)_'"),
             db.Count("geolift.reconstructions") * 2)
       << "no partition may outlive a failed ingest";
   return message;
@@ -98,7 +100,8 @@ void WriteColmapBinary(const synth::SynthScene& scene, const fs::path& dir) {
   for (const auto& p : scene.points) {
     for (const auto& o : p.observations) {
       auto& list = points2d[o.camera_index];
-      if (list.size() <= static_cast<size_t>(o.point2d_index)) list.resize(o.point2d_index + 1, {Eigen::Vector2d::Zero(), -1});
+      if (list.size() <= static_cast<size_t>(o.point2d_index))
+        list.resize(o.point2d_index + 1, {Eigen::Vector2d::Zero(), -1});
       list[o.point2d_index] = {o.pixel, p.point3d_id};
     }
   }
@@ -139,11 +142,15 @@ void WriteColmapBinary(const synth::SynthScene& scene, const fs::path& dir) {
 }
 
 // Checks every stored value against the scene.
-void ExpectSceneStored(const TestDatabase& db, const synth::SynthScene& scene, const std::string& name) {
+void ExpectSceneStored(const TestDatabase& db, const synth::SynthScene& scene,
+                       const std::string& name) {
   sql::Connection conn = db.Connect();
-  const int64_t id = conn.Query("SELECT id FROM geolift.reconstructions WHERE name = $1", name).Int(0, 0);
-  sql::Result cams = conn.Query("SELECT camera_id, model, width, height, params::text FROM geolift.sfm_cameras "
-                                "WHERE recon_id = $1 ORDER BY camera_id", id);
+  const int64_t id =
+      conn.Query("SELECT id FROM geolift.reconstructions WHERE name = $1", name).Int(0, 0);
+  sql::Result cams = conn.Query(
+      "SELECT camera_id, model, width, height, params::text FROM geolift.sfm_cameras "
+      "WHERE recon_id = $1 ORDER BY camera_id",
+      id);
   ASSERT_EQ(cams.Rows(), static_cast<int>(scene.cameras.size()));
   for (int i = 0; i < cams.Rows(); ++i) {
     const auto& c = scene.cameras[i];
@@ -152,11 +159,14 @@ void ExpectSceneStored(const TestDatabase& db, const synth::SynthScene& scene, c
     EXPECT_EQ(cams.Int(i, 2), c.intrinsics.width_px);
     EXPECT_EQ(cams.Int(i, 3), c.intrinsics.height_px);
     std::string expected = "{";
-    for (size_t k = 0; k < c.intrinsics.params.size(); ++k) expected += (k ? "," : "") + fmt::format("{}", c.intrinsics.params[k]);
+    for (size_t k = 0; k < c.intrinsics.params.size(); ++k)
+      expected += (k ? "," : "") + fmt::format("{}", c.intrinsics.params[k]);
     EXPECT_EQ(cams.Text(i, 4), expected + "}");
   }
-  sql::Result ims = conn.Query("SELECT image_id, name, camera_id, qw, qx, qy, qz, tx, ty, tz FROM geolift.sfm_images "
-                               "WHERE recon_id = $1 ORDER BY image_id", id);
+  sql::Result ims = conn.Query(
+      "SELECT image_id, name, camera_id, qw, qx, qy, qz, tx, ty, tz FROM geolift.sfm_images "
+      "WHERE recon_id = $1 ORDER BY image_id",
+      id);
   ASSERT_EQ(ims.Rows(), static_cast<int>(scene.cameras.size()));
   for (int i = 0; i < ims.Rows(); ++i) {
     const auto& c = scene.cameras[i];
@@ -166,10 +176,13 @@ void ExpectSceneStored(const TestDatabase& db, const synth::SynthScene& scene, c
     EXPECT_NEAR(ims.Double(i, 4), q.x(), 1e-15);
     EXPECT_NEAR(ims.Double(i, 5), q.y(), 1e-15);
     EXPECT_NEAR(ims.Double(i, 6), q.z(), 1e-15);
-    for (int k = 0; k < 3; ++k) EXPECT_DOUBLE_EQ(ims.Double(i, 7 + k), c.cam_from_sfm.translation[k]);
+    for (int k = 0; k < 3; ++k)
+      EXPECT_DOUBLE_EQ(ims.Double(i, 7 + k), c.cam_from_sfm.translation[k]);
   }
-  sql::Result pts = conn.Query("SELECT point_id, x, y, z, rgb, track_length FROM geolift.sfm_points "
-                               "WHERE recon_id = $1 ORDER BY point_id", id);
+  sql::Result pts = conn.Query(
+      "SELECT point_id, x, y, z, rgb, track_length FROM geolift.sfm_points "
+      "WHERE recon_id = $1 ORDER BY point_id",
+      id);
   ASSERT_EQ(pts.Rows(), static_cast<int>(scene.points.size()));
   size_t observations = 0;
   for (int i = 0; i < pts.Rows(); ++i) {
@@ -180,19 +193,23 @@ void ExpectSceneStored(const TestDatabase& db, const synth::SynthScene& scene, c
     EXPECT_EQ(pts.Int(i, 5), static_cast<int64_t>(p.observations.size()));
     observations += p.observations.size();
   }
-  EXPECT_EQ(db.Count("SELECT 1 FROM geolift.sfm_observations WHERE recon_id = " + std::to_string(id)),
-            static_cast<int64_t>(observations));
+  EXPECT_EQ(
+      db.Count("SELECT 1 FROM geolift.sfm_observations WHERE recon_id = " + std::to_string(id)),
+      static_cast<int64_t>(observations));
   // Every observation is the scene's pixel of that point in that image.
   const auto& p = scene.points[scene.points.size() / 2];
   for (const auto& o : p.observations) {
-    sql::Result r = conn.Query("SELECT x_px, y_px FROM geolift.sfm_observations WHERE recon_id = $1 AND "
-                               "image_id = $2 AND point2d_idx = $3 AND point_id = $4",
-                               id, scene.cameras[o.camera_index].image_id, o.point2d_index, p.point3d_id);
+    sql::Result r = conn.Query(
+        "SELECT x_px, y_px FROM geolift.sfm_observations WHERE recon_id = $1 AND "
+        "image_id = $2 AND point2d_idx = $3 AND point_id = $4",
+        id, scene.cameras[o.camera_index].image_id, o.point2d_index, p.point3d_id);
     ASSERT_EQ(r.Rows(), 1);
     EXPECT_DOUBLE_EQ(r.Double(0, 0), o.pixel.x());
     EXPECT_DOUBLE_EQ(r.Double(0, 1), o.pixel.y());
   }
-  EXPECT_EQ(db.Scalar("SELECT crs IS NULL FROM geolift.reconstructions WHERE id = " + std::to_string(id)), "t")
+  EXPECT_EQ(
+      db.Scalar("SELECT crs IS NULL FROM geolift.reconstructions WHERE id = " + std::to_string(id)),
+      "t")
       << "an SfM model without --crs stays in its own frame";
 }
 
@@ -210,8 +227,10 @@ TEST(SfmIngest, SyntheticColmapTextAndBinaryStoreTheSameExactValues) {
   EXPECT_EQ(binary.images, static_cast<int64_t>(scene.cameras.size()));
   ExpectSceneStored(db, scene, "campus_bin");
   const std::string digest =
-      "SELECT md5(string_agg(concat_ws(',', point_id, x, y, z, rgb, track_length), '|' ORDER BY point_id)) "
-      "FROM geolift.sfm_points p JOIN geolift.reconstructions r ON r.id = p.recon_id WHERE r.name = ";
+      "SELECT md5(string_agg(concat_ws(',', point_id, x, y, z, rgb, track_length), '|' ORDER BY "
+      "point_id)) "
+      "FROM geolift.sfm_points p JOIN geolift.reconstructions r ON r.id = p.recon_id WHERE r.name "
+      "= ";
   EXPECT_EQ(db.Scalar(digest + "'campus_text'"), db.Scalar(digest + "'campus_bin'"));
 }
 
@@ -228,15 +247,21 @@ TEST(SfmIngest, SyntheticMapIngestsWithClassesAndHeights) {
   ingest::IngestGis(conn, o);
   const synth::SceneStats stats = synth::ComputeStats(scene);
   for (const auto& [label, n] : stats.polygons_per_label) {
-    EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features f JOIN geolift.labels l ON l.id = f.label_id WHERE l.name = '" + label + "'"), n)
+    EXPECT_EQ(db.Count("SELECT 1 FROM geolift.features f JOIN geolift.labels l ON l.id = "
+                       "f.label_id WHERE l.name = '" +
+                       label + "'"),
+              n)
         << label;
   }
   for (const auto& poly : scene.polygons) {
     if (!poly.height_m) continue;
-    EXPECT_EQ(std::stod(db.Scalar("SELECT height_m FROM geolift.features WHERE attributes->>'id' = '" + std::to_string(poly.id) + "'")),
-              *poly.height_m);
+    EXPECT_EQ(
+        std::stod(db.Scalar("SELECT height_m FROM geolift.features WHERE attributes->>'id' = '" +
+                            std::to_string(poly.id) + "'")),
+        *poly.height_m);
   }
-  EXPECT_EQ(db.Scalar("SELECT round(sum(ST_Area(geom))) FROM geolift.features"), "90000") << "the site tiles 300 m x 300 m";
+  EXPECT_EQ(db.Scalar("SELECT round(sum(ST_Area(geom))) FROM geolift.features"), "90000")
+      << "the site tiles 300 m x 300 m";
 }
 
 TEST(SfmIngest, DelftLidarInItsCrs) {
@@ -256,8 +281,10 @@ TEST(SfmIngest, DelftLidarInItsCrs) {
   EXPECT_EQ(r.format, "las");
   EXPECT_EQ(*r.crs, "EPSG:7415");
   EXPECT_EQ(db.Count("geolift.sfm_points"), 208432);
-  EXPECT_EQ(db.Count("SELECT 1 FROM geolift.sfm_points WHERE classification NOT IN (1, 2, 6, 9, 26)"), 0);
-  EXPECT_GT(db.Count("SELECT 1 FROM geolift.sfm_points WHERE classification = 6"), 1000) << "buildings";
+  EXPECT_EQ(
+      db.Count("SELECT 1 FROM geolift.sfm_points WHERE classification NOT IN (1, 2, 6, 9, 26)"), 0);
+  EXPECT_GT(db.Count("SELECT 1 FROM geolift.sfm_points WHERE classification = 6"), 1000)
+      << "buildings";
   // The first point, decoded here from the file's own header (scale and offset) and record.
   const std::string bytes = ReadBytes(las);
   uint32_t offset = 0;
@@ -269,17 +296,21 @@ TEST(SfmIngest, DelftLidarInItsCrs) {
   std::memcpy(xyz, bytes.data() + offset, 12);
   sql::Connection conn = db.Connect();
   sql::Result first = conn.Exec("SELECT x, y, z FROM geolift.sfm_points WHERE point_id = 0");
-  for (int k = 0; k < 3; ++k) EXPECT_DOUBLE_EQ(first.Double(0, k), xyz[k] * scale[k] + origin[k]) << k;
+  for (int k = 0; k < 3; ++k)
+    EXPECT_DOUBLE_EQ(first.Double(0, k), xyz[k] * scale[k] + origin[k]) << k;
   // The stored bounds are the header's (max x, min x, max y, min y, max z, min z at byte 179).
   double header_bounds[6];
   std::memcpy(header_bounds, bytes.data() + 179, 48);
-  sql::Result b = conn.Exec("SELECT max_x, min_x, max_y, min_y, max_z, min_z FROM geolift.reconstructions");
+  sql::Result b =
+      conn.Exec("SELECT max_x, min_x, max_y, min_y, max_z, min_z FROM geolift.reconstructions");
   for (int k = 0; k < 6; ++k) EXPECT_NEAR(b.Double(0, k), header_bounds[k], 1e-6) << k;
   // And the cloud overlaps the map it belongs to.
-  EXPECT_EQ(db.Scalar("SELECT ST_Intersects(ST_SetSRID(ST_Extent(f.geom)::geometry, 28992), "
-                      "ST_MakeEnvelope(r.min_x, r.min_y, r.max_x, r.max_y, 28992)) FROM geolift.features f, "
-                      "geolift.reconstructions r GROUP BY r.id"),
-            "t");
+  EXPECT_EQ(
+      db.Scalar(
+          "SELECT ST_Intersects(ST_SetSRID(ST_Extent(f.geom)::geometry, 28992), "
+          "ST_MakeEnvelope(r.min_x, r.min_y, r.max_x, r.max_y, 28992)) FROM geolift.features f, "
+          "geolift.reconstructions r GROUP BY r.id"),
+      "t");
 }
 
 TEST(SfmIngest, LidarSetsTheProjectCrsFromItsHorizontalPart) {
@@ -312,13 +343,16 @@ TEST(SfmIngest, NamesAndContentAreUniqueUnlessReplaced) {
   TestDatabase db;
   const SfmIngestReport first = Ingest(db, Options(dir / "sfm", "campus"));
   EXPECT_NE(MustFail(db, Options(dir / "sfm", "campus")).find("exists already"), std::string::npos);
-  EXPECT_NE(MustFail(db, Options(dir / "sfm", "other")).find("ingested before as 'campus'"), std::string::npos);
+  EXPECT_NE(MustFail(db, Options(dir / "sfm", "other")).find("ingested before as 'campus'"),
+            std::string::npos);
   SfmIngestOptions replace = Options(dir / "sfm", "campus");
   replace.replace = true;
   const SfmIngestReport second = Ingest(db, replace);
   EXPECT_EQ(second.replaced_id, first.recon_id);
   EXPECT_EQ(db.Count("geolift.reconstructions"), 1);
-  EXPECT_EQ(db.Count("SELECT 1 FROM pg_tables WHERE tablename = 'sfm_points_" + std::to_string(first.recon_id) + "'"), 0)
+  EXPECT_EQ(db.Count("SELECT 1 FROM pg_tables WHERE tablename = 'sfm_points_" +
+                     std::to_string(first.recon_id) + "'"),
+            0)
       << "the old partition is dropped";
   EXPECT_EQ(db.Count("geolift.sfm_points"), static_cast<int64_t>(scene.points.size()));
   // Deleting by hand in SQL drops the partitions too.
@@ -329,12 +363,15 @@ TEST(SfmIngest, NamesAndContentAreUniqueUnlessReplaced) {
 TEST(SfmIngest, BerlinOpenSfmKeepsItsReference) {
   GEOLIFT_REQUIRE_SHARED_DATA("berlin_opensfm/reconstruction_example.json");
   TestDatabase db;
-  const SfmIngestReport r = Ingest(db, Options(SharedDataDir() / "berlin_opensfm/reconstruction_example.json", "berlin"));
+  const SfmIngestReport r =
+      Ingest(db, Options(SharedDataDir() / "berlin_opensfm/reconstruction_example.json", "berlin"));
   EXPECT_EQ(r.format, "opensfm");
   EXPECT_EQ(r.images, 3);
   EXPECT_EQ(r.points, 1430);
-  EXPECT_DOUBLE_EQ(std::stod(db.Scalar("SELECT reference_lat FROM geolift.reconstructions")), 52.51896296296295);
-  EXPECT_DOUBLE_EQ(std::stod(db.Scalar("SELECT reference_lon FROM geolift.reconstructions")), 13.400376851851851);
+  EXPECT_DOUBLE_EQ(std::stod(db.Scalar("SELECT reference_lat FROM geolift.reconstructions")),
+                   52.51896296296295);
+  EXPECT_DOUBLE_EQ(std::stod(db.Scalar("SELECT reference_lon FROM geolift.reconstructions")),
+                   13.400376851851851);
   EXPECT_EQ(db.Scalar("SELECT model FROM geolift.sfm_cameras"), "RADIAL");
   EXPECT_EQ(db.Scalar("SELECT width || 'x' || height FROM geolift.sfm_cameras"), "3264x2448");
 }
@@ -353,17 +390,20 @@ TEST(SfmBadInputs, LeaveTheDatabaseAsItWas) {
     for (size_t cut : {size_t(4), size_t(13), bytes.size() / 2, bytes.size() - 1}) {
       const fs::path bad = dir / fmt::format("cut_{}_{}", file, cut);
       fs::create_directories(bad);
-      for (const char* f : {"cameras.bin", "images.bin", "points3D.bin"}) fs::copy_file(dir / "good_bin" / f, bad / f);
+      for (const char* f : {"cameras.bin", "images.bin", "points3D.bin"})
+        fs::copy_file(dir / "good_bin" / f, bad / f);
       WriteBytes(bad / file, bytes.substr(0, cut));
       const std::string message = MustFail(db, Options(bad, "cut"));
-      EXPECT_NE(message.find(file), std::string::npos) << file << " cut at " << cut << ": " << message;
+      EXPECT_NE(message.find(file), std::string::npos)
+          << file << " cut at " << cut << ": " << message;
     }
   }
   // A count field claiming 2^40 records.
   {
     const fs::path bad = dir / "huge";
     fs::create_directories(bad);
-    for (const char* f : {"cameras.bin", "images.bin", "points3D.bin"}) fs::copy_file(dir / "good_bin" / f, bad / f);
+    for (const char* f : {"cameras.bin", "images.bin", "points3D.bin"})
+      fs::copy_file(dir / "good_bin" / f, bad / f);
     std::string bytes = ReadBytes(bad / "points3D.bin");
     const uint64_t huge = uint64_t{1} << 40;
     std::memcpy(bytes.data(), &huge, 8);
@@ -381,8 +421,11 @@ TEST(SfmBadInputs, LeaveTheDatabaseAsItWas) {
   }
   // NaN in a point cloud, far into the file (the COPY has begun).
   {
-    std::string ply = "ply\nformat ascii 1.0\nelement vertex 5000\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
-    for (int i = 0; i < 5000; ++i) ply += (i == 4321 ? std::string("nan 1 2\n") : fmt::format("{} 1 2\n", i));
+    std::string ply =
+        "ply\nformat ascii 1.0\nelement vertex 5000\nproperty float x\nproperty float y\nproperty "
+        "float z\nend_header\n";
+    for (int i = 0; i < 5000; ++i)
+      ply += (i == 4321 ? std::string("nan 1 2\n") : fmt::format("{} 1 2\n", i));
     WriteBytes(dir / "nan.ply", ply);
     const std::string message = MustFail(db, Options(dir / "nan.ply", "nan"));
     EXPECT_NE(message.find("4321"), std::string::npos) << message;

@@ -17,13 +17,19 @@ TEST(Sql, MigrationsAreAppliedAndRecorded) {
             std::to_string(sql::LatestSchemaVersion()));
   sql::Connection conn = db.Connect();
   EXPECT_EQ(sql::Migrate(conn), 0) << "a second run has nothing to do";
-  EXPECT_EQ(db.Scalar("SELECT extversion IS NOT NULL FROM pg_extension WHERE extname = 'postgis'"), "t");
-  for (const char* table : {"project", "labels", "layers", "features", "reconstructions", "sfm_cameras",
-                            "sfm_images", "sfm_points", "sfm_observations"}) {
-    EXPECT_EQ(db.Scalar(std::string("SELECT to_regclass('geolift.") + table + "') IS NOT NULL"), "t") << table;
+  EXPECT_EQ(db.Scalar("SELECT extversion IS NOT NULL FROM pg_extension WHERE extname = 'postgis'"),
+            "t");
+  for (const char* table : {"project", "labels", "layers", "features", "reconstructions",
+                            "sfm_cameras", "sfm_images", "sfm_points", "sfm_observations"}) {
+    EXPECT_EQ(db.Scalar(std::string("SELECT to_regclass('geolift.") + table + "') IS NOT NULL"),
+              "t")
+        << table;
   }
   EXPECT_EQ(db.Count("labels"), 6);
-  EXPECT_EQ(db.Scalar("SELECT indexdef LIKE '%gist%' FROM pg_indexes WHERE indexname = 'features_geom_idx'"), "t");
+  EXPECT_EQ(
+      db.Scalar(
+          "SELECT indexdef LIKE '%gist%' FROM pg_indexes WHERE indexname = 'features_geom_idx'"),
+      "t");
 }
 
 TEST(Sql, NewerSchemaIsRefused) {
@@ -74,7 +80,9 @@ TEST(Sql, TransactionRollsBackUnlessCommitted) {
 TEST(Sql, BinaryCopyRoundTripsEveryType) {
   TestDatabase db;
   sql::Connection conn = db.Connect();
-  conn.Exec("CREATE TABLE c (a int2, b int4, c int8, d real, e float8, f text, g jsonb, h float8[], i float8[], j geometry, k int4)");
+  conn.Exec(
+      "CREATE TABLE c (a int2, b int4, c int8, d real, e float8, f text, g jsonb, h float8[], i "
+      "float8[], j geometry, k int4)");
   {
     sql::BinaryCopyWriter copy(conn, "COPY c FROM STDIN (FORMAT binary)");
     for (int row = 0; row < 3; ++row) {
@@ -89,15 +97,16 @@ TEST(Sql, BinaryCopyRoundTripsEveryType) {
       copy.Float8Array({1.25, -2.0, 1e300});
       copy.Float8Array({});
       // EWKB POINT(1 2) SRID 4326, little endian.
-      const unsigned char ewkb[] = {1, 1, 0, 0, 0x20, 0xE6, 0x10, 0, 0, 0, 0, 0, 0, 0, 0, 0xF0, 0x3F,
-                                    0, 0, 0, 0, 0, 0, 0, 0x40};
+      const unsigned char ewkb[] = {1, 1, 0,    0,    0x20, 0xE6, 0x10, 0, 0, 0, 0, 0,   0,
+                                    0, 0, 0xF0, 0x3F, 0,    0,    0,    0, 0, 0, 0, 0x40};
       copy.Bytes(ewkb, sizeof(ewkb));
       copy.Null();
     }
     copy.Finish();
   }
   EXPECT_EQ(db.Count("c"), 3);
-  EXPECT_EQ(db.Scalar("SELECT a || ' ' || b || ' ' || c FROM c ORDER BY c LIMIT 1"), "-7 123456789 -1234567890123");
+  EXPECT_EQ(db.Scalar("SELECT a || ' ' || b || ' ' || c FROM c ORDER BY c LIMIT 1"),
+            "-7 123456789 -1234567890123");
   EXPECT_EQ(db.Scalar("SELECT e = 1.0/3.0 AND d = 1.5 FROM c LIMIT 1"), "t");
   EXPECT_EQ(db.Scalar("SELECT f FROM c LIMIT 1"), "grüße 'x'");
   EXPECT_EQ(db.Scalar("SELECT g->>'k' FROM c LIMIT 1"), "[1, 2.5, null]");

@@ -1,7 +1,8 @@
 // An SfM reconstruction or point cloud as read from disk, before it goes into the database.
-// Readers (one per format) fill it; ingest/sfm_ingest.cc writes it. Poses follow COLMAP's convention:
-// x_cam = R(cam_from_world_rotation) * x_world + cam_from_world_translation, camera x right, y down,
-// z forward; pixel coordinates have their origin at the top-left corner of the top-left pixel.
+// Readers (one per format) fill it; ingest/sfm_ingest.cc writes it. Poses follow COLMAP's
+// convention: x_cam = R(cam_from_world_rotation) * x_world + cam_from_world_translation, camera x
+// right, y down, z forward; pixel coordinates have their origin at the top-left corner of the
+// top-left pixel.
 #pragma once
 
 #include <Eigen/Core>
@@ -18,8 +19,9 @@ namespace geolift::ingest {
 
 struct SfmCamera {
   int64_t camera_id = 0;
-  std::string model;  // a COLMAP model name: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV, ...
-  std::optional<int> width;   // pixels; unknown for some Bundler inputs
+  std::string
+      model;  // a COLMAP model name: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV, ...
+  std::optional<int> width;  // pixels; unknown for some Bundler inputs
   std::optional<int> height;
   std::vector<double> params;  // in COLMAP's order for `model`
 };

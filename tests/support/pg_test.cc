@@ -61,7 +61,7 @@ std::string WithDatabase(const std::string& url, const std::string& db) {
 std::string TemplateName() {
   std::string all;
   for (const auto& m : sql::Migrations()) all += m.sql;
-  return "geolift_tmpl_" + Sha256OfBytes(all).substr(0, 12);
+  return "geolift_tmpl_" + ContentHashOfBytes(all).substr(0, 12);
 }
 
 void EnsureTemplate(const std::string& server_url) {
@@ -77,7 +77,8 @@ void EnsureTemplate(const std::string& server_url) {
     }
     admin.Exec("ALTER DATABASE " + admin.QuoteIdentifier(tmpl + "_build") + " RENAME TO " +
                admin.QuoteIdentifier(tmpl));
-    admin.Exec("ALTER DATABASE " + admin.QuoteIdentifier(tmpl) + " SET search_path = geolift, public");
+    admin.Exec("ALTER DATABASE " + admin.QuoteIdentifier(tmpl) +
+               " SET search_path = geolift, public");
   }
   admin.Exec("SELECT pg_advisory_unlock(4242)");
 }
@@ -124,8 +125,8 @@ std::string TestDatabase::Scalar(const std::string& query) const {
 
 int64_t TestDatabase::Count(const std::string& table_or_query) const {
   const bool is_query = table_or_query.find(' ') != std::string::npos;
-  const std::string sql =
-      is_query ? "SELECT count(*) FROM (" + table_or_query + ") q" : "SELECT count(*) FROM " + table_or_query;
+  const std::string sql = is_query ? "SELECT count(*) FROM (" + table_or_query + ") q"
+                                   : "SELECT count(*) FROM " + table_or_query;
   return std::stoll(Scalar(sql));
 }
 
@@ -139,9 +140,12 @@ std::string TestDatabase::Fingerprint() const {
     const std::string table = std::string(tables.Text(i, 0));
     if (table == "schema_version") continue;
     const std::string q = c.QuoteIdentifier(table);
-    sql::Result digest = c.Exec("SELECT count(*), coalesce(md5(string_agg(t::text, '|' ORDER BY t::text)), '') "
-                                "FROM geolift." + q + " t");
-    out += table + ":" + std::string(digest.Text(0, 0)) + ":" + std::string(digest.Text(0, 1)) + "\n";
+    sql::Result digest = c.Exec(
+        "SELECT count(*), coalesce(md5(string_agg(t::text, '|' ORDER BY t::text)), '') "
+        "FROM geolift." +
+        q + " t");
+    out +=
+        table + ":" + std::string(digest.Text(0, 0)) + ":" + std::string(digest.Text(0, 1)) + "\n";
   }
   return out;
 }

@@ -1,6 +1,6 @@
-// Test harness: a real PostgreSQL + PostGIS server (geolift's own embedded cluster in the build tree,
-// started once and shared by every test process), a fresh database per test, temporary directories,
-// and running the geolift binary.
+// Test harness: a real PostgreSQL + PostGIS server (geolift's own embedded cluster in the build
+// tree, started once and shared by every test process), a fresh database per test, temporary
+// directories, and running the geolift binary.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -73,8 +73,8 @@ CliResult RunGeolift(const TestDatabase& db, const std::vector<std::string>& arg
                      const std::vector<std::string>& extra_env = {}, int timeout_s = 300);
 
 // Fails the current test (GTEST_SKIP is not used: the data is part of the repository's contract).
-#define GEOLIFT_REQUIRE_SHARED_DATA(relative)                                               \
-  ASSERT_TRUE(std::filesystem::exists(::geolift::testing::SharedDataDir() / (relative)))     \
+#define GEOLIFT_REQUIRE_SHARED_DATA(relative)                                            \
+  ASSERT_TRUE(std::filesystem::exists(::geolift::testing::SharedDataDir() / (relative))) \
       << "missing shared data " << (::geolift::testing::SharedDataDir() / (relative))
 
 }  // namespace geolift::testing
