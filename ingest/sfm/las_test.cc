@@ -84,21 +84,6 @@ void CheckRealFile(const RealCase& c) {
     ASSERT_FALSE(p.rgb.has_value());  // formats 0 and 1 have no colour
   }
   EXPECT_EQ(classes, c.classes);
-
-  // The parse speed on real data (printed, not asserted).
-  const auto start = std::chrono::steady_clock::now();
-  Reconstruction again = ReadReconstruction(path, SfmFormat::kLas);
-  std::vector<SfmPoint> batch;
-  size_t total = 0;
-  while (again.points->Read(batch, 1 << 16) > 0) {
-    total += batch.size();
-    batch.clear();
-  }
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  EXPECT_EQ(total, c.count);
-  std::printf("%s: %zu points in %.4f s = %.1f M points/s\n", c.file, total, seconds,
-              total / seconds / 1e6);
 }
 
 TEST(LasReader, DelftAhn3Cropped1) {
@@ -503,7 +488,6 @@ TEST(LasErrors, UnsupportedHeaders) {
             std::string::npos);
 }
 
-// Not a pass/fail test: prints the parse speed.
 TEST(LasReader, ParseSpeed) {
   TempDir dir;
   LasSpec spec;

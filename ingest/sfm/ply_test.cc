@@ -378,7 +378,6 @@ TEST(PlyErrors, BadHeadersAndGarbage) {
             std::string::npos);
 }
 
-// Not a pass/fail test: prints the parse speed of a binary little-endian cloud.
 TEST(PlyReader, ParseSpeed) {
   TempDir dir;
   const size_t n = 5'000'000;
