@@ -11,6 +11,7 @@ cd "$(dirname "$0")/.."
 trials="${1:-5}"
 geolift="$PWD/build/bin/geolift"
 data="${GEOLIFT_SHARED_DATA:-$PWD/../shared/data}"
+[ -d "$data" ] || data=/work/shared/data
 work="${BENCH_WORK:-$(mktemp -d /tmp/geolift-bench.XXXXXX)}"
 export GEOLIFT_HOME="$work/home"
 unset GEOLIFT_DB

@@ -1,10 +1,12 @@
 geolift_add_library(core
   SOURCES error.h log.h log.cc progress.h progress.cc hash.h hash.cc labels.h labels.cc
-          process.h process.cc
-  PUBLIC_DEPS fmt::fmt spdlog::spdlog Eigen3::Eigen
+          process.h process.cc geometry.h geometry.cc camera.h camera.cc
+          camera_file.h camera_file.cc
+  PUBLIC_DEPS fmt::fmt spdlog::spdlog Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE_DEPS PkgConfig::xxHash)
 
 geolift_add_test(core_test
-  SOURCES labels_test.cc hash_test.cc process_test.cc
+  SOURCES labels_test.cc hash_test.cc process_test.cc geometry_test.cc camera_test.cc
+          camera_file_test.cc
   DEPS geolift_core
   LABELS unit)

@@ -3,7 +3,7 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/sfm/sources.cmake)
 
 geolift_add_library(ingest
   SOURCES gdal_util.h gdal_util.cc crs.h crs.cc label_map.h label_map.cc gis.h gis.cc
-          sfm_ingest.h sfm_ingest.cc ${GEOLIFT_SFM_SOURCES}
+          sfm_ingest.h sfm_ingest.cc align.h align.cc ${GEOLIFT_SFM_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core GDAL::GDAL
   PRIVATE_DEPS nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib)
 

@@ -29,9 +29,14 @@ Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
   }
   conn.Query("INSERT INTO project (id, crs, srid) VALUES (1, $1, $2)",
              "EPSG:" + std::to_string(srid), srid);
-  // The typmod needs a literal; srid is an integer we produced, not user text.
-  conn.Exec("ALTER TABLE features ALTER COLUMN geom TYPE geometry(MultiPolygon, " +
-            std::to_string(srid) + ") USING ST_SetSRID(geom, " + std::to_string(srid) + ")");
+  // The typmods need a literal; srid is an integer we produced, not user text.
+  const std::string s = std::to_string(srid);
+  conn.Exec("ALTER TABLE features ALTER COLUMN geom TYPE geometry(MultiPolygon, " + s +
+            ") USING ST_SetSRID(geom, " + s + ")");
+  conn.Exec("ALTER TABLE sfm_points ALTER COLUMN geom TYPE geometry(PointZ, " + s +
+            ") USING ST_SetSRID(geom, " + s + ")");
+  conn.Exec("ALTER TABLE posed_images ALTER COLUMN center TYPE geometry(PointZ, " + s +
+            ") USING ST_SetSRID(center, " + s + ")");
   return *LoadProject(conn);
 }
 

@@ -6,6 +6,7 @@
 
 #include "ingest/sfm/reconstruction.h"
 #include "ingest/sfm/test_util.h"
+#include "tests/support/shared_data.h"
 
 namespace geolift::ingest {
 namespace {
@@ -17,7 +18,7 @@ using test::ReadAllPoints;
 using test::TempDir;
 using test::WriteFile;
 
-const fs::path kData = "/work/shared/data";
+const fs::path kData = geolift::testing::SharedDataDir();
 
 // --- Independent decoding of the real files, straight from the bytes ---------------------------
 

@@ -6,6 +6,7 @@
 
 #include "ingest/sfm/reconstruction.h"
 #include "ingest/sfm/test_util.h"
+#include "tests/support/shared_data.h"
 
 namespace geolift::ingest {
 namespace {
@@ -17,7 +18,8 @@ using test::ReadAllPoints;
 using test::TempDir;
 using test::WriteFile;
 
-const fs::path kBerlin = "/work/shared/data/berlin_opensfm/reconstruction_example.json";
+const fs::path kBerlin =
+    geolift::testing::SharedDataDir() / "berlin_opensfm/reconstruction_example.json";
 
 Eigen::Matrix3d FromAxisAngle(const Json& v) {
   const Eigen::Vector3d aa(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());

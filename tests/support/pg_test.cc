@@ -36,10 +36,6 @@ TempDir::~TempDir() {
 
 fs::path SourceDir() { return GEOLIFT_SOURCE_DIR; }
 fs::path BinaryDir() { return GEOLIFT_BINARY_DIR; }
-fs::path SharedDataDir() {
-  if (const char* env = std::getenv("GEOLIFT_SHARED_DATA"); env && *env) return env;
-  return SourceDir().parent_path() / "shared" / "data";
-}
 fs::path GeoliftBinary() { return BinaryDir() / "bin" / "geolift"; }
 
 fs::path TestClusterHome() {

@@ -11,6 +11,7 @@
 
 #include "core/process.h"
 #include "sql/connection.h"
+#include "tests/support/shared_data.h"
 
 namespace geolift::testing {
 
@@ -57,10 +58,9 @@ class TestDatabase {
   std::string url_;
 };
 
-// Paths to the repository, the build, the shared real data (../shared/data).
+// Paths to the repository and the build (SharedDataDir() is in shared_data.h).
 std::filesystem::path SourceDir();
 std::filesystem::path BinaryDir();
-std::filesystem::path SharedDataDir();
 std::filesystem::path GeoliftBinary();
 
 struct CliResult {
