@@ -33,6 +33,8 @@ void RegisterDbCommands(CLI::App& app, Context& ctx);
 void RegisterInitCommand(CLI::App& app, Context& ctx);
 void RegisterInfoCommand(CLI::App& app, Context& ctx);
 void RegisterIngestCommands(CLI::App& app, Context& ctx);
+void RegisterAlignCommand(CLI::App& app, Context& ctx);
+void RegisterImageCommands(CLI::App& app, Context& ctx);
 
 // Prints JSON to stdout, pretty, with a final newline.
 void PrintJson(const nlohmann::json& json);

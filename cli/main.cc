@@ -48,6 +48,8 @@ int Main(int argc, char** argv) {
 
   RegisterInitCommand(app, ctx);
   RegisterIngestCommands(app, ctx);
+  RegisterAlignCommand(app, ctx);
+  RegisterImageCommands(app, ctx);
   RegisterInfoCommand(app, ctx);
   RegisterDbCommands(app, ctx);
 

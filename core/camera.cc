@@ -1,7 +1,6 @@
 #include "core/camera.h"
 
 #include <Eigen/LU>
-
 #include <cmath>
 
 #include "core/error.h"
@@ -19,22 +18,32 @@ std::optional<CameraModel> CameraModelFromName(const std::string& name) {
 
 const char* CameraModelName(CameraModel model) {
   switch (model) {
-    case CameraModel::kSimplePinhole: return "SIMPLE_PINHOLE";
-    case CameraModel::kPinhole: return "PINHOLE";
-    case CameraModel::kSimpleRadial: return "SIMPLE_RADIAL";
-    case CameraModel::kRadial: return "RADIAL";
-    case CameraModel::kOpenCv: return "OPENCV";
+    case CameraModel::kSimplePinhole:
+      return "SIMPLE_PINHOLE";
+    case CameraModel::kPinhole:
+      return "PINHOLE";
+    case CameraModel::kSimpleRadial:
+      return "SIMPLE_RADIAL";
+    case CameraModel::kRadial:
+      return "RADIAL";
+    case CameraModel::kOpenCv:
+      return "OPENCV";
   }
   return "?";
 }
 
 int CameraModelParamCount(CameraModel model) {
   switch (model) {
-    case CameraModel::kSimplePinhole: return 3;
-    case CameraModel::kPinhole: return 4;
-    case CameraModel::kSimpleRadial: return 4;
-    case CameraModel::kRadial: return 5;
-    case CameraModel::kOpenCv: return 8;
+    case CameraModel::kSimplePinhole:
+      return 3;
+    case CameraModel::kPinhole:
+      return 4;
+    case CameraModel::kSimpleRadial:
+      return 4;
+    case CameraModel::kRadial:
+      return 5;
+    case CameraModel::kOpenCv:
+      return 8;
   }
   return 0;
 }
@@ -43,7 +52,8 @@ void Camera::Check() const {
   if (width <= 0 || height <= 0) Fail("camera size {} x {} is not positive", width, height);
   const int expected = CameraModelParamCount(model);
   if (static_cast<int>(params.size()) != expected) {
-    Fail("camera model {} takes {} parameters, got {}", CameraModelName(model), expected, params.size());
+    Fail("camera model {} takes {} parameters, got {}", CameraModelName(model), expected,
+         params.size());
   }
   for (double p : params) {
     if (!std::isfinite(p)) Fail("camera parameters must be finite");
@@ -53,10 +63,12 @@ void Camera::Check() const {
 
 double Camera::FocalX() const { return params.at(0); }
 double Camera::FocalY() const {
-  return (model == CameraModel::kPinhole || model == CameraModel::kOpenCv) ? params.at(1) : params.at(0);
+  return (model == CameraModel::kPinhole || model == CameraModel::kOpenCv) ? params.at(1)
+                                                                           : params.at(0);
 }
 Eigen::Vector2d Camera::PrincipalPoint() const {
-  if (model == CameraModel::kPinhole || model == CameraModel::kOpenCv) return {params.at(2), params.at(3)};
+  if (model == CameraModel::kPinhole || model == CameraModel::kOpenCv)
+    return {params.at(2), params.at(3)};
   return {params.at(1), params.at(2)};
 }
 

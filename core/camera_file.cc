@@ -25,7 +25,8 @@ std::vector<double> Numbers(const nlohmann::json& doc, const char* key, size_t c
                             const std::string& where) {
   const nlohmann::json& v = Member(doc, key, where);
   if (!v.is_array()) Fail("{}: \"{}\" must be an array of numbers", where, key);
-  if (count > 0 && v.size() != count) Fail("{}: \"{}\" must hold {} numbers, not {}", where, key, count, v.size());
+  if (count > 0 && v.size() != count)
+    Fail("{}: \"{}\" must hold {} numbers, not {}", where, key, count, v.size());
   std::vector<double> out;
   for (size_t i = 0; i < v.size(); ++i) {
     // JSON has no NaN; a null or a string where a number belongs is the usual way it shows up.
@@ -36,7 +37,8 @@ std::vector<double> Numbers(const nlohmann::json& doc, const char* key, size_t c
 
 int Size(const nlohmann::json& doc, const char* key, const std::string& where) {
   const nlohmann::json& v = Member(doc, key, where);
-  if (!v.is_number_integer() && !v.is_number_unsigned()) Fail("{}: \"{}\" must be a whole number of pixels", where, key);
+  if (!v.is_number_integer() && !v.is_number_unsigned())
+    Fail("{}: \"{}\" must be a whole number of pixels", where, key);
   const int64_t n = v.get<int64_t>();
   if (n <= 0 || n > 1'000'000) Fail("{}: \"{}\" = {} is not a usable image size", where, key, n);
   return static_cast<int>(n);
@@ -48,7 +50,8 @@ PosedCamera ParseCameraJson(const nlohmann::json& doc, const std::string& where)
   if (!doc.is_object()) Fail("{}: a camera file holds one JSON object", where);
   PosedCamera out;
   const nlohmann::json& name = Member(doc, "name", where);
-  if (!name.is_string() || name.get<std::string>().empty()) Fail("{}: \"name\" must be a non-empty string", where);
+  if (!name.is_string() || name.get<std::string>().empty())
+    Fail("{}: \"name\" must be a non-empty string", where);
   out.name = name.get<std::string>();
   out.camera.width = Size(doc, "width", where);
   out.camera.height = Size(doc, "height", where);
@@ -56,8 +59,10 @@ PosedCamera ParseCameraJson(const nlohmann::json& doc, const std::string& where)
   if (!model.is_string()) Fail("{}: \"model\" must be a string", where);
   const auto parsed = CameraModelFromName(model.get<std::string>());
   if (!parsed) {
-    Fail("{}: camera model \"{}\" is not one of PINHOLE, SIMPLE_PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV",
-         where, model.get<std::string>());
+    Fail(
+        "{}: camera model \"{}\" is not one of PINHOLE, SIMPLE_PINHOLE, SIMPLE_RADIAL, RADIAL, "
+        "OPENCV",
+        where, model.get<std::string>());
   }
   out.camera.model = *parsed;
   out.camera.params = Numbers(doc, "params", 0, where);
@@ -69,7 +74,10 @@ PosedCamera ParseCameraJson(const nlohmann::json& doc, const std::string& where)
   const std::vector<double> q = Numbers(doc, "qvec", 4, where);
   const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
   if (std::abs(norm - 1.0) > 1e-6) {
-    Fail("{}: \"qvec\" is not a unit quaternion (its norm is {}); write [qw, qx, qy, qz] with norm 1", where, norm);
+    Fail(
+        "{}: \"qvec\" is not a unit quaternion (its norm is {}); write [qw, qx, qy, qz] with norm "
+        "1",
+        where, norm);
   }
   out.cam_from_map.rotation = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized();
   const std::vector<double> t = Numbers(doc, "tvec", 3, where);

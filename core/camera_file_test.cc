@@ -8,9 +8,13 @@ namespace geolift {
 namespace {
 
 nlohmann::json Good() {
-  return {{"name", "img_0001.jpg"}, {"width", 1024},  {"height", 768},
-          {"model", "SIMPLE_RADIAL"}, {"params", {880.0, 512.0, 384.0, 0.01}},
-          {"qvec", {0.5, -0.5, 0.5, -0.5}}, {"tvec", {-447000.5, 1.25, 90000.0}},
+  return {{"name", "img_0001.jpg"},
+          {"width", 1024},
+          {"height", 768},
+          {"model", "SIMPLE_RADIAL"},
+          {"params", {880.0, 512.0, 384.0, 0.01}},
+          {"qvec", {0.5, -0.5, 0.5, -0.5}},
+          {"tvec", {-447000.5, 1.25, 90000.0}},
           {"crs", "EPSG:28992"}};
 }
 
@@ -43,7 +47,8 @@ TEST(CameraFile, DegenerateCamerasAreRefusedWithTheReason) {
   EXPECT_NE(ErrorOf(missing).find("no \"tvec\""), std::string::npos);
   EXPECT_NE(ErrorOf(with("width", 0)).find("not a usable image size"), std::string::npos);
   EXPECT_NE(ErrorOf(with("qvec", {1, 1, 0, 0})).find("not a unit quaternion"), std::string::npos);
-  EXPECT_NE(ErrorOf(with("tvec", {0, nullptr, 0})).find("\"tvec\"[1] must be a number"), std::string::npos)
+  EXPECT_NE(ErrorOf(with("tvec", {0, nullptr, 0})).find("\"tvec\"[1] must be a number"),
+            std::string::npos)
       << "JSON spells NaN as null";
   EXPECT_NE(ErrorOf(with("model", "FISHEYE")).find("not one of"), std::string::npos);
   EXPECT_NE(ErrorOf(with("params", {880, 512, 384})).find("takes 4 parameters"), std::string::npos);

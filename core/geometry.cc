@@ -40,7 +40,8 @@ Sim3d operator*(const Sim3d& a_from_b, const Sim3d& b_from_c) {
   Sim3d a_from_c;
   a_from_c.scale = a_from_b.scale * b_from_c.scale;
   a_from_c.rotation = a_from_b.rotation * b_from_c.rotation;
-  a_from_c.translation = a_from_b.scale * (a_from_b.rotation * b_from_c.translation) + a_from_b.translation;
+  a_from_c.translation =
+      a_from_b.scale * (a_from_b.rotation * b_from_c.translation) + a_from_b.translation;
   return a_from_c;
 }
 
@@ -48,7 +49,8 @@ Rigid3d TransformPose(const Rigid3d& cam_from_old, const Sim3d& new_from_old) {
   // x_cam = R_c x_old + t_c and x_new = s R_s x_old + t_s, so x_old = R_s^T (x_new - t_s) / s and
   // s * x_cam = R_c R_s^T (x_new - t_s) + s t_c: a metric camera in the new world.
   Rigid3d out;
-  const Eigen::Matrix3d r = cam_from_old.rotation.toRotationMatrix() * new_from_old.rotation.transpose();
+  const Eigen::Matrix3d r =
+      cam_from_old.rotation.toRotationMatrix() * new_from_old.rotation.transpose();
   out.rotation = Eigen::Quaterniond(NearestRotation(r)).normalized();
   out.translation = new_from_old.scale * cam_from_old.translation - r * new_from_old.translation;
   return out;
@@ -59,9 +61,12 @@ namespace {
 template <int D>
 void EstimateSimilarity(const std::vector<Eigen::Matrix<double, D, 1>>& src,
                         const std::vector<Eigen::Matrix<double, D, 1>>& dst, double& scale,
-                        Eigen::Matrix<double, D, D>& rotation, Eigen::Matrix<double, D, 1>& translation) {
-  if (src.size() != dst.size()) Fail("similarity: {} source points but {} targets", src.size(), dst.size());
-  if (src.size() < static_cast<size_t>(D == 3 ? 3 : 2)) Fail("similarity: too few points ({})", src.size());
+                        Eigen::Matrix<double, D, D>& rotation,
+                        Eigen::Matrix<double, D, 1>& translation) {
+  if (src.size() != dst.size())
+    Fail("similarity: {} source points but {} targets", src.size(), dst.size());
+  if (src.size() < static_cast<size_t>(D == 3 ? 3 : 2))
+    Fail("similarity: too few points ({})", src.size());
   Eigen::Matrix<double, D, Eigen::Dynamic> a(D, src.size()), b(D, dst.size());
   for (size_t i = 0; i < src.size(); ++i) {
     a.col(i) = src[i];
@@ -81,14 +86,16 @@ void EstimateSimilarity(const std::vector<Eigen::Matrix<double, D, 1>>& src,
 
 }  // namespace
 
-Sim3d EstimateSim3(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst) {
+Sim3d EstimateSim3(const std::vector<Eigen::Vector3d>& src,
+                   const std::vector<Eigen::Vector3d>& dst) {
   Sim3d out;
   EstimateSimilarity<3>(src, dst, out.scale, out.rotation, out.translation);
   out.rotation = NearestRotation(out.rotation);
   return out;
 }
 
-Sim2d EstimateSim2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
+Sim2d EstimateSim2(const std::vector<Eigen::Vector2d>& src,
+                   const std::vector<Eigen::Vector2d>& dst) {
   Sim2d out;
   EstimateSimilarity<2>(src, dst, out.scale, out.rotation, out.translation);
   return out;

@@ -41,7 +41,8 @@ Sim3d operator*(const Sim3d& a_from_b, const Sim3d& b_from_c);
 Rigid3d TransformPose(const Rigid3d& cam_from_old, const Sim3d& new_from_old);
 
 // The least-squares similarity dst ≈ s R src + t (Umeyama), for 3 or more point pairs.
-Sim3d EstimateSim3(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst);
+Sim3d EstimateSim3(const std::vector<Eigen::Vector3d>& src,
+                   const std::vector<Eigen::Vector3d>& dst);
 
 // 2D: dst ≈ s R src + t with a 2x2 rotation, for 2 or more point pairs.
 struct Sim2d {
@@ -52,7 +53,8 @@ struct Sim2d {
     return scale * (rotation * x) + translation;
   }
 };
-Sim2d EstimateSim2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst);
+Sim2d EstimateSim2(const std::vector<Eigen::Vector2d>& src,
+                   const std::vector<Eigen::Vector2d>& dst);
 
 // The rotation (a proper one) closest to `m` in the Frobenius norm.
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& m);

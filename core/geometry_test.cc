@@ -18,7 +18,8 @@ TEST(Geometry, Sim3RecoversAKnownSimilarityAtMapCoordinates) {
   std::uniform_real_distribution<double> u(-50, 50);
   for (int trial = 0; trial < 20; ++trial) {
     Sim3d truth;
-    truth.scale = std::exp(std::uniform_real_distribution<double>(std::log(0.1), std::log(10))(rng));
+    truth.scale =
+        std::exp(std::uniform_real_distribution<double>(std::log(0.1), std::log(10))(rng));
     truth.rotation = RandomRotation(rng);
     truth.translation = {400000 + u(rng), 3700000 + u(rng), u(rng)};
     std::vector<Eigen::Vector3d> src, dst;

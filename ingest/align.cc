@@ -20,7 +20,8 @@ void AlignOptions::Check() const {
   if (!(max_up_disagreement_deg > 0 && max_up_disagreement_deg < 90)) {
     FailUsage("the allowed up disagreement must be between 0 and 90 degrees");
   }
-  if (!std::isfinite(ground_height_m) || !std::isfinite(eye_height_m)) FailUsage("heights must be finite");
+  if (!std::isfinite(ground_height_m) || !std::isfinite(eye_height_m))
+    FailUsage("heights must be finite");
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -38,7 +39,8 @@ std::vector<std::string> SplitCsv(const std::string& line) {
   size_t start = 0;
   while (true) {
     const size_t comma = line.find(',', start);
-    out.push_back(Trim(std::string_view(line).substr(start, comma == std::string::npos ? std::string::npos : comma - start)));
+    out.push_back(Trim(std::string_view(line).substr(
+        start, comma == std::string::npos ? std::string::npos : comma - start)));
     if (comma == std::string::npos) break;
     start = comma + 1;
   }
@@ -67,20 +69,23 @@ std::vector<Gcp> ReadGcpCsv(const fs::path& path) {
       for (int c = 0; c < 6; ++c) {
         for (size_t f = 0; f < fields.size(); ++f) {
           std::string name = fields[f];
-          std::transform(name.begin(), name.end(), name.begin(), [](unsigned char ch) { return std::tolower(ch); });
+          std::transform(name.begin(), name.end(), name.begin(),
+                         [](unsigned char ch) { return std::tolower(ch); });
           if (name == kColumns[c]) index[c] = static_cast<int>(f);
         }
         if (index[c] < 0) {
-          Fail("{}:{}: the header has no column {} (it needs sfm_x,sfm_y,sfm_z,map_x,map_y,map_z; it has: {})",
-               path.string(), line_number, kColumns[c], trimmed);
+          Fail(
+              "{}:{}: the header has no column {} (it needs sfm_x,sfm_y,sfm_z,map_x,map_y,map_z; "
+              "it has: {})",
+              path.string(), line_number, kColumns[c], trimmed);
         }
       }
       continue;
     }
     const int needed = *std::max_element(index.begin(), index.end()) + 1;
     if (static_cast<int>(fields.size()) < needed) {
-      Fail("{}:{}: expected at least {} comma-separated fields, got {}", path.string(), line_number, needed,
-           fields.size());
+      Fail("{}:{}: expected at least {} comma-separated fields, got {}", path.string(), line_number,
+           needed, fields.size());
     }
     double v[6];
     bool has_z = true;
@@ -99,12 +104,17 @@ std::vector<Gcp> ReadGcpCsv(const fs::path& path) {
       if (end == text.c_str() || *end != '\0') {
         Fail("{}:{}: {} '{}' is not a number", path.string(), line_number, kColumns[c], text);
       }
-      if (!std::isfinite(v[c])) Fail("{}:{}: {} is not finite", path.string(), line_number, kColumns[c]);
+      if (!std::isfinite(v[c]))
+        Fail("{}:{}: {} is not finite", path.string(), line_number, kColumns[c]);
     }
-    (has_z ? first_with_z : first_without_z) = (has_z ? first_with_z : first_without_z).value_or(line_number);
+    (has_z ? first_with_z : first_without_z) =
+        (has_z ? first_with_z : first_without_z).value_or(line_number);
     if (first_with_z && first_without_z) {
-      Fail("{}:{}: map_z is given on line {} but empty on line {}; give heights on every row or on none",
-           path.string(), std::max(*first_with_z, *first_without_z), *first_with_z, *first_without_z);
+      Fail(
+          "{}:{}: map_z is given on line {} but empty on line {}; give heights on every row or on "
+          "none",
+          path.string(), std::max(*first_with_z, *first_without_z), *first_with_z,
+          *first_without_z);
     }
     Gcp g;
     g.line = line_number;
@@ -113,7 +123,8 @@ std::vector<Gcp> ReadGcpCsv(const fs::path& path) {
     if (has_z) g.map_z = v[5];
     gcps.push_back(g);
   }
-  if (!have_header) Fail("{}: empty (it needs a header sfm_x,sfm_y,sfm_z,map_x,map_y,map_z)", path.string());
+  if (!have_header)
+    Fail("{}: empty (it needs a header sfm_x,sfm_y,sfm_z,map_x,map_y,map_z)", path.string());
   return gcps;
 }
 
@@ -156,7 +167,8 @@ double Median(std::vector<double> v) {
 
 }  // namespace
 
-std::optional<Plane> FitGroundPlane(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up) {
+std::optional<Plane> FitGroundPlane(const std::vector<Eigen::Vector3d>& points,
+                                    const Eigen::Vector3d& up) {
   const int n = static_cast<int>(points.size());
   if (n < 20) return std::nullopt;
   // A robust size of the point set sets the inlier band: 0.5% of the median distance from the
@@ -197,21 +209,23 @@ std::optional<Plane> FitGroundPlane(const std::vector<Eigen::Vector3d>& points, 
     }
   }
   if (best_count < 20) return std::nullopt;
-  // Refit on the inliers twice, the second time with a band from the first fit's own spread.
+  // Refit on the inliers, shrinking the band to 3 robust standard deviations of their distances
+  // (1.4826 x the median absolute distance) so that points near but off the ground (the feet of
+  // facades, kerbs) drop out while a noisy ground keeps its points.
   double current_band = band;
   Plane plane;
   plane.normal = best_normal;
   plane.offset = best_offset;
-  for (int round = 0; round < 2; ++round) {
+  for (int round = 0; round < 4; ++round) {
     std::vector<int> inliers;
     for (int i = 0; i < n; ++i) {
       if (std::abs(plane.normal.dot(points[i]) - plane.offset) < current_band) inliers.push_back(i);
     }
-    if (inliers.size() < 3) return std::nullopt;
+    if (inliers.size() < 3) break;
     plane = PlaneThrough(points, inliers, up);
-    double sum2 = 0;
-    for (int i : inliers) sum2 += std::pow(plane.normal.dot(points[i]) - plane.offset, 2);
-    current_band = std::clamp(3.0 * std::sqrt(sum2 / inliers.size()), 1e-9 * size, band);
+    std::vector<double> distances;
+    for (int i : inliers) distances.push_back(std::abs(plane.normal.dot(points[i]) - plane.offset));
+    current_band = std::clamp(3.0 * 1.4826 * Median(distances), 1e-9 * size, band);
   }
   return plane;
 }
@@ -219,17 +233,26 @@ std::optional<Plane> FitGroundPlane(const std::vector<Eigen::Vector3d>& points, 
 // ---------------------------------------------------------------------------------------------------
 namespace {
 
-void CheckDistinct(const std::vector<Gcp>& gcps) {
+// Duplicated rows, or rows that tie one SfM point to two map positions, are refused. Without
+// heights two SfM points may share a map position (a corner clicked at its foot and at its roof).
+void CheckDistinct(const std::vector<Gcp>& gcps, bool with_heights) {
   for (size_t i = 0; i < gcps.size(); ++i) {
     for (size_t j = i + 1; j < gcps.size(); ++j) {
-      const double tol_sfm = 1e-9 * (1 + gcps[i].sfm.norm());
-      if ((gcps[i].sfm - gcps[j].sfm).norm() <= tol_sfm) {
-        Fail("the GCPs on lines {} and {} have the same SfM coordinates", gcps[i].line, gcps[j].line);
+      const bool same_sfm = (gcps[i].sfm - gcps[j].sfm).norm() <= 1e-9 * (1 + gcps[i].sfm.norm());
+      const bool same_map =
+          (gcps[i].map_xy - gcps[j].map_xy).norm() <= 1e-9 * (1 + gcps[i].map_xy.norm()) &&
+          (!with_heights ||
+           std::abs(*gcps[i].map_z - *gcps[j].map_z) <= 1e-9 * (1 + std::abs(*gcps[i].map_z)));
+      if (same_sfm && same_map)
+        Fail("the GCPs on lines {} and {} are the same (a duplicated row)", gcps[i].line,
+             gcps[j].line);
+      if (same_sfm) {
+        Fail("the GCPs on lines {} and {} give one SfM point two different map positions",
+             gcps[i].line, gcps[j].line);
       }
-      const double tol_map = 1e-9 * (1 + gcps[i].map_xy.norm());
-      const bool same_z = gcps[i].map_z.value_or(0) == gcps[j].map_z.value_or(0);
-      if ((gcps[i].map_xy - gcps[j].map_xy).norm() <= tol_map && same_z) {
-        Fail("the GCPs on lines {} and {} have the same map coordinates", gcps[i].line, gcps[j].line);
+      if (same_map && with_heights) {
+        Fail("the GCPs on lines {} and {} give one map position to two different SfM points",
+             gcps[i].line, gcps[j].line);
       }
     }
   }
@@ -240,9 +263,12 @@ void CheckDistinct(const std::vector<Gcp>& gcps) {
 void CheckNotCollinear(const std::vector<Eigen::Vector3d>& pts, const char* frame) {
   const Eigen::Vector3d sv = SpreadSingularValues(pts);
   if (!(sv[1] > 1e-3 * sv[0])) {
-    Fail("the GCPs are collinear in the {} (they lie on one line, their spread across it is {:.2g} of "
-         "that along it), which leaves the rotation about that line undetermined; add GCPs off the line",
-         frame, sv[0] > 0 ? sv[1] / sv[0] : 0.0);
+    Fail(
+        "the GCPs are collinear in the {} (they lie on one line, their spread across it is {:.2g} "
+        "of "
+        "that along it), which leaves the rotation about that line undetermined; add GCPs off the "
+        "line",
+        frame, sv[0] > 0 ? sv[1] / sv[0] : 0.0);
   }
 }
 void CheckNotCollinear(const std::vector<Eigen::Vector2d>& pts, const char* frame) {
@@ -304,11 +330,12 @@ auto FitWithOutlierSearch(const std::vector<Src>& src, const std::vector<Dst>& d
 
 }  // namespace
 
-Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints, const AlignOptions& options) {
+Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints,
+                        const AlignOptions& options) {
   options.Check();
   if (gcps.size() < 3) Fail("{} GCP(s): at least 3 are needed for a similarity", gcps.size());
-  CheckDistinct(gcps);
   const bool with_heights = gcps.front().map_z.has_value();
+  CheckDistinct(gcps, with_heights);
   Alignment out;
   std::optional<size_t> dropped;
 
@@ -324,34 +351,46 @@ Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints
     out.map_from_sfm = FitWithOutlierSearch(src, dst, EstimateSim3, options, dropped);
   } else {
     if (hints.cam_from_sfm.empty()) {
-      Fail("the GCPs have no heights (map_z) and the reconstruction has no cameras to tell which way "
-           "is up; give map_z");
+      Fail(
+          "the GCPs have no heights (map_z) and the reconstruction has no cameras to tell which "
+          "way "
+          "is up; give map_z");
     }
     const Eigen::Vector3d up_cameras = MeanCameraUp(hints.cam_from_sfm);
     Eigen::Vector3d up = up_cameras;
     std::optional<Plane> plane = FitGroundPlane(hints.points_sfm, up_cameras);
     out.details["up_from_cameras"] = {up_cameras.x(), up_cameras.y(), up_cameras.z()};
     if (plane) {
-      const double angle_deg = std::acos(std::clamp(plane->normal.dot(up_cameras), -1.0, 1.0)) * 180 / M_PI;
-      out.details["ground_plane"] = {{"normal", {plane->normal.x(), plane->normal.y(), plane->normal.z()}},
-                                     {"inliers", plane->inliers},
-                                     {"angle_to_camera_up_deg", angle_deg}};
+      const double angle_deg =
+          std::acos(std::clamp(plane->normal.dot(up_cameras), -1.0, 1.0)) * 180 / M_PI;
+      out.details["ground_plane"] = {
+          {"normal", {plane->normal.x(), plane->normal.y(), plane->normal.z()}},
+          {"inliers", plane->inliers},
+          {"angle_to_camera_up_deg", angle_deg}};
       if (angle_deg <= options.max_up_disagreement_deg) {
         up = plane->normal;
         out.details["up_used"] = "ground plane";
       } else {
-        out.warnings.push_back(fmt::format(
-            "the dominant near-horizontal plane of the points is {:.1f} degrees off the cameras' up; "
-            "using the cameras' up",
-            angle_deg));
+        out.warnings.push_back(
+            fmt::format("the dominant near-horizontal plane of the points is {:.1f} degrees off "
+                        "the cameras' up; "
+                        "using the cameras' up",
+                        angle_deg));
         out.details["up_used"] = "cameras";
         plane.reset();
       }
     } else {
       out.details["up_used"] = "cameras";
-      out.warnings.push_back("no ground plane found among the points; the up direction comes from the cameras alone");
+      out.warnings.push_back(
+          "no ground plane found among the points; the up direction comes from the cameras alone");
     }
-    const Eigen::Matrix3d level = Eigen::Quaterniond::FromTwoVectors(up, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    // A rotation taking `up` to +z, built orthonormal row by row: FromTwoVectors is ill-conditioned
+    // for an upside-down frame (up near -z), and SfM coordinates can be large.
+    Eigen::Matrix3d level;
+    const Eigen::Vector3d e1 = up.unitOrthogonal();
+    level.row(0) = e1.transpose();
+    level.row(1) = up.cross(e1).normalized().transpose();
+    level.row(2) = up.transpose();
     std::vector<Eigen::Vector2d> src, dst;
     for (const Gcp& g : gcps) {
       src.push_back((level * g.sfm).head<2>());
@@ -373,9 +412,11 @@ Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints
       out.details["vertical_from"] = "ground plane";
     } else {
       std::vector<double> heights;
-      for (const Rigid3d& pose : hints.cam_from_sfm) heights.push_back(flat.scale * (level * pose.Origin()).z());
+      for (const Rigid3d& pose : hints.cam_from_sfm)
+        heights.push_back(flat.scale * (level * pose.Origin()).z());
       tz = options.ground_height_m + options.eye_height_m - Median(heights);
-      out.details["vertical_from"] = fmt::format("cameras at {} m eye height", options.eye_height_m);
+      out.details["vertical_from"] =
+          fmt::format("cameras at {} m eye height", options.eye_height_m);
     }
     out.map_from_sfm.translation.z() = tz;
   }

@@ -28,8 +28,9 @@ struct Gcp {
 std::vector<Gcp> ReadGcpCsv(const std::filesystem::path& path);
 
 struct AlignOptions {
-  // With this many GCPs or more, one gross outlier is searched for: the GCP whose residual, with the
-  // transform fitted to the others, exceeds outlier_factor x the others' RMS and outlier_floor_m.
+  // With this many GCPs or more, one gross outlier is searched for: the GCP whose residual, with
+  // the transform fitted to the others, exceeds outlier_factor x the others' RMS and
+  // outlier_floor_m.
   int min_gcps_for_outlier = 5;
   double outlier_factor = 5.0;
   double outlier_floor_m = 0.25;
@@ -53,8 +54,10 @@ struct SfmFrameHints {
 struct GcpResidual {
   int line = 0;
   Eigen::Vector3d sfm = Eigen::Vector3d::Zero();
-  Eigen::Vector3d map = Eigen::Vector3d::Zero();  // z is NaN-free: the fitted z where the map has none
-  Eigen::Vector3d residual_m = Eigen::Vector3d::Zero();  // transformed sfm - map (z 0 without map_z)
+  Eigen::Vector3d map =
+      Eigen::Vector3d::Zero();  // z is NaN-free: the fitted z where the map has none
+  Eigen::Vector3d residual_m =
+      Eigen::Vector3d::Zero();  // transformed sfm - map (z 0 without map_z)
   bool used = true;
 };
 
@@ -81,7 +84,7 @@ Eigen::Vector3d MeanCameraUp(const std::vector<Rigid3d>& cam_from_sfm);
 
 struct Plane {
   Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();  // unit, oriented along the up hint
-  double offset = 0;                                   // normal . x = offset on the plane
+  double offset = 0;                                  // normal . x = offset on the plane
   int inliers = 0;
 };
 // The near-horizontal plane (within 30 degrees of `up`) holding the most points (RANSAC, then a

@@ -1,5 +1,6 @@
 // Where the real public test data lives: $GEOLIFT_SHARED_DATA, else ../shared/data beside the
-// checkout, else the workplace's /work/shared/data. Header-only so that every test binary can use it.
+// checkout, else the workplace's /work/shared/data. Header-only so that every test binary can use
+// it.
 #pragma once
 
 #include <cstdlib>
