@@ -23,16 +23,24 @@ nlohmann::json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 nlohmann::json ReportJson(const ingest::AlignReport& r) {
   const Sim3d& s = r.alignment.map_from_sfm;
   nlohmann::json rotation = nlohmann::json::array();
-  for (int i = 0; i < 3; ++i) rotation.push_back({s.rotation(i, 0), s.rotation(i, 1), s.rotation(i, 2)});
+  for (int i = 0; i < 3; ++i)
+    rotation.push_back({s.rotation(i, 0), s.rotation(i, 1), s.rotation(i, 2)});
   nlohmann::json gcps = nlohmann::json::array();
   for (const auto& g : r.alignment.gcps) {
-    gcps.push_back({{"line", g.line}, {"sfm", Vec(g.sfm)}, {"map", Vec(g.map)}, {"residual_m", Vec(g.residual_m)},
-                    {"error_m", g.residual_m.norm()}, {"used", g.used}});
+    gcps.push_back({{"line", g.line},
+                    {"sfm", Vec(g.sfm)},
+                    {"map", Vec(g.map)},
+                    {"residual_m", Vec(g.residual_m)},
+                    {"error_m", g.residual_m.norm()},
+                    {"used", g.used}});
   }
   nlohmann::json cameras = nlohmann::json::array();
   for (const auto& c : r.cameras) {
-    cameras.push_back({{"image", c.image}, {"gps_map", Vec(c.gps_map)}, {"centre_map", Vec(c.centre_map)},
-                       {"error_m", c.error_m}, {"used", c.used}});
+    cameras.push_back({{"image", c.image},
+                       {"gps_map", Vec(c.gps_map)},
+                       {"centre_map", Vec(c.centre_map)},
+                       {"error_m", c.error_m},
+                       {"used", c.used}});
   }
   return {{"scale", s.scale},
           {"rotation", rotation},
@@ -40,7 +48,8 @@ nlohmann::json ReportJson(const ingest::AlignReport& r) {
           {"rms_m", r.alignment.rms_m},
           {"gcps", gcps},
           {"method", r.alignment.method},
-          {"dropped_line", r.alignment.dropped_line ? nlohmann::json(*r.alignment.dropped_line) : nlohmann::json()},
+          {"dropped_line",
+           r.alignment.dropped_line ? nlohmann::json(*r.alignment.dropped_line) : nlohmann::json()},
           {"cameras", cameras},
           {"alignment_id", r.alignment_id},
           {"posed_images", r.posed_images},
@@ -51,37 +60,45 @@ nlohmann::json ReportJson(const ingest::AlignReport& r) {
 
 void PrintReport(const std::string& name, const ingest::AlignReport& r) {
   const Sim3d& s = r.alignment.map_from_sfm;
-  std::cout << fmt::format("aligned {} ({}): RMS {:.4f} m", name, r.alignment.method, r.alignment.rms_m);
-  if (!r.alignment.gcps.empty()) std::cout << fmt::format(" over {} GCPs", r.alignment.gcps.size() - (r.alignment.dropped_line ? 1 : 0));
+  std::cout << fmt::format("aligned {} ({}): RMS {:.4f} m", name, r.alignment.method,
+                           r.alignment.rms_m);
+  if (!r.alignment.gcps.empty())
+    std::cout << fmt::format(" over {} GCPs",
+                             r.alignment.gcps.size() - (r.alignment.dropped_line ? 1 : 0));
   std::cout << "\n";
   for (const auto& w : r.alignment.warnings) std::cout << "  warning: " << w << "\n";
   if (r.alignment.dropped_line) {
     for (const auto& g : r.alignment.gcps) {
       if (g.line == *r.alignment.dropped_line) {
-        std::cout << fmt::format("  dropped the GCP on line {} as a gross outlier: {:.3f} m off\n", g.line, g.residual_m.norm());
+        std::cout << fmt::format("  dropped the GCP on line {} as a gross outlier: {:.3f} m off\n",
+                                 g.line, g.residual_m.norm());
       }
     }
   }
-  std::cout << fmt::format("  x_map = {:.9g} * R * x_sfm + [{:.4f}, {:.4f}, {:.4f}]\n", s.scale, s.translation.x(),
-                           s.translation.y(), s.translation.z());
+  std::cout << fmt::format("  x_map = {:.9g} * R * x_sfm + [{:.4f}, {:.4f}, {:.4f}]\n", s.scale,
+                           s.translation.x(), s.translation.y(), s.translation.z());
   for (int i = 0; i < 3; ++i) {
-    std::cout << fmt::format("  R[{}] = [{:+.9f}, {:+.9f}, {:+.9f}]\n", i, s.rotation(i, 0), s.rotation(i, 1), s.rotation(i, 2));
+    std::cout << fmt::format("  R[{}] = [{:+.9f}, {:+.9f}, {:+.9f}]\n", i, s.rotation(i, 0),
+                             s.rotation(i, 1), s.rotation(i, 2));
   }
   if (!r.alignment.gcps.empty()) {
     std::cout << "  GCP residuals (m):  line      dx        dy        dz     error\n";
     for (const auto& g : r.alignment.gcps) {
-      std::cout << fmt::format("                    {:>4} {:>9.4f} {:>9.4f} {:>9.4f} {:>9.4f}{}\n", g.line, g.residual_m.x(),
-                               g.residual_m.y(), g.residual_m.z(), g.residual_m.norm(), g.used ? "" : "  (dropped)");
+      std::cout << fmt::format("                    {:>4} {:>9.4f} {:>9.4f} {:>9.4f} {:>9.4f}{}\n",
+                               g.line, g.residual_m.x(), g.residual_m.y(), g.residual_m.z(),
+                               g.residual_m.norm(), g.used ? "" : "  (dropped)");
     }
   }
   if (!r.cameras.empty()) {
     std::cout << "  camera GPS residuals (m):\n";
     for (const auto& c : r.cameras) {
-      std::cout << fmt::format("    {:<28} {:>8.3f}{}\n", c.image, c.error_m, c.used ? "" : "  (outlier)");
+      std::cout << fmt::format("    {:<28} {:>8.3f}{}\n", c.image, c.error_m,
+                               c.used ? "" : "  (outlier)");
     }
   }
-  std::cout << fmt::format("  posed {} image(s) as sfm:{}, positioned {} point(s) in the map frame\n", r.posed_images,
-                           name, r.points_positioned);
+  std::cout << fmt::format(
+      "  posed {} image(s) as sfm:{}, positioned {} point(s) in the map frame\n", r.posed_images,
+      name, r.points_positioned);
 }
 
 int RunAlign(const Context& ctx, const AlignCommandOptions& o) {
@@ -109,22 +126,34 @@ int RunAlign(const Context& ctx, const AlignCommandOptions& o) {
 
 void RegisterAlignCommand(CLI::App& app, Context& ctx) {
   auto o = std::make_shared<AlignCommandOptions>();
-  CLI::App* a = app.add_subcommand("align", "Place a reconstruction in the map frame (GCPs or its geographic reference)");
+  CLI::App* a = app.add_subcommand(
+      "align", "Place a reconstruction in the map frame (GCPs or its geographic reference)");
   a->add_option("NAME", o->name, "The reconstruction (as named at ingest)")->required();
-  a->add_option("--gcp", o->gcp, "CSV with header sfm_x,sfm_y,sfm_z,map_x,map_y,map_z (map_z may be empty on every row)")
+  a->add_option(
+       "--gcp", o->gcp,
+       "CSV with header sfm_x,sfm_y,sfm_z,map_x,map_y,map_z (map_z may be empty on every row)")
       ->check(CLI::ExistingFile);
-  a->add_flag("--from-georef", o->from_georef, "Use the reconstruction's own reference: OpenSfM reference_lla, or GPS-tagged cameras");
-  a->add_option("--gps", o->gps, "With --from-georef: a name,lat,lon,alt CSV of camera positions")->check(CLI::ExistingFile);
-  a->add_option("--images", o->images, "With --from-georef: folder of the images, for their EXIF GPS")->check(CLI::ExistingDirectory);
-  a->add_option("--outlier-factor", o->align.outlier_factor, "A GCP is an outlier when off by this many times the others' RMS")
+  a->add_flag(
+      "--from-georef", o->from_georef,
+      "Use the reconstruction's own reference: OpenSfM reference_lla, or GPS-tagged cameras");
+  a->add_option("--gps", o->gps, "With --from-georef: a name,lat,lon,alt CSV of camera positions")
+      ->check(CLI::ExistingFile);
+  a->add_option("--images", o->images,
+                "With --from-georef: folder of the images, for their EXIF GPS")
+      ->check(CLI::ExistingDirectory);
+  a->add_option("--outlier-factor", o->align.outlier_factor,
+                "A GCP is an outlier when off by this many times the others' RMS")
       ->capture_default_str();
-  a->add_option("--ground-height", o->align.ground_height_m, "Map ground height for GCPs without map_z (metres)")
+  a->add_option("--ground-height", o->align.ground_height_m,
+                "Map ground height for GCPs without map_z (metres)")
       ->capture_default_str();
   a->add_flag("--json", o->json, "Print {scale, rotation, translation, rms_m, gcps, ...} as JSON");
   a->footer(
-      "\nWith heights in the GCP file: a 3D similarity (least squares). Without (corners clicked on a\n"
+      "\nWith heights in the GCP file: a 3D similarity (least squares). Without (corners clicked "
+      "on a\n"
       "2D map): the SfM up direction from the cameras, checked against the ground plane of the\n"
-      "points, then a 2D similarity and the vertical offset that puts the ground at --ground-height.\n"
+      "points, then a 2D similarity and the vertical offset that puts the ground at "
+      "--ground-height.\n"
       "With 5 or more GCPs one gross outlier is found and dropped. The result is the current\n"
       "alignment (earlier ones stay in the alignments table); the reconstruction's images become\n"
       "posed images (geolift images) and its points get their map-frame geometry.\n\n"

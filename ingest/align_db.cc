@@ -1,8 +1,8 @@
 #include "ingest/align_db.h"
 
-#include <GeographicLib/LocalCartesian.hpp>
 #include <spdlog/spdlog.h>
 
+#include <GeographicLib/LocalCartesian.hpp>
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -22,7 +22,8 @@ namespace geolift::ingest {
 
 void AlignRequest::Check() const {
   if (name.empty()) FailUsage("name the reconstruction to align");
-  if (gcp.has_value() == from_georef) FailUsage("give exactly one of --gcp FILE.csv and --from-georef");
+  if (gcp.has_value() == from_georef)
+    FailUsage("give exactly one of --gcp FILE.csv and --from-georef");
   if (gps && !from_georef) FailUsage("--gps goes with --from-georef");
   if (images_dir && !from_georef) FailUsage("--images goes with --from-georef");
   options.Check();
@@ -46,14 +47,16 @@ ReconRow LoadRecon(sql::Connection& conn, const std::string& name) {
       name);
   if (r.Rows() == 0) {
     sql::Result all = conn.Exec("SELECT string_agg(name, ', ' ORDER BY id) FROM reconstructions");
-    Fail("no reconstruction named '{}' (there are: {})", name, all.IsNull(0, 0) ? "none" : std::string(all.Text(0, 0)));
+    Fail("no reconstruction named '{}' (there are: {})", name,
+         all.IsNull(0, 0) ? "none" : std::string(all.Text(0, 0)));
   }
   ReconRow row;
   row.id = r.Int(0, 0);
   row.name = std::string(r.Text(0, 1));
   row.source_path = std::string(r.Text(0, 2));
   row.crs = r.OptText(0, 3);
-  if (!r.IsNull(0, 4)) row.reference_lla = Eigen::Vector3d(r.Double(0, 4), r.Double(0, 5), r.Double(0, 6));
+  if (!r.IsNull(0, 4))
+    row.reference_lla = Eigen::Vector3d(r.Double(0, 4), r.Double(0, 5), r.Double(0, 6));
   row.points = r.Int(0, 7);
   return row;
 }
@@ -77,21 +80,27 @@ std::vector<ImageRow> LoadImages(sql::Connection& conn, int64_t recon_id) {
     im.image_id = r.Int(i, 0);
     im.name = std::string(r.Text(i, 1));
     im.camera_id = r.Int(i, 2);
-    im.cam_from_sfm.rotation = Eigen::Quaterniond(r.Double(i, 3), r.Double(i, 4), r.Double(i, 5), r.Double(i, 6)).normalized();
+    im.cam_from_sfm.rotation =
+        Eigen::Quaterniond(r.Double(i, 3), r.Double(i, 4), r.Double(i, 5), r.Double(i, 6))
+            .normalized();
     im.cam_from_sfm.translation = {r.Double(i, 7), r.Double(i, 8), r.Double(i, 9)};
-    if (!r.IsNull(i, 10)) im.gps_lla = Eigen::Vector3d(r.Double(i, 10), r.Double(i, 11), r.OptDouble(i, 12).value_or(0));
+    if (!r.IsNull(i, 10))
+      im.gps_lla =
+          Eigen::Vector3d(r.Double(i, 10), r.Double(i, 11), r.OptDouble(i, 12).value_or(0));
     out.push_back(im);
   }
   return out;
 }
 
-std::vector<Eigen::Vector3d> LoadPointSample(sql::Connection& conn, int64_t recon_id, int64_t count) {
+std::vector<Eigen::Vector3d> LoadPointSample(sql::Connection& conn, int64_t recon_id,
+                                             int64_t count) {
   const int64_t step = std::max<int64_t>(1, count / 50000);
-  sql::Result r = conn.Query("SELECT x, y, z FROM sfm_points WHERE recon_id = $1 AND point_id % $2 = 0",
-                             recon_id, step);
+  sql::Result r = conn.Query(
+      "SELECT x, y, z FROM sfm_points WHERE recon_id = $1 AND point_id % $2 = 0", recon_id, step);
   std::vector<Eigen::Vector3d> out;
   out.reserve(r.Rows());
-  for (int i = 0; i < r.Rows(); ++i) out.emplace_back(r.Double(i, 0), r.Double(i, 1), r.Double(i, 2));
+  for (int i = 0; i < r.Rows(); ++i)
+    out.emplace_back(r.Double(i, 0), r.Double(i, 1), r.Double(i, 2));
   return out;
 }
 
@@ -99,7 +108,8 @@ std::vector<Eigen::Vector3d> LoadPointSample(sql::Connection& conn, int64_t reco
 class GeoToMap {
  public:
   explicit GeoToMap(int project_srid)
-      : geographic_(SrsFromEpsg(4979)), project_(SrsFromEpsg(project_srid)),
+      : geographic_(SrsFromEpsg(4979)),
+        project_(SrsFromEpsg(project_srid)),
         transform_(MakeTransform(*geographic_, *project_, "GPS positions")) {}
   Eigen::Vector3d operator()(const Eigen::Vector3d& lat_lon_h) const {
     double x = lat_lon_h.y(), y = lat_lon_h.x(), z = lat_lon_h.z();
@@ -116,7 +126,8 @@ class GeoToMap {
 
 // The similarity that best matches the nonlinear local-ENU -> map mapping over the reconstruction.
 Alignment AlignFromReferenceLla(const Eigen::Vector3d& lla, const std::vector<ImageRow>& images,
-                                const std::vector<Eigen::Vector3d>& points, const GeoToMap& to_map) {
+                                const std::vector<Eigen::Vector3d>& points,
+                                const GeoToMap& to_map) {
   const GeographicLib::LocalCartesian enu(lla.x(), lla.y(), lla.z());
   std::vector<Eigen::Vector3d> sample;
   for (const ImageRow& im : images) sample.push_back(im.cam_from_sfm.Origin());
@@ -129,7 +140,9 @@ Alignment AlignFromReferenceLla(const Eigen::Vector3d& lla, const std::vector<Im
       lo = lo.cwiseMin(p);
       hi = hi.cwiseMax(p);
     }
-    for (int c = 0; c < 8; ++c) sample.emplace_back(c & 1 ? hi.x() : lo.x(), c & 2 ? hi.y() : lo.y(), c & 4 ? hi.z() : lo.z());
+    for (int c = 0; c < 8; ++c)
+      sample.emplace_back(c & 1 ? hi.x() : lo.x(), c & 2 ? hi.y() : lo.y(),
+                          c & 4 ? hi.z() : lo.z());
   }
   if (sample.size() < 3) {
     sample = {{0, 0, 0}, {100, 0, 0}, {0, 100, 0}, {0, 0, 100}};
@@ -154,15 +167,16 @@ Alignment AlignFromReferenceLla(const Eigen::Vector3d& lla, const std::vector<Im
   out.details["samples"] = sample.size();
   out.details["max_departure_m"] = worst;
   out.details["note"] =
-      "the reconstruction's frame is east-north-up at reference_lla (GeographicLib LocalCartesian); "
+      "the reconstruction's frame is east-north-up at reference_lla (GeographicLib "
+      "LocalCartesian); "
       "rms_m is how far that frame departs from a similarity of the project CRS over the site";
   return out;
 }
 
 // A robust similarity of camera centres to their GPS positions: least median of squares over
 // triplets, then least squares on the inliers.
-Alignment AlignFromGps(const std::vector<Eigen::Vector3d>& centres_sfm, const std::vector<Eigen::Vector3d>& gps_map,
-                       std::vector<bool>& used) {
+Alignment AlignFromGps(const std::vector<Eigen::Vector3d>& centres_sfm,
+                       const std::vector<Eigen::Vector3d>& gps_map, std::vector<bool>& used) {
   const size_t n = centres_sfm.size();
   if (n < 3) Fail("{} camera(s) with GPS: at least 3 are needed for a similarity", n);
   auto residuals_of = [&](const Sim3d& s) {
@@ -184,7 +198,8 @@ Alignment AlignFromGps(const std::vector<Eigen::Vector3d>& centres_sfm, const st
     }
     for (const auto& t : triplets) {
       if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) continue;
-      const std::vector<Eigen::Vector3d> s = {centres_sfm[t[0]], centres_sfm[t[1]], centres_sfm[t[2]]};
+      const std::vector<Eigen::Vector3d> s = {centres_sfm[t[0]], centres_sfm[t[1]],
+                                              centres_sfm[t[2]]};
       const std::vector<Eigen::Vector3d> d = {gps_map[t[0]], gps_map[t[1]], gps_map[t[2]]};
       const Eigen::Vector3d spread = SpreadSingularValues(s);
       if (!(spread[1] > 1e-3 * spread[0])) continue;
@@ -212,7 +227,8 @@ Alignment AlignFromGps(const std::vector<Eigen::Vector3d>& centres_sfm, const st
       d.push_back(gps_map[i]);
     }
   }
-  if (s.size() >= 3 && SpreadSingularValues(s)[1] > 1e-3 * SpreadSingularValues(s)[0]) best = EstimateSim3(s, d);
+  if (s.size() >= 3 && SpreadSingularValues(s)[1] > 1e-3 * SpreadSingularValues(s)[0])
+    best = EstimateSim3(s, d);
   Alignment out;
   out.method = "georef-gps";
   out.map_from_sfm = best;
@@ -227,28 +243,33 @@ Alignment AlignFromGps(const std::vector<Eigen::Vector3d>& centres_sfm, const st
 
 // Replaces the partition of the reconstruction's points by one with the map-frame geometry filled
 // in (a fresh table, so no dead rows and no WAL under wal_level = minimal), then indexes it.
-int64_t PositionPoints(sql::Connection& conn, int64_t recon_id, const Sim3d& map_from_sfm, int srid) {
+int64_t PositionPoints(sql::Connection& conn, int64_t recon_id, const Sim3d& map_from_sfm,
+                       int srid) {
   const std::string id = std::to_string(recon_id);
   const std::string table = conn.QuoteIdentifier("sfm_points_" + id);
   const std::string fresh = conn.QuoteIdentifier("sfm_points_" + id + "_aligned");
   const Eigen::Matrix3d m = map_from_sfm.scale * map_from_sfm.rotation;
   const Eigen::Vector3d& t = map_from_sfm.translation;
   conn.Exec("CREATE TABLE " + fresh + " (LIKE sfm_points INCLUDING DEFAULTS)");
-  conn.Exec("ALTER TABLE " + fresh + " ADD CONSTRAINT " + conn.QuoteIdentifier("sfm_points_" + id + "_recon") +
-            " CHECK (recon_id = " + id + ")");
+  conn.Exec("ALTER TABLE " + fresh + " ADD CONSTRAINT " +
+            conn.QuoteIdentifier("sfm_points_" + id + "_recon") + " CHECK (recon_id = " + id + ")");
   sql::Result moved = conn.Query(
       "INSERT INTO " + fresh +
-          " (recon_id, point_id, x, y, z, rgb, error, track_length, classification, intensity, geom) "
-          "SELECT recon_id, point_id, x, y, z, rgb, error, track_length, classification, intensity, "
+          " (recon_id, point_id, x, y, z, rgb, error, track_length, classification, intensity, "
+          "geom) "
+          "SELECT recon_id, point_id, x, y, z, rgb, error, track_length, classification, "
+          "intensity, "
           "ST_SetSRID(ST_MakePoint($1 * x + $2 * y + $3 * z + $10, $4 * x + $5 * y + $6 * z + $11, "
-          "$7 * x + $8 * y + $9 * z + $12), $13) FROM " + table,
-      m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2), t.x(), t.y(), t.z(), srid);
+          "$7 * x + $8 * y + $9 * z + $12), $13) FROM " +
+          table,
+      m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2), t.x(), t.y(),
+      t.z(), srid);
   conn.Exec("DROP TABLE " + table);
   conn.Exec("ALTER TABLE " + fresh + " RENAME TO " + table);
   conn.Exec("ALTER TABLE " + table + " ALTER COLUMN recon_id SET DEFAULT " + id);
   conn.Exec("ALTER TABLE sfm_points ATTACH PARTITION " + table + " FOR VALUES IN (" + id + ")");
-  conn.Exec("CREATE INDEX " + conn.QuoteIdentifier("sfm_points_" + id + "_geom_idx") + " ON " + table +
-            " USING gist (geom)");
+  conn.Exec("CREATE INDEX " + conn.QuoteIdentifier("sfm_points_" + id + "_geom_idx") + " ON " +
+            table + " USING gist (geom)");
   return moved.Affected();
 }
 
@@ -262,7 +283,8 @@ std::map<std::string, Eigen::Vector3d> GatherGps(const AlignRequest& request, co
   std::optional<fs::path> dir = request.images_dir;
   if (!dir) {
     const fs::path source(recon.source_path);
-    for (const fs::path& candidate : {source.parent_path() / "images", source / "images", source.parent_path().parent_path() / "images"}) {
+    for (const fs::path& candidate : {source.parent_path() / "images", source / "images",
+                                      source.parent_path().parent_path() / "images"}) {
       if (fs::is_directory(candidate)) {
         dir = candidate;
         break;
@@ -298,11 +320,13 @@ std::vector<std::pair<std::string, Eigen::Vector3d>> ReadGpsCsv(const fs::path& 
     size_t start = 0;
     while (true) {
       const size_t comma = line.find(',', start);
-      fields.push_back(line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+      fields.push_back(
+          line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
       if (comma == std::string::npos) break;
       start = comma + 1;
     }
-    if (out.empty() && line_number == 1 && !fields.empty() && fields[0] == "name") continue;  // header
+    if (out.empty() && line_number == 1 && !fields.empty() && fields[0] == "name")
+      continue;  // header
     if (fields.size() < 4) Fail("{}:{}: expected name,lat,lon,alt", path.string(), line_number);
     double v[3];
     for (int k = 0; k < 3; ++k) {
@@ -313,7 +337,8 @@ std::vector<std::pair<std::string, Eigen::Vector3d>> ReadGpsCsv(const fs::path& 
       }
     }
     if (std::abs(v[0]) > 90 || std::abs(v[1]) > 180) {
-      Fail("{}:{}: latitude {} / longitude {} out of range", path.string(), line_number, v[0], v[1]);
+      Fail("{}:{}: latitude {} / longitude {} out of range", path.string(), line_number, v[0],
+           v[1]);
     }
     out.emplace_back(fields[0], Eigen::Vector3d(v[0], v[1], v[2]));
   }
@@ -354,10 +379,12 @@ std::optional<Eigen::Vector3d> ReadExifGps(const fs::path& image) {
 AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& request) {
   request.Check();
   auto project = sql::LoadProject(conn);
-  if (!project) Fail("the project has no CRS yet; ingest a map or run geolift init --crs EPSG:N first");
+  if (!project)
+    Fail("the project has no CRS yet; ingest a map or run geolift init --crs EPSG:N first");
   const ReconRow recon = LoadRecon(conn, request.name);
   if (recon.crs) {
-    Fail("'{}' was ingested in map coordinates ({}); it needs no alignment", recon.name, *recon.crs);
+    Fail("'{}' was ingested in map coordinates ({}); it needs no alignment", recon.name,
+         *recon.crs);
   }
   const std::vector<ImageRow> images = LoadImages(conn, recon.id);
   SfmFrameHints hints;
@@ -372,7 +399,8 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
   } else {
     gps = GatherGps(request, recon, images);
     if (recon.reference_lla) {
-      report.alignment = AlignFromReferenceLla(*recon.reference_lla, images, hints.points_sfm, to_map);
+      report.alignment =
+          AlignFromReferenceLla(*recon.reference_lla, images, hints.points_sfm, to_map);
     } else {
       std::vector<Eigen::Vector3d> centres, targets;
       for (const ImageRow& im : images) {
@@ -382,9 +410,11 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
         }
       }
       if (centres.empty()) {
-        Fail("'{}' has no geographic reference: no reference_lla, and none of its {} images has GPS (in "
-             "the model, in EXIF, or in a --gps name,lat,lon,alt file)",
-             recon.name, images.size());
+        Fail(
+            "'{}' has no geographic reference: no reference_lla, and none of its {} images has GPS "
+            "(in "
+            "the model, in EXIF, or in a --gps name,lat,lon,alt file)",
+            recon.name, images.size());
       }
       std::vector<bool> used;
       report.alignment = AlignFromGps(centres, targets, used);
@@ -418,23 +448,28 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
   nlohmann::json stored = report.alignment.details;
   nlohmann::json gcps = nlohmann::json::array();
   for (const GcpResidual& g : report.alignment.gcps) {
-    gcps.push_back({{"line", g.line}, {"residual_m", {g.residual_m.x(), g.residual_m.y(), g.residual_m.z()}},
-                    {"error_m", g.residual_m.norm()}, {"used", g.used}});
+    gcps.push_back({{"line", g.line},
+                    {"residual_m", {g.residual_m.x(), g.residual_m.y(), g.residual_m.z()}},
+                    {"error_m", g.residual_m.norm()},
+                    {"used", g.used}});
   }
   stored["gcps"] = gcps;
   if (report.alignment.dropped_line) stored["dropped_line"] = *report.alignment.dropped_line;
   if (!report.alignment.warnings.empty()) stored["warnings"] = report.alignment.warnings;
-  conn.Query("UPDATE alignments SET is_current = false WHERE recon_id = $1 AND is_current", recon.id);
+  conn.Query("UPDATE alignments SET is_current = false WHERE recon_id = $1 AND is_current",
+             recon.id);
   sql::Result inserted = conn.Query(
       "INSERT INTO alignments (recon_id, method, scale, rotation, translation, rms_m, report) "
       "VALUES ($1, $2, $3, $4::float8[], $5::float8[], $6, $7::jsonb) RETURNING id",
-      recon.id, report.alignment.method, s.scale, rotation, translation, report.alignment.rms_m, stored.dump());
+      recon.id, report.alignment.method, s.scale, rotation, translation, report.alignment.rms_m,
+      stored.dump());
   report.alignment_id = inserted.Int(0, 0);
 
   // Posed images: every registered image whose camera geolift can project with.
   conn.Query("DELETE FROM posed_images WHERE recon_id = $1", recon.id);
   sql::Result cams = conn.Query(
-      "SELECT camera_id, model, width, height, params::text FROM sfm_cameras WHERE recon_id = $1", recon.id);
+      "SELECT camera_id, model, width, height, params::text FROM sfm_cameras WHERE recon_id = $1",
+      recon.id);
   std::map<int64_t, std::optional<Camera>> cameras;
   for (int i = 0; i < cams.Rows(); ++i) {
     const auto model = CameraModelFromName(std::string(cams.Text(i, 1)));
@@ -457,7 +492,9 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
     }
     cameras[cams.Int(i, 0)] = c;
   }
-  if (!project->origin) project->origin = sql::EnsureProjectOrigin(conn, sql::RoundedOrigin(s * Eigen::Vector3d::Zero()));
+  if (!project->origin)
+    project->origin =
+        sql::EnsureProjectOrigin(conn, sql::RoundedOrigin(s * Eigen::Vector3d::Zero()));
   for (const ImageRow& im : images) {
     const auto& camera = cameras[im.camera_id];
     if (!camera) {
@@ -469,13 +506,15 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
     posed.camera = *camera;
     posed.cam_from_map = TransformPose(im.cam_from_sfm, s);
     posed.crs = project->crs;
-    sql::InsertPosedImage(conn, posed, "sfm:" + recon.name, {recon.id, im.image_id, report.alignment_id}, true);
+    sql::InsertPosedImage(conn, posed, "sfm:" + recon.name,
+                          {recon.id, im.image_id, report.alignment_id}, true);
     ++report.posed_images;
   }
   if (!report.skipped_images.empty()) {
-    spdlog::warn("{} image(s) not posed: their camera model is not one geolift projects with, or their "
-                 "size is unknown (first: {})",
-                 report.skipped_images.size(), report.skipped_images.front());
+    spdlog::warn(
+        "{} image(s) not posed: their camera model is not one geolift projects with, or their "
+        "size is unknown (first: {})",
+        report.skipped_images.size(), report.skipped_images.front());
   }
   report.points_positioned = PositionPoints(conn, recon.id, s, project->srid);
   return report;

@@ -14,10 +14,10 @@
 namespace geolift::ingest {
 
 struct AlignRequest {
-  std::string name;                         // the reconstruction
-  std::optional<std::filesystem::path> gcp;  // --gcp FILE.csv
-  bool from_georef = false;                  // --from-georef
-  std::optional<std::filesystem::path> gps;  // --gps FILE.csv: name,lat,lon,alt per image
+  std::string name;                                 // the reconstruction
+  std::optional<std::filesystem::path> gcp;         // --gcp FILE.csv
+  bool from_georef = false;                         // --from-georef
+  std::optional<std::filesystem::path> gps;         // --gps FILE.csv: name,lat,lon,alt per image
   std::optional<std::filesystem::path> images_dir;  // where to read EXIF GPS from
   AlignOptions options;
 

@@ -16,14 +16,16 @@ namespace geolift::ingest {
 namespace {
 
 fs::path TempFile(const std::string& name, const std::string& text) {
-  const fs::path dir = fs::temp_directory_path() / ("geolift-align-test-" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("geolift-align-test-" + std::to_string(::getpid()));
   fs::create_directories(dir);
   const fs::path path = dir / name;
   std::ofstream(path) << text;
   return path;
 }
 
-synth::SynthScene Scene(uint64_t seed, double point_noise_m, std::optional<synth::Similarity3> sfm_from_map = {}) {
+synth::SynthScene Scene(uint64_t seed, double point_noise_m,
+                        std::optional<synth::Similarity3> sfm_from_map = {}) {
   synth::SynthOptions o;
   o.seed = seed;
   o.buildings = 8;
@@ -48,7 +50,8 @@ SfmFrameHints Hints(const synth::SynthScene& scene) {
 }
 
 // GCPs from the scene's own file, with Gaussian noise of `sigma_m` on the map coordinates.
-std::vector<Gcp> Gcps(const synth::SynthScene& scene, double sigma_m, bool with_heights, uint64_t seed = 1) {
+std::vector<Gcp> Gcps(const synth::SynthScene& scene, double sigma_m, bool with_heights,
+                      uint64_t seed = 1) {
   std::vector<Gcp> gcps = ReadGcpCsv(TempFile("gcp.csv", synth::GcpCsv(scene)));
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> noise(0.0, 1.0);
@@ -76,7 +79,8 @@ double WorstDisplacement(const synth::SynthScene& scene, const Sim3d& estimate) 
 synth::Similarity3 UpsideDown() {
   synth::Similarity3 s;
   s.scale = 0.37;
-  s.rotation = (Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()) * Eigen::AngleAxisd(0.65, Eigen::Vector3d::UnitZ()))
+  s.rotation = (Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()) *
+                Eigen::AngleAxisd(0.65, Eigen::Vector3d::UnitZ()))
                    .toRotationMatrix();
   s.translation = {1.0e5, -2.0e5, 3.0e4};
   return s;
@@ -116,8 +120,8 @@ TEST(Align, TwoDimensionalGcpsWithGravityRecoverTheSimilarity) {
 
 TEST(Align, TwoDimensionalGcpsAndNoisyPointsInAnUpsideDownFrame) {
   // Point noise 2 cm (map metres) on ~700 ground points fixes the tilt to ~1e-5 rad and the ground
-  // height to ~1 mm; GCP noise 5 cm on ~50 distinct corners leaves ~1e-4 rad of heading and relative
-  // scale, i.e. ~2 cm at 150 m: the bound is 6 cm.
+  // height to ~1 mm; GCP noise 5 cm on ~50 distinct corners leaves ~1e-4 rad of heading and
+  // relative scale, i.e. ~2 cm at 150 m: the bound is 6 cm.
   const synth::SynthScene scene = Scene(6, 0.02, UpsideDown());
   const Alignment a = AlignWithGcps(Gcps(scene, 0.05, false), Hints(scene), {});
   EXPECT_EQ(a.details["up_used"], "ground plane");
@@ -193,16 +197,22 @@ TEST(Align, GcpFileErrorsNameTheLine) {
     return std::string();
   };
   const std::string header = "sfm_x,sfm_y,sfm_z,map_x,map_y,map_z\n";
-  EXPECT_NE(message(header + "1,2,3,4,5,6\n1,2,x,4,5,6\n").find("bad.csv:3: sfm_z 'x' is not a number"), std::string::npos)
+  EXPECT_NE(
+      message(header + "1,2,3,4,5,6\n1,2,x,4,5,6\n").find("bad.csv:3: sfm_z 'x' is not a number"),
+      std::string::npos)
       << message(header + "1,2,3,4,5,6\n1,2,x,4,5,6\n");
-  EXPECT_NE(message(header + "1,2,3,4\n").find("bad.csv:2: expected at least 6"), std::string::npos);
-  EXPECT_NE(message(header + "1,2,nan,4,5,6\n").find("bad.csv:2: sfm_z is not finite"), std::string::npos);
-  EXPECT_NE(message(header + "1,2,3,4,5,6\n1,2,3,4,5,\n").find("give heights on every row or on none"),
+  EXPECT_NE(message(header + "1,2,3,4\n").find("bad.csv:2: expected at least 6"),
             std::string::npos);
+  EXPECT_NE(message(header + "1,2,nan,4,5,6\n").find("bad.csv:2: sfm_z is not finite"),
+            std::string::npos);
+  EXPECT_NE(
+      message(header + "1,2,3,4,5,6\n1,2,3,4,5,\n").find("give heights on every row or on none"),
+      std::string::npos);
   EXPECT_NE(message("a,b,c\n1,2,3\n").find("no column sfm_x"), std::string::npos);
   EXPECT_NE(message("").find("empty"), std::string::npos);
   // Columns in another order, extra columns, blank lines and comments are fine.
-  const std::vector<Gcp> g = ReadGcpCsv(TempFile("ok.csv", "# corners\nid,map_z,map_y,map_x,sfm_z,sfm_y,sfm_x\n\nA,6,5,4,3,2,1\n"));
+  const std::vector<Gcp> g = ReadGcpCsv(
+      TempFile("ok.csv", "# corners\nid,map_z,map_y,map_x,sfm_z,sfm_y,sfm_x\n\nA,6,5,4,3,2,1\n"));
   ASSERT_EQ(g.size(), 1u);
   EXPECT_EQ(g[0].line, 4);
   EXPECT_EQ(g[0].sfm, Eigen::Vector3d(1, 2, 3));
@@ -216,8 +226,9 @@ TEST(Align, GroundPlaneIgnoresFacadesAndOutliers) {
   const Eigen::Vector3d normal = Eigen::Vector3d(0.1, -0.2, 1).normalized();
   const Eigen::Vector3d a = normal.unitOrthogonal(), b = normal.cross(a);
   for (int i = 0; i < 500; ++i) points.push_back(u(rng) * a + u(rng) * b + 3.0 * normal);  // ground
-  for (int i = 0; i < 800; ++i) points.push_back(20 * a + u(rng) * b + (std::abs(u(rng)) / 2 + 3.0) * normal);  // a facade
-  for (int i = 0; i < 100; ++i) points.emplace_back(u(rng), u(rng), u(rng));  // clutter
+  for (int i = 0; i < 800; ++i)
+    points.push_back(20 * a + u(rng) * b + (std::abs(u(rng)) / 2 + 3.0) * normal);  // a facade
+  for (int i = 0; i < 100; ++i) points.emplace_back(u(rng), u(rng), u(rng));        // clutter
   const auto plane = FitGroundPlane(points, Eigen::Vector3d::UnitZ());
   ASSERT_TRUE(plane.has_value());
   EXPECT_LT((plane->normal - normal).norm(), 1e-9);

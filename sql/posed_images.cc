@@ -36,12 +36,14 @@ PosedImageRecord FromRow(const Result& r, int i, const Project& project) {
   rec.camera.camera.height = static_cast<int>(r.Int(i, 5));
   rec.camera.camera.params = ParseArray(r.Text(i, 6));
   Rigid3d cam_from_local;
-  cam_from_local.rotation = Eigen::Quaterniond(r.Double(i, 7), r.Double(i, 8), r.Double(i, 9), r.Double(i, 10));
+  cam_from_local.rotation =
+      Eigen::Quaterniond(r.Double(i, 7), r.Double(i, 8), r.Double(i, 9), r.Double(i, 10));
   cam_from_local.translation = {r.Double(i, 11), r.Double(i, 12), r.Double(i, 13)};
   // x_cam = R (x_map - o) + t_local, so t_map = t_local - R o.
   const Eigen::Vector3d origin = project.origin.value_or(Eigen::Vector3d::Zero());
   rec.camera.cam_from_map.rotation = cam_from_local.rotation;
-  rec.camera.cam_from_map.translation = cam_from_local.translation - (cam_from_local.rotation * origin);
+  rec.camera.cam_from_map.translation =
+      cam_from_local.translation - (cam_from_local.rotation * origin);
   rec.camera.crs = project.crs;
   rec.recon_id = r.OptInt(i, 14);
   rec.image_id = r.OptInt(i, 15);
@@ -51,7 +53,8 @@ PosedImageRecord FromRow(const Result& r, int i, const Project& project) {
 
 Project RequireProject(Connection& conn) {
   auto project = LoadProject(conn);
-  if (!project) Fail("the project has no CRS yet; ingest a map or run geolift init --crs EPSG:N first");
+  if (!project)
+    Fail("the project has no CRS yet; ingest a map or run geolift init --crs EPSG:N first");
   return *project;
 }
 
@@ -60,13 +63,15 @@ Project RequireProject(Connection& conn) {
 int64_t InsertPosedImage(Connection& conn, const PosedCamera& camera, const std::string& source,
                          const PosedImageLinks& links, bool replace) {
   Project project = RequireProject(conn);
-  if (!project.origin) project.origin = EnsureProjectOrigin(conn, RoundedOrigin(camera.cam_from_map.Origin()));
+  if (!project.origin)
+    project.origin = EnsureProjectOrigin(conn, RoundedOrigin(camera.cam_from_map.Origin()));
   camera.camera.Check();
-  Result existing = conn.Query("SELECT id FROM posed_images WHERE source = $1 AND name = $2", source, camera.name);
+  Result existing = conn.Query("SELECT id FROM posed_images WHERE source = $1 AND name = $2",
+                               source, camera.name);
   if (existing.Rows() > 0) {
     if (!replace) {
-      Fail("a posed image {}/{} exists already (id {}); use --replace to swap it", source, camera.name,
-           existing.Int(0, 0));
+      Fail("a posed image {}/{} exists already (id {}); use --replace to swap it", source,
+           camera.name, existing.Int(0, 0));
     }
     conn.Query("DELETE FROM posed_images WHERE id = $1", existing.Int(0, 0));
   }
@@ -80,13 +85,16 @@ int64_t InsertPosedImage(Connection& conn, const PosedCamera& camera, const std:
   }
   params += "}";
   Result id = conn.Query(
-      "INSERT INTO posed_images (name, source, recon_id, image_id, alignment_id, model, width, height, "
-      "params, qw, qx, qy, qz, tx, ty, tz, center) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9::float8[], "
-      "$10, $11, $12, $13, $14, $15, $16, ST_SetSRID(ST_MakePoint($17, $18, $19), $20)) RETURNING id",
+      "INSERT INTO posed_images (name, source, recon_id, image_id, alignment_id, model, width, "
+      "height, "
+      "params, qw, qx, qy, qz, tx, ty, tz, center) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, "
+      "$9::float8[], "
+      "$10, $11, $12, $13, $14, $15, $16, ST_SetSRID(ST_MakePoint($17, $18, $19), $20)) RETURNING "
+      "id",
       camera.name, source, links.recon_id, links.image_id, links.alignment_id,
-      std::string(CameraModelName(camera.camera.model)), camera.camera.width, camera.camera.height, params,
-      q.w(), q.x(), q.y(), q.z(), t_local.x(), t_local.y(), t_local.z(), centre.x(), centre.y(), centre.z(),
-      project.srid);
+      std::string(CameraModelName(camera.camera.model)), camera.camera.width, camera.camera.height,
+      params, q.w(), q.x(), q.y(), q.z(), t_local.x(), t_local.y(), t_local.z(), centre.x(),
+      centre.y(), centre.z(), project.srid);
   return id.Int(0, 0);
 }
 
@@ -94,23 +102,27 @@ std::vector<PosedImageRecord> ListPosedImages(Connection& conn) {
   const auto project = LoadProject(conn);
   std::vector<PosedImageRecord> out;
   if (!project) return out;
-  Result r = conn.Exec(std::string("SELECT ") + kColumns + " FROM posed_images ORDER BY source, name");
+  Result r =
+      conn.Exec(std::string("SELECT ") + kColumns + " FROM posed_images ORDER BY source, name");
   for (int i = 0; i < r.Rows(); ++i) out.push_back(FromRow(r, i, *project));
   return out;
 }
 
 PosedImageRecord FindPosedImage(Connection& conn, const std::string& name) {
   const Project project = RequireProject(conn);
-  Result r = conn.Query(std::string("SELECT ") + kColumns +
-                            " FROM posed_images WHERE name = $1 OR source || '/' || name = $1 ORDER BY source",
-                        name);
+  Result r = conn.Query(
+      std::string("SELECT ") + kColumns +
+          " FROM posed_images WHERE name = $1 OR source || '/' || name = $1 ORDER BY source",
+      name);
   if (r.Rows() == 1) return FromRow(r, 0, project);
   if (r.Rows() == 0) {
     Result count = conn.Exec("SELECT count(*) FROM posed_images");
-    Fail("no posed image named '{}' ({} posed images; geolift images lists them)", name, count.Int(0, 0));
+    Fail("no posed image named '{}' ({} posed images; geolift images lists them)", name,
+         count.Int(0, 0));
   }
   std::string candidates;
-  for (int i = 0; i < r.Rows(); ++i) candidates += (i ? ", " : "") + std::string(r.Text(i, 1)) + "/" + std::string(r.Text(i, 2));
+  for (int i = 0; i < r.Rows(); ++i)
+    candidates += (i ? ", " : "") + std::string(r.Text(i, 1)) + "/" + std::string(r.Text(i, 2));
   Fail("the name '{}' is ambiguous; say which: {}", name, candidates);
 }
 
