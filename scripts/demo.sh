@@ -20,6 +20,11 @@ run ingest sfm examples/delft/ahn3_thinned_2.las --name ahn3_delft_2 --crs EPSG:
 run ingest gis examples/synthetic_campus/map.geojson --label-field class --height-field height_m --replace
 run ingest sfm examples/synthetic_campus/sfm --name synthetic_campus --replace
 
+# Alignment: the SfM model placed on the map from building corners clicked on the 2D map (no
+# heights: the up direction comes from the cameras and the ground plane).
+run align synthetic_campus --gcp examples/synthetic_campus/gcp_2d.csv
+run images
+
 run info
 echo >&2
 echo "The project database: psql \"\$($geolift db url)\"" >&2

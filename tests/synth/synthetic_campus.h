@@ -266,7 +266,8 @@ struct ColmapText {
 ColmapText ColmapTextModel(const SynthScene& scene);
 
 // sfm_x,sfm_y,sfm_z,map_x,map_y,map_z: every building's exterior corners at its foot and roof.
-std::string GcpCsv(const SynthScene& scene);
+// With with_heights = false, map_z is left empty on every row (corners clicked on a 2D map).
+std::string GcpCsv(const SynthScene& scene, bool with_heights = true);
 
 // map_from_sfm at the top level ({"scale", "rotation", "translation"}: x_map = scale * R * x_sfm +
 // t), sfm_from_map, and per camera its map-frame pose.
@@ -280,7 +281,8 @@ std::string CameraJsonFileName(const SynthCamera& camera);
 
 std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_line);
 
-// Writes out_dir/map.geojson, out_dir/sfm/{cameras,images,points3D}.txt, out_dir/gcp.csv,
+// Writes out_dir/map.geojson, out_dir/sfm/{cameras,images,points3D}.txt, out_dir/gcp.csv (and
+// gcp_2d.csv),
 // out_dir/ground_truth.json, out_dir/cameras/<stem>.json and out_dir/README.md, creating folders.
 void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
                 std::string_view command_line);

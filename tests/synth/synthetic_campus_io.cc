@@ -170,7 +170,7 @@ ColmapText ColmapTextModel(const SynthScene& scene) {
   return model;
 }
 
-std::string GcpCsv(const SynthScene& scene) {
+std::string GcpCsv(const SynthScene& scene, bool with_heights) {
   std::string text = "sfm_x,sfm_y,sfm_z,map_x,map_y,map_z\n";
   for (const MapPolygon& polygon : scene.polygons) {
     if (!polygon.IsBuilding()) continue;
@@ -179,7 +179,7 @@ std::string GcpCsv(const SynthScene& scene) {
         const Eigen::Vector3d map(corner.x(), corner.y(), z);
         const Eigen::Vector3d sfm = scene.sfm_from_map.Apply(map);
         text += fmt::format("{},{},{},{},{},{}\n", Num(sfm.x()), Num(sfm.y()), Num(sfm.z()),
-                            Num(map.x()), Num(map.y()), Num(map.z()));
+                            Num(map.x()), Num(map.y()), with_heights ? Num(map.z()) : "");
       }
     }
   }
@@ -276,7 +276,8 @@ std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_lin
       "{} "
       "images.\n"
       "- `gcp.csv`: ground control points, building corners at foot and roof level, "
-      "`sfm_x,sfm_y,sfm_z,map_x,map_y,map_z`.\n"
+      "`sfm_x,sfm_y,sfm_z,map_x,map_y,map_z`; `gcp_2d.csv` the same without `map_z`, as corners "
+      "clicked on a 2D map give them.\n"
       "- `ground_truth.json`: the similarity map_from_sfm at the top level (`scale`, `rotation`, "
       "`translation`: x_map = scale * rotation * x_sfm + translation), `sfm_from_map`, and each "
       "camera's map-frame pose.\n"
@@ -306,6 +307,7 @@ void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
   WriteFile(out_dir / "sfm" / "images.txt", model.images);
   WriteFile(out_dir / "sfm" / "points3D.txt", model.points3d);
   WriteFile(out_dir / "gcp.csv", GcpCsv(scene));
+  WriteFile(out_dir / "gcp_2d.csv", GcpCsv(scene, /*with_heights=*/false));
   WriteFile(out_dir / "ground_truth.json", GroundTruthJson(scene));
   for (const SynthCamera& camera : scene.cameras) {
     WriteFile(out_dir / "cameras" / CameraJsonFileName(camera), CameraJson(scene, camera));

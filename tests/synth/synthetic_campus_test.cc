@@ -461,7 +461,8 @@ TEST(SynthCampusTest, SameSeedGivesIdenticalFiles) {
   WriteScene(GenerateSyntheticCampus(options), a.path(), "cmd");
   WriteScene(GenerateSyntheticCampus(options), b.path(), "cmd");
   const auto files_a = ReadTree(a.path()), files_b = ReadTree(b.path());
-  ASSERT_EQ(files_a.size(), 7u + static_cast<size_t>(options.cameras));
+  // map.geojson, 3 COLMAP files, gcp.csv, gcp_2d.csv, ground_truth.json, README.md, one per camera.
+  ASSERT_EQ(files_a.size(), 8u + static_cast<size_t>(options.cameras));
   for (const auto& [name, bytes] : files_a) {
     ASSERT_TRUE(files_b.count(name)) << name;
     EXPECT_TRUE(bytes == files_b.at(name)) << name << " differs between two runs";
@@ -1315,7 +1316,7 @@ TEST(SynthFilesTest, WriteSceneWritesEveryFileAndTheReadme) {
   ScratchDir dir;
   WriteScene(scene, dir.path(), "geolift-synth --out x --cameras 6 --buildings 4");
   for (const char* name : {"map.geojson", "sfm/cameras.txt", "sfm/images.txt", "sfm/points3D.txt",
-                           "gcp.csv", "ground_truth.json", "README.md"}) {
+                           "gcp.csv", "gcp_2d.csv", "ground_truth.json", "README.md"}) {
     EXPECT_TRUE(std::filesystem::is_regular_file(dir.path() / name)) << name;
   }
   for (const SynthCamera& camera : scene.cameras) {
