@@ -1,11 +1,16 @@
 // `geolift align`, `images` and `image add/export` end to end against PostGIS: synthetic campuses
 // with exact ground truth, the real Berlin OpenSfM model and its ground control points, and the
 // errors that must leave the database as it was.
+#include "ingest/align_db.h"
+
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <ogr_spatialref.h>
 
 #include <fstream>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <random>
 
 #include "core/camera_file.h"
 #include "core/process.h"
@@ -277,6 +282,46 @@ TEST(AlignDb, ManualImagesAndAmbiguousNames) {
   EXPECT_EQ(db.Fingerprint(), before);
 }
 
+// Cameras with GPS and no other reference: a robust similarity of their centres to the GPS.
+TEST(AlignDb, GpsTaggedCamerasWithNoiseAndAnOutlier) {
+  TempDir dir;
+  const synth::SynthScene scene = WriteCampus(dir.path(), 16);
+  // GPS of each camera: its true centre, 2 m of noise per axis, and one receiver 60 m off.
+  OGRSpatialReference rd, wgs;
+  rd.importFromEPSG(28992);
+  wgs.importFromEPSG(4979);
+  rd.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  wgs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  std::unique_ptr<OGRCoordinateTransformation> to_wgs(OGRCreateCoordinateTransformation(&rd, &wgs));
+  std::mt19937_64 rng(4);
+  std::normal_distribution<double> noise(0.0, 2.0);
+  std::ofstream gps(dir / "gps.csv");
+  gps << "name,lat,lon,alt\n";
+  for (size_t i = 0; i < scene.cameras.size(); ++i) {
+    Eigen::Vector3d c =
+        scene.cameras[i].center_map + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    if (i == 3) c += Eigen::Vector3d(60, -20, 0);
+    double x = c.x(), y = c.y(), z = c.z();
+    ASSERT_TRUE(to_wgs->Transform(1, &x, &y, &z));
+    gps << fmt::format("{},{},{},{}\n", scene.cameras[i].name, y, x, c.z());
+  }
+  gps.close();
+  TestDatabase db;
+  IngestCampus(db, dir.path());
+  const nlohmann::json j = Json(RunGeolift(
+      db, {"align", "campus", "--from-georef", "--gps", (dir / "gps.csv").string(), "--json"}));
+  EXPECT_EQ(j["method"], "georef-gps");
+  ASSERT_EQ(j["cameras"].size(), scene.cameras.size());
+  for (size_t i = 0; i < scene.cameras.size(); ++i) {
+    EXPECT_EQ(j["cameras"][i]["used"].get<bool>(), i != 3) << scene.cameras[i].name;
+  }
+  EXPECT_GT(j["cameras"][3]["error_m"].get<double>(), 50.0);
+  // 2 m of GPS noise on 9 cameras spread over ~200 m: ~0.7 m of translation and ~0.01 rad of
+  // rotation; under 5 m anywhere on the site.
+  ExpectTruth(j, scene, 5.0);
+  EXPECT_LT(j["rms_m"].get<double>(), 2.0 * std::sqrt(3.0) * 1.5);
+}
+
 // OpenSfM's frame is east-north-up at reference_lla. The alignment is checked two ways: against
 // PROJ's own topocentric conversion (independent of GeographicLib), and against the model's ground
 // control points, whose two observations must meet where the posed cameras say.
@@ -292,6 +337,13 @@ TEST(AlignDb, BerlinFromItsGeographicReference) {
   EXPECT_LT(j["rms_m"].get<double>(), 0.01)
       << "a similarity matches ENU -> UTM over a 100 m site to mm";
   EXPECT_NEAR(j["scale"].get<double>(), 0.99979, 2e-5) << "UTM 33's scale factor at 13.4 E";
+  // The EXIF GPS of the photos reads as the Mapillary metadata beside it says (52.518918 N,
+  // 13.400295 E, 27 m for 01.jpg; EXIF rounds the seconds to 0.1").
+  const auto exif = ingest::ReadExifGps(berlin / "images" / "01.jpg");
+  ASSERT_TRUE(exif.has_value());
+  EXPECT_NEAR(exif->x(), 52.518918, 2e-5);
+  EXPECT_NEAR(exif->y(), 13.400295, 2e-5);
+  EXPECT_NEAR(exif->z(), 27.0, 1e-9);
   // The cameras' GPS (from the model, 5 m DOP) agrees within GPS accuracy.
   ASSERT_EQ(j["cameras"].size(), 3u);
   for (const auto& c : j["cameras"]) EXPECT_LT(c["error_m"].get<double>(), 15.0) << c["image"];
