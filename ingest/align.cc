@@ -128,6 +128,44 @@ std::vector<Gcp> ReadGcpCsv(const fs::path& path) {
   return gcps;
 }
 
+std::vector<std::pair<std::string, Eigen::Vector3d>> ReadGpsCsv(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) Fail("{}: cannot be read", path.string());
+  std::vector<std::pair<std::string, Eigen::Vector3d>> out;
+  int line_number = 0;
+  for (std::string line; std::getline(in, line);) {
+    ++line_number;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    std::vector<std::string> fields;
+    size_t start = 0;
+    while (true) {
+      const size_t comma = line.find(',', start);
+      fields.push_back(
+          line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+      if (comma == std::string::npos) break;
+      start = comma + 1;
+    }
+    if (out.empty() && line_number == 1 && !fields.empty() && fields[0] == "name")
+      continue;  // header
+    if (fields.size() < 4) Fail("{}:{}: expected name,lat,lon,alt", path.string(), line_number);
+    double v[3];
+    for (int k = 0; k < 3; ++k) {
+      char* end = nullptr;
+      v[k] = std::strtod(fields[k + 1].c_str(), &end);
+      if (end == fields[k + 1].c_str() || !std::isfinite(v[k])) {
+        Fail("{}:{}: '{}' is not a finite number", path.string(), line_number, fields[k + 1]);
+      }
+    }
+    if (std::abs(v[0]) > 90 || std::abs(v[1]) > 180) {
+      Fail("{}:{}: latitude {} / longitude {} out of range", path.string(), line_number, v[0],
+           v[1]);
+    }
+    out.emplace_back(fields[0], Eigen::Vector3d(v[0], v[1], v[2]));
+  }
+  return out;
+}
+
 // ---------------------------------------------------------------------------------------------------
 Eigen::Vector3d MeanCameraUp(const std::vector<Rigid3d>& cam_from_sfm) {
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();

@@ -27,6 +27,10 @@ struct Gcp {
 // the file and line of a malformed row or a non-finite value.
 std::vector<Gcp> ReadGcpCsv(const std::filesystem::path& path);
 
+// GPS positions of images from a name,lat,lon,alt CSV (a header line is optional): latitude and
+// longitude in degrees, altitude in metres. Throws Error naming the line of a bad row.
+std::vector<std::pair<std::string, Eigen::Vector3d>> ReadGpsCsv(const std::filesystem::path& path);
+
 struct AlignOptions {
   // With this many GCPs or more, one gross outlier is searched for: the GCP whose residual, with
   // the transform fitted to the others, exceeds outlier_factor x the others' RMS and

@@ -307,44 +307,6 @@ std::map<std::string, Eigen::Vector3d> GatherGps(const AlignRequest& request, co
 
 }  // namespace
 
-std::vector<std::pair<std::string, Eigen::Vector3d>> ReadGpsCsv(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) Fail("{}: cannot be read", path.string());
-  std::vector<std::pair<std::string, Eigen::Vector3d>> out;
-  int line_number = 0;
-  for (std::string line; std::getline(in, line);) {
-    ++line_number;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty() || line[0] == '#') continue;
-    std::vector<std::string> fields;
-    size_t start = 0;
-    while (true) {
-      const size_t comma = line.find(',', start);
-      fields.push_back(
-          line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
-      if (comma == std::string::npos) break;
-      start = comma + 1;
-    }
-    if (out.empty() && line_number == 1 && !fields.empty() && fields[0] == "name")
-      continue;  // header
-    if (fields.size() < 4) Fail("{}:{}: expected name,lat,lon,alt", path.string(), line_number);
-    double v[3];
-    for (int k = 0; k < 3; ++k) {
-      char* end = nullptr;
-      v[k] = std::strtod(fields[k + 1].c_str(), &end);
-      if (end == fields[k + 1].c_str() || !std::isfinite(v[k])) {
-        Fail("{}:{}: '{}' is not a finite number", path.string(), line_number, fields[k + 1]);
-      }
-    }
-    if (std::abs(v[0]) > 90 || std::abs(v[1]) > 180) {
-      Fail("{}:{}: latitude {} / longitude {} out of range", path.string(), line_number, v[0],
-           v[1]);
-    }
-    out.emplace_back(fields[0], Eigen::Vector3d(v[0], v[1], v[2]));
-  }
-  return out;
-}
-
 std::optional<Eigen::Vector3d> ReadExifGps(const fs::path& image) {
   InitGdal();
   GdalErrorCapture capture;
@@ -468,7 +430,7 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
   // Posed images: every registered image whose camera geolift can project with.
   conn.Query("DELETE FROM posed_images WHERE recon_id = $1", recon.id);
   sql::Result cams = conn.Query(
-      "SELECT camera_id, model, width, height, params::text FROM sfm_cameras WHERE recon_id = $1",
+      "SELECT camera_id, model, width, height, params FROM sfm_cameras WHERE recon_id = $1",
       recon.id);
   std::map<int64_t, std::optional<Camera>> cameras;
   for (int i = 0; i < cams.Rows(); ++i) {
@@ -481,15 +443,7 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
     c.model = *model;
     c.width = static_cast<int>(cams.Int(i, 2));
     c.height = static_cast<int>(cams.Int(i, 3));
-    std::string token;
-    for (char ch : cams.Text(i, 4)) {
-      if (ch == '{' || ch == '}' || ch == ',') {
-        if (!token.empty()) c.params.push_back(std::stod(token));
-        token.clear();
-      } else {
-        token.push_back(ch);
-      }
-    }
+    c.params = cams.DoubleArray(i, 4);
     cameras[cams.Int(i, 0)] = c;
   }
   if (!project->origin)

@@ -44,9 +44,6 @@ struct AlignReport {
 // Runs inside the caller's transaction.
 AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& request);
 
-// GPS of images from a name,lat,lon,alt CSV (a header line is optional).
-std::vector<std::pair<std::string, Eigen::Vector3d>> ReadGpsCsv(const std::filesystem::path& path);
-
 // GPS from a JPEG's EXIF (via GDAL), as latitude, longitude (degrees) and altitude (metres).
 std::optional<Eigen::Vector3d> ReadExifGps(const std::filesystem::path& image);
 

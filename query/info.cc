@@ -71,6 +71,33 @@ nlohmann::json ProjectInfo(sql::Connection& conn) {
     recons.push_back(r);
   }
   info["reconstructions"] = recons;
+
+  nlohmann::json alignments = nlohmann::json::array();
+  sql::Result ar = conn.Exec(
+      "SELECT r.name, a.method, a.scale, a.rms_m, to_char(a.created_at AT TIME ZONE 'UTC', "
+      "'YYYY-MM-DD\"T\"HH24:MI:SS\"Z\"'), (SELECT count(*) FROM alignments h WHERE h.recon_id = "
+      "a.recon_id) "
+      "FROM alignments a JOIN reconstructions r ON r.id = a.recon_id WHERE a.is_current ORDER BY "
+      "r.id");
+  for (int i = 0; i < ar.Rows(); ++i) {
+    alignments.push_back(
+        {{"reconstruction", ar.Text(i, 0)},
+         {"method", ar.Text(i, 1)},
+         {"scale", ar.Double(i, 2)},
+         {"rms_m", ar.OptDouble(i, 3) ? nlohmann::json(*ar.OptDouble(i, 3)) : nlohmann::json()},
+         {"created_at", ar.Text(i, 4)},
+         {"history", ar.Int(i, 5)}});
+  }
+  info["alignments"] = alignments;
+  nlohmann::json posed = nlohmann::json::object();
+  sql::Result pr =
+      conn.Exec("SELECT source, count(*) FROM posed_images GROUP BY source ORDER BY source");
+  int64_t posed_total = 0;
+  for (int i = 0; i < pr.Rows(); ++i) {
+    posed[std::string(pr.Text(i, 0))] = pr.Int(i, 1);
+    posed_total += pr.Int(i, 1);
+  }
+  info["posed_images"] = {{"total", posed_total}, {"by_source", posed}};
   return info;
 }
 
@@ -112,6 +139,20 @@ std::string FormatProjectInfo(const nlohmann::json& info) {
         r["observations"].get<int64_t>(),
         r["crs"].is_null() ? "  (own frame)" : "  (" + r["crs"].get<std::string>() + ")");
   }
+  out += fmt::format("alignments: {}\n", info["alignments"].size());
+  for (const auto& a : info["alignments"]) {
+    out += fmt::format(
+        "  {:<20} {:<15} scale {:.6g}, RMS {} ({} in history)\n",
+        a["reconstruction"].get<std::string>(), a["method"].get<std::string>(),
+        a["scale"].get<double>(),
+        a["rms_m"].is_null() ? std::string("-") : fmt::format("{:.3f} m", a["rms_m"].get<double>()),
+        a["history"].get<int64_t>());
+  }
+  out += fmt::format("posed images: {}", info["posed_images"]["total"].get<int64_t>());
+  for (const auto& [source, n] : info["posed_images"]["by_source"].items()) {
+    out += fmt::format("  {} {}", source, n.get<int64_t>());
+  }
+  out += "\n";
   return out;
 }
 

@@ -13,7 +13,9 @@ namespace geolift::query {
 //  "layers": [{"id", "name", "source", "driver", "crs", "features", "skipped", "repaired",
 //              "unmapped", "ingested_at"}],
 //  "reconstructions": [{"id", "name", "format", "source", "crs", "cameras", "images", "points",
-//                       "observations", "reference_lla": [lat, lon, alt] | null, "bounds"}]}
+//                       "observations", "reference_lla": [lat, lon, alt] | null, "bounds"}],
+//  "alignments": [{"reconstruction", "method", "scale", "rms_m", "created_at", "history"}],
+//  "posed_images": {"total": n, "by_source": {"sfm:NAME": n, "manual": n}}}
 nlohmann::json ProjectInfo(sql::Connection& conn);
 
 // The same as text for people.

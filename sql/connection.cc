@@ -79,6 +79,20 @@ std::optional<double> Result::OptDouble(int row, int col) const {
   return Double(row, col);
 }
 bool Result::Bool(int row, int col) const { return Text(row, col) == "t"; }
+std::vector<double> Result::DoubleArray(int row, int col) const {
+  std::vector<double> out;
+  if (IsNull(row, col)) return out;
+  std::string token;
+  for (char c : Text(row, col)) {
+    if (c == '{' || c == '}' || c == ',') {
+      if (!token.empty()) out.push_back(std::strtod(token.c_str(), nullptr));
+      token.clear();
+    } else {
+      token.push_back(c);
+    }
+  }
+  return out;
+}
 int64_t Result::Affected() const {
   const char* n = PQcmdTuples(result_);
   return (n && *n) ? std::strtoll(n, nullptr, 10) : 0;

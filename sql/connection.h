@@ -51,6 +51,8 @@ class Result {
   double Double(int row, int col) const;
   std::optional<double> OptDouble(int row, int col) const;
   bool Bool(int row, int col) const;
+  // A float8[] column (its text form "{1.5,-2,3e+300}"); empty for NULL.
+  std::vector<double> DoubleArray(int row, int col) const;
   // The number of rows an INSERT/UPDATE/DELETE touched.
   int64_t Affected() const;
 

@@ -112,6 +112,15 @@ std::string RandomPassword() {
   return out;
 }
 
+// How to run a PostgreSQL program: as the server user (when that is not us), from /.
+RunOptions AsServerUser(const OsUser& user, int timeout_s) {
+  RunOptions run;
+  run.as_user = (user.uid == geteuid()) ? std::nullopt : std::optional<OsUser>(user);
+  run.work_dir = "/";
+  run.timeout_s = timeout_s;
+  return run;
+}
+
 std::string SqlQuote(std::string_view value) {
   std::string out = "'";
   for (char c : value) {
@@ -279,10 +288,7 @@ void EmbeddedCluster::Initialise() {
 
   spdlog::info("creating the geolift database cluster in {} (server user {})", data_dir().string(),
                user.name);
-  RunOptions run;
-  run.as_user = (user.uid == geteuid()) ? std::nullopt : std::optional<OsUser>(user);
-  run.work_dir = "/";
-  run.timeout_s = 300;
+  const RunOptions run = AsServerUser(user, 300);
   const fs::path bin = PostgresBinDir();
   RunResult r =
       RunProcess({(bin / "initdb").string(), "-D", data_dir().string(), "-U", kRole,
@@ -326,10 +332,7 @@ void EmbeddedCluster::Start(const ClusterStartOptions& options) {
   }
   const bool tcp = fs::exists(home_ / "tcp");
   const int port = ConfiguredPort();
-  RunOptions run;
-  run.as_user = (user.uid == geteuid()) ? std::nullopt : std::optional<OsUser>(user);
-  run.work_dir = "/";
-  run.timeout_s = options.timeout_s + 10;
+  const RunOptions run = AsServerUser(user, options.timeout_s + 10);
   const fs::path bin = PostgresBinDir();
   const std::string server_options =
       fmt::format("-c port={} -c listen_addresses={}", port, tcp ? "localhost" : "''");
@@ -406,10 +409,7 @@ bool EmbeddedCluster::Stop() {
   HomeLock lock(home_);
   if (!fs::exists(data_dir() / "postmaster.pid")) return false;
   const OsUser user = ServerUser();
-  RunOptions run;
-  run.as_user = (user.uid == geteuid()) ? std::nullopt : std::optional<OsUser>(user);
-  run.work_dir = "/";
-  run.timeout_s = 120;
+  const RunOptions run = AsServerUser(user, 120);
   RunResult r = RunProcess({(PostgresBinDir() / "pg_ctl").string(), "-D", data_dir().string(), "-m",
                             "fast", "-w", "stop"},
                            run);

@@ -7,22 +7,8 @@ namespace geolift::sql {
 namespace {
 
 constexpr const char* kColumns =
-    "id, source, name, model, width, height, params::text, qw, qx, qy, qz, tx, ty, tz, recon_id, "
+    "id, source, name, model, width, height, params, qw, qx, qy, qz, tx, ty, tz, recon_id, "
     "image_id, ST_X(center), ST_Y(center), ST_Z(center)";
-
-std::vector<double> ParseArray(std::string_view text) {
-  std::vector<double> out;
-  std::string token;
-  for (char c : text) {
-    if (c == '{' || c == '}' || c == ',') {
-      if (!token.empty()) out.push_back(std::stod(token));
-      token.clear();
-    } else {
-      token.push_back(c);
-    }
-  }
-  return out;
-}
 
 PosedImageRecord FromRow(const Result& r, int i, const Project& project) {
   PosedImageRecord rec;
@@ -34,7 +20,7 @@ PosedImageRecord FromRow(const Result& r, int i, const Project& project) {
   rec.camera.camera.model = *model;
   rec.camera.camera.width = static_cast<int>(r.Int(i, 4));
   rec.camera.camera.height = static_cast<int>(r.Int(i, 5));
-  rec.camera.camera.params = ParseArray(r.Text(i, 6));
+  rec.camera.camera.params = r.DoubleArray(i, 6);
   Rigid3d cam_from_local;
   cam_from_local.rotation =
       Eigen::Quaterniond(r.Double(i, 7), r.Double(i, 8), r.Double(i, 9), r.Double(i, 10));

@@ -91,6 +91,11 @@ TEST(AlignDb, GcpAlignmentPosesImagesAndPositionsPoints) {
   EXPECT_GT(rows, 20);
   ExpectTruth(j, scene, 1e-6);
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.alignments WHERE is_current"), 1);
+  const nlohmann::json info = Json(RunGeolift(db, {"info", "--json"}));
+  ASSERT_EQ(info["alignments"].size(), 1u);
+  EXPECT_EQ(info["alignments"][0]["reconstruction"], "campus");
+  EXPECT_EQ(info["alignments"][0]["method"], "gcp-3d");
+  EXPECT_EQ(info["posed_images"]["by_source"]["sfm:campus"], scene.cameras.size());
 
   // Every camera is now a posed image equal to the generator's own camera file.
   const nlohmann::json images = Json(RunGeolift(db, {"images", "--json"}));
