@@ -35,6 +35,8 @@ void RegisterInfoCommand(CLI::App& app, Context& ctx);
 void RegisterIngestCommands(CLI::App& app, Context& ctx);
 void RegisterAlignCommand(CLI::App& app, Context& ctx);
 void RegisterImageCommands(CLI::App& app, Context& ctx);
+void RegisterLiftCommands(CLI::App& app, Context& ctx);
+void RegisterExportCommand(CLI::App& app, Context& ctx);
 
 // Prints JSON to stdout, pretty, with a final newline.
 void PrintJson(const nlohmann::json& json);

@@ -50,6 +50,8 @@ int Main(int argc, char** argv) {
   RegisterIngestCommands(app, ctx);
   RegisterAlignCommand(app, ctx);
   RegisterImageCommands(app, ctx);
+  RegisterLiftCommands(app, ctx);
+  RegisterExportCommand(app, ctx);
   RegisterInfoCommand(app, ctx);
   RegisterDbCommands(app, ctx);
 

@@ -2,12 +2,28 @@
 # Writers list themselves in writers/sources.cmake.
 include(${CMAKE_CURRENT_SOURCE_DIR}/writers/sources.cmake)
 
+set(GEOLIFT_DEFAULT_RULES_CC ${CMAKE_CURRENT_BINARY_DIR}/default_rules_data.cc)
+add_custom_command(
+  OUTPUT ${GEOLIFT_DEFAULT_RULES_CC}
+  COMMAND ${CMAKE_COMMAND} -DINPUT=${CMAKE_CURRENT_SOURCE_DIR}/default_rules.yaml
+          -DOUTPUT=${GEOLIFT_DEFAULT_RULES_CC} -DNAMESPACE=geolift::lift -DSYMBOL=kDefaultRulesYaml
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/default_rules.yaml ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+  COMMENT "Embedding the default lifting rules")
+
 geolift_add_library(lift
-  SOURCES model.h model.cc ${GEOLIFT_WRITER_SOURCES}
+  SOURCES model.h model.cc rules.h rules.cc triangulate.h triangulate.cc
+          lifter.h lifter.cc lift_db.h lift_db.cc ${GEOLIFT_DEFAULT_RULES_CC}
+          ${GEOLIFT_WRITER_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
-  PRIVATE_DEPS CGAL::CGAL)
+  PRIVATE_DEPS CGAL::CGAL yaml-cpp GDAL::GDAL)
 
 geolift_add_test(writers_test
   SOURCES ${GEOLIFT_WRITER_TEST_SOURCES}
   DEPS geolift_lift nlohmann_json::nlohmann_json
+  LABELS unit)
+
+geolift_add_test(lifter_test
+  SOURCES lifter_test.cc
+  DEPS geolift_lift
   LABELS unit)

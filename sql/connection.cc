@@ -128,7 +128,8 @@ std::string ResultError(pg_result* result, pg_conn* conn) {
 Result Check(pg_result* raw, pg_conn* conn, std::string_view what) {
   Result result(raw);
   const ExecStatusType status = raw ? PQresultStatus(raw) : PGRES_FATAL_ERROR;
-  if (status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK && status != PGRES_COPY_IN) {
+  if (status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK && status != PGRES_COPY_IN &&
+      status != PGRES_COPY_OUT) {
     std::string head(what.substr(0, 80));
     for (char& c : head) {
       if (c == '\n') c = ' ';
@@ -220,6 +221,82 @@ void Connection::CopyAbort(const std::string& reason) {
 }
 
 int Connection::ServerVersion() const { return PQserverVersion(conn_); }
+
+std::string Connection::CopyOut(const std::string& copy_sql) {
+  Result started = Check(PQexec(conn_, copy_sql.c_str()), conn_, copy_sql);
+  (void)started;
+  std::string out;
+  while (true) {
+    char* buffer = nullptr;
+    const int n = PQgetCopyData(conn_, &buffer, 0);
+    if (n > 0) {
+      out.append(buffer, static_cast<size_t>(n));
+      PQfreemem(buffer);
+      continue;
+    }
+    if (n == -2) Fail("database: COPY out failed: {}", ConnError(conn_));
+    break;  // -1: done
+  }
+  std::string error;
+  while (pg_result* raw = PQgetResult(conn_)) {
+    Result r(raw);
+    if (PQresultStatus(raw) != PGRES_COMMAND_OK && error.empty()) error = ResultError(raw, conn_);
+  }
+  if (!error.empty()) Fail("database: {}", error);
+  return out;
+}
+
+namespace {
+template <typename T>
+T BigEndian(std::string_view field) {
+  if (field.size() != sizeof(T)) Fail("binary COPY: expected a {}-byte field, got {} bytes", sizeof(T), field.size());
+  T v;
+  std::memcpy(&v, field.data(), sizeof(T));
+  if constexpr (sizeof(T) == 2) return std::bit_cast<T>(__builtin_bswap16(std::bit_cast<uint16_t>(v)));
+  if constexpr (sizeof(T) == 4) return std::bit_cast<T>(__builtin_bswap32(std::bit_cast<uint32_t>(v)));
+  if constexpr (sizeof(T) == 8) return std::bit_cast<T>(__builtin_bswap64(std::bit_cast<uint64_t>(v)));
+}
+}  // namespace
+
+double CopyFloat8(std::string_view field) { return BigEndian<double>(field); }
+int32_t CopyInt32(std::string_view field) { return BigEndian<int32_t>(field); }
+int16_t CopyInt16(std::string_view field) { return BigEndian<int16_t>(field); }
+int64_t CopyInt64(std::string_view field) { return BigEndian<int64_t>(field); }
+
+void ForEachBinaryCopyRow(std::string_view s, const std::function<void(const std::vector<CopyField>&)>& row) {
+  size_t at = 0;
+  auto need = [&](size_t n) {
+    if (at + n > s.size()) Fail("binary COPY: the stream ends early at byte {}", at);
+  };
+  need(19);
+  if (s.substr(0, 11) != std::string_view("PGCOPY\n\377\r\n\0", 11)) Fail("binary COPY: bad signature");
+  at = 15;
+  const int32_t ext = BigEndian<int32_t>(s.substr(at, 4));
+  at += 4;
+  need(static_cast<size_t>(std::max(ext, 0)));
+  at += static_cast<size_t>(std::max(ext, 0));
+  std::vector<CopyField> fields;
+  while (true) {
+    need(2);
+    const int16_t n = BigEndian<int16_t>(s.substr(at, 2));
+    at += 2;
+    if (n == -1) return;
+    fields.clear();
+    for (int16_t i = 0; i < n; ++i) {
+      need(4);
+      const int32_t len = BigEndian<int32_t>(s.substr(at, 4));
+      at += 4;
+      if (len < 0) {
+        fields.emplace_back(std::nullopt);
+        continue;
+      }
+      need(static_cast<size_t>(len));
+      fields.emplace_back(s.substr(at, static_cast<size_t>(len)));
+      at += static_cast<size_t>(len);
+    }
+    row(fields);
+  }
+}
 
 // ---------------------------------------------------------------------------------------------------
 Transaction::Transaction(Connection& conn) : conn_(conn) { conn_.Exec("BEGIN"); }

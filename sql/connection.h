@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -89,6 +90,10 @@ class Connection {
   // Aborts a COPY in progress (the surrounding transaction then fails).
   void CopyAbort(const std::string& reason);
 
+  // COPY ... TO STDOUT: the whole output in one string (for binary COPY, read it with
+  // ForEachBinaryCopyRow).
+  std::string CopyOut(const std::string& copy_sql);
+
   pg_conn* raw() const { return conn_; }
   int ServerVersion() const;
 
@@ -170,5 +175,15 @@ class BinaryCopyWriter {
   struct Sender;  // the background thread and its queue
   std::unique_ptr<Sender> sender_;
 };
+
+// One field of a binary COPY row: nullopt for NULL, else the raw big-endian bytes.
+using CopyField = std::optional<std::string_view>;
+// Calls `row` for every row of a binary COPY stream; throws Error on a malformed stream.
+void ForEachBinaryCopyRow(std::string_view stream,
+                          const std::function<void(const std::vector<CopyField>&)>& row);
+double CopyFloat8(std::string_view field);
+int32_t CopyInt32(std::string_view field);
+int16_t CopyInt16(std::string_view field);
+int64_t CopyInt64(std::string_view field);
 
 }  // namespace geolift::sql

@@ -37,6 +37,8 @@ Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
             ") USING ST_SetSRID(geom, " + s + ")");
   conn.Exec("ALTER TABLE posed_images ALTER COLUMN center TYPE geometry(PointZ, " + s +
             ") USING ST_SetSRID(center, " + s + ")");
+  conn.Exec("ALTER TABLE meshes ALTER COLUMN geom TYPE geometry(PolyhedralSurfaceZ, " + s +
+            ") USING ST_SetSRID(geom, " + s + ")");
   return *LoadProject(conn);
 }
 

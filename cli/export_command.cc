@@ -1,0 +1,71 @@
+// geolift export cityjson|obj|ply|gltf OUT: write the lifted model.
+#include <fmt/format.h>
+
+#include <iostream>
+
+#include "cli/context.h"
+#include "core/error.h"
+#include "lift/lift_db.h"
+#include "lift/writers/writers.h"
+
+namespace geolift::cli {
+namespace {
+
+struct ExportOptions {
+  std::string format, out;
+  std::vector<std::string> labels;
+};
+
+int RunExport(const Context& ctx, const ExportOptions& o) {
+  sql::Connection conn = ctx.Connect();
+  const lift::LiftedModel model = lift::LoadModel(conn, o.labels);
+  if (model.meshes.empty()) Fail("there is nothing to export: run geolift lift first");
+  int64_t triangles = 0;
+  for (const auto& m : model.meshes) triangles += static_cast<int64_t>(m.triangles.size());
+  if (o.format == "cityjson") {
+    const lift::CityJsonReport r = lift::WriteCityJson(model, o.out);
+    std::cout << fmt::format("wrote {}: CityJSON 2.0, {} objects (", o.out, model.meshes.size());
+    bool first = true;
+    for (const auto& [type, n] : r.objects_by_type) {
+      std::cout << fmt::format("{}{} {}", first ? "" : ", ", type, n);
+      first = false;
+    }
+    std::cout << fmt::format("), {} vertices, {} triangles\n", r.vertices, r.triangles);
+    if (r.dropped_degenerate_triangles > 0) {
+      std::cout << fmt::format("  dropped {} triangles that the 1 mm grid of the file makes degenerate\n", r.dropped_degenerate_triangles);
+    }
+    if (!r.broken_solids.empty()) {
+      std::cout << fmt::format("  warning: {} solid(s) are not closed in the file (first: {})\n", r.broken_solids.size(), r.broken_solids.front());
+    }
+    return 0;
+  }
+  if (o.format == "obj") {
+    lift::WriteObj(model, o.out);
+  } else if (o.format == "ply") {
+    lift::WritePly(model, o.out);
+  } else {
+    lift::WriteGltf(model, o.out);
+  }
+  std::cout << fmt::format("wrote {}: {}, {} features, {} triangles (local frame; origin {} {:.3f} {:.3f} {:.3f})\n", o.out, o.format,
+                           model.meshes.size(), triangles, model.crs, model.origin.x(), model.origin.y(), model.origin.z());
+  return 0;
+}
+
+}  // namespace
+
+void RegisterExportCommand(CLI::App& app, Context& ctx) {
+  auto o = std::make_shared<ExportOptions>();
+  CLI::App* e = app.add_subcommand("export", "Write the lifted model: CityJSON 2.0, OBJ (+MTL), PLY or glTF 2.0 binary");
+  e->add_option("FORMAT", o->format, "cityjson | obj | ply | gltf")->required()->check(CLI::IsMember({"cityjson", "obj", "ply", "gltf"}));
+  e->add_option("OUT", o->out, "Output file (written whole, then renamed into place)")->required();
+  e->add_option("--label", o->labels, "Only meshes with this label (repeatable)");
+  e->footer(
+      "\nCityJSON: buildings as LoD1 Solids (RoofSurface, WallSurface, GroundSurface), ground as LoD1\n"
+      "MultiSurfaces (Road, PlantCover, WaterBody, LandUse), in the project CRS with a 1 mm transform.\n"
+      "OBJ: one material per label. PLY: per-face label, feature id and surface kind. glTF: one\n"
+      "primitive per label, y up. OBJ, PLY and glTF are in the project's local frame (the origin is\n"
+      "written in the file).");
+  e->callback([&ctx, o] { ctx.action = [&ctx, o] { return RunExport(ctx, *o); }; });
+}
+
+}  // namespace geolift::cli

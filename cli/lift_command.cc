@@ -1,0 +1,188 @@
+// geolift lift [--rules FILE] [--layer NAME] [--label NAME] | lift set | lift overrides:
+// procedural lifting of the map into 3D meshes, with manual corrections.
+#include <fmt/format.h>
+
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "cli/context.h"
+#include "core/error.h"
+#include "lift/lift_db.h"
+#include "lift/rules.h"
+
+namespace geolift::cli {
+namespace {
+
+struct LiftCommandOptions {
+  std::string rules;
+  std::vector<std::string> layers, labels;
+  bool print_default_rules = false;
+  bool json = false;
+};
+
+nlohmann::json RunJson(const lift::LiftRun& run) {
+  const lift::LiftReport& r = run.report;
+  return {{"features", r.features},
+          {"stored", run.stored},
+          {"replaced", run.replaced},
+          {"features_per_rule", r.features_per_rule},
+          {"height_sources", r.height_sources},
+          {"not_matched", r.not_matched},
+          {"skipped", r.skipped},
+          {"buildings", r.buildings},
+          {"closed_solids", r.closed_solids},
+          {"open_solids", r.open_solids},
+          {"crack_edges", r.crack_edges},
+          {"wall_triangles", r.walls},
+          {"triangles", r.triangles},
+          {"points", run.points},
+          {"point_sources", run.point_sources},
+          {"problems", r.problems},
+          {"seconds", {{"load", run.load_s}, {"lift", run.lift_s}, {"store", run.store_s}}}};
+}
+
+void PrintRun(const lift::LiftRun& run) {
+  const lift::LiftReport& r = run.report;
+  std::cout << fmt::format("lifted {} of {} features into {} meshes ({} triangles) from {} points", r.features - r.not_matched - r.skipped,
+                           r.features, run.stored, r.triangles, run.points);
+  if (!run.point_sources.empty()) std::cout << fmt::format(" ({})", fmt::join(run.point_sources, ", "));
+  std::cout << "\n  features per rule:";
+  for (const auto& [rule, n] : r.features_per_rule) std::cout << fmt::format(" {} {}", rule, n);
+  std::cout << "\n  height sources:";
+  for (const auto& [source, n] : r.height_sources) std::cout << fmt::format(" [{}] {}", source, n);
+  std::cout << fmt::format("\n  validity: {} of {} building solids closed, {} open; {} crack edges in the ground; {} wall triangles close height jumps\n",
+                           r.closed_solids, r.buildings, r.open_solids, r.crack_edges, r.walls);
+  if (r.not_matched > 0) std::cout << fmt::format("  {} feature(s) matched no rule and were not lifted\n", r.not_matched);
+  for (size_t i = 0; i < r.problems.size() && i < 10; ++i) std::cout << "  note: " << r.problems[i] << "\n";
+  if (r.problems.size() > 10) std::cout << fmt::format("  ... and {} more notes (--json lists them all)\n", r.problems.size() - 10);
+  std::cout << fmt::format("  {:.3f} s: load {:.3f}, lift {:.3f}, store {:.3f}\n", run.load_s + run.lift_s + run.store_s, run.load_s,
+                           run.lift_s, run.store_s);
+}
+
+int RunLift(const Context& ctx, const LiftCommandOptions& o) {
+  if (o.print_default_rules) {
+    std::cout << lift::DefaultRulesYaml();
+    return 0;
+  }
+  lift::LiftRequest request;
+  if (o.rules.empty()) {
+    request.rules = lift::DefaultRules();
+    request.rules_yaml = lift::DefaultRulesYaml();
+  } else {
+    request.rules = lift::LoadRules(o.rules);
+    std::ifstream in(o.rules);
+    std::stringstream text;
+    text << in.rdbuf();
+    request.rules_yaml = text.str();
+  }
+  request.layers = o.layers;
+  request.labels = o.labels;
+  sql::Connection conn = ctx.Connect();
+  sql::Transaction tx(conn);
+  const lift::LiftRun run = lift::LiftProject(conn, request);
+  tx.Commit();
+  if (o.json) {
+    PrintJson(RunJson(run));
+  } else {
+    PrintRun(run);
+  }
+  return 0;
+}
+
+struct SetOptions {
+  std::string feature;
+  std::optional<double> height, base;
+  std::string rule;
+  bool clear = false;
+};
+
+int RunSet(const Context& ctx, const SetOptions& o) {
+  if (!o.clear && !o.height && !o.base && o.rule.empty()) FailUsage("say what to set: --height, --base or --rule (or --clear)");
+  lift::LiftOverride value;
+  value.height_m = o.height;
+  value.base_m = o.base;
+  if (!o.rule.empty()) value.rule = o.rule;
+  sql::Connection conn = ctx.Connect();
+  sql::Transaction tx(conn);
+  const lift::OverrideRow row = lift::SetOverride(conn, o.feature, value, o.clear);
+  tx.Commit();
+  if (o.clear) {
+    std::cout << fmt::format("cleared the override of feature {} ({}/{}); run geolift lift to apply\n", row.feature_id, row.layer, row.source_id);
+  } else {
+    std::cout << fmt::format("feature {} ({}/{}): height {} base {} rule {}; run geolift lift to apply\n", row.feature_id, row.layer,
+                             row.source_id, row.height_m ? fmt::format("{} m", *row.height_m) : "-",
+                             row.base_m ? fmt::format("{} m", *row.base_m) : "-", row.rule.value_or("-"));
+  }
+  return 0;
+}
+
+int RunOverrides(const Context& ctx, bool json) {
+  sql::Connection conn = ctx.Connect();
+  const auto rows = lift::ListOverrides(conn);
+  if (json) {
+    nlohmann::json out = nlohmann::json::array();
+    for (const auto& r : rows) {
+      out.push_back({{"feature_id", r.feature_id ? nlohmann::json(r.feature_id) : nlohmann::json()},
+                     {"layer", r.layer},
+                     {"source_path", r.source_path},
+                     {"source_id", r.source_id},
+                     {"height_m", r.height_m ? nlohmann::json(*r.height_m) : nlohmann::json()},
+                     {"base_m", r.base_m ? nlohmann::json(*r.base_m) : nlohmann::json()},
+                     {"rule", r.rule ? nlohmann::json(*r.rule) : nlohmann::json()}});
+    }
+    PrintJson(out);
+    return 0;
+  }
+  std::cout << fmt::format("{} override(s)\n", rows.size());
+  for (const auto& r : rows) {
+    std::cout << fmt::format("  {:<8} {}/{}: height {} base {} rule {}{}\n", r.feature_id ? std::to_string(r.feature_id) : "-",
+                             r.layer, r.source_id, r.height_m ? fmt::format("{} m", *r.height_m) : "-",
+                             r.base_m ? fmt::format("{} m", *r.base_m) : "-", r.rule.value_or("-"),
+                             r.feature_id ? "" : "  (its feature is not in the project now)");
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterLiftCommands(CLI::App& app, Context& ctx) {
+  auto o = std::make_shared<LiftCommandOptions>();
+  CLI::App* lift_app = app.add_subcommand("lift", "Lift the map into 3D meshes by rules (buildings, ground, stairs)");
+  lift_app->require_subcommand(0, 1);
+  lift_app->add_option("--rules", o->rules, "YAML rule file (default: the built-in rules; see --print-default-rules)")
+      ->check(CLI::ExistingFile);
+  lift_app->add_option("--layer", o->layers, "Store meshes only for this layer (repeatable)");
+  lift_app->add_option("--label", o->labels, "Store meshes only for this label (repeatable)");
+  lift_app->add_flag("--print-default-rules", o->print_default_rules, "Print the built-in rules (a documented YAML file) and exit");
+  lift_app->add_flag("--json", o->json, "Print the lifting report as JSON");
+  lift_app->footer(
+      "\nBuildings become LoD1 solids (roof from a height attribute, levels, or the points inside the\n"
+      "footprint; base at the terrain), ground surfaces follow their points (flat, tilted, per vertex or\n"
+      "as a TIN) and are stitched to their neighbours, with vertical walls where heights jump. Every\n"
+      "feature is lifted so that neighbours stitch alike; --layer/--label select what is stored.\n"
+      "Corrections: geolift lift set FEATURE --height H (a building's height above its base, a\n"
+      "surface's height) --base B --rule NAME; they win over every rule and survive re-lifts.\n\n"
+      "  geolift lift --print-default-rules > rules.yaml    # edit, then:\n"
+      "  geolift lift --rules rules.yaml");
+  lift_app->callback([&ctx, o, lift_app] {
+    if (!lift_app->get_subcommands().empty()) return;
+    ctx.action = [&ctx, o] { return RunLift(ctx, *o); };
+  });
+
+  auto s = std::make_shared<SetOptions>();
+  CLI::App* set = lift_app->add_subcommand("set", "Correct one feature by hand: height, base or rule");
+  set->add_option("FEATURE", s->feature, "Feature id, or LAYER/SOURCE_ID")->required();
+  set->add_option("--height", s->height, "Buildings: roof height above the base (m); ground: the surface height (m)");
+  set->add_option("--base", s->base, "Buildings: the base height (m)");
+  set->add_option("--rule", s->rule, "Lift with this rule");
+  set->add_flag("--clear", s->clear, "Remove the feature's override");
+  set->callback([&ctx, s] { ctx.action = [&ctx, s] { return RunSet(ctx, *s); }; });
+
+  auto json = std::make_shared<bool>(false);
+  CLI::App* list = lift_app->add_subcommand("overrides", "List the manual corrections");
+  list->add_flag("--json", *json, "As JSON");
+  list->callback([&ctx, json] { ctx.action = [&ctx, json] { return RunOverrides(ctx, *json); }; });
+}
+
+}  // namespace geolift::cli

@@ -1,0 +1,983 @@
+#include "lift/lifter.h"
+
+#include <Eigen/Eigenvalues>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <unordered_map>
+#include <unordered_set>
+
+#include "core/error.h"
+#include "core/labels.h"
+#include "lift/triangulate.h"
+
+namespace geolift::lift {
+namespace {
+
+constexpr double kSnapM = 1e-3;  // vertices closer than this are one vertex
+
+// ---------------------------------------------------------------------------------------------------
+// Points: a uniform grid over the cloud for box and radius queries.
+class PointGrid {
+ public:
+  PointGrid(const PointCloud& cloud, double cell_m) : cloud_(cloud), cell_(cell_m) {
+    if (cloud.xyz.empty()) return;
+    min_ = cloud.xyz[0].head<2>();
+    Eigen::Vector2d max = min_;
+    for (const auto& p : cloud.xyz) {
+      min_ = min_.cwiseMin(p.head<2>());
+      max = max.cwiseMax(p.head<2>());
+    }
+    nx_ = static_cast<int>((max.x() - min_.x()) / cell_) + 1;
+    ny_ = static_cast<int>((max.y() - min_.y()) / cell_) + 1;
+    start_.assign(static_cast<size_t>(nx_) * ny_ + 1, 0);
+    std::vector<int> cell_of(cloud.xyz.size());
+    for (size_t i = 0; i < cloud.xyz.size(); ++i) {
+      cell_of[i] = Cell(cloud.xyz[i].x(), cloud.xyz[i].y());
+      ++start_[cell_of[i] + 1];
+    }
+    std::partial_sum(start_.begin(), start_.end(), start_.begin());
+    index_.resize(cloud.xyz.size());
+    std::vector<int> fill(start_.begin(), start_.end() - 1);
+    for (size_t i = 0; i < cloud.xyz.size(); ++i) index_[fill[cell_of[i]]++] = static_cast<int>(i);
+  }
+
+  template <typename F>
+  void ForEachInBox(double x0, double y0, double x1, double y1, F&& f) const {
+    if (index_.empty()) return;
+    const int i0 = std::max(0, static_cast<int>(std::floor((x0 - min_.x()) / cell_)));
+    const int j0 = std::max(0, static_cast<int>(std::floor((y0 - min_.y()) / cell_)));
+    const int i1 = std::min(nx_ - 1, static_cast<int>(std::floor((x1 - min_.x()) / cell_)));
+    const int j1 = std::min(ny_ - 1, static_cast<int>(std::floor((y1 - min_.y()) / cell_)));
+    for (int j = j0; j <= j1; ++j) {
+      for (int i = i0; i <= i1; ++i) {
+        const size_t c = static_cast<size_t>(j) * nx_ + i;
+        for (int k = start_[c]; k < start_[c + 1]; ++k) f(index_[k]);
+      }
+    }
+  }
+
+  const PointCloud& cloud() const { return cloud_; }
+
+ private:
+  int Cell(double x, double y) const {
+    const int i = std::clamp(static_cast<int>((x - min_.x()) / cell_), 0, nx_ - 1);
+    const int j = std::clamp(static_cast<int>((y - min_.y()) / cell_), 0, ny_ - 1);
+    return j * nx_ + i;
+  }
+  const PointCloud& cloud_;
+  double cell_;
+  Eigen::Vector2d min_ = Eigen::Vector2d::Zero();
+  int nx_ = 0, ny_ = 0;
+  std::vector<int> start_, index_;
+};
+
+bool PointPasses(const HeightSource& s, int16_t cls) {
+  const bool classified = cls >= 0;
+  if (s.cloud == HeightSource::Cloud::kClassified && !classified) return false;
+  if (s.cloud == HeightSource::Cloud::kUnclassified && classified) return false;
+  if (!classified || s.classes.empty()) return true;
+  return std::find(s.classes.begin(), s.classes.end(), cls) != s.classes.end();
+}
+
+struct Box {
+  Eigen::Vector2d min = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector2d max = Eigen::Vector2d::Constant(-std::numeric_limits<double>::infinity());
+  void Add(const Eigen::Vector2d& p) {
+    min = min.cwiseMin(p);
+    max = max.cwiseMax(p);
+  }
+};
+
+Box BoxOf(const PolygonRings& rings) {
+  Box b;
+  for (const auto& r : rings) {
+    for (const auto& p : r) b.Add(p);
+  }
+  return b;
+}
+
+// Crossing-number test over all rings (holes included).
+bool Inside(const PolygonRings& rings, const Eigen::Vector2d& p) {
+  bool inside = false;
+  for (const Ring& ring : rings) {
+    for (size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) {
+      const Eigen::Vector2d& a = ring[i];
+      const Eigen::Vector2d& b = ring[j];
+      if ((a.y() > p.y()) != (b.y() > p.y()) && p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x()) {
+        inside = !inside;
+      }
+    }
+  }
+  return inside;
+}
+
+double DistanceToRings(const PolygonRings& rings, const Eigen::Vector2d& p) {
+  double best = std::numeric_limits<double>::infinity();
+  for (const Ring& ring : rings) {
+    for (size_t i = 0; i < ring.size(); ++i) {
+      const Eigen::Vector2d& a = ring[i];
+      const Eigen::Vector2d& b = ring[(i + 1) % ring.size()];
+      const Eigen::Vector2d ab = b - a;
+      const double t = ab.squaredNorm() > 0 ? std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0) : 0.0;
+      best = std::min(best, (a + t * ab - p).norm());
+    }
+  }
+  return best;
+}
+
+// The point heights inside the polygon (grown by `buffer_m`) that the source accepts.
+std::vector<double> HeightsIn(const PointGrid& grid, const PolygonRings& rings, const HeightSource& s,
+                              std::vector<int>* indices = nullptr) {
+  std::vector<double> z;
+  const Box box = BoxOf(rings);
+  const PointCloud& cloud = grid.cloud();
+  grid.ForEachInBox(box.min.x() - s.buffer_m, box.min.y() - s.buffer_m, box.max.x() + s.buffer_m,
+                    box.max.y() + s.buffer_m, [&](int i) {
+                      if (!PointPasses(s, cloud.classification[i])) return;
+                      const Eigen::Vector2d p = cloud.xyz[i].head<2>();
+                      if (Inside(rings, p) || (s.buffer_m > 0 && DistanceToRings(rings, p) <= s.buffer_m)) {
+                        z.push_back(cloud.xyz[i].z());
+                        if (indices) indices->push_back(i);
+                      }
+                    });
+  return z;
+}
+
+double Percentile(std::vector<double> values, double percentile) {
+  const double rank = percentile / 100.0 * (values.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(rank));
+  std::nth_element(values.begin(), values.begin() + lo, values.end());
+  const double a = values[lo];
+  if (lo + 1 >= values.size()) return a;
+  const double b = *std::min_element(values.begin() + lo + 1, values.end());
+  return a + (rank - lo) * (b - a);
+}
+
+std::string Attribute(const LiftFeature& f, const std::string& name) {
+  auto it = f.attributes.find(name);
+  if (it == f.attributes.end() || it->is_null()) return "";
+  return it->is_string() ? it->get<std::string>() : it->dump();
+}
+
+std::optional<double> NumericAttribute(const LiftFeature& f, const std::string& name) {
+  auto it = f.attributes.find(name);
+  if (it == f.attributes.end() || it->is_null()) return std::nullopt;
+  if (it->is_number()) return it->get<double>();
+  if (it->is_string()) {
+    const std::string text = it->get<std::string>();
+    char* end = nullptr;
+    const double v = std::strtod(text.c_str(), &end);
+    if (end != text.c_str() && *end == '\0' && std::isfinite(v)) return v;
+  }
+  return std::nullopt;
+}
+
+struct Height {
+  double value_m = 0;
+  std::string source;
+  std::optional<int64_t> points;
+  bool relative = false;  // to the base (building attribute heights)
+};
+
+// The first source that gives a height.
+std::optional<Height> Evaluate(const std::vector<HeightSource>& sources, const LiftFeature& f,
+                               const PolygonRings& rings, const PointGrid& grid) {
+  for (const HeightSource& s : sources) {
+    switch (s.kind) {
+      case HeightSource::Kind::kHeightField:
+        if (f.height_m) return Height{*f.height_m, "height field", std::nullopt, true};
+        break;
+      case HeightSource::Kind::kAttribute:
+        if (auto v = NumericAttribute(f, s.attribute)) {
+          return Height{*v * s.unit_m, "attribute " + s.attribute, std::nullopt, true};
+        }
+        break;
+      case HeightSource::Kind::kLevels:
+        if (auto v = NumericAttribute(f, s.attribute); v && *v > 0) {
+          return Height{*v * s.level_height_m, fmt::format("{} x {} m", s.attribute, s.level_height_m), std::nullopt, true};
+        }
+        break;
+      case HeightSource::Kind::kPoints: {
+        std::vector<double> z = HeightsIn(grid, rings, s, nullptr);
+        if (static_cast<int>(z.size()) >= s.min_points) {
+          const int64_t n = static_cast<int64_t>(z.size());
+          return Height{Percentile(std::move(z), s.percentile), fmt::format("points p{:g}", s.percentile), n, false};
+        }
+        break;
+      }
+      case HeightSource::Kind::kDefault:
+        return Height{s.value_m, "default", std::nullopt, true};
+    }
+  }
+  return std::nullopt;
+}
+
+// A robust plane z = a x + b y + c through points: RANSAC on triples, then least squares on the
+// inliers. nullopt with too few points.
+std::optional<Eigen::Vector3d> RobustPlane(const PointCloud& cloud, const std::vector<int>& idx, double band_m) {
+  if (idx.size() < 10) return std::nullopt;
+  uint64_t state = 0x9e3779b97f4a7c15ull;
+  auto next = [&] {
+    state ^= state << 13;
+    state ^= state >> 7;
+    state ^= state << 17;
+    return state;
+  };
+  size_t best_count = 0;
+  Eigen::Vector3d best(0, 0, 0);
+  for (int it = 0; it < 200; ++it) {
+    const Eigen::Vector3d& a = cloud.xyz[idx[next() % idx.size()]];
+    const Eigen::Vector3d& b = cloud.xyz[idx[next() % idx.size()]];
+    const Eigen::Vector3d& c = cloud.xyz[idx[next() % idx.size()]];
+    Eigen::Matrix3d m;
+    m << a.x(), a.y(), 1, b.x(), b.y(), 1, c.x(), c.y(), 1;
+    if (std::abs(m.determinant()) < 1e-6) continue;
+    const Eigen::Vector3d plane = m.colPivHouseholderQr().solve(Eigen::Vector3d(a.z(), b.z(), c.z()));
+    size_t count = 0;
+    for (int i : idx) count += std::abs(plane.x() * cloud.xyz[i].x() + plane.y() * cloud.xyz[i].y() + plane.z() - cloud.xyz[i].z()) < band_m;
+    if (count > best_count) {
+      best_count = count;
+      best = plane;
+    }
+  }
+  if (best_count < 10) return std::nullopt;
+  Eigen::MatrixXd a(best_count, 3);
+  Eigen::VectorXd z(best_count);
+  size_t row = 0;
+  for (int i : idx) {
+    const Eigen::Vector3d& p = cloud.xyz[i];
+    if (std::abs(best.x() * p.x() + best.y() * p.y() + best.z() - p.z()) < band_m && row < best_count) {
+      a.row(row) << p.x(), p.y(), 1;
+      z[row++] = p.z();
+    }
+  }
+  return a.topRows(row).colPivHouseholderQr().solve(z.head(row));
+}
+
+// ---------------------------------------------------------------------------------------------------
+// The planar partition of the ground-level faces: shared, noded vertices (snapped, T-junctions
+// split) so that neighbours meet edge to edge.
+
+struct Face {
+  int feature = 0;
+  const Rule* rule = nullptr;
+  bool building = false;
+  bool stitched = true;
+  PolygonRings original;                 // as input, oriented (exterior CCW, holes CW)
+  std::vector<std::vector<int>> rings;   // partition vertex ids (stitched faces)
+  // Heights before stitching: per vertex (ground) or the base (buildings).
+  std::unordered_map<int, double> height;
+  double flat_m = 0;                     // a representative height (ground) / the base (buildings)
+  std::optional<Eigen::Vector3d> plane;  // tilted: z = a x + b y + c
+  // After stitching.
+  std::unordered_map<int, double> final_height;
+  std::vector<Eigen::Vector3d> tin_points;  // interior points of tin surfaces
+};
+
+double SignedArea(const Ring& r) {
+  double a = 0;
+  for (size_t i = 0; i < r.size(); ++i) {
+    const auto& p = r[i];
+    const auto& q = r[(i + 1) % r.size()];
+    a += p.x() * q.y() - q.x() * p.y();
+  }
+  return a / 2;
+}
+
+PolygonRings Oriented(PolygonRings rings) {
+  for (size_t k = 0; k < rings.size(); ++k) {
+    Ring& r = rings[k];
+    while (r.size() > 1 && (r.front() - r.back()).norm() < kSnapM) r.pop_back();
+    const bool ccw = SignedArea(r) > 0;
+    if ((k == 0) != ccw) std::reverse(r.begin(), r.end());
+  }
+  return rings;
+}
+
+class Partition {
+ public:
+  int VertexAt(const Eigen::Vector2d& p) {
+    const int64_t cx = static_cast<int64_t>(std::floor(p.x() / kSnapM));
+    const int64_t cy = static_cast<int64_t>(std::floor(p.y() / kSnapM));
+    for (int64_t dx = -1; dx <= 1; ++dx) {
+      for (int64_t dy = -1; dy <= 1; ++dy) {
+        auto it = snap_.find(Key(cx + dx, cy + dy));
+        if (it != snap_.end() && (vertices[it->second] - p).norm() <= kSnapM) return it->second;
+      }
+    }
+    vertices.push_back(p);
+    snap_[Key(cx, cy)] = static_cast<int>(vertices.size()) - 1;
+    return static_cast<int>(vertices.size()) - 1;
+  }
+
+  // Splits every edge at the vertices lying on it (T-junctions), after all faces were added.
+  void Node(std::vector<Face>& faces) {
+    const double cell = 8.0;
+    std::unordered_map<int64_t, std::vector<int>> grid;
+    for (size_t v = 0; v < vertices.size(); ++v) {
+      grid[Key(static_cast<int64_t>(std::floor(vertices[v].x() / cell)), static_cast<int64_t>(std::floor(vertices[v].y() / cell)))]
+          .push_back(static_cast<int>(v));
+    }
+    for (Face& face : faces) {
+      if (!face.stitched) continue;
+      for (auto& ring : face.rings) {
+        std::vector<int> noded;
+        for (size_t i = 0; i < ring.size(); ++i) {
+          const int a = ring[i], b = ring[(i + 1) % ring.size()];
+          noded.push_back(a);
+          const Eigen::Vector2d pa = vertices[a], pb = vertices[b], ab = pb - pa;
+          const double len2 = ab.squaredNorm();
+          if (len2 <= 0) continue;
+          std::vector<std::pair<double, int>> on_edge;
+          const int64_t x0 = static_cast<int64_t>(std::floor((std::min(pa.x(), pb.x()) - kSnapM) / cell));
+          const int64_t x1 = static_cast<int64_t>(std::floor((std::max(pa.x(), pb.x()) + kSnapM) / cell));
+          const int64_t y0 = static_cast<int64_t>(std::floor((std::min(pa.y(), pb.y()) - kSnapM) / cell));
+          const int64_t y1 = static_cast<int64_t>(std::floor((std::max(pa.y(), pb.y()) + kSnapM) / cell));
+          for (int64_t gx = x0; gx <= x1; ++gx) {
+            for (int64_t gy = y0; gy <= y1; ++gy) {
+              auto it = grid.find(Key(gx, gy));
+              if (it == grid.end()) continue;
+              for (int v : it->second) {
+                if (v == a || v == b) continue;
+                const double t = (vertices[v] - pa).dot(ab) / len2;
+                if (t <= 0 || t >= 1) continue;
+                if ((pa + t * ab - vertices[v]).norm() <= kSnapM) on_edge.emplace_back(t, v);
+              }
+            }
+          }
+          std::sort(on_edge.begin(), on_edge.end());
+          for (const auto& [t, v] : on_edge) {
+            if (noded.back() != v) noded.push_back(v);
+          }
+        }
+        // Drop repeats (a vertex snapped onto its neighbour).
+        std::vector<int> clean;
+        for (int v : noded) {
+          if (clean.empty() || clean.back() != v) clean.push_back(v);
+        }
+        while (clean.size() > 1 && clean.front() == clean.back()) clean.pop_back();
+        ring = std::move(clean);
+      }
+      face.rings.erase(std::remove_if(face.rings.begin(), face.rings.end(), [](const auto& r) { return r.size() < 3; }),
+                       face.rings.end());
+    }
+  }
+
+  std::vector<Eigen::Vector2d> vertices;
+
+ private:
+  static int64_t Key(int64_t x, int64_t y) { return (x << 32) ^ (y & 0xffffffff); }
+  std::unordered_map<int64_t, int> snap_;
+};
+
+// ---------------------------------------------------------------------------------------------------
+// Mesh building.
+
+class MeshBuilder {
+ public:
+  explicit MeshBuilder(FeatureMesh& mesh) : mesh_(mesh) {}
+  int Vertex(const Eigen::Vector3d& p) {
+    mesh_.vertices.push_back(p);
+    return static_cast<int>(mesh_.vertices.size()) - 1;
+  }
+  void Triangle(int a, int b, int c, SurfaceKind kind) {
+    const Eigen::Vector3d& pa = mesh_.vertices[a];
+    const Eigen::Vector3d& pb = mesh_.vertices[b];
+    const Eigen::Vector3d& pc = mesh_.vertices[c];
+    if ((pb - pa).cross(pc - pa).norm() < 1e-12) return;  // degenerate
+    mesh_.triangles.push_back({a, b, c});
+    mesh_.kinds.push_back(kind);
+  }
+  double Z(int id) const { return mesh_.vertices[id].z(); }
+
+ private:
+  FeatureMesh& mesh_;
+};
+
+// A vertical wall between two height profiles along the edge u -> v of the plan: profile 1 (the
+// face on the left of u -> v) at h1u, h1v, profile 2 (on the right) at h2u, h2v; it faces the lower
+// side. `mid_u`/`mid_v` are the other sheet heights at u and v: the wall's vertical edges are split
+// there so that walls meeting at a vertex share their edges (no vertical T-junctions). Handles
+// profiles that cross.
+void AddWall(MeshBuilder& b, const Eigen::Vector2d& u, const Eigen::Vector2d& v, double h1u, double h2u, double h1v,
+             double h2v, const std::vector<double>& mid_u, const std::vector<double>& mid_v) {
+  // A strip between the vertical columns at s and e, facing the right of s -> e.
+  auto strip = [&](const Eigen::Vector2d& s, double s_lo, double s_hi, const std::vector<double>& s_mid,
+                   const Eigen::Vector2d& e, double e_lo, double e_hi, const std::vector<double>& e_mid) {
+    auto column = [&](const Eigen::Vector2d& p, double lo, double hi, const std::vector<double>& mid) {
+      std::vector<int> ids = {b.Vertex({p.x(), p.y(), lo})};
+      for (double h : mid) {
+        if (h > lo + 1e-9 && h < hi - 1e-9) ids.push_back(b.Vertex({p.x(), p.y(), h}));
+      }
+      if (hi > lo + 1e-12) ids.push_back(b.Vertex({p.x(), p.y(), hi}));
+      return ids;
+    };
+    const std::vector<int> left = column(s, s_lo, s_hi, s_mid), right = column(e, e_lo, e_hi, e_mid);
+    size_t i = 0, j = 0;
+    while (i + 1 < left.size() || j + 1 < right.size()) {
+      const bool advance_right =
+          i + 1 >= left.size() || (j + 1 < right.size() && b.Z(right[j + 1]) - e_lo <= b.Z(left[i + 1]) - s_lo);
+      if (advance_right) {
+        b.Triangle(left[i], right[j], right[j + 1], SurfaceKind::kWall);
+        ++j;
+      } else {
+        b.Triangle(left[i], right[j], left[i + 1], SurfaceKind::kWall);
+        ++i;
+      }
+    }
+  };
+  // Facing the right of p -> q when the first profile is the higher one, else the left.
+  auto wall = [&](const Eigen::Vector2d& p, double p1, double p2, const std::vector<double>& pm, const Eigen::Vector2d& q,
+                  double q1, double q2, const std::vector<double>& qm, bool first_higher) {
+    if (first_higher) {
+      strip(p, p2, p1, pm, q, q2, q1, qm);
+    } else {
+      strip(q, q1, q2, qm, p, p1, p2, pm);
+    }
+  };
+  const double du = h1u - h2u, dv = h1v - h2v;
+  if (du >= -1e-12 && dv >= -1e-12) {
+    wall(u, h1u, h2u, mid_u, v, h1v, h2v, mid_v, true);
+  } else if (du <= 1e-12 && dv <= 1e-12) {
+    wall(u, h1u, h2u, mid_u, v, h1v, h2v, mid_v, false);
+  } else {
+    const double t = du / (du - dv);
+    const Eigen::Vector2d x = u + t * (v - u);
+    const double hx = h1u + t * (h1v - h1u);
+    wall(u, h1u, h2u, mid_u, x, hx, hx, {}, du > 0);
+    wall(x, hx, hx, {}, v, h1v, h2v, mid_v, dv > 0);
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------------
+bool IsClosedOutwardShell(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles) {
+  if (triangles.empty()) return false;
+  // Merge vertices by position so that the check does not depend on the mesh's indexing.
+  std::map<std::array<int64_t, 3>, int> ids;
+  std::vector<int> canonical(vertices.size());
+  for (size_t i = 0; i < vertices.size(); ++i) {
+    const std::array<int64_t, 3> key = {std::llround(vertices[i].x() * 1e6), std::llround(vertices[i].y() * 1e6),
+                                        std::llround(vertices[i].z() * 1e6)};
+    canonical[i] = ids.emplace(key, static_cast<int>(ids.size())).first->second;
+  }
+  std::map<std::pair<int, int>, int> directed;
+  double volume6 = 0;
+  for (const auto& t : triangles) {
+    const int a = canonical[t[0]], b = canonical[t[1]], c = canonical[t[2]];
+    for (auto [p, q] : {std::pair{a, b}, std::pair{b, c}, std::pair{c, a}}) ++directed[{p, q}];
+    volume6 += vertices[t[0]].dot(vertices[t[1]].cross(vertices[t[2]]));
+  }
+  for (const auto& [edge, count] : directed) {
+    if (count != 1) return false;
+    auto reverse = directed.find({edge.second, edge.first});
+    if (reverse == directed.end() || reverse->second != 1) return false;
+  }
+  return volume6 > 0;
+}
+
+namespace {
+
+std::map<std::string, std::string> AttributeText(const LiftFeature& f) {
+  std::map<std::string, std::string> out;
+  for (auto it = f.attributes.begin(); it != f.attributes.end(); ++it) {
+    if (it->is_null()) continue;
+    out[it.key()] = it->is_string() ? it->get<std::string>() : it->dump();
+  }
+  return out;
+}
+
+const HeightSource* FirstPointsSource(const std::vector<HeightSource>& sources) {
+  for (const auto& s : sources) {
+    if (s.kind == HeightSource::Kind::kPoints) return &s;
+  }
+  return nullptr;
+}
+
+// Where the surface of a ground face is at (x, y) before stitching.
+double SurfaceAt(const Face& face, const Eigen::Vector2d& p) {
+  if (face.plane) return face.plane->x() * p.x() + face.plane->y() * p.y() + face.plane->z();
+  return face.flat_m;
+}
+
+// Interior points for a terrain-following surface: the median point of each 2 m cell inside the
+// polygon, inserted round by round where the surface so far departs from it by more than the
+// tolerance (the worst per triangle each round).
+std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partition, const PointGrid& grid,
+                                       const HeightSource& source, const Rule& rule) {
+  std::vector<int> idx;
+  HeightSource inside = source;
+  inside.buffer_m = 0;
+  HeightsIn(grid, face.original, inside, &idx);
+  if (idx.empty()) return {};
+  const PointCloud& cloud = grid.cloud();
+  std::map<std::pair<int64_t, int64_t>, std::vector<int>> cells;
+  for (int i : idx) {
+    cells[{static_cast<int64_t>(std::floor(cloud.xyz[i].x() / 2.0)), static_cast<int64_t>(std::floor(cloud.xyz[i].y() / 2.0))}]
+        .push_back(i);
+  }
+  std::vector<Eigen::Vector3d> candidates;
+  for (auto& [cell, members] : cells) {
+    std::sort(members.begin(), members.end(), [&](int a, int b) { return cloud.xyz[a].z() < cloud.xyz[b].z(); });
+    const Eigen::Vector3d& median = cloud.xyz[members[members.size() / 2]];
+    if (DistanceToRings(face.original, median.head<2>()) > 0.1) candidates.push_back(median);
+  }
+  // The boundary with its (pre-stitch) heights.
+  std::vector<Eigen::Vector2d> pts;
+  std::vector<double> z;
+  std::vector<std::vector<int>> rings;
+  for (const auto& ring : face.rings) {
+    rings.emplace_back();
+    for (int v : ring) {
+      rings.back().push_back(static_cast<int>(pts.size()));
+      pts.push_back(partition.vertices[v]);
+      z.push_back(face.height.at(v));
+    }
+  }
+  std::vector<int> chosen;
+  std::vector<bool> used(candidates.size(), false);
+  const size_t boundary = pts.size();
+  for (const auto& c : candidates) {
+    pts.push_back(c.head<2>());
+    z.push_back(c.z());
+  }
+  for (int round = 0; round < 8 && static_cast<int>(chosen.size()) < rule.max_tin_points; ++round) {
+    std::vector<int> interior;
+    for (int c : chosen) interior.push_back(static_cast<int>(boundary) + c);
+    const auto tris = TriangulatePolygon(pts, rings, interior);
+    // The worst candidate of each triangle.
+    std::vector<std::pair<double, int>> worst(tris.size(), {rule.tin_tolerance_m, -1});
+    for (size_t c = 0; c < candidates.size(); ++c) {
+      if (used[c]) continue;
+      const Eigen::Vector2d p = candidates[c].head<2>();
+      for (size_t t = 0; t < tris.size(); ++t) {
+        const Eigen::Vector2d a = pts[tris[t][0]], b = pts[tris[t][1]], cc = pts[tris[t][2]];
+        const double det = (b - a).x() * (cc - a).y() - (b - a).y() * (cc - a).x();
+        if (std::abs(det) < 1e-12) continue;
+        const double l1 = ((p - a).x() * (cc - a).y() - (p - a).y() * (cc - a).x()) / det;
+        const double l2 = ((b - a).x() * (p - a).y() - (b - a).y() * (p - a).x()) / det;
+        if (l1 < -1e-9 || l2 < -1e-9 || l1 + l2 > 1 + 1e-9) continue;
+        const double zs = z[tris[t][0]] + l1 * (z[tris[t][1]] - z[tris[t][0]]) + l2 * (z[tris[t][2]] - z[tris[t][0]]);
+        const double r = std::abs(candidates[c].z() - zs);
+        if (r > worst[t].first) worst[t] = {r, static_cast<int>(c)};
+        break;
+      }
+    }
+    int added = 0;
+    for (const auto& [r, c] : worst) {
+      if (c >= 0 && !used[c] && static_cast<int>(chosen.size()) < rule.max_tin_points) {
+        used[c] = true;
+        chosen.push_back(c);
+        ++added;
+      }
+    }
+    if (added == 0) break;
+  }
+  std::vector<Eigen::Vector3d> out;
+  for (int c : chosen) out.push_back(candidates[c]);
+  return out;
+}
+
+}  // namespace
+
+LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report) {
+  const PointGrid grid(input.points, 2.0);
+  const auto& features = input.features;
+  report = LiftReport();
+  report.features = static_cast<int64_t>(features.size());
+
+  // 1. Which rule lifts which feature (an override may name another rule).
+  std::vector<const Rule*> rule_of(features.size(), nullptr);
+  for (size_t i = 0; i < features.size(); ++i) {
+    const LiftFeature& f = features[i];
+    auto ov = input.overrides.find(f.id);
+    if (ov != input.overrides.end() && ov->second.rule) {
+      for (const Rule& r : rules.rules) {
+        if (r.name == *ov->second.rule) rule_of[i] = &r;
+      }
+      if (!rule_of[i]) report.problems.push_back(fmt::format("feature {}: its override names rule '{}', which the rules lack", f.id, *ov->second.rule));
+    }
+    if (!rule_of[i]) rule_of[i] = rules.Find(f.label, f.layer, AttributeText(f));
+    if (!rule_of[i]) {
+      ++report.not_matched;
+      continue;
+    }
+    if (rule_of[i]->kind == LiftKind::kSkip) {
+      ++report.skipped;
+      ++report.features_per_rule[rule_of[i]->name];
+      rule_of[i] = nullptr;
+      continue;
+    }
+    ++report.features_per_rule[rule_of[i]->name];
+  }
+
+  // 2. Faces and the noded partition of the stitched ones.
+  Partition partition;
+  std::vector<Face> faces;
+  for (size_t i = 0; i < features.size(); ++i) {
+    if (!rule_of[i]) continue;
+    for (const PolygonRings& part : features[i].parts) {
+      Face face;
+      face.feature = static_cast<int>(i);
+      face.rule = rule_of[i];
+      face.building = rule_of[i]->kind == LiftKind::kBuilding;
+      face.stitched = rule_of[i]->stitch;
+      face.original = Oriented(part);
+      if (face.original.empty() || face.original[0].size() < 3) continue;
+      for (const Ring& ring : face.original) {
+        face.rings.emplace_back();
+        for (const auto& p : ring) {
+          const int v = partition.VertexAt(p);
+          if (face.rings.back().empty() || face.rings.back().back() != v) face.rings.back().push_back(v);
+        }
+        while (face.rings.back().size() > 1 && face.rings.back().front() == face.rings.back().back()) face.rings.back().pop_back();
+      }
+      faces.push_back(std::move(face));
+    }
+  }
+  partition.Node(faces);
+
+  // 3. Heights per feature (roof, base, surface) and per face vertex.
+  struct FeatureHeights {
+    double base_m = 0, roof_m = 0;
+    std::string source;
+    std::optional<int64_t> points;
+  };
+  std::vector<FeatureHeights> fh(features.size());
+  std::vector<PolygonRings> all_rings(features.size());
+  for (const Face& face : faces) {
+    for (const Ring& r : face.original) all_rings[face.feature].push_back(r);
+  }
+  for (size_t i = 0; i < features.size(); ++i) {
+    const Rule* rule = rule_of[i];
+    if (!rule) continue;
+    const LiftFeature& f = features[i];
+    const LiftOverride* ov = nullptr;
+    if (auto it = input.overrides.find(f.id); it != input.overrides.end()) ov = &it->second;
+    FeatureHeights& h = fh[i];
+    if (rule->kind == LiftKind::kBuilding) {
+      if (ov && ov->base_m) {
+        h.base_m = *ov->base_m;
+      } else if (auto b = Evaluate(rule->base, f, all_rings[i], grid); b && !b->relative) {
+        h.base_m = b->value_m;
+      } else if (b) {
+        h.base_m = rules.terrain_default_m + b->value_m;
+      } else {
+        h.base_m = rules.terrain_default_m;
+      }
+      if (ov && ov->height_m) {
+        h.roof_m = h.base_m + *ov->height_m;
+        h.source = "override";
+      } else if (auto r = Evaluate(rule->roof, f, all_rings[i], grid)) {
+        h.roof_m = r->relative ? h.base_m + r->value_m : r->value_m;
+        h.source = r->source;
+        h.points = r->points;
+      } else {
+        h.roof_m = h.base_m + 10.0;
+        h.source = "fallback 10 m";
+      }
+      if (h.roof_m < h.base_m + rule->min_building_height_m) {
+        report.problems.push_back(fmt::format("feature {} ({}): roof {:.2f} m is less than {} m above its base {:.2f} m; raised",
+                                              f.id, f.source_id, h.roof_m, rule->min_building_height_m, h.base_m));
+        h.roof_m = h.base_m + rule->min_building_height_m;
+      }
+    } else {
+      if (ov && ov->height_m) {
+        h.base_m = *ov->height_m;
+        h.source = "override";
+      } else if (auto g = Evaluate(rule->height, f, all_rings[i], grid)) {
+        h.base_m = g->relative && g->source != "default" ? rules.terrain_default_m + g->value_m : g->value_m;
+        h.source = g->source;
+        h.points = g->points;
+      } else {
+        h.base_m = rules.terrain_default_m;
+        h.source = "terrain default";
+      }
+    }
+    ++report.height_sources[h.source];
+  }
+  for (Face& face : faces) {
+    const FeatureHeights& h = fh[face.feature];
+    face.flat_m = h.base_m;
+    const Rule& rule = *face.rule;
+    const bool overridden = input.overrides.count(features[face.feature].id) && input.overrides.at(features[face.feature].id).height_m;
+    const HeightSource* ps = FirstPointsSource(face.building ? rule.base : rule.height);
+    const bool follows_points = !face.building && !overridden && ps && h.points;
+    if (follows_points && (rule.surface == SurfaceMode::kTilted || rule.kind == LiftKind::kStairs)) {
+      std::vector<int> idx;
+      HeightsIn(grid, face.original, *ps, &idx);
+      face.plane = RobustPlane(grid.cloud(), idx, 0.15);
+    }
+    for (const auto& ring : face.rings) {
+      for (int v : ring) {
+        double z = face.building ? h.base_m : SurfaceAt(face, partition.vertices[v]);
+        if (follows_points && (rule.surface == SurfaceMode::kVertices || rule.surface == SurfaceMode::kTin)) {
+          const Eigen::Vector2d p = partition.vertices[v];
+          const double r = rule.vertex_radius_m;
+          std::vector<double> near;
+          grid.ForEachInBox(p.x() - r, p.y() - r, p.x() + r, p.y() + r, [&](int k) {
+            if (PointPasses(*ps, grid.cloud().classification[k]) && (grid.cloud().xyz[k].head<2>() - p).norm() <= r) {
+              near.push_back(grid.cloud().xyz[k].z());
+            }
+          });
+          if (static_cast<int>(near.size()) >= std::max(3, ps->min_points)) z = Percentile(std::move(near), ps->percentile);
+        }
+        face.height[v] = z;
+      }
+    }
+    if (follows_points && rule.surface == SurfaceMode::kTin) face.tin_points = TinPoints(face, partition, grid, *ps, rule);
+  }
+
+  // 4. Stitching: at every shared vertex, the heights of the stitched faces that differ by less
+  // than the threshold become one; buildings' bases take the ground's height there.
+  std::unordered_map<int, std::vector<int>> faces_at;
+  for (size_t k = 0; k < faces.size(); ++k) {
+    if (!faces[k].stitched) continue;
+    for (const auto& ring : faces[k].rings) {
+      for (int v : ring) faces_at[v].push_back(static_cast<int>(k));
+    }
+  }
+  for (Face& face : faces) face.final_height = face.height;
+  for (auto& [v, incident] : faces_at) {
+    std::sort(incident.begin(), incident.end());
+    incident.erase(std::unique(incident.begin(), incident.end()), incident.end());
+    if (incident.size() < 2) continue;
+    std::vector<std::pair<double, int>> ground;
+    for (int k : incident) {
+      if (!faces[k].building) ground.emplace_back(faces[k].height.at(v), k);
+    }
+    std::sort(ground.begin(), ground.end());
+    std::vector<std::pair<double, std::vector<int>>> clusters;  // (mean, members)
+    for (size_t i = 0; i < ground.size(); ++i) {
+      if (i == 0 || ground[i].first - ground[i - 1].first > rules.stitch_threshold_m) clusters.push_back({0.0, {}});
+      clusters.back().second.push_back(ground[i].second);
+      clusters.back().first += ground[i].first;
+    }
+    for (auto& [mean, members] : clusters) {
+      mean /= static_cast<double>(members.size());
+      for (int k : members) faces[k].final_height[v] = mean;
+    }
+    // Buildings meeting here share one base, so that neighbouring floors (which close the ground
+    // sheet under them) meet: the ground's height when a ground surface is within the threshold of
+    // one of them, else the mean of their bases.
+    std::vector<int> buildings;
+    double mean_base = 0;
+    for (int k : incident) {
+      if (faces[k].building) {
+        buildings.push_back(k);
+        mean_base += faces[k].height.at(v);
+      }
+    }
+    if (buildings.empty()) continue;
+    mean_base /= static_cast<double>(buildings.size());
+    double value = mean_base;
+    double best = std::numeric_limits<double>::infinity();
+    for (const auto& [mean, members] : clusters) {
+      for (int k : buildings) {
+        const double d = std::abs(mean - faces[k].height.at(v));
+        if (d < rules.stitch_threshold_m && std::abs(mean - mean_base) < best) {
+          best = std::abs(mean - mean_base);
+          value = mean;
+        }
+      }
+    }
+    for (int k : buildings) faces[k].final_height[v] = value;
+  }
+
+  // 5. Meshes.
+  LiftedModel model;
+  std::vector<int> mesh_of(features.size(), -1);
+  auto mesh_for = [&](int feature) -> FeatureMesh& {
+    if (mesh_of[feature] < 0) {
+      mesh_of[feature] = static_cast<int>(model.meshes.size());
+      FeatureMesh m;
+      const LiftFeature& f = features[feature];
+      m.feature_id = f.id;
+      m.source_id = f.source_id;
+      m.layer = f.layer;
+      m.label = f.label;
+      m.rule = rule_of[feature]->name;
+      m.height_source = fh[feature].source;
+      m.height_points = fh[feature].points;
+      m.attributes = f.attributes;
+      if (rule_of[feature]->kind == LiftKind::kBuilding) {
+        m.solid = true;
+        m.roof_height_m = fh[feature].roof_m;
+      }
+      m.base_height_m = fh[feature].base_m;
+      model.meshes.push_back(std::move(m));
+    }
+    return model.meshes[mesh_of[feature]];
+  };
+  for (Face& face : faces) {
+    const LiftFeature& f = features[face.feature];
+    FeatureMesh& mesh = mesh_for(face.feature);
+    MeshBuilder b(mesh);
+    // The face's 2D points: its ring vertices, then interior points.
+    std::vector<Eigen::Vector2d> pts;
+    std::vector<std::vector<int>> rings;
+    std::vector<int> ring_vertex;  // partition id per local point (ring points only)
+    for (const auto& ring : face.rings) {
+      rings.emplace_back();
+      for (int v : ring) {
+        rings.back().push_back(static_cast<int>(pts.size()));
+        pts.push_back(partition.vertices[v]);
+        ring_vertex.push_back(v);
+      }
+    }
+    std::vector<int> interior;
+    for (const auto& t : face.tin_points) {
+      interior.push_back(static_cast<int>(pts.size()));
+      pts.push_back(t.head<2>());
+    }
+    std::vector<std::array<int, 3>> tris;
+    try {
+      tris = TriangulatePolygon(pts, rings, interior);
+    } catch (const Error& e) {
+      report.problems.push_back(fmt::format("feature {} ({} {}): {}", f.id, f.layer, f.source_id, e.what()));
+      continue;
+    }
+    const size_t n_ring = ring_vertex.size();
+    auto height_of = [&](int local) {
+      return local < static_cast<int>(n_ring) ? face.final_height.at(ring_vertex[local]) : face.tin_points[local - n_ring].z();
+    };
+    if (face.building) {
+      const double roof = fh[face.feature].roof_m;
+      std::vector<int> top(pts.size()), bottom(pts.size());
+      for (size_t i = 0; i < n_ring; ++i) {
+        top[i] = b.Vertex({pts[i].x(), pts[i].y(), roof});
+        bottom[i] = b.Vertex({pts[i].x(), pts[i].y(), height_of(static_cast<int>(i))});
+      }
+      for (const auto& t : tris) {
+        b.Triangle(top[t[0]], top[t[1]], top[t[2]], SurfaceKind::kRoof);
+        b.Triangle(bottom[t[0]], bottom[t[2]], bottom[t[1]], SurfaceKind::kFloor);
+      }
+      for (const auto& ring : rings) {
+        for (size_t i = 0; i < ring.size(); ++i) {
+          const int u = ring[i], v = ring[(i + 1) % ring.size()];
+          b.Triangle(bottom[u], bottom[v], top[v], SurfaceKind::kWall);
+          b.Triangle(bottom[u], top[v], top[u], SurfaceKind::kWall);
+        }
+      }
+    } else {
+      std::vector<int> ids(pts.size());
+      for (size_t i = 0; i < pts.size(); ++i) ids[i] = b.Vertex({pts[i].x(), pts[i].y(), height_of(static_cast<int>(i))});
+      for (const auto& t : tris) b.Triangle(ids[t[0]], ids[t[1]], ids[t[2]], SurfaceKind::kGround);
+    }
+  }
+
+  // Walls closing the jumps between stitched neighbours, in the ground face's mesh (the higher of
+  // two ground faces; the ground face next to a building).
+  struct EdgeUse {
+    int face;
+    int from, to;
+  };
+  std::unordered_map<int64_t, std::vector<EdgeUse>> edges;
+  for (size_t k = 0; k < faces.size(); ++k) {
+    if (!faces[k].stitched) continue;
+    for (const auto& ring : faces[k].rings) {
+      for (size_t i = 0; i < ring.size(); ++i) {
+        const int a = ring[i], c = ring[(i + 1) % ring.size()];
+        edges[(static_cast<int64_t>(std::min(a, c)) << 32) | std::max(a, c)].push_back({static_cast<int>(k), a, c});
+      }
+    }
+  }
+  for (const auto& [key, uses] : edges) {
+    if (uses.size() != 2 || uses[0].face == uses[1].face) {
+      if (uses.size() > 2) {
+        report.problems.push_back(fmt::format("{} map polygons share the edge at ({:.2f}, {:.2f}): they overlap", uses.size(),
+                                              partition.vertices[uses[0].from].x(), partition.vertices[uses[0].from].y()));
+      }
+      continue;
+    }
+    const Face& f1 = faces[uses[0].face];
+    const Face& f2 = faces[uses[1].face];
+    if (f1.building && f2.building) continue;
+    const int u = uses[0].from, v = uses[0].to;
+    const double h1u = f1.final_height.at(u), h1v = f1.final_height.at(v);
+    const double h2u = f2.final_height.at(u), h2v = f2.final_height.at(v);
+    if (std::abs(h1u - h2u) < 1e-9 && std::abs(h1v - h2v) < 1e-9) continue;
+    int owner;
+    if (f1.building) {
+      owner = 1;
+    } else if (f2.building) {
+      owner = 0;
+    } else {
+      owner = (h1u + h1v >= h2u + h2v) ? 0 : 1;
+    }
+    FeatureMesh& mesh = mesh_for(faces[uses[owner].face].feature);
+    MeshBuilder b(mesh);
+    const size_t before = mesh.triangles.size();
+    // Face 1 lies left of u -> v (its rings are oriented), face 2 right of it.
+    auto sheet_heights = [&](int vertex) {
+      std::vector<double> hs;
+      for (int k : faces_at[vertex]) hs.push_back(faces[k].final_height.at(vertex));
+      std::sort(hs.begin(), hs.end());
+      return hs;
+    };
+    AddWall(b, partition.vertices[u], partition.vertices[v], h1u, h2u, h1v, h2v, sheet_heights(u), sheet_heights(v));
+    report.walls += static_cast<int64_t>(mesh.triangles.size() - before);
+  }
+
+  // 6. Validity for the report.
+  for (FeatureMesh& mesh : model.meshes) {
+    report.triangles += static_cast<int64_t>(mesh.triangles.size());
+    if (!mesh.solid) continue;
+    ++report.buildings;
+    if (IsClosedOutwardShell(mesh.vertices, mesh.triangles)) {
+      ++report.closed_solids;
+    } else {
+      ++report.open_solids;
+      report.problems.push_back(fmt::format("feature {} ({}): its solid is not closed", mesh.feature_id, mesh.source_id));
+    }
+  }
+  // Cracks: boundary edges of the ground sheet (ground faces, their walls, building floors) whose
+  // plan view is shared by another boundary edge: two sides of a gap.
+  {
+    std::map<std::array<int64_t, 3>, int> ids;
+    auto id_of = [&](const Eigen::Vector3d& p) {
+      const std::array<int64_t, 3> k = {std::llround(p.x() * 1e6), std::llround(p.y() * 1e6), std::llround(p.z() * 1e6)};
+      return ids.emplace(k, static_cast<int>(ids.size())).first->second;
+    };
+    std::map<std::pair<int, int>, int> use;
+    std::vector<Eigen::Vector3d> pos;
+    std::unordered_set<int64_t> stitched_features;
+    for (const Face& face : faces) {
+      if (face.stitched) stitched_features.insert(features[face.feature].id);
+    }
+    for (const FeatureMesh& mesh : model.meshes) {
+      if (!stitched_features.count(mesh.feature_id)) continue;
+      for (size_t t = 0; t < mesh.triangles.size(); ++t) {
+        const SurfaceKind k = mesh.kinds[t];
+        if (mesh.solid ? k != SurfaceKind::kFloor : false) continue;
+        int vid[3];
+        for (int c = 0; c < 3; ++c) {
+          vid[c] = id_of(mesh.vertices[mesh.triangles[t][c]]);
+          if (static_cast<int>(pos.size()) <= vid[c]) pos.resize(vid[c] + 1);
+          pos[vid[c]] = mesh.vertices[mesh.triangles[t][c]];
+        }
+        for (int c = 0; c < 3; ++c) ++use[{std::min(vid[c], vid[(c + 1) % 3]), std::max(vid[c], vid[(c + 1) % 3])}];
+      }
+    }
+    std::map<std::array<int64_t, 4>, int> plan;
+    for (const auto& [e, n] : use) {
+      if (n != 1) continue;
+      auto a = pos[e.first].head<2>(), c = pos[e.second].head<2>();
+      std::array<int64_t, 4> k = {std::llround(a.x() * 1e6), std::llround(a.y() * 1e6), std::llround(c.x() * 1e6), std::llround(c.y() * 1e6)};
+      if (std::make_pair(k[0], k[1]) > std::make_pair(k[2], k[3])) k = {k[2], k[3], k[0], k[1]};
+      ++plan[k];
+    }
+    for (const auto& [k, n] : plan) {
+      if (n <= 1) continue;
+      report.crack_edges += n;
+      spdlog::debug("crack: {} boundary edges at ({:.3f}, {:.3f}) - ({:.3f}, {:.3f})", n, k[0] * 1e-6, k[1] * 1e-6, k[2] * 1e-6, k[3] * 1e-6);
+    }
+  }
+  return model;
+}
+
+}  // namespace geolift::lift

@@ -1,0 +1,76 @@
+// The lifter: map features (2D polygons with labels and attributes) and points become one 3D mesh
+// per feature, by the rules: LoD1 building solids, ground surfaces stitched into a crack-free sheet
+// (vertical walls where neighbours' heights jump), stairs. Pure computation; lift_db.h feeds it
+// from the database and stores what it makes.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "lift/model.h"
+#include "lift/rules.h"
+
+namespace geolift::lift {
+
+// Rings of one polygon: the exterior first, then holes; open (first vertex not repeated).
+using Ring = std::vector<Eigen::Vector2d>;
+using PolygonRings = std::vector<Ring>;
+
+struct LiftFeature {
+  int64_t id = 0;
+  std::string source_id;
+  std::string layer;
+  std::string label;
+  nlohmann::json attributes = nlohmann::json::object();
+  std::optional<double> height_m;  // ingest --height-field
+  std::vector<PolygonRings> parts;  // local frame
+};
+
+// A manual correction (geolift lift set): wins over every rule.
+struct LiftOverride {
+  std::optional<double> height_m;  // buildings: roof above the base; ground: the surface height
+  std::optional<double> base_m;    // buildings: the base (absolute)
+  std::optional<std::string> rule;  // lift with this rule instead
+};
+
+// Points in the local frame; class -1 for unclassified (SfM) points.
+struct PointCloud {
+  std::vector<Eigen::Vector3d> xyz;
+  std::vector<int16_t> classification;
+};
+
+struct LiftInput {
+  std::vector<LiftFeature> features;
+  PointCloud points;
+  std::map<int64_t, LiftOverride> overrides;  // by feature id
+};
+
+struct LiftReport {
+  std::map<std::string, int64_t> features_per_rule;
+  std::map<std::string, int64_t> height_sources;  // "points p50", "default", "override", ...
+  int64_t features = 0;
+  int64_t not_matched = 0;  // no rule matched
+  int64_t skipped = 0;      // a rule said skip
+  int64_t buildings = 0;
+  int64_t closed_solids = 0;
+  int64_t open_solids = 0;
+  int64_t crack_edges = 0;
+  int64_t walls = 0;  // wall triangles closing height jumps between ground surfaces
+  int64_t triangles = 0;
+  std::vector<std::string> problems;  // per-feature issues that did not stop the lift
+};
+
+// Lifts every feature a rule matches. The origin of the local frame is the caller's (the project's).
+LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report);
+
+// The closedness check used for the report: every undirected edge used by exactly two triangles,
+// in opposite directions, after merging vertices equal within 1e-9 m; and a positive volume.
+bool IsClosedOutwardShell(const std::vector<Eigen::Vector3d>& vertices,
+                          const std::vector<std::array<int, 3>>& triangles);
+
+}  // namespace geolift::lift

@@ -1,0 +1,333 @@
+// The lifter on hand-built maps with exact answers: building solids (closed, outward, right volume),
+// heights from attributes and points, stitching, walls at jumps, T-junctions, ramps, TINs, overrides.
+#include "lift/lifter.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <map>
+#include <random>
+
+#include "core/error.h"
+
+namespace geolift::lift {
+namespace {
+
+PolygonRings Rect(double x0, double y0, double x1, double y1) {
+  return {{{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}}};
+}
+
+LiftFeature Feature(int64_t id, const std::string& label, std::vector<PolygonRings> parts, nlohmann::json attrs = nlohmann::json::object()) {
+  LiftFeature f;
+  f.id = id;
+  f.source_id = std::to_string(id);
+  f.layer = "test";
+  f.label = label;
+  f.parts = std::move(parts);
+  f.attributes = std::move(attrs);
+  return f;
+}
+
+// Rules with one building rule and flat ground.
+Rules SimpleRules(const std::string& ground_surface = "flat", double threshold = 0.5) {
+  return ParseRules(fmt::format(R"(
+stitch_threshold_m: {}
+rules:
+  - name: buildings
+    match: {{labels: [building]}}
+    lift: building
+    roof:
+      - height_field: {{}}
+      - points: {{cloud: classified, classes: [6], percentile: 50, min_points: 5}}
+      - default_m: 10
+    base:
+      - points: {{cloud: classified, classes: [2], percentile: 10, buffer_m: 3, min_points: 3}}
+  - name: ground
+    match: {{labels: [pavement, plants]}}
+    lift: ground
+    surface: {}
+    height:
+      - points: {{cloud: classified, classes: [2], percentile: 50, min_points: 3}}
+      - attribute: z
+      - default_m: 0
+)",
+                                threshold, ground_surface),
+                    "test rules");
+}
+
+double MeshVolume(const FeatureMesh& m) {
+  double v6 = 0;
+  for (const auto& t : m.triangles) v6 += m.vertices[t[0]].dot(m.vertices[t[1]].cross(m.vertices[t[2]]));
+  return v6 / 6;
+}
+
+const FeatureMesh& MeshOf(const LiftedModel& model, int64_t id) {
+  for (const auto& m : model.meshes) {
+    if (m.feature_id == id) return m;
+  }
+  throw std::runtime_error("no mesh for feature " + std::to_string(id));
+}
+
+void AddPoints(PointCloud& cloud, double x0, double y0, double x1, double y1, double step, int16_t cls,
+               const std::function<double(double, double)>& z) {
+  for (double x = x0 + step / 2; x < x1; x += step) {
+    for (double y = y0 + step / 2; y < y1; y += step) {
+      cloud.xyz.emplace_back(x, y, z(x, y));
+      cloud.classification.push_back(cls);
+    }
+  }
+}
+
+// Counts the edges of the ground sheet (every non-solid triangle plus building floors) that only one
+// triangle uses and that lie inside the map (not on its outer boundary): an independent crack count.
+int OpenInnerEdges(const LiftedModel& model, double x0, double y0, double x1, double y1) {
+  std::map<std::array<int64_t, 3>, int> ids;
+  auto id = [&](const Eigen::Vector3d& p) {
+    return ids.emplace(std::array<int64_t, 3>{std::llround(p.x() * 1e6), std::llround(p.y() * 1e6), std::llround(p.z() * 1e6)},
+                       static_cast<int>(ids.size()))
+        .first->second;
+  };
+  std::map<std::pair<int, int>, int> use;
+  std::map<int, Eigen::Vector3d> pos;
+  for (const auto& m : model.meshes) {
+    for (size_t t = 0; t < m.triangles.size(); ++t) {
+      if (m.solid && m.kinds[t] != SurfaceKind::kFloor) continue;
+      int v[3];
+      for (int c = 0; c < 3; ++c) {
+        v[c] = id(m.vertices[m.triangles[t][c]]);
+        pos[v[c]] = m.vertices[m.triangles[t][c]];
+      }
+      for (int c = 0; c < 3; ++c) ++use[{std::min(v[c], v[(c + 1) % 3]), std::max(v[c], v[(c + 1) % 3])}];
+    }
+  }
+  int open = 0;
+  for (const auto& [e, n] : use) {
+    if (n != 1) continue;
+    const Eigen::Vector2d a = pos[e.first].head<2>(), b = pos[e.second].head<2>();
+    auto on_outer = [&](const Eigen::Vector2d& p, const Eigen::Vector2d& q) {
+      return (std::abs(p.x() - x0) < 1e-9 && std::abs(q.x() - x0) < 1e-9) || (std::abs(p.x() - x1) < 1e-9 && std::abs(q.x() - x1) < 1e-9) ||
+             (std::abs(p.y() - y0) < 1e-9 && std::abs(q.y() - y0) < 1e-9) || (std::abs(p.y() - y1) < 1e-9 && std::abs(q.y() - y1) < 1e-9);
+    };
+    if (!on_outer(a, b)) ++open;
+  }
+  return open;
+}
+
+TEST(Lifter, BuildingFromItsHeightFieldIsAClosedPrism) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "building", {Rect(0, 0, 10, 8)}));
+  in.features[0].height_m = 12.5;
+  LiftReport report;
+  const LiftedModel model = Lift(in, SimpleRules(), report);
+  const FeatureMesh& m = MeshOf(model, 1);
+  EXPECT_TRUE(m.solid);
+  EXPECT_TRUE(IsClosedOutwardShell(m.vertices, m.triangles));
+  EXPECT_NEAR(MeshVolume(m), 10 * 8 * 12.5, 1e-9);
+  EXPECT_EQ(m.height_source, "height field");
+  EXPECT_DOUBLE_EQ(*m.roof_height_m, 12.5);
+  EXPECT_EQ(report.closed_solids, 1);
+  EXPECT_EQ(report.open_solids, 0);
+  int roof = 0, walls = 0, floor = 0;
+  for (SurfaceKind k : m.kinds) {
+    roof += k == SurfaceKind::kRoof;
+    walls += k == SurfaceKind::kWall;
+    floor += k == SurfaceKind::kFloor;
+  }
+  EXPECT_EQ(roof, 2);
+  EXPECT_EQ(floor, 2);
+  EXPECT_EQ(walls, 8);
+}
+
+TEST(Lifter, CourtyardAndLShapeStayClosedWithTheirHoles) {
+  LiftInput in;
+  // An L: 20 x 20 minus the 10 x 10 top-right quarter, and a 30 x 30 block with a 10 x 10 courtyard.
+  in.features.push_back(Feature(1, "building", {{{{0, 0}, {20, 0}, {20, 10}, {10, 10}, {10, 20}, {0, 20}}}}));
+  PolygonRings court = Rect(40, 0, 70, 30);
+  court.push_back({{50, 10}, {50, 20}, {60, 20}, {60, 10}});
+  in.features.push_back(Feature(2, "building", {court}));
+  for (auto& f : in.features) f.height_m = 9.0;
+  LiftReport report;
+  const LiftedModel model = Lift(in, SimpleRules(), report);
+  EXPECT_NEAR(MeshVolume(MeshOf(model, 1)), 300 * 9.0, 1e-9);
+  EXPECT_NEAR(MeshVolume(MeshOf(model, 2)), 800 * 9.0, 1e-9) << "the courtyard is left out";
+  EXPECT_EQ(report.closed_solids, 2);
+}
+
+TEST(Lifter, RoofAndBaseFromLidarPoints) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "building", {Rect(0, 0, 10, 10)}));
+  // Roof points at 15.3 (class 6) with a few chimney outliers; ground (class 2) around at 0.2.
+  AddPoints(in.points, 0, 0, 10, 10, 0.5, 6, [](double x, double y) { return (x < 1 && y < 1) ? 18.0 : 15.3; });
+  AddPoints(in.points, -3, -3, 13, 13, 0.5, 2, [](double, double) { return 0.2; });
+  LiftReport report;
+  const LiftedModel model = Lift(in, SimpleRules(), report);
+  const FeatureMesh& m = MeshOf(model, 1);
+  EXPECT_NEAR(*m.roof_height_m, 15.3, 1e-9) << "the median ignores the chimney";
+  EXPECT_NEAR(*m.base_height_m, 0.2, 1e-9);
+  EXPECT_EQ(m.height_source, "points p50");
+  EXPECT_EQ(*m.height_points, 400);
+  EXPECT_NEAR(MeshVolume(m), 100 * 15.1, 1e-9);
+}
+
+TEST(Lifter, SmallJumpsAreStitchedLargeOnesGetWalls) {
+  for (double jump : {0.3, 2.0}) {
+    LiftInput in;
+    in.features.push_back(Feature(1, "pavement", {Rect(0, 0, 10, 10)}, {{"z", 0.0}}));
+    in.features.push_back(Feature(2, "plants", {Rect(10, 0, 20, 10)}, {{"z", jump}}));
+    LiftReport report;
+    const LiftedModel model = Lift(in, SimpleRules(), report);
+    EXPECT_EQ(report.crack_edges, 0) << jump;
+    EXPECT_EQ(OpenInnerEdges(model, 0, 0, 20, 10), 0) << "jump " << jump << ": the sheet is watertight";
+    if (jump < 0.5) {
+      EXPECT_EQ(report.walls, 0);
+      // Shared vertices take one height: the mean.
+      for (const auto& m : model.meshes) {
+        for (const auto& v : m.vertices) {
+          if (std::abs(v.x() - 10) < 1e-9) EXPECT_NEAR(v.z(), jump / 2, 1e-12);
+        }
+      }
+    } else {
+      EXPECT_EQ(report.walls, 2) << "one quad along the shared edge";
+      const FeatureMesh& higher = MeshOf(model, 2);
+      int walls = 0;
+      for (size_t t = 0; t < higher.triangles.size(); ++t) {
+        if (higher.kinds[t] != SurfaceKind::kWall) continue;
+        ++walls;
+        const auto& tri = higher.triangles[t];
+        const Eigen::Vector3d n = (higher.vertices[tri[1]] - higher.vertices[tri[0]]).cross(higher.vertices[tri[2]] - higher.vertices[tri[0]]);
+        EXPECT_LT(n.x(), 0) << "the wall faces the lower surface (west)";
+        EXPECT_NEAR(n.z(), 0, 1e-9);
+      }
+      EXPECT_EQ(walls, 2);
+    }
+  }
+}
+
+TEST(Lifter, TJunctionsAreSplitSoNeighboursMeetEdgeToEdge) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "pavement", {Rect(0, 0, 10, 10)}, {{"z", 1.0}}));
+  in.features.push_back(Feature(2, "pavement", {Rect(10, 0, 20, 5)}, {{"z", 1.2}}));
+  in.features.push_back(Feature(3, "pavement", {Rect(10, 5, 20, 10)}, {{"z", 1.1}}));
+  LiftReport report;
+  const LiftedModel model = Lift(in, SimpleRules(), report);
+  bool has_split = false;
+  for (const auto& v : MeshOf(model, 1).vertices) has_split |= (v.head<2>() - Eigen::Vector2d(10, 5)).norm() < 1e-9;
+  EXPECT_TRUE(has_split) << "the square's east edge got the neighbours' vertex";
+  EXPECT_EQ(OpenInnerEdges(model, 0, 0, 20, 10), 0);
+  EXPECT_EQ(report.crack_edges, 0);
+}
+
+TEST(Lifter, BuildingBaseIsStitchedToTheGroundAroundIt) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "building", {Rect(5, 5, 15, 15)}));
+  in.features[0].height_m = 6.0;
+  // The ground around it: a square with the footprint as its hole.
+  PolygonRings ground = Rect(0, 0, 20, 20);
+  ground.push_back({{5, 5}, {5, 15}, {15, 15}, {15, 5}});
+  in.features.push_back(Feature(2, "plants", {ground}, {{"z", 0.35}}));
+  LiftReport report;
+  const LiftedModel model = Lift(in, SimpleRules(), report);
+  const FeatureMesh& b = MeshOf(model, 1);
+  EXPECT_TRUE(IsClosedOutwardShell(b.vertices, b.triangles));
+  for (size_t t = 0; t < b.triangles.size(); ++t) {
+    if (b.kinds[t] != SurfaceKind::kFloor) continue;
+    for (int k : b.triangles[t]) EXPECT_NEAR(b.vertices[k].z(), 0.35, 1e-12) << "the base follows the ground";
+  }
+  EXPECT_EQ(OpenInnerEdges(model, 0, 0, 20, 20), 0);
+  // With a large jump the ground closes the gap with a wall instead.
+  in.features[1].attributes["z"] = -2.0;
+  const LiftedModel jumped = Lift(in, SimpleRules(), report);
+  EXPECT_GT(report.walls, 0);
+  EXPECT_EQ(OpenInnerEdges(jumped, 0, 0, 20, 20), 0);
+}
+
+TEST(Lifter, TiltedSurfacesFollowARamp) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "pavement", {Rect(0, 0, 20, 4)}));
+  AddPoints(in.points, 0, 0, 20, 4, 0.25, 2, [](double x, double) { return 0.08 * x + 1.0; });
+  LiftReport report;
+  const LiftedModel model = Lift(in, SimpleRules("tilted"), report);
+  for (const auto& v : MeshOf(model, 1).vertices) EXPECT_NEAR(v.z(), 0.08 * v.x() + 1.0, 1e-6);
+}
+
+TEST(Lifter, TinSurfacesFollowTheTerrainWithinTheTolerance) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "plants", {Rect(0, 0, 40, 40)}));
+  auto terrain = [](double x, double y) { return 0.5 * std::exp(-((x - 20) * (x - 20) + (y - 20) * (y - 20)) / 50.0); };
+  AddPoints(in.points, 0, 0, 40, 40, 0.5, 2, terrain);
+  LiftReport report;
+  const LiftedModel flat_model = Lift(in, SimpleRules("flat"), report);
+  const LiftedModel tin_model = Lift(in, SimpleRules("tin"), report);
+  auto worst = [&](const LiftedModel& model) {
+    const FeatureMesh& m = MeshOf(model, 1);
+    double w = 0;
+    for (double x = 1; x < 40; x += 1.3) {
+      for (double y = 1; y < 40; y += 1.7) {
+        for (const auto& t : m.triangles) {
+          const Eigen::Vector3d a = m.vertices[t[0]], b = m.vertices[t[1]], c = m.vertices[t[2]];
+          const double det = (b - a).x() * (c - a).y() - (b - a).y() * (c - a).x();
+          const double l1 = ((x - a.x()) * (c - a).y() - (y - a.y()) * (c - a).x()) / det;
+          const double l2 = ((b - a).x() * (y - a.y()) - (b - a).y() * (x - a.x())) / det;
+          if (l1 < -1e-12 || l2 < -1e-12 || l1 + l2 > 1 + 1e-12) continue;
+          w = std::max(w, std::abs(a.z() + l1 * (b.z() - a.z()) + l2 * (c.z() - a.z()) - terrain(x, y)));
+          break;
+        }
+      }
+    }
+    return w;
+  };
+  EXPECT_GT(worst(flat_model), 0.3);
+  EXPECT_LT(worst(tin_model), 0.15) << "within the 0.1 m tolerance of the 2 m cell medians";
+}
+
+TEST(Lifter, OverridesWinOverEveryRule) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "building", {Rect(0, 0, 10, 10)}));
+  in.features[0].height_m = 5;
+  in.features.push_back(Feature(2, "pavement", {Rect(20, 0, 30, 10)}, {{"z", 1.0}}));
+  in.overrides[1] = {22.0, 1.5, std::nullopt};
+  in.overrides[2] = {std::nullopt, std::nullopt, std::string("buildings")};
+  LiftReport report;
+  const LiftedModel model = Lift(in, SimpleRules(), report);
+  EXPECT_DOUBLE_EQ(*MeshOf(model, 1).roof_height_m, 23.5);
+  EXPECT_DOUBLE_EQ(*MeshOf(model, 1).base_height_m, 1.5);
+  EXPECT_EQ(MeshOf(model, 1).height_source, "override");
+  EXPECT_TRUE(MeshOf(model, 2).solid) << "the pavement is lifted as a building by its override";
+  EXPECT_EQ(report.features_per_rule["buildings"], 2);
+}
+
+TEST(Rules, DefaultRulesParseAndMatchTheBgt) {
+  const Rules rules = DefaultRules();
+  ASSERT_NE(rules.Find("building", "buildingpart", {}), nullptr);
+  EXPECT_EQ(rules.Find("building", "buildingpart", {})->name, "buildings");
+  EXPECT_EQ(rules.Find("pavement", "bridgeconstructionelement", {{"relatievehoogteligging", "1"}})->name, "elevated");
+  EXPECT_EQ(rules.Find("pavement", "trafficarea", {{"function", "voetpad op trap"}})->name, "stairs");
+  EXPECT_EQ(rules.Find("pavement", "trafficarea", {{"function", "rijbaan lokale weg"}})->name, "pavement");
+  EXPECT_EQ(rules.Find("water", "waterdeel", {})->name, "water");
+  EXPECT_EQ(rules.Find("dirt", "x", {})->name, "other");
+  EXPECT_NE(DefaultRulesYaml().find("stitch_threshold_m"), std::string::npos);
+}
+
+TEST(Rules, MistakesAreErrorsWithTheLine) {
+  auto error = [](const std::string& yaml) {
+    try {
+      ParseRules(yaml, "r.yaml");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    colour: red\n").find("r.yaml:4: unknown key 'colour'"), std::string::npos)
+      << error("rules:\n  - name: a\n    lift: ground\n    colour: red\n");
+  EXPECT_NE(error("stich_threshold_m: 1\nrules: []\n").find("unknown key 'stich_threshold_m'"), std::string::npos);
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: tower\n").find("lift must be building, ground, stairs or skip"), std::string::npos);
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    roof: []\n").find("'roof' does not apply"), std::string::npos);
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    height: [{points: {percentile: 120}}]\n").find("0..100"), std::string::npos);
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    height: [{magic: 1}]\n").find("unknown height source"), std::string::npos);
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n  - name: a\n    lift: ground\n").find("two rules are named 'a'"), std::string::npos);
+  EXPECT_NE(error("rules: [\n").find("not valid YAML"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace geolift::lift

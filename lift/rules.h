@@ -1,0 +1,88 @@
+// Lifting rules: which features are lifted how. A YAML file (geolift lift --rules FILE); the
+// built-in default applies when none is given (geolift lift --print-default-rules prints it).
+#pragma once
+
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace geolift::lift {
+
+// One way to get a height; a rule lists several and the first that gives a value wins.
+struct HeightSource {
+  enum class Kind {
+    kHeightField,  // the feature's height_m (ingest --height-field)
+    kAttribute,    // a numeric attribute, with a unit
+    kLevels,       // a levels attribute times level_height_m
+    kPoints,       // a percentile of the points inside the polygon (grown by buffer_m)
+    kDefault,      // a fixed value
+  };
+  Kind kind = Kind::kDefault;
+  std::string attribute;        // kAttribute, kLevels
+  double unit_m = 1.0;          // kAttribute: metres per unit of the attribute
+  double level_height_m = 3.0;  // kLevels
+  double percentile = 50.0;     // kPoints
+  double buffer_m = 0.0;        // kPoints: grow the polygon by this much
+  int min_points = 5;           // kPoints: fewer points give no value
+  std::vector<int> classes;     // kPoints: LAS classes to use among classified points (empty: all)
+  // kPoints: which points: classified (lidar, by `classes`), unclassified (SfM), or both.
+  enum class Cloud { kAny, kClassified, kUnclassified } cloud = Cloud::kAny;
+  double value_m = 0.0;         // kDefault
+};
+
+struct Match {
+  std::vector<std::string> labels;  // any of (empty: any)
+  std::vector<std::string> layers;  // any of (empty: any)
+  std::map<std::string, std::vector<std::string>> attributes;  // each attribute one of its values
+};
+
+enum class LiftKind { kBuilding, kGround, kStairs, kSkip };
+enum class SurfaceMode {
+  kFlat,      // one height
+  kTilted,    // a robust plane through the points (ramps)
+  kVertices,  // each vertex at the points around it (radius vertex_radius_m)
+  kTin,       // kVertices plus interior points where the surface departs by more than tin_tolerance_m
+};
+
+struct Rule {
+  std::string name;
+  Match match;
+  LiftKind kind = LiftKind::kGround;
+  // Buildings: the roof (relative to the base unless from points) and the base.
+  std::vector<HeightSource> roof;
+  std::vector<HeightSource> base;
+  // Ground and stairs: the surface height (absolute).
+  std::vector<HeightSource> height;
+  SurfaceMode surface = SurfaceMode::kFlat;
+  double vertex_radius_m = 1.0;
+  double tin_tolerance_m = 0.1;
+  int max_tin_points = 5000;
+  // Joined to its neighbours (ground-level); false for bridges and other elevated surfaces.
+  bool stitch = true;
+  double rise_m = 0.17;  // stairs: the height of one step
+  double min_building_height_m = 1.0;
+};
+
+struct Rules {
+  std::vector<Rule> rules;
+  double stitch_threshold_m = 0.5;
+  double terrain_default_m = 0.0;
+  std::vector<std::string> point_sources;  // empty: every usable reconstruction
+  std::string source;                      // where the rules came from, for messages
+
+  // The first rule that matches, or nullptr.
+  const Rule* Find(const std::string& label, const std::string& layer,
+                   const std::map<std::string, std::string>& attributes) const;
+};
+
+// Parses rules; errors name `where`, the line and the reason (unknown keys are errors).
+Rules ParseRules(const std::string& yaml, const std::string& where);
+Rules LoadRules(const std::string& path);
+const std::string& DefaultRulesYaml();
+Rules DefaultRules();
+
+const char* LiftKindName(LiftKind kind);
+const char* SurfaceModeName(SurfaceMode mode);
+
+}  // namespace geolift::lift

@@ -1,0 +1,97 @@
+#include "lift/triangulate.h"
+
+#include <CGAL/Constrained_Delaunay_triangulation_2.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Triangulation_face_base_with_info_2.h>
+#include <CGAL/Triangulation_vertex_base_with_info_2.h>
+
+#include <list>
+
+#include "core/error.h"
+
+namespace geolift::lift {
+namespace {
+
+using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
+struct FaceInfo {
+  int nesting = -1;  // 0 outside, 1 inside the exterior, 2 inside a hole, ...
+  bool InDomain() const { return nesting % 2 == 1; }
+};
+using Vb = CGAL::Triangulation_vertex_base_with_info_2<int, Kernel>;
+using Fbi = CGAL::Triangulation_face_base_with_info_2<FaceInfo, Kernel>;
+using Fb = CGAL::Constrained_triangulation_face_base_2<Kernel, Fbi>;
+using Tds = CGAL::Triangulation_data_structure_2<Vb, Fb>;
+using Cdt = CGAL::Constrained_Delaunay_triangulation_2<Kernel, Tds, CGAL::Exact_predicates_tag>;
+
+// Flood fill from the infinite face: crossing a constrained edge enters the next nesting level
+// (the usual way to mark the domain of a polygon with holes in a CDT).
+void MarkDomains(Cdt& cdt) {
+  std::list<Cdt::Edge> border;
+  auto flood = [&](Cdt::Face_handle start, int level) {
+    if (start->info().nesting != -1) return;
+    std::list<Cdt::Face_handle> queue{start};
+    while (!queue.empty()) {
+      Cdt::Face_handle f = queue.front();
+      queue.pop_front();
+      if (f->info().nesting != -1) continue;
+      f->info().nesting = level;
+      for (int i = 0; i < 3; ++i) {
+        Cdt::Edge e(f, i);
+        Cdt::Face_handle n = f->neighbor(i);
+        if (n->info().nesting != -1) continue;
+        if (cdt.is_constrained(e)) {
+          border.push_back(e);
+        } else {
+          queue.push_back(n);
+        }
+      }
+    }
+  };
+  flood(cdt.infinite_face(), 0);
+  while (!border.empty()) {
+    Cdt::Edge e = border.front();
+    border.pop_front();
+    Cdt::Face_handle n = e.first->neighbor(e.second);
+    if (n->info().nesting == -1) flood(n, e.first->info().nesting + 1);
+  }
+}
+
+// Inserts a point; a new vertex is named by its index, a repeated position keeps its first name.
+Cdt::Vertex_handle Insert(Cdt& cdt, const std::vector<Eigen::Vector2d>& points, int index) {
+  const auto before = cdt.number_of_vertices();
+  Cdt::Vertex_handle v = cdt.insert(Cdt::Point(points[index].x(), points[index].y()));
+  if (cdt.number_of_vertices() > before) v->info() = index;
+  return v;
+}
+
+}  // namespace
+
+std::vector<std::array<int, 3>> TriangulatePolygon(const std::vector<Eigen::Vector2d>& points,
+                                                   const std::vector<std::vector<int>>& rings,
+                                                   const std::vector<int>& interior) {
+  Cdt cdt;
+  try {
+    for (const std::vector<int>& ring : rings) {
+      if (ring.size() < 3) continue;
+      std::vector<Cdt::Vertex_handle> handles;
+      handles.reserve(ring.size());
+      for (int index : ring) handles.push_back(Insert(cdt, points, index));
+      for (size_t i = 0; i < handles.size(); ++i) {
+        Cdt::Vertex_handle a = handles[i], b = handles[(i + 1) % handles.size()];
+        if (a != b) cdt.insert_constraint(a, b);
+      }
+    }
+    for (int index : interior) Insert(cdt, points, index);
+  } catch (const CGAL::Failure_exception& e) {
+    Fail("the polygon's rings cross each other; it cannot be triangulated ({})", e.message());
+  }
+  MarkDomains(cdt);
+  std::vector<std::array<int, 3>> triangles;
+  for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
+    if (!f->info().InDomain()) continue;
+    triangles.push_back({f->vertex(0)->info(), f->vertex(1)->info(), f->vertex(2)->info()});
+  }
+  return triangles;
+}
+
+}  // namespace geolift::lift

@@ -1,0 +1,20 @@
+// Triangulation of polygons with holes: CGAL's constrained Delaunay triangulation, the holes and
+// every boundary edge respected, optional interior points (for terrain-following surfaces).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <vector>
+
+namespace geolift::lift {
+
+// `points` are 2D positions; `rings` list indices into them (the exterior first, then holes; each
+// ring open: its first vertex not repeated at the end; any orientation); `interior` are indices of
+// extra points strictly inside the polygon. Returns triangles (indices into `points`) covering the
+// polygon exactly, counter-clockwise. Throws Error when the rings cross (which make-valid at ingest
+// and the noding of the lifter rule out).
+std::vector<std::array<int, 3>> TriangulatePolygon(const std::vector<Eigen::Vector2d>& points,
+                                                   const std::vector<std::vector<int>>& rings,
+                                                   const std::vector<int>& interior = {});
+
+}  // namespace geolift::lift
