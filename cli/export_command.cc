@@ -32,10 +32,13 @@ int RunExport(const Context& ctx, const ExportOptions& o) {
     }
     std::cout << fmt::format("), {} vertices, {} triangles\n", r.vertices, r.triangles);
     if (r.dropped_degenerate_triangles > 0) {
-      std::cout << fmt::format("  dropped {} triangles that the 1 mm grid of the file makes degenerate\n", r.dropped_degenerate_triangles);
+      std::cout << fmt::format(
+          "  dropped {} triangles that the 1 mm grid of the file makes degenerate\n",
+          r.dropped_degenerate_triangles);
     }
     if (!r.broken_solids.empty()) {
-      std::cout << fmt::format("  warning: {} solid(s) are not closed in the file (first: {})\n", r.broken_solids.size(), r.broken_solids.front());
+      std::cout << fmt::format("  warning: {} solid(s) are not closed in the file (first: {})\n",
+                               r.broken_solids.size(), r.broken_solids.front());
     }
     return 0;
   }
@@ -46,8 +49,10 @@ int RunExport(const Context& ctx, const ExportOptions& o) {
   } else {
     lift::WriteGltf(model, o.out);
   }
-  std::cout << fmt::format("wrote {}: {}, {} features, {} triangles (local frame; origin {} {:.3f} {:.3f} {:.3f})\n", o.out, o.format,
-                           model.meshes.size(), triangles, model.crs, model.origin.x(), model.origin.y(), model.origin.z());
+  std::cout << fmt::format(
+      "wrote {}: {}, {} features, {} triangles (local frame; origin {} {:.3f} {:.3f} {:.3f})\n",
+      o.out, o.format, model.meshes.size(), triangles, model.crs, model.origin.x(),
+      model.origin.y(), model.origin.z());
   return 0;
 }
 
@@ -55,15 +60,21 @@ int RunExport(const Context& ctx, const ExportOptions& o) {
 
 void RegisterExportCommand(CLI::App& app, Context& ctx) {
   auto o = std::make_shared<ExportOptions>();
-  CLI::App* e = app.add_subcommand("export", "Write the lifted model: CityJSON 2.0, OBJ (+MTL), PLY or glTF 2.0 binary");
-  e->add_option("FORMAT", o->format, "cityjson | obj | ply | gltf")->required()->check(CLI::IsMember({"cityjson", "obj", "ply", "gltf"}));
+  CLI::App* e = app.add_subcommand(
+      "export", "Write the lifted model: CityJSON 2.0, OBJ (+MTL), PLY or glTF 2.0 binary");
+  e->add_option("FORMAT", o->format, "cityjson | obj | ply | gltf")
+      ->required()
+      ->check(CLI::IsMember({"cityjson", "obj", "ply", "gltf"}));
   e->add_option("OUT", o->out, "Output file (written whole, then renamed into place)")->required();
   e->add_option("--label", o->labels, "Only meshes with this label (repeatable)");
   e->footer(
-      "\nCityJSON: buildings as LoD1 Solids (RoofSurface, WallSurface, GroundSurface), ground as LoD1\n"
-      "MultiSurfaces (Road, PlantCover, WaterBody, LandUse), in the project CRS with a 1 mm transform.\n"
+      "\nCityJSON: buildings as LoD1 Solids (RoofSurface, WallSurface, GroundSurface), ground as "
+      "LoD1\n"
+      "MultiSurfaces (Road, PlantCover, WaterBody, LandUse), in the project CRS with a 1 mm "
+      "transform.\n"
       "OBJ: one material per label. PLY: per-face label, feature id and surface kind. glTF: one\n"
-      "primitive per label, y up. OBJ, PLY and glTF are in the project's local frame (the origin is\n"
+      "primitive per label, y up. OBJ, PLY and glTF are in the project's local frame (the origin "
+      "is\n"
       "written in the file).");
   e->callback([&ctx, o] { ctx.action = [&ctx, o] { return RunExport(ctx, *o); }; });
 }

@@ -44,20 +44,30 @@ nlohmann::json RunJson(const lift::LiftRun& run) {
 
 void PrintRun(const lift::LiftRun& run) {
   const lift::LiftReport& r = run.report;
-  std::cout << fmt::format("lifted {} of {} features into {} meshes ({} triangles) from {} points", r.features - r.not_matched - r.skipped,
-                           r.features, run.stored, r.triangles, run.points);
-  if (!run.point_sources.empty()) std::cout << fmt::format(" ({})", fmt::join(run.point_sources, ", "));
+  std::cout << fmt::format("lifted {} of {} features into {} meshes ({} triangles) from {} points",
+                           r.features - r.not_matched - r.skipped, r.features, run.stored,
+                           r.triangles, run.points);
+  if (!run.point_sources.empty())
+    std::cout << fmt::format(" ({})", fmt::join(run.point_sources, ", "));
   std::cout << "\n  features per rule:";
   for (const auto& [rule, n] : r.features_per_rule) std::cout << fmt::format(" {} {}", rule, n);
   std::cout << "\n  height sources:";
   for (const auto& [source, n] : r.height_sources) std::cout << fmt::format(" [{}] {}", source, n);
-  std::cout << fmt::format("\n  validity: {} of {} building solids closed, {} open; {} crack edges in the ground; {} wall triangles close height jumps\n",
-                           r.closed_solids, r.buildings, r.open_solids, r.crack_edges, r.walls);
-  if (r.not_matched > 0) std::cout << fmt::format("  {} feature(s) matched no rule and were not lifted\n", r.not_matched);
-  for (size_t i = 0; i < r.problems.size() && i < 10; ++i) std::cout << "  note: " << r.problems[i] << "\n";
-  if (r.problems.size() > 10) std::cout << fmt::format("  ... and {} more notes (--json lists them all)\n", r.problems.size() - 10);
-  std::cout << fmt::format("  {:.3f} s: load {:.3f}, lift {:.3f}, store {:.3f}\n", run.load_s + run.lift_s + run.store_s, run.load_s,
-                           run.lift_s, run.store_s);
+  std::cout << fmt::format(
+      "\n  validity: {} of {} building solids closed, {} open; {} crack edges in the ground; {} "
+      "wall triangles close height jumps\n",
+      r.closed_solids, r.buildings, r.open_solids, r.crack_edges, r.walls);
+  if (r.not_matched > 0)
+    std::cout << fmt::format("  {} feature(s) matched no rule and were not lifted\n",
+                             r.not_matched);
+  for (size_t i = 0; i < r.problems.size() && i < 10; ++i)
+    std::cout << "  note: " << r.problems[i] << "\n";
+  if (r.problems.size() > 10)
+    std::cout << fmt::format("  ... and {} more notes (--json lists them all)\n",
+                             r.problems.size() - 10);
+  std::cout << fmt::format("  {:.3f} s: load {:.3f}, lift {:.3f}, store {:.3f}\n",
+                           run.load_s + run.lift_s + run.store_s, run.load_s, run.lift_s,
+                           run.store_s);
 }
 
 int RunLift(const Context& ctx, const LiftCommandOptions& o) {
@@ -98,7 +108,8 @@ struct SetOptions {
 };
 
 int RunSet(const Context& ctx, const SetOptions& o) {
-  if (!o.clear && !o.height && !o.base && o.rule.empty()) FailUsage("say what to set: --height, --base or --rule (or --clear)");
+  if (!o.clear && !o.height && !o.base && o.rule.empty())
+    FailUsage("say what to set: --height, --base or --rule (or --clear)");
   lift::LiftOverride value;
   value.height_m = o.height;
   value.base_m = o.base;
@@ -108,11 +119,15 @@ int RunSet(const Context& ctx, const SetOptions& o) {
   const lift::OverrideRow row = lift::SetOverride(conn, o.feature, value, o.clear);
   tx.Commit();
   if (o.clear) {
-    std::cout << fmt::format("cleared the override of feature {} ({}/{}); run geolift lift to apply\n", row.feature_id, row.layer, row.source_id);
+    std::cout << fmt::format(
+        "cleared the override of feature {} ({}/{}); run geolift lift to apply\n", row.feature_id,
+        row.layer, row.source_id);
   } else {
-    std::cout << fmt::format("feature {} ({}/{}): height {} base {} rule {}; run geolift lift to apply\n", row.feature_id, row.layer,
-                             row.source_id, row.height_m ? fmt::format("{} m", *row.height_m) : "-",
-                             row.base_m ? fmt::format("{} m", *row.base_m) : "-", row.rule.value_or("-"));
+    std::cout << fmt::format(
+        "feature {} ({}/{}): height {} base {} rule {}; run geolift lift to apply\n",
+        row.feature_id, row.layer, row.source_id,
+        row.height_m ? fmt::format("{} m", *row.height_m) : "-",
+        row.base_m ? fmt::format("{} m", *row.base_m) : "-", row.rule.value_or("-"));
   }
   return 0;
 }
@@ -136,8 +151,9 @@ int RunOverrides(const Context& ctx, bool json) {
   }
   std::cout << fmt::format("{} override(s)\n", rows.size());
   for (const auto& r : rows) {
-    std::cout << fmt::format("  {:<8} {}/{}: height {} base {} rule {}{}\n", r.feature_id ? std::to_string(r.feature_id) : "-",
-                             r.layer, r.source_id, r.height_m ? fmt::format("{} m", *r.height_m) : "-",
+    std::cout << fmt::format("  {:<8} {}/{}: height {} base {} rule {}{}\n",
+                             r.feature_id ? std::to_string(r.feature_id) : "-", r.layer,
+                             r.source_id, r.height_m ? fmt::format("{} m", *r.height_m) : "-",
                              r.base_m ? fmt::format("{} m", *r.base_m) : "-", r.rule.value_or("-"),
                              r.feature_id ? "" : "  (its feature is not in the project now)");
   }
@@ -148,18 +164,25 @@ int RunOverrides(const Context& ctx, bool json) {
 
 void RegisterLiftCommands(CLI::App& app, Context& ctx) {
   auto o = std::make_shared<LiftCommandOptions>();
-  CLI::App* lift_app = app.add_subcommand("lift", "Lift the map into 3D meshes by rules (buildings, ground, stairs)");
+  CLI::App* lift_app = app.add_subcommand(
+      "lift", "Lift the map into 3D meshes by rules (buildings, ground, stairs)");
   lift_app->require_subcommand(0, 1);
-  lift_app->add_option("--rules", o->rules, "YAML rule file (default: the built-in rules; see --print-default-rules)")
+  lift_app
+      ->add_option("--rules", o->rules,
+                   "YAML rule file (default: the built-in rules; see --print-default-rules)")
       ->check(CLI::ExistingFile);
   lift_app->add_option("--layer", o->layers, "Store meshes only for this layer (repeatable)");
   lift_app->add_option("--label", o->labels, "Store meshes only for this label (repeatable)");
-  lift_app->add_flag("--print-default-rules", o->print_default_rules, "Print the built-in rules (a documented YAML file) and exit");
+  lift_app->add_flag("--print-default-rules", o->print_default_rules,
+                     "Print the built-in rules (a documented YAML file) and exit");
   lift_app->add_flag("--json", o->json, "Print the lifting report as JSON");
   lift_app->footer(
-      "\nBuildings become LoD1 solids (roof from a height attribute, levels, or the points inside the\n"
-      "footprint; base at the terrain), ground surfaces follow their points (flat, tilted, per vertex or\n"
-      "as a TIN) and are stitched to their neighbours, with vertical walls where heights jump. Every\n"
+      "\nBuildings become LoD1 solids (roof from a height attribute, levels, or the points inside "
+      "the\n"
+      "footprint; base at the terrain), ground surfaces follow their points (flat, tilted, per "
+      "vertex or\n"
+      "as a TIN) and are stitched to their neighbours, with vertical walls where heights jump. "
+      "Every\n"
       "feature is lifted so that neighbours stitch alike; --layer/--label select what is stored.\n"
       "Corrections: geolift lift set FEATURE --height H (a building's height above its base, a\n"
       "surface's height) --base B --rule NAME; they win over every rule and survive re-lifts.\n\n"
@@ -171,9 +194,11 @@ void RegisterLiftCommands(CLI::App& app, Context& ctx) {
   });
 
   auto s = std::make_shared<SetOptions>();
-  CLI::App* set = lift_app->add_subcommand("set", "Correct one feature by hand: height, base or rule");
+  CLI::App* set =
+      lift_app->add_subcommand("set", "Correct one feature by hand: height, base or rule");
   set->add_option("FEATURE", s->feature, "Feature id, or LAYER/SOURCE_ID")->required();
-  set->add_option("--height", s->height, "Buildings: roof height above the base (m); ground: the surface height (m)");
+  set->add_option("--height", s->height,
+                  "Buildings: roof height above the base (m); ground: the surface height (m)");
   set->add_option("--base", s->base, "Buildings: the base height (m)");
   set->add_option("--rule", s->rule, "Lift with this rule");
   set->add_flag("--clear", s->clear, "Remove the feature's override");

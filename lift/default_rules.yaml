@@ -65,21 +65,26 @@ rules:
       - points: {cloud: unclassified, percentile: 2, buffer_m: 1.0, min_points: 20}
     min_building_height_m: 1.0
 
-  # Water lies flat, at its low points.
+  # Water: the measured surface (water returns, and the banks that map polygons of water often
+  # include) as a TIN; flat at the median of what the points say where they say little.
   - name: water
     match: {labels: [water]}
     lift: ground
-    surface: flat
+    surface: tin
+    vertex_radius_m: 1.0
+    tin_tolerance_m: 0.1
     height:
-      - points: {cloud: classified, classes: [9, 2], percentile: 10, min_points: 5}
+      - points: {cloud: classified, classes: [9, 2], percentile: 50, min_points: 5}
       - points: {cloud: unclassified, percentile: 10, min_points: 5}
 
-  # Roads, paths, squares: each vertex at the ground around it.
+  # Roads, paths, squares, yards: each vertex at the ground around it, and interior points where
+  # the surface would otherwise depart from the ground by more than 10 cm (kerbs, crowns, slopes).
   - name: pavement
     match: {labels: [pavement]}
     lift: ground
-    surface: vertices
+    surface: tin
     vertex_radius_m: 1.0
+    tin_tolerance_m: 0.1
     height:
       - points: {cloud: classified, classes: [2], percentile: 50, min_points: 3}
       - points: {cloud: unclassified, percentile: 50, min_points: 5}

@@ -21,14 +21,19 @@ std::vector<uint8_t> FromHex(std::string_view text) {
   // bytea's text form: \x0a1b...
   if (text.size() < 2 || text[0] != '\\' || text[1] != 'x') Fail("database: unexpected bytea text");
   std::vector<uint8_t> out((text.size() - 2) / 2);
-  auto nibble = [](char c) -> uint8_t { return static_cast<uint8_t>(c <= '9' ? c - '0' : (c | 0x20) - 'a' + 10); };
-  for (size_t i = 0; i < out.size(); ++i) out[i] = static_cast<uint8_t>(nibble(text[2 + 2 * i]) << 4 | nibble(text[3 + 2 * i]));
+  auto nibble = [](char c) -> uint8_t {
+    return static_cast<uint8_t>(c <= '9' ? c - '0' : (c | 0x20) - 'a' + 10);
+  };
+  for (size_t i = 0; i < out.size(); ++i)
+    out[i] = static_cast<uint8_t>(nibble(text[2 + 2 * i]) << 4 | nibble(text[3 + 2 * i]));
   return out;
 }
 
-std::vector<PolygonRings> PartsFromWkb(const std::vector<uint8_t>& wkb, const Eigen::Vector3d& origin) {
+std::vector<PolygonRings> PartsFromWkb(const std::vector<uint8_t>& wkb,
+                                       const Eigen::Vector3d& origin) {
   OGRGeometry* raw = nullptr;
-  if (OGRGeometryFactory::createFromWkb(wkb.data(), nullptr, &raw, wkb.size()) != OGRERR_NONE || !raw) {
+  if (OGRGeometryFactory::createFromWkb(wkb.data(), nullptr, &raw, wkb.size()) != OGRERR_NONE ||
+      !raw) {
     Fail("database: a feature geometry could not be read");
   }
   std::unique_ptr<OGRGeometry> g(raw);
@@ -37,7 +42,8 @@ std::vector<PolygonRings> PartsFromWkb(const std::vector<uint8_t>& wkb, const Ei
     PolygonRings rings;
     for (const OGRLinearRing* ring : *poly) {
       Ring r;
-      for (int i = 0; i + 1 < ring->getNumPoints(); ++i) r.emplace_back(ring->getX(i) - origin.x(), ring->getY(i) - origin.y());
+      for (int i = 0; i + 1 < ring->getNumPoints(); ++i)
+        r.emplace_back(ring->getX(i) - origin.x(), ring->getY(i) - origin.y());
       rings.push_back(std::move(r));
     }
     parts.push_back(std::move(rings));
@@ -54,25 +60,30 @@ PointCloud LoadPoints(sql::Connection& conn, const Rules& rules, const Eigen::Ve
                       std::vector<std::string>& used_sources) {
   PointCloud cloud;
   sql::Result recons = conn.Exec(
-      "SELECT r.id, r.name, r.crs IS NOT NULL, EXISTS (SELECT 1 FROM alignments a WHERE a.recon_id = r.id AND "
+      "SELECT r.id, r.name, r.crs IS NOT NULL, EXISTS (SELECT 1 FROM alignments a WHERE a.recon_id "
+      "= r.id AND "
       "a.is_current) FROM reconstructions r ORDER BY r.id");
   for (int i = 0; i < recons.Rows(); ++i) {
     const std::string name(recons.Text(i, 1));
     const bool in_map = recons.Bool(i, 2), aligned = recons.Bool(i, 3);
     if (!rules.point_sources.empty() &&
-        std::find(rules.point_sources.begin(), rules.point_sources.end(), name) == rules.point_sources.end()) {
+        std::find(rules.point_sources.begin(), rules.point_sources.end(), name) ==
+            rules.point_sources.end()) {
       continue;
     }
     if (!in_map && !aligned) continue;
     used_sources.push_back(name);
     const std::string id = std::to_string(recons.Int(i, 0));
-    const std::string select =
-        in_map ? "SELECT x, y, z, coalesce(classification, -1)::int2 FROM sfm_points WHERE recon_id = " + id
-               : "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), (-1)::int2 FROM sfm_points WHERE recon_id = " + id +
-                     " AND geom IS NOT NULL";
+    const std::string select = in_map ? "SELECT x, y, z, coalesce(classification, -1)::int2 FROM "
+                                        "sfm_points WHERE recon_id = " +
+                                            id
+                                      : "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), (-1)::int2 "
+                                        "FROM sfm_points WHERE recon_id = " +
+                                            id + " AND geom IS NOT NULL";
     const std::string stream = conn.CopyOut("COPY (" + select + ") TO STDOUT (FORMAT binary)");
     sql::ForEachBinaryCopyRow(stream, [&](const std::vector<sql::CopyField>& f) {
-      cloud.xyz.emplace_back(sql::CopyFloat8(*f[0]) - origin.x(), sql::CopyFloat8(*f[1]) - origin.y(),
+      cloud.xyz.emplace_back(sql::CopyFloat8(*f[0]) - origin.x(),
+                             sql::CopyFloat8(*f[1]) - origin.y(),
                              sql::CopyFloat8(*f[2]) - origin.z());
       cloud.classification.push_back(sql::CopyInt16(*f[3]));
     });
@@ -109,7 +120,8 @@ std::string MeshEwkb(const FeatureMesh& mesh, const Eigen::Vector3d& origin, int
 }
 
 // Reads ISO WKB PolyhedralSurface Z / TIN Z (what ST_AsBinary gives) into vertices and triangles.
-void MeshFromWkb(const std::vector<uint8_t>& wkb, const Eigen::Vector3d& origin, FeatureMesh& mesh) {
+void MeshFromWkb(const std::vector<uint8_t>& wkb, const Eigen::Vector3d& origin,
+                 FeatureMesh& mesh) {
   size_t at = 0;
   auto u32 = [&]() {
     if (at + 4 > wkb.size()) Fail("database: a mesh geometry is truncated");
@@ -128,11 +140,12 @@ void MeshFromWkb(const std::vector<uint8_t>& wkb, const Eigen::Vector3d& origin,
   if (wkb.empty() || wkb[0] != 1) Fail("database: expected little-endian WKB");
   ++at;
   const uint32_t type = u32();
-  if (type != 1015 && type != 1016) Fail("database: a mesh is not a PolyhedralSurface Z (WKB type {})", type);
+  if (type != 1015 && type != 1016)
+    Fail("database: a mesh is not a PolyhedralSurface Z (WKB type {})", type);
   const uint32_t n = u32();
   std::map<std::array<double, 3>, int> ids;
   for (uint32_t p = 0; p < n; ++p) {
-    ++at;  // byte order
+    ++at;   // byte order
     u32();  // polygon / triangle type
     const uint32_t rings = u32();
     std::vector<int> ring_ids;
@@ -148,17 +161,24 @@ void MeshFromWkb(const std::vector<uint8_t>& wkb, const Eigen::Vector3d& origin,
         }
       }
     }
-    for (size_t k = 1; k + 1 < ring_ids.size(); ++k) mesh.triangles.push_back({ring_ids[0], ring_ids[k], ring_ids[k + 1]});
+    for (size_t k = 1; k + 1 < ring_ids.size(); ++k)
+      mesh.triangles.push_back({ring_ids[0], ring_ids[k], ring_ids[k + 1]});
   }
 }
 
 nlohmann::json ReportJson(const LiftReport& r) {
-  return {{"features", r.features},         {"features_per_rule", r.features_per_rule},
-          {"height_sources", r.height_sources}, {"not_matched", r.not_matched},
-          {"skipped", r.skipped},           {"buildings", r.buildings},
-          {"closed_solids", r.closed_solids}, {"open_solids", r.open_solids},
-          {"crack_edges", r.crack_edges},   {"walls", r.walls},
-          {"triangles", r.triangles},       {"problems", r.problems}};
+  return {{"features", r.features},
+          {"features_per_rule", r.features_per_rule},
+          {"height_sources", r.height_sources},
+          {"not_matched", r.not_matched},
+          {"skipped", r.skipped},
+          {"buildings", r.buildings},
+          {"closed_solids", r.closed_solids},
+          {"open_solids", r.open_solids},
+          {"crack_edges", r.crack_edges},
+          {"walls", r.walls},
+          {"triangles", r.triangles},
+          {"problems", r.problems}};
 }
 
 }  // namespace
@@ -172,8 +192,10 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
 
   LiftInput input;
   sql::Result rows = conn.Exec(
-      "SELECT f.id, f.source_id, l.name, lb.name, f.attributes::text, f.height_m, ST_AsBinary(f.geom, 'NDR'), "
-      "l.source_path FROM features f JOIN layers l ON l.id = f.layer_id JOIN labels lb ON lb.id = f.label_id "
+      "SELECT f.id, f.source_id, l.name, lb.name, f.attributes::text, f.height_m, "
+      "ST_AsBinary(f.geom, 'NDR'), "
+      "l.source_path FROM features f JOIN layers l ON l.id = f.layer_id JOIN labels lb ON lb.id = "
+      "f.label_id "
       "ORDER BY f.id");
   std::map<std::tuple<std::string, std::string, std::string>, int64_t> key_to_id;
   for (int i = 0; i < rows.Rows(); ++i) {
@@ -207,10 +229,12 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
   std::map<int64_t, const LiftFeature*> by_id;
   for (const LiftFeature& f : input.features) by_id[f.id] = &f;
   auto wanted = [&](const LiftFeature& f) {
-    const bool layer_ok = request.layers.empty() ||
-                          std::find(request.layers.begin(), request.layers.end(), f.layer) != request.layers.end();
-    const bool label_ok = request.labels.empty() ||
-                          std::find(request.labels.begin(), request.labels.end(), f.label) != request.labels.end();
+    const bool layer_ok =
+        request.layers.empty() ||
+        std::find(request.layers.begin(), request.layers.end(), f.layer) != request.layers.end();
+    const bool label_ok =
+        request.labels.empty() ||
+        std::find(request.labels.begin(), request.labels.end(), f.label) != request.labels.end();
     return layer_ok && label_ok;
   };
   std::string ids = "{";
@@ -220,7 +244,8 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
     ids += (ids.size() > 1 ? "," : "") + std::to_string(f.id);
   }
   ids += "}";
-  run.replaced = conn.Query("DELETE FROM meshes WHERE feature_id = ANY($1::bigint[])", ids).Affected();
+  run.replaced =
+      conn.Query("DELETE FROM meshes WHERE feature_id = ANY($1::bigint[])", ids).Affected();
   const std::map<std::string, int> label_ids = [&] {
     std::map<std::string, int> m;
     sql::Result r = conn.Exec("SELECT name, id FROM labels");
@@ -228,21 +253,34 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
     return m;
   }();
   {
-    sql::BinaryCopyWriter copy(conn,
-                               "COPY meshes (feature_id, label_id, rule, height_source, height_points, roof_height_m, "
-                               "base_height_m, solid, triangle_count, triangle_kinds, geom) FROM STDIN (FORMAT binary)");
+    sql::BinaryCopyWriter copy(
+        conn,
+        "COPY meshes (feature_id, label_id, rule, height_source, height_points, roof_height_m, "
+        "base_height_m, solid, elevated, triangle_count, triangle_kinds, geom) FROM STDIN (FORMAT "
+        "binary)");
     for (const FeatureMesh& m : model.meshes) {
       if (!selected.count(m.feature_id) || m.triangles.empty()) continue;
-      copy.BeginRow(11);
+      copy.BeginRow(12);
       copy.Int64(m.feature_id);
       copy.Int16(static_cast<int16_t>(label_ids.at(m.label)));
       copy.Text(m.rule);
       copy.Text(m.height_source);
-      if (m.height_points) copy.Int32(static_cast<int32_t>(*m.height_points)); else copy.Null();
-      if (m.roof_height_m) copy.Float8(*m.roof_height_m + origin.z()); else copy.Null();
-      if (m.base_height_m) copy.Float8(*m.base_height_m + origin.z()); else copy.Null();
+      if (m.height_points)
+        copy.Int32(static_cast<int32_t>(*m.height_points));
+      else
+        copy.Null();
+      if (m.roof_height_m)
+        copy.Float8(*m.roof_height_m + origin.z());
+      else
+        copy.Null();
+      if (m.base_height_m)
+        copy.Float8(*m.base_height_m + origin.z());
+      else
+        copy.Null();
       const char solid = m.solid ? 1 : 0;
       copy.Bytes(&solid, 1);
+      const char elevated = m.elevated ? 1 : 0;
+      copy.Bytes(&elevated, 1);
       copy.Int32(static_cast<int32_t>(m.triangles.size()));
       std::string kinds;
       for (SurfaceKind k : m.kinds) kinds.push_back(static_cast<char>(k));
@@ -253,8 +291,8 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
     }
     copy.Finish();
   }
-  conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)", request.rules.source,
-             request.rules_yaml, ReportJson(run.report).dump());
+  conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)",
+             request.rules.source, request.rules_yaml, ReportJson(run.report).dump());
   run.store_s = Since(t2);
   return run;
 }
@@ -270,10 +308,13 @@ LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& lab
   for (size_t i = 0; i < labels.size(); ++i) label_list += (i ? "," : "") + labels[i];
   label_list += "}";
   sql::Result r = conn.Query(
-      "SELECT m.feature_id, f.source_id, l.name, lb.name, m.rule, m.height_source, m.height_points, m.roof_height_m, "
-      "m.base_height_m, m.solid, m.triangle_kinds, ST_AsBinary(m.geom, 'NDR'), f.attributes::text "
+      "SELECT m.feature_id, f.source_id, l.name, lb.name, m.rule, m.height_source, "
+      "m.height_points, m.roof_height_m, "
+      "m.base_height_m, m.solid, m.triangle_kinds, ST_AsBinary(m.geom, 'NDR'), f.attributes::text, "
+      "m.elevated "
       "FROM meshes m JOIN features f ON f.id = m.feature_id JOIN layers l ON l.id = f.layer_id "
-      "JOIN labels lb ON lb.id = m.label_id WHERE cardinality($1::text[]) = 0 OR lb.name = ANY($1::text[]) "
+      "JOIN labels lb ON lb.id = m.label_id WHERE cardinality($1::text[]) = 0 OR lb.name = "
+      "ANY($1::text[]) "
       "ORDER BY m.feature_id",
       label_list);
   for (int i = 0; i < r.Rows(); ++i) {
@@ -290,28 +331,39 @@ LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& lab
     m.solid = r.Bool(i, 9);
     const std::vector<uint8_t> kinds = FromHex(r.Text(i, 10));
     MeshFromWkb(FromHex(r.Text(i, 11)), model.origin, m);
-    if (kinds.size() != m.triangles.size()) Fail("database: mesh of feature {} has {} kinds for {} triangles", m.feature_id, kinds.size(), m.triangles.size());
+    if (kinds.size() != m.triangles.size())
+      Fail("database: mesh of feature {} has {} kinds for {} triangles", m.feature_id, kinds.size(),
+           m.triangles.size());
     for (uint8_t k : kinds) m.kinds.push_back(static_cast<SurfaceKind>(k));
     m.attributes = nlohmann::json::parse(r.Text(i, 12));
+    m.elevated = r.Bool(i, 13);
     if (m.roof_height_m) m.roof_height_m = *m.roof_height_m;
     model.meshes.push_back(std::move(m));
   }
   return model;
 }
 
-OverrideRow SetOverride(sql::Connection& conn, const std::string& feature, const LiftOverride& value, bool clear) {
+OverrideRow SetOverride(sql::Connection& conn, const std::string& feature,
+                        const LiftOverride& value, bool clear) {
   sql::Result f;
   if (!feature.empty() && feature.find_first_not_of("0123456789") == std::string::npos) {
-    f = conn.Query("SELECT f.id, l.name, l.source_path, f.source_id FROM features f JOIN layers l ON l.id = f.layer_id "
-                   "WHERE f.id = $1",
-                   std::stoll(feature));
+    f = conn.Query(
+        "SELECT f.id, l.name, l.source_path, f.source_id FROM features f JOIN layers l ON l.id = "
+        "f.layer_id "
+        "WHERE f.id = $1",
+        std::stoll(feature));
   } else {
     const size_t slash = feature.find('/');
-    if (slash == std::string::npos) FailUsage("FEATURE is a feature id or LAYER/SOURCE_ID, not '{}'", feature);
-    f = conn.Query("SELECT f.id, l.name, l.source_path, f.source_id FROM features f JOIN layers l ON l.id = f.layer_id "
-                   "WHERE l.name = $1 AND f.source_id = $2",
-                   feature.substr(0, slash), feature.substr(slash + 1));
-    if (f.Rows() > 1) Fail("'{}' names {} features (the layer was ingested from several files); use the feature id", feature, f.Rows());
+    if (slash == std::string::npos)
+      FailUsage("FEATURE is a feature id or LAYER/SOURCE_ID, not '{}'", feature);
+    f = conn.Query(
+        "SELECT f.id, l.name, l.source_path, f.source_id FROM features f JOIN layers l ON l.id = "
+        "f.layer_id "
+        "WHERE l.name = $1 AND f.source_id = $2",
+        feature.substr(0, slash), feature.substr(slash + 1));
+    if (f.Rows() > 1)
+      Fail("'{}' names {} features (the layer was ingested from several files); use the feature id",
+           feature, f.Rows());
   }
   if (f.Rows() == 0) Fail("no feature '{}'", feature);
   OverrideRow row;
@@ -320,28 +372,34 @@ OverrideRow SetOverride(sql::Connection& conn, const std::string& feature, const
   row.source_path = std::string(f.Text(0, 2));
   row.source_id = std::string(f.Text(0, 3));
   if (clear) {
-    conn.Query("DELETE FROM lift_overrides WHERE layer_name = $1 AND source_path = $2 AND source_id = $3", row.layer,
-               row.source_path, row.source_id);
+    conn.Query(
+        "DELETE FROM lift_overrides WHERE layer_name = $1 AND source_path = $2 AND source_id = $3",
+        row.layer, row.source_path, row.source_id);
     return row;
   }
   for (std::optional<double> v : {value.height_m, value.base_m}) {
     if (v && !std::isfinite(*v)) FailUsage("heights must be finite");
   }
   conn.Query(
-      "INSERT INTO lift_overrides (layer_name, source_path, source_id, height_m, base_m, rule) VALUES ($1, $2, $3, $4, $5, $6) "
-      "ON CONFLICT (layer_name, source_path, source_id) DO UPDATE SET height_m = coalesce(EXCLUDED.height_m, lift_overrides.height_m), "
-      "base_m = coalesce(EXCLUDED.base_m, lift_overrides.base_m), rule = coalesce(EXCLUDED.rule, lift_overrides.rule), "
+      "INSERT INTO lift_overrides (layer_name, source_path, source_id, height_m, base_m, rule) "
+      "VALUES ($1, $2, $3, $4, $5, $6) "
+      "ON CONFLICT (layer_name, source_path, source_id) DO UPDATE SET height_m = "
+      "coalesce(EXCLUDED.height_m, lift_overrides.height_m), "
+      "base_m = coalesce(EXCLUDED.base_m, lift_overrides.base_m), rule = coalesce(EXCLUDED.rule, "
+      "lift_overrides.rule), "
       "created_at = now()",
       row.layer, row.source_path, row.source_id, value.height_m, value.base_m, value.rule);
   for (const OverrideRow& o : ListOverrides(conn)) {
-    if (o.layer == row.layer && o.source_path == row.source_path && o.source_id == row.source_id) return o;
+    if (o.layer == row.layer && o.source_path == row.source_path && o.source_id == row.source_id)
+      return o;
   }
   return row;
 }
 
 std::vector<OverrideRow> ListOverrides(sql::Connection& conn) {
   sql::Result r = conn.Exec(
-      "SELECT coalesce(f.id, 0), o.layer_name, o.source_path, o.source_id, o.height_m, o.base_m, o.rule FROM lift_overrides o "
+      "SELECT coalesce(f.id, 0), o.layer_name, o.source_path, o.source_id, o.height_m, o.base_m, "
+      "o.rule FROM lift_overrides o "
       "LEFT JOIN layers l ON l.name = o.layer_name AND l.source_path = o.source_path "
       "LEFT JOIN features f ON f.layer_id = l.id AND f.source_id = o.source_id ORDER BY o.id");
   std::vector<OverrideRow> out;

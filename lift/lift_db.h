@@ -43,7 +43,8 @@ struct OverrideRow {
   std::optional<double> height_m, base_m;
   std::optional<std::string> rule;
 };
-OverrideRow SetOverride(sql::Connection& conn, const std::string& feature, const LiftOverride& value, bool clear);
+OverrideRow SetOverride(sql::Connection& conn, const std::string& feature,
+                        const LiftOverride& value, bool clear);
 std::vector<OverrideRow> ListOverrides(sql::Connection& conn);
 
 }  // namespace geolift::lift

@@ -1,8 +1,8 @@
 #include "lift/lifter.h"
 
-#include <Eigen/Eigenvalues>
 #include <spdlog/spdlog.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -106,7 +106,8 @@ bool Inside(const PolygonRings& rings, const Eigen::Vector2d& p) {
     for (size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) {
       const Eigen::Vector2d& a = ring[i];
       const Eigen::Vector2d& b = ring[j];
-      if ((a.y() > p.y()) != (b.y() > p.y()) && p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x()) {
+      if ((a.y() > p.y()) != (b.y() > p.y()) &&
+          p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x()) {
         inside = !inside;
       }
     }
@@ -121,7 +122,8 @@ double DistanceToRings(const PolygonRings& rings, const Eigen::Vector2d& p) {
       const Eigen::Vector2d& a = ring[i];
       const Eigen::Vector2d& b = ring[(i + 1) % ring.size()];
       const Eigen::Vector2d ab = b - a;
-      const double t = ab.squaredNorm() > 0 ? std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0) : 0.0;
+      const double t =
+          ab.squaredNorm() > 0 ? std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0) : 0.0;
       best = std::min(best, (a + t * ab - p).norm());
     }
   }
@@ -129,20 +131,21 @@ double DistanceToRings(const PolygonRings& rings, const Eigen::Vector2d& p) {
 }
 
 // The point heights inside the polygon (grown by `buffer_m`) that the source accepts.
-std::vector<double> HeightsIn(const PointGrid& grid, const PolygonRings& rings, const HeightSource& s,
-                              std::vector<int>* indices = nullptr) {
+std::vector<double> HeightsIn(const PointGrid& grid, const PolygonRings& rings,
+                              const HeightSource& s, std::vector<int>* indices = nullptr) {
   std::vector<double> z;
   const Box box = BoxOf(rings);
   const PointCloud& cloud = grid.cloud();
-  grid.ForEachInBox(box.min.x() - s.buffer_m, box.min.y() - s.buffer_m, box.max.x() + s.buffer_m,
-                    box.max.y() + s.buffer_m, [&](int i) {
-                      if (!PointPasses(s, cloud.classification[i])) return;
-                      const Eigen::Vector2d p = cloud.xyz[i].head<2>();
-                      if (Inside(rings, p) || (s.buffer_m > 0 && DistanceToRings(rings, p) <= s.buffer_m)) {
-                        z.push_back(cloud.xyz[i].z());
-                        if (indices) indices->push_back(i);
-                      }
-                    });
+  grid.ForEachInBox(
+      box.min.x() - s.buffer_m, box.min.y() - s.buffer_m, box.max.x() + s.buffer_m,
+      box.max.y() + s.buffer_m, [&](int i) {
+        if (!PointPasses(s, cloud.classification[i])) return;
+        const Eigen::Vector2d p = cloud.xyz[i].head<2>();
+        if (Inside(rings, p) || (s.buffer_m > 0 && DistanceToRings(rings, p) <= s.buffer_m)) {
+          z.push_back(cloud.xyz[i].z());
+          if (indices) indices->push_back(i);
+        }
+      });
   return z;
 }
 
@@ -197,14 +200,17 @@ std::optional<Height> Evaluate(const std::vector<HeightSource>& sources, const L
         break;
       case HeightSource::Kind::kLevels:
         if (auto v = NumericAttribute(f, s.attribute); v && *v > 0) {
-          return Height{*v * s.level_height_m, fmt::format("{} x {} m", s.attribute, s.level_height_m), std::nullopt, true};
+          return Height{*v * s.level_height_m,
+                        fmt::format("{} x {} m", s.attribute, s.level_height_m), std::nullopt,
+                        true};
         }
         break;
       case HeightSource::Kind::kPoints: {
         std::vector<double> z = HeightsIn(grid, rings, s, nullptr);
         if (static_cast<int>(z.size()) >= s.min_points) {
           const int64_t n = static_cast<int64_t>(z.size());
-          return Height{Percentile(std::move(z), s.percentile), fmt::format("points p{:g}", s.percentile), n, false};
+          return Height{Percentile(std::move(z), s.percentile),
+                        fmt::format("points p{:g}", s.percentile), n, false};
         }
         break;
       }
@@ -217,7 +223,8 @@ std::optional<Height> Evaluate(const std::vector<HeightSource>& sources, const L
 
 // A robust plane z = a x + b y + c through points: RANSAC on triples, then least squares on the
 // inliers. nullopt with too few points.
-std::optional<Eigen::Vector3d> RobustPlane(const PointCloud& cloud, const std::vector<int>& idx, double band_m) {
+std::optional<Eigen::Vector3d> RobustPlane(const PointCloud& cloud, const std::vector<int>& idx,
+                                           double band_m) {
   if (idx.size() < 10) return std::nullopt;
   uint64_t state = 0x9e3779b97f4a7c15ull;
   auto next = [&] {
@@ -235,9 +242,12 @@ std::optional<Eigen::Vector3d> RobustPlane(const PointCloud& cloud, const std::v
     Eigen::Matrix3d m;
     m << a.x(), a.y(), 1, b.x(), b.y(), 1, c.x(), c.y(), 1;
     if (std::abs(m.determinant()) < 1e-6) continue;
-    const Eigen::Vector3d plane = m.colPivHouseholderQr().solve(Eigen::Vector3d(a.z(), b.z(), c.z()));
+    const Eigen::Vector3d plane =
+        m.colPivHouseholderQr().solve(Eigen::Vector3d(a.z(), b.z(), c.z()));
     size_t count = 0;
-    for (int i : idx) count += std::abs(plane.x() * cloud.xyz[i].x() + plane.y() * cloud.xyz[i].y() + plane.z() - cloud.xyz[i].z()) < band_m;
+    for (int i : idx)
+      count += std::abs(plane.x() * cloud.xyz[i].x() + plane.y() * cloud.xyz[i].y() + plane.z() -
+                        cloud.xyz[i].z()) < band_m;
     if (count > best_count) {
       best_count = count;
       best = plane;
@@ -249,7 +259,8 @@ std::optional<Eigen::Vector3d> RobustPlane(const PointCloud& cloud, const std::v
   size_t row = 0;
   for (int i : idx) {
     const Eigen::Vector3d& p = cloud.xyz[i];
-    if (std::abs(best.x() * p.x() + best.y() * p.y() + best.z() - p.z()) < band_m && row < best_count) {
+    if (std::abs(best.x() * p.x() + best.y() * p.y() + best.z() - p.z()) < band_m &&
+        row < best_count) {
       a.row(row) << p.x(), p.y(), 1;
       z[row++] = p.z();
     }
@@ -266,8 +277,8 @@ struct Face {
   const Rule* rule = nullptr;
   bool building = false;
   bool stitched = true;
-  PolygonRings original;                 // as input, oriented (exterior CCW, holes CW)
-  std::vector<std::vector<int>> rings;   // partition vertex ids (stitched faces)
+  PolygonRings original;                // as input, oriented (exterior CCW, holes CW)
+  std::vector<std::vector<int>> rings;  // partition vertex ids (stitched faces)
   // Heights before stitching: per vertex (ground) or the base (buildings).
   std::unordered_map<int, double> height;
   double flat_m = 0;                     // a representative height (ground) / the base (buildings)
@@ -318,7 +329,8 @@ class Partition {
     const double cell = 8.0;
     std::unordered_map<int64_t, std::vector<int>> grid;
     for (size_t v = 0; v < vertices.size(); ++v) {
-      grid[Key(static_cast<int64_t>(std::floor(vertices[v].x() / cell)), static_cast<int64_t>(std::floor(vertices[v].y() / cell)))]
+      grid[Key(static_cast<int64_t>(std::floor(vertices[v].x() / cell)),
+               static_cast<int64_t>(std::floor(vertices[v].y() / cell)))]
           .push_back(static_cast<int>(v));
     }
     for (Face& face : faces) {
@@ -332,10 +344,14 @@ class Partition {
           const double len2 = ab.squaredNorm();
           if (len2 <= 0) continue;
           std::vector<std::pair<double, int>> on_edge;
-          const int64_t x0 = static_cast<int64_t>(std::floor((std::min(pa.x(), pb.x()) - kSnapM) / cell));
-          const int64_t x1 = static_cast<int64_t>(std::floor((std::max(pa.x(), pb.x()) + kSnapM) / cell));
-          const int64_t y0 = static_cast<int64_t>(std::floor((std::min(pa.y(), pb.y()) - kSnapM) / cell));
-          const int64_t y1 = static_cast<int64_t>(std::floor((std::max(pa.y(), pb.y()) + kSnapM) / cell));
+          const int64_t x0 =
+              static_cast<int64_t>(std::floor((std::min(pa.x(), pb.x()) - kSnapM) / cell));
+          const int64_t x1 =
+              static_cast<int64_t>(std::floor((std::max(pa.x(), pb.x()) + kSnapM) / cell));
+          const int64_t y0 =
+              static_cast<int64_t>(std::floor((std::min(pa.y(), pb.y()) - kSnapM) / cell));
+          const int64_t y1 =
+              static_cast<int64_t>(std::floor((std::max(pa.y(), pb.y()) + kSnapM) / cell));
           for (int64_t gx = x0; gx <= x1; ++gx) {
             for (int64_t gy = y0; gy <= y1; ++gy) {
               auto it = grid.find(Key(gx, gy));
@@ -361,7 +377,8 @@ class Partition {
         while (clean.size() > 1 && clean.front() == clean.back()) clean.pop_back();
         ring = std::move(clean);
       }
-      face.rings.erase(std::remove_if(face.rings.begin(), face.rings.end(), [](const auto& r) { return r.size() < 3; }),
+      face.rings.erase(std::remove_if(face.rings.begin(), face.rings.end(),
+                                      [](const auto& r) { return r.size() < 3; }),
                        face.rings.end());
     }
   }
@@ -402,12 +419,15 @@ class MeshBuilder {
 // side. `mid_u`/`mid_v` are the other sheet heights at u and v: the wall's vertical edges are split
 // there so that walls meeting at a vertex share their edges (no vertical T-junctions). Handles
 // profiles that cross.
-void AddWall(MeshBuilder& b, const Eigen::Vector2d& u, const Eigen::Vector2d& v, double h1u, double h2u, double h1v,
-             double h2v, const std::vector<double>& mid_u, const std::vector<double>& mid_v) {
+void AddWall(MeshBuilder& b, const Eigen::Vector2d& u, const Eigen::Vector2d& v, double h1u,
+             double h2u, double h1v, double h2v, const std::vector<double>& mid_u,
+             const std::vector<double>& mid_v) {
   // A strip between the vertical columns at s and e, facing the right of s -> e.
-  auto strip = [&](const Eigen::Vector2d& s, double s_lo, double s_hi, const std::vector<double>& s_mid,
-                   const Eigen::Vector2d& e, double e_lo, double e_hi, const std::vector<double>& e_mid) {
-    auto column = [&](const Eigen::Vector2d& p, double lo, double hi, const std::vector<double>& mid) {
+  auto strip = [&](const Eigen::Vector2d& s, double s_lo, double s_hi,
+                   const std::vector<double>& s_mid, const Eigen::Vector2d& e, double e_lo,
+                   double e_hi, const std::vector<double>& e_mid) {
+    auto column = [&](const Eigen::Vector2d& p, double lo, double hi,
+                      const std::vector<double>& mid) {
       std::vector<int> ids = {b.Vertex({p.x(), p.y(), lo})};
       for (double h : mid) {
         if (h > lo + 1e-9 && h < hi - 1e-9) ids.push_back(b.Vertex({p.x(), p.y(), h}));
@@ -415,11 +435,13 @@ void AddWall(MeshBuilder& b, const Eigen::Vector2d& u, const Eigen::Vector2d& v,
       if (hi > lo + 1e-12) ids.push_back(b.Vertex({p.x(), p.y(), hi}));
       return ids;
     };
-    const std::vector<int> left = column(s, s_lo, s_hi, s_mid), right = column(e, e_lo, e_hi, e_mid);
+    const std::vector<int> left = column(s, s_lo, s_hi, s_mid),
+                           right = column(e, e_lo, e_hi, e_mid);
     size_t i = 0, j = 0;
     while (i + 1 < left.size() || j + 1 < right.size()) {
       const bool advance_right =
-          i + 1 >= left.size() || (j + 1 < right.size() && b.Z(right[j + 1]) - e_lo <= b.Z(left[i + 1]) - s_lo);
+          i + 1 >= left.size() ||
+          (j + 1 < right.size() && b.Z(right[j + 1]) - e_lo <= b.Z(left[i + 1]) - s_lo);
       if (advance_right) {
         b.Triangle(left[i], right[j], right[j + 1], SurfaceKind::kWall);
         ++j;
@@ -430,8 +452,9 @@ void AddWall(MeshBuilder& b, const Eigen::Vector2d& u, const Eigen::Vector2d& v,
     }
   };
   // Facing the right of p -> q when the first profile is the higher one, else the left.
-  auto wall = [&](const Eigen::Vector2d& p, double p1, double p2, const std::vector<double>& pm, const Eigen::Vector2d& q,
-                  double q1, double q2, const std::vector<double>& qm, bool first_higher) {
+  auto wall = [&](const Eigen::Vector2d& p, double p1, double p2, const std::vector<double>& pm,
+                  const Eigen::Vector2d& q, double q1, double q2, const std::vector<double>& qm,
+                  bool first_higher) {
     if (first_higher) {
       strip(p, p2, p1, pm, q, q2, q1, qm);
     } else {
@@ -455,13 +478,15 @@ void AddWall(MeshBuilder& b, const Eigen::Vector2d& u, const Eigen::Vector2d& v,
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------------
-bool IsClosedOutwardShell(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles) {
+bool IsClosedOutwardShell(const std::vector<Eigen::Vector3d>& vertices,
+                          const std::vector<std::array<int, 3>>& triangles) {
   if (triangles.empty()) return false;
   // Merge vertices by position so that the check does not depend on the mesh's indexing.
   std::map<std::array<int64_t, 3>, int> ids;
   std::vector<int> canonical(vertices.size());
   for (size_t i = 0; i < vertices.size(); ++i) {
-    const std::array<int64_t, 3> key = {std::llround(vertices[i].x() * 1e6), std::llround(vertices[i].y() * 1e6),
+    const std::array<int64_t, 3> key = {std::llround(vertices[i].x() * 1e6),
+                                        std::llround(vertices[i].y() * 1e6),
                                         std::llround(vertices[i].z() * 1e6)};
     canonical[i] = ids.emplace(key, static_cast<int>(ids.size())).first->second;
   }
@@ -507,8 +532,9 @@ double SurfaceAt(const Face& face, const Eigen::Vector2d& p) {
 // Interior points for a terrain-following surface: the median point of each 2 m cell inside the
 // polygon, inserted round by round where the surface so far departs from it by more than the
 // tolerance (the worst per triangle each round).
-std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partition, const PointGrid& grid,
-                                       const HeightSource& source, const Rule& rule) {
+std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partition,
+                                       const PointGrid& grid, const HeightSource& source,
+                                       const Rule& rule) {
   std::vector<int> idx;
   HeightSource inside = source;
   inside.buffer_m = 0;
@@ -517,12 +543,14 @@ std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partit
   const PointCloud& cloud = grid.cloud();
   std::map<std::pair<int64_t, int64_t>, std::vector<int>> cells;
   for (int i : idx) {
-    cells[{static_cast<int64_t>(std::floor(cloud.xyz[i].x() / 2.0)), static_cast<int64_t>(std::floor(cloud.xyz[i].y() / 2.0))}]
+    cells[{static_cast<int64_t>(std::floor(cloud.xyz[i].x() / 2.0)),
+           static_cast<int64_t>(std::floor(cloud.xyz[i].y() / 2.0))}]
         .push_back(i);
   }
   std::vector<Eigen::Vector3d> candidates;
   for (auto& [cell, members] : cells) {
-    std::sort(members.begin(), members.end(), [&](int a, int b) { return cloud.xyz[a].z() < cloud.xyz[b].z(); });
+    std::sort(members.begin(), members.end(),
+              [&](int a, int b) { return cloud.xyz[a].z() < cloud.xyz[b].z(); });
     const Eigen::Vector3d& median = cloud.xyz[members[members.size() / 2]];
     if (DistanceToRings(face.original, median.head<2>()) > 0.1) candidates.push_back(median);
   }
@@ -561,7 +589,8 @@ std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partit
         const double l1 = ((p - a).x() * (cc - a).y() - (p - a).y() * (cc - a).x()) / det;
         const double l2 = ((b - a).x() * (p - a).y() - (b - a).y() * (p - a).x()) / det;
         if (l1 < -1e-9 || l2 < -1e-9 || l1 + l2 > 1 + 1e-9) continue;
-        const double zs = z[tris[t][0]] + l1 * (z[tris[t][1]] - z[tris[t][0]]) + l2 * (z[tris[t][2]] - z[tris[t][0]]);
+        const double zs = z[tris[t][0]] + l1 * (z[tris[t][1]] - z[tris[t][0]]) +
+                          l2 * (z[tris[t][2]] - z[tris[t][0]]);
         const double r = std::abs(candidates[c].z() - zs);
         if (r > worst[t].first) worst[t] = {r, static_cast<int>(c)};
         break;
@@ -599,7 +628,10 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       for (const Rule& r : rules.rules) {
         if (r.name == *ov->second.rule) rule_of[i] = &r;
       }
-      if (!rule_of[i]) report.problems.push_back(fmt::format("feature {}: its override names rule '{}', which the rules lack", f.id, *ov->second.rule));
+      if (!rule_of[i])
+        report.problems.push_back(
+            fmt::format("feature {}: its override names rule '{}', which the rules lack", f.id,
+                        *ov->second.rule));
     }
     if (!rule_of[i]) rule_of[i] = rules.Find(f.label, f.layer, AttributeText(f));
     if (!rule_of[i]) {
@@ -632,9 +664,12 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
         face.rings.emplace_back();
         for (const auto& p : ring) {
           const int v = partition.VertexAt(p);
-          if (face.rings.back().empty() || face.rings.back().back() != v) face.rings.back().push_back(v);
+          if (face.rings.back().empty() || face.rings.back().back() != v)
+            face.rings.back().push_back(v);
         }
-        while (face.rings.back().size() > 1 && face.rings.back().front() == face.rings.back().back()) face.rings.back().pop_back();
+        while (face.rings.back().size() > 1 &&
+               face.rings.back().front() == face.rings.back().back())
+          face.rings.back().pop_back();
       }
       faces.push_back(std::move(face));
     }
@@ -681,8 +716,9 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
         h.source = "fallback 10 m";
       }
       if (h.roof_m < h.base_m + rule->min_building_height_m) {
-        report.problems.push_back(fmt::format("feature {} ({}): roof {:.2f} m is less than {} m above its base {:.2f} m; raised",
-                                              f.id, f.source_id, h.roof_m, rule->min_building_height_m, h.base_m));
+        report.problems.push_back(fmt::format(
+            "feature {} ({}): roof {:.2f} m is less than {} m above its base {:.2f} m; raised",
+            f.id, f.source_id, h.roof_m, rule->min_building_height_m, h.base_m));
         h.roof_m = h.base_m + rule->min_building_height_m;
       }
     } else {
@@ -690,7 +726,8 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
         h.base_m = *ov->height_m;
         h.source = "override";
       } else if (auto g = Evaluate(rule->height, f, all_rings[i], grid)) {
-        h.base_m = g->relative && g->source != "default" ? rules.terrain_default_m + g->value_m : g->value_m;
+        h.base_m = g->relative && g->source != "default" ? rules.terrain_default_m + g->value_m
+                                                         : g->value_m;
         h.source = g->source;
         h.points = g->points;
       } else {
@@ -704,10 +741,12 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     const FeatureHeights& h = fh[face.feature];
     face.flat_m = h.base_m;
     const Rule& rule = *face.rule;
-    const bool overridden = input.overrides.count(features[face.feature].id) && input.overrides.at(features[face.feature].id).height_m;
+    const bool overridden = input.overrides.count(features[face.feature].id) &&
+                            input.overrides.at(features[face.feature].id).height_m;
     const HeightSource* ps = FirstPointsSource(face.building ? rule.base : rule.height);
     const bool follows_points = !face.building && !overridden && ps && h.points;
-    if (follows_points && (rule.surface == SurfaceMode::kTilted || rule.kind == LiftKind::kStairs)) {
+    if (follows_points &&
+        (rule.surface == SurfaceMode::kTilted || rule.kind == LiftKind::kStairs)) {
       std::vector<int> idx;
       HeightsIn(grid, face.original, *ps, &idx);
       face.plane = RobustPlane(grid.cloud(), idx, 0.15);
@@ -715,21 +754,25 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     for (const auto& ring : face.rings) {
       for (int v : ring) {
         double z = face.building ? h.base_m : SurfaceAt(face, partition.vertices[v]);
-        if (follows_points && (rule.surface == SurfaceMode::kVertices || rule.surface == SurfaceMode::kTin)) {
+        if (follows_points &&
+            (rule.surface == SurfaceMode::kVertices || rule.surface == SurfaceMode::kTin)) {
           const Eigen::Vector2d p = partition.vertices[v];
           const double r = rule.vertex_radius_m;
           std::vector<double> near;
           grid.ForEachInBox(p.x() - r, p.y() - r, p.x() + r, p.y() + r, [&](int k) {
-            if (PointPasses(*ps, grid.cloud().classification[k]) && (grid.cloud().xyz[k].head<2>() - p).norm() <= r) {
+            if (PointPasses(*ps, grid.cloud().classification[k]) &&
+                (grid.cloud().xyz[k].head<2>() - p).norm() <= r) {
               near.push_back(grid.cloud().xyz[k].z());
             }
           });
-          if (static_cast<int>(near.size()) >= std::max(3, ps->min_points)) z = Percentile(std::move(near), ps->percentile);
+          if (static_cast<int>(near.size()) >= std::max(3, ps->min_points))
+            z = Percentile(std::move(near), ps->percentile);
         }
         face.height[v] = z;
       }
     }
-    if (follows_points && rule.surface == SurfaceMode::kTin) face.tin_points = TinPoints(face, partition, grid, *ps, rule);
+    if (follows_points && rule.surface == SurfaceMode::kTin)
+      face.tin_points = TinPoints(face, partition, grid, *ps, rule);
   }
 
   // 4. Stitching: at every shared vertex, the heights of the stitched faces that differ by less
@@ -753,7 +796,8 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     std::sort(ground.begin(), ground.end());
     std::vector<std::pair<double, std::vector<int>>> clusters;  // (mean, members)
     for (size_t i = 0; i < ground.size(); ++i) {
-      if (i == 0 || ground[i].first - ground[i - 1].first > rules.stitch_threshold_m) clusters.push_back({0.0, {}});
+      if (i == 0 || ground[i].first - ground[i - 1].first > rules.stitch_threshold_m)
+        clusters.push_back({0.0, {}});
       clusters.back().second.push_back(ground[i].second);
       clusters.back().first += ground[i].first;
     }
@@ -804,6 +848,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       m.height_source = fh[feature].source;
       m.height_points = fh[feature].points;
       m.attributes = f.attributes;
+      m.elevated = !rule_of[feature]->stitch && rule_of[feature]->kind != LiftKind::kBuilding;
       if (rule_of[feature]->kind == LiftKind::kBuilding) {
         m.solid = true;
         m.roof_height_m = fh[feature].roof_m;
@@ -838,12 +883,14 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     try {
       tris = TriangulatePolygon(pts, rings, interior);
     } catch (const Error& e) {
-      report.problems.push_back(fmt::format("feature {} ({} {}): {}", f.id, f.layer, f.source_id, e.what()));
+      report.problems.push_back(
+          fmt::format("feature {} ({} {}): {}", f.id, f.layer, f.source_id, e.what()));
       continue;
     }
     const size_t n_ring = ring_vertex.size();
     auto height_of = [&](int local) {
-      return local < static_cast<int>(n_ring) ? face.final_height.at(ring_vertex[local]) : face.tin_points[local - n_ring].z();
+      return local < static_cast<int>(n_ring) ? face.final_height.at(ring_vertex[local])
+                                              : face.tin_points[local - n_ring].z();
     };
     if (face.building) {
       const double roof = fh[face.feature].roof_m;
@@ -865,7 +912,8 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       }
     } else {
       std::vector<int> ids(pts.size());
-      for (size_t i = 0; i < pts.size(); ++i) ids[i] = b.Vertex({pts[i].x(), pts[i].y(), height_of(static_cast<int>(i))});
+      for (size_t i = 0; i < pts.size(); ++i)
+        ids[i] = b.Vertex({pts[i].x(), pts[i].y(), height_of(static_cast<int>(i))});
       for (const auto& t : tris) b.Triangle(ids[t[0]], ids[t[1]], ids[t[2]], SurfaceKind::kGround);
     }
   }
@@ -882,15 +930,17 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     for (const auto& ring : faces[k].rings) {
       for (size_t i = 0; i < ring.size(); ++i) {
         const int a = ring[i], c = ring[(i + 1) % ring.size()];
-        edges[(static_cast<int64_t>(std::min(a, c)) << 32) | std::max(a, c)].push_back({static_cast<int>(k), a, c});
+        edges[(static_cast<int64_t>(std::min(a, c)) << 32) | std::max(a, c)].push_back(
+            {static_cast<int>(k), a, c});
       }
     }
   }
   for (const auto& [key, uses] : edges) {
     if (uses.size() != 2 || uses[0].face == uses[1].face) {
       if (uses.size() > 2) {
-        report.problems.push_back(fmt::format("{} map polygons share the edge at ({:.2f}, {:.2f}): they overlap", uses.size(),
-                                              partition.vertices[uses[0].from].x(), partition.vertices[uses[0].from].y()));
+        report.problems.push_back(fmt::format(
+            "{} map polygons share the edge at ({:.2f}, {:.2f}): they overlap", uses.size(),
+            partition.vertices[uses[0].from].x(), partition.vertices[uses[0].from].y()));
       }
       continue;
     }
@@ -919,7 +969,8 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       std::sort(hs.begin(), hs.end());
       return hs;
     };
-    AddWall(b, partition.vertices[u], partition.vertices[v], h1u, h2u, h1v, h2v, sheet_heights(u), sheet_heights(v));
+    AddWall(b, partition.vertices[u], partition.vertices[v], h1u, h2u, h1v, h2v, sheet_heights(u),
+            sheet_heights(v));
     report.walls += static_cast<int64_t>(mesh.triangles.size() - before);
   }
 
@@ -932,7 +983,8 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       ++report.closed_solids;
     } else {
       ++report.open_solids;
-      report.problems.push_back(fmt::format("feature {} ({}): its solid is not closed", mesh.feature_id, mesh.source_id));
+      report.problems.push_back(
+          fmt::format("feature {} ({}): its solid is not closed", mesh.feature_id, mesh.source_id));
     }
   }
   // Cracks: boundary edges of the ground sheet (ground faces, their walls, building floors) whose
@@ -940,7 +992,8 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
   {
     std::map<std::array<int64_t, 3>, int> ids;
     auto id_of = [&](const Eigen::Vector3d& p) {
-      const std::array<int64_t, 3> k = {std::llround(p.x() * 1e6), std::llround(p.y() * 1e6), std::llround(p.z() * 1e6)};
+      const std::array<int64_t, 3> k = {std::llround(p.x() * 1e6), std::llround(p.y() * 1e6),
+                                        std::llround(p.z() * 1e6)};
       return ids.emplace(k, static_cast<int>(ids.size())).first->second;
     };
     std::map<std::pair<int, int>, int> use;
@@ -960,21 +1013,24 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
           if (static_cast<int>(pos.size()) <= vid[c]) pos.resize(vid[c] + 1);
           pos[vid[c]] = mesh.vertices[mesh.triangles[t][c]];
         }
-        for (int c = 0; c < 3; ++c) ++use[{std::min(vid[c], vid[(c + 1) % 3]), std::max(vid[c], vid[(c + 1) % 3])}];
+        for (int c = 0; c < 3; ++c)
+          ++use[{std::min(vid[c], vid[(c + 1) % 3]), std::max(vid[c], vid[(c + 1) % 3])}];
       }
     }
     std::map<std::array<int64_t, 4>, int> plan;
     for (const auto& [e, n] : use) {
       if (n != 1) continue;
       auto a = pos[e.first].head<2>(), c = pos[e.second].head<2>();
-      std::array<int64_t, 4> k = {std::llround(a.x() * 1e6), std::llround(a.y() * 1e6), std::llround(c.x() * 1e6), std::llround(c.y() * 1e6)};
+      std::array<int64_t, 4> k = {std::llround(a.x() * 1e6), std::llround(a.y() * 1e6),
+                                  std::llround(c.x() * 1e6), std::llround(c.y() * 1e6)};
       if (std::make_pair(k[0], k[1]) > std::make_pair(k[2], k[3])) k = {k[2], k[3], k[0], k[1]};
       ++plan[k];
     }
     for (const auto& [k, n] : plan) {
       if (n <= 1) continue;
       report.crack_edges += n;
-      spdlog::debug("crack: {} boundary edges at ({:.3f}, {:.3f}) - ({:.3f}, {:.3f})", n, k[0] * 1e-6, k[1] * 1e-6, k[2] * 1e-6, k[3] * 1e-6);
+      spdlog::debug("crack: {} boundary edges at ({:.3f}, {:.3f}) - ({:.3f}, {:.3f})", n,
+                    k[0] * 1e-6, k[1] * 1e-6, k[2] * 1e-6, k[3] * 1e-6);
     }
   }
   return model;

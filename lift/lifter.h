@@ -27,14 +27,14 @@ struct LiftFeature {
   std::string layer;
   std::string label;
   nlohmann::json attributes = nlohmann::json::object();
-  std::optional<double> height_m;  // ingest --height-field
+  std::optional<double> height_m;   // ingest --height-field
   std::vector<PolygonRings> parts;  // local frame
 };
 
 // A manual correction (geolift lift set): wins over every rule.
 struct LiftOverride {
-  std::optional<double> height_m;  // buildings: roof above the base; ground: the surface height
-  std::optional<double> base_m;    // buildings: the base (absolute)
+  std::optional<double> height_m;   // buildings: roof above the base; ground: the surface height
+  std::optional<double> base_m;     // buildings: the base (absolute)
   std::optional<std::string> rule;  // lift with this rule instead
 };
 
@@ -65,7 +65,8 @@ struct LiftReport {
   std::vector<std::string> problems;  // per-feature issues that did not stop the lift
 };
 
-// Lifts every feature a rule matches. The origin of the local frame is the caller's (the project's).
+// Lifts every feature a rule matches. The origin of the local frame is the caller's (the
+// project's).
 LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report);
 
 // The closedness check used for the report: every undirected edge used by exactly two triangles,

@@ -1,11 +1,11 @@
-// The lifter on hand-built maps with exact answers: building solids (closed, outward, right volume),
-// heights from attributes and points, stitching, walls at jumps, T-junctions, ramps, TINs, overrides.
+// The lifter on hand-built maps with exact answers: building solids (closed, outward, right
+// volume), heights from attributes and points, stitching, walls at jumps, T-junctions, ramps, TINs,
+// overrides.
 #include "lift/lifter.h"
 
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-
 #include <map>
 #include <random>
 
@@ -18,7 +18,8 @@ PolygonRings Rect(double x0, double y0, double x1, double y1) {
   return {{{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}}};
 }
 
-LiftFeature Feature(int64_t id, const std::string& label, std::vector<PolygonRings> parts, nlohmann::json attrs = nlohmann::json::object()) {
+LiftFeature Feature(int64_t id, const std::string& label, std::vector<PolygonRings> parts,
+                    nlohmann::json attrs = nlohmann::json::object()) {
   LiftFeature f;
   f.id = id;
   f.source_id = std::to_string(id);
@@ -58,7 +59,8 @@ rules:
 
 double MeshVolume(const FeatureMesh& m) {
   double v6 = 0;
-  for (const auto& t : m.triangles) v6 += m.vertices[t[0]].dot(m.vertices[t[1]].cross(m.vertices[t[2]]));
+  for (const auto& t : m.triangles)
+    v6 += m.vertices[t[0]].dot(m.vertices[t[1]].cross(m.vertices[t[2]]));
   return v6 / 6;
 }
 
@@ -69,8 +71,8 @@ const FeatureMesh& MeshOf(const LiftedModel& model, int64_t id) {
   throw std::runtime_error("no mesh for feature " + std::to_string(id));
 }
 
-void AddPoints(PointCloud& cloud, double x0, double y0, double x1, double y1, double step, int16_t cls,
-               const std::function<double(double, double)>& z) {
+void AddPoints(PointCloud& cloud, double x0, double y0, double x1, double y1, double step,
+               int16_t cls, const std::function<double(double, double)>& z) {
   for (double x = x0 + step / 2; x < x1; x += step) {
     for (double y = y0 + step / 2; y < y1; y += step) {
       cloud.xyz.emplace_back(x, y, z(x, y));
@@ -79,13 +81,16 @@ void AddPoints(PointCloud& cloud, double x0, double y0, double x1, double y1, do
   }
 }
 
-// Counts the edges of the ground sheet (every non-solid triangle plus building floors) that only one
-// triangle uses and that lie inside the map (not on its outer boundary): an independent crack count.
+// Counts the edges of the ground sheet (every non-solid triangle plus building floors) that only
+// one triangle uses and that lie inside the map (not on its outer boundary): an independent crack
+// count.
 int OpenInnerEdges(const LiftedModel& model, double x0, double y0, double x1, double y1) {
   std::map<std::array<int64_t, 3>, int> ids;
   auto id = [&](const Eigen::Vector3d& p) {
-    return ids.emplace(std::array<int64_t, 3>{std::llround(p.x() * 1e6), std::llround(p.y() * 1e6), std::llround(p.z() * 1e6)},
-                       static_cast<int>(ids.size()))
+    return ids
+        .emplace(std::array<int64_t, 3>{std::llround(p.x() * 1e6), std::llround(p.y() * 1e6),
+                                        std::llround(p.z() * 1e6)},
+                 static_cast<int>(ids.size()))
         .first->second;
   };
   std::map<std::pair<int, int>, int> use;
@@ -98,7 +103,8 @@ int OpenInnerEdges(const LiftedModel& model, double x0, double y0, double x1, do
         v[c] = id(m.vertices[m.triangles[t][c]]);
         pos[v[c]] = m.vertices[m.triangles[t][c]];
       }
-      for (int c = 0; c < 3; ++c) ++use[{std::min(v[c], v[(c + 1) % 3]), std::max(v[c], v[(c + 1) % 3])}];
+      for (int c = 0; c < 3; ++c)
+        ++use[{std::min(v[c], v[(c + 1) % 3]), std::max(v[c], v[(c + 1) % 3])}];
     }
   }
   int open = 0;
@@ -106,8 +112,10 @@ int OpenInnerEdges(const LiftedModel& model, double x0, double y0, double x1, do
     if (n != 1) continue;
     const Eigen::Vector2d a = pos[e.first].head<2>(), b = pos[e.second].head<2>();
     auto on_outer = [&](const Eigen::Vector2d& p, const Eigen::Vector2d& q) {
-      return (std::abs(p.x() - x0) < 1e-9 && std::abs(q.x() - x0) < 1e-9) || (std::abs(p.x() - x1) < 1e-9 && std::abs(q.x() - x1) < 1e-9) ||
-             (std::abs(p.y() - y0) < 1e-9 && std::abs(q.y() - y0) < 1e-9) || (std::abs(p.y() - y1) < 1e-9 && std::abs(q.y() - y1) < 1e-9);
+      return (std::abs(p.x() - x0) < 1e-9 && std::abs(q.x() - x0) < 1e-9) ||
+             (std::abs(p.x() - x1) < 1e-9 && std::abs(q.x() - x1) < 1e-9) ||
+             (std::abs(p.y() - y0) < 1e-9 && std::abs(q.y() - y0) < 1e-9) ||
+             (std::abs(p.y() - y1) < 1e-9 && std::abs(q.y() - y1) < 1e-9);
     };
     if (!on_outer(a, b)) ++open;
   }
@@ -141,8 +149,10 @@ TEST(Lifter, BuildingFromItsHeightFieldIsAClosedPrism) {
 
 TEST(Lifter, CourtyardAndLShapeStayClosedWithTheirHoles) {
   LiftInput in;
-  // An L: 20 x 20 minus the 10 x 10 top-right quarter, and a 30 x 30 block with a 10 x 10 courtyard.
-  in.features.push_back(Feature(1, "building", {{{{0, 0}, {20, 0}, {20, 10}, {10, 10}, {10, 20}, {0, 20}}}}));
+  // An L: 20 x 20 minus the 10 x 10 top-right quarter, and a 30 x 30 block with a 10 x 10
+  // courtyard.
+  in.features.push_back(
+      Feature(1, "building", {{{{0, 0}, {20, 0}, {20, 10}, {10, 10}, {10, 20}, {0, 20}}}}));
   PolygonRings court = Rect(40, 0, 70, 30);
   court.push_back({{50, 10}, {50, 20}, {60, 20}, {60, 10}});
   in.features.push_back(Feature(2, "building", {court}));
@@ -158,7 +168,8 @@ TEST(Lifter, RoofAndBaseFromLidarPoints) {
   LiftInput in;
   in.features.push_back(Feature(1, "building", {Rect(0, 0, 10, 10)}));
   // Roof points at 15.3 (class 6) with a few chimney outliers; ground (class 2) around at 0.2.
-  AddPoints(in.points, 0, 0, 10, 10, 0.5, 6, [](double x, double y) { return (x < 1 && y < 1) ? 18.0 : 15.3; });
+  AddPoints(in.points, 0, 0, 10, 10, 0.5, 6,
+            [](double x, double y) { return (x < 1 && y < 1) ? 18.0 : 15.3; });
   AddPoints(in.points, -3, -3, 13, 13, 0.5, 2, [](double, double) { return 0.2; });
   LiftReport report;
   const LiftedModel model = Lift(in, SimpleRules(), report);
@@ -178,7 +189,8 @@ TEST(Lifter, SmallJumpsAreStitchedLargeOnesGetWalls) {
     LiftReport report;
     const LiftedModel model = Lift(in, SimpleRules(), report);
     EXPECT_EQ(report.crack_edges, 0) << jump;
-    EXPECT_EQ(OpenInnerEdges(model, 0, 0, 20, 10), 0) << "jump " << jump << ": the sheet is watertight";
+    EXPECT_EQ(OpenInnerEdges(model, 0, 0, 20, 10), 0)
+        << "jump " << jump << ": the sheet is watertight";
     if (jump < 0.5) {
       EXPECT_EQ(report.walls, 0);
       // Shared vertices take one height: the mean.
@@ -195,7 +207,8 @@ TEST(Lifter, SmallJumpsAreStitchedLargeOnesGetWalls) {
         if (higher.kinds[t] != SurfaceKind::kWall) continue;
         ++walls;
         const auto& tri = higher.triangles[t];
-        const Eigen::Vector3d n = (higher.vertices[tri[1]] - higher.vertices[tri[0]]).cross(higher.vertices[tri[2]] - higher.vertices[tri[0]]);
+        const Eigen::Vector3d n = (higher.vertices[tri[1]] - higher.vertices[tri[0]])
+                                      .cross(higher.vertices[tri[2]] - higher.vertices[tri[0]]);
         EXPECT_LT(n.x(), 0) << "the wall faces the lower surface (west)";
         EXPECT_NEAR(n.z(), 0, 1e-9);
       }
@@ -212,7 +225,8 @@ TEST(Lifter, TJunctionsAreSplitSoNeighboursMeetEdgeToEdge) {
   LiftReport report;
   const LiftedModel model = Lift(in, SimpleRules(), report);
   bool has_split = false;
-  for (const auto& v : MeshOf(model, 1).vertices) has_split |= (v.head<2>() - Eigen::Vector2d(10, 5)).norm() < 1e-9;
+  for (const auto& v : MeshOf(model, 1).vertices)
+    has_split |= (v.head<2>() - Eigen::Vector2d(10, 5)).norm() < 1e-9;
   EXPECT_TRUE(has_split) << "the square's east edge got the neighbours' vertex";
   EXPECT_EQ(OpenInnerEdges(model, 0, 0, 20, 10), 0);
   EXPECT_EQ(report.crack_edges, 0);
@@ -232,7 +246,8 @@ TEST(Lifter, BuildingBaseIsStitchedToTheGroundAroundIt) {
   EXPECT_TRUE(IsClosedOutwardShell(b.vertices, b.triangles));
   for (size_t t = 0; t < b.triangles.size(); ++t) {
     if (b.kinds[t] != SurfaceKind::kFloor) continue;
-    for (int k : b.triangles[t]) EXPECT_NEAR(b.vertices[k].z(), 0.35, 1e-12) << "the base follows the ground";
+    for (int k : b.triangles[t])
+      EXPECT_NEAR(b.vertices[k].z(), 0.35, 1e-12) << "the base follows the ground";
   }
   EXPECT_EQ(OpenInnerEdges(model, 0, 0, 20, 20), 0);
   // With a large jump the ground closes the gap with a wall instead.
@@ -254,7 +269,9 @@ TEST(Lifter, TiltedSurfacesFollowARamp) {
 TEST(Lifter, TinSurfacesFollowTheTerrainWithinTheTolerance) {
   LiftInput in;
   in.features.push_back(Feature(1, "plants", {Rect(0, 0, 40, 40)}));
-  auto terrain = [](double x, double y) { return 0.5 * std::exp(-((x - 20) * (x - 20) + (y - 20) * (y - 20)) / 50.0); };
+  auto terrain = [](double x, double y) {
+    return 0.5 * std::exp(-((x - 20) * (x - 20) + (y - 20) * (y - 20)) / 50.0);
+  };
   AddPoints(in.points, 0, 0, 40, 40, 0.5, 2, terrain);
   LiftReport report;
   const LiftedModel flat_model = Lift(in, SimpleRules("flat"), report);
@@ -270,7 +287,8 @@ TEST(Lifter, TinSurfacesFollowTheTerrainWithinTheTolerance) {
           const double l1 = ((x - a.x()) * (c - a).y() - (y - a.y()) * (c - a).x()) / det;
           const double l2 = ((b - a).x() * (y - a.y()) - (b - a).y() * (x - a.x())) / det;
           if (l1 < -1e-12 || l2 < -1e-12 || l1 + l2 > 1 + 1e-12) continue;
-          w = std::max(w, std::abs(a.z() + l1 * (b.z() - a.z()) + l2 * (c.z() - a.z()) - terrain(x, y)));
+          w = std::max(
+              w, std::abs(a.z() + l1 * (b.z() - a.z()) + l2 * (c.z() - a.z()) - terrain(x, y)));
           break;
         }
       }
@@ -301,9 +319,13 @@ TEST(Rules, DefaultRulesParseAndMatchTheBgt) {
   const Rules rules = DefaultRules();
   ASSERT_NE(rules.Find("building", "buildingpart", {}), nullptr);
   EXPECT_EQ(rules.Find("building", "buildingpart", {})->name, "buildings");
-  EXPECT_EQ(rules.Find("pavement", "bridgeconstructionelement", {{"relatievehoogteligging", "1"}})->name, "elevated");
-  EXPECT_EQ(rules.Find("pavement", "trafficarea", {{"function", "voetpad op trap"}})->name, "stairs");
-  EXPECT_EQ(rules.Find("pavement", "trafficarea", {{"function", "rijbaan lokale weg"}})->name, "pavement");
+  EXPECT_EQ(
+      rules.Find("pavement", "bridgeconstructionelement", {{"relatievehoogteligging", "1"}})->name,
+      "elevated");
+  EXPECT_EQ(rules.Find("pavement", "trafficarea", {{"function", "voetpad op trap"}})->name,
+            "stairs");
+  EXPECT_EQ(rules.Find("pavement", "trafficarea", {{"function", "rijbaan lokale weg"}})->name,
+            "pavement");
   EXPECT_EQ(rules.Find("water", "waterdeel", {})->name, "water");
   EXPECT_EQ(rules.Find("dirt", "x", {})->name, "other");
   EXPECT_NE(DefaultRulesYaml().find("stitch_threshold_m"), std::string::npos);
@@ -318,14 +340,28 @@ TEST(Rules, MistakesAreErrorsWithTheLine) {
     }
     return std::string();
   };
-  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    colour: red\n").find("r.yaml:4: unknown key 'colour'"), std::string::npos)
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    colour: red\n")
+                .find("r.yaml:4: unknown key 'colour'"),
+            std::string::npos)
       << error("rules:\n  - name: a\n    lift: ground\n    colour: red\n");
-  EXPECT_NE(error("stich_threshold_m: 1\nrules: []\n").find("unknown key 'stich_threshold_m'"), std::string::npos);
-  EXPECT_NE(error("rules:\n  - name: a\n    lift: tower\n").find("lift must be building, ground, stairs or skip"), std::string::npos);
-  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    roof: []\n").find("'roof' does not apply"), std::string::npos);
-  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    height: [{points: {percentile: 120}}]\n").find("0..100"), std::string::npos);
-  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    height: [{magic: 1}]\n").find("unknown height source"), std::string::npos);
-  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n  - name: a\n    lift: ground\n").find("two rules are named 'a'"), std::string::npos);
+  EXPECT_NE(error("stich_threshold_m: 1\nrules: []\n").find("unknown key 'stich_threshold_m'"),
+            std::string::npos);
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: tower\n")
+                .find("lift must be building, ground, stairs or skip"),
+            std::string::npos);
+  EXPECT_NE(
+      error("rules:\n  - name: a\n    lift: ground\n    roof: []\n").find("'roof' does not apply"),
+      std::string::npos);
+  EXPECT_NE(
+      error("rules:\n  - name: a\n    lift: ground\n    height: [{points: {percentile: 120}}]\n")
+          .find("0..100"),
+      std::string::npos);
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n    height: [{magic: 1}]\n")
+                .find("unknown height source"),
+            std::string::npos);
+  EXPECT_NE(error("rules:\n  - name: a\n    lift: ground\n  - name: a\n    lift: ground\n")
+                .find("two rules are named 'a'"),
+            std::string::npos);
   EXPECT_NE(error("rules: [\n").find("not valid YAML"), std::string::npos);
 }
 

@@ -8,12 +8,18 @@ namespace geolift::lift {
 
 const char* SurfaceKindName(SurfaceKind kind) {
   switch (kind) {
-    case SurfaceKind::kGround: return "ground";
-    case SurfaceKind::kRoof: return "roof";
-    case SurfaceKind::kWall: return "wall";
-    case SurfaceKind::kFloor: return "floor";
-    case SurfaceKind::kRiser: return "riser";
-    case SurfaceKind::kTread: return "tread";
+    case SurfaceKind::kGround:
+      return "ground";
+    case SurfaceKind::kRoof:
+      return "roof";
+    case SurfaceKind::kWall:
+      return "wall";
+    case SurfaceKind::kFloor:
+      return "floor";
+    case SurfaceKind::kRiser:
+      return "riser";
+    case SurfaceKind::kTread:
+      return "tread";
   }
   return "?";
 }

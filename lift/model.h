@@ -36,10 +36,13 @@ struct FeatureMesh {
   std::string height_source;
   std::optional<int64_t> height_points;
   std::optional<double> roof_height_m;  // buildings: the roof (absolute height, map frame)
-  std::optional<double> base_height_m;  // buildings: the base; ground: the surface height at its centre
+  std::optional<double>
+      base_height_m;  // buildings: the base; ground: the surface height at its centre
   // True for a building: the triangles form one closed shell, consistently oriented outward.
   bool solid = false;
-  std::vector<Eigen::Vector3d> vertices;     // local frame
+  // A surface lifted on its own above the ground (a bridge deck), not stitched into the ground.
+  bool elevated = false;
+  std::vector<Eigen::Vector3d> vertices;      // local frame
   std::vector<std::array<int, 3>> triangles;  // counter-clockwise seen from outside (or above)
   std::vector<SurfaceKind> kinds;             // one per triangle
   nlohmann::json attributes = nlohmann::json::object();  // the feature's source attributes

@@ -25,7 +25,8 @@ class Parser {
     return mark.line >= 0 ? fmt::format("{}:{}", where_, mark.line + 1) : where_;
   }
 
-  void Keys(const YAML::Node& map, std::initializer_list<const char*> allowed, const char* what) const {
+  void Keys(const YAML::Node& map, std::initializer_list<const char*> allowed,
+            const char* what) const {
     if (!map.IsMap()) Fail("{}: {} must be a mapping", At(map), what);
     for (const auto& entry : map) {
       const std::string key = entry.first.as<std::string>();
@@ -77,7 +78,8 @@ class Parser {
   }
 
   HeightSource Source(const YAML::Node& node) const {
-    if (!node.IsMap() || node.size() == 0) Fail("{}: a height source is a mapping such as {{default_m: 0}}", At(node));
+    if (!node.IsMap() || node.size() == 0)
+      Fail("{}: a height source is a mapping such as {{default_m: 0}}", At(node));
     HeightSource s;
     if (node["height_field"]) {
       Keys(node, {"height_field"}, "a height_field source");
@@ -88,16 +90,19 @@ class Parser {
       s.attribute = Text(node["attribute"], "attribute");
       if (node["unit"]) {
         const std::string unit = Text(node["unit"], "unit");
-        static const std::map<std::string, double> kUnits = {{"m", 1.0}, {"dm", 0.1}, {"cm", 0.01}, {"mm", 0.001}, {"ft", 0.3048}};
+        static const std::map<std::string, double> kUnits = {
+            {"m", 1.0}, {"dm", 0.1}, {"cm", 0.01}, {"mm", 0.001}, {"ft", 0.3048}};
         auto it = kUnits.find(unit);
-        if (it == kUnits.end()) Fail("{}: unit '{}' is not one of m, dm, cm, mm, ft", At(node["unit"]), unit);
+        if (it == kUnits.end())
+          Fail("{}: unit '{}' is not one of m, dm, cm, mm, ft", At(node["unit"]), unit);
         s.unit_m = it->second;
       }
     } else if (node["levels"]) {
       Keys(node, {"levels", "level_height_m"}, "a levels source");
       s.kind = HeightSource::Kind::kLevels;
       s.attribute = Text(node["levels"], "levels");
-      if (node["level_height_m"]) s.level_height_m = Number(node["level_height_m"], "level_height_m");
+      if (node["level_height_m"])
+        s.level_height_m = Number(node["level_height_m"], "level_height_m");
       if (!(s.level_height_m > 0)) Fail("{}: level_height_m must be positive", At(node));
     } else if (node["points"]) {
       Keys(node, {"points"}, "a points source");
@@ -105,13 +110,15 @@ class Parser {
       Keys(p, {"percentile", "buffer_m", "min_points", "classes", "cloud"}, "points");
       s.kind = HeightSource::Kind::kPoints;
       if (p["percentile"]) s.percentile = Number(p["percentile"], "percentile");
-      if (!(s.percentile >= 0 && s.percentile <= 100)) Fail("{}: percentile must be within 0..100", At(p));
+      if (!(s.percentile >= 0 && s.percentile <= 100))
+        Fail("{}: percentile must be within 0..100", At(p));
       if (p["buffer_m"]) s.buffer_m = Number(p["buffer_m"], "buffer_m");
       if (s.buffer_m < 0) Fail("{}: buffer_m must not be negative", At(p));
       if (p["min_points"]) s.min_points = Integer(p["min_points"], "min_points");
       if (s.min_points < 1) Fail("{}: min_points must be at least 1", At(p));
       if (p["classes"]) {
-        if (!p["classes"].IsSequence()) Fail("{}: classes must be a list of LAS classes", At(p["classes"]));
+        if (!p["classes"].IsSequence())
+          Fail("{}: classes must be a list of LAS classes", At(p["classes"]));
         for (const auto& c : p["classes"]) {
           const int v = Integer(c, "a LAS class");
           if (v < 0 || v > 255) Fail("{}: LAS classes are 0..255", At(c));
@@ -120,17 +127,22 @@ class Parser {
       }
       if (p["cloud"]) {
         const std::string cloud = Text(p["cloud"], "cloud");
-        if (cloud == "any") s.cloud = HeightSource::Cloud::kAny;
-        else if (cloud == "classified") s.cloud = HeightSource::Cloud::kClassified;
-        else if (cloud == "unclassified") s.cloud = HeightSource::Cloud::kUnclassified;
-        else Fail("{}: cloud must be any, classified or unclassified", At(p["cloud"]));
+        if (cloud == "any")
+          s.cloud = HeightSource::Cloud::kAny;
+        else if (cloud == "classified")
+          s.cloud = HeightSource::Cloud::kClassified;
+        else if (cloud == "unclassified")
+          s.cloud = HeightSource::Cloud::kUnclassified;
+        else
+          Fail("{}: cloud must be any, classified or unclassified", At(p["cloud"]));
       }
     } else if (node["default_m"]) {
       Keys(node, {"default_m"}, "a default source");
       s.kind = HeightSource::Kind::kDefault;
       s.value_m = Number(node["default_m"], "default_m");
     } else {
-      Fail("{}: unknown height source (use height_field, attribute, levels, points or default_m)", At(node));
+      Fail("{}: unknown height source (use height_field, attribute, levels, points or default_m)",
+           At(node));
     }
     return s;
   }
@@ -143,8 +155,9 @@ class Parser {
   }
 
   Rule ParseRule(const YAML::Node& node) const {
-    Keys(node, {"name", "match", "lift", "roof", "base", "height", "surface", "vertex_radius_m", "tin_tolerance_m",
-                "max_tin_points", "stitch", "rise_m", "min_building_height_m"},
+    Keys(node,
+         {"name", "match", "lift", "roof", "base", "height", "surface", "vertex_radius_m",
+          "tin_tolerance_m", "max_tin_points", "stitch", "rise_m", "min_building_height_m"},
          "a rule");
     Rule r;
     if (!node["name"]) Fail("{}: a rule needs a name", At(node));
@@ -156,20 +169,28 @@ class Parser {
         if (m["labels"]) r.match.labels = TextList(m["labels"], "labels");
         if (m["layers"]) r.match.layers = TextList(m["layers"], "layers");
         if (m["attributes"]) {
-          if (!m["attributes"].IsMap()) Fail("{}: attributes must map names to values", At(m["attributes"]));
+          if (!m["attributes"].IsMap())
+            Fail("{}: attributes must map names to values", At(m["attributes"]));
           for (const auto& entry : m["attributes"]) {
-            r.match.attributes[entry.first.as<std::string>()] = TextList(entry.second, "attribute values");
+            r.match.attributes[entry.first.as<std::string>()] =
+                TextList(entry.second, "attribute values");
           }
         }
       }
     }
-    if (!node["lift"]) Fail("{}: rule '{}' needs `lift: building|ground|stairs|skip`", At(node), r.name);
+    if (!node["lift"])
+      Fail("{}: rule '{}' needs `lift: building|ground|stairs|skip`", At(node), r.name);
     const std::string kind = Text(node["lift"], "lift");
-    if (kind == "building") r.kind = LiftKind::kBuilding;
-    else if (kind == "ground") r.kind = LiftKind::kGround;
-    else if (kind == "stairs") r.kind = LiftKind::kStairs;
-    else if (kind == "skip") r.kind = LiftKind::kSkip;
-    else Fail("{}: lift must be building, ground, stairs or skip, not '{}'", At(node["lift"]), kind);
+    if (kind == "building")
+      r.kind = LiftKind::kBuilding;
+    else if (kind == "ground")
+      r.kind = LiftKind::kGround;
+    else if (kind == "stairs")
+      r.kind = LiftKind::kStairs;
+    else if (kind == "skip")
+      r.kind = LiftKind::kSkip;
+    else
+      Fail("{}: lift must be building, ground, stairs or skip, not '{}'", At(node["lift"]), kind);
     auto only_for = [&](const char* key, std::initializer_list<LiftKind> kinds) {
       if (node[key] && std::find(kinds.begin(), kinds.end(), r.kind) == kinds.end()) {
         Fail("{}: '{}' does not apply to a rule with lift: {}", At(node[key]), key, kind);
@@ -186,20 +207,30 @@ class Parser {
     if (node["height"]) r.height = Sources(node["height"], "height");
     if (node["surface"]) {
       const std::string mode = Text(node["surface"], "surface");
-      if (mode == "flat") r.surface = SurfaceMode::kFlat;
-      else if (mode == "tilted") r.surface = SurfaceMode::kTilted;
-      else if (mode == "vertices") r.surface = SurfaceMode::kVertices;
-      else if (mode == "tin") r.surface = SurfaceMode::kTin;
-      else Fail("{}: surface must be flat, tilted, vertices or tin, not '{}'", At(node["surface"]), mode);
+      if (mode == "flat")
+        r.surface = SurfaceMode::kFlat;
+      else if (mode == "tilted")
+        r.surface = SurfaceMode::kTilted;
+      else if (mode == "vertices")
+        r.surface = SurfaceMode::kVertices;
+      else if (mode == "tin")
+        r.surface = SurfaceMode::kTin;
+      else
+        Fail("{}: surface must be flat, tilted, vertices or tin, not '{}'", At(node["surface"]),
+             mode);
     }
-    if (node["vertex_radius_m"]) r.vertex_radius_m = Number(node["vertex_radius_m"], "vertex_radius_m");
-    if (node["tin_tolerance_m"]) r.tin_tolerance_m = Number(node["tin_tolerance_m"], "tin_tolerance_m");
-    if (node["max_tin_points"]) r.max_tin_points = Integer(node["max_tin_points"], "max_tin_points");
+    if (node["vertex_radius_m"])
+      r.vertex_radius_m = Number(node["vertex_radius_m"], "vertex_radius_m");
+    if (node["tin_tolerance_m"])
+      r.tin_tolerance_m = Number(node["tin_tolerance_m"], "tin_tolerance_m");
+    if (node["max_tin_points"])
+      r.max_tin_points = Integer(node["max_tin_points"], "max_tin_points");
     if (node["stitch"]) r.stitch = Bool(node["stitch"], "stitch");
     if (node["rise_m"]) r.rise_m = Number(node["rise_m"], "rise_m");
-    if (node["min_building_height_m"]) r.min_building_height_m = Number(node["min_building_height_m"], "min_building_height_m");
-    if (!(r.vertex_radius_m > 0) || !(r.tin_tolerance_m > 0) || r.max_tin_points < 0 || !(r.rise_m > 0) ||
-        !(r.min_building_height_m >= 0)) {
+    if (node["min_building_height_m"])
+      r.min_building_height_m = Number(node["min_building_height_m"], "min_building_height_m");
+    if (!(r.vertex_radius_m > 0) || !(r.tin_tolerance_m > 0) || r.max_tin_points < 0 ||
+        !(r.rise_m > 0) || !(r.min_building_height_m >= 0)) {
       Fail("{}: rule '{}': radii, tolerances and the step rise must be positive", At(node), r.name);
     }
     return r;
@@ -243,20 +274,26 @@ Rules ParseRules(const std::string& yaml, const std::string& where) {
   }
   Parser p(where);
   if (!root.IsMap()) Fail("{}: the rules file must be a mapping with a `rules:` list", where);
-  p.Keys(root, {"stitch_threshold_m", "terrain_default_m", "point_sources", "rules"}, "the rules file");
+  p.Keys(root, {"stitch_threshold_m", "terrain_default_m", "point_sources", "rules"},
+         "the rules file");
   Rules out;
   out.source = where;
-  if (root["stitch_threshold_m"]) out.stitch_threshold_m = p.Number(root["stitch_threshold_m"], "stitch_threshold_m");
+  if (root["stitch_threshold_m"])
+    out.stitch_threshold_m = p.Number(root["stitch_threshold_m"], "stitch_threshold_m");
   if (!(out.stitch_threshold_m >= 0)) Fail("{}: stitch_threshold_m must not be negative", where);
-  if (root["terrain_default_m"]) out.terrain_default_m = p.Number(root["terrain_default_m"], "terrain_default_m");
+  if (root["terrain_default_m"])
+    out.terrain_default_m = p.Number(root["terrain_default_m"], "terrain_default_m");
   if (root["point_sources"]) {
     const YAML::Node ps = root["point_sources"];
     if (!(ps.IsScalar() && ps.as<std::string>() == "all")) {
-      if (!ps.IsSequence()) Fail("{}: point_sources is `all` or a list of reconstruction names", p.At(ps));
-      for (const auto& item : ps) out.point_sources.push_back(p.Text(item, "a reconstruction name"));
+      if (!ps.IsSequence())
+        Fail("{}: point_sources is `all` or a list of reconstruction names", p.At(ps));
+      for (const auto& item : ps)
+        out.point_sources.push_back(p.Text(item, "a reconstruction name"));
     }
   }
-  if (!root["rules"] || !root["rules"].IsSequence()) Fail("{}: the rules file needs a `rules:` list", where);
+  if (!root["rules"] || !root["rules"].IsSequence())
+    Fail("{}: the rules file needs a `rules:` list", where);
   std::set<std::string> names;
   for (const auto& node : root["rules"]) {
     Rule r = p.ParseRule(node);
@@ -283,20 +320,28 @@ Rules DefaultRules() { return ParseRules(DefaultRulesYaml(), "default rules"); }
 
 const char* LiftKindName(LiftKind kind) {
   switch (kind) {
-    case LiftKind::kBuilding: return "building";
-    case LiftKind::kGround: return "ground";
-    case LiftKind::kStairs: return "stairs";
-    case LiftKind::kSkip: return "skip";
+    case LiftKind::kBuilding:
+      return "building";
+    case LiftKind::kGround:
+      return "ground";
+    case LiftKind::kStairs:
+      return "stairs";
+    case LiftKind::kSkip:
+      return "skip";
   }
   return "?";
 }
 
 const char* SurfaceModeName(SurfaceMode mode) {
   switch (mode) {
-    case SurfaceMode::kFlat: return "flat";
-    case SurfaceMode::kTilted: return "tilted";
-    case SurfaceMode::kVertices: return "vertices";
-    case SurfaceMode::kTin: return "tin";
+    case SurfaceMode::kFlat:
+      return "flat";
+    case SurfaceMode::kTilted:
+      return "tilted";
+    case SurfaceMode::kVertices:
+      return "vertices";
+    case SurfaceMode::kTin:
+      return "tin";
   }
   return "?";
 }

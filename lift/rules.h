@@ -28,12 +28,12 @@ struct HeightSource {
   std::vector<int> classes;     // kPoints: LAS classes to use among classified points (empty: all)
   // kPoints: which points: classified (lidar, by `classes`), unclassified (SfM), or both.
   enum class Cloud { kAny, kClassified, kUnclassified } cloud = Cloud::kAny;
-  double value_m = 0.0;         // kDefault
+  double value_m = 0.0;  // kDefault
 };
 
 struct Match {
-  std::vector<std::string> labels;  // any of (empty: any)
-  std::vector<std::string> layers;  // any of (empty: any)
+  std::vector<std::string> labels;                             // any of (empty: any)
+  std::vector<std::string> layers;                             // any of (empty: any)
   std::map<std::string, std::vector<std::string>> attributes;  // each attribute one of its values
 };
 
@@ -42,7 +42,7 @@ enum class SurfaceMode {
   kFlat,      // one height
   kTilted,    // a robust plane through the points (ramps)
   kVertices,  // each vertex at the points around it (radius vertex_radius_m)
-  kTin,       // kVertices plus interior points where the surface departs by more than tin_tolerance_m
+  kTin,  // kVertices plus interior points where the surface departs by more than tin_tolerance_m
 };
 
 struct Rule {

@@ -249,12 +249,16 @@ std::string Connection::CopyOut(const std::string& copy_sql) {
 namespace {
 template <typename T>
 T BigEndian(std::string_view field) {
-  if (field.size() != sizeof(T)) Fail("binary COPY: expected a {}-byte field, got {} bytes", sizeof(T), field.size());
+  if (field.size() != sizeof(T))
+    Fail("binary COPY: expected a {}-byte field, got {} bytes", sizeof(T), field.size());
   T v;
   std::memcpy(&v, field.data(), sizeof(T));
-  if constexpr (sizeof(T) == 2) return std::bit_cast<T>(__builtin_bswap16(std::bit_cast<uint16_t>(v)));
-  if constexpr (sizeof(T) == 4) return std::bit_cast<T>(__builtin_bswap32(std::bit_cast<uint32_t>(v)));
-  if constexpr (sizeof(T) == 8) return std::bit_cast<T>(__builtin_bswap64(std::bit_cast<uint64_t>(v)));
+  if constexpr (sizeof(T) == 2)
+    return std::bit_cast<T>(__builtin_bswap16(std::bit_cast<uint16_t>(v)));
+  if constexpr (sizeof(T) == 4)
+    return std::bit_cast<T>(__builtin_bswap32(std::bit_cast<uint32_t>(v)));
+  if constexpr (sizeof(T) == 8)
+    return std::bit_cast<T>(__builtin_bswap64(std::bit_cast<uint64_t>(v)));
 }
 }  // namespace
 
@@ -263,13 +267,15 @@ int32_t CopyInt32(std::string_view field) { return BigEndian<int32_t>(field); }
 int16_t CopyInt16(std::string_view field) { return BigEndian<int16_t>(field); }
 int64_t CopyInt64(std::string_view field) { return BigEndian<int64_t>(field); }
 
-void ForEachBinaryCopyRow(std::string_view s, const std::function<void(const std::vector<CopyField>&)>& row) {
+void ForEachBinaryCopyRow(std::string_view s,
+                          const std::function<void(const std::vector<CopyField>&)>& row) {
   size_t at = 0;
   auto need = [&](size_t n) {
     if (at + n > s.size()) Fail("binary COPY: the stream ends early at byte {}", at);
   };
   need(19);
-  if (s.substr(0, 11) != std::string_view("PGCOPY\n\377\r\n\0", 11)) Fail("binary COPY: bad signature");
+  if (s.substr(0, 11) != std::string_view("PGCOPY\n\377\r\n\0", 11))
+    Fail("binary COPY: bad signature");
   at = 15;
   const int32_t ext = BigEndian<int32_t>(s.substr(at, 4));
   at += 4;

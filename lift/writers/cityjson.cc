@@ -47,7 +47,11 @@ struct GridHash {
   }
 };
 
-std::string CityObjectType(const std::string& label) {
+std::string CityObjectType(const FeatureMesh& mesh) {
+  // Surfaces lifted above the ground sheet (decks of bridges and overpasses) are bridges, whatever
+  // their label says they carry.
+  if (mesh.elevated && !mesh.solid) return "Bridge";
+  const std::string& label = mesh.label;
   if (label == "building") return "Building";
   if (label == "pavement") return "Road";
   if (label == "plants") return "PlantCover";
@@ -222,7 +226,7 @@ class CityJsonWriter {
   }
 
   json ObjectJson(const FeatureMesh& mesh, const std::string& id) {
-    const std::string type = CityObjectType(mesh.label);
+    const std::string type = CityObjectType(mesh);
     const bool as_solid = mesh.solid && AllowsSolid(type);
     ++report_.objects_by_type[type];
 

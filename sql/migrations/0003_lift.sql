@@ -3,7 +3,8 @@
 
 -- One mesh per lifted feature, replaced atomically by each lift: triangles as a PolyhedralSurface Z
 -- in the project CRS (buildings: one closed shell, outward), and per triangle what it is
--- (triangle_kinds: one byte each, 0 ground, 1 roof, 2 wall, 3 floor, 4 riser, 5 tread).
+-- (triangle_kinds: one byte each, 0 ground, 1 roof, 2 wall, 3 floor, 4 riser, 5 tread). `elevated`
+-- surfaces (bridge decks) stand on their own above the stitched ground.
 CREATE TABLE meshes (
   feature_id bigint PRIMARY KEY REFERENCES features (id) ON DELETE CASCADE,
   label_id smallint NOT NULL REFERENCES labels (id),
@@ -13,6 +14,7 @@ CREATE TABLE meshes (
   roof_height_m double precision,
   base_height_m double precision,
   solid boolean NOT NULL,
+  elevated boolean NOT NULL DEFAULT false,
   triangle_count integer NOT NULL,
   triangle_kinds bytea NOT NULL,
   geom geometry(PolyhedralSurfaceZ) NOT NULL,
