@@ -59,6 +59,9 @@ std::vector<PolygonRings> PartsFromWkb(const std::vector<uint8_t>& wkb,
 PointCloud LoadPoints(sql::Connection& conn, const Rules& rules, const Eigen::Vector3d& origin,
                       std::vector<std::string>& used_sources) {
   PointCloud cloud;
+  sql::Result counts = conn.Exec("SELECT coalesce(sum(point_count), 0) FROM reconstructions");
+  cloud.xyz.reserve(static_cast<size_t>(counts.Int(0, 0)));
+  cloud.classification.reserve(static_cast<size_t>(counts.Int(0, 0)));
   sql::Result recons = conn.Exec(
       "SELECT r.id, r.name, r.crs IS NOT NULL, EXISTS (SELECT 1 FROM alignments a WHERE a.recon_id "
       "= r.id AND "
@@ -80,13 +83,13 @@ PointCloud LoadPoints(sql::Connection& conn, const Rules& rules, const Eigen::Ve
                                       : "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), (-1)::int2 "
                                         "FROM sfm_points WHERE recon_id = " +
                                             id + " AND geom IS NOT NULL";
-    const std::string stream = conn.CopyOut("COPY (" + select + ") TO STDOUT (FORMAT binary)");
-    sql::ForEachBinaryCopyRow(stream, [&](const std::vector<sql::CopyField>& f) {
-      cloud.xyz.emplace_back(sql::CopyFloat8(*f[0]) - origin.x(),
-                             sql::CopyFloat8(*f[1]) - origin.y(),
-                             sql::CopyFloat8(*f[2]) - origin.z());
-      cloud.classification.push_back(sql::CopyInt16(*f[3]));
-    });
+    conn.CopyOutBinaryRows("COPY (" + select + ") TO STDOUT (FORMAT binary)",
+                           [&](const std::vector<sql::CopyField>& f) {
+                             cloud.xyz.emplace_back(sql::CopyFloat8(*f[0]) - origin.x(),
+                                                    sql::CopyFloat8(*f[1]) - origin.y(),
+                                                    sql::CopyFloat8(*f[2]) - origin.z());
+                             cloud.classification.push_back(sql::CopyInt16(*f[3]));
+                           });
   }
   return cloud;
 }
@@ -215,6 +218,8 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
     if (it == key_to_id.end()) continue;  // its feature is not (or no longer) in the project
     input.overrides[it->second] = {o.height_m, o.base_m, o.rule};
   }
+  spdlog::debug("lift: {} features and {} overrides loaded in {:.3f} s", input.features.size(),
+                input.overrides.size(), Since(t0));
   input.points = LoadPoints(conn, request.rules, origin, run.point_sources);
   run.points = static_cast<int64_t>(input.points.xyz.size());
   run.load_s = Since(t0);

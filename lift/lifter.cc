@@ -130,22 +130,87 @@ double DistanceToRings(const PolygonRings& rings, const Eigen::Vector2d& p) {
   return best;
 }
 
+// Point-in-polygon and distance-to-boundary tests against one polygon, with its edges binned by y
+// so that a test looks only at the edges near the point's y (large road polygons have hundreds of
+// edges and thousands of points).
+class PolygonTester {
+ public:
+  explicit PolygonTester(const PolygonRings& rings) {
+    for (const Ring& r : rings) {
+      for (size_t i = 0; i < r.size(); ++i) edges_.push_back({r[i], r[(i + 1) % r.size()]});
+    }
+    if (edges_.empty()) return;
+    y0_ = std::numeric_limits<double>::infinity();
+    double y1 = -y0_;
+    for (const auto& [a, b] : edges_) {
+      y0_ = std::min({y0_, a.y(), b.y()});
+      y1 = std::max({y1, a.y(), b.y()});
+    }
+    bins_.resize(std::clamp<size_t>(edges_.size() / 4, 1, 4096));
+    dy_ = std::max((y1 - y0_) / bins_.size(), 1e-9);
+    for (size_t e = 0; e < edges_.size(); ++e) {
+      const auto& [a, b] = edges_[e];
+      for (int k = Bin(std::min(a.y(), b.y())); k <= Bin(std::max(a.y(), b.y())); ++k)
+        bins_[k].push_back(static_cast<int>(e));
+    }
+  }
+
+  bool Inside(const Eigen::Vector2d& p) const {
+    if (edges_.empty() || p.y() < y0_ || p.y() > y0_ + dy_ * bins_.size()) return false;
+    bool inside = false;
+    for (int e : bins_[Bin(p.y())]) {
+      const auto& [a, b] = edges_[e];
+      if ((a.y() > p.y()) != (b.y() > p.y()) &&
+          p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x()) {
+        inside = !inside;
+      }
+    }
+    return inside;
+  }
+
+  // The distance to the nearest edge, if it is within `limit`.
+  double DistanceWithin(const Eigen::Vector2d& p, double limit) const {
+    double best = std::numeric_limits<double>::infinity();
+    if (edges_.empty()) return best;
+    const int k0 = Bin(p.y() - limit), k1 = Bin(p.y() + limit);
+    for (int k = k0; k <= k1; ++k) {
+      for (int e : bins_[k]) {
+        const auto& [a, b] = edges_[e];
+        const Eigen::Vector2d ab = b - a;
+        const double t =
+            ab.squaredNorm() > 0 ? std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0) : 0.0;
+        best = std::min(best, (a + t * ab - p).norm());
+      }
+    }
+    return best;
+  }
+
+ private:
+  int Bin(double y) const {
+    return std::clamp(static_cast<int>((y - y0_) / dy_), 0, static_cast<int>(bins_.size()) - 1);
+  }
+  std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> edges_;
+  std::vector<std::vector<int>> bins_;
+  double y0_ = 0, dy_ = 1;
+};
+
 // The point heights inside the polygon (grown by `buffer_m`) that the source accepts.
 std::vector<double> HeightsIn(const PointGrid& grid, const PolygonRings& rings,
                               const HeightSource& s, std::vector<int>* indices = nullptr) {
   std::vector<double> z;
   const Box box = BoxOf(rings);
   const PointCloud& cloud = grid.cloud();
-  grid.ForEachInBox(
-      box.min.x() - s.buffer_m, box.min.y() - s.buffer_m, box.max.x() + s.buffer_m,
-      box.max.y() + s.buffer_m, [&](int i) {
-        if (!PointPasses(s, cloud.classification[i])) return;
-        const Eigen::Vector2d p = cloud.xyz[i].head<2>();
-        if (Inside(rings, p) || (s.buffer_m > 0 && DistanceToRings(rings, p) <= s.buffer_m)) {
-          z.push_back(cloud.xyz[i].z());
-          if (indices) indices->push_back(i);
-        }
-      });
+  const PolygonTester tester(rings);
+  grid.ForEachInBox(box.min.x() - s.buffer_m, box.min.y() - s.buffer_m, box.max.x() + s.buffer_m,
+                    box.max.y() + s.buffer_m, [&](int i) {
+                      if (!PointPasses(s, cloud.classification[i])) return;
+                      const Eigen::Vector2d p = cloud.xyz[i].head<2>();
+                      if (tester.Inside(p) ||
+                          (s.buffer_m > 0 && tester.DistanceWithin(p, s.buffer_m) <= s.buffer_m)) {
+                        z.push_back(cloud.xyz[i].z());
+                        if (indices) indices->push_back(i);
+                      }
+                    });
   return z;
 }
 
@@ -566,46 +631,8 @@ std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partit
       z.push_back(face.height.at(v));
     }
   }
-  std::vector<int> chosen;
-  std::vector<bool> used(candidates.size(), false);
-  const size_t boundary = pts.size();
-  for (const auto& c : candidates) {
-    pts.push_back(c.head<2>());
-    z.push_back(c.z());
-  }
-  for (int round = 0; round < 8 && static_cast<int>(chosen.size()) < rule.max_tin_points; ++round) {
-    std::vector<int> interior;
-    for (int c : chosen) interior.push_back(static_cast<int>(boundary) + c);
-    const auto tris = TriangulatePolygon(pts, rings, interior);
-    // The worst candidate of each triangle.
-    std::vector<std::pair<double, int>> worst(tris.size(), {rule.tin_tolerance_m, -1});
-    for (size_t c = 0; c < candidates.size(); ++c) {
-      if (used[c]) continue;
-      const Eigen::Vector2d p = candidates[c].head<2>();
-      for (size_t t = 0; t < tris.size(); ++t) {
-        const Eigen::Vector2d a = pts[tris[t][0]], b = pts[tris[t][1]], cc = pts[tris[t][2]];
-        const double det = (b - a).x() * (cc - a).y() - (b - a).y() * (cc - a).x();
-        if (std::abs(det) < 1e-12) continue;
-        const double l1 = ((p - a).x() * (cc - a).y() - (p - a).y() * (cc - a).x()) / det;
-        const double l2 = ((b - a).x() * (p - a).y() - (b - a).y() * (p - a).x()) / det;
-        if (l1 < -1e-9 || l2 < -1e-9 || l1 + l2 > 1 + 1e-9) continue;
-        const double zs = z[tris[t][0]] + l1 * (z[tris[t][1]] - z[tris[t][0]]) +
-                          l2 * (z[tris[t][2]] - z[tris[t][0]]);
-        const double r = std::abs(candidates[c].z() - zs);
-        if (r > worst[t].first) worst[t] = {r, static_cast<int>(c)};
-        break;
-      }
-    }
-    int added = 0;
-    for (const auto& [r, c] : worst) {
-      if (c >= 0 && !used[c] && static_cast<int>(chosen.size()) < rule.max_tin_points) {
-        used[c] = true;
-        chosen.push_back(c);
-        ++added;
-      }
-    }
-    if (added == 0) break;
-  }
+  const std::vector<int> chosen =
+      RefineTin(pts, z, rings, candidates, rule.tin_tolerance_m, rule.max_tin_points);
   std::vector<Eigen::Vector3d> out;
   for (int c : chosen) out.push_back(candidates[c]);
   return out;

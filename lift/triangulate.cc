@@ -6,6 +6,7 @@
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
 
 #include <list>
+#include <map>
 
 #include "core/error.h"
 
@@ -92,6 +93,77 @@ std::vector<std::array<int, 3>> TriangulatePolygon(const std::vector<Eigen::Vect
     triangles.push_back({f->vertex(0)->info(), f->vertex(1)->info(), f->vertex(2)->info()});
   }
   return triangles;
+}
+
+std::vector<int> RefineTin(const std::vector<Eigen::Vector2d>& ring_points,
+                           const std::vector<double>& z, const std::vector<std::vector<int>>& rings,
+                           const std::vector<Eigen::Vector3d>& candidates, double tolerance_m,
+                           int max_points) {
+  Cdt cdt;
+  std::vector<double> height = z;  // by vertex info: ring points first, then chosen candidates
+  const int n_ring = static_cast<int>(ring_points.size());
+  try {
+    for (const std::vector<int>& ring : rings) {
+      if (ring.size() < 3) continue;
+      std::vector<Cdt::Vertex_handle> handles;
+      for (int index : ring) handles.push_back(Insert(cdt, ring_points, index));
+      for (size_t i = 0; i < handles.size(); ++i) {
+        Cdt::Vertex_handle a = handles[i], b = handles[(i + 1) % handles.size()];
+        if (a != b) cdt.insert_constraint(a, b);
+      }
+    }
+  } catch (const CGAL::Failure_exception& e) {
+    Fail("the polygon's rings cross each other; it cannot be triangulated ({})", e.message());
+  }
+  for (const auto& c : candidates) height.push_back(c.z());
+  std::vector<bool> used(candidates.size(), false);
+  std::vector<int> chosen;
+  Cdt::Face_handle hint;
+  for (int round = 0; round < 12 && static_cast<int>(chosen.size()) < max_points; ++round) {
+    // The worst candidate per triangle of the current surface.
+    std::map<Cdt::Face_handle, std::pair<double, int>> worst;
+    for (size_t c = 0; c < candidates.size(); ++c) {
+      if (used[c]) continue;
+      const Cdt::Point p(candidates[c].x(), candidates[c].y());
+      Cdt::Locate_type type;
+      int li;
+      Cdt::Face_handle f = cdt.locate(p, type, li, hint);
+      if (type == Cdt::OUTSIDE_CONVEX_HULL || type == Cdt::OUTSIDE_AFFINE_HULL ||
+          cdt.is_infinite(f))
+        continue;
+      hint = f;
+      const auto& a = f->vertex(0)->point();
+      const auto& b = f->vertex(1)->point();
+      const auto& q = f->vertex(2)->point();
+      const double det = (b.x() - a.x()) * (q.y() - a.y()) - (b.y() - a.y()) * (q.x() - a.x());
+      if (std::abs(det) < 1e-12) continue;
+      const double l1 =
+          ((p.x() - a.x()) * (q.y() - a.y()) - (p.y() - a.y()) * (q.x() - a.x())) / det;
+      const double l2 =
+          ((b.x() - a.x()) * (p.y() - a.y()) - (b.y() - a.y()) * (p.x() - a.x())) / det;
+      const double za = height[f->vertex(0)->info()], zb = height[f->vertex(1)->info()],
+                   zq = height[f->vertex(2)->info()];
+      const double r = std::abs(candidates[c].z() - (za + l1 * (zb - za) + l2 * (zq - za)));
+      if (r <= tolerance_m) continue;
+      auto [it, fresh] = worst.emplace(f, std::make_pair(r, static_cast<int>(c)));
+      if (!fresh && r > it->second.first) it->second = {r, static_cast<int>(c)};
+    }
+    if (worst.empty()) break;
+    std::vector<int> round_points;
+    for (const auto& [face, best] : worst) round_points.push_back(best.second);
+    std::sort(round_points.begin(), round_points.end());
+    for (int c : round_points) {
+      if (static_cast<int>(chosen.size()) >= max_points) break;
+      used[c] = true;
+      const auto before = cdt.number_of_vertices();
+      Cdt::Vertex_handle v = cdt.insert(Cdt::Point(candidates[c].x(), candidates[c].y()));
+      if (cdt.number_of_vertices() > before) {
+        v->info() = n_ring + c;
+        chosen.push_back(c);
+      }
+    }
+  }
+  return chosen;
 }
 
 }  // namespace geolift::lift

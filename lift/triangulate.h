@@ -17,4 +17,13 @@ std::vector<std::array<int, 3>> TriangulatePolygon(const std::vector<Eigen::Vect
                                                    const std::vector<std::vector<int>>& rings,
                                                    const std::vector<int>& interior = {});
 
+// Chooses interior points for a terrain-following surface: starting from the polygon with heights
+// `z` on its ring points, inserts, round by round, the candidate (x, y, height) of each triangle
+// that departs most from the surface so far, while that departure exceeds `tolerance_m`; at most
+// `max_points`. Returns the indices of the chosen candidates.
+std::vector<int> RefineTin(const std::vector<Eigen::Vector2d>& ring_points,
+                           const std::vector<double>& z, const std::vector<std::vector<int>>& rings,
+                           const std::vector<Eigen::Vector3d>& candidates, double tolerance_m,
+                           int max_points);
+
 }  // namespace geolift::lift

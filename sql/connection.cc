@@ -248,6 +248,75 @@ std::string Connection::CopyOut(const std::string& copy_sql) {
 
 namespace {
 template <typename T>
+T BigEndian(std::string_view field);
+}  // namespace
+
+void Connection::CopyOutBinaryRows(
+    const std::string& copy_sql,
+    const std::function<void(const std::vector<std::optional<std::string_view>>&)>& row) {
+  Result started = Check(PQexec(conn_, copy_sql.c_str()), conn_, copy_sql);
+  (void)started;
+  std::vector<std::optional<std::string_view>> fields;
+  bool first = true;
+  std::string failure;
+  while (true) {
+    char* buffer = nullptr;
+    const int n = PQgetCopyData(conn_, &buffer, 0);
+    if (n == -1) break;
+    if (n == -2) Fail("database: COPY out failed: {}", ConnError(conn_));
+    std::unique_ptr<char, decltype(&PQfreemem)> owned(buffer, &PQfreemem);
+    if (!failure.empty()) continue;  // drain the rest
+    std::string_view m(buffer, static_cast<size_t>(n));
+    // Each message holds one row; the first also carries the file header.
+    if (first) {
+      first = false;
+      if (m.size() < 19 || m.substr(0, 11) != std::string_view("PGCOPY\n\377\r\n\0", 11)) {
+        failure = "binary COPY: bad header";
+        continue;
+      }
+      const int32_t ext = BigEndian<int32_t>(m.substr(15, 4));
+      m.remove_prefix(19 + static_cast<size_t>(std::max(ext, 0)));
+      if (m.empty()) continue;
+    }
+    if (m.size() < 2) {
+      failure = "binary COPY: a short row";
+      continue;
+    }
+    const int16_t count = BigEndian<int16_t>(m.substr(0, 2));
+    if (count == -1) continue;  // the trailer
+    size_t at = 2;
+    fields.clear();
+    for (int16_t i = 0; i < count && failure.empty(); ++i) {
+      if (at + 4 > m.size()) {
+        failure = "binary COPY: a row ends early";
+        break;
+      }
+      const int32_t len = BigEndian<int32_t>(m.substr(at, 4));
+      at += 4;
+      if (len < 0) {
+        fields.emplace_back(std::nullopt);
+        continue;
+      }
+      if (at + static_cast<size_t>(len) > m.size()) {
+        failure = "binary COPY: a field runs past its row";
+        break;
+      }
+      fields.emplace_back(m.substr(at, static_cast<size_t>(len)));
+      at += static_cast<size_t>(len);
+    }
+    if (failure.empty()) row(fields);
+  }
+  std::string error;
+  while (pg_result* raw = PQgetResult(conn_)) {
+    Result r(raw);
+    if (PQresultStatus(raw) != PGRES_COMMAND_OK && error.empty()) error = ResultError(raw, conn_);
+  }
+  if (!error.empty()) Fail("database: {}", error);
+  if (!failure.empty()) Fail("database: {}", failure);
+}
+
+namespace {
+template <typename T>
 T BigEndian(std::string_view field) {
   if (field.size() != sizeof(T))
     Fail("binary COPY: expected a {}-byte field, got {} bytes", sizeof(T), field.size());

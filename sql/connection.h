@@ -93,6 +93,11 @@ class Connection {
   // COPY ... TO STDOUT: the whole output in one string (for binary COPY, read it with
   // ForEachBinaryCopyRow).
   std::string CopyOut(const std::string& copy_sql);
+  // COPY ... TO STDOUT (FORMAT binary), row by row as the server sends them, without holding the
+  // whole stream: `row` gets each row's fields.
+  void CopyOutBinaryRows(
+      const std::string& copy_sql,
+      const std::function<void(const std::vector<std::optional<std::string_view>>&)>& row);
 
   pg_conn* raw() const { return conn_; }
   int ServerVersion() const;

@@ -337,10 +337,27 @@ void EmbeddedCluster::Start(const ClusterStartOptions& options) {
   const std::string server_options =
       fmt::format("-c port={} -c listen_addresses={}", port, tcp ? "localhost" : "''");
   spdlog::debug("starting the database server ({})", data_dir().string());
-  RunResult r =
-      RunProcess({(bin / "pg_ctl").string(), "-D", data_dir().string(), "-l", log_file().string(),
-                  "-w", "-t", std::to_string(options.timeout_s), "-o", server_options, "start"},
-                 run);
+  const std::vector<std::string> start = {(bin / "pg_ctl").string(),
+                                          "-D",
+                                          data_dir().string(),
+                                          "-l",
+                                          log_file().string(),
+                                          "-w",
+                                          "-t",
+                                          std::to_string(options.timeout_s),
+                                          "-o",
+                                          server_options,
+                                          "start"};
+  RunResult r = RunProcess(start, run);
+  if (r.exit_code != 0 && r.output.find("another server might be running") != std::string::npos) {
+    // A server runs but cannot be reached: its socket file was removed under it (a /tmp cleaner,
+    // or the old server of a deleted GEOLIFT_HOME unlinking the same path on exit). Restart it.
+    spdlog::warn("the database server in {} runs but its socket is gone; restarting it",
+                 data_dir().string());
+    RunProcess({(bin / "pg_ctl").string(), "-D", data_dir().string(), "-m", "fast", "-w", "stop"},
+               run);
+    r = RunProcess(start, run);
+  }
   if (r.exit_code != 0 || !Ping()) {
     Fail("the database server in {} did not start: {}\nlast lines of {}:{}", data_dir().string(),
          r.output, log_file().string(), LogTail(log_file()));
