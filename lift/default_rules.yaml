@@ -13,6 +13,8 @@
 #                                  buffer_m, from `cloud`: classified (lidar, filtered by `classes`),
 #                                  unclassified (SfM) or any; fewer than min_points give no value
 #   default_m: X                   a fixed value (buildings: height above the base; ground: absolute)
+#   terrain: {}                    (a building's base only) the ground surfaces around the footprint:
+#                                  each floor vertex at the lowest ground surface meeting it
 #
 # Ground surfaces are `flat`, `tilted` (a robust plane: ramps), `vertices` (each vertex at the median
 # of the points within vertex_radius_m) or `tin` (vertices, plus interior points where the surface
@@ -61,6 +63,7 @@ rules:
       - points: {cloud: unclassified, percentile: 95, buffer_m: 1.0, min_points: 20}
       - default_m: 10.0
     base:
+      - terrain: {}
       - points: {cloud: classified, classes: [2, 9], percentile: 10, buffer_m: 3.0, min_points: 5}
       - points: {cloud: unclassified, percentile: 2, buffer_m: 1.0, min_points: 20}
     min_building_height_m: 1.0

@@ -281,6 +281,8 @@ std::optional<Height> Evaluate(const std::vector<HeightSource>& sources, const L
       }
       case HeightSource::Kind::kDefault:
         return Height{s.value_m, "default", std::nullopt, true};
+      case HeightSource::Kind::kTerrain:
+        break;  // resolved when stitching, from the ground around the footprint
     }
   }
   return std::nullopt;
@@ -351,6 +353,7 @@ struct Face {
   // After stitching.
   std::unordered_map<int, double> final_height;
   std::vector<Eigen::Vector3d> tin_points;  // interior points of tin surfaces
+  bool terrain_base = false;                // buildings: the floor follows the ground around it
 };
 
 double SignedArea(const Ring& r) {
@@ -705,7 +708,9 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
 
   // 3. Heights per feature (roof, base, surface) and per face vertex.
   struct FeatureHeights {
+    bool terrain_base = false;  // the floor follows the ground around the footprint
     double base_m = 0, roof_m = 0;
+    std::optional<double> relative_height_m;  // a roof given above the base (attributes, overrides)
     std::string source;
     std::optional<int64_t> points;
   };
@@ -722,6 +727,8 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     if (auto it = input.overrides.find(f.id); it != input.overrides.end()) ov = &it->second;
     FeatureHeights& h = fh[i];
     if (rule->kind == LiftKind::kBuilding) {
+      h.terrain_base = !(ov && ov->base_m) && !rule->base.empty() &&
+                       rule->base.front().kind == HeightSource::Kind::kTerrain;
       if (ov && ov->base_m) {
         h.base_m = *ov->base_m;
       } else if (auto b = Evaluate(rule->base, f, all_rings[i], grid); b && !b->relative) {
@@ -733,9 +740,11 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       }
       if (ov && ov->height_m) {
         h.roof_m = h.base_m + *ov->height_m;
+        h.relative_height_m = *ov->height_m;
         h.source = "override";
       } else if (auto r = Evaluate(rule->roof, f, all_rings[i], grid)) {
         h.roof_m = r->relative ? h.base_m + r->value_m : r->value_m;
+        if (r->relative) h.relative_height_m = r->value_m;
         h.source = r->source;
         h.points = r->points;
       } else {
@@ -767,6 +776,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
   for (Face& face : faces) {
     const FeatureHeights& h = fh[face.feature];
     face.flat_m = h.base_m;
+    face.terrain_base = h.terrain_base;
     const Rule& rule = *face.rule;
     const bool overridden = input.overrides.count(features[face.feature].id) &&
                             input.overrides.at(features[face.feature].id).height_m;
@@ -832,31 +842,96 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       mean /= static_cast<double>(members.size());
       for (int k : members) faces[k].final_height[v] = mean;
     }
-    // Buildings meeting here share one base, so that neighbouring floors (which close the ground
-    // sheet under them) meet: the ground's height when a ground surface is within the threshold of
-    // one of them, else the mean of their bases.
+    // Buildings whose base follows the terrain stand on the lowest ground surface meeting them
+    // here; the others on their own base, snapped to a ground surface within the threshold.
     std::vector<int> buildings;
-    double mean_base = 0;
     for (int k : incident) {
-      if (faces[k].building) {
-        buildings.push_back(k);
-        mean_base += faces[k].height.at(v);
-      }
+      if (faces[k].building) buildings.push_back(k);
     }
-    if (buildings.empty()) continue;
-    mean_base /= static_cast<double>(buildings.size());
-    double value = mean_base;
-    double best = std::numeric_limits<double>::infinity();
-    for (const auto& [mean, members] : clusters) {
-      for (int k : buildings) {
-        const double d = std::abs(mean - faces[k].height.at(v));
-        if (d < rules.stitch_threshold_m && std::abs(mean - mean_base) < best) {
-          best = std::abs(mean - mean_base);
-          value = mean;
+    for (int k : buildings) {
+      if (clusters.empty()) continue;
+      if (faces[k].terrain_base) {
+        faces[k].final_height[v] = clusters.front().first;
+        continue;
+      }
+      const double base = faces[k].height.at(v);
+      double best = std::numeric_limits<double>::infinity();
+      for (const auto& [mean, members] : clusters) {
+        if (std::abs(mean - base) < best && std::abs(mean - base) < rules.stitch_threshold_m) {
+          best = std::abs(mean - base);
+          faces[k].final_height[v] = mean;
         }
       }
     }
+  }
+  // A terrain-based floor's vertices that meet no ground take the median of those that do.
+  for (Face& face : faces) {
+    if (!face.building || !face.terrain_base) continue;
+    std::vector<double> known;
+    std::vector<int> unknown;
+    for (const auto& ring : face.rings) {
+      for (int v : ring) {
+        bool has_ground = false;
+        for (int k : faces_at[v]) has_ground |= !faces[k].building;
+        if (has_ground) {
+          known.push_back(face.final_height[v]);
+        } else {
+          unknown.push_back(v);
+        }
+      }
+    }
+    if (known.empty()) continue;
+    const double median = Percentile(known, 50);
+    for (int v : unknown) face.final_height[v] = median;
+  }
+  // Buildings meeting at a vertex share one floor height there (their floors close the ground sheet
+  // under them): the ground's where a ground surface meets them, else the mean of theirs.
+  for (auto& [v, incident] : faces_at) {
+    std::vector<int> buildings;
+    bool has_ground = false;
+    for (int k : incident) {
+      if (faces[k].building) {
+        buildings.push_back(k);
+      } else {
+        has_ground = true;
+      }
+    }
+    if (buildings.size() < 2) continue;
+    double value = 0;
+    if (has_ground) {
+      value = faces[buildings[0]].final_height[v];
+      for (int k : buildings) value = std::min(value, faces[k].final_height[v]);
+    } else {
+      for (int k : buildings)
+        value += faces[k].final_height[v] / static_cast<double>(buildings.size());
+    }
     for (int k : buildings) faces[k].final_height[v] = value;
+  }
+  // The base each building reports is the median of its floor; a roof given above the base stands
+  // that far above it; and no roof may sink into its floor.
+  std::vector<std::vector<double>> floors(features.size());
+  for (const Face& face : faces) {
+    if (!face.building) continue;
+    for (const auto& ring : face.rings) {
+      for (int v : ring) floors[face.feature].push_back(face.final_height.at(v));
+    }
+  }
+  for (size_t i = 0; i < features.size(); ++i) {
+    if (floors[i].empty()) continue;
+    FeatureHeights& h = fh[i];
+    if (h.terrain_base) {
+      h.base_m = Percentile(floors[i], 50);
+      if (h.relative_height_m) h.roof_m = h.base_m + *h.relative_height_m;
+    }
+    const double top_of_floor = *std::max_element(floors[i].begin(), floors[i].end());
+    if (h.roof_m < top_of_floor + rule_of[i]->min_building_height_m) {
+      report.problems.push_back(
+          fmt::format("feature {} ({}): roof {:.2f} m is less than {} m above its floor (up to "
+                      "{:.2f} m); raised",
+                      features[i].id, features[i].source_id, h.roof_m,
+                      rule_of[i]->min_building_height_m, top_of_floor));
+      h.roof_m = top_of_floor + rule_of[i]->min_building_height_m;
+    }
   }
 
   // 5. Meshes.

@@ -136,6 +136,9 @@ class Parser {
         else
           Fail("{}: cloud must be any, classified or unclassified", At(p["cloud"]));
       }
+    } else if (node["terrain"]) {
+      Keys(node, {"terrain"}, "a terrain source");
+      s.kind = HeightSource::Kind::kTerrain;
     } else if (node["default_m"]) {
       Keys(node, {"default_m"}, "a default source");
       s.kind = HeightSource::Kind::kDefault;
@@ -204,6 +207,12 @@ class Parser {
     only_for("rise_m", {LiftKind::kStairs});
     if (node["roof"]) r.roof = Sources(node["roof"], "roof");
     if (node["base"]) r.base = Sources(node["base"], "base");
+    for (const auto& list : {std::cref(r.roof), std::cref(r.height)}) {
+      for (const HeightSource& src : list.get()) {
+        if (src.kind == HeightSource::Kind::kTerrain)
+          Fail("{}: `terrain` is a source for a building's base only", At(node));
+      }
+    }
     if (node["height"]) r.height = Sources(node["height"], "height");
     if (node["surface"]) {
       const std::string mode = Text(node["surface"], "surface");

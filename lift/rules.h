@@ -17,6 +17,7 @@ struct HeightSource {
     kLevels,       // a levels attribute times level_height_m
     kPoints,       // a percentile of the points inside the polygon (grown by buffer_m)
     kDefault,      // a fixed value
+    kTerrain,      // buildings' base: the ground surfaces around the footprint, vertex by vertex
   };
   Kind kind = Kind::kDefault;
   std::string attribute;        // kAttribute, kLevels

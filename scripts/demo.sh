@@ -25,6 +25,15 @@ run ingest sfm examples/synthetic_campus/sfm --name synthetic_campus --replace
 run align synthetic_campus --gcp examples/synthetic_campus/gcp_2d.csv
 run images
 
+# Lifting: every polygon becomes a 3D mesh by the default rules (geolift lift --print-default-rules):
+# Delft's buildings and ground from its lidar, the campus from its height attributes and its aligned
+# SfM points. Then the model goes out as CityJSON 2.0 and OBJ.
+run lift
+mkdir -p build/demo
+run export cityjson build/demo/model.city.json
+run export obj build/demo/model.obj
+
 run info
 echo >&2
+echo "The lifted model: build/demo/model.city.json (CityJSON 2.0) and build/demo/model.obj" >&2
 echo "The project database: psql \"\$($geolift db url)\"" >&2

@@ -34,3 +34,4 @@ geolift_add_db_test(gis_ingest_test SOURCES gis_ingest_test.cc DEPS geolift_inge
 geolift_add_db_test(sfm_ingest_test SOURCES sfm_ingest_test.cc DEPS geolift_ingest geolift_query geolift_synth)
 geolift_add_db_test(cli_test SOURCES cli_test.cc DEPS geolift_ingest nlohmann_json::nlohmann_json)
 geolift_add_db_test(align_db_test SOURCES align_db_test.cc DEPS geolift_synth geolift_ingest nlohmann_json::nlohmann_json)
+geolift_add_db_test(lift_db_test SOURCES lift_db_test.cc DEPS geolift_synth geolift_lift geolift_bench_delft_metrics nlohmann_json::nlohmann_json)
