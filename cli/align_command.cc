@@ -6,6 +6,8 @@
 #include "cli/context.h"
 #include "core/error.h"
 #include "ingest/align_db.h"
+#include "lift/icp.h"
+#include "lift/lift_db.h"
 
 namespace geolift::cli {
 namespace {
@@ -14,6 +16,8 @@ struct AlignCommandOptions {
   std::string name;
   std::string gcp, gps, images;
   bool from_georef = false;
+  bool icp = false;
+  lift::IcpOptions icp_options;
   bool json = false;
   ingest::AlignOptions align;
 };
@@ -101,7 +105,64 @@ void PrintReport(const std::string& name, const ingest::AlignReport& r) {
       name, r.points_positioned);
 }
 
+// --icp: refine the current alignment against the lifted model.
+int RunIcp(const Context& ctx, const AlignCommandOptions& o) {
+  if (!o.gcp.empty() || o.from_georef)
+    FailUsage(
+        "--icp refines the current alignment; give it alone (without --gcp or --from-georef)");
+  sql::Connection conn = ctx.Connect();
+  sql::Transaction tx(conn);
+  const ingest::CurrentAlignment current = ingest::LoadCurrentAlignment(conn, o.name);
+  const lift::LiftedModel model = lift::LoadModel(conn);
+  const lift::IcpResult icp =
+      lift::RefineByIcp(model, current.points_sfm, current.map_from_sfm, o.icp_options);
+  ingest::Alignment refined;
+  refined.method = "icp";
+  refined.map_from_sfm = icp.map_from_sfm;
+  refined.rms_m = icp.rms_after_m;
+  refined.details = {{"refined_from", current.method},
+                     {"iterations", icp.iterations},
+                     {"converged", icp.converged},
+                     {"points", icp.points},
+                     {"used", icp.used},
+                     {"used_share", icp.points ? static_cast<double>(icp.used) / icp.points : 0.0},
+                     {"median_distance_before_m", icp.median_before_m},
+                     {"median_distance_after_m", icp.median_after_m},
+                     {"rms_before_m", icp.rms_before_m},
+                     {"rms_after_m", icp.rms_after_m}};
+  if (!icp.converged)
+    refined.warnings.push_back(
+        fmt::format("ICP stopped after {} iterations without converging", icp.iterations));
+  const ingest::AlignReport report = ingest::StoreAlignment(conn, o.name, refined);
+  tx.Commit();
+  if (o.json) {
+    PrintJson(ReportJson(report));
+    return 0;
+  }
+  const Sim3d& s = icp.map_from_sfm;
+  const Sim3d delta = s * current.map_from_sfm.Inverse();
+  const double angle_deg = Eigen::AngleAxisd(delta.rotation).angle() * 180 / M_PI;
+  std::cout << fmt::format("refined {} by ICP against the lifted model ({} iterations{}):\n",
+                           o.name, icp.iterations, icp.converged ? "" : ", not converged");
+  std::cout << fmt::format("  points: {} of {} near the model ({:.0f}%)\n", icp.used, icp.points,
+                           icp.points ? 100.0 * icp.used / icp.points : 0.0);
+  std::cout << fmt::format("  median distance to the model: {:.3f} m before, {:.3f} m after\n",
+                           icp.median_before_m, icp.median_after_m);
+  std::cout << fmt::format("  RMS of the points within {:.1f} m: {:.3f} m before, {:.3f} m after\n",
+                           4 * o.icp_options.min_distance_m, icp.rms_before_m, icp.rms_after_m);
+  std::cout << fmt::format("  the alignment moved by {:.3f} deg and scale x{:.6f}\n", angle_deg,
+                           delta.scale);
+  std::cout << fmt::format("  x_map = {:.9g} * R * x_sfm + [{:.4f}, {:.4f}, {:.4f}]\n", s.scale,
+                           s.translation.x(), s.translation.y(), s.translation.z());
+  std::cout << fmt::format(
+      "  posed {} image(s), positioned {} point(s); re-run geolift lift to use the refined "
+      "points\n",
+      report.posed_images, report.points_positioned);
+  return 0;
+}
+
 int RunAlign(const Context& ctx, const AlignCommandOptions& o) {
+  if (o.icp) return RunIcp(ctx, o);
   ingest::AlignRequest request;
   request.name = o.name;
   if (!o.gcp.empty()) request.gcp = o.gcp;
@@ -147,6 +208,11 @@ void RegisterAlignCommand(CLI::App& app, Context& ctx) {
   a->add_option("--ground-height", o->align.ground_height_m,
                 "Map ground height for GCPs without map_z (metres)")
       ->capture_default_str();
+  a->add_flag("--icp", o->icp,
+              "Refine the current alignment by robust point-to-plane ICP against the lifted model");
+  a->add_option("--icp-max-distance", o->icp_options.initial_distance_m,
+                "ICP: ignore points farther than this from the model at first (m)")
+      ->capture_default_str();
   a->add_flag("--json", o->json, "Print {scale, rotation, translation, rms_m, gcps, ...} as JSON");
   a->footer(
       "\nWith heights in the GCP file: a 3D similarity (least squares). Without (corners clicked "
@@ -156,7 +222,10 @@ void RegisterAlignCommand(CLI::App& app, Context& ctx) {
       "--ground-height.\n"
       "With 5 or more GCPs one gross outlier is found and dropped. The result is the current\n"
       "alignment (earlier ones stay in the alignments table); the reconstruction's images become\n"
-      "posed images (geolift images) and its points get their map-frame geometry.\n\n"
+      "posed images (geolift images) and its points get their map-frame geometry.\n"
+      "--icp then refines it against the lifted model (geolift lift first): points near the "
+      "model's\n"
+      "surfaces count, with Huber weights and a shrinking distance limit; re-lift afterwards.\n\n"
       "  x_map = scale * rotation * x_sfm + translation   (x_map in the project CRS)");
   a->callback([&ctx, o] { ctx.action = [&ctx, o] { return RunAlign(ctx, *o); }; });
 }

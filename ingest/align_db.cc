@@ -305,6 +305,85 @@ std::map<std::string, Eigen::Vector3d> GatherGps(const AlignRequest& request, co
   return gps;
 }
 
+// Stores report.alignment as the reconstruction's current alignment (earlier ones stay as
+// history), poses its images in the map frame and gives its points their map-frame geometry.
+void FinishAlignment(sql::Connection& conn, sql::Project project_row, const ReconRow& recon,
+                     const std::vector<ImageRow>& images, AlignReport& report) {
+  auto* project = &project_row;
+  const Sim3d& s = report.alignment.map_from_sfm;
+  std::string rotation = "{", translation = "{";
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) rotation += (r || c ? "," : "") + *sql::ToParam(s.rotation(r, c));
+    translation += (r ? "," : "") + *sql::ToParam(s.translation[r]);
+  }
+  rotation += "}";
+  translation += "}";
+  nlohmann::json stored = report.alignment.details;
+  nlohmann::json gcps = nlohmann::json::array();
+  for (const GcpResidual& g : report.alignment.gcps) {
+    gcps.push_back({{"line", g.line},
+                    {"residual_m", {g.residual_m.x(), g.residual_m.y(), g.residual_m.z()}},
+                    {"error_m", g.residual_m.norm()},
+                    {"used", g.used}});
+  }
+  stored["gcps"] = gcps;
+  if (report.alignment.dropped_line) stored["dropped_line"] = *report.alignment.dropped_line;
+  if (!report.alignment.warnings.empty()) stored["warnings"] = report.alignment.warnings;
+  conn.Query("UPDATE alignments SET is_current = false WHERE recon_id = $1 AND is_current",
+             recon.id);
+  sql::Result inserted = conn.Query(
+      "INSERT INTO alignments (recon_id, method, scale, rotation, translation, rms_m, report) "
+      "VALUES ($1, $2, $3, $4::float8[], $5::float8[], $6, $7::jsonb) RETURNING id",
+      recon.id, report.alignment.method, s.scale, rotation, translation, report.alignment.rms_m,
+      stored.dump());
+  report.alignment_id = inserted.Int(0, 0);
+
+  // Posed images: every registered image whose camera geolift can project with.
+  conn.Query("DELETE FROM posed_images WHERE recon_id = $1", recon.id);
+  sql::Result cams = conn.Query(
+      "SELECT camera_id, model, width, height, params FROM sfm_cameras WHERE recon_id = $1",
+      recon.id);
+  std::map<int64_t, std::optional<Camera>> cameras;
+  for (int i = 0; i < cams.Rows(); ++i) {
+    const auto model = CameraModelFromName(std::string(cams.Text(i, 1)));
+    if (!model || cams.IsNull(i, 2) || cams.IsNull(i, 3)) {
+      cameras[cams.Int(i, 0)] = std::nullopt;
+      continue;
+    }
+    Camera c;
+    c.model = *model;
+    c.width = static_cast<int>(cams.Int(i, 2));
+    c.height = static_cast<int>(cams.Int(i, 3));
+    c.params = cams.DoubleArray(i, 4);
+    cameras[cams.Int(i, 0)] = c;
+  }
+  if (!project->origin)
+    project->origin =
+        sql::EnsureProjectOrigin(conn, sql::RoundedOrigin(s * Eigen::Vector3d::Zero()));
+  for (const ImageRow& im : images) {
+    const auto& camera = cameras[im.camera_id];
+    if (!camera) {
+      report.skipped_images.push_back(im.name);
+      continue;
+    }
+    PosedCamera posed;
+    posed.name = im.name;
+    posed.camera = *camera;
+    posed.cam_from_map = TransformPose(im.cam_from_sfm, s);
+    posed.crs = project->crs;
+    sql::InsertPosedImage(conn, posed, "sfm:" + recon.name,
+                          {recon.id, im.image_id, report.alignment_id}, true);
+    ++report.posed_images;
+  }
+  if (!report.skipped_images.empty()) {
+    spdlog::warn(
+        "{} image(s) not posed: their camera model is not one geolift projects with, or their "
+        "size is unknown (first: {})",
+        report.skipped_images.size(), report.skipped_images.front());
+  }
+  report.points_positioned = PositionPoints(conn, recon.id, s, project->srid);
+}
+
 }  // namespace
 
 std::optional<Eigen::Vector3d> ReadExifGps(const fs::path& image) {
@@ -398,79 +477,46 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
     for (auto& c : report.cameras) c.used = c.error_m <= threshold + 1e-9;
   }
 
-  // Store: the new alignment becomes the current one; earlier ones stay as history.
-  const Sim3d& s = report.alignment.map_from_sfm;
-  std::string rotation = "{", translation = "{";
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) rotation += (r || c ? "," : "") + *sql::ToParam(s.rotation(r, c));
-    translation += (r ? "," : "") + *sql::ToParam(s.translation[r]);
-  }
-  rotation += "}";
-  translation += "}";
-  nlohmann::json stored = report.alignment.details;
-  nlohmann::json gcps = nlohmann::json::array();
-  for (const GcpResidual& g : report.alignment.gcps) {
-    gcps.push_back({{"line", g.line},
-                    {"residual_m", {g.residual_m.x(), g.residual_m.y(), g.residual_m.z()}},
-                    {"error_m", g.residual_m.norm()},
-                    {"used", g.used}});
-  }
-  stored["gcps"] = gcps;
-  if (report.alignment.dropped_line) stored["dropped_line"] = *report.alignment.dropped_line;
-  if (!report.alignment.warnings.empty()) stored["warnings"] = report.alignment.warnings;
-  conn.Query("UPDATE alignments SET is_current = false WHERE recon_id = $1 AND is_current",
-             recon.id);
-  sql::Result inserted = conn.Query(
-      "INSERT INTO alignments (recon_id, method, scale, rotation, translation, rms_m, report) "
-      "VALUES ($1, $2, $3, $4::float8[], $5::float8[], $6, $7::jsonb) RETURNING id",
-      recon.id, report.alignment.method, s.scale, rotation, translation, report.alignment.rms_m,
-      stored.dump());
-  report.alignment_id = inserted.Int(0, 0);
+  FinishAlignment(conn, *project, recon, images, report);
+  return report;
+}
 
-  // Posed images: every registered image whose camera geolift can project with.
-  conn.Query("DELETE FROM posed_images WHERE recon_id = $1", recon.id);
-  sql::Result cams = conn.Query(
-      "SELECT camera_id, model, width, height, params FROM sfm_cameras WHERE recon_id = $1",
+}  // namespace geolift::ingest
+
+namespace geolift::ingest {
+
+CurrentAlignment LoadCurrentAlignment(sql::Connection& conn, const std::string& name) {
+  const ReconRow recon = LoadRecon(conn, name);
+  sql::Result a = conn.Query(
+      "SELECT method, scale, rotation, translation FROM alignments WHERE recon_id = $1 AND "
+      "is_current",
       recon.id);
-  std::map<int64_t, std::optional<Camera>> cameras;
-  for (int i = 0; i < cams.Rows(); ++i) {
-    const auto model = CameraModelFromName(std::string(cams.Text(i, 1)));
-    if (!model || cams.IsNull(i, 2) || cams.IsNull(i, 3)) {
-      cameras[cams.Int(i, 0)] = std::nullopt;
-      continue;
-    }
-    Camera c;
-    c.model = *model;
-    c.width = static_cast<int>(cams.Int(i, 2));
-    c.height = static_cast<int>(cams.Int(i, 3));
-    c.params = cams.DoubleArray(i, 4);
-    cameras[cams.Int(i, 0)] = c;
+  if (a.Rows() == 0)
+    Fail(
+        "'{}' has no alignment yet: align it first (--gcp or --from-georef), then refine with "
+        "--icp",
+        name);
+  CurrentAlignment out;
+  out.recon_id = recon.id;
+  out.method = std::string(a.Text(0, 0));
+  out.map_from_sfm.scale = a.Double(0, 1);
+  const std::vector<double> r = a.DoubleArray(0, 2), t = a.DoubleArray(0, 3);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) out.map_from_sfm.rotation(i, j) = r.at(3 * i + j);
+    out.map_from_sfm.translation[i] = t.at(i);
   }
-  if (!project->origin)
-    project->origin =
-        sql::EnsureProjectOrigin(conn, sql::RoundedOrigin(s * Eigen::Vector3d::Zero()));
-  for (const ImageRow& im : images) {
-    const auto& camera = cameras[im.camera_id];
-    if (!camera) {
-      report.skipped_images.push_back(im.name);
-      continue;
-    }
-    PosedCamera posed;
-    posed.name = im.name;
-    posed.camera = *camera;
-    posed.cam_from_map = TransformPose(im.cam_from_sfm, s);
-    posed.crs = project->crs;
-    sql::InsertPosedImage(conn, posed, "sfm:" + recon.name,
-                          {recon.id, im.image_id, report.alignment_id}, true);
-    ++report.posed_images;
-  }
-  if (!report.skipped_images.empty()) {
-    spdlog::warn(
-        "{} image(s) not posed: their camera model is not one geolift projects with, or their "
-        "size is unknown (first: {})",
-        report.skipped_images.size(), report.skipped_images.front());
-  }
-  report.points_positioned = PositionPoints(conn, recon.id, s, project->srid);
+  out.points_sfm = LoadPointSample(conn, recon.id, recon.points);
+  return out;
+}
+
+AlignReport StoreAlignment(sql::Connection& conn, const std::string& name,
+                           const Alignment& alignment) {
+  auto project = sql::LoadProject(conn);
+  if (!project) Fail("the project has no CRS yet");
+  const ReconRow recon = LoadRecon(conn, name);
+  AlignReport report;
+  report.alignment = alignment;
+  FinishAlignment(conn, *project, recon, LoadImages(conn, recon.id), report);
   return report;
 }
 

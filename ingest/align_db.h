@@ -44,6 +44,21 @@ struct AlignReport {
 // Runs inside the caller's transaction.
 AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& request);
 
+// The current alignment of a reconstruction, and (a sample of up to 50,000 of) its points in the
+// SfM frame: what ICP refines.
+struct CurrentAlignment {
+  int64_t recon_id = 0;
+  std::string method;
+  Sim3d map_from_sfm;
+  std::vector<Eigen::Vector3d> points_sfm;
+};
+CurrentAlignment LoadCurrentAlignment(sql::Connection& conn, const std::string& name);
+
+// Stores `alignment` as the reconstruction's current one, poses its images and positions its
+// points, as AlignReconstruction does after fitting.
+AlignReport StoreAlignment(sql::Connection& conn, const std::string& name,
+                           const Alignment& alignment);
+
 // GPS from a JPEG's EXIF (via GDAL), as latitude, longitude (degrees) and altitude (metres).
 std::optional<Eigen::Vector3d> ReadExifGps(const std::filesystem::path& image);
 

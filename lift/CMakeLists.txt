@@ -13,7 +13,7 @@ add_custom_command(
 
 geolift_add_library(lift
   SOURCES model.h model.cc rules.h rules.cc triangulate.h triangulate.cc
-          lifter.h lifter.cc lift_db.h lift_db.cc ${GEOLIFT_DEFAULT_RULES_CC}
+          lifter.h lifter.cc lift_db.h lift_db.cc icp.h icp.cc ${GEOLIFT_DEFAULT_RULES_CC}
           ${GEOLIFT_WRITER_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
   PRIVATE_DEPS CGAL::CGAL yaml-cpp GDAL::GDAL)

@@ -4,7 +4,7 @@ add_subdirectory(synth)
 
 add_library(geolift_test_support STATIC support/pg_test.h support/pg_test.cc)
 target_include_directories(geolift_test_support PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(geolift_test_support PUBLIC geolift_sql geolift_core GTest::gtest)
+target_link_libraries(geolift_test_support PUBLIC geolift_sql geolift_core GTest::gtest nlohmann_json::nlohmann_json)
 target_compile_definitions(geolift_test_support PUBLIC
   GEOLIFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}" GEOLIFT_BINARY_DIR="${PROJECT_BINARY_DIR}")
 
@@ -35,3 +35,4 @@ geolift_add_db_test(sfm_ingest_test SOURCES sfm_ingest_test.cc DEPS geolift_inge
 geolift_add_db_test(cli_test SOURCES cli_test.cc DEPS geolift_ingest nlohmann_json::nlohmann_json)
 geolift_add_db_test(align_db_test SOURCES align_db_test.cc DEPS geolift_synth geolift_ingest nlohmann_json::nlohmann_json)
 geolift_add_db_test(lift_db_test SOURCES lift_db_test.cc DEPS geolift_synth geolift_lift geolift_bench_delft_metrics nlohmann_json::nlohmann_json)
+geolift_add_db_test(icp_test SOURCES icp_test.cc DEPS geolift_synth geolift_lift nlohmann_json::nlohmann_json)

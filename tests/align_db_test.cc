@@ -23,20 +23,12 @@ namespace geolift {
 namespace {
 
 using testing::CliResult;
+using testing::Json;
 using testing::RunGeolift;
+using testing::RunOk;
 using testing::SharedDataDir;
 using testing::TempDir;
 using testing::TestDatabase;
-
-nlohmann::json Json(const CliResult& r) {
-  EXPECT_EQ(r.exit_code, 0) << r.err;
-  return nlohmann::json::parse(r.out);
-}
-
-void RunOk(const TestDatabase& db, const std::vector<std::string>& args) {
-  const CliResult r = RunGeolift(db, args);
-  ASSERT_EQ(r.exit_code, 0) << fmt::format("{}\n{}", fmt::join(args, " "), r.err);
-}
 
 synth::SynthScene WriteCampus(const fs::path& dir, uint64_t seed) {
   synth::SynthOptions o;

@@ -1,6 +1,7 @@
 #include "tests/support/pg_test.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -77,6 +78,16 @@ void EnsureTemplate(const std::string& server_url) {
                " SET search_path = geolift, public");
   }
   admin.Exec("SELECT pg_advisory_unlock(4242)");
+}
+
+void RunOk(const TestDatabase& db, const std::vector<std::string>& args) {
+  const CliResult r = RunGeolift(db, args);
+  EXPECT_EQ(r.exit_code, 0) << fmt::format("geolift {}\n{}", fmt::join(args, " "), r.err);
+}
+
+nlohmann::json Json(const CliResult& r) {
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  return nlohmann::json::parse(r.out);
 }
 
 }  // namespace
@@ -157,6 +168,16 @@ CliResult RunGeolift(const TestDatabase& db, const std::vector<std::string>& arg
   options.timeout_s = timeout_s;
   RunResult r = RunProcess(argv, options);
   return {r.exit_code, r.output, r.error_output};
+}
+
+void RunOk(const TestDatabase& db, const std::vector<std::string>& args) {
+  const CliResult r = RunGeolift(db, args);
+  EXPECT_EQ(r.exit_code, 0) << fmt::format("geolift {}\n{}", fmt::join(args, " "), r.err);
+}
+
+nlohmann::json Json(const CliResult& r) {
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  return nlohmann::json::parse(r.out);
 }
 
 }  // namespace geolift::testing

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -71,6 +72,13 @@ struct CliResult {
 // Runs build/bin/geolift with args against `db` (through GEOLIFT_DB), capturing output.
 CliResult RunGeolift(const TestDatabase& db, const std::vector<std::string>& args,
                      const std::vector<std::string>& extra_env = {}, int timeout_s = 300);
+
+// Runs geolift and fails the current test (with the command line and its stderr) unless it
+// exits 0.
+void RunOk(const TestDatabase& db, const std::vector<std::string>& args);
+
+// The JSON a successful command printed (the test fails if it did not exit 0).
+nlohmann::json Json(const CliResult& r);
 
 // Fails the current test (GTEST_SKIP is not used: the data is part of the repository's contract).
 #define GEOLIFT_REQUIRE_SHARED_DATA(relative)                                            \
