@@ -1,6 +1,7 @@
 // The per-pixel geosemantic context of one posed image: what ray casting the lifted model gives.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
