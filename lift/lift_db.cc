@@ -9,24 +9,13 @@
 
 #include "core/error.h"
 #include "sql/project.h"
+#include "sql/wkb.h"
 
 namespace geolift::lift {
 namespace {
 
 double Since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
-std::vector<uint8_t> FromHex(std::string_view text) {
-  // bytea's text form: \x0a1b...
-  if (text.size() < 2 || text[0] != '\\' || text[1] != 'x') Fail("database: unexpected bytea text");
-  std::vector<uint8_t> out((text.size() - 2) / 2);
-  auto nibble = [](char c) -> uint8_t {
-    return static_cast<uint8_t>(c <= '9' ? c - '0' : (c | 0x20) - 'a' + 10);
-  };
-  for (size_t i = 0; i < out.size(); ++i)
-    out[i] = static_cast<uint8_t>(nibble(text[2 + 2 * i]) << 4 | nibble(text[3 + 2 * i]));
-  return out;
 }
 
 std::vector<PolygonRings> PartsFromWkb(const std::vector<uint8_t>& wkb,
@@ -123,51 +112,6 @@ std::string MeshEwkb(const FeatureMesh& mesh, const Eigen::Vector3d& origin, int
 }
 
 // Reads ISO WKB PolyhedralSurface Z / TIN Z (what ST_AsBinary gives) into vertices and triangles.
-void MeshFromWkb(const std::vector<uint8_t>& wkb, const Eigen::Vector3d& origin,
-                 FeatureMesh& mesh) {
-  size_t at = 0;
-  auto u32 = [&]() {
-    if (at + 4 > wkb.size()) Fail("database: a mesh geometry is truncated");
-    uint32_t v;
-    std::memcpy(&v, wkb.data() + at, 4);
-    at += 4;
-    return v;
-  };
-  auto f64 = [&]() {
-    if (at + 8 > wkb.size()) Fail("database: a mesh geometry is truncated");
-    double v;
-    std::memcpy(&v, wkb.data() + at, 8);
-    at += 8;
-    return v;
-  };
-  if (wkb.empty() || wkb[0] != 1) Fail("database: expected little-endian WKB");
-  ++at;
-  const uint32_t type = u32();
-  if (type != 1015 && type != 1016)
-    Fail("database: a mesh is not a PolyhedralSurface Z (WKB type {})", type);
-  const uint32_t n = u32();
-  std::map<std::array<double, 3>, int> ids;
-  for (uint32_t p = 0; p < n; ++p) {
-    ++at;   // byte order
-    u32();  // polygon / triangle type
-    const uint32_t rings = u32();
-    std::vector<int> ring_ids;
-    for (uint32_t r = 0; r < rings; ++r) {
-      const uint32_t points = u32();
-      for (uint32_t k = 0; k < points; ++k) {
-        const double x = f64(), y = f64(), z = f64();
-        if (r == 0 && k + 1 < points) {
-          const std::array<double, 3> key = {x, y, z};
-          auto [it, fresh] = ids.emplace(key, static_cast<int>(mesh.vertices.size()));
-          if (fresh) mesh.vertices.emplace_back(x - origin.x(), y - origin.y(), z - origin.z());
-          ring_ids.push_back(it->second);
-        }
-      }
-    }
-    for (size_t k = 1; k + 1 < ring_ids.size(); ++k)
-      mesh.triangles.push_back({ring_ids[0], ring_ids[k], ring_ids[k + 1]});
-  }
-}
 
 nlohmann::json ReportJson(const LiftReport& r) {
   return {{"features", r.features},
@@ -209,7 +153,7 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
     f.label = std::string(rows.Text(i, 3));
     f.attributes = nlohmann::json::parse(rows.Text(i, 4));
     f.height_m = rows.OptDouble(i, 5);
-    f.parts = PartsFromWkb(FromHex(rows.Text(i, 6)), origin);
+    f.parts = PartsFromWkb(sql::BytesFromByteaText(rows.Text(i, 6)), origin);
     key_to_id[{f.layer, std::string(rows.Text(i, 7)), f.source_id}] = f.id;
     input.features.push_back(std::move(f));
   }
@@ -334,8 +278,12 @@ LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& lab
     if (auto v = r.OptDouble(i, 7)) m.roof_height_m = *v - model.origin.z();
     if (auto v = r.OptDouble(i, 8)) m.base_height_m = *v - model.origin.z();
     m.solid = r.Bool(i, 9);
-    const std::vector<uint8_t> kinds = FromHex(r.Text(i, 10));
-    MeshFromWkb(FromHex(r.Text(i, 11)), model.origin, m);
+    const std::vector<uint8_t> kinds = sql::BytesFromByteaText(r.Text(i, 10));
+    const std::vector<uint8_t> wkb = sql::BytesFromByteaText(r.Text(i, 11));
+    sql::WkbMesh mesh = sql::MeshFromWkb(wkb.data(), wkb.size(), model.origin, true,
+                                         fmt::format("the mesh of feature {}", m.feature_id));
+    m.vertices = std::move(mesh.vertices);
+    m.triangles = std::move(mesh.triangles);
     if (kinds.size() != m.triangles.size())
       Fail("database: mesh of feature {} has {} kinds for {} triangles", m.feature_id, kinds.size(),
            m.triangles.size());

@@ -27,6 +27,15 @@ Param ToParam(double v) {
   return fmt::format("{}", v);
 }
 
+Param ToParam(const std::vector<double>& v) {
+  std::string out = "{";
+  for (size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) Fail("refusing to store a non-finite number ({})", v[i]);
+    out += fmt::format("{}{}", i ? "," : "", v[i]);
+  }
+  return out + "}";
+}
+
 // ---------------------------------------------------------------------------------------------------
 Result::Result(pg_result* result) : result_(result) {}
 Result::~Result() {

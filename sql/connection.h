@@ -25,6 +25,7 @@ Param ToParam(std::string_view v);
 Param ToParam(const char* v);
 Param ToParam(bool v);
 Param ToParam(double v);  // shortest round-trip decimal; non-finite values are refused
+Param ToParam(const std::vector<double>& v);  // a float8[] literal
 template <typename T>
 requires std::is_integral_v<T> Param ToParam(T v) { return std::to_string(v); }
 template <typename T>

@@ -1,0 +1,75 @@
+#include "sql/wkb.h"
+
+#include <cstring>
+#include <map>
+
+#include "core/error.h"
+
+namespace geolift::sql {
+
+std::vector<uint8_t> BytesFromByteaText(std::string_view text) {
+  if (text.size() < 2 || text[0] != '\\' || text[1] != 'x' || text.size() % 2 != 0)
+    Fail("database: unexpected bytea text");
+  std::vector<uint8_t> out((text.size() - 2) / 2);
+  auto nibble = [](char c) -> uint8_t {
+    return static_cast<uint8_t>(c <= '9' ? c - '0' : (c | 0x20) - 'a' + 10);
+  };
+  for (size_t i = 0; i < out.size(); ++i)
+    out[i] = static_cast<uint8_t>(nibble(text[2 + 2 * i]) << 4 | nibble(text[3 + 2 * i]));
+  return out;
+}
+
+WkbMesh MeshFromWkb(const uint8_t* wkb, size_t size, const Eigen::Vector3d& origin,
+                    bool merge_vertices, std::string_view what) {
+  size_t at = 0;
+  auto u32 = [&]() {
+    if (at + 4 > size) Fail("database: {} is truncated", what);
+    uint32_t v;
+    std::memcpy(&v, wkb + at, 4);
+    at += 4;
+    return v;
+  };
+  auto f64 = [&]() {
+    if (at + 8 > size) Fail("database: {} is truncated", what);
+    double v;
+    std::memcpy(&v, wkb + at, 8);
+    at += 8;
+    return v;
+  };
+  if (size == 0 || wkb[0] != 1) Fail("database: {} is not little-endian WKB", what);
+  ++at;
+  const uint32_t type = u32();
+  if (type != 1015 && type != 1016)
+    Fail("database: {} is not a PolyhedralSurface Z or TIN Z (WKB type {})", what, type);
+  const uint32_t n = u32();
+  WkbMesh mesh;
+  std::map<std::array<double, 3>, int> ids;
+  std::vector<int> ring_ids;
+  for (uint32_t p = 0; p < n; ++p) {
+    ++at;   // byte order
+    u32();  // polygon / triangle type
+    const uint32_t rings = u32();
+    ring_ids.clear();
+    for (uint32_t r = 0; r < rings; ++r) {
+      const uint32_t points = u32();
+      for (uint32_t k = 0; k < points; ++k) {
+        const double x = f64(), y = f64(), z = f64();
+        if (r != 0 || k + 1 == points) continue;
+        if (merge_vertices) {
+          auto [it, fresh] =
+              ids.emplace(std::array<double, 3>{x, y, z}, static_cast<int>(mesh.vertices.size()));
+          if (fresh) mesh.vertices.emplace_back(x - origin.x(), y - origin.y(), z - origin.z());
+          ring_ids.push_back(it->second);
+        } else {
+          ring_ids.push_back(static_cast<int>(mesh.vertices.size()));
+          mesh.vertices.emplace_back(x - origin.x(), y - origin.y(), z - origin.z());
+        }
+      }
+    }
+    for (size_t k = 1; k + 1 < ring_ids.size(); ++k)
+      mesh.triangles.push_back({ring_ids[0], ring_ids[k], ring_ids[k + 1]});
+  }
+  return mesh;
+}
+
+}  // namespace geolift::sql
