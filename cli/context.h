@@ -37,6 +37,8 @@ void RegisterAlignCommand(CLI::App& app, Context& ctx);
 void RegisterImageCommands(CLI::App& app, Context& ctx);
 void RegisterLiftCommands(CLI::App& app, Context& ctx);
 void RegisterExportCommand(CLI::App& app, Context& ctx);
+void RegisterEvalCommands(CLI::App& app, Context& ctx);
+void RegisterRenderCommands(CLI::App& app, Context& ctx);
 
 // Prints JSON to stdout, pretty, with a final newline.
 void PrintJson(const nlohmann::json& json);

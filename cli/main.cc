@@ -52,6 +52,8 @@ int Main(int argc, char** argv) {
   RegisterImageCommands(app, ctx);
   RegisterLiftCommands(app, ctx);
   RegisterExportCommand(app, ctx);
+  RegisterRenderCommands(app, ctx);
+  RegisterEvalCommands(app, ctx);
   RegisterInfoCommand(app, ctx);
   RegisterDbCommands(app, ctx);
 

@@ -20,6 +20,8 @@ RUN mkdir -p /etc/postgresql-common \
  && apt-get update \
  && apt-get install -y --no-install-recommends \
       ca-certificates acl libgdal32 libpq5 libyaml-cpp0.7 libspdlog1.10 libfmt9 libxxhash0 \
+      libembree3-3 libtbb12 libzip4 libgeographiclib23 libgmp10 \
+      libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 \
       postgresql-15 postgresql-15-postgis-3 postgresql-client-15 \
  && rm -rf /var/lib/apt/lists/*
 COPY --from=build /build/bin/geolift /usr/local/bin/geolift

@@ -6,8 +6,8 @@
 
 namespace geolift::query {
 
-void ContextMaps::Allocate(int width_px, int height_px, bool with_depth, bool with_range, bool with_normals,
-                           bool with_labels, bool with_feature_ids) {
+void ContextMaps::Allocate(int width_px, int height_px, bool with_depth, bool with_range,
+                           bool with_normals, bool with_labels, bool with_feature_ids) {
   width = width_px;
   height = height_px;
   const size_t n = Pixels();

@@ -1,0 +1,57 @@
+// Context for many posed images against one scene: the BVH is built once, pixel rays are made once
+// per set of intrinsics, images are rendered and written in parallel (TBB), each into DIR/NAME/
+// through a DIR/NAME.partial folder renamed when complete, so an interrupted batch resumes where
+// it stopped and never leaves a half-written folder under its final name.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/camera_file.h"
+#include "query/context_output.h"
+#include "query/raycaster.h"
+#include "query/scene_db.h"
+
+namespace geolift::query {
+
+struct ContextJob {
+  std::string folder;                               // DIR/folder/
+  std::string name;                                 // shown in titles and context.json
+  PosedCamera camera;                               // cam_from_map in CRS coordinates
+  nlohmann::json extra = nlohmann::json::object();  // merged into context.json (source, ids, ...)
+};
+
+struct ContextBatchOptions {
+  std::filesystem::path out_dir;
+  bool force = false;  // re-render images whose folder is complete
+  ContextWriteOptions write;
+  RenderOptions render;  // which maps: from write.outputs unless set by the caller
+
+  void Check() const;
+};
+
+struct ContextBatchReport {
+  int images = 0;
+  int rendered = 0;
+  int skipped = 0;  // already complete
+  double seconds = 0;
+  double render_seconds = 0;  // summed over images
+  double write_seconds = 0;
+  int64_t rays = 0;
+  int64_t hits = 0;
+};
+
+// Folder names for images: the image name with '/' and other unsafe characters replaced, prefixed
+// by its source when two images share a name.
+std::string SafeFolderName(const std::string& name);
+
+// Renders `jobs` against `scene` (whose local frame has `origin_map`). `on_image` is called after
+// each image (done or skipped), from any thread, one call at a time.
+ContextBatchReport RenderContextBatch(
+    const RayScene& scene, const Eigen::Vector3d& origin_map, const LabelLegend& legend,
+    const std::vector<ContextJob>& jobs, const ContextBatchOptions& options,
+    const std::function<void(const ContextJob&, bool skipped)>& on_image = {});
+
+}  // namespace geolift::query

@@ -1,0 +1,215 @@
+#include "query/context_output.h"
+
+#include <chrono>
+#include <fstream>
+#include <opencv2/core.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/npy.h"
+#include "query/context_images.h"
+
+namespace fs = std::filesystem;
+
+namespace geolift::query {
+
+namespace {
+
+constexpr const char* kOutputNames =
+    "depth, range, normals, labels, feature_ids, png, contact_sheet";
+
+void WriteTextAtomically(const fs::path& path, const std::string& text) {
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) Fail("cannot write {}", tmp.string());
+    out << text;
+    out.flush();
+    if (!out) Fail("cannot write {} (disk full?)", tmp.string());
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    Fail("cannot rename {} onto {}", tmp.string(), path.string());
+  }
+}
+
+std::vector<LegendEntry> Legend(const LabelLegend& legend) {
+  std::vector<LegendEntry> extra;
+  for (const auto& [id, name] : legend.names) {
+    auto colour = legend.colours.find(id);
+    extra.push_back(
+        {id, name,
+         colour != legend.colours.end() ? colour->second : std::array<uint8_t, 3>{0, 0, 0}});
+  }
+  return BuildLegend(extra);
+}
+
+}  // namespace
+
+OutputSelection OutputSelection::Parse(const std::string& comma_separated) {
+  OutputSelection s;
+  s.depth = s.range = s.normals = s.labels = s.feature_ids = s.png = s.contact_sheet = false;
+  std::stringstream in(comma_separated);
+  std::string name;
+  int count = 0;
+  while (std::getline(in, name, ',')) {
+    name.erase(0, name.find_first_not_of(" \t"));
+    name.erase(name.find_last_not_of(" \t") + 1);
+    if (name.empty()) continue;
+    ++count;
+    if (name == "depth")
+      s.depth = true;
+    else if (name == "range")
+      s.range = true;
+    else if (name == "normals")
+      s.normals = true;
+    else if (name == "labels")
+      s.labels = true;
+    else if (name == "feature_ids")
+      s.feature_ids = true;
+    else if (name == "png")
+      s.png = true;
+    else if (name == "contact_sheet")
+      s.contact_sheet = true;
+    else if (name == "all")
+      s.depth = s.range = s.normals = s.labels = s.feature_ids = s.png = s.contact_sheet = true;
+    else
+      FailUsage("unknown output '{}' (choose from {}, or all)", name, kOutputNames);
+  }
+  if (count == 0) FailUsage("--outputs names nothing to write (choose from {})", kOutputNames);
+  return s;
+}
+
+std::string OutputSelection::Text() const {
+  std::string out;
+  auto add = [&](bool on, const char* name) {
+    if (on) out += (out.empty() ? "" : ",") + std::string(name);
+  };
+  add(depth, "depth");
+  add(range, "range");
+  add(normals, "normals");
+  add(labels, "labels");
+  add(feature_ids, "feature_ids");
+  add(png, "png");
+  add(contact_sheet, "contact_sheet");
+  return out;
+}
+
+RenderOptions OutputSelection::ToRenderOptions(RenderOptions base) const {
+  const bool pictures = png || contact_sheet;
+  base.depth = depth || pictures;
+  base.range = range;
+  base.normals = normals || contact_sheet;
+  base.labels = labels || pictures;
+  base.feature_ids = feature_ids;
+  return base;
+}
+
+void ContextWriteOptions::Check() const {
+  if (compress && format == ArrayFormat::kTiff)
+    FailUsage(
+        "--compress writes one compressed context.npz; TIFF output is already DEFLATE-compressed");
+}
+
+nlohmann::json LabelsJson(const LabelLegend& legend) {
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& [id, name] : legend.names) j[std::to_string(id)] = name;
+  return j;
+}
+
+bool ContextComplete(const fs::path& dir) { return fs::is_regular_file(dir / "context.json"); }
+
+double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const LabelLegend& legend,
+                         nlohmann::json context, const ContextWriteOptions& options,
+                         const std::string& title) {
+  options.Check();
+  const auto start = std::chrono::steady_clock::now();
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir))
+    Fail("cannot create the output folder {}: {}", dir.string(), ec.message());
+  fs::remove(dir / "context.json", ec);  // the folder is incomplete until the end
+  const OutputSelection& o = options.outputs;
+  const size_t h = static_cast<size_t>(maps.height), w = static_cast<size_t>(maps.width);
+  std::vector<std::string> files;
+  auto need = [&](bool selected, size_t got, size_t want, const char* what) {
+    if (selected && got != want) Fail("internal: the {} map was not computed", what);
+    return selected;
+  };
+  const bool depth = need(o.depth, maps.depth_m.size(), h * w, "depth");
+  const bool range = need(o.range, maps.range_m.size(), h * w, "range");
+  const bool normals = need(o.normals, maps.normals_map.size(), 3 * h * w, "normals");
+  const bool labels = need(o.labels, maps.labels.size(), h * w, "labels");
+  const bool features = need(o.feature_ids, maps.feature_ids.size(), h * w, "feature_ids");
+
+  if (options.format == ArrayFormat::kTiff) {
+    const int W = maps.width, H = maps.height;
+    if (depth)
+      WriteGeoTiff(dir / "depth.tif", maps.depth_m.data(), W, H, 1, {{"depth_m"}}),
+          files.push_back("depth.tif");
+    if (range)
+      WriteGeoTiff(dir / "range.tif", maps.range_m.data(), W, H, 1, {{"range_m"}}),
+          files.push_back("range.tif");
+    if (normals) {
+      WriteGeoTiff(dir / "normals.tif", maps.normals_map.data(), W, H, 3,
+                   {{"east", "north", "up"}});
+      files.push_back("normals.tif");
+    }
+    if (labels)
+      WriteGeoTiff(dir / "labels.tif", maps.labels.data(), W, H, 1, {{"label_id"}}),
+          files.push_back("labels.tif");
+    if (features) {
+      WriteGeoTiff(dir / "feature_ids.tif", maps.feature_ids.data(), W, H, 1, {{"feature_id"}});
+      files.push_back("feature_ids.tif");
+    }
+  } else if (options.compress) {
+    std::vector<std::pair<std::string, NpyArrayView>> arrays;
+    if (depth) arrays.emplace_back("depth", NpyArrayView(maps.depth_m, {h, w}));
+    if (range) arrays.emplace_back("range", NpyArrayView(maps.range_m, {h, w}));
+    if (normals) arrays.emplace_back("normals", NpyArrayView(maps.normals_map, {h, w, 3}));
+    if (labels) arrays.emplace_back("labels", NpyArrayView(maps.labels, {h, w}));
+    if (features) arrays.emplace_back("feature_ids", NpyArrayView(maps.feature_ids, {h, w}));
+    WriteNpz(dir / "context.npz", arrays, true);
+    files.push_back("context.npz");
+  } else {
+    if (depth) WriteNpy(dir / "depth.npy", maps.depth_m, {h, w}), files.push_back("depth.npy");
+    if (range) WriteNpy(dir / "range.npy", maps.range_m, {h, w}), files.push_back("range.npy");
+    if (normals)
+      WriteNpy(dir / "normals.npy", maps.normals_map, {h, w, 3}), files.push_back("normals.npy");
+    if (labels) WriteNpy(dir / "labels.npy", maps.labels, {h, w}), files.push_back("labels.npy");
+    if (features)
+      WriteNpy(dir / "feature_ids.npy", maps.feature_ids, {h, w}),
+          files.push_back("feature_ids.npy");
+  }
+  if (labels) {
+    WriteTextAtomically(dir / "labels.json", LabelsJson(legend).dump(2) + "\n");
+    files.push_back("labels.json");
+  }
+  if (o.png || o.contact_sheet) {
+    const std::vector<LegendEntry> entries = Legend(legend);
+    if (o.png) {
+      WritePng(dir / "labels.png", LabelColourImage(maps, entries));
+      std::optional<DepthRange> used;
+      WritePng(dir / "depth.png", DepthColourImage(maps, {}, &used));
+      files.push_back("labels.png");
+      files.push_back("depth.png");
+      if (used) context["depth_png_range_m"] = {used->near_m, used->far_m};
+    }
+    if (o.contact_sheet) {
+      ContactSheetOptions sheet;
+      sheet.title = title;
+      WritePng(dir / "contact_sheet.png", ContactSheet(maps, entries, sheet));
+      files.push_back("contact_sheet.png");
+    }
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  context["files"] = files;
+  context["timings_s"]["write"] = seconds;
+  WriteTextAtomically(dir / "context.json", context.dump(2) + "\n");
+  return seconds;
+}
+
+}  // namespace geolift::query

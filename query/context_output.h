@@ -1,0 +1,59 @@
+// Writing one image's context into a folder: depth.npy, range.npy, normals.npy, labels.npy,
+// labels.json, feature_ids.npy (or .tif, or one context.npz), labels.png, depth.png, an optional
+// contact sheet, and context.json (camera, scene, timings) written last: a folder with a
+// context.json is complete.
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "query/context_maps.h"
+#include "query/raycaster.h"
+#include "query/scene_db.h"
+
+namespace geolift::query {
+
+// What to compute and write: arrays depth, range, normals, labels (labels.npy + labels.json),
+// feature_ids; pictures `png` (labels.png and depth.png) and `contact_sheet` (contact_sheet.png:
+// depth | normals | labels with a legend).
+struct OutputSelection {
+  bool depth = true;
+  bool range = true;
+  bool normals = true;
+  bool labels = true;
+  bool feature_ids = true;
+  bool png = true;
+  bool contact_sheet = false;
+
+  // "depth,labels,png": exactly these; unknown names are a UsageError listing the valid ones.
+  static OutputSelection Parse(const std::string& comma_separated);
+  std::string Text() const;
+  // The maps the renderer must compute for these outputs (pictures need depth, normals, labels).
+  RenderOptions ToRenderOptions(RenderOptions base = {}) const;
+};
+
+enum class ArrayFormat { kNpy, kTiff };
+
+struct ContextWriteOptions {
+  ArrayFormat format = ArrayFormat::kNpy;
+  bool compress = false;  // one compressed context.npz instead of the .npy files
+  OutputSelection outputs;
+
+  void Check() const;
+};
+
+// The legend's label names as labels.json has them: {"0": "unknown", "1": "building", ...}.
+nlohmann::json LabelsJson(const LabelLegend& legend);
+
+// Writes the selected outputs of `maps` into `dir` (created if needed), each file atomically, and
+// then dir/context.json (`context` plus the list of files and the write time). Returns the seconds
+// spent writing.
+double WriteContextFiles(const std::filesystem::path& dir, const ContextMaps& maps,
+                         const LabelLegend& legend, nlohmann::json context,
+                         const ContextWriteOptions& options, const std::string& title);
+
+// True when `dir` holds a finished context (its context.json).
+bool ContextComplete(const std::filesystem::path& dir);
+
+}  // namespace geolift::query
