@@ -35,6 +35,8 @@ nlohmann::json RunJson(const lift::LiftRun& run) {
           {"open_solids", r.open_solids},
           {"crack_edges", r.crack_edges},
           {"wall_triangles", r.walls},
+          {"stairs", r.stairs},
+          {"stair_steps", r.stair_steps},
           {"triangles", r.triangles},
           {"points", run.points},
           {"point_sources", run.point_sources},
@@ -57,6 +59,8 @@ void PrintRun(const lift::LiftRun& run) {
       "\n  validity: {} of {} building solids closed, {} open; {} crack edges in the ground; {} "
       "wall triangles close height jumps\n",
       r.closed_solids, r.buildings, r.open_solids, r.crack_edges, r.walls);
+  if (r.stairs > 0)
+    std::cout << fmt::format("  stairs: {} lifted with {} steps in all\n", r.stairs, r.stair_steps);
   if (r.not_matched > 0)
     std::cout << fmt::format("  {} feature(s) matched no rule and were not lifted\n",
                              r.not_matched);

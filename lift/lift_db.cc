@@ -124,6 +124,8 @@ nlohmann::json ReportJson(const LiftReport& r) {
           {"open_solids", r.open_solids},
           {"crack_edges", r.crack_edges},
           {"walls", r.walls},
+          {"stairs", r.stairs},
+          {"stair_steps", r.stair_steps},
           {"triangles", r.triangles},
           {"problems", r.problems}};
 }

@@ -477,6 +477,8 @@ class MeshBuilder {
     mesh_.kinds.push_back(kind);
   }
   double Z(int id) const { return mesh_.vertices[id].z(); }
+  size_t Triangles() const { return mesh_.triangles.size(); }
+  void SetKind(size_t triangle, SurfaceKind kind) { mesh_.kinds[triangle] = kind; }
 
  private:
   FeatureMesh& mesh_;
@@ -838,8 +840,17 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       clusters.back().second.push_back(ground[i].second);
       clusters.back().first += ground[i].first;
     }
+    // Stairs connect their neighbours: where a stairs face meets another surface, it takes that
+    // surface's height rather than pulling it towards its own.
     for (auto& [mean, members] : clusters) {
-      mean /= static_cast<double>(members.size());
+      double sum = 0;
+      int count = 0;
+      for (int k : members) {
+        if (faces[k].rule->kind == LiftKind::kStairs) continue;
+        sum += faces[k].height.at(v);
+        ++count;
+      }
+      mean = count > 0 ? sum / count : mean / static_cast<double>(members.size());
       for (int k : members) faces[k].final_height[v] = mean;
     }
     // Buildings whose base follows the terrain stand on the lowest ground surface meeting them
@@ -960,6 +971,226 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     }
     return model.meshes[mesh_of[feature]];
   };
+  // Stairs: treads of rule.rise_m between the face's low and high sides, across the direction in
+  // which its ring heights (points' plane, or stitched neighbours) rise; risers between treads, and
+  // vertical fills between the treads and the face's straight outline so that the outline still
+  // meets the neighbours exactly. A face that does not rise by half a step stays a surface.
+  struct StairPlan {
+    Eigen::Vector2d d;  // uphill, unit
+    double s_lo = 0, band = 0, z_low = 0, z_high = 0;
+    int n = 0;  // treads
+    double Tread(int k) const { return z_low + k * (z_high - z_low) / (n - 1); }
+    int BandOf(double s) const {
+      return std::clamp(static_cast<int>(std::floor((s - s_lo) / band)), 0, n - 1);
+    }
+    double Cut(int k) const { return s_lo + k * band; }
+  };
+  auto plan_stairs = [&](const Face& face) -> std::optional<StairPlan> {
+    if (face.building || !face.stitched || face.rule->kind != LiftKind::kStairs)
+      return std::nullopt;
+    StairPlan plan;
+    plan.z_low = std::numeric_limits<double>::infinity();
+    plan.z_high = -plan.z_low;
+    Eigen::Vector2d p_low, p_high;
+    for (const auto& ring : face.rings) {
+      for (int v : ring) {
+        const double z = face.final_height.at(v);
+        if (z < plan.z_low) plan.z_low = z, p_low = partition.vertices[v];
+        if (z > plan.z_high) plan.z_high = z, p_high = partition.vertices[v];
+      }
+    }
+    const double rise = face.rule->rise_m;
+    if (!(plan.z_high - plan.z_low >= rise / 2)) return std::nullopt;
+    plan.d = face.plane && face.plane->head<2>().norm() > 1e-6
+                 ? Eigen::Vector2d(face.plane->head<2>())
+                 : Eigen::Vector2d(p_high - p_low);
+    if (plan.d.norm() < 1e-9) return std::nullopt;
+    plan.d.normalize();
+    plan.s_lo = std::numeric_limits<double>::infinity();
+    double s_hi = -plan.s_lo;
+    for (const auto& ring : face.rings) {
+      for (int v : ring) {
+        plan.s_lo = std::min(plan.s_lo, plan.d.dot(partition.vertices[v]));
+        s_hi = std::max(s_hi, plan.d.dot(partition.vertices[v]));
+      }
+    }
+    plan.n = std::max(2, static_cast<int>(std::lround((plan.z_high - plan.z_low) / rise)) + 1);
+    plan.band = (s_hi - plan.s_lo) / plan.n;
+    if (!(plan.band > 1e-3)) return std::nullopt;
+    // A vertex exactly on a cut line would need a riser ending in a corner: keep such faces simple.
+    for (const auto& ring : face.rings) {
+      for (int v : ring) {
+        const double s = plan.d.dot(partition.vertices[v]);
+        for (int k = 1; k < plan.n; ++k) {
+          if (std::abs(s - plan.Cut(k)) < 1e-6) return std::nullopt;
+        }
+      }
+    }
+    return plan;
+  };
+  // The outline points of the steps (where cut lines cross the outline, and where the outline
+  // crosses the tread beside it) become vertices of the partition, inserted into every face that
+  // has the edge, so that the neighbours meet the stairs edge to edge (no T-junctions).
+  std::vector<std::optional<StairPlan>> stair_plans(faces.size());
+  {
+    std::map<std::pair<int, int>, std::vector<int>>
+        inserted;  // directed edge -> new vertices, in order
+    for (size_t fi = 0; fi < faces.size(); ++fi) {
+      stair_plans[fi] = plan_stairs(faces[fi]);
+      if (!stair_plans[fi]) continue;
+      const StairPlan& plan = *stair_plans[fi];
+      const Face& face = faces[fi];
+      for (const auto& ring : face.rings) {
+        for (size_t i = 0; i < ring.size(); ++i) {
+          const int u = ring[i], v = ring[(i + 1) % ring.size()];
+          if (inserted.count({u, v}) || inserted.count({v, u})) continue;
+          const Eigen::Vector2d a = partition.vertices[u], c = partition.vertices[v];
+          const double za = face.final_height.at(u), zc = face.final_height.at(v);
+          const double sa = plan.d.dot(a), sc = plan.d.dot(c);
+          std::vector<double> ts = {0.0, 1.0};
+          for (int k = 1; k < plan.n; ++k) {
+            const double t = (plan.Cut(k) - sa) / (sc - sa);
+            if (std::abs(sc - sa) > 1e-12 && t > 1e-9 && t < 1 - 1e-9) ts.push_back(t);
+          }
+          std::sort(ts.begin(), ts.end());
+          std::vector<double> all = ts;
+          for (size_t j = 0; j + 1 < ts.size(); ++j) {
+            const double tm = (ts[j] + ts[j + 1]) / 2;
+            const double z = plan.Tread(plan.BandOf(sa + tm * (sc - sa)));
+            const double du = z - (za + ts[j] * (zc - za)), dv = z - (za + ts[j + 1] * (zc - za));
+            if ((du > 1e-9 && dv < -1e-9) || (du < -1e-9 && dv > 1e-9))
+              all.push_back(ts[j] + du / (du - dv) * (ts[j + 1] - ts[j]));
+          }
+          std::sort(all.begin(), all.end());
+          std::vector<int> ids;
+          for (double t : all) {
+            if (t <= 1e-9 || t >= 1 - 1e-9) continue;
+            ids.push_back(static_cast<int>(partition.vertices.size()));
+            partition.vertices.push_back(a + t * (c - a));
+          }
+          if (!ids.empty()) inserted[{u, v}] = std::move(ids);
+        }
+      }
+    }
+    if (!inserted.empty()) {
+      for (size_t fi = 0; fi < faces.size(); ++fi) {
+        Face& face = faces[fi];
+        for (auto& ring : face.rings) {
+          std::vector<int> out;
+          for (size_t i = 0; i < ring.size(); ++i) {
+            const int u = ring[i], v = ring[(i + 1) % ring.size()];
+            out.push_back(u);
+            std::vector<int> ids;
+            if (auto it = inserted.find({u, v}); it != inserted.end()) {
+              ids = it->second;
+            } else if (auto jt = inserted.find({v, u}); jt != inserted.end()) {
+              ids.assign(jt->second.rbegin(), jt->second.rend());
+            }
+            const Eigen::Vector2d a = partition.vertices[u], c = partition.vertices[v];
+            for (int id : ids) {
+              const double t = (partition.vertices[id] - a).dot(c - a) / (c - a).squaredNorm();
+              for (auto* heights : {&face.height, &face.final_height}) {
+                if (heights->count(u) && heights->count(v))
+                  (*heights)[id] = heights->at(u) + t * (heights->at(v) - heights->at(u));
+              }
+              if (face.stitched) faces_at[id].push_back(static_cast<int>(fi));
+              out.push_back(id);
+            }
+          }
+          ring = std::move(out);
+        }
+      }
+    }
+  }
+  auto build_stairs = [&](const Face& face, const StairPlan& plan, MeshBuilder& b) -> bool {
+    const Eigen::Vector2d d = plan.d;
+    const int n = plan.n;
+    auto tread = [&](int k) { return plan.Tread(k); };
+    auto band_of = [&](double s) { return plan.BandOf(s); };
+    std::vector<Eigen::Vector2d> pts;
+    std::vector<double> line_z;
+    std::vector<int> cut_of;
+    std::vector<std::vector<int>> rings;
+    for (const auto& ring : face.rings) {
+      rings.emplace_back();
+      for (int v : ring) {
+        rings.back().push_back(static_cast<int>(pts.size()));
+        pts.push_back(partition.vertices[v]);
+        line_z.push_back(face.final_height.at(v));
+        int cut = -1;
+        const double s = d.dot(partition.vertices[v]);
+        for (int k = 1; k < n; ++k) {
+          if (std::abs(s - plan.Cut(k)) < 1e-7) cut = k;
+        }
+        cut_of.push_back(cut);
+      }
+    }
+    // Inner constraints: along each cut, the crossings in order, paired inside-outside.
+    const Eigen::Vector2d across(-d.y(), d.x());
+    std::vector<std::array<int, 2>> segments;
+    std::vector<int> segment_cut;
+    for (int k = 1; k < n; ++k) {
+      std::vector<std::pair<double, int>> on;
+      for (size_t i = 0; i < pts.size(); ++i) {
+        if (cut_of[i] == k) on.emplace_back(across.dot(pts[i]), static_cast<int>(i));
+      }
+      std::sort(on.begin(), on.end());
+      if (on.size() % 2 != 0) return false;
+      for (size_t i = 0; i + 1 < on.size(); i += 2) {
+        segments.push_back({on[i].second, on[i + 1].second});
+        segment_cut.push_back(k);
+      }
+    }
+    std::vector<std::array<int, 3>> tris;
+    try {
+      tris = TriangulatePolygon(pts, rings, {}, segments);
+    } catch (const Error&) {
+      return false;
+    }
+    std::map<std::pair<int, int>, int> ids;  // (point, band) -> vertex
+    auto vertex = [&](int point, int k) {
+      auto [it, fresh] = ids.emplace(std::make_pair(point, k), 0);
+      if (fresh) it->second = b.Vertex({pts[point].x(), pts[point].y(), tread(k)});
+      return it->second;
+    };
+    for (const auto& t : tris) {
+      const Eigen::Vector2d c = (pts[t[0]] + pts[t[1]] + pts[t[2]]) / 3;
+      const int k = band_of(d.dot(c));
+      b.Triangle(vertex(t[0], k), vertex(t[1], k), vertex(t[2], k), SurfaceKind::kTread);
+    }
+    auto relabel_from = [&](size_t first, SurfaceKind kind) {
+      for (size_t t = first; t < b.Triangles(); ++t) b.SetKind(t, kind);
+    };
+    // Risers: high tread on the left of p -> q when `across` points from p to q... computed below.
+    for (size_t i = 0; i < segments.size(); ++i) {
+      const int k = segment_cut[i];
+      const int p = segments[i][0], q = segments[i][1];
+      const Eigen::Vector2d dir = pts[q] - pts[p];
+      const bool high_on_left = Eigen::Vector2d(-dir.y(), dir.x()).dot(d) > 0;
+      const double left = high_on_left ? tread(k) : tread(k - 1),
+                   right = high_on_left ? tread(k - 1) : tread(k);
+      const size_t before = b.Triangles();
+      AddWall(b, pts[p], pts[q], left, right, left, right, {line_z[p]}, {line_z[q]});
+      relabel_from(before, SurfaceKind::kRiser);
+    }
+    // Fills along the outline: the face is on the left of its oriented rings.
+    for (const auto& ring : rings) {
+      for (size_t i = 0; i < ring.size(); ++i) {
+        const int p = ring[i], q = ring[(i + 1) % ring.size()];
+        const int k = band_of(d.dot((pts[p] + pts[q]) / 2));
+        auto mids = [&](int point) {
+          std::vector<double> m;
+          if (cut_of[point] > 0) m = {tread(cut_of[point] - 1), tread(cut_of[point])};
+          return m;
+        };
+        AddWall(b, pts[p], pts[q], tread(k), line_z[p], tread(k), line_z[q], mids(p), mids(q));
+      }
+    }
+    ++report.stairs;
+    report.stair_steps += n;
+    return true;
+  };
+
   for (Face& face : faces) {
     const LiftFeature& f = features[face.feature];
     FeatureMesh& mesh = mesh_for(face.feature);
@@ -976,6 +1207,8 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
         ring_vertex.push_back(v);
       }
     }
+    if (const auto& plan = stair_plans[&face - faces.data()]; plan && build_stairs(face, *plan, b))
+      continue;
     std::vector<int> interior;
     for (const auto& t : face.tin_points) {
       interior.push_back(static_cast<int>(pts.size()));

@@ -60,7 +60,9 @@ struct LiftReport {
   int64_t closed_solids = 0;
   int64_t open_solids = 0;
   int64_t crack_edges = 0;
-  int64_t walls = 0;  // wall triangles closing height jumps between ground surfaces
+  int64_t walls = 0;        // wall triangles closing height jumps between ground surfaces
+  int64_t stairs = 0;       // stairs lifted with steps
+  int64_t stair_steps = 0;  // their treads, in all
   int64_t triangles = 0;
   std::vector<std::string> problems;  // per-feature issues that did not stop the lift
 };

@@ -266,6 +266,85 @@ TEST(Lifter, TiltedSurfacesFollowARamp) {
   for (const auto& v : MeshOf(model, 1).vertices) EXPECT_NEAR(v.z(), 0.08 * v.x() + 1.0, 1e-6);
 }
 
+// Stairs between a low and a high plaza: steps of the configured rise between the two sides, the
+// treads level, risers vertical, and the sheet without a crack where the steps meet the plazas.
+TEST(Lifter, StairsGetStepsOfTheConfiguredRiseBetweenTheirLowAndHighSides) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "pavement", {Rect(0, 0, 10, 10)}));
+  in.features.push_back(Feature(2, "pavement", {Rect(10, 0, 14, 10)}, {{"function", "trap"}}));
+  in.features.push_back(Feature(3, "pavement", {Rect(14, 0, 24, 10)}));
+  AddPoints(in.points, 0, 0, 10, 10, 0.5, 2, [](double, double) { return 0.0; });
+  AddPoints(in.points, 14, 0, 24, 10, 0.5, 2, [](double, double) { return 1.02; });
+  // The stairs' own points: a staircase of 6 steps of 0.17 m (a ramp to a plane fit).
+  AddPoints(in.points, 10, 0, 14, 10, 0.1, 2,
+            [](double x, double) { return 0.17 * std::floor((x - 10) / 4 * 7); });
+  Rules rules = ParseRules(R"(
+rules:
+  - name: stairs
+    match: {attributes: {function: [trap]}}
+    lift: stairs
+    rise_m: 0.17
+    height: [{points: {cloud: classified, classes: [2], percentile: 50, min_points: 3}}]
+  - name: ground
+    match: {}
+    lift: ground
+    height: [{points: {cloud: classified, classes: [2], percentile: 50, min_points: 3}}]
+)",
+                           "stairs rules");
+  LiftReport report;
+  const LiftedModel model = Lift(in, rules, report);
+  EXPECT_EQ(report.stairs, 1);
+  EXPECT_EQ(report.stair_steps, 7);
+  const FeatureMesh& stairs = MeshOf(model, 2);
+  std::map<int64_t, double> tread_area;  // by height in mm
+  double riser_area = 0;
+  for (size_t t = 0; t < stairs.triangles.size(); ++t) {
+    const Eigen::Vector3d a = stairs.vertices[stairs.triangles[t][0]],
+                          b = stairs.vertices[stairs.triangles[t][1]],
+                          c = stairs.vertices[stairs.triangles[t][2]];
+    const Eigen::Vector3d n = (b - a).cross(c - a);
+    if (stairs.kinds[t] == SurfaceKind::kTread) {
+      EXPECT_NEAR(a.z(), b.z(), 1e-9);
+      EXPECT_NEAR(a.z(), c.z(), 1e-9);
+      EXPECT_GT(n.z(), 0) << "treads face up";
+      tread_area[std::llround(a.z() * 1000)] += n.norm() / 2;
+    } else if (stairs.kinds[t] == SurfaceKind::kRiser) {
+      EXPECT_NEAR(n.z(), 0, 1e-9) << "risers are vertical";
+      EXPECT_LT(n.x(), 0) << "risers face the low side";
+      riser_area += n.norm() / 2;
+    }
+  }
+  ASSERT_EQ(tread_area.size(), 7u);
+  int k = 0;
+  for (const auto& [mm, area] : tread_area) {
+    EXPECT_EQ(mm, 170 * k) << "tread " << k;
+    EXPECT_NEAR(area, 40.0 / 7, 1e-6) << "tread " << k;
+    ++k;
+  }
+  EXPECT_NEAR(riser_area, 6 * 0.17 * 10, 1e-6);
+  EXPECT_EQ(OpenInnerEdges(model, 0, 0, 24, 10), 0);
+  EXPECT_EQ(report.crack_edges, 0);
+
+  // A lawn along the stairs' side: the step points are inserted into its edge too, so the sheet
+  // still has no open edge inside the map.
+  LiftInput flanked = in;
+  flanked.features.push_back(Feature(4, "plants", {Rect(0, 10, 24, 14)}));
+  AddPoints(flanked.points, 0, 10, 24, 14, 0.5, 2, [](double, double) { return 0.4; });
+  LiftReport flanked_report;
+  const LiftedModel flanked_model = Lift(flanked, rules, flanked_report);
+  EXPECT_EQ(flanked_report.stairs, 1);
+  EXPECT_EQ(OpenInnerEdges(flanked_model, 0, 0, 24, 14), 0);
+  EXPECT_EQ(flanked_report.crack_edges, 0);
+
+  // A level "stairs" polygon stays a surface.
+  LiftInput flat = in;
+  flat.points = {};
+  AddPoints(flat.points, 0, 0, 24, 10, 0.5, 2, [](double, double) { return 0.3; });
+  LiftReport flat_report;
+  Lift(flat, rules, flat_report);
+  EXPECT_EQ(flat_report.stairs, 0);
+}
+
 TEST(Lifter, TinSurfacesFollowTheTerrainWithinTheTolerance) {
   LiftInput in;
   in.features.push_back(Feature(1, "plants", {Rect(0, 0, 40, 40)}));

@@ -7,6 +7,7 @@
 
 #include <list>
 #include <map>
+#include <set>
 
 #include "core/error.h"
 
@@ -26,7 +27,9 @@ using Cdt = CGAL::Constrained_Delaunay_triangulation_2<Kernel, Tds, CGAL::Exact_
 
 // Flood fill from the infinite face: crossing a constrained edge enters the next nesting level
 // (the usual way to mark the domain of a polygon with holes in a CDT).
-void MarkDomains(Cdt& cdt) {
+// Only ring edges change the level; `is_ring` tells them from inner constraints.
+template <typename IsRing>
+void MarkDomains(Cdt& cdt, const IsRing& is_ring) {
   std::list<Cdt::Edge> border;
   auto flood = [&](Cdt::Face_handle start, int level) {
     if (start->info().nesting != -1) return;
@@ -40,7 +43,7 @@ void MarkDomains(Cdt& cdt) {
         Cdt::Edge e(f, i);
         Cdt::Face_handle n = f->neighbor(i);
         if (n->info().nesting != -1) continue;
-        if (cdt.is_constrained(e)) {
+        if (cdt.is_constrained(e) && is_ring(e)) {
           border.push_back(e);
         } else {
           queue.push_back(n);
@@ -67,10 +70,11 @@ Cdt::Vertex_handle Insert(Cdt& cdt, const std::vector<Eigen::Vector2d>& points, 
 
 }  // namespace
 
-std::vector<std::array<int, 3>> TriangulatePolygon(const std::vector<Eigen::Vector2d>& points,
-                                                   const std::vector<std::vector<int>>& rings,
-                                                   const std::vector<int>& interior) {
+std::vector<std::array<int, 3>> TriangulatePolygon(
+    const std::vector<Eigen::Vector2d>& points, const std::vector<std::vector<int>>& rings,
+    const std::vector<int>& interior, const std::vector<std::array<int, 2>>& inner_segments) {
   Cdt cdt;
+  std::set<std::pair<int, int>> inner;
   try {
     for (const std::vector<int>& ring : rings) {
       if (ring.size() < 3) continue;
@@ -83,10 +87,21 @@ std::vector<std::array<int, 3>> TriangulatePolygon(const std::vector<Eigen::Vect
       }
     }
     for (int index : interior) Insert(cdt, points, index);
+    for (const auto& [a, b] : inner_segments) {
+      Cdt::Vertex_handle va = Insert(cdt, points, a), vb = Insert(cdt, points, b);
+      if (va == vb) continue;
+      cdt.insert_constraint(va, vb);
+      inner.emplace(std::min(va->info(), vb->info()), std::max(va->info(), vb->info()));
+    }
   } catch (const CGAL::Failure_exception& e) {
     Fail("the polygon's rings cross each other; it cannot be triangulated ({})", e.message());
   }
-  MarkDomains(cdt);
+  MarkDomains(cdt, [&](const Cdt::Edge& e) {
+    if (inner.empty()) return true;
+    const int a = e.first->vertex(Cdt::cw(e.second))->info(),
+              b = e.first->vertex(Cdt::ccw(e.second))->info();
+    return !inner.count({std::min(a, b), std::max(a, b)});
+  });
   std::vector<std::array<int, 3>> triangles;
   for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
     if (!f->info().InDomain()) continue;

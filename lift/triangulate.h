@@ -13,9 +13,12 @@ namespace geolift::lift {
 // extra points strictly inside the polygon. Returns triangles (indices into `points`) covering the
 // polygon exactly, counter-clockwise. Throws Error when the rings cross (which make-valid at ingest
 // and the noding of the lifter rule out).
-std::vector<std::array<int, 3>> TriangulatePolygon(const std::vector<Eigen::Vector2d>& points,
-                                                   const std::vector<std::vector<int>>& rings,
-                                                   const std::vector<int>& interior = {});
+std::vector<std::array<int, 3>> TriangulatePolygon(
+    const std::vector<Eigen::Vector2d>& points, const std::vector<std::vector<int>>& rings,
+    const std::vector<int>& interior = {},
+    const std::vector<std::array<int, 2>>& inner_segments = {});
+// `inner_segments` (pairs of point indices, e.g. the cut lines between stair steps) are constraints
+// inside the polygon that no triangle crosses; they must not cross the rings or each other.
 
 // Chooses interior points for a terrain-following surface: starting from the polygon with heights
 // `z` on its ring points, inserts, round by round, the candidate (x, y, height) of each triangle
