@@ -33,7 +33,16 @@ mkdir -p build/demo
 run export cityjson build/demo/model.city.json
 run export obj build/demo/model.obj
 
+# Context: the model ray-cast into every posed camera (the campus's aligned SfM images and four
+# street-level viewpoints placed in the Delft model): depth, normals, labels, feature ids, and a
+# contact sheet per camera. Already rendered images are skipped on a second run.
+for camera in examples/delft/cameras/*.json; do
+  run image add "$camera" --replace
+done
+run context --all --out build/demo/context --contact-sheet --force
+
 run info
 echo >&2
 echo "The lifted model: build/demo/model.city.json (CityJSON 2.0) and build/demo/model.obj" >&2
+echo "Context per camera: build/demo/context/NAME/ (open contact_sheet.png)" >&2
 echo "The project database: psql \"\$($geolift db url)\"" >&2
