@@ -48,6 +48,10 @@ std::vector<PolygonRings> PartsFromWkb(const std::vector<uint8_t>& wkb,
 PointCloud LoadPoints(sql::Connection& conn, const Rules& rules, const Eigen::Vector3d& origin,
                       std::vector<std::string>& used_sources) {
   PointCloud cloud;
+  // The same input must lift to the same model, and some steps (robust fits, TIN refinement) see
+  // the points in their order: no parallel scan (whose workers interleave rows as they come) and no
+  // synchronized scan (which starts a large table's scan wherever an earlier one stopped).
+  conn.Exec("SET synchronize_seqscans = off; SET max_parallel_workers_per_gather = 0");
   sql::Result counts = conn.Exec("SELECT coalesce(sum(point_count), 0) FROM reconstructions");
   cloud.xyz.reserve(static_cast<size_t>(counts.Int(0, 0)));
   cloud.classification.reserve(static_cast<size_t>(counts.Int(0, 0)));

@@ -213,6 +213,17 @@ TEST(LiftDb, DelftIsAtLeastAsAccurateAs3dfierWithNoOpenSolidAndNoCrack) {
   const nlohmann::json report = Json(RunGeolift(db, {"lift", "--json"}));
   EXPECT_EQ(report["open_solids"], 0);
   EXPECT_EQ(report["crack_edges"], 0);
+  // The same input lifts to the same model (the points reach the lifter in the same order).
+  auto meshes_digest = [&] {
+    sql::Connection conn = db.Connect();
+    return std::string(conn.Exec("SELECT md5(string_agg(ST_AsEWKB(geom)::text || "
+                                 "triangle_kinds::text, ',' ORDER BY feature_id)) FROM "
+                                 "geolift.meshes")
+                           .Text(0, 0));
+  };
+  const std::string first = meshes_digest();
+  RunOk(db, {"lift"});
+  EXPECT_EQ(meshes_digest(), first) << "re-lifting the same input changed the model";
   const fs::path city = dir / "delft.city.json";
   RunOk(db, {"export", "cityjson", city.string()});
   const auto points = bench::ReadLasPoints(
