@@ -24,3 +24,17 @@ geolift_add_test(delft_metrics_test
   SOURCES delft_metrics_test.cc
   DEPS geolift_bench_delft_metrics
   LABELS unit)
+
+# Ray-casting speed on a lifted model from the database (issue 5): bench/run_render_bench.sh.
+add_executable(geolift-bench-render render_bench.cc)
+target_link_libraries(geolift-bench-render
+  PRIVATE geolift_query geolift_sql embree TBB::tbb CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+target_compile_definitions(geolift-bench-render PRIVATE GEOLIFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+geolift_set_warnings(geolift-bench-render)
+
+# What the render benchmark's optimisations rely on: reused maps, files without fsync, the
+# completeness check of a context folder.
+geolift_add_test(render_bench_test
+  SOURCES render_bench_test.cc
+  DEPS geolift_query geolift_core
+  LABELS unit)

@@ -514,8 +514,9 @@ class AtomicOutput {
     }
   }
 
-  void Commit() {
-    if (::fsync(fd_->get()) != 0 || fd_->Close() != 0)
+  // Closes (after an fsync when `sync`) and renames the file into place.
+  void Commit(bool sync = true) {
+    if ((sync && ::fsync(fd_->get()) != 0) || fd_->Close() != 0)
       Fail("{}: writing failed ({})", path_.string(), std::strerror(errno));
     RenameInto(tmp_, path_);
     committed_ = true;
@@ -718,13 +719,13 @@ std::string NpyHeader(const NpyArrayView& array) {
   return HeaderBytes(std::move(dict), 2);
 }
 
-void WriteNpy(const std::filesystem::path& path, const NpyArrayView& array) {
+void WriteNpy(const std::filesystem::path& path, const NpyArrayView& array, bool sync) {
   array.Check(path.string());
   const std::string header = NpyHeader(array);
   AtomicOutput out(path);
   out.Write(header.data(), header.size());
   out.Write(array.data, array.size_bytes);
-  out.Commit();
+  out.Commit(sync);
 }
 
 NpyArray ReadNpy(const std::filesystem::path& path) {
@@ -738,7 +739,8 @@ NpyArray ParseNpy(std::span<const uint8_t> file_bytes, const std::string& where)
 }
 
 void WriteNpz(const std::filesystem::path& path,
-              const std::vector<std::pair<std::string, NpyArrayView>>& arrays, bool compress) {
+              const std::vector<std::pair<std::string, NpyArrayView>>& arrays, bool compress,
+              bool sync) {
   std::set<std::string> names;
   std::vector<std::string> headers;
   headers.reserve(arrays.size());
@@ -755,7 +757,7 @@ void WriteNpz(const std::filesystem::path& path,
     static constexpr char kEmptyZip[22] = {'P', 'K', 5, 6};
     AtomicOutput out(path);
     out.Write(kEmptyZip, sizeof(kEmptyZip));
-    out.Commit();
+    out.Commit(sync);
     return;
   }
   if (path.filename().empty()) Fail("{}: not a file name", path.string());
@@ -795,7 +797,7 @@ void WriteNpz(const std::filesystem::path& path,
   if (zip_close(zip.get()) != 0)
     Fail("{}: cannot be written ({})", path.string(), zip_strerror(zip.get()));
   zip.release();  // closed
-  SyncFile(tmp, path);
+  if (sync) SyncFile(tmp, path);
   RenameInto(tmp, path);
   remove_tmp.keep = true;
 }

@@ -129,11 +129,15 @@ std::string NpyHeader(const NpyArrayView& array);
 
 // Writes PATH.npy. The file is written under a temporary name in the same folder, synced and
 // renamed into place, so an interrupted write never leaves a partial file under `path`.
-void WriteNpy(const std::filesystem::path& path, const NpyArrayView& array);
+// With `sync` false the fsync before the rename is skipped: the rename is still atomic, so a
+// process that dies leaves either the old file or the whole new one, but after a power loss or an
+// OS crash the new file may be short or empty; a caller that writes many files this way makes
+// them durable at once later (syncfs) and checks what it finds after a crash.
+void WriteNpy(const std::filesystem::path& path, const NpyArrayView& array, bool sync = true);
 template <typename T>
 void WriteNpy(const std::filesystem::path& path, const std::vector<T>& values,
-              std::vector<size_t> shape) {
-  WriteNpy(path, NpyArrayView(values, std::move(shape)));
+              std::vector<size_t> shape, bool sync = true) {
+  WriteNpy(path, NpyArrayView(values, std::move(shape)), sync);
 }
 
 // Reads an .npy file (format 1.0, 2.0 or 3.0). Errors name the file and the reason: not an npy
@@ -145,9 +149,10 @@ NpyArray ParseNpy(std::span<const uint8_t> file_bytes, const std::string& where)
 
 // Writes an .npz archive: member NAME.npy for each (NAME, array), deflated when `compress`
 // (numpy.savez_compressed) or stored (numpy.savez); atomically, as WriteNpy. Names must be
-// non-empty and distinct.
+// non-empty and distinct. `sync` as for WriteNpy.
 void WriteNpz(const std::filesystem::path& path,
-              const std::vector<std::pair<std::string, NpyArrayView>>& arrays, bool compress);
+              const std::vector<std::pair<std::string, NpyArrayView>>& arrays, bool compress,
+              bool sync = true);
 
 // Reads every member of an .npz archive, keyed by name without ".npy" (as np.load does).
 std::map<std::string, NpyArray> ReadNpz(const std::filesystem::path& path);

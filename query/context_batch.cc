@@ -1,9 +1,15 @@
 #include "query/context_batch.h"
 
-#include <tbb/parallel_for.h>
+#include <fcntl.h>
+#include <tbb/parallel_pipeline.h>
+#include <tbb/task_arena.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -65,6 +71,16 @@ void MoveIntoPlace(const fs::path& partial, const fs::path& final_dir) {
   if (ec) Fail("cannot rename {} to {}: {}", partial.string(), final_dir.string(), ec.message());
 }
 
+// Makes everything written under `dir` durable: one syncfs of its file system.
+void SyncFileSystem(const fs::path& dir) {
+  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) Fail("cannot open {} to sync it: {}", dir.string(), std::strerror(errno));
+  const int rc = ::syncfs(fd);
+  const int error = errno;
+  ::close(fd);
+  if (rc != 0) Fail("writing {} to disk failed (syncfs: {})", dir.string(), std::strerror(error));
+}
+
 std::string IntrinsicsKey(const Camera& c) {
   std::string key = fmt::format("{}:{}x{}", CameraModelName(c.model), c.width, c.height);
   for (double p : c.params) key += fmt::format(":{}", p);
@@ -104,45 +120,99 @@ ContextBatchReport RenderContextBatch(
     todo.push_back(i);
   }
 
+  // A pipeline over the images: take the next, render it (in parallel over its tiles), write it
+  // (in parallel with the rendering of the next ones). At most `tokens` images are in flight,
+  // each in a ContextMaps of the pool, reused from image to image (no allocation, no page faults
+  // and no clearing per image: the renderer writes every pixel of the maps it is asked for).
+  const size_t tokens =
+      2 * static_cast<size_t>(std::max(1, tbb::this_task_arena::max_concurrency()));
+  struct InFlight {
+    size_t job = 0;
+    ContextMaps maps;
+    RenderStats stats;
+  };
+  std::mutex pool_mutex;
+  std::vector<std::unique_ptr<InFlight>> slots;  // owns every slot until the batch ends
+  std::vector<InFlight*> free_slots;
+  auto acquire = [&]() {
+    std::lock_guard<std::mutex> lock(pool_mutex);
+    if (free_slots.empty()) return slots.emplace_back(std::make_unique<InFlight>()).get();
+    InFlight* slot = free_slots.back();
+    free_slots.pop_back();
+    return slot;
+  };
+  auto release = [&](InFlight* slot) {
+    std::lock_guard<std::mutex> lock(pool_mutex);
+    free_slots.push_back(slot);
+  };
+  // Files are not fsynced one by one (that would make every image wait for the disk): each
+  // folder is complete and renamed into place when its files are written, and the whole output
+  // file system is synced once at the end. A crash of the process loses only the images in
+  // flight (their .partial folders are redone); after a power loss, a folder whose files had not
+  // reached the disk fails ContextComplete's size check and is redone by the next run.
+  ContextWriteOptions write = options.write;
+  write.sync_files = false;
+
   std::mutex mutex;
   std::atomic<int64_t> total_rays{0}, total_hits{0};
   double render_s = 0, write_s = 0;
-  tbb::parallel_for(size_t{0}, todo.size(), [&](size_t k) {
-    const ContextJob& job = jobs[todo[k]];
-    const fs::path final_dir = options.out_dir / job.folder;
-    const fs::path partial = options.out_dir / (job.folder + ".partial");
-    std::error_code e;
-    fs::remove_all(partial, e);  // left by an interrupted run
-    ContextMaps maps;
-    const Rigid3d cam_from_local = CamFromLocal(job.camera.cam_from_map, origin_map);
-    const RenderStats stats = scene.Render(*rays[todo[k]], cam_from_local, maps, options.render);
-    nlohmann::json context = job.extra;
-    context["name"] = job.name;
-    context["camera"] = CameraToJson(job.camera);
-    context["scene"] = {{"triangles", scene.Triangles()},
-                        {"origin_map", {origin_map.x(), origin_map.y(), origin_map.z()}}};
-    context["rays"] = stats.rays;
-    context["hits"] = stats.hits;
-    context["timings_s"] = {{"render", stats.seconds}, {"bvh_build", scene.BuildSeconds()}};
-    context["conventions"] = {
-        {"pixel", "pixel (u, v) is the ray through the image point (u + 0.5, v + 0.5)"},
-        {"depth", "z-depth along the optical axis, metres; NaN where nothing is hit"},
-        {"range", "distance along the ray, metres; NaN where nothing is hit"},
-        {"normals", "unit, map frame (east, north, up), facing the camera; 0 where nothing is hit"},
-        {"feature_ids", "geolift.features id; -1 where nothing is hit"}};
-    const double written =
-        WriteContextFiles(partial, maps, legend, context, options.write, job.name);
-    {
-      std::lock_guard<std::mutex> lock(mutex);
-      MoveIntoPlace(partial, final_dir);
-      render_s += stats.seconds;
-      write_s += written;
-      ++report.rendered;
-      if (on_image) on_image(job, false);
-    }
-    total_rays += stats.rays;
-    total_hits += stats.hits;
-  });
+  size_t next = 0;
+  tbb::parallel_pipeline(
+      tokens,
+      tbb::make_filter<void, InFlight*>(tbb::filter_mode::serial_in_order,
+                                        [&](tbb::flow_control& control) -> InFlight* {
+                                          if (next >= todo.size()) {
+                                            control.stop();
+                                            return nullptr;
+                                          }
+                                          InFlight* slot = acquire();
+                                          slot->job = todo[next++];
+                                          return slot;
+                                        }) &
+          tbb::make_filter<InFlight*, InFlight*>(
+              tbb::filter_mode::parallel,
+              [&](InFlight* slot) {
+                const ContextJob& job = jobs[slot->job];
+                const Rigid3d cam_from_local = CamFromLocal(job.camera.cam_from_map, origin_map);
+                slot->stats =
+                    scene.Render(*rays[slot->job], cam_from_local, slot->maps, options.render);
+                return slot;
+              }) &
+          tbb::make_filter<InFlight*, void>(tbb::filter_mode::parallel, [&](InFlight* slot) {
+            const ContextJob& job = jobs[slot->job];
+            const RenderStats stats = slot->stats;
+            const fs::path final_dir = options.out_dir / job.folder;
+            const fs::path partial = options.out_dir / (job.folder + ".partial");
+            std::error_code e;
+            fs::remove_all(partial, e);  // left by an interrupted run
+            nlohmann::json context = job.extra;
+            context["name"] = job.name;
+            context["camera"] = CameraToJson(job.camera);
+            context["scene"] = {{"triangles", scene.Triangles()},
+                                {"origin_map", {origin_map.x(), origin_map.y(), origin_map.z()}}};
+            context["rays"] = stats.rays;
+            context["hits"] = stats.hits;
+            context["timings_s"] = {{"render", stats.seconds}, {"bvh_build", scene.BuildSeconds()}};
+            context["conventions"] = {
+                {"pixel", "pixel (u, v) is the ray through the image point (u + 0.5, v + 0.5)"},
+                {"depth", "z-depth along the optical axis, metres; NaN where nothing is hit"},
+                {"range", "distance along the ray, metres; NaN where nothing is hit"},
+                {"normals",
+                 "unit, map frame (east, north, up), facing the camera; 0 where nothing is hit"},
+                {"feature_ids", "geolift.features id; -1 where nothing is hit"}};
+            const double written =
+                WriteContextFiles(partial, slot->maps, legend, context, write, job.name);
+            release(slot);  // (not reached on an error: the pipeline stops)
+            std::lock_guard<std::mutex> lock(mutex);
+            MoveIntoPlace(partial, final_dir);
+            render_s += stats.seconds;
+            write_s += written;
+            ++report.rendered;
+            if (on_image) on_image(job, false);
+            total_rays += stats.rays;
+            total_hits += stats.hits;
+          }));
+  if (!todo.empty()) SyncFileSystem(options.out_dir);
   report.rays = total_rays;
   report.hits = total_hits;
   report.render_seconds = render_s;

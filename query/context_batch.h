@@ -1,7 +1,14 @@
 // Context for many posed images against one scene: the BVH is built once, pixel rays are made once
-// per set of intrinsics, images are rendered and written in parallel (TBB), each into DIR/NAME/
-// through a DIR/NAME.partial folder renamed when complete, so an interrupted batch resumes where
-// it stopped and never leaves a half-written folder under its final name.
+// per set of intrinsics, images are rendered and written in a pipeline (TBB: the next images are
+// rendered while the last ones are written), each into DIR/NAME/ through a DIR/NAME.partial folder
+// renamed when complete, so an interrupted batch resumes where it stopped and never leaves a
+// half-written folder under its final name.
+//
+// Durability: the files of a batch are not fsynced one by one; the output file system is synced
+// once when the batch is done, so a batch that returns is on disk. If the process dies, the
+// images in flight are redone by the next run (their .partial folders); if the machine loses
+// power, a folder renamed into place whose files had not reached the disk yet is caught by
+// ContextComplete (context.json records every file's size) and redone too.
 #pragma once
 
 #include <filesystem>

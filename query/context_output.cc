@@ -119,7 +119,22 @@ nlohmann::json LabelsJson(const LabelLegend& legend) {
   return j;
 }
 
-bool ContextComplete(const fs::path& dir) { return fs::is_regular_file(dir / "context.json"); }
+bool ContextComplete(const fs::path& dir) {
+  const fs::path path = dir / "context.json";
+  if (!fs::is_regular_file(path)) return false;
+  std::ifstream in(path, std::ios::binary);
+  const nlohmann::json context = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
+  if (!context.is_object()) return false;  // cut short (or emptied) by a crash
+  auto sizes = context.find("file_bytes");
+  if (sizes == context.end()) return true;  // written before sizes were recorded
+  if (!sizes->is_object()) return false;
+  for (const auto& [name, bytes] : sizes->items()) {
+    std::error_code ec;
+    const auto size = fs::file_size(dir / name, ec);
+    if (ec || !bytes.is_number_unsigned() || size != bytes.get<uint64_t>()) return false;
+  }
+  return true;
+}
 
 double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const LabelLegend& legend,
                          nlohmann::json context, const ContextWriteOptions& options,
@@ -171,17 +186,24 @@ double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const Lab
     if (normals) arrays.emplace_back("normals", NpyArrayView(maps.normals_map, {h, w, 3}));
     if (labels) arrays.emplace_back("labels", NpyArrayView(maps.labels, {h, w}));
     if (features) arrays.emplace_back("feature_ids", NpyArrayView(maps.feature_ids, {h, w}));
-    WriteNpz(dir / "context.npz", arrays, true);
+    WriteNpz(dir / "context.npz", arrays, true, options.sync_files);
     files.push_back("context.npz");
   } else {
-    if (depth) WriteNpy(dir / "depth.npy", maps.depth_m, {h, w}), files.push_back("depth.npy");
-    if (range) WriteNpy(dir / "range.npy", maps.range_m, {h, w}), files.push_back("range.npy");
-    if (normals)
-      WriteNpy(dir / "normals.npy", maps.normals_map, {h, w, 3}), files.push_back("normals.npy");
-    if (labels) WriteNpy(dir / "labels.npy", maps.labels, {h, w}), files.push_back("labels.npy");
-    if (features)
-      WriteNpy(dir / "feature_ids.npy", maps.feature_ids, {h, w}),
-          files.push_back("feature_ids.npy");
+    const bool sync = options.sync_files;
+    if (depth)
+      WriteNpy(dir / "depth.npy", maps.depth_m, {h, w}, sync), files.push_back("depth.npy");
+    if (range)
+      WriteNpy(dir / "range.npy", maps.range_m, {h, w}, sync), files.push_back("range.npy");
+    if (normals) {
+      WriteNpy(dir / "normals.npy", maps.normals_map, {h, w, 3}, sync);
+      files.push_back("normals.npy");
+    }
+    if (labels)
+      WriteNpy(dir / "labels.npy", maps.labels, {h, w}, sync), files.push_back("labels.npy");
+    if (features) {
+      WriteNpy(dir / "feature_ids.npy", maps.feature_ids, {h, w}, sync);
+      files.push_back("feature_ids.npy");
+    }
   }
   if (labels) {
     WriteTextAtomically(dir / "labels.json", LabelsJson(legend).dump(2) + "\n");
@@ -207,6 +229,14 @@ double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const Lab
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   context["files"] = files;
+  nlohmann::json file_bytes = nlohmann::json::object();
+  for (const std::string& name : files) {
+    std::error_code size_error;
+    const auto bytes = fs::file_size(dir / name, size_error);
+    if (size_error) Fail("{} was not written: {}", (dir / name).string(), size_error.message());
+    file_bytes[name] = static_cast<uint64_t>(bytes);
+  }
+  context["file_bytes"] = file_bytes;
   context["timings_s"]["write"] = seconds;
   WriteTextAtomically(dir / "context.json", context.dump(2) + "\n");
   return seconds;

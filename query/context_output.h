@@ -39,6 +39,9 @@ struct ContextWriteOptions {
   ArrayFormat format = ArrayFormat::kNpy;
   bool compress = false;  // one compressed context.npz instead of the .npy files
   OutputSelection outputs;
+  // fsync every .npy / .npz file before its rename. A batch turns this off and syncs the file
+  // system once at its end (RenderContextBatch); the renames stay atomic either way.
+  bool sync_files = true;
 
   void Check() const;
 };
@@ -47,13 +50,15 @@ struct ContextWriteOptions {
 nlohmann::json LabelsJson(const LabelLegend& legend);
 
 // Writes the selected outputs of `maps` into `dir` (created if needed), each file atomically, and
-// then dir/context.json (`context` plus the list of files and the write time). Returns the seconds
-// spent writing.
+// then dir/context.json (`context` plus the list of files, their sizes in bytes and the write
+// time). Returns the seconds spent writing.
 double WriteContextFiles(const std::filesystem::path& dir, const ContextMaps& maps,
                          const LabelLegend& legend, nlohmann::json context,
                          const ContextWriteOptions& options, const std::string& title);
 
-// True when `dir` holds a finished context (its context.json).
+// True when `dir` holds a finished context: its context.json, readable, and every file it lists
+// with the size it records (so that files cut short by a power loss before they reached the disk
+// are not taken for a finished context).
 bool ContextComplete(const std::filesystem::path& dir);
 
 }  // namespace geolift::query

@@ -3,7 +3,12 @@
 #include <embree3/rtcore.h>
 #include <tbb/blocked_range2d.h>
 #include <tbb/parallel_for.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -99,11 +104,6 @@ struct CameraFrame {
   Eigen::Matrix3f local_from_cam;
 };
 
-struct PixelHit {
-  float t;  // along R^T (x, y, 1): the z-depth
-  unsigned prim;
-};
-
 }  // namespace
 
 struct RayScene::Impl {
@@ -113,7 +113,9 @@ struct RayScene::Impl {
   // The BVH's own frame: the local frame shifted by the centre of the scene's bounding box (in
   // doubles), so float precision does not depend on where the project origin happens to be.
   Eigen::Vector3d bvh_from_local_shift = Eigen::Vector3d::Zero();
-  std::vector<Eigen::Vector3f> normals;  // per triangle, unit, local frame
+  // Per triangle, unit, local frame; (x, y, z, 0) so that the renderer moves one in one 16-byte
+  // load and store.
+  std::vector<Eigen::Vector4f> normals;
   std::vector<int64_t> feature_ids;
   std::vector<uint8_t> label_ids;
   double build_seconds = 0;
@@ -191,8 +193,8 @@ RayScene::RayScene(const SceneTriangles& input) : impl_(std::make_unique<Impl>()
       const Eigen::Vector3d n =
           (input.vertices_local[t[1]] - a).cross(input.vertices_local[t[2]] - a);
       const double norm = n.norm();
-      impl_->normals[i] =
-          norm > 0 ? Eigen::Vector3f((n / norm).cast<float>()) : Eigen::Vector3f::Zero();
+      impl_->normals[i] = Eigen::Vector4f::Zero();
+      if (norm > 0) impl_->normals[i].head<3>() = (n / norm).cast<float>();
     }
     rtcCommitGeometry(geometry);
     rtcAttachGeometry(impl_->scene.get(), geometry);
@@ -211,14 +213,74 @@ RayScene& RayScene::operator=(RayScene&&) noexcept = default;
 size_t RayScene::Triangles() const { return impl_->normals.size(); }
 double RayScene::BuildSeconds() const { return impl_->build_seconds; }
 
+namespace {
+
+// Sizes `v` to n elements (their values are all overwritten by the render) or empties it.
+template <typename T>
+void SizeMap(std::vector<T>& v, bool wanted, size_t n) {
+  if (!wanted) {
+    v.clear();
+  } else if (v.size() != n) {
+    v.clear();
+    v.resize(n);
+  }
+}
+
+// One thread's rays for one tile, in structure-of-arrays form (what rtcIntersectNp reads, and
+// what the output loops read without strides), kept across tiles and frames. The fields Embree
+// never writes and that do not change (tnear, time, mask, id, flags) are set once; the origin
+// once per camera.
+struct TileScratch {
+  size_t capacity = 0;
+  std::vector<float> org_x, org_y, org_z, tnear, dir_x, dir_y, dir_z, time, tfar;
+  std::vector<unsigned> mask, id, flags;
+  std::vector<float> ng_x, ng_y, ng_z, hit_u, hit_v;
+  std::vector<unsigned> prim, geom, inst;
+  std::vector<float> length;  // |(x, y, 1)| of each ray, for the range
+  Eigen::Vector3f origin = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+
+  void Reserve(size_t n) {
+    if (n <= capacity) return;
+    for (auto* v : {&org_x, &org_y, &org_z, &dir_x, &dir_y, &dir_z, &tfar, &ng_x, &ng_y, &ng_z,
+                    &hit_u, &hit_v, &length})
+      v->resize(n);
+    tnear.assign(n, 0.0f);
+    time.assign(n, 0.0f);
+    mask.assign(n, 0xFFFFFFFFu);
+    flags.assign(n, 0u);
+    id.resize(n);
+    for (size_t k = 0; k < n; ++k) id[k] = static_cast<unsigned>(k);
+    prim.resize(n);
+    geom.resize(n);
+    inst.resize(n);
+    capacity = n;
+    origin = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+  }
+  RTCRayHitNp Pointers() {
+    RTCRayHitNp p;
+    p.ray = {org_x.data(), org_y.data(), org_z.data(), tnear.data(), dir_x.data(), dir_y.data(),
+             dir_z.data(), time.data(),  tfar.data(),  mask.data(),  id.data(),    flags.data()};
+    p.hit.Ng_x = ng_x.data();
+    p.hit.Ng_y = ng_y.data();
+    p.hit.Ng_z = ng_z.data();
+    p.hit.u = hit_u.data();
+    p.hit.v = hit_v.data();
+    p.hit.primID = prim.data();
+    p.hit.geomID = geom.data();
+    for (int l = 0; l < RTC_MAX_INSTANCE_LEVEL_COUNT; ++l) p.hit.instID[l] = inst.data();
+    return p;
+  }
+};
+
+}  // namespace
+
 RenderStats RayScene::Render(const PixelRays& rays, const Rigid3d& cam_from_local,
                              ContextMaps& maps, const RenderOptions& options) const {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   const Camera& camera = rays.camera();
   const int width = camera.width, height = camera.height;
-  maps.Allocate(width, height, options.depth, options.range, options.normals, options.labels,
-                options.feature_ids);
+  const size_t pixels = static_cast<size_t>(width) * static_cast<size_t>(height);
 
   CameraFrame frame;
   const Eigen::Matrix3d local_from_cam = cam_from_local.rotation.conjugate().toRotationMatrix();
@@ -227,133 +289,167 @@ RenderStats RayScene::Render(const PixelRays& rays, const Rigid3d& cam_from_loca
     Fail("render: the camera pose is not finite");
   frame.origin = (centre + impl_->bvh_from_local_shift).cast<float>();
   frame.local_from_cam = local_from_cam.cast<float>();
+
+  // The maps: sized, not filled. Every pixel of every requested map is written by the tiles
+  // below (hit or not), so a ContextMaps reused frame after frame (as RenderContextBatch does)
+  // costs no allocation and no pass over its memory before the render.
+  maps.width = width;
+  maps.height = height;
+  SizeMap(maps.depth_m, options.depth, pixels);
+  SizeMap(maps.range_m, options.range, pixels);
+  SizeMap(maps.normals_map, options.normals, 3 * pixels);
+  SizeMap(maps.labels, options.labels, pixels);
+  SizeMap(maps.feature_ids, options.feature_ids, pixels);
+
   const Impl& impl = *impl_;
-  RTCScene scene = impl.scene.get();
-  const bool empty = impl.normals.empty();
-
-  auto direction = [&](int u, int v, Eigen::Vector2f* xy) {
-    *xy = rays.At(u, v);
-    return Eigen::Vector3f(frame.local_from_cam.col(0) * xy->x() +
-                           frame.local_from_cam.col(1) * xy->y() + frame.local_from_cam.col(2));
+  // Everything the tiles read, by value: the hot loops keep it in registers (their byte stores
+  // into the label map may alias anything reached through a reference).
+  struct TileInputs {
+    RTCScene scene;
+    bool empty;
+    RayApi api;
+    size_t width;
+    int block;
+    Eigen::Vector3f origin;
+    float r00, r01, r02, r10, r11, r12, r20, r21, r22;  // local_from_cam
+    const PixelRays* rays;
+    const Eigen::Vector4f* normals;
+    const uint8_t* label_ids;
+    const int64_t* feature_ids;
+    float* depth_out;
+    float* range_out;
+    float* normal_out;
+    uint8_t* label_out;
+    int64_t* feature_out;
+    uint8_t sky_label, unknown_label;
   };
-  // Writes one pixel's outputs from its hit (prim == RTC_INVALID_GEOMETRY_ID: none).
-  auto store = [&](int u, int v, const Eigen::Vector2f& xy, const Eigen::Vector3f& d,
-                   const PixelHit& hit, int64_t& hits) {
-    const size_t i = static_cast<size_t>(v) * width + u;
-    if (hit.prim == RTC_INVALID_GEOMETRY_ID) {
-      if (options.labels) maps.labels[i] = d.z() > 0 ? options.sky_label : options.unknown_label;
-      return;
-    }
-    ++hits;
-    if (options.depth) maps.depth_m[i] = hit.t;
-    if (options.range)
-      maps.range_m[i] = hit.t * std::sqrt(xy.x() * xy.x() + xy.y() * xy.y() + 1.0f);
-    if (options.normals) {
-      Eigen::Vector3f n = impl.normals[hit.prim];
-      if (n.dot(d) > 0) n = -n;
-      maps.normals_map[3 * i] = n.x();
-      maps.normals_map[3 * i + 1] = n.y();
-      maps.normals_map[3 * i + 2] = n.z();
-    }
-    if (options.labels) maps.labels[i] = impl.label_ids[hit.prim];
-    if (options.feature_ids) maps.feature_ids[i] = impl.feature_ids[hit.prim];
-  };
+  const Eigen::Matrix3f& m = frame.local_from_cam;
+  const TileInputs inputs{
+      impl.scene.get(), impl.normals.empty(), options.api, static_cast<size_t>(width),
+      // The order of the rays in a tile: rows of the tile for streams and
+      // single rays, 4 x 4 blocks for packets of 16.
+      options.api == RayApi::kPacket16 ? 4 : options.tile_px, frame.origin, m(0, 0), m(0, 1),
+      m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2), &rays, impl.normals.data(),
+      impl.label_ids.data(), impl.feature_ids.data(), options.depth ? maps.depth_m.data() : nullptr,
+      options.range ? maps.range_m.data() : nullptr,
+      options.normals ? maps.normals_map.data() : nullptr,
+      options.labels ? maps.labels.data() : nullptr,
+      options.feature_ids ? maps.feature_ids.data() : nullptr, options.sky_label,
+      options.unknown_label};
 
-  const int tile = options.tile_px;
-  std::atomic<int64_t> total_hits{0};
-  auto render_tile = [&](int u0, int u1, int v0, int v1) {
-    int64_t hits = 0;
-    RTCIntersectContext context;
-    rtcInitIntersectContext(&context);
-    if (options.api == RayApi::kSingle || empty) {
-      for (int v = v0; v < v1; ++v) {
-        for (int u = u0; u < u1; ++u) {
-          Eigen::Vector2f xy;
-          const Eigen::Vector3f d = direction(u, v, &xy);
-          PixelHit hit{0, RTC_INVALID_GEOMETRY_ID};
-          if (!empty) {
-            RTCRayHit rh;
-            rh.ray.org_x = frame.origin.x();
-            rh.ray.org_y = frame.origin.y();
-            rh.ray.org_z = frame.origin.z();
-            rh.ray.dir_x = d.x();
-            rh.ray.dir_y = d.y();
-            rh.ray.dir_z = d.z();
-            rh.ray.tnear = 0;
-            rh.ray.tfar = std::numeric_limits<float>::infinity();
-            rh.ray.time = 0;
-            rh.ray.mask = 0xFFFFFFFF;
-            rh.ray.id = 0;
-            rh.ray.flags = 0;
-            rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-            rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
-            rtcIntersect1(scene, &context, &rh);
-            if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID) hit = {rh.ray.tfar, rh.hit.primID};
+  auto render_tile = [](const TileInputs in, int u0, int u1, int v0, int v1,
+                        TileScratch& s) -> int64_t {
+    const size_t n = static_cast<size_t>(u1 - u0) * static_cast<size_t>(v1 - v0);
+    s.Reserve(n);
+    // The tile's rays in runs of neighbouring pixels of one row: run (v, ua, ub) holds rays
+    // k .. k + ub - ua. Blocks of in.block x in.block pixels, each row by row.
+    auto for_each_run = [&](auto&& f) {
+      size_t k = 0;
+      for (int bv = v0; bv < v1; bv += in.block) {
+        for (int bu = u0; bu < u1; bu += in.block) {
+          const int ue = std::min(u1, bu + in.block), ve = std::min(v1, bv + in.block);
+          for (int v = bv; v < ve; ++v) {
+            f(v, bu, ue, k);
+            k += static_cast<size_t>(ue - bu);
           }
-          store(u, v, xy, d, hit, hits);
         }
       }
-    } else if (options.api == RayApi::kStream) {
-      context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-      thread_local std::vector<RTCRayHit> stream;
-      thread_local std::vector<Eigen::Vector2f> xys;
-      const int n = (u1 - u0) * (v1 - v0);
-      stream.resize(n);
-      xys.resize(n);
-      int k = 0;
-      for (int v = v0; v < v1; ++v) {
-        for (int u = u0; u < u1; ++u, ++k) {
-          const Eigen::Vector3f d = direction(u, v, &xys[k]);
-          RTCRayHit& rh = stream[k];
-          rh.ray.org_x = frame.origin.x();
-          rh.ray.org_y = frame.origin.y();
-          rh.ray.org_z = frame.origin.z();
-          rh.ray.dir_x = d.x();
-          rh.ray.dir_y = d.y();
-          rh.ray.dir_z = d.z();
+    };
+    // 1. The rays.
+    if (s.origin != in.origin) {
+      std::fill(s.org_x.begin(), s.org_x.end(), in.origin.x());
+      std::fill(s.org_y.begin(), s.org_y.end(), in.origin.y());
+      std::fill(s.org_z.begin(), s.org_z.end(), in.origin.z());
+      s.origin = in.origin;
+    }
+    {
+      float* const dx = s.dir_x.data();
+      float* const dy = s.dir_y.data();
+      float* const dz = s.dir_z.data();
+      float* const tfar = s.tfar.data();
+      unsigned* const geom = s.geom.data();
+      float* const length = s.length.data();
+      const bool with_length = in.range_out != nullptr;
+      const float inf = std::numeric_limits<float>::infinity();
+      // x and y of the run first (into dx, dy), then the directions in place.
+      for_each_run([&](int v, int ua, int ub, size_t k) {
+        in.rays->Row(v, ua, ub, dx + k, dy + k);
+        const size_t e = k + static_cast<size_t>(ub - ua);
+        for (size_t j = k; j < e; ++j) {
+          const float x = dx[j], y = dy[j];
+          if (with_length) length[j] = std::sqrt(x * x + y * y + 1.0f);
+          dx[j] = in.r00 * x + in.r01 * y + in.r02;
+          dy[j] = in.r10 * x + in.r11 * y + in.r12;
+          dz[j] = in.r20 * x + in.r21 * y + in.r22;
+          tfar[j] = inf;
+          geom[j] = RTC_INVALID_GEOMETRY_ID;
+        }
+      });
+    }
+    // The cache lines of the tile's outputs are fetched while Embree traces (the stores below
+    // then find them in the cache instead of each waiting for memory).
+    auto prefetch = [](const void* begin, size_t bytes) {
+      const char* p = static_cast<const char*>(begin);
+      const char* end = p + bytes;
+      for (p = reinterpret_cast<const char*>(reinterpret_cast<uintptr_t>(p) & ~uintptr_t{63});
+           p < end; p += 64)
+        __builtin_prefetch(p, 1, 3);
+    };
+    for_each_run([&](int v, int ua, int ub, size_t) {
+      const size_t i = static_cast<size_t>(v) * in.width + ua, len = ub - ua;
+      if (in.depth_out) prefetch(in.depth_out + i, len * sizeof(float));
+      if (in.range_out) prefetch(in.range_out + i, len * sizeof(float));
+      if (in.normal_out) prefetch(in.normal_out + 3 * i, 3 * len * sizeof(float));
+      if (in.label_out) prefetch(in.label_out + i, len);
+      if (in.feature_out) prefetch(in.feature_out + i, len * sizeof(int64_t));
+    });
+    // 2. Embree.
+    if (!in.empty) {
+      RTCIntersectContext context;
+      rtcInitIntersectContext(&context);
+      if (in.api == RayApi::kStream) {
+        context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+        const RTCRayHitNp p = s.Pointers();
+        rtcIntersectNp(in.scene, &context, &p, static_cast<unsigned>(n));
+      } else if (in.api == RayApi::kSingle) {
+        for (size_t j = 0; j < n; ++j) {
+          RTCRayHit rh;
+          rh.ray.org_x = s.org_x[j];
+          rh.ray.org_y = s.org_y[j];
+          rh.ray.org_z = s.org_z[j];
           rh.ray.tnear = 0;
-          rh.ray.tfar = std::numeric_limits<float>::infinity();
+          rh.ray.dir_x = s.dir_x[j];
+          rh.ray.dir_y = s.dir_y[j];
+          rh.ray.dir_z = s.dir_z[j];
           rh.ray.time = 0;
+          rh.ray.tfar = s.tfar[j];
           rh.ray.mask = 0xFFFFFFFF;
-          rh.ray.id = static_cast<unsigned>(k);
+          rh.ray.id = 0;
           rh.ray.flags = 0;
           rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
           rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+          rtcIntersect1(in.scene, &context, &rh);
+          s.tfar[j] = rh.ray.tfar;
+          s.geom[j] = rh.hit.geomID;
+          s.prim[j] = rh.hit.primID;
         }
-      }
-      rtcIntersect1M(scene, &context, stream.data(), static_cast<unsigned>(n), sizeof(RTCRayHit));
-      k = 0;
-      for (int v = v0; v < v1; ++v) {
-        for (int u = u0; u < u1; ++u, ++k) {
-          const RTCRayHit& rh = stream[k];
-          const Eigen::Vector3f d(rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
-          const PixelHit hit = rh.hit.geomID != RTC_INVALID_GEOMETRY_ID
-                                   ? PixelHit{rh.ray.tfar, rh.hit.primID}
-                                   : PixelHit{0, RTC_INVALID_GEOMETRY_ID};
-          store(u, v, xys[k], d, hit, hits);
-        }
-      }
-    } else {  // packets of 16 rays: rows of the tile in runs of 16
-      context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-      for (int v = v0; v < v1; ++v) {
-        for (int ub = u0; ub < u1; ub += 16) {
+      } else {  // packets of 16 consecutive rays: the 4 x 4 blocks (partial ones at the edges)
+        context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+        for (size_t b = 0; b < n; b += 16) {
           alignas(64) RTCRayHit16 packet;
           alignas(64) int valid[16];
-          Eigen::Vector2f xys[16];
-          Eigen::Vector3f ds[16];
-          const int count = std::min(16, u1 - ub);
-          for (int j = 0; j < 16; ++j) {
+          const size_t count = std::min<size_t>(16, n - b);
+          for (size_t j = 0; j < 16; ++j) {
+            const size_t r = b + std::min(j, count - 1);
             valid[j] = j < count ? -1 : 0;
-            const int u = std::min(ub + j, u1 - 1);
-            ds[j] = direction(u, v, &xys[j]);
-            packet.ray.org_x[j] = frame.origin.x();
-            packet.ray.org_y[j] = frame.origin.y();
-            packet.ray.org_z[j] = frame.origin.z();
-            packet.ray.dir_x[j] = ds[j].x();
-            packet.ray.dir_y[j] = ds[j].y();
-            packet.ray.dir_z[j] = ds[j].z();
+            packet.ray.org_x[j] = s.org_x[r];
+            packet.ray.org_y[j] = s.org_y[r];
+            packet.ray.org_z[j] = s.org_z[r];
+            packet.ray.dir_x[j] = s.dir_x[r];
+            packet.ray.dir_y[j] = s.dir_y[r];
+            packet.ray.dir_z[j] = s.dir_z[r];
             packet.ray.tnear[j] = 0;
-            packet.ray.tfar[j] = std::numeric_limits<float>::infinity();
+            packet.ray.tfar[j] = s.tfar[r];
             packet.ray.time[j] = 0;
             packet.ray.mask[j] = 0xFFFFFFFF;
             packet.ray.id[j] = static_cast<unsigned>(j);
@@ -361,37 +457,118 @@ RenderStats RayScene::Render(const PixelRays& rays, const Rigid3d& cam_from_loca
             packet.hit.geomID[j] = RTC_INVALID_GEOMETRY_ID;
             packet.hit.primID[j] = RTC_INVALID_GEOMETRY_ID;
           }
-          rtcIntersect16(valid, scene, &context, &packet);
-          for (int j = 0; j < count; ++j) {
-            const PixelHit hit = packet.hit.geomID[j] != RTC_INVALID_GEOMETRY_ID
-                                     ? PixelHit{packet.ray.tfar[j], packet.hit.primID[j]}
-                                     : PixelHit{0, RTC_INVALID_GEOMETRY_ID};
-            store(ub + j, v, xys[j], ds[j], hit, hits);
+          rtcIntersect16(valid, in.scene, &context, &packet);
+          for (size_t j = 0; j < count; ++j) {
+            s.tfar[b + j] = packet.ray.tfar[j];
+            s.geom[b + j] = packet.hit.geomID[j];
+            s.prim[b + j] = packet.hit.primID[j];
           }
         }
       }
     }
-    total_hits += hits;
+    // 3. Every requested output of every pixel (misses included: NaN, 0, -1, sky or unknown),
+    // one map at a time, run by run.
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    const float* const tfar = s.tfar.data();
+    const unsigned* const geom = s.geom.data();
+    const unsigned* const prim = s.prim.data();
+    int64_t hits = 0;
+    for (size_t j = 0; j < n; ++j) hits += geom[j] != RTC_INVALID_GEOMETRY_ID;
+    if (float* const out = in.depth_out) {
+      for_each_run([&](int v, int ua, int ub, size_t k) {
+        float* const o = out + static_cast<size_t>(v) * in.width + ua - k;
+        for (size_t j = k, e = k + (ub - ua); j < e; ++j)
+          o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? tfar[j] : nan;
+      });
+    }
+    if (float* const out = in.range_out) {
+      const float* const length = s.length.data();
+      for_each_run([&](int v, int ua, int ub, size_t k) {
+        float* const o = out + static_cast<size_t>(v) * in.width + ua - k;
+        for (size_t j = k, e = k + (ub - ua); j < e; ++j)
+          o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? tfar[j] * length[j] : nan;
+      });
+    }
+    if (float* const out = in.normal_out) {
+      const float* const dx = s.dir_x.data();
+      const float* const dy = s.dir_y.data();
+      const float* const dz = s.dir_z.data();
+      for_each_run([&](int v, int ua, int ub, size_t k) {
+        float* o = out + 3 * (static_cast<size_t>(v) * in.width + ua);
+        const size_t e = k + static_cast<size_t>(ub - ua);
+        for (size_t j = k; j < e; ++j, o += 3) {
+          const Eigen::Vector4f* nrm = nullptr;
+          bool flip = false;
+          if (geom[j] != RTC_INVALID_GEOMETRY_ID) {
+            nrm = &in.normals[prim[j]];
+            flip = nrm->x() * dx[j] + nrm->y() * dy[j] + nrm->z() * dz[j] > 0;
+          }
+#if defined(__SSE2__)
+          // One 16-byte store per pixel; its 4th float is the next pixel's first, which the next
+          // iteration writes. The run's last pixel is written float by float.
+          if (j + 1 < e) {
+            __m128 n4 = nrm ? _mm_load_ps(nrm->data()) : _mm_setzero_ps();
+            if (flip) n4 = _mm_xor_ps(n4, _mm_set1_ps(-0.0f));
+            _mm_storeu_ps(o, n4);
+            continue;
+          }
+#endif
+          if (!nrm) {
+            o[0] = o[1] = o[2] = 0;
+          } else {
+            o[0] = flip ? -nrm->x() : nrm->x();
+            o[1] = flip ? -nrm->y() : nrm->y();
+            o[2] = flip ? -nrm->z() : nrm->z();
+          }
+        }
+      });
+    }
+    if (uint8_t* const out = in.label_out) {
+      const float* const dz = s.dir_z.data();
+      for_each_run([&](int v, int ua, int ub, size_t k) {
+        uint8_t* const o = out + static_cast<size_t>(v) * in.width + ua - k;
+        for (size_t j = k, e = k + (ub - ua); j < e; ++j)
+          o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? in.label_ids[prim[j]]
+                 : dz[j] > 0                        ? in.sky_label
+                                                    : in.unknown_label;
+      });
+    }
+    if (int64_t* const out = in.feature_out) {
+      for_each_run([&](int v, int ua, int ub, size_t k) {
+        int64_t* const o = out + static_cast<size_t>(v) * in.width + ua - k;
+        for (size_t j = k, e = k + (ub - ua); j < e; ++j)
+          o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? in.feature_ids[prim[j]] : -1;
+      });
+    }
+    return hits;
   };
 
+  const int tile = options.tile_px;
   const int tiles_u = (width + tile - 1) / tile, tiles_v = (height + tile - 1) / tile;
-  auto run = [&](int tu, int tv) {
-    const int u0 = tu * tile, v0 = tv * tile;
-    render_tile(u0, std::min(width, u0 + tile), v0, std::min(height, v0 + tile));
+  std::atomic<int64_t> total_hits{0};
+  auto run = [&](int tv0, int tv1, int tu0, int tu1) {
+    thread_local TileScratch scratch;
+    int64_t hits = 0;
+    for (int tv = tv0; tv < tv1; ++tv) {
+      for (int tu = tu0; tu < tu1; ++tu) {
+        const int u0 = tu * tile, v0 = tv * tile;
+        hits += render_tile(inputs, u0, std::min(width, u0 + tile), v0, std::min(height, v0 + tile),
+                            scratch);
+      }
+    }
+    total_hits += hits;
   };
   if (options.parallel) {
     tbb::parallel_for(tbb::blocked_range2d<int>(0, tiles_v, 0, tiles_u),
                       [&](const tbb::blocked_range2d<int>& r) {
-                        for (int tv = r.rows().begin(); tv < r.rows().end(); ++tv)
-                          for (int tu = r.cols().begin(); tu < r.cols().end(); ++tu) run(tu, tv);
+                        run(r.rows().begin(), r.rows().end(), r.cols().begin(), r.cols().end());
                       });
   } else {
-    for (int tv = 0; tv < tiles_v; ++tv)
-      for (int tu = 0; tu < tiles_u; ++tu) run(tu, tv);
+    run(0, tiles_v, 0, tiles_u);
   }
   impl.ThrowIfError("Embree: ray casting failed");
   RenderStats stats;
-  stats.rays = static_cast<int64_t>(width) * height;
+  stats.rays = static_cast<int64_t>(pixels);
   stats.hits = total_hits;
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return stats;

@@ -47,6 +47,24 @@ class PixelRays {
     const size_t i = 2 * (static_cast<size_t>(v) * camera_.width + u);
     return {xy_[i], xy_[i + 1]};
   }
+  // The normalised coordinates of pixels u0 .. u1-1 of row v into x[0 ..] and y[0 ..]: the
+  // values At() gives, for the renderer's inner loop.
+  void Row(int v, int u0, int u1, float* x, float* y) const {
+    if (xy_.empty()) {
+      const float cx = cx_, inv_fx = inv_fx_;
+      const float yv = (static_cast<float>(v) + 0.5f - cy_) * inv_fy_;
+      for (int u = u0; u < u1; ++u) {
+        x[u - u0] = (static_cast<float>(u) + 0.5f - cx) * inv_fx;
+        y[u - u0] = yv;
+      }
+      return;
+    }
+    const float* p = xy_.data() + 2 * (static_cast<size_t>(v) * camera_.width + u0);
+    for (int u = u0; u < u1; ++u, p += 2) {
+      x[u - u0] = p[0];
+      y[u - u0] = p[1];
+    }
+  }
   // True when this object was built for the same intrinsics.
   bool Matches(const Camera& camera) const;
 
@@ -56,8 +74,9 @@ class PixelRays {
   std::vector<float> xy_;  // empty without distortion
 };
 
-// How rays are handed to Embree: one at a time (rtcIntersect1), in packets of 16 (rtcIntersect16),
-// or as streams of coherent rays per tile (rtcIntersect1M, the default and the fastest).
+// How rays are handed to Embree: one at a time (rtcIntersect1), in packets of 16 (rtcIntersect16,
+// 4 x 4 pixel blocks), or as one stream of coherent rays per tile (rtcIntersectNp, structure of
+// arrays: the default and the fastest; bench/RESULTS_render.md has the figures).
 enum class RayApi { kSingle, kPacket16, kStream };
 
 struct RenderOptions {
@@ -93,7 +112,9 @@ class RayScene {
   double BuildSeconds() const;
 
   // Renders the image of a camera whose pose maps local-frame points into it (x_cam = R x_local +
-  // t). Normals are unit, in the local (= map) frame, and face the camera. `maps` is (re)allocated.
+  // t). Normals are unit, in the local (= map) frame, and face the camera. The maps `options` asks
+  // for are sized and every pixel of them written (reusing `maps` from frame to frame saves the
+  // allocation); the others are emptied.
   RenderStats Render(const PixelRays& rays, const Rigid3d& cam_from_local, ContextMaps& maps,
                      const RenderOptions& options = {}) const;
 
