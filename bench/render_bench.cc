@@ -372,6 +372,18 @@ int RunFrames(const FramesOptions& o) {
       }
     }
   }
+  {  // a new ContextMaps for every frame (allocated and zeroed by the render): what reuse saves
+    query::RenderOptions r = base;
+    variants.push_back({"stream_new_maps_2t",
+                        "RayScene::Render stream, new maps every frame",
+                        2,
+                        [&, r](size_t c) {
+                          query::ContextMaps fresh;
+                          scene.Render(rays, poses[c], fresh, r);
+                        },
+                        {},
+                        {}});
+  }
   if (o.per_output) {  // what each output costs: the stream API, 1 thread, one map at a time
     const char* names[] = {"depth", "range", "normals", "labels", "feature_ids", "none"};
     for (int which = 0; which < 6; ++which) {
@@ -454,7 +466,8 @@ int RunFrames(const FramesOptions& o) {
     const double cpu_ms = 1e3 * Median(v.cpu_seconds);
     const double mrays = pixels / (ms * 1e-3) / 1e6;
     // Speed-ups only for the variants that compute every output, as the baseline does.
-    const bool all_outputs = !v.key.starts_with("only_") && !v.key.starts_with("stream_no");
+    const bool all_outputs = !v.key.starts_with("only_") && !v.key.starts_with("stream_no") &&
+                             std::isfinite(baseline_ms);
     std::cout << fmt::format("| {} | {} | {:.1f} | {:.1f} | {:.1f} | {:.1f} | {} |\n", v.what,
                              v.threads, ms, min_ms, cpu_ms, mrays,
                              all_outputs ? fmt::format("{:.2f}x", baseline_ms / ms) : "-");

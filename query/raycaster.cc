@@ -1,8 +1,10 @@
 #include "query/raycaster.h"
 
 #include <embree3/rtcore.h>
+#include <sys/mman.h>
 #include <tbb/blocked_range2d.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
@@ -215,6 +217,32 @@ double RayScene::BuildSeconds() const { return impl_->build_seconds; }
 
 namespace {
 
+// New memory for a map: backed by transparent huge pages where the kernel allows them (a 1080p
+// frame's maps are 15,000 pages of 4 KiB, and the first touch of each is a page fault: 0.15 s per
+// frame on the virtual machine of bench/RESULTS_render.md, 0.03 s with huge pages), and faulted in
+// by the kernel (MADV_POPULATE_WRITE, two halves in parallel) rather than page by page by the
+// memset that sizes the vector. Both are advice: a kernel without them changes nothing.
+void PrepareMemory(void* data, size_t bytes) {
+#if defined(__linux__)
+  const uintptr_t page = 4096, huge = uintptr_t{2} << 20;
+  const uintptr_t begin = reinterpret_cast<uintptr_t>(data), end = begin + bytes;
+  const uintptr_t hb = (begin + huge - 1) & ~(huge - 1), he = end & ~(huge - 1);
+  if (he > hb) ::madvise(reinterpret_cast<void*>(hb), he - hb, MADV_HUGEPAGE);
+#if defined(MADV_POPULATE_WRITE)
+  const uintptr_t pb = (begin + page - 1) & ~(page - 1), pe = end & ~(page - 1);
+  if (pe > pb) {
+    const uintptr_t mid = (pb + (pe - pb) / 2) & ~(page - 1);
+    tbb::parallel_invoke(
+        [&] { ::madvise(reinterpret_cast<void*>(pb), mid - pb, MADV_POPULATE_WRITE); },
+        [&] { ::madvise(reinterpret_cast<void*>(mid), pe - mid, MADV_POPULATE_WRITE); });
+  }
+#endif
+#else
+  (void)data;
+  (void)bytes;
+#endif
+}
+
 // Sizes `v` to n elements (their values are all overwritten by the render) or empties it.
 template <typename T>
 void SizeMap(std::vector<T>& v, bool wanted, size_t n) {
@@ -222,9 +250,16 @@ void SizeMap(std::vector<T>& v, bool wanted, size_t n) {
     v.clear();
   } else if (v.size() != n) {
     v.clear();
+    if (v.capacity() < n) {
+      v.reserve(n);
+      PrepareMemory(v.data(), n * sizeof(T));
+    }
     v.resize(n);
   }
 }
+
+// rtcIntersectNp wants every ray component array aligned to 16 bytes: std::vector's are.
+static_assert(__STDCPP_DEFAULT_NEW_ALIGNMENT__ >= 16);
 
 // One thread's rays for one tile, in structure-of-arrays form (what rtcIntersectNp reads, and
 // what the output loops read without strides), kept across tiles and frames. The fields Embree
