@@ -51,20 +51,6 @@ SceneTriangles Street() {
   return scene;
 }
 
-Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
-  const Eigen::Vector3d z = (target - centre).normalized();
-  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d r;
-  r.row(0) = x;
-  r.row(1) = y;
-  r.row(2) = z;
-  Rigid3d pose;
-  pose.rotation = Eigen::Quaterniond(r);
-  pose.translation = -(r * centre);
-  return pose;
-}
-
 template <typename T>
 bool SameBits(const std::vector<T>& a, const std::vector<T>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
@@ -88,7 +74,8 @@ TEST(RenderBench, ReusedMapsEqualFreshOnesForEveryApiAndOutputSet) {
   camera.height = 97;
   camera.params = {150, 150, 101.5, 48.5};
   const PixelRays rays(camera);
-  const Rigid3d a = LookAt({0, -5, 1.6}, {1, 40, 3}), b = LookAt({2, 30, 2.5}, {-20, 35, 4});
+  const Rigid3d a = CamFromWorldLookingAt({0, -5, 1.6}, {1, 40, 3}),
+                b = CamFromWorldLookingAt({2, 30, 2.5}, {-20, 35, 4});
   for (RayApi api : {RayApi::kSingle, RayApi::kPacket16, RayApi::kStream}) {
     for (int tile : {1, 7, 16, 64}) {
       RenderOptions all;

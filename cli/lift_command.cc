@@ -22,26 +22,16 @@ struct LiftCommandOptions {
 };
 
 nlohmann::json RunJson(const lift::LiftRun& run) {
-  const lift::LiftReport& r = run.report;
-  return {{"features", r.features},
-          {"stored", run.stored},
-          {"replaced", run.replaced},
-          {"features_per_rule", r.features_per_rule},
-          {"height_sources", r.height_sources},
-          {"not_matched", r.not_matched},
-          {"skipped", r.skipped},
-          {"buildings", r.buildings},
-          {"closed_solids", r.closed_solids},
-          {"open_solids", r.open_solids},
-          {"crack_edges", r.crack_edges},
-          {"wall_triangles", r.walls},
-          {"stairs", r.stairs},
-          {"stair_steps", r.stair_steps},
-          {"triangles", r.triangles},
-          {"points", run.points},
-          {"point_sources", run.point_sources},
-          {"problems", r.problems},
-          {"seconds", {{"load", run.load_s}, {"lift", run.lift_s}, {"store", run.store_s}}}};
+  // The stored report, with the run's own numbers; the wall count is `wall_triangles` here.
+  nlohmann::json j = lift::LiftReportJson(run.report);
+  j.erase("walls");
+  j["wall_triangles"] = run.report.walls;
+  j["stored"] = run.stored;
+  j["replaced"] = run.replaced;
+  j["points"] = run.points;
+  j["point_sources"] = run.point_sources;
+  j["seconds"] = {{"load", run.load_s}, {"lift", run.lift_s}, {"store", run.store_s}};
+  return j;
 }
 
 void PrintRun(const lift::LiftRun& run) {

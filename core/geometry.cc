@@ -101,6 +101,20 @@ Sim2d EstimateSim2(const std::vector<Eigen::Vector2d>& src,
   return out;
 }
 
+Rigid3d CamFromWorldLookingAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
+  const Eigen::Vector3d z = (target - centre).normalized();
+  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d r;
+  r.row(0) = x;
+  r.row(1) = y;
+  r.row(2) = z;
+  Rigid3d cam_from_world;
+  cam_from_world.rotation = Eigen::Quaterniond(r);
+  cam_from_world.translation = -(r * centre);
+  return cam_from_world;
+}
+
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& m) {
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d d = Eigen::Matrix3d::Identity();

@@ -56,6 +56,11 @@ struct Sim2d {
 Sim2d EstimateSim2(const std::vector<Eigen::Vector2d>& src,
                    const std::vector<Eigen::Vector2d>& dst);
 
+// The pose of a camera at `centre` looking at `target` (world coordinates, z up), in COLMAP's
+// convention: x right, y down, the image's up as near the world's +z as it can be. Not for a view
+// straight up or down.
+Rigid3d CamFromWorldLookingAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target);
+
 // The rotation (a proper one) closest to `m` in the Frobenius norm.
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& m);
 

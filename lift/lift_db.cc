@@ -115,9 +115,9 @@ std::string MeshEwkb(const FeatureMesh& mesh, const Eigen::Vector3d& origin, int
   return out;
 }
 
-// Reads ISO WKB PolyhedralSurface Z / TIN Z (what ST_AsBinary gives) into vertices and triangles.
+}  // namespace
 
-nlohmann::json ReportJson(const LiftReport& r) {
+nlohmann::json LiftReportJson(const LiftReport& r) {
   return {{"features", r.features},
           {"features_per_rule", r.features_per_rule},
           {"height_sources", r.height_sources},
@@ -133,8 +133,6 @@ nlohmann::json ReportJson(const LiftReport& r) {
           {"triangles", r.triangles},
           {"problems", r.problems}};
 }
-
-}  // namespace
 
 LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
   LiftRun run;
@@ -247,7 +245,7 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
     copy.Finish();
   }
   conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)",
-             request.rules.source, request.rules_yaml, ReportJson(run.report).dump());
+             request.rules.source, request.rules_yaml, LiftReportJson(run.report).dump());
   run.store_s = Since(t2);
   return run;
 }

@@ -33,6 +33,9 @@ struct LiftRun {
 // selected) and stores the meshes of the selected ones, replacing their earlier meshes.
 LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request);
 
+// The lift report as lift_runs.report stores it.
+nlohmann::json LiftReportJson(const LiftReport& report);
+
 // The stored model (optionally only some labels), in the project's local frame.
 LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& labels = {});
 

@@ -109,21 +109,6 @@ Camera Pinhole(int width, int height, double focal) {
   return c;
 }
 
-// Looking from `centre` at `target` (x right, y down), in map coordinates.
-Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
-  const Eigen::Vector3d z = (target - centre).normalized();
-  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d r;
-  r.row(0) = x;
-  r.row(1) = y;
-  r.row(2) = z;
-  Rigid3d cam_from_map;
-  cam_from_map.rotation = Eigen::Quaterniond(r);
-  cam_from_map.translation = -(r * centre);
-  return cam_from_map;
-}
-
 struct Comparison {
   int pixels = 0, compared = 0, label_mismatches = 0, boundary = 0;
   double worst_depth_rel = 0, worst_range_rel = 0, worst_normal = 0;
@@ -218,7 +203,7 @@ TEST(RayCaster, StreetSceneMatchesTheAnalyticDepthRangeNormalsAndLabels) {
   const Eigen::Vector3d origin(0, 0, 0);
   const auto boxes = StreetScene(origin);
   const Camera camera = Pinhole(320, 240, 260);
-  const Rigid3d pose = LookAt({0, 0, 1.6}, {2, 40, 4});
+  const Rigid3d pose = CamFromWorldLookingAt({0, 0, 1.6}, {2, 40, 4});
   const Comparison c = RenderAndCompare(boxes, origin, camera, pose);
   EXPECT_EQ(c.label_mismatches, 0);
   EXPECT_GT(c.compared, c.pixels * 9 / 10);
@@ -232,8 +217,8 @@ TEST(RayCaster, CourtyardAndPlazaSeenFromAbove) {
   const auto boxes = StreetScene(origin);
   const Camera camera = Pinhole(300, 300, 200);
   ContextMaps maps;
-  const Comparison c =
-      RenderAndCompare(boxes, origin, camera, LookAt({10, -30, 60}, {15, 25, 0}), {}, &maps);
+  const Comparison c = RenderAndCompare(
+      boxes, origin, camera, CamFromWorldLookingAt({10, -30, 60}, {15, 25, 0}), {}, &maps);
   EXPECT_EQ(c.label_mismatches, 0);
   EXPECT_LT(c.worst_depth_rel, 1e-4);
   EXPECT_LT(c.worst_normal, 1e-3);
@@ -246,7 +231,7 @@ TEST(RayCaster, AllRayApisAgreeExactly) {
   const auto boxes = StreetScene({0, 0, 0});
   const RayScene scene(Triangulate(boxes, {0, 0, 0}));
   const PixelRays rays(Pinhole(97, 61, 80));  // not a multiple of the tiles or packets
-  const Rigid3d pose = LookAt({0, 0, 1.6}, {2, 40, 4});
+  const Rigid3d pose = CamFromWorldLookingAt({0, 0, 1.6}, {2, 40, 4});
   ContextMaps reference;
   RenderOptions o;
   o.api = RayApi::kSingle;
@@ -281,8 +266,8 @@ TEST(RayCaster, FarFromTheCrsOriginDepthIsExactToAMillimetreAt100m) {
         {site + Eigen::Vector3d(-500, -500, 0), site + Eigen::Vector3d(500, 500, 0), 1, kPavement},
         {site + Eigen::Vector3d(-50, 100, 0), site + Eigen::Vector3d(50, 110, 30), 2, kBuilding}};
     const Camera camera = Pinhole(200, 150, 180);
-    const Rigid3d pose =
-        LookAt(site + Eigen::Vector3d(0.37, 0.21, 1.6), site + Eigen::Vector3d(0.37, 100, 1.6));
+    const Rigid3d pose = CamFromWorldLookingAt(site + Eigen::Vector3d(0.37, 0.21, 1.6),
+                                               site + Eigen::Vector3d(0.37, 100, 1.6));
     ContextMaps maps;
     const Comparison c = RenderAndCompare(boxes, origin, camera, pose, {}, &maps);
     EXPECT_EQ(c.label_mismatches, 0);
@@ -295,7 +280,7 @@ TEST(RayCaster, FarFromTheCrsOriginDepthIsExactToAMillimetreAt100m) {
 
 TEST(RayCaster, DistortedLensesHitPointsProjectBackOntoTheirPixels) {
   const auto boxes = StreetScene({0, 0, 0});
-  const Rigid3d pose = LookAt({0, 0, 1.6}, {2, 40, 4});
+  const Rigid3d pose = CamFromWorldLookingAt({0, 0, 1.6}, {2, 40, 4});
   for (auto [model, params] : std::vector<std::pair<CameraModel, std::vector<double>>>{
            {CameraModel::kSimpleRadial, {250, 160, 120, -0.08}},
            {CameraModel::kRadial, {250, 161, 119, 0.05, -0.02}},
@@ -336,7 +321,7 @@ TEST(RayCaster, EmptySceneIsSkyAboveAndUnknownBelowTheHorizon) {
   const Camera camera = Pinhole(64, 48, 40);
   ContextMaps maps;
   const RenderStats stats =
-      scene.Render(PixelRays(camera), LookAt({0, 0, 1.6}, {0, 10, 1.6}), maps);
+      scene.Render(PixelRays(camera), CamFromWorldLookingAt({0, 0, 1.6}, {0, 10, 1.6}), maps);
   EXPECT_EQ(stats.hits, 0);
   for (int v = 0; v < 48; ++v) {
     for (int u = 0; u < 64; ++u) {
@@ -352,8 +337,8 @@ TEST(RayCaster, CameraInsideABuildingSeesItsInsideWithNormalsFacingIt) {
   const std::vector<Box> boxes = {{{-10, -10, 0}, {10, 10, 8}, 7, kBuilding}};
   const Camera camera = Pinhole(120, 90, 60);
   ContextMaps maps;
-  const Comparison c =
-      RenderAndCompare(boxes, {0, 0, 0}, camera, LookAt({1, -2, 1.6}, {3, 10, 3}), {}, &maps);
+  const Comparison c = RenderAndCompare(boxes, {0, 0, 0}, camera,
+                                        CamFromWorldLookingAt({1, -2, 1.6}, {3, 10, 3}), {}, &maps);
   EXPECT_EQ(c.label_mismatches, 0);
   EXPECT_LT(c.worst_depth_rel, 1e-4);
   EXPECT_LT(c.worst_normal, 1e-3);
@@ -368,7 +353,8 @@ TEST(RayCaster, OnlyTheRequestedOutputsAreAllocated) {
   RenderOptions o;
   o.range = o.normals = o.feature_ids = false;
   ContextMaps maps;
-  scene.Render(PixelRays(Pinhole(40, 30, 30)), LookAt({0, 0, 1.6}, {2, 40, 4}), maps, o);
+  scene.Render(PixelRays(Pinhole(40, 30, 30)), CamFromWorldLookingAt({0, 0, 1.6}, {2, 40, 4}), maps,
+               o);
   EXPECT_EQ(maps.depth_m.size(), 1200u);
   EXPECT_EQ(maps.labels.size(), 1200u);
   EXPECT_TRUE(maps.range_m.empty() && maps.normals_map.empty() && maps.feature_ids.empty());
