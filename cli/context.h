@@ -37,6 +37,7 @@ void RegisterAlignCommand(CLI::App& app, Context& ctx);
 void RegisterImageCommands(CLI::App& app, Context& ctx);
 void RegisterLiftCommands(CLI::App& app, Context& ctx);
 void RegisterExportCommand(CLI::App& app, Context& ctx);
+void RegisterBuildCommand(CLI::App& app, Context& ctx);
 void RegisterEvalCommands(CLI::App& app, Context& ctx);
 void RegisterRenderCommands(CLI::App& app, Context& ctx);
 

@@ -4,11 +4,57 @@
 #include <iostream>
 
 #include "cli/context.h"
+#include "cli/reports.h"
 #include "core/error.h"
 #include "lift/lift_db.h"
 #include "lift/writers/writers.h"
 
 namespace geolift::cli {
+
+nlohmann::json WriteModel(const lift::LiftedModel& model, const std::string& format,
+                          const std::string& out, std::ostream& report) {
+  int64_t triangles = 0;
+  for (const auto& m : model.meshes) triangles += static_cast<int64_t>(m.triangles.size());
+  if (format == "cityjson") {
+    const lift::CityJsonReport r = lift::WriteCityJson(model, out);
+    report << fmt::format("wrote {}: CityJSON 2.0, {} objects (", out, model.meshes.size());
+    bool first = true;
+    for (const auto& [type, n] : r.objects_by_type) {
+      report << fmt::format("{}{} {}", first ? "" : ", ", type, n);
+      first = false;
+    }
+    report << fmt::format("), {} vertices, {} triangles\n", r.vertices, r.triangles);
+    if (r.dropped_degenerate_triangles > 0) {
+      report << fmt::format(
+          "  dropped {} triangles that the 1 mm grid of the file makes degenerate\n",
+          r.dropped_degenerate_triangles);
+    }
+    if (!r.broken_solids.empty()) {
+      report << fmt::format("  warning: {} solid(s) are not closed in the file (first: {})\n",
+                            r.broken_solids.size(), r.broken_solids.front());
+    }
+    return {{"format", format},
+            {"out", out},
+            {"objects", model.meshes.size()},
+            {"vertices", r.vertices},
+            {"triangles", r.triangles},
+            {"broken_solids", r.broken_solids.size()}};
+  }
+  if (format == "obj") {
+    lift::WriteObj(model, out);
+  } else if (format == "ply") {
+    lift::WritePly(model, out);
+  } else {
+    lift::WriteGltf(model, out);
+  }
+  report << fmt::format(
+      "wrote {}: {}, {} features, {} triangles (local frame; origin {} {:.3f} {:.3f} {:.3f})\n",
+      out, format, model.meshes.size(), triangles, model.crs, model.origin.x(), model.origin.y(),
+      model.origin.z());
+  return {
+      {"format", format}, {"out", out}, {"objects", model.meshes.size()}, {"triangles", triangles}};
+}
+
 namespace {
 
 struct ExportOptions {
@@ -20,39 +66,7 @@ int RunExport(const Context& ctx, const ExportOptions& o) {
   sql::Connection conn = ctx.Connect();
   const lift::LiftedModel model = lift::LoadModel(conn, o.labels);
   if (model.meshes.empty()) Fail("there is nothing to export: run geolift lift first");
-  int64_t triangles = 0;
-  for (const auto& m : model.meshes) triangles += static_cast<int64_t>(m.triangles.size());
-  if (o.format == "cityjson") {
-    const lift::CityJsonReport r = lift::WriteCityJson(model, o.out);
-    std::cout << fmt::format("wrote {}: CityJSON 2.0, {} objects (", o.out, model.meshes.size());
-    bool first = true;
-    for (const auto& [type, n] : r.objects_by_type) {
-      std::cout << fmt::format("{}{} {}", first ? "" : ", ", type, n);
-      first = false;
-    }
-    std::cout << fmt::format("), {} vertices, {} triangles\n", r.vertices, r.triangles);
-    if (r.dropped_degenerate_triangles > 0) {
-      std::cout << fmt::format(
-          "  dropped {} triangles that the 1 mm grid of the file makes degenerate\n",
-          r.dropped_degenerate_triangles);
-    }
-    if (!r.broken_solids.empty()) {
-      std::cout << fmt::format("  warning: {} solid(s) are not closed in the file (first: {})\n",
-                               r.broken_solids.size(), r.broken_solids.front());
-    }
-    return 0;
-  }
-  if (o.format == "obj") {
-    lift::WriteObj(model, o.out);
-  } else if (o.format == "ply") {
-    lift::WritePly(model, o.out);
-  } else {
-    lift::WriteGltf(model, o.out);
-  }
-  std::cout << fmt::format(
-      "wrote {}: {}, {} features, {} triangles (local frame; origin {} {:.3f} {:.3f} {:.3f})\n",
-      o.out, o.format, model.meshes.size(), triangles, model.crs, model.origin.x(),
-      model.origin.y(), model.origin.z());
+  WriteModel(model, o.format, o.out, std::cout);
   return 0;
 }
 

@@ -7,21 +7,14 @@
 #include <sstream>
 
 #include "cli/context.h"
+#include "cli/reports.h"
 #include "core/error.h"
 #include "lift/lift_db.h"
 #include "lift/rules.h"
 
 namespace geolift::cli {
-namespace {
 
-struct LiftCommandOptions {
-  std::string rules;
-  std::vector<std::string> layers, labels;
-  bool print_default_rules = false;
-  bool json = false;
-};
-
-nlohmann::json RunJson(const lift::LiftRun& run) {
+nlohmann::json LiftRunJson(const lift::LiftRun& run) {
   // The stored report, with the run's own numbers; the wall count is `wall_triangles` here.
   nlohmann::json j = lift::LiftReportJson(run.report);
   j.erase("walls");
@@ -34,52 +27,62 @@ nlohmann::json RunJson(const lift::LiftRun& run) {
   return j;
 }
 
-void PrintRun(const lift::LiftRun& run) {
+void PrintLiftRun(const lift::LiftRun& run, std::ostream& out) {
   const lift::LiftReport& r = run.report;
-  std::cout << fmt::format("lifted {} of {} features into {} meshes ({} triangles) from {} points",
-                           r.features - r.not_matched - r.skipped, r.features, run.stored,
-                           r.triangles, run.points);
-  if (!run.point_sources.empty())
-    std::cout << fmt::format(" ({})", fmt::join(run.point_sources, ", "));
-  std::cout << "\n  features per rule:";
-  for (const auto& [rule, n] : r.features_per_rule) std::cout << fmt::format(" {} {}", rule, n);
-  std::cout << "\n  height sources:";
-  for (const auto& [source, n] : r.height_sources) std::cout << fmt::format(" [{}] {}", source, n);
-  std::cout << fmt::format(
+  out << fmt::format("lifted {} of {} features into {} meshes ({} triangles) from {} points",
+                     r.features - r.not_matched - r.skipped, r.features, run.stored, r.triangles,
+                     run.points);
+  if (!run.point_sources.empty()) out << fmt::format(" ({})", fmt::join(run.point_sources, ", "));
+  out << "\n  features per rule:";
+  for (const auto& [rule, n] : r.features_per_rule) out << fmt::format(" {} {}", rule, n);
+  out << "\n  height sources:";
+  for (const auto& [source, n] : r.height_sources) out << fmt::format(" [{}] {}", source, n);
+  out << fmt::format(
       "\n  validity: {} of {} building solids closed, {} open; {} crack edges in the ground; {} "
       "wall triangles close height jumps\n",
       r.closed_solids, r.buildings, r.open_solids, r.crack_edges, r.walls);
   if (r.stairs > 0)
-    std::cout << fmt::format("  stairs: {} lifted with {} steps in all\n", r.stairs, r.stair_steps);
+    out << fmt::format("  stairs: {} lifted with {} steps in all\n", r.stairs, r.stair_steps);
   if (r.not_matched > 0)
-    std::cout << fmt::format("  {} feature(s) matched no rule and were not lifted\n",
-                             r.not_matched);
+    out << fmt::format("  {} feature(s) matched no rule and were not lifted\n", r.not_matched);
   for (size_t i = 0; i < r.problems.size() && i < 10; ++i)
-    std::cout << "  note: " << r.problems[i] << "\n";
+    out << "  note: " << r.problems[i] << "\n";
   if (r.problems.size() > 10)
-    std::cout << fmt::format("  ... and {} more notes (--json lists them all)\n",
-                             r.problems.size() - 10);
-  std::cout << fmt::format("  {:.3f} s: load {:.3f}, lift {:.3f}, store {:.3f}\n",
-                           run.load_s + run.lift_s + run.store_s, run.load_s, run.lift_s,
-                           run.store_s);
+    out << fmt::format("  ... and {} more notes (--json lists them all)\n", r.problems.size() - 10);
+  out << fmt::format("  {:.3f} s: load {:.3f}, lift {:.3f}, store {:.3f}\n",
+                     run.load_s + run.lift_s + run.store_s, run.load_s, run.lift_s, run.store_s);
 }
+
+lift::LiftRequest LiftRequestFor(const std::string& rules_path) {
+  lift::LiftRequest request;
+  if (rules_path.empty()) {
+    request.rules = lift::DefaultRules();
+    request.rules_yaml = lift::DefaultRulesYaml();
+  } else {
+    request.rules = lift::LoadRules(rules_path);
+    std::ifstream in(rules_path);
+    std::stringstream text;
+    text << in.rdbuf();
+    request.rules_yaml = text.str();
+  }
+  return request;
+}
+
+namespace {
+
+struct LiftCommandOptions {
+  std::string rules;
+  std::vector<std::string> layers, labels;
+  bool print_default_rules = false;
+  bool json = false;
+};
 
 int RunLift(const Context& ctx, const LiftCommandOptions& o) {
   if (o.print_default_rules) {
     std::cout << lift::DefaultRulesYaml();
     return 0;
   }
-  lift::LiftRequest request;
-  if (o.rules.empty()) {
-    request.rules = lift::DefaultRules();
-    request.rules_yaml = lift::DefaultRulesYaml();
-  } else {
-    request.rules = lift::LoadRules(o.rules);
-    std::ifstream in(o.rules);
-    std::stringstream text;
-    text << in.rdbuf();
-    request.rules_yaml = text.str();
-  }
+  lift::LiftRequest request = LiftRequestFor(o.rules);
   request.layers = o.layers;
   request.labels = o.labels;
   sql::Connection conn = ctx.Connect();
@@ -87,9 +90,9 @@ int RunLift(const Context& ctx, const LiftCommandOptions& o) {
   const lift::LiftRun run = lift::LiftProject(conn, request);
   tx.Commit();
   if (o.json) {
-    PrintJson(RunJson(run));
+    PrintJson(LiftRunJson(run));
   } else {
-    PrintRun(run);
+    PrintLiftRun(run, std::cout);
   }
   return 0;
 }

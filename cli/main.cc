@@ -52,6 +52,7 @@ int Main(int argc, char** argv) {
   RegisterImageCommands(app, ctx);
   RegisterLiftCommands(app, ctx);
   RegisterExportCommand(app, ctx);
+  RegisterBuildCommand(app, ctx);
   RegisterRenderCommands(app, ctx);
   RegisterEvalCommands(app, ctx);
   RegisterInfoCommand(app, ctx);

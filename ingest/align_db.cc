@@ -95,8 +95,9 @@ std::vector<ImageRow> LoadImages(sql::Connection& conn, int64_t recon_id) {
 std::vector<Eigen::Vector3d> LoadPointSample(sql::Connection& conn, int64_t recon_id,
                                              int64_t count) {
   const int64_t step = std::max<int64_t>(1, count / 50000);
-  sql::Result r = conn.Query(
-      "SELECT x, y, z FROM sfm_points WHERE recon_id = $1 AND point_id % $2 = 0", recon_id, step);
+  sql::Result r =
+      conn.Query("SELECT x, y, z FROM sfm_point_rows WHERE recon_id = $1 AND point_id % $2 = 0",
+                 recon_id, step);
   std::vector<Eigen::Vector3d> out;
   out.reserve(r.Rows());
   for (int i = 0; i < r.Rows(); ++i)
@@ -250,7 +251,7 @@ int64_t PositionPoints(sql::Connection& conn, int64_t recon_id, const Sim3d& map
   const std::string fresh = conn.QuoteIdentifier("sfm_points_" + id + "_aligned");
   const Eigen::Matrix3d m = map_from_sfm.scale * map_from_sfm.rotation;
   const Eigen::Vector3d& t = map_from_sfm.translation;
-  conn.Exec("CREATE TABLE " + fresh + " (LIKE sfm_points INCLUDING DEFAULTS)");
+  conn.Exec("CREATE TABLE " + fresh + " (LIKE sfm_point_rows INCLUDING DEFAULTS)");
   conn.Exec("ALTER TABLE " + fresh + " ADD CONSTRAINT " +
             conn.QuoteIdentifier("sfm_points_" + id + "_recon") + " CHECK (recon_id = " + id + ")");
   sql::Result moved = conn.Query(
@@ -267,7 +268,7 @@ int64_t PositionPoints(sql::Connection& conn, int64_t recon_id, const Sim3d& map
   conn.Exec("DROP TABLE " + table);
   conn.Exec("ALTER TABLE " + fresh + " RENAME TO " + table);
   conn.Exec("ALTER TABLE " + table + " ALTER COLUMN recon_id SET DEFAULT " + id);
-  conn.Exec("ALTER TABLE sfm_points ATTACH PARTITION " + table + " FOR VALUES IN (" + id + ")");
+  conn.Exec("ALTER TABLE sfm_point_rows ATTACH PARTITION " + table + " FOR VALUES IN (" + id + ")");
   conn.Exec("CREATE INDEX " + conn.QuoteIdentifier("sfm_points_" + id + "_geom_idx") + " ON " +
             table + " USING gist (geom)");
   return moved.Affected();

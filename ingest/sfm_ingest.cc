@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -112,10 +113,65 @@ void CopyObservations(sql::Connection& conn, const std::string& table, const Rec
   copy.Finish();
 }
 
+// The transformation of a cloud's map coordinates to the project CRS; null when the cloud is in
+// the project CRS already (a compound CRS whose horizontal part is the project CRS keeps its
+// heights as they are).
+TransformPtr CloudToProject(const OGRSpatialReference& cloud_srs, int project_srid,
+                            const std::string& what) {
+  SrsPtr project_srs = SrsFromEpsg(project_srid);
+  SrsPtr horizontal = CloneSrs(cloud_srs);
+  if (horizontal->IsCompound()) horizontal->StripVertical();
+  if (HorizontalEpsg(*horizontal) == project_srid) return nullptr;
+  return MakeTransform(cloud_srs, *project_srs, what);
+}
+
+// Reprojects a batch in place (when `to_project` is set) and checks that every point is finite.
+class BatchReprojector {
+ public:
+  BatchReprojector(OGRCoordinateTransformation* to_project, const fs::path& path)
+      : to_project_(to_project), path_(path) {}
+
+  void operator()(std::vector<SfmPoint>& batch) {
+    if (to_project_) {
+      const size_t n = batch.size();
+      xs_.resize(n);
+      ys_.resize(n);
+      zs_.resize(n);
+      ok_.resize(n);
+      for (size_t i = 0; i < n; ++i) {
+        xs_[i] = batch[i].xyz.x();
+        ys_[i] = batch[i].xyz.y();
+        zs_[i] = batch[i].xyz.z();
+      }
+      if (!to_project_->Transform(static_cast<int>(n), xs_.data(), ys_.data(), zs_.data(),
+                                  ok_.data())) {
+        for (size_t i = 0; i < n; ++i) {
+          if (!ok_[i]) {
+            Fail("{}: point {} cannot be reprojected to the project CRS", path_.string(),
+                 batch[i].point_id);
+          }
+        }
+      }
+      for (size_t i = 0; i < n; ++i) batch[i].xyz = {xs_[i], ys_[i], zs_[i]};
+    }
+    for (const SfmPoint& p : batch) {
+      if (!p.xyz.allFinite()) {
+        Fail("{}: point {} has a non-finite coordinate", path_.string(), p.point_id);
+      }
+    }
+  }
+
+ private:
+  OGRCoordinateTransformation* to_project_;
+  const fs::path& path_;
+  std::vector<double> xs_, ys_, zs_;
+  std::vector<int> ok_;
+};
+
 // Streams the points into the reconstruction's partition; reprojects them when `to_project` is set.
 int64_t CopyPoints(sql::Connection& conn, const std::string& table, Reconstruction& rec,
                    OGRCoordinateTransformation* to_project, const SfmIngestOptions& options,
-                   Bounds& bounds) {
+                   const PointBatchSink& on_points, Bounds& bounds) {
   if (!rec.points) return 0;
   const std::optional<uint64_t> total = rec.points->TotalHint();
   Progress progress("ingest " + options.name, total.value_or(0), "points");
@@ -130,37 +186,13 @@ int64_t CopyPoints(sql::Connection& conn, const std::string& table, Reconstructi
                              /*background_send=*/true);
   std::vector<SfmPoint> batch;
   batch.reserve(options.batch_points);
-  std::vector<double> xs, ys, zs;
-  std::vector<int> ok;
+  BatchReprojector reproject(to_project, options.path);
   int64_t count = 0;
   while (true) {
     batch.clear();
     if (rec.points->Read(batch, options.batch_points) == 0) break;
-    if (to_project) {
-      const size_t n = batch.size();
-      xs.resize(n);
-      ys.resize(n);
-      zs.resize(n);
-      ok.resize(n);
-      for (size_t i = 0; i < n; ++i) {
-        xs[i] = batch[i].xyz.x();
-        ys[i] = batch[i].xyz.y();
-        zs[i] = batch[i].xyz.z();
-      }
-      if (!to_project->Transform(static_cast<int>(n), xs.data(), ys.data(), zs.data(), ok.data())) {
-        for (size_t i = 0; i < n; ++i) {
-          if (!ok[i]) {
-            Fail("{}: point {} cannot be reprojected to the project CRS", options.path.string(),
-                 batch[i].point_id);
-          }
-        }
-      }
-      for (size_t i = 0; i < n; ++i) batch[i].xyz = {xs[i], ys[i], zs[i]};
-    }
+    reproject(batch);
     for (const SfmPoint& p : batch) {
-      if (!p.xyz.allFinite()) {
-        Fail("{}: point {} has a non-finite coordinate", options.path.string(), p.point_id);
-      }
       bounds.Add(p.xyz);
       copy.BeginRow(7);
       copy.Int64(p.point_id);
@@ -189,6 +221,7 @@ int64_t CopyPoints(sql::Connection& conn, const std::string& table, Reconstructi
         copy.Int32(p.track_length);
       }
     }
+    if (on_points) on_points(batch, total.value_or(0));
     count += static_cast<int64_t>(batch.size());
     progress.Set(static_cast<uint64_t>(count));
   }
@@ -196,9 +229,108 @@ int64_t CopyPoints(sql::Connection& conn, const std::string& table, Reconstructi
   return count;
 }
 
+// Streams a cloud in map coordinates into its partition of point_patches: up to kPatchPoints
+// consecutive points per row (a new patch also starts where the point ids stop running on or the
+// attributes a point carries change, so that nothing is lost).
+constexpr size_t kPatchPoints = 200;
+
+static_assert(std::endian::native == std::endian::little, "patches are written little-endian");
+template <typename T>
+void PutLe(std::string& out, T v) {
+  out.append(reinterpret_cast<const char*>(&v), sizeof(T));
+}
+
+int64_t CopyPatches(sql::Connection& conn, const std::string& table, Reconstruction& rec,
+                    OGRCoordinateTransformation* to_project, const SfmIngestOptions& options,
+                    const PointBatchSink& on_points, Bounds& bounds) {
+  if (!rec.points) return 0;
+  const std::optional<uint64_t> total = rec.points->TotalHint();
+  Progress progress("ingest " + options.name, total.value_or(0), "points");
+  sql::BinaryCopyWriter copy(conn,
+                             "COPY " + conn.QuoteIdentifier(table) +
+                                 " (patch, first_point_id, point_count, min_x, min_y, max_x, "
+                                 "max_y, xyz, classification, intensity, rgb) FROM STDIN (FORMAT "
+                                 "binary, FREEZE)",
+                             /*background_send=*/true);
+  std::vector<SfmPoint> batch;
+  batch.reserve(options.batch_points);
+  BatchReprojector reproject(to_project, options.path);
+  int32_t patches = 0;
+  std::string xyz, cls, intensity, rgb;
+  auto signature = [](const SfmPoint& p) {
+    return (p.classification ? 1 : 0) | (p.intensity ? 2 : 0) | (p.rgb ? 4 : 0);
+  };
+  auto emit = [&](const SfmPoint* first, size_t n) {
+    const int sig = signature(*first);
+    xyz.clear();
+    cls.clear();
+    intensity.clear();
+    rgb.clear();
+    xyz.push_back(1);
+    PutLe<uint32_t>(xyz, 4u | 0x80000000u);  // MultiPoint Z (EWKB flag)
+    PutLe<uint32_t>(xyz, static_cast<uint32_t>(n));
+    Bounds box;
+    for (size_t k = 0; k < n; ++k) {
+      const SfmPoint& p = first[k];
+      xyz.push_back(1);
+      PutLe<uint32_t>(xyz, 1u | 0x80000000u);
+      PutLe<double>(xyz, p.xyz.x());
+      PutLe<double>(xyz, p.xyz.y());
+      PutLe<double>(xyz, p.xyz.z());
+      box.Add(p.xyz);
+      if (sig & 1) cls.push_back(static_cast<char>(*p.classification));
+      if (sig & 2) PutLe<uint16_t>(intensity, *p.intensity);
+      if (sig & 4) {
+        for (uint8_t c : *p.rgb) rgb.push_back(static_cast<char>(c));
+      }
+    }
+    copy.BeginRow(11);
+    copy.Int32(patches++);
+    copy.Int64(first->point_id);
+    copy.Int32(static_cast<int32_t>(n));
+    copy.Float8(box.min.x());
+    copy.Float8(box.min.y());
+    copy.Float8(box.max.x());
+    copy.Float8(box.max.y());
+    copy.Bytes(xyz.data(), xyz.size());
+    for (const std::string* column : {&cls, &intensity, &rgb}) {
+      const int bit = column == &cls ? 1 : column == &intensity ? 2 : 4;
+      if (sig & bit)
+        copy.Bytes(column->data(), column->size());
+      else
+        copy.Null();
+    }
+  };
+  std::vector<SfmPoint> pending;  // the open patch
+  pending.reserve(kPatchPoints);
+  int64_t count = 0;
+  while (true) {
+    batch.clear();
+    if (rec.points->Read(batch, options.batch_points) == 0) break;
+    reproject(batch);
+    for (const SfmPoint& p : batch) {
+      bounds.Add(p.xyz);
+      if (!pending.empty() &&
+          (pending.size() == kPatchPoints || p.point_id != pending.back().point_id + 1 ||
+           signature(p) != signature(pending.back()))) {
+        emit(pending.data(), pending.size());
+        pending.clear();
+      }
+      pending.push_back(p);
+    }
+    if (on_points) on_points(batch, total.value_or(0));
+    count += static_cast<int64_t>(batch.size());
+    progress.Set(static_cast<uint64_t>(count));
+  }
+  if (!pending.empty()) emit(pending.data(), pending.size());
+  copy.Finish();
+  return count;
+}
+
 }  // namespace
 
-SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options) {
+SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options,
+                          const PointBatchSink& on_points) {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   if (!fs::exists(options.path)) Fail("{}: no such file or directory", options.path.string());
@@ -264,14 +396,7 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
       project = sql::LoadProject(conn);
       spdlog::info("project CRS set to {} from {}", project->crs, options.path.string());
     }
-    SrsPtr project_srs = SrsFromEpsg(project->srid);
-    // A compound CRS whose horizontal part is the project CRS needs no transformation: the heights
-    // are kept as they are.
-    SrsPtr horizontal = CloneSrs(*cloud_srs);
-    if (horizontal->IsCompound()) horizontal->StripVertical();
-    if (HorizontalEpsg(*horizontal) != project->srid) {
-      to_project = MakeTransform(*cloud_srs, *project_srs, options.path.string());
-    }
+    to_project = CloudToProject(*cloud_srs, project->srid, options.path.string());
     report.crs = DescribeSrs(*cloud_srs);
     if (report.crs->size() > 40) report.crs = "custom";
   }
@@ -292,10 +417,18 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   const std::string points_table = "sfm_points_" + id;
   const std::string observations_table = "sfm_observations_" + id;
   // Partitions created in this transaction: COPY FREEZE, and no WAL with wal_level = minimal.
-  conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(points_table) +
-            " PARTITION OF sfm_points FOR VALUES IN (" + id + ")");
-  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(points_table) +
+  // A cloud in map coordinates (lidar) is stored in patches, anything else a row per point.
+  const bool patches = report.crs.has_value() && rec.images.empty() && rec.observations.empty();
+  const std::string patches_table = "point_patches_" + id;
+  conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(patches ? patches_table : points_table) +
+            " PARTITION OF " + (patches ? "point_patches" : "sfm_point_rows") + " FOR VALUES IN (" +
+            id + ")");
+  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(patches ? patches_table : points_table) +
             " ALTER COLUMN recon_id SET DEFAULT " + id);
+  if (patches) {
+    conn.Query("UPDATE reconstructions SET point_storage = 'patches' WHERE id = $1",
+               report.recon_id);
+  }
   conn.Exec("CREATE TABLE " + conn.QuoteIdentifier(observations_table) +
             " PARTITION OF sfm_observations FOR VALUES IN (" + id + ")");
   conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(observations_table) +
@@ -307,7 +440,9 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   if (!rec.observations.empty()) CopyObservations(conn, observations_table, rec);
   phase("cameras, images, observations");
   Bounds bounds;
-  report.points = CopyPoints(conn, points_table, rec, to_project.get(), options, bounds);
+  report.points =
+      patches ? CopyPatches(conn, patches_table, rec, to_project.get(), options, on_points, bounds)
+              : CopyPoints(conn, points_table, rec, to_project.get(), options, on_points, bounds);
   phase("points");
   report.cameras = static_cast<int64_t>(rec.cameras.size());
   report.images = static_cast<int64_t>(rec.images.size());
@@ -334,6 +469,32 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   report.read_and_load_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
+}
+
+void ReadCloudPoints(const SfmIngestOptions& options, int project_srid,
+                     const PointBatchSink& sink) {
+  options.Check();
+  if (!fs::exists(options.path)) Fail("{}: no such file or directory", options.path.string());
+  Reconstruction rec = ReadReconstruction(options.path, options.format);
+  std::optional<std::string> crs_text = options.crs;
+  if (!crs_text) crs_text = rec.declared_crs;
+  if (!crs_text) {
+    Fail("{}: the points are not in map coordinates (no --crs, and the file declares no CRS)",
+         options.path.string());
+  }
+  const SrsPtr cloud_srs = SrsFromUserText(*crs_text);
+  const TransformPtr to_project = CloudToProject(*cloud_srs, project_srid, options.path.string());
+  if (!rec.points) return;
+  const uint64_t total = rec.points->TotalHint().value_or(0);
+  std::vector<SfmPoint> batch;
+  batch.reserve(options.batch_points);
+  BatchReprojector reproject(to_project.get(), options.path);
+  while (true) {
+    batch.clear();
+    if (rec.points->Read(batch, options.batch_points) == 0) break;
+    reproject(batch);
+    sink(batch, total);
+  }
 }
 
 }  // namespace geolift::ingest

@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -43,6 +44,16 @@ struct SfmIngestReport {
 
 // Reads options.path and stores it. Runs inside the caller's transaction: on error it throws and
 // nothing remains after the caller rolls back.
-SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options);
+// `on_points`, when set, sees every batch of points as stored (in project CRS coordinates for a
+// cloud with a CRS, else in the reconstruction's frame), with the number of points the file
+// declares (0 when it does not say).
+using PointBatchSink = std::function<void(const std::vector<SfmPoint>& batch, uint64_t total)>;
+SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options,
+                          const PointBatchSink& on_points = {});
+
+// The points of a cloud in map coordinates (options.crs, or the CRS its file declares) exactly as
+// IngestSfm stores them in a project whose CRS is `project_srid`, read without a database: in
+// batches to `sink`. Throws what IngestSfm would on unreadable files and points.
+void ReadCloudPoints(const SfmIngestOptions& options, int project_srid, const PointBatchSink& sink);
 
 }  // namespace geolift::ingest

@@ -3,6 +3,7 @@
 #include <ogr_geometry.h>
 #include <spdlog/spdlog.h>
 
+#include <bit>
 #include <chrono>
 #include <cstring>
 #include <set>
@@ -45,37 +46,52 @@ std::vector<PolygonRings> PartsFromWkb(const std::vector<uint8_t>& wkb,
   return parts;
 }
 
-PointCloud LoadPoints(sql::Connection& conn, const Rules& rules, const Eigen::Vector3d& origin,
-                      std::vector<std::string>& used_sources) {
+PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>& sources,
+                      const Eigen::Vector3d& origin) {
   PointCloud cloud;
   // The same input must lift to the same model, and some steps (robust fits, TIN refinement) see
   // the points in their order: no parallel scan (whose workers interleave rows as they come) and no
   // synchronized scan (which starts a large table's scan wherever an earlier one stopped).
   conn.Exec("SET synchronize_seqscans = off; SET max_parallel_workers_per_gather = 0");
-  sql::Result counts = conn.Exec("SELECT coalesce(sum(point_count), 0) FROM reconstructions");
-  cloud.xyz.reserve(static_cast<size_t>(counts.Int(0, 0)));
-  cloud.classification.reserve(static_cast<size_t>(counts.Int(0, 0)));
-  sql::Result recons = conn.Exec(
-      "SELECT r.id, r.name, r.crs IS NOT NULL, EXISTS (SELECT 1 FROM alignments a WHERE a.recon_id "
-      "= r.id AND "
-      "a.is_current) FROM reconstructions r ORDER BY r.id");
-  for (int i = 0; i < recons.Rows(); ++i) {
-    const std::string name(recons.Text(i, 1));
-    const bool in_map = recons.Bool(i, 2), aligned = recons.Bool(i, 3);
-    if (!rules.point_sources.empty() &&
-        std::find(rules.point_sources.begin(), rules.point_sources.end(), name) ==
-            rules.point_sources.end()) {
+  int64_t total = 0;
+  for (const LiftPointSource& s : sources) total += s.points;
+  cloud.xyz.reserve(static_cast<size_t>(total));
+  cloud.classification.reserve(static_cast<size_t>(total));
+  for (const LiftPointSource& s : sources) {
+    const std::string id = std::to_string(s.recon_id);
+    if (s.in_map && s.patches) {
+      // Patches: the WKB MultiPoint Z of ingest, and a class byte per point.
+      conn.CopyOutBinaryRows(
+          "COPY (SELECT xyz, classification FROM point_patches WHERE recon_id = " + id +
+              " ORDER BY patch) TO STDOUT (FORMAT binary)",
+          [&](const std::vector<sql::CopyField>& f) {
+            const std::string_view wkb = *f[0];
+            auto u32 = [&](size_t at) {
+              uint32_t v;
+              std::memcpy(&v, wkb.data() + at, 4);
+              return v;
+            };
+            if (wkb.size() < 9 || wkb[0] != 1 || u32(1) != (4u | 0x80000000u))
+              Fail("database: a patch of reconstruction {} is not a MultiPoint Z", s.name);
+            const uint32_t n = u32(5);
+            if (wkb.size() != 9 + size_t{n} * 29 || (f[1] && f[1]->size() != n))
+              Fail("database: a patch of reconstruction {} has a wrong size", s.name);
+            for (uint32_t k = 0; k < n; ++k) {
+              double xyz[3];
+              std::memcpy(xyz, wkb.data() + 9 + size_t{k} * 29 + 5, sizeof xyz);
+              cloud.xyz.emplace_back(xyz[0] - origin.x(), xyz[1] - origin.y(), xyz[2] - origin.z());
+              cloud.classification.push_back(
+                  f[1] ? static_cast<int16_t>(static_cast<uint8_t>((*f[1])[k])) : int16_t{-1});
+            }
+          });
       continue;
     }
-    if (!in_map && !aligned) continue;
-    used_sources.push_back(name);
-    const std::string id = std::to_string(recons.Int(i, 0));
-    const std::string select = in_map ? "SELECT x, y, z, coalesce(classification, -1)::int2 FROM "
-                                        "sfm_points WHERE recon_id = " +
-                                            id
-                                      : "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), (-1)::int2 "
-                                        "FROM sfm_points WHERE recon_id = " +
-                                            id + " AND geom IS NOT NULL";
+    const std::string select = s.in_map ? "SELECT x, y, z, coalesce(classification, -1)::int2 FROM "
+                                          "sfm_points WHERE recon_id = " +
+                                              id
+                                        : "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), (-1)::int2 "
+                                          "FROM sfm_points WHERE recon_id = " +
+                                              id + " AND geom IS NOT NULL";
     conn.CopyOutBinaryRows("COPY (" + select + ") TO STDOUT (FORMAT binary)",
                            [&](const std::vector<sql::CopyField>& f) {
                              cloud.xyz.emplace_back(sql::CopyFloat8(*f[0]) - origin.x(),
@@ -87,6 +103,7 @@ PointCloud LoadPoints(sql::Connection& conn, const Rules& rules, const Eigen::Ve
   return cloud;
 }
 
+static_assert(std::endian::native == std::endian::little, "WKB is read and written little-endian");
 template <typename T>
 void Put(std::string& out, T v) {
   out.append(reinterpret_cast<const char*>(&v), sizeof(T));
@@ -134,14 +151,37 @@ nlohmann::json LiftReportJson(const LiftReport& r) {
           {"problems", r.problems}};
 }
 
-LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
-  LiftRun run;
+std::vector<LiftPointSource> LiftPointSources(sql::Connection& conn, const Rules& rules) {
+  sql::Result recons = conn.Exec(
+      "SELECT r.id, r.name, r.crs IS NOT NULL, EXISTS (SELECT 1 FROM alignments a WHERE a.recon_id "
+      "= r.id AND a.is_current), r.point_count, r.point_storage = 'patches' FROM reconstructions r "
+      "ORDER BY r.id");
+  std::vector<LiftPointSource> sources;
+  for (int i = 0; i < recons.Rows(); ++i) {
+    const std::string name(recons.Text(i, 1));
+    const bool in_map = recons.Bool(i, 2), aligned = recons.Bool(i, 3);
+    if (!rules.point_sources.empty() &&
+        std::find(rules.point_sources.begin(), rules.point_sources.end(), name) ==
+            rules.point_sources.end()) {
+      continue;
+    }
+    if (!in_map && !aligned) continue;
+    sources.push_back({recons.Int(i, 0), name, in_map, recons.Bool(i, 5), recons.Int(i, 4)});
+  }
+  return sources;
+}
+
+LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load_points) {
+  LiftJob job;
+  job.request = request;
   auto t0 = std::chrono::steady_clock::now();
   const auto project = sql::LoadProject(conn);
   if (!project) Fail("the project has no CRS yet; ingest a map first");
   const Eigen::Vector3d origin = project->origin.value_or(Eigen::Vector3d::Zero());
+  job.origin = origin;
+  job.srid = project->srid;
 
-  LiftInput input;
+  LiftInput& input = job.input;
   sql::Result rows = conn.Exec(
       "SELECT f.id, f.source_id, l.name, lb.name, f.attributes::text, f.height_m, "
       "ST_AsBinary(f.geom, 'NDR'), "
@@ -168,14 +208,28 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
   }
   spdlog::debug("lift: {} features and {} overrides loaded in {:.3f} s", input.features.size(),
                 input.overrides.size(), Since(t0));
-  input.points = LoadPoints(conn, request.rules, origin, run.point_sources);
-  run.points = static_cast<int64_t>(input.points.xyz.size());
-  run.load_s = Since(t0);
+  if (load_points) {
+    const std::vector<LiftPointSource> sources = LiftPointSources(conn, request.rules);
+    for (const LiftPointSource& s : sources) job.run.point_sources.push_back(s.name);
+    input.points = LoadPoints(conn, sources, origin);
+  }
+  job.run.load_s = Since(t0);
+  return job;
+}
 
+LiftedModel ComputeLift(LiftJob& job) {
+  job.run.points = static_cast<int64_t>(job.input.points.xyz.size());
   auto t1 = std::chrono::steady_clock::now();
-  LiftedModel model = Lift(input, request.rules, run.report);
-  run.lift_s = Since(t1);
+  LiftedModel model = Lift(job.input, job.request.rules, job.run.report);
+  job.run.lift_s = Since(t1);
+  return model;
+}
 
+void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model) {
+  const LiftRequest& request = job.request;
+  const LiftInput& input = job.input;
+  const Eigen::Vector3d& origin = job.origin;
+  LiftRun& run = job.run;
   // Store the selected meshes, replacing what they replace.
   auto t2 = std::chrono::steady_clock::now();
   std::set<int64_t> selected;
@@ -238,7 +292,7 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
       std::string kinds;
       for (SurfaceKind k : m.kinds) kinds.push_back(static_cast<char>(k));
       copy.Bytes(kinds.data(), kinds.size());
-      const std::string ewkb = MeshEwkb(m, origin, project->srid);
+      const std::string ewkb = MeshEwkb(m, origin, job.srid);
       copy.Bytes(ewkb.data(), ewkb.size());
       ++run.stored;
     }
@@ -247,7 +301,13 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
   conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)",
              request.rules.source, request.rules_yaml, LiftReportJson(run.report).dump());
   run.store_s = Since(t2);
-  return run;
+}
+
+LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
+  LiftJob job = LoadLiftJob(conn, request);
+  const LiftedModel model = ComputeLift(job);
+  StoreLift(conn, job, model);
+  return job.run;
 }
 
 LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& labels) {

@@ -30,8 +30,36 @@ struct LiftRun {
 };
 
 // Lifts the project's features (all of them, so that neighbours stitch the same way whatever is
-// selected) and stores the meshes of the selected ones, replacing their earlier meshes.
+// selected) and stores the meshes of the selected ones, replacing their earlier meshes:
+// LoadLiftJob, ComputeLift and StoreLift in a row.
 LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request);
+
+// The steps of LiftProject, for callers that do something else meanwhile (geolift build computes
+// while its points are still being stored). Only LoadLiftJob and StoreLift use the connection.
+struct LiftJob {
+  LiftRequest request;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // the project's local frame
+  int srid = 0;
+  LiftInput input;
+  LiftRun run;
+};
+// Features and overrides; the points too unless `load_points` is false (then the caller fills
+// input.points, in the local frame and in the order LiftProject would read them, and
+// run.point_sources).
+LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load_points = true);
+LiftedModel ComputeLift(LiftJob& job);
+void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model);
+
+// The reconstructions whose points the lift reads, in the order it reads them: those in map
+// coordinates or aligned, that the rules' point_sources admit (by name).
+struct LiftPointSource {
+  int64_t recon_id = 0;
+  std::string name;
+  bool in_map = false;   // else aligned: the map-frame geometry is read
+  bool patches = false;  // stored in point_patches (else a row per point)
+  int64_t points = 0;
+};
+std::vector<LiftPointSource> LiftPointSources(sql::Connection& conn, const Rules& rules);
 
 // The lift report as lift_runs.report stores it.
 nlohmann::json LiftReportJson(const LiftReport& report);

@@ -46,6 +46,15 @@ class PointGrid {
 
   template <typename F>
   void ForEachInBox(double x0, double y0, double x1, double y1, F&& f) const {
+    ForEachCellInBox(x0, y0, x1, y1, [&](double, double, double, double, int first, int last) {
+      for (int k = first; k < last; ++k) f(index_[k]);
+    });
+  }
+
+  // Like ForEachInBox, a cell at a time: f(x0, y0, x1, y1, first, last) with the cell's extent and
+  // the range [first, last) of indices() that lie in it.
+  template <typename F>
+  void ForEachCellInBox(double x0, double y0, double x1, double y1, F&& f) const {
     if (index_.empty()) return;
     const int i0 = std::max(0, static_cast<int>(std::floor((x0 - min_.x()) / cell_)));
     const int j0 = std::max(0, static_cast<int>(std::floor((y0 - min_.y()) / cell_)));
@@ -54,11 +63,20 @@ class PointGrid {
     for (int j = j0; j <= j1; ++j) {
       for (int i = i0; i <= i1; ++i) {
         const size_t c = static_cast<size_t>(j) * nx_ + i;
-        for (int k = start_[c]; k < start_[c + 1]; ++k) f(index_[k]);
+        if (start_[c] == start_[c + 1]) continue;
+        // The cell's extent; the edge cells also hold the points that Cell() clamps into them.
+        const double cx0 = i == 0 ? -std::numeric_limits<double>::infinity() : min_.x() + i * cell_;
+        const double cy0 = j == 0 ? -std::numeric_limits<double>::infinity() : min_.y() + j * cell_;
+        const double cx1 =
+            i == nx_ - 1 ? std::numeric_limits<double>::infinity() : min_.x() + (i + 1) * cell_;
+        const double cy1 =
+            j == ny_ - 1 ? std::numeric_limits<double>::infinity() : min_.y() + (j + 1) * cell_;
+        f(cx0, cy0, cx1, cy1, start_[c], start_[c + 1]);
       }
     }
   }
 
+  const std::vector<int>& indices() const { return index_; }
   const PointCloud& cloud() const { return cloud_; }
 
  private:
@@ -168,6 +186,29 @@ class PolygonTester {
     return inside;
   }
 
+  // Whether an edge comes within `margin` of the box [x0, x1] x [y0, y1] (by the edges' bounding
+  // boxes: false means every edge is farther than `margin`, so the box lies wholly inside or
+  // wholly outside, and farther than `margin` from the boundary).
+  bool NearBox(double x0, double y0, double x1, double y1, double margin) const {
+    if (edges_.empty()) return false;
+    x0 -= margin;
+    y0 -= margin;
+    x1 += margin;
+    y1 += margin;
+    if (y1 < y0_ || y0 > y0_ + dy_ * bins_.size()) return false;
+    const int k0 = Bin(std::max(y0, y0_)), k1 = Bin(std::min(y1, y0_ + dy_ * bins_.size()));
+    for (int k = k0; k <= k1; ++k) {
+      for (int e : bins_[k]) {
+        const auto& [a, b] = edges_[e];
+        if (std::max(a.x(), b.x()) >= x0 && std::min(a.x(), b.x()) <= x1 &&
+            std::max(a.y(), b.y()) >= y0 && std::min(a.y(), b.y()) <= y1) {
+          return true;
+        }
+      }
+    }
+    return false;
+  }
+
   // The distance to the nearest edge, if it is within `limit`.
   double DistanceWithin(const Eigen::Vector2d& p, double limit) const {
     double best = std::numeric_limits<double>::infinity();
@@ -201,16 +242,35 @@ std::vector<double> HeightsIn(const PointGrid& grid, const PolygonRings& rings,
   const Box box = BoxOf(rings);
   const PointCloud& cloud = grid.cloud();
   const PolygonTester tester(rings);
-  grid.ForEachInBox(box.min.x() - s.buffer_m, box.min.y() - s.buffer_m, box.max.x() + s.buffer_m,
-                    box.max.y() + s.buffer_m, [&](int i) {
-                      if (!PointPasses(s, cloud.classification[i])) return;
-                      const Eigen::Vector2d p = cloud.xyz[i].head<2>();
-                      if (tester.Inside(p) ||
-                          (s.buffer_m > 0 && tester.DistanceWithin(p, s.buffer_m) <= s.buffer_m)) {
-                        z.push_back(cloud.xyz[i].z());
-                        if (indices) indices->push_back(i);
-                      }
-                    });
+  const std::vector<int>& index = grid.indices();
+  // Cell by cell: a cell that no edge comes near (within the buffer) is wholly in or wholly out,
+  // as its centre is; only the other cells test their points one by one. Same points, same order.
+  grid.ForEachCellInBox(
+      box.min.x() - s.buffer_m, box.min.y() - s.buffer_m, box.max.x() + s.buffer_m,
+      box.max.y() + s.buffer_m,
+      [&](double x0, double y0, double x1, double y1, int first, int last) {
+        int whole = -1;  // -1: test each point; 0: none is taken; 1: all are
+        if (std::isfinite(x0) && std::isfinite(y0) && std::isfinite(x1) && std::isfinite(y1) &&
+            !tester.NearBox(x0, y0, x1, y1, std::max(s.buffer_m, 0.0) + 1e-9)) {
+          whole = tester.Inside({0.5 * (x0 + x1), 0.5 * (y0 + y1)}) ? 1 : 0;
+        }
+        if (whole == 0) return;
+        for (int k = first; k < last; ++k) {
+          const int i = index[k];
+          if (!PointPasses(s, cloud.classification[i])) continue;
+          if (whole == 1) {
+            z.push_back(cloud.xyz[i].z());
+            if (indices) indices->push_back(i);
+            continue;
+          }
+          const Eigen::Vector2d p = cloud.xyz[i].head<2>();
+          if (tester.Inside(p) ||
+              (s.buffer_m > 0 && tester.DistanceWithin(p, s.buffer_m) <= s.buffer_m)) {
+            z.push_back(cloud.xyz[i].z());
+            if (indices) indices->push_back(i);
+          }
+        }
+      });
   return z;
 }
 

@@ -5,7 +5,7 @@ geolift_add_library(query
           context_output.h context_output.cc context_batch.h context_batch.cc
           context_images.h context_images.cc
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
-  PRIVATE_DEPS embree TBB::tbb opencv_core opencv_imgproc opencv_imgcodecs GDAL::GDAL)
+  PRIVATE_DEPS embree TBB::tbb opencv_core opencv_imgproc GDAL::GDAL)
 
 geolift_add_test(query_images_test
   SOURCES context_images_test.cc

@@ -17,7 +17,6 @@
 #include <memory>
 #include <mutex>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <system_error>
 
@@ -769,15 +768,39 @@ void WritePng(const fs::path& path, const cv::Mat& image) {
         "channels)",
         path.string(), image.channels(), image.depth());
   }
-  std::vector<uint8_t> encoded;
-  try {
-    if (!cv::imencode(".png", image, encoded)) {
-      Fail("cannot write PNG {}: OpenCV cannot encode the image", path.string());
-    }
-  } catch (const cv::Exception& e) {
-    Fail("cannot write PNG {}: {}", path.string(), e.what());
+  // GDAL's PNG driver (libpng) by a copy of an in-memory dataset; OpenCV's channel order is
+  // B, G, R(, A) and PNG's R, G, B(, A).
+  static std::once_flag once;
+  std::call_once(once, [] { GDALAllRegister(); });
+  const std::string where = path.string();
+  GdalErrors errors;
+  GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
+  GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
+  if (mem == nullptr || png == nullptr) Fail("cannot write PNG {}: GDAL has no PNG driver", where);
+  const cv::Mat pixels = image.isContinuous() ? image : image.clone();
+  const int bands = pixels.channels();
+  const GDALDataType type = pixels.depth() == CV_8U ? GDT_Byte : GDT_UInt16;
+  DatasetPtr ds(mem->Create("", pixels.cols, pixels.rows, bands, type, nullptr));
+  if (!ds) Fail("cannot write PNG {}: {}", where, errors.Message("GDAL cannot create it"));
+  int band_map[4] = {1, 2, 3, 4};
+  if (bands >= 3) std::swap(band_map[0], band_map[2]);
+  const GSpacing pixel_space = static_cast<GSpacing>(pixels.elemSize());
+  if (ds->RasterIO(GF_Write, 0, 0, pixels.cols, pixels.rows, const_cast<uint8_t*>(pixels.data),
+                   pixels.cols, pixels.rows, type, bands, band_map, pixel_space,
+                   static_cast<GSpacing>(pixels.step[0]), static_cast<GSpacing>(pixels.elemSize1()),
+                   nullptr) != CE_None) {
+    Fail("cannot write PNG {}: {}", where, errors.Message("copying the pixels failed"));
   }
-  WriteBytesAtomically(path, "PNG", encoded.data(), encoded.size());
+  PendingFile pending(path, "PNG");
+  CPLStringList create_options;
+  create_options.SetNameValue("ZLEVEL", "1");  // fast, as OpenCV's default
+  {
+    DatasetPtr out(png->CreateCopy(pending.temp().c_str(), ds.get(), FALSE, create_options.List(),
+                                   nullptr, nullptr));
+    if (!out) Fail("cannot write PNG {}: {}", where, errors.Message("GDAL cannot write it"));
+  }
+  if (errors.failed()) Fail("cannot write PNG {}: {}", where, errors.Message(""));
+  pending.Commit();
 }
 
 void GeoTiffOptions::Check() const {

@@ -1,7 +1,9 @@
 #include "sql/database.h"
 
 #include <cstdlib>
+#include <string_view>
 
+#include "core/error.h"
 #include "sql/embedded.h"
 #include "sql/migrate.h"
 
@@ -15,7 +17,20 @@ std::string ResolveDatabaseUrl(const DatabaseOptions& options) {
 }
 
 Connection OpenDatabase(const DatabaseOptions& options) {
-  Connection conn = Connection::Open(ResolveDatabaseUrl(options));
+  const bool embedded = !(options.url && !options.url->empty()) &&
+                        !(std::getenv("GEOLIFT_DB") && *std::getenv("GEOLIFT_DB"));
+  const std::string url = ResolveDatabaseUrl(options);
+  Connection conn = [&] {
+    try {
+      return Connection::Open(url);
+    } catch (const Error& e) {
+      // The embedded server runs but its project database was dropped: make it again.
+      if (!embedded || std::string_view(e.what()).find("does not exist") == std::string_view::npos)
+        throw;
+      EmbeddedCluster(options.home.empty() ? DefaultGeoliftHome() : options.home).EnsureDatabase();
+      return Connection::Open(url);
+    }
+  }();
   Migrate(conn);
   return conn;
 }

@@ -16,6 +16,8 @@
 
 #include "core/error.h"
 #include "core/process.h"
+#include "sql/connection.h"
+#include "sql/migrate.h"
 
 namespace fs = std::filesystem;
 
@@ -23,6 +25,7 @@ namespace geolift::sql {
 namespace {
 
 constexpr const char* kDatabase = "geolift";
+constexpr const char* kTemplateDatabase = "geolift_template";
 constexpr const char* kRole = "geolift";
 constexpr size_t kMaxSocketDirLength = 90;  // sun_path is 108 bytes, "/.s.PGSQL.NNNNN" takes 15
 
@@ -365,32 +368,42 @@ void EmbeddedCluster::Start(const ClusterStartOptions& options) {
 }
 
 void EmbeddedCluster::CreateDatabase() {
-  const std::string admin_url = fmt::format("postgresql://{}@/postgres?host={}&port={}", kRole,
-                                            PercentEncode(socket_dir().string()), ConfiguredPort());
-  pg_conn* conn = PQconnectdb(admin_url.c_str());
-  auto finish = [&] { PQfinish(conn); };
-  if (PQstatus(conn) != CONNECTION_OK) {
-    std::string reason = PQerrorMessage(conn);
-    finish();
-    Fail("cannot connect to the geolift database server: {}", reason);
-  }
-  PGresult* r = PQexec(conn, "SELECT 1 FROM pg_database WHERE datname = 'geolift'");
-  const bool exists = PQresultStatus(r) == PGRES_TUPLES_OK && PQntuples(r) == 1;
-  PQclear(r);
-  if (!exists) {
-    for (const char* sql :
-         {"CREATE DATABASE geolift", "ALTER DATABASE geolift SET search_path = geolift, public"}) {
-      r = PQexec(conn, sql);
-      if (PQresultStatus(r) != PGRES_COMMAND_OK) {
-        std::string reason = PQresultErrorMessage(r);
-        PQclear(r);
-        finish();
-        Fail("cannot create the geolift database: {}", reason);
-      }
-      PQclear(r);
+  // The project database is a copy of geolift_template, a database that holds PostGIS and the
+  // schema already: copying it takes a tenth of what CREATE EXTENSION postgis and the migrations
+  // take in a new database. The template is made (and brought to this geolift's schema) here, the
+  // first time it is needed; the caller holds the home lock, so no other geolift process connects
+  // to the template meanwhile (CREATE DATABASE ... TEMPLATE refuses a template in use).
+  auto url_of = [&](const char* database) {
+    return fmt::format("postgresql://{}@/{}?host={}&port={}", kRole, database,
+                       PercentEncode(socket_dir().string()), ConfiguredPort());
+  };
+  Connection admin = [&] {
+    try {
+      return Connection::Open(url_of("postgres"));
+    } catch (const Error& e) {
+      Fail("cannot connect to the geolift database server: {}", e.what());
     }
+  }();
+  auto exists = [&](const char* database) {
+    return admin.Query("SELECT 1 FROM pg_database WHERE datname = $1", std::string(database))
+               .Rows() == 1;
+  };
+  if (exists(kDatabase)) return;
+  try {
+    if (!exists(kTemplateDatabase)) {
+      admin.Exec(fmt::format("CREATE DATABASE {}", kTemplateDatabase));
+      admin.Exec(
+          fmt::format("ALTER DATABASE {} SET search_path = geolift, public", kTemplateDatabase));
+    }
+    {
+      Connection tmpl = Connection::Open(url_of(kTemplateDatabase));
+      Migrate(tmpl);
+    }
+    admin.Exec(fmt::format("CREATE DATABASE {} TEMPLATE {}", kDatabase, kTemplateDatabase));
+    admin.Exec(fmt::format("ALTER DATABASE {} SET search_path = geolift, public", kDatabase));
+  } catch (const Error& e) {
+    Fail("cannot create the geolift database: {}", e.what());
   }
-  finish();
 }
 
 std::string EmbeddedCluster::EnsureRunning(const ClusterStartOptions& options) {
@@ -419,6 +432,11 @@ std::string EmbeddedCluster::EnsureRunning(const ClusterStartOptions& options) {
   }
   CreateDatabase();
   return Url();
+}
+
+void EmbeddedCluster::EnsureDatabase() {
+  HomeLock lock(home_);
+  CreateDatabase();
 }
 
 bool EmbeddedCluster::Stop() {

@@ -42,6 +42,9 @@ class EmbeddedCluster {
   // ran.
   bool Stop();
   ClusterStatus Status() const;
+  // Creates the project database on the running server if it is not there (after a DROP
+  // DATABASE, say), from the template database.
+  void EnsureDatabase();
 
   // A libpq URL (psql and QGIS accept it) for the unix socket; with `tcp`, for localhost:port with
   // the password.

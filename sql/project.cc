@@ -33,8 +33,15 @@ Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
   const std::string s = std::to_string(srid);
   conn.Exec("ALTER TABLE features ALTER COLUMN geom TYPE geometry(MultiPolygon, " + s +
             ") USING ST_SetSRID(geom, " + s + ")");
-  conn.Exec("ALTER TABLE sfm_points ALTER COLUMN geom TYPE geometry(PointZ, " + s +
+  // The view of all points depends on the column: made again after the change.
+  conn.Exec("DROP VIEW sfm_points");
+  conn.Exec("ALTER TABLE sfm_point_rows ALTER COLUMN geom TYPE geometry(PointZ, " + s +
             ") USING ST_SetSRID(geom, " + s + ")");
+  conn.Exec("SELECT create_sfm_points_view()");
+  conn.Exec(
+      "CREATE INDEX point_patches_extent_idx ON point_patches USING gist (ST_MakeEnvelope(min_x, "
+      "min_y, max_x, max_y, " +
+      s + "))");
   conn.Exec("ALTER TABLE posed_images ALTER COLUMN center TYPE geometry(PointZ, " + s +
             ") USING ST_SetSRID(center, " + s + ")");
   conn.Exec("ALTER TABLE meshes ALTER COLUMN geom TYPE geometry(PolyhedralSurfaceZ, " + s +

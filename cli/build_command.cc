@@ -1,0 +1,271 @@
+// geolift build OUT --gis FILE... [--points FILE... --points-crs CRS]: files to a 3D model in one
+// command and one transaction (init, ingest of the layers and clouds, lift, export), the way
+// 3dfier goes from its inputs to CityJSON.
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <iostream>
+#include <set>
+#include <sstream>
+
+#include "cli/context.h"
+#include "cli/reports.h"
+#include "core/error.h"
+#include "ingest/crs.h"
+#include "ingest/gis.h"
+#include "ingest/sfm_ingest.h"
+#include "lift/lift_db.h"
+#include "sql/project.h"
+
+namespace geolift::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct BuildOptions {
+  std::string out;
+  std::string format = "cityjson";
+  std::vector<std::string> gis_files, point_files;
+  std::string crs, points_crs, rules;
+  std::string label_field, label, label_map, height_field;
+  bool json = false;
+
+  void Check() const {
+    if (gis_files.empty()) FailUsage("--gis: give at least one map layer source");
+    if (!point_files.empty() && points_crs.empty()) {
+      FailUsage(
+          "--points-crs is required with --points: build takes point clouds that are already in "
+          "map coordinates (lidar; EPSG:7415 for AHN). SfM reconstructions need an alignment "
+          "first: geolift ingest sfm, then geolift align");
+    }
+    if (!points_crs.empty()) ingest::ParseEpsgCode(points_crs);
+    if (!crs.empty()) ingest::CheckProjectEpsg(ingest::ParseEpsgCode(crs));
+    std::set<std::string> names;
+    for (const std::string& f : point_files) {
+      if (!names.insert(fs::path(f).stem().string()).second) {
+        FailUsage(
+            "--points: two files are named {} (the name of a cloud in the project is its "
+            "file name without extension); ingest them with geolift ingest sfm --name",
+            fs::path(f).stem().string());
+      }
+    }
+  }
+};
+
+double SecondsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+int RunBuild(const Context& ctx, const BuildOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  o.Check();
+  // Everything that can be checked before the database is touched.
+  ingest::GisIngestOptions gis_base;
+  if (!o.label_field.empty()) gis_base.label_field = o.label_field;
+  if (!o.label.empty()) gis_base.label = o.label;
+  if (!o.label_map.empty()) gis_base.label_map = o.label_map;
+  if (!o.height_field.empty()) gis_base.height_field = o.height_field;
+  gis_base.replace = true;  // build again from the same files: the layers are swapped, not added
+  for (const std::string& f : o.gis_files) {
+    gis_base.path = f;
+    gis_base.Check();
+  }
+  std::vector<ingest::SfmIngestOptions> clouds;
+  for (const std::string& f : o.point_files) {
+    ingest::SfmIngestOptions c;
+    c.path = f;
+    c.name = fs::path(f).stem().string();
+    c.crs = o.points_crs;
+    c.replace = true;
+    c.Check();
+    clouds.push_back(c);
+  }
+  lift::LiftRequest request = LiftRequestFor(o.rules);
+
+  std::ostringstream quiet;
+  std::ostream& out = o.json ? static_cast<std::ostream&>(quiet) : std::cout;
+  nlohmann::json seconds = nlohmann::json::object();
+  auto t = std::chrono::steady_clock::now();
+  auto lap = [&](const char* step) {
+    seconds[step] = SecondsSince(t);
+    t = std::chrono::steady_clock::now();
+  };
+
+  sql::Connection conn = ctx.Connect();
+  sql::Transaction tx(conn);
+  seconds["connect"] = SecondsSince(start);
+  t = std::chrono::steady_clock::now();
+  std::optional<int> project_srid;
+  if (!o.crs.empty()) {
+    project_srid = ingest::ParseEpsgCode(o.crs);
+    ingest::InitProject(conn, *project_srid);
+  } else if (const auto project = sql::LoadProject(conn)) {
+    project_srid = project->srid;
+  }
+  lap("init");
+
+  int64_t features = 0, layers = 0;
+  std::string project_crs;
+  for (const std::string& f : o.gis_files) {
+    ingest::GisIngestOptions options = gis_base;
+    options.path = f;
+    const ingest::GisIngestReport r = ingest::IngestGis(conn, options);
+    project_crs = r.project_crs;
+    for (const auto& layer : r.layers) {
+      ++layers;
+      features += layer.features;
+    }
+  }
+  out << fmt::format("map: {} features from {} layers of {} source(s), project {}\n", features,
+                     layers, o.gis_files.size(), project_crs);
+  lap("gis");
+
+  // The lift takes the clouds' points from memory, as ingest stores them, instead of reading them
+  // back: when it would read exactly these clouds (the project holds no other cloud or aligned
+  // reconstruction that the rules admit) in a local frame fixed before them.
+  const auto project = sql::LoadProject(conn);
+  const bool keep = !clouds.empty() && project && project->origin.has_value();
+  // All clouds in one cloud, in ingest order (ranges[i]: where cloud i starts). Reserved once for
+  // the most points the files can hold (a LAS point record has at least 20 bytes; only what is
+  // used is ever touched), so that the points are never copied as they grow.
+  lift::PointCloud kept;
+  std::vector<size_t> starts;
+  if (keep) {
+    uintmax_t bytes = 0;
+    for (const auto& c : clouds) bytes += fs::file_size(c.path);
+    kept.xyz.reserve(static_cast<size_t>(bytes / 20 + 1));
+    kept.classification.reserve(static_cast<size_t>(bytes / 20 + 1));
+  }
+  nlohmann::json cloud_reports = nlohmann::json::array();
+  for (size_t i = 0; i < clouds.size(); ++i) {
+    starts.push_back(kept.xyz.size());
+    auto sink = [&](const std::vector<ingest::SfmPoint>& batch, uint64_t /*total*/) {
+      for (const ingest::SfmPoint& p : batch) {
+        kept.xyz.push_back(p.xyz - *project->origin);
+        kept.classification.push_back(p.classification ? static_cast<int16_t>(*p.classification)
+                                                       : int16_t{-1});
+      }
+    };
+    const ingest::SfmIngestReport r =
+        ingest::IngestSfm(conn, clouds[i], keep ? ingest::PointBatchSink(sink) : nullptr);
+    out << fmt::format("points: {} ({}): {} points in {}\n", r.name, r.format, r.points,
+                       r.crs.value_or("?"));
+    cloud_reports.push_back({{"name", r.name}, {"format", r.format}, {"points", r.points}});
+  }
+  starts.push_back(kept.xyz.size());
+  lap("points");
+
+  lift::LiftRun run;
+  bool from_memory = keep;
+  std::vector<size_t> used;  // the kept clouds the lift reads, in order
+  if (keep) {
+    for (const lift::LiftPointSource& s : lift::LiftPointSources(conn, request.rules)) {
+      const auto it = std::find_if(clouds.begin(), clouds.end(),
+                                   [&](const auto& c) { return c.name == s.name; });
+      const size_t k = static_cast<size_t>(it - clouds.begin());
+      if (it == clouds.end() || !s.in_map ||
+          s.points != static_cast<int64_t>(starts[k + 1] - starts[k]) ||
+          (!used.empty() && k <= used.back())) {
+        from_memory = false;
+        break;
+      }
+      used.push_back(k);
+    }
+  }
+  if (from_memory) {
+    lift::LiftJob job = lift::LoadLiftJob(conn, request, /*load_points=*/false);
+    lift::PointCloud& points = job.input.points;
+    if (used.size() == clouds.size()) {
+      points = std::move(kept);  // all of them, in order
+    } else {
+      for (size_t k : used) {
+        const auto a = static_cast<std::ptrdiff_t>(starts[k]);
+        const auto b = static_cast<std::ptrdiff_t>(starts[k + 1]);
+        points.xyz.insert(points.xyz.end(), kept.xyz.begin() + a, kept.xyz.begin() + b);
+        points.classification.insert(points.classification.end(), kept.classification.begin() + a,
+                                     kept.classification.begin() + b);
+      }
+    }
+    for (size_t k : used) job.run.point_sources.push_back(clouds[k].name);
+    kept = {};
+    const lift::LiftedModel lifted = lift::ComputeLift(job);
+    lift::StoreLift(conn, job, lifted);
+    run = job.run;
+  } else {
+    kept = {};
+    run = lift::LiftProject(conn, request);
+  }
+  PrintLiftRun(run, out);
+  lap("lift");
+
+  const lift::LiftedModel model = lift::LoadModel(conn);
+  if (model.meshes.empty()) Fail("the lift made no meshes: nothing to write to {}", o.out);
+  const nlohmann::json written = WriteModel(model, o.format, o.out, out);
+  lap("export");
+  try {
+    tx.Commit();
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(o.out, ec);  // the model is not in the database: neither is it on disk
+    throw;
+  }
+  lap("commit");
+  seconds["total"] = SecondsSince(start);
+  if (o.json) {
+    PrintJson({{"crs", project_crs},
+               {"layers", layers},
+               {"features", features},
+               {"clouds", cloud_reports},
+               {"lift", LiftRunJson(run)},
+               {"export", written},
+               {"seconds", seconds}});
+  } else {
+    std::cout << fmt::format("built {} in {:.2f} s\n", o.out, seconds["total"].get<double>());
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterBuildCommand(CLI::App& app, Context& ctx) {
+  auto o = std::make_shared<BuildOptions>();
+  CLI::App* b = app.add_subcommand(
+      "build", "Files to a 3D model in one command: ingest map and point clouds, lift, export");
+  b->add_option("OUT", o->out, "Output model file (written whole, then renamed into place)")
+      ->required();
+  b->add_option("--gis", o->gis_files, "Map layer source(s): Shapefile, GeoPackage, GeoJSON, ...")
+      ->required()
+      ->check(CLI::ExistingPath);
+  b->add_option("--points", o->point_files,
+                "Point cloud file(s) in map coordinates (LAS, PLY); named by their file name")
+      ->check(CLI::ExistingFile);
+  b->add_option("--points-crs", o->points_crs,
+                "CRS of the point clouds' coordinates (EPSG:7415 for AHN: RD New + NAP)");
+  b->add_option("--crs", o->crs,
+                "Project CRS, projected and in metres (default: from the first layer)");
+  b->add_option("--format", o->format, "cityjson (default) | obj | ply | gltf")
+      ->check(CLI::IsMember({"cityjson", "obj", "ply", "gltf"}));
+  b->add_option("--rules", o->rules,
+                "Lifting rules (YAML; default: geolift lift --print-default-rules)")
+      ->check(CLI::ExistingFile);
+  b->add_option("--label-field", o->label_field, "Layer attribute that gives the label");
+  b->add_option("--label", o->label, "One label for every map feature");
+  b->add_option("--label-map", o->label_map, "YAML map from attribute values to labels")
+      ->check(CLI::ExistingFile);
+  b->add_option("--height-field", o->height_field, "Numeric attribute with feature heights (m)");
+  b->add_flag("--json", o->json, "Print the whole report (every step, timings) as JSON");
+  b->footer(
+      "\nOne transaction: on any error nothing is kept, in the database or on disk. Running build\n"
+      "again with the same files swaps their layers and clouds for the new ones (like ingest\n"
+      "--replace) and re-lifts. What build does is what these commands do one by one:\n"
+      "  geolift init --crs CRS; geolift ingest gis FILE...; geolift ingest sfm CLOUD --name NAME\n"
+      "  --crs POINTS_CRS (per cloud); geolift lift; geolift export FORMAT OUT\n"
+      "Example (the Delft data of the README):\n"
+      "  geolift build delft.city.json --crs EPSG:28992 --gis bgt/*.sqlite \\\n"
+      "      --points ahn3_1.las ahn3_2.las --points-crs EPSG:7415");
+  b->callback([&ctx, o] { ctx.action = [&ctx, o] { return RunBuild(ctx, *o); }; });
+}
+
+}  // namespace geolift::cli
