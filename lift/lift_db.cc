@@ -60,10 +60,12 @@ PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>&
   for (const LiftPointSource& s : sources) {
     const std::string id = std::to_string(s.recon_id);
     if (s.in_map && s.patches) {
-      // Patches: the WKB MultiPoint Z of ingest, and a class byte per point.
+      // Patches: the WKB MultiPoint Z of ingest, and a class byte per point. In storage order,
+      // which is patch order (a partition is written once, by one COPY, and never updated), like
+      // the rows below; ORDER BY patch would sort 20 MB on disk.
       conn.CopyOutBinaryRows(
           "COPY (SELECT xyz, classification FROM point_patches WHERE recon_id = " + id +
-              " ORDER BY patch) TO STDOUT (FORMAT binary)",
+              ") TO STDOUT (FORMAT binary)",
           [&](const std::vector<sql::CopyField>& f) {
             const std::string_view wkb = *f[0];
             auto u32 = [&](size_t at) {

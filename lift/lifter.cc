@@ -611,26 +611,35 @@ void AddWall(MeshBuilder& b, const Eigen::Vector2d& u, const Eigen::Vector2d& v,
 bool IsClosedOutwardShell(const std::vector<Eigen::Vector3d>& vertices,
                           const std::vector<std::array<int, 3>>& triangles) {
   if (triangles.empty()) return false;
-  // Merge vertices by position so that the check does not depend on the mesh's indexing.
-  std::map<std::array<int64_t, 3>, int> ids;
-  std::vector<int> canonical(vertices.size());
+  // Merge vertices by position (to the micrometre) so that the check does not depend on the
+  // mesh's indexing: sorted keys, then one id per distinct key.
+  using Key = std::array<int64_t, 3>;
+  std::vector<std::pair<Key, int>> keyed(vertices.size());
   for (size_t i = 0; i < vertices.size(); ++i) {
-    const std::array<int64_t, 3> key = {std::llround(vertices[i].x() * 1e6),
-                                        std::llround(vertices[i].y() * 1e6),
-                                        std::llround(vertices[i].z() * 1e6)};
-    canonical[i] = ids.emplace(key, static_cast<int>(ids.size())).first->second;
+    keyed[i] = {{std::llround(vertices[i].x() * 1e6), std::llround(vertices[i].y() * 1e6),
+                 std::llround(vertices[i].z() * 1e6)},
+                static_cast<int>(i)};
   }
-  std::map<std::pair<int, int>, int> directed;
+  std::sort(keyed.begin(), keyed.end());
+  std::vector<int> canonical(vertices.size());
+  int next = -1;
+  for (size_t k = 0; k < keyed.size(); ++k) {
+    if (k == 0 || keyed[k].first != keyed[k - 1].first) ++next;
+    canonical[keyed[k].second] = next;
+  }
+  // Closed and consistently oriented: every directed edge once, and its reverse once.
+  std::vector<std::pair<int, int>> directed;
+  directed.reserve(triangles.size() * 3);
   double volume6 = 0;
   for (const auto& t : triangles) {
     const int a = canonical[t[0]], b = canonical[t[1]], c = canonical[t[2]];
-    for (auto [p, q] : {std::pair{a, b}, std::pair{b, c}, std::pair{c, a}}) ++directed[{p, q}];
+    directed.insert(directed.end(), {{a, b}, {b, c}, {c, a}});
     volume6 += vertices[t[0]].dot(vertices[t[1]].cross(vertices[t[2]]));
   }
-  for (const auto& [edge, count] : directed) {
-    if (count != 1) return false;
-    auto reverse = directed.find({edge.second, edge.first});
-    if (reverse == directed.end() || reverse->second != 1) return false;
+  std::sort(directed.begin(), directed.end());
+  if (std::adjacent_find(directed.begin(), directed.end()) != directed.end()) return false;
+  for (const auto& [p, q] : directed) {
+    if (!std::binary_search(directed.begin(), directed.end(), std::pair{q, p})) return false;
   }
   return volume6 > 0;
 }
@@ -1385,13 +1394,20 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
   // Cracks: boundary edges of the ground sheet (ground faces, their walls, building floors) whose
   // plan view is shared by another boundary edge: two sides of a gap.
   {
-    std::map<std::array<int64_t, 3>, int> ids;
+    struct KeyHash {
+      size_t operator()(const std::array<int64_t, 3>& k) const {
+        uint64_t h = 0x9e3779b97f4a7c15ull;
+        for (int64_t v : k) h = (h ^ static_cast<uint64_t>(v)) * 0xff51afd7ed558ccdull;
+        return static_cast<size_t>(h ^ (h >> 33));
+      }
+    };
+    std::unordered_map<std::array<int64_t, 3>, int, KeyHash> ids;
     auto id_of = [&](const Eigen::Vector3d& p) {
       const std::array<int64_t, 3> k = {std::llround(p.x() * 1e6), std::llround(p.y() * 1e6),
                                         std::llround(p.z() * 1e6)};
       return ids.emplace(k, static_cast<int>(ids.size())).first->second;
     };
-    std::map<std::pair<int, int>, int> use;
+    std::vector<std::pair<int, int>> edges;  // undirected, one entry per use
     std::vector<Eigen::Vector3d> pos;
     std::unordered_set<int64_t> stitched_features;
     for (const Face& face : faces) {
@@ -1409,11 +1425,18 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
           pos[vid[c]] = mesh.vertices[mesh.triangles[t][c]];
         }
         for (int c = 0; c < 3; ++c)
-          ++use[{std::min(vid[c], vid[(c + 1) % 3]), std::max(vid[c], vid[(c + 1) % 3])}];
+          edges.emplace_back(std::min(vid[c], vid[(c + 1) % 3]),
+                             std::max(vid[c], vid[(c + 1) % 3]));
       }
     }
+    std::sort(edges.begin(), edges.end());
     std::map<std::array<int64_t, 4>, int> plan;
-    for (const auto& [e, n] : use) {
+    for (size_t i = 0; i < edges.size();) {
+      size_t j = i;
+      while (j < edges.size() && edges[j] == edges[i]) ++j;
+      const std::pair<int, int> e = edges[i];
+      const size_t n = j - i;
+      i = j;
       if (n != 1) continue;
       auto a = pos[e.first].head<2>(), c = pos[e.second].head<2>();
       std::array<int64_t, 4> k = {std::llround(a.x() * 1e6), std::llround(a.y() * 1e6),

@@ -35,6 +35,7 @@ geolift_add_db_test(sfm_ingest_test SOURCES sfm_ingest_test.cc DEPS geolift_inge
 geolift_add_db_test(cli_test SOURCES cli_test.cc DEPS geolift_ingest nlohmann_json::nlohmann_json)
 geolift_add_db_test(align_db_test SOURCES align_db_test.cc DEPS geolift_synth geolift_ingest nlohmann_json::nlohmann_json)
 geolift_add_db_test(lift_db_test SOURCES lift_db_test.cc DEPS geolift_synth geolift_lift geolift_bench_delft_metrics nlohmann_json::nlohmann_json)
+geolift_add_db_test(build_db_test SOURCES build_db_test.cc DEPS geolift_lift geolift_bench_delft_metrics nlohmann_json::nlohmann_json)
 geolift_add_db_test(icp_test SOURCES icp_test.cc DEPS geolift_synth geolift_lift nlohmann_json::nlohmann_json)
 geolift_add_db_test(cli_eval_test SOURCES cli_eval_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
 geolift_add_db_test(render_db_test SOURCES render_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)

@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "core/process.h"
+#include "sql/migrate.h"
 #include "tests/support/pg_test.h"
 
 namespace fs = std::filesystem;
@@ -280,6 +281,22 @@ TEST(Cli, EmbeddedClusterLifecycle) {
 
   // Twice is harmless.
   EXPECT_EQ(RunGeolift(unused, {"db", "start"}, env).exit_code, 0);
+
+  // The project database is a copy of the template that holds PostGIS and the schema; dropped by
+  // hand, the next command makes it again, empty and at the current schema.
+  const std::string admin = u.substr(0, u.find("/geolift?")) + "/postgres" + u.substr(u.find('?'));
+  RunResult templ = RunProcess({"/usr/bin/psql", admin, "-XAtc",
+                                "SELECT count(*) FROM pg_database WHERE datname = "
+                                "'geolift_template'"});
+  EXPECT_EQ(templ.output, "1\n") << templ.output;
+  RunResult dropped =
+      RunProcess({"/usr/bin/psql", admin, "-XAtc", "DROP DATABASE geolift WITH (FORCE)"});
+  ASSERT_EQ(dropped.exit_code, 0) << dropped.output;
+  const CliResult again = RunGeolift(unused, {"info", "--json"}, env);
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  RunResult version =
+      RunProcess({"/usr/bin/psql", u, "-XAtc", "SELECT max(version) FROM schema_version"});
+  EXPECT_EQ(version.output, std::to_string(sql::LatestSchemaVersion()) + "\n") << version.output;
 
   // TCP only when asked: restart on a free port with --tcp; the password URL works from psql.
   ASSERT_EQ(RunGeolift(unused, {"db", "stop"}, env).exit_code, 0);

@@ -36,6 +36,16 @@ ALTER TABLE point_patches ALTER COLUMN xyz SET STORAGE PLAIN,
   ALTER COLUMN classification SET STORAGE PLAIN, ALTER COLUMN intensity SET STORAGE PLAIN,
   ALTER COLUMN rgb SET STORAGE PLAIN;
 
+-- Meshes are compressed by lz4 instead of pglz, which took 40% of the server's time when a lift
+-- stores them (where the server has lz4: Debian's has).
+DO $$
+BEGIN
+  ALTER TABLE meshes ALTER COLUMN geom SET COMPRESSION lz4,
+    ALTER COLUMN triangle_kinds SET COMPRESSION lz4;
+EXCEPTION WHEN feature_not_supported THEN
+  RAISE NOTICE 'lz4 is not available: meshes stay compressed by pglz';
+END $$;
+
 -- One row per point, whatever the storage: the point rows as they are, and every patch unpacked.
 CREATE FUNCTION create_sfm_points_view() RETURNS void
 LANGUAGE plpgsql AS $$
