@@ -2,8 +2,10 @@
 # Lift benchmark (issue 4), side by side in one run on one embedded PostGIS server:
 #   1. Delft end to end, files to CityJSON: init, ingest gis (the 12 BGT layers in one command),
 #      ingest sfm of both AHN3 LAS files, lift, export cityjson. Each step timed on its own, on a
-#      running server (a fresh project database per trial) and with the server start in front
-#      (stopped before the trial); plus the very first command in a new GEOLIFT_HOME (initdb).
+#      running server (no project database before the trial: init makes it) and with the server
+#      start in front (stopped before the trial); the same job in one command, geolift build
+#      (without a project database, into an empty one, and again on its own project); plus the
+#      very first command in a new GEOLIFT_HOME (initdb).
 #   2. LoD1 extrusion of Delft's 160 building footprints: geolift lift --label building (the default
 #      rules, which lift every feature so that neighbours stitch, and store the buildings) and a
 #      buildings-only rule file, beside PostGIS's ST_Extrude (SFCGAL) of the same footprints by the
@@ -16,8 +18,8 @@
 # commands; also the CPU time of the geolift process (user + sys, from bash's `times`) and of the
 # server processes that ended meanwhile (the postmaster's reaped-children time, 10 ms ticks: the
 # command's backend, plus any autovacuum worker), which this shared, noisy 2-core machine inflates
-# far less than the wall clock. Note: `geolift db start` also applies the schema migrations to the
-# empty project database, so after a start `init` has little left to do.
+# far less than the wall clock. Note: the embedded cluster makes its project database as a copy of
+# a template database that holds PostGIS and the schema.
 #
 # Usage: bench/run_lift_bench.sh [BUILD_DIR] [TRIALS]     (defaults: build, 5)
 #   GEOLIFT_BIN=/path/to/geolift overrides BUILD_DIR/bin/geolift.
@@ -67,10 +69,13 @@ admin_url="${server_url/@\/geolift?/@/postgres?}"
 db_url() { echo "${server_url/@\/geolift?/@/$1?}"; }
 psql_admin() { psql "$admin_url" -XqAt -v ON_ERROR_STOP=1 "$@"; }
 psql_db() { local db=$1; shift; psql "$(db_url "$db")" -XqAt -v ON_ERROR_STOP=1 "$@"; }
-fresh_db() {  # fresh_db NAME: an empty database as geolift's embedded cluster makes it
-  psql_admin -c "DROP DATABASE IF EXISTS \"$1\" WITH (FORCE)" -c "CREATE DATABASE \"$1\"" \
+fresh_db() {  # fresh_db NAME: an empty project database as geolift's embedded cluster makes it
+  # (a copy of its template, which holds PostGIS and the schema; `db start` made the template)
+  psql_admin -c "DROP DATABASE IF EXISTS \"$1\" WITH (FORCE)" \
+    -c "CREATE DATABASE \"$1\" TEMPLATE geolift_template" \
     -c "ALTER DATABASE \"$1\" SET search_path = geolift, public"
 }
+drop_db() { psql_admin -c "DROP DATABASE IF EXISTS \"$1\" WITH (FORCE)"; }
 settle() { psql_admin -c CHECKPOINT; sync; sleep 0.2; }  # (the sleep: earlier backends are reaped)
 
 # --- measurement -----------------------------------------------------------------------------
@@ -138,6 +143,17 @@ las2="$data/delft/ahn3_las/ahn3_cropped_2.las"
 campus="$data/tudcampus/tudcampus.geojson"
 
 # --- 1. Delft end to end -----------------------------------------------------------------------
+build_args=(build "$work/delft.build.city.json" --crs EPSG:28992 --gis "${bgt[@]}"
+            --points "$las1" "$las2" --points-crs EPSG:7415 --json)
+json_build() {  # json_build PREFIX FILE: the steps of a `build --json` report
+  local k
+  for k in connect init gis points lift export commit total; do
+    record "$1.$k" "$(jq -r ".seconds.$k * 1000 | round / 1000" "$2")"
+  done
+  record "$1.lift.compute" "$(jq -r '.lift.seconds.lift * 1000 | round / 1000' "$2")"
+  record "$1.lift.store" "$(jq -r '.lift.seconds.store * 1000 | round / 1000' "$2")"
+  record "$1.triangles" "$(jq -r '.lift.triangles' "$2")"
+}
 delft_steps() {  # delft_steps PREFIX
   step "$1.version" G --version  # process start alone (not part of the job)
   step "$1.init" G init --crs EPSG:28992
@@ -151,12 +167,27 @@ delft_steps() {  # delft_steps PREFIX
 if [[ " $parts " == *" 1 "* ]]; then
   log "part 1: Delft end to end, $trials trials"
   for ((i = 0; i < trials; i++)); do
-    # (a) the user's server is running: a fresh project database.
-    fresh_db geolift
+    # (a) the user's server is running, no project database: geolift makes it (from its
+    # template) at the first command, init.
+    drop_db geolift
     settle
     delft_steps warm
-    # (b) with the server start: the same, the server stopped before.
+    # (a') the same job in one command, `geolift build`: no project database before it; an empty
+    # one (made from the template, as geolift makes it, outside the timing); and again on the
+    # project that build just made (the layers and clouds are swapped for the same ones).
+    drop_db geolift
+    settle
+    step build.new G "${build_args[@]}"
+    json_build build.new "$work/out.build.new"
     fresh_db geolift
+    settle
+    step build.empty G "${build_args[@]}"
+    json_build build.empty "$work/out.build.empty"
+    settle
+    step build.again G "${build_args[@]}"
+    # (b) with the server start: the same, the server stopped before (the start makes the
+    # project database).
+    drop_db geolift
     settle
     G db stop >/dev/null
     sync
@@ -270,15 +301,7 @@ if [[ " $parts " == *" 3 "* ]]; then
     step "c.ingest.x$s" G --db "$(db_url "campus_x$s")" ingest gis "$gpkg" --label building
     log "  x$s: $(ogrinfo -so -al "$gpkg" | sed -n 's/^Feature Count: //p') features ingested in $(med "c.ingest.x$s") s"
   done
-  # What-if (not geolift's schema): the same x10 lift with the mesh column compressed by lz4
-  # instead of PostgreSQL's default pglz (server profiles show pglz_compress on top).
-  lz4=""
-  if [[ " $scales " == *" 10 "* ]]; then
-    lz4=10
-    psql_admin -c "DROP DATABASE IF EXISTS campus_x10_lz4 WITH (FORCE)" -c "CREATE DATABASE campus_x10_lz4 TEMPLATE campus_x10" \
-      -c "ALTER DATABASE campus_x10_lz4 SET search_path = geolift, public"
-    psql_db campus_x10_lz4 -c "ALTER TABLE meshes ALTER COLUMN geom SET COMPRESSION lz4, ALTER COLUMN triangle_kinds SET COMPRESSION lz4"
-  fi
+  lz4=""  # (meshes are compressed by lz4 in the schema since version 4)
   if [[ " $scales " == *" 1 "* ]]; then
     psql_db campus_x1 -c "CREATE EXTENSION IF NOT EXISTS postgis_sfcgal"
     campus_from="FROM features f JOIN meshes m ON m.feature_id = f.id"
@@ -400,7 +423,7 @@ Delft: $delft_features features ($delft_rules), $delft_points points -> $delft_b
 
 | step | wall | geolift CPU | server CPU |
 |---|---|---|---|
-$(row '`geolift init --crs EPSG:28992` (server running)' warm.init)
+$(row '`geolift init --crs EPSG:28992` (server running; makes the project database from its template)' warm.init)
 $(row '`geolift ingest gis` 12 BGT layers, one command' warm.gis)
 $(row '`geolift ingest sfm ahn3_cropped_1.las --crs EPSG:7415`' warm.las1)
 $(row '`geolift ingest sfm ahn3_cropped_2.las --crs EPSG:7415`' warm.las2)
@@ -410,13 +433,23 @@ $(row '**total, server running**' warm.total)
 | CPU of the total, geolift + server (what the job needs without contention) | $(med warm.total.allcpu) s | | |
 $(row '(process start alone: `geolift --version`, once per command above)' warm.version)
 | lift phases (its --json): load / compute / store | $(med warm.lift.load) / $(med warm.lift.compute) / $(med warm.lift.store) s | | |
-| \`geolift db start\` (stopped server, existing cluster; it also applies the migrations) | $(med cold.start) s | | |
+| \`geolift db start\` (stopped server, existing cluster; it also makes the project database) | $(med cold.start) s | | |
 | total with the server start (same steps after it) | $(med cold.total_start) s | $(med cold.total.cpu) s | $(med cold.total.srv) s |
 |   of which the steps after the start | $(med cold.total) s | | |
 | first command in a new GEOLIFT_HOME (\`init\`: initdb, start, database, migrations) | $(med first.init) s | | |
 
-Against 3dfier's 1.3 s: total (server running) $(med warm.total) s = $(ratio 1.3 "$(med warm.total)")x of 1.3 s (CPU $(med warm.total.allcpu) s = $(ratio 1.3 "$(med warm.total.allcpu)")x); with the server start $(med cold.total_start) s = $(ratio 1.3 "$(med cold.total_start)")x.
-Triangles per lift (all trials): ${T[warm.lift.triangles]}${T[cold.lift.triangles]}
+The same job in one command, \`geolift build delft.city.json --crs EPSG:28992 --gis bgt_sqlite/*.sqlite --points ahn3_cropped_1.las ahn3_cropped_2.las --points-crs EPSG:7415\` (one transaction; the lift takes the points from memory as they are stored):
+
+| \`geolift build\`, server running | wall | geolift CPU | server CPU |
+|---|---|---|---|
+$(row 'no project database before it (build makes it from the template)' build.new)
+$(row 'into an empty project database' build.empty)
+$(row 'again, on the project it built (layers and clouds swapped for the same)' build.again)
+
+Steps of \`build\` into an empty project database (its --json \`seconds\`, medians): connect $(med build.empty.connect), init $(med build.empty.init), map $(med build.empty.gis), points $(med build.empty.points), lift $(med build.empty.lift) (compute $(med build.empty.lift.compute), store $(med build.empty.lift.store)), export $(med build.empty.export), commit $(med build.empty.commit); in the process $(med build.empty.total) s. With no database before it: connect (which makes it) $(med build.new.connect) s.
+
+Against 3dfier's 1.3 s: \`geolift build\` $(med build.new) s = $(ratio 1.3 "$(med build.new)")x of 1.3 s with no project database before it, $(med build.empty) s = $(ratio 1.3 "$(med build.empty)")x into an empty one (CPU, geolift + server: $(awk -v a="$(med build.empty.cpu)" -v b="$(med build.empty.srv)" 'BEGIN {printf "%.3f", a + b}') s). Command by command: total (server running) $(med warm.total) s = $(ratio 1.3 "$(med warm.total)")x of 1.3 s (CPU $(med warm.total.allcpu) s = $(ratio 1.3 "$(med warm.total.allcpu)")x); with the server start $(med cold.total_start) s = $(ratio 1.3 "$(med cold.total_start)")x.
+Triangles per lift (all trials): ${T[warm.lift.triangles]}${T[cold.lift.triangles]}${T[build.new.triangles]}${T[build.empty.triangles]}
 EOT
 fi
 if [[ " $parts " == *" 2 "* ]]; then

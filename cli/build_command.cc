@@ -259,7 +259,8 @@ void RegisterBuildCommand(CLI::App& app, Context& ctx) {
   b->footer(
       "\nOne transaction: on any error nothing is kept, in the database or on disk. Running build\n"
       "again with the same files swaps their layers and clouds for the new ones (like ingest\n"
-      "--replace) and re-lifts. What build does is what these commands do one by one:\n"
+      "--replace) and re-lifts; other layers and clouds of the project stay, and are lifted and\n"
+      "written with them. What build does is what these commands do one by one:\n"
       "  geolift init --crs CRS; geolift ingest gis FILE...; geolift ingest sfm CLOUD --name NAME\n"
       "  --crs POINTS_CRS (per cloud); geolift lift; geolift export FORMAT OUT\n"
       "Example (the Delft data of the README):\n"

@@ -235,8 +235,6 @@ void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model) {
   // Store the selected meshes, replacing what they replace.
   auto t2 = std::chrono::steady_clock::now();
   std::set<int64_t> selected;
-  std::map<int64_t, const LiftFeature*> by_id;
-  for (const LiftFeature& f : input.features) by_id[f.id] = &f;
   auto wanted = [&](const LiftFeature& f) {
     const bool layer_ok =
         request.layers.empty() ||
@@ -253,8 +251,18 @@ void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model) {
     ids += (ids.size() > 1 ? "," : "") + std::to_string(f.id);
   }
   ids += "}";
-  run.replaced =
-      conn.Query("DELETE FROM meshes WHERE feature_id = ANY($1::bigint[])", ids).Affected();
+  // Every mesh is replaced when every feature is selected: then the table is emptied by TRUNCATE,
+  // which gives it new files, so that the COPY below writes no WAL (wal_level = minimal) and
+  // freezes its rows. Its lock makes readers of meshes (a render) wait for the commit instead of
+  // reading the old model meanwhile; either way they never see a half-replaced model.
+  const bool all = request.layers.empty() && request.labels.empty();
+  if (all) {
+    run.replaced = conn.Exec("SELECT count(*) FROM meshes").Int(0, 0);
+    conn.Exec("TRUNCATE meshes");
+  } else {
+    run.replaced =
+        conn.Query("DELETE FROM meshes WHERE feature_id = ANY($1::bigint[])", ids).Affected();
+  }
   const std::map<std::string, int> label_ids = [&] {
     std::map<std::string, int> m;
     sql::Result r = conn.Exec("SELECT name, id FROM labels");
@@ -266,7 +274,9 @@ void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model) {
         conn,
         "COPY meshes (feature_id, label_id, rule, height_source, height_points, roof_height_m, "
         "base_height_m, solid, elevated, triangle_count, triangle_kinds, geom) FROM STDIN (FORMAT "
-        "binary)");
+        "binary" +
+            std::string(all ? ", FREEZE)" : ")"),
+        /*background_send=*/true);
     for (const FeatureMesh& m : model.meshes) {
       if (!selected.count(m.feature_id) || m.triangles.empty()) continue;
       copy.BeginRow(12);
@@ -298,7 +308,9 @@ void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model) {
       copy.Bytes(ewkb.data(), ewkb.size());
       ++run.stored;
     }
+    spdlog::debug("lift: meshes encoded and sent in {:.3f} s", Since(t2));
     copy.Finish();
+    spdlog::debug("lift: meshes stored in {:.3f} s", Since(t2));
   }
   conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)",
              request.rules.source, request.rules_yaml, LiftReportJson(run.report).dump());
