@@ -4,6 +4,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <numeric>
 #include <unordered_map>
@@ -715,6 +716,13 @@ std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partit
 }  // namespace
 
 LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report) {
+  auto section_start = std::chrono::steady_clock::now();
+  auto section = [&section_start](const char* what) {
+    const auto now = std::chrono::steady_clock::now();
+    spdlog::debug("lift: {} in {:.3f} s", what,
+                  std::chrono::duration<double>(now - section_start).count());
+    section_start = now;
+  };
   const PointGrid grid(input.points, 2.0);
   const auto& features = input.features;
   report = LiftReport();
@@ -748,6 +756,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     ++report.features_per_rule[rule_of[i]->name];
   }
 
+  section("rules");
   // 2. Faces and the noded partition of the stitched ones.
   Partition partition;
   std::vector<Face> faces;
@@ -777,6 +786,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
   }
   partition.Node(faces);
 
+  section("faces and partition");
   // 3. Heights per feature (roof, base, surface) and per face vertex.
   struct FeatureHeights {
     bool terrain_base = false;  // the floor follows the ground around the footprint
@@ -883,6 +893,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       face.tin_points = TinPoints(face, partition, grid, *ps, rule);
   }
 
+  section("heights");
   // 4. Stitching: at every shared vertex, the heights of the stitched faces that differ by less
   // than the threshold become one; buildings' bases take the ground's height there.
   std::unordered_map<int, std::vector<int>> faces_at;
@@ -1014,6 +1025,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     }
   }
 
+  section("stitching");
   // 5. Meshes.
   LiftedModel model;
   std::vector<int> mesh_of(features.size(), -1);
@@ -1378,6 +1390,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     report.walls += static_cast<int64_t>(mesh.triangles.size() - before);
   }
 
+  section("meshes");
   // 6. Validity for the report.
   for (FeatureMesh& mesh : model.meshes) {
     report.triangles += static_cast<int64_t>(mesh.triangles.size());
@@ -1391,6 +1404,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
           fmt::format("feature {} ({}): its solid is not closed", mesh.feature_id, mesh.source_id));
     }
   }
+  section("closed solids");
   // Cracks: boundary edges of the ground sheet (ground faces, their walls, building floors) whose
   // plan view is shared by another boundary edge: two sides of a gap.
   {
@@ -1430,7 +1444,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       }
     }
     std::sort(edges.begin(), edges.end());
-    std::map<std::array<int64_t, 4>, int> plan;
+    std::vector<std::array<int64_t, 4>> plan;  // the plan view of each boundary edge
     for (size_t i = 0; i < edges.size();) {
       size_t j = i;
       while (j < edges.size() && edges[j] == edges[i]) ++j;
@@ -1442,15 +1456,22 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
       std::array<int64_t, 4> k = {std::llround(a.x() * 1e6), std::llround(a.y() * 1e6),
                                   std::llround(c.x() * 1e6), std::llround(c.y() * 1e6)};
       if (std::make_pair(k[0], k[1]) > std::make_pair(k[2], k[3])) k = {k[2], k[3], k[0], k[1]};
-      ++plan[k];
+      plan.push_back(k);
     }
-    for (const auto& [k, n] : plan) {
+    std::sort(plan.begin(), plan.end());
+    for (size_t i = 0; i < plan.size();) {
+      size_t j = i;
+      while (j < plan.size() && plan[j] == plan[i]) ++j;
+      const std::array<int64_t, 4> k = plan[i];
+      const int64_t n = static_cast<int64_t>(j - i);
+      i = j;
       if (n <= 1) continue;
       report.crack_edges += n;
       spdlog::debug("crack: {} boundary edges at ({:.3f}, {:.3f}) - ({:.3f}, {:.3f})", n,
                     k[0] * 1e-6, k[1] * 1e-6, k[2] * 1e-6, k[3] * 1e-6);
     }
   }
+  section("validity");
   return model;
 }
 
