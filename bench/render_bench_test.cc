@@ -1,7 +1,7 @@
-// What the render benchmark's optimisations rely on (bench/render_bench.cc, RESULTS_render.md):
-// a ContextMaps reused from frame to frame (as RenderContextBatch does) gives exactly what a fresh
-// one gives; files written without fsync are the same bytes; and ContextComplete refuses a folder
-// whose files were cut short (as after a power loss before they reached the disk).
+// What the render benchmark's optimisations rely on (bench/render_bench.cc, RESULTS.md "Render and
+// context"): a ContextMaps reused from frame to frame (as RenderContextBatch does) gives exactly
+// what a fresh one gives; files written without fsync are the same bytes; and ContextComplete
+// refuses a folder whose files were cut short (as after a power loss before they reached the disk).
 #include <gtest/gtest.h>
 
 #include <cmath>

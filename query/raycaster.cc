@@ -219,9 +219,9 @@ namespace {
 
 // New memory for a map: backed by transparent huge pages where the kernel allows them (a 1080p
 // frame's maps are 15,000 pages of 4 KiB, and the first touch of each is a page fault: 0.15 s per
-// frame on the virtual machine of bench/RESULTS_render.md, 0.03 s with huge pages), and faulted in
-// by the kernel (MADV_POPULATE_WRITE, two halves in parallel) rather than page by page by the
-// memset that sizes the vector. Both are advice: a kernel without them changes nothing.
+// frame on the virtual machine of bench/RESULTS.md, "Render and context", 0.03 s with huge pages),
+// and faulted in by the kernel (MADV_POPULATE_WRITE, two halves in parallel) rather than page by
+// page by the memset that sizes the vector. Both are advice: a kernel without them changes nothing.
 void PrepareMemory(void* data, size_t bytes) {
 #if defined(__linux__)
   const uintptr_t page = 4096, huge = uintptr_t{2} << 20;

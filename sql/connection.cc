@@ -443,7 +443,7 @@ BinaryCopyWriter::BinaryCopyWriter(Connection& conn, const std::string& copy_sql
     : conn_(conn) {
   conn_.CopyBegin(copy_sql);
   if (background_send) sender_ = std::make_unique<Sender>(conn_);
-  buffer_.reserve(kFlushBytes + 4096);
+  buffer_.reserve(kFlushBytes + kRowSlackBytes);
   static constexpr char kSignature[] = "PGCOPY\n\377\r\n";
   buffer_.append(kSignature, 11);
   PutBE32(0);  // flags
@@ -536,7 +536,7 @@ void BinaryCopyWriter::Flush() {
   } else {
     buffer_ = std::string();
   }
-  buffer_.reserve(kFlushBytes + 4096);
+  buffer_.reserve(kFlushBytes + kRowSlackBytes);
   lock.unlock();
   sender_->changed.notify_all();
 }

@@ -175,6 +175,9 @@ class BinaryCopyWriter {
   void StopSender();
 
   static constexpr size_t kFlushBytes = 1 << 20;
+  // Room beyond kFlushBytes for the row that crosses it (a flush happens between rows), so that
+  // rows of up to this size never make the buffer grow: lidar patches are about 7 KB.
+  static constexpr size_t kRowSlackBytes = 64 << 10;
   Connection& conn_;
   std::string buffer_;
   bool finished_ = false;
