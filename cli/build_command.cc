@@ -263,9 +263,9 @@ void RegisterBuildCommand(CLI::App& app, Context& ctx) {
       "written with them. What build does is what these commands do one by one:\n"
       "  geolift init --crs CRS; geolift ingest gis FILE...; geolift ingest sfm CLOUD --name NAME\n"
       "  --crs POINTS_CRS (per cloud); geolift lift; geolift export FORMAT OUT\n"
-      "Example (the Delft data of the README):\n"
-      "  geolift build delft.city.json --crs EPSG:28992 --gis bgt/*.sqlite \\\n"
-      "      --points ahn3_1.las ahn3_2.las --points-crs EPSG:7415");
+      "Example (the bundled Delft example):\n"
+      "  geolift build delft.city.json --crs EPSG:28992 --gis examples/delft/bgt/*.sqlite \\\n"
+      "      --points examples/delft/ahn3_thinned_*.las --points-crs EPSG:7415");
   b->callback([&ctx, o] { ctx.action = [&ctx, o] { return RunBuild(ctx, *o); }; });
 }
 

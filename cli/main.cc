@@ -34,7 +34,7 @@ int Main(int argc, char** argv) {
       "\nA first session:\n"
       "  geolift init --crs EPSG:28992\n"
       "  geolift ingest gis examples/delft/bgt/*.sqlite\n"
-      "  geolift ingest sfm examples/delft/ahn3_thinned.las --name ahn3 --crs EPSG:7415\n"
+      "  geolift ingest sfm examples/delft/ahn3_thinned_1.las --name ahn3 --crs EPSG:7415\n"
       "  geolift info\n"
       "  psql \"$(geolift db url)\" -c 'SELECT label_id, count(*) FROM features GROUP BY 1'\n\n"
       "Run 'geolift COMMAND --help' for a command's flags.");
