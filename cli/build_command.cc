@@ -2,6 +2,7 @@
 // command and one transaction (init, ingest of the layers and clouds, lift, export), the way
 // 3dfier goes from its inputs to CityJSON.
 #include <fmt/format.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -42,6 +43,12 @@ struct BuildOptions {
     }
     if (!points_crs.empty()) ingest::ParseEpsgCode(points_crs);
     if (!crs.empty()) ingest::CheckProjectEpsg(ingest::ParseEpsgCode(crs));
+    for (const auto* files : {&gis_files, &point_files}) {
+      std::set<fs::path> seen;
+      for (const std::string& f : *files) {
+        if (!seen.insert(fs::weakly_canonical(f)).second) FailUsage("{} is given twice", f);
+      }
+    }
     std::set<std::string> names;
     for (const std::string& f : point_files) {
       if (!names.insert(fs::path(f).stem().string()).second) {
@@ -53,6 +60,19 @@ struct BuildOptions {
     }
   }
 };
+
+// A new directory beside `out` (same file system, so that a rename moves a file into place).
+fs::path StagingDir(const fs::path& out) {
+  const fs::path parent = out.parent_path();
+  if (!fs::is_directory(parent)) Fail("{}: no such directory", parent.string());
+  for (int i = 0; i < 1000; ++i) {
+    const fs::path dir = parent / fmt::format(".{}.build-{}-{}", out.filename().string(),
+                                              static_cast<long>(getpid()), i);
+    std::error_code ec;
+    if (fs::create_directory(dir, ec)) return dir;
+  }
+  Fail("cannot make a directory for the output beside {}", out.string());
+}
 
 double SecondsSince(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -127,9 +147,9 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
   // reconstruction that the rules admit) in a local frame fixed before them.
   const auto project = sql::LoadProject(conn);
   const bool keep = !clouds.empty() && project && project->origin.has_value();
-  // All clouds in one cloud, in ingest order (ranges[i]: where cloud i starts). Reserved once for
-  // the most points the files can hold (a LAS point record has at least 20 bytes; only what is
-  // used is ever touched), so that the points are never copied as they grow.
+  // All clouds in one cloud, in ingest order (starts[i]: where cloud i starts). Reserved once for
+  // the most points LAS files can hold (a LAS point record has at least 20 bytes; only what is used
+  // is ever touched), so that LAS points are never copied as they grow (PLY ones may be).
   lift::PointCloud kept;
   std::vector<size_t> starts;
   if (keep) {
@@ -202,14 +222,30 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
 
   const lift::LiftedModel model = lift::LoadModel(conn);
   if (model.meshes.empty()) Fail("the lift made no meshes: nothing to write to {}", o.out);
-  const nlohmann::json written = WriteModel(model, o.format, o.out, out);
+  // Written into a directory of its own beside OUT, and moved into place only once the database
+  // has committed: a failure before leaves OUT (and an OBJ's MTL) as they were.
+  const fs::path final_out = fs::absolute(o.out);
+  const fs::path staging = StagingDir(final_out);
+  struct Cleanup {
+    fs::path dir;
+    ~Cleanup() {
+      std::error_code ec;
+      fs::remove_all(dir, ec);
+    }
+  } cleanup{staging};
+  const nlohmann::json written =
+      WriteModel(model, o.format, (staging / final_out.filename()).string(), out);
   lap("export");
-  try {
-    tx.Commit();
-  } catch (...) {
+  tx.Commit();
+  for (const auto& e : fs::directory_iterator(staging)) {
     std::error_code ec;
-    fs::remove(o.out, ec);  // the model is not in the database: neither is it on disk
-    throw;
+    fs::rename(e.path(), final_out.parent_path() / e.path().filename(), ec);
+    if (ec) {
+      Fail(
+          "the model is in the database, but {} could not be moved to {}: {} (geolift export "
+          "writes it again)",
+          e.path().string(), final_out.parent_path().string(), ec.message());
+    }
   }
   lap("commit");
   seconds["total"] = SecondsSince(start);
@@ -258,9 +294,12 @@ void RegisterBuildCommand(CLI::App& app, Context& ctx) {
   b->add_flag("--json", o->json, "Print the whole report (every step, timings) as JSON");
   b->footer(
       "\nOne transaction: on any error nothing is kept, in the database or on disk. Running build\n"
-      "again with the same files swaps their layers and clouds for the new ones (like ingest\n"
-      "--replace) and re-lifts; other layers and clouds of the project stay, and are lifted and\n"
-      "written with them. What build does is what these commands do one by one:\n"
+      "again with the same files swaps their layers and clouds for the new ones (as ingest\n"
+      "--replace does: a layer or cloud of the same name, or of the same content, is replaced) "
+      "and\n"
+      "re-lifts; other layers and clouds of the project stay, and are lifted and written with\n"
+      "them. OUT is moved into place after the commit. What build does is what these commands do\n"
+      "one by one:\n"
       "  geolift init --crs CRS; geolift ingest gis FILE...; geolift ingest sfm CLOUD --name NAME\n"
       "  --crs POINTS_CRS (per cloud); geolift lift; geolift export FORMAT OUT\n"
       "Example (the bundled Delft example):\n"

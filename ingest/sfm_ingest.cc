@@ -471,30 +471,4 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   return report;
 }
 
-void ReadCloudPoints(const SfmIngestOptions& options, int project_srid,
-                     const PointBatchSink& sink) {
-  options.Check();
-  if (!fs::exists(options.path)) Fail("{}: no such file or directory", options.path.string());
-  Reconstruction rec = ReadReconstruction(options.path, options.format);
-  std::optional<std::string> crs_text = options.crs;
-  if (!crs_text) crs_text = rec.declared_crs;
-  if (!crs_text) {
-    Fail("{}: the points are not in map coordinates (no --crs, and the file declares no CRS)",
-         options.path.string());
-  }
-  const SrsPtr cloud_srs = SrsFromUserText(*crs_text);
-  const TransformPtr to_project = CloudToProject(*cloud_srs, project_srid, options.path.string());
-  if (!rec.points) return;
-  const uint64_t total = rec.points->TotalHint().value_or(0);
-  std::vector<SfmPoint> batch;
-  batch.reserve(options.batch_points);
-  BatchReprojector reproject(to_project.get(), options.path);
-  while (true) {
-    batch.clear();
-    if (rec.points->Read(batch, options.batch_points) == 0) break;
-    reproject(batch);
-    sink(batch, total);
-  }
-}
-
 }  // namespace geolift::ingest

@@ -51,9 +51,4 @@ using PointBatchSink = std::function<void(const std::vector<SfmPoint>& batch, ui
 SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options,
                           const PointBatchSink& on_points = {});
 
-// The points of a cloud in map coordinates (options.crs, or the CRS its file declares) exactly as
-// IngestSfm stores them in a project whose CRS is `project_srid`, read without a database: in
-// batches to `sink`. Throws what IngestSfm would on unreadable files and points.
-void ReadCloudPoints(const SfmIngestOptions& options, int project_srid, const PointBatchSink& sink);
-
 }  // namespace geolift::ingest

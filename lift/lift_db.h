@@ -34,8 +34,8 @@ struct LiftRun {
 // LoadLiftJob, ComputeLift and StoreLift in a row.
 LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request);
 
-// The steps of LiftProject, for callers that do something else meanwhile (geolift build computes
-// while its points are still being stored). Only LoadLiftJob and StoreLift use the connection.
+// The steps of LiftProject, for callers that have the points already (geolift build keeps them
+// from its ingest). Only LoadLiftJob and StoreLift use the connection.
 struct LiftJob {
   LiftRequest request;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // the project's local frame

@@ -25,7 +25,8 @@ Connection OpenDatabase(const DatabaseOptions& options) {
       return Connection::Open(url);
     } catch (const Error& e) {
       // The embedded server runs but its project database was dropped: make it again.
-      if (!embedded || std::string_view(e.what()).find("does not exist") == std::string_view::npos)
+      if (!embedded || std::string_view(e.what()).find("database \"geolift\" does not exist") ==
+                           std::string_view::npos)
         throw;
       EmbeddedCluster(options.home.empty() ? DefaultGeoliftHome() : options.home).EnsureDatabase();
       return Connection::Open(url);

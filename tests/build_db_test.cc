@@ -157,6 +157,7 @@ TEST(BuildDb, BadInputLeavesTheDatabaseAndTheDiskAsTheyWere) {
     std::ofstream(cut, std::ios::binary).write(whole.data(), whole.size() / 2);
   }
   const fs::path out = dir / "model.city.json";
+  std::ofstream(out) << "an earlier model";  // stays as it was
   std::vector<std::string> args = {"build", out.string(), "--gis"};
   for (const std::string& f : BgtFiles()) args.push_back(f);
   args.insert(args.end(), {"--points", Las(1).string(), cut.string(), "--points-crs", "EPSG:7415"});
@@ -164,10 +165,11 @@ TEST(BuildDb, BadInputLeavesTheDatabaseAndTheDiskAsTheyWere) {
   EXPECT_EQ(r.exit_code, 1) << r.err;
   EXPECT_NE(r.err.find("cut.las"), std::string::npos) << "the error names the file: " << r.err;
   EXPECT_EQ(db.Fingerprint(), before) << "a failed build must leave the database as it was";
-  EXPECT_FALSE(fs::exists(out));
-  for (const auto& e : fs::directory_iterator(dir.path()))
-    EXPECT_EQ(e.path().filename().string().find("model.city.json"), std::string::npos)
-        << "left behind: " << e.path();
+  EXPECT_EQ(ReadFile(out), "an earlier model");
+  for (const auto& e : fs::directory_iterator(dir.path())) {
+    const std::string name = e.path().filename().string();
+    EXPECT_TRUE(name == "model.city.json" || name == "cut.las") << "left behind: " << e.path();
+  }
 }
 
 TEST(BuildDb, UsageErrorsExitWithTwo) {
@@ -180,8 +182,11 @@ TEST(BuildDb, UsageErrorsExitWithTwo) {
       RunGeolift(db, {"build", (dir / "m.json").string(), "--gis", map, "--points", map});
   EXPECT_EQ(no_crs.exit_code, 2);
   EXPECT_NE(no_crs.err.find("--points-crs"), std::string::npos) << no_crs.err;
-  // No map.
+  // No map; the same file twice.
   EXPECT_EQ(RunGeolift(db, {"build", (dir / "m.json").string()}).exit_code, 2);
+  const CliResult twice = RunGeolift(db, {"build", (dir / "m.json").string(), "--gis", map, map});
+  EXPECT_EQ(twice.exit_code, 2);
+  EXPECT_NE(twice.err.find("twice"), std::string::npos) << twice.err;
   // A project CRS that is not projected in metres.
   const CliResult geographic =
       RunGeolift(db, {"build", (dir / "m.json").string(), "--gis", map, "--crs", "EPSG:4326"});

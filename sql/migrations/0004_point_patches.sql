@@ -40,8 +40,10 @@ ALTER TABLE point_patches ALTER COLUMN xyz SET STORAGE PLAIN,
 -- stores them (where the server has lz4: Debian's has).
 DO $$
 BEGIN
-  ALTER TABLE meshes ALTER COLUMN geom SET COMPRESSION lz4,
-    ALTER COLUMN triangle_kinds SET COMPRESSION lz4;
+  IF current_setting('server_version_num')::integer >= 140000 THEN  -- SET COMPRESSION is 14+
+    EXECUTE 'ALTER TABLE meshes ALTER COLUMN geom SET COMPRESSION lz4, '
+            'ALTER COLUMN triangle_kinds SET COMPRESSION lz4';
+  END IF;
 EXCEPTION WHEN feature_not_supported THEN
   RAISE NOTICE 'lz4 is not available: meshes stay compressed by pglz';
 END $$;
