@@ -117,13 +117,7 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
   sql::Transaction tx(conn);
   seconds["connect"] = SecondsSince(start);
   t = std::chrono::steady_clock::now();
-  std::optional<int> project_srid;
-  if (!o.crs.empty()) {
-    project_srid = ingest::ParseEpsgCode(o.crs);
-    ingest::InitProject(conn, *project_srid);
-  } else if (const auto project = sql::LoadProject(conn)) {
-    project_srid = project->srid;
-  }
+  if (!o.crs.empty()) ingest::InitProject(conn, ingest::ParseEpsgCode(o.crs));
   lap("init");
 
   int64_t features = 0, layers = 0;
@@ -177,7 +171,6 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
   starts.push_back(kept.xyz.size());
   lap("points");
 
-  lift::LiftRun run;
   bool from_memory = keep;
   std::vector<size_t> used;  // the kept clouds the lift reads, in order
   if (keep) {
@@ -194,8 +187,8 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
       used.push_back(k);
     }
   }
+  lift::LiftJob job = lift::LoadLiftJob(conn, request, /*load_points=*/!from_memory);
   if (from_memory) {
-    lift::LiftJob job = lift::LoadLiftJob(conn, request, /*load_points=*/false);
     lift::PointCloud& points = job.input.points;
     if (used.size() == clouds.size()) {
       points = std::move(kept);  // all of them, in order
@@ -209,14 +202,11 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
       }
     }
     for (size_t k : used) job.run.point_sources.push_back(clouds[k].name);
-    kept = {};
-    const lift::LiftedModel lifted = lift::ComputeLift(job);
-    lift::StoreLift(conn, job, lifted);
-    run = job.run;
-  } else {
-    kept = {};
-    run = lift::LiftProject(conn, request);
   }
+  kept = {};
+  const lift::LiftedModel lifted = lift::ComputeLift(job);
+  lift::StoreLift(conn, job, lifted);
+  const lift::LiftRun& run = job.run;
   PrintLiftRun(run, out);
   lap("lift");
 

@@ -168,13 +168,35 @@ class BatchReprojector {
   std::vector<int> ok_;
 };
 
+// Reads the reconstruction's points a batch at a time, reprojected (when `to_project` is set) and
+// checked, with progress: `store(batch)` for each, then `on_points`. Returns the number of points.
+template <typename F>
+int64_t ForEachPointBatch(Reconstruction& rec, OGRCoordinateTransformation* to_project,
+                          const SfmIngestOptions& options, const PointBatchSink& on_points,
+                          F&& store) {
+  const std::optional<uint64_t> total = rec.points->TotalHint();
+  Progress progress("ingest " + options.name, total.value_or(0), "points");
+  std::vector<SfmPoint> batch;
+  batch.reserve(options.batch_points);
+  BatchReprojector reproject(to_project, options.path);
+  int64_t count = 0;
+  while (true) {
+    batch.clear();
+    if (rec.points->Read(batch, options.batch_points) == 0) break;
+    reproject(batch);
+    store(batch);
+    if (on_points) on_points(batch, total.value_or(0));
+    count += static_cast<int64_t>(batch.size());
+    progress.Set(static_cast<uint64_t>(count));
+  }
+  return count;
+}
+
 // Streams the points into the reconstruction's partition; reprojects them when `to_project` is set.
 int64_t CopyPoints(sql::Connection& conn, const std::string& table, Reconstruction& rec,
                    OGRCoordinateTransformation* to_project, const SfmIngestOptions& options,
                    const PointBatchSink& on_points, Bounds& bounds) {
   if (!rec.points) return 0;
-  const std::optional<uint64_t> total = rec.points->TotalHint();
-  Progress progress("ingest " + options.name, total.value_or(0), "points");
   // Narrow rows load faster: recon_id comes from the partition's default, and a point cloud sends
   // no SfM fields (error, track) while an SfM model sends no lidar fields.
   const bool cloud = rec.images.empty();
@@ -184,47 +206,38 @@ int64_t CopyPoints(sql::Connection& conn, const std::string& table, Reconstructi
                                         : " (point_id, x, y, z, rgb, error, track_length)") +
                                  " FROM STDIN (FORMAT binary, FREEZE)",
                              /*background_send=*/true);
-  std::vector<SfmPoint> batch;
-  batch.reserve(options.batch_points);
-  BatchReprojector reproject(to_project, options.path);
-  int64_t count = 0;
-  while (true) {
-    batch.clear();
-    if (rec.points->Read(batch, options.batch_points) == 0) break;
-    reproject(batch);
-    for (const SfmPoint& p : batch) {
-      bounds.Add(p.xyz);
-      copy.BeginRow(7);
-      copy.Int64(p.point_id);
-      copy.Float8(p.xyz.x());
-      copy.Float8(p.xyz.y());
-      copy.Float8(p.xyz.z());
-      if (p.rgb) {
-        copy.Int32(((*p.rgb)[0] << 16) | ((*p.rgb)[1] << 8) | (*p.rgb)[2]);
-      } else {
-        copy.Null();
-      }
-      if (cloud) {
-        if (p.classification)
-          copy.Int16(*p.classification);
-        else
-          copy.Null();
-        if (p.intensity)
-          copy.Int32(*p.intensity);
-        else
-          copy.Null();
-      } else {
-        if (p.error && std::isfinite(*p.error))
-          copy.Float4(*p.error);
-        else
-          copy.Null();
-        copy.Int32(p.track_length);
-      }
-    }
-    if (on_points) on_points(batch, total.value_or(0));
-    count += static_cast<int64_t>(batch.size());
-    progress.Set(static_cast<uint64_t>(count));
-  }
+  const int64_t count =
+      ForEachPointBatch(rec, to_project, options, on_points, [&](const auto& batch) {
+        for (const SfmPoint& p : batch) {
+          bounds.Add(p.xyz);
+          copy.BeginRow(7);
+          copy.Int64(p.point_id);
+          copy.Float8(p.xyz.x());
+          copy.Float8(p.xyz.y());
+          copy.Float8(p.xyz.z());
+          if (p.rgb) {
+            copy.Int32(((*p.rgb)[0] << 16) | ((*p.rgb)[1] << 8) | (*p.rgb)[2]);
+          } else {
+            copy.Null();
+          }
+          if (cloud) {
+            if (p.classification)
+              copy.Int16(*p.classification);
+            else
+              copy.Null();
+            if (p.intensity)
+              copy.Int32(*p.intensity);
+            else
+              copy.Null();
+          } else {
+            if (p.error && std::isfinite(*p.error))
+              copy.Float4(*p.error);
+            else
+              copy.Null();
+            copy.Int32(p.track_length);
+          }
+        }
+      });
   copy.Finish();
   return count;
 }
@@ -244,17 +257,12 @@ int64_t CopyPatches(sql::Connection& conn, const std::string& table, Reconstruct
                     OGRCoordinateTransformation* to_project, const SfmIngestOptions& options,
                     const PointBatchSink& on_points, Bounds& bounds) {
   if (!rec.points) return 0;
-  const std::optional<uint64_t> total = rec.points->TotalHint();
-  Progress progress("ingest " + options.name, total.value_or(0), "points");
   sql::BinaryCopyWriter copy(conn,
                              "COPY " + conn.QuoteIdentifier(table) +
                                  " (patch, first_point_id, point_count, min_x, min_y, max_x, "
                                  "max_y, xyz, classification, intensity, rgb) FROM STDIN (FORMAT "
                                  "binary, FREEZE)",
                              /*background_send=*/true);
-  std::vector<SfmPoint> batch;
-  batch.reserve(options.batch_points);
-  BatchReprojector reproject(to_project, options.path);
   int32_t patches = 0;
   std::string xyz, cls, intensity, rgb;
   auto signature = [](const SfmPoint& p) {
@@ -293,8 +301,7 @@ int64_t CopyPatches(sql::Connection& conn, const std::string& table, Reconstruct
     copy.Float8(box.max.x());
     copy.Float8(box.max.y());
     copy.Bytes(xyz.data(), xyz.size());
-    for (const std::string* column : {&cls, &intensity, &rgb}) {
-      const int bit = column == &cls ? 1 : column == &intensity ? 2 : 4;
+    for (const auto& [column, bit] : {std::pair{&cls, 1}, {&intensity, 2}, {&rgb, 4}}) {
       if (sig & bit)
         copy.Bytes(column->data(), column->size());
       else
@@ -303,25 +310,19 @@ int64_t CopyPatches(sql::Connection& conn, const std::string& table, Reconstruct
   };
   std::vector<SfmPoint> pending;  // the open patch
   pending.reserve(kPatchPoints);
-  int64_t count = 0;
-  while (true) {
-    batch.clear();
-    if (rec.points->Read(batch, options.batch_points) == 0) break;
-    reproject(batch);
-    for (const SfmPoint& p : batch) {
-      bounds.Add(p.xyz);
-      if (!pending.empty() &&
-          (pending.size() == kPatchPoints || p.point_id != pending.back().point_id + 1 ||
-           signature(p) != signature(pending.back()))) {
-        emit(pending.data(), pending.size());
-        pending.clear();
-      }
-      pending.push_back(p);
-    }
-    if (on_points) on_points(batch, total.value_or(0));
-    count += static_cast<int64_t>(batch.size());
-    progress.Set(static_cast<uint64_t>(count));
-  }
+  const int64_t count =
+      ForEachPointBatch(rec, to_project, options, on_points, [&](const auto& batch) {
+        for (const SfmPoint& p : batch) {
+          bounds.Add(p.xyz);
+          if (!pending.empty() &&
+              (pending.size() == kPatchPoints || p.point_id != pending.back().point_id + 1 ||
+               signature(p) != signature(pending.back()))) {
+            emit(pending.data(), pending.size());
+            pending.clear();
+          }
+          pending.push_back(p);
+        }
+      });
   if (!pending.empty()) emit(pending.data(), pending.size());
   copy.Finish();
   return count;

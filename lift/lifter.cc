@@ -118,22 +118,6 @@ Box BoxOf(const PolygonRings& rings) {
   return b;
 }
 
-// Crossing-number test over all rings (holes included).
-bool Inside(const PolygonRings& rings, const Eigen::Vector2d& p) {
-  bool inside = false;
-  for (const Ring& ring : rings) {
-    for (size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) {
-      const Eigen::Vector2d& a = ring[i];
-      const Eigen::Vector2d& b = ring[j];
-      if ((a.y() > p.y()) != (b.y() > p.y()) &&
-          p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x()) {
-        inside = !inside;
-      }
-    }
-  }
-  return inside;
-}
-
 double DistanceToRings(const PolygonRings& rings, const Eigen::Vector2d& p) {
   double best = std::numeric_limits<double>::infinity();
   for (const Ring& ring : rings) {
@@ -283,12 +267,6 @@ double Percentile(std::vector<double> values, double percentile) {
   if (lo + 1 >= values.size()) return a;
   const double b = *std::min_element(values.begin() + lo + 1, values.end());
   return a + (rank - lo) * (b - a);
-}
-
-std::string Attribute(const LiftFeature& f, const std::string& name) {
-  auto it = f.attributes.find(name);
-  if (it == f.attributes.end() || it->is_null()) return "";
-  return it->is_string() ? it->get<std::string>() : it->dump();
 }
 
 std::optional<double> NumericAttribute(const LiftFeature& f, const std::string& name) {
@@ -1072,7 +1050,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     StairPlan plan;
     plan.z_low = std::numeric_limits<double>::infinity();
     plan.z_high = -plan.z_low;
-    Eigen::Vector2d p_low, p_high;
+    Eigen::Vector2d p_low = Eigen::Vector2d::Zero(), p_high = Eigen::Vector2d::Zero();
     for (const auto& ring : face.rings) {
       for (int v : ring) {
         const double z = face.final_height.at(v);

@@ -3,16 +3,13 @@
 #include <cpl_conv.h>
 #include <cpl_error.h>
 #include <cpl_string.h>
-#include <fcntl.h>
 #include <gdal_priv.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
-#include <cerrno>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -302,44 +299,9 @@ class PendingFile {
   bool committed_ = false;
 };
 
-class UniqueFd {
- public:
-  explicit UniqueFd(int fd) : fd_(fd) {}
-  ~UniqueFd() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-  UniqueFd(const UniqueFd&) = delete;
-  UniqueFd& operator=(const UniqueFd&) = delete;
-  int get() const { return fd_; }
-  // Closes now; returns 0 or the errno of close.
-  int Close() {
-    const int fd = fd_;
-    fd_ = -1;
-    return ::close(fd) == 0 ? 0 : errno;
-  }
-
- private:
-  int fd_;
-};
-
-void WriteBytesAtomically(const fs::path& path, const char* kind, const uint8_t* data,
-                          size_t size) {
-  PendingFile pending(path, kind);
-  UniqueFd fd(::open(pending.temp().c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666));
-  if (fd.get() < 0) Fail("cannot write {} {}: {}", kind, path.string(), std::strerror(errno));
-  size_t done = 0;
-  while (done < size) {
-    const ssize_t n = ::write(fd.get(), data + done, size - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      Fail("cannot write {} {}: {}", kind, path.string(), std::strerror(errno));
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (const int err = fd.Close(); err != 0) {
-    Fail("cannot write {} {}: {}", kind, path.string(), std::strerror(err));
-  }
-  pending.Commit();
+void RegisterGdalDrivers() {
+  static std::once_flag once;
+  std::call_once(once, [] { GDALAllRegister(); });
 }
 
 struct DatasetCloser {
@@ -409,8 +371,7 @@ void WriteGeoTiffImpl(const fs::path& path, const T* data, int width, int height
     Fail("cannot write GeoTIFF {}: {} band descriptions for {} bands", where,
          options.band_descriptions.size(), bands);
   }
-  static std::once_flag once;
-  std::call_once(once, [] { GDALAllRegister(); });
+  RegisterGdalDrivers();
 
   GdalErrors errors;
   GDALDriver* driver = GetGDALDriverManager()->GetDriverByName("GTiff");
@@ -770,8 +731,7 @@ void WritePng(const fs::path& path, const cv::Mat& image) {
   }
   // GDAL's PNG driver (libpng) by a copy of an in-memory dataset; OpenCV's channel order is
   // B, G, R(, A) and PNG's R, G, B(, A).
-  static std::once_flag once;
-  std::call_once(once, [] { GDALAllRegister(); });
+  RegisterGdalDrivers();
   const std::string where = path.string();
   GdalErrors errors;
   GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");

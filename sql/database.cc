@@ -1,6 +1,8 @@
 #include "sql/database.h"
 
 #include <cstdlib>
+#include <filesystem>
+#include <optional>
 #include <string_view>
 
 #include "core/error.h"
@@ -9,26 +11,35 @@
 
 namespace geolift::sql {
 
+namespace {
+
+// The embedded cluster's home, unless --db or $GEOLIFT_DB names another database.
+std::optional<std::filesystem::path> EmbeddedHome(const DatabaseOptions& options) {
+  if (options.url && !options.url->empty()) return std::nullopt;
+  if (const char* env = std::getenv("GEOLIFT_DB"); env && *env) return std::nullopt;
+  return options.home.empty() ? DefaultGeoliftHome() : options.home;
+}
+
+}  // namespace
+
 std::string ResolveDatabaseUrl(const DatabaseOptions& options) {
+  if (const auto home = EmbeddedHome(options)) return EmbeddedCluster(*home).EnsureRunning();
   if (options.url && !options.url->empty()) return *options.url;
-  if (const char* env = std::getenv("GEOLIFT_DB"); env && *env) return env;
-  EmbeddedCluster cluster(options.home.empty() ? DefaultGeoliftHome() : options.home);
-  return cluster.EnsureRunning();
+  return std::getenv("GEOLIFT_DB");
 }
 
 Connection OpenDatabase(const DatabaseOptions& options) {
-  const bool embedded = !(options.url && !options.url->empty()) &&
-                        !(std::getenv("GEOLIFT_DB") && *std::getenv("GEOLIFT_DB"));
+  const std::optional<std::filesystem::path> home = EmbeddedHome(options);
   const std::string url = ResolveDatabaseUrl(options);
   Connection conn = [&] {
     try {
       return Connection::Open(url);
     } catch (const Error& e) {
       // The embedded server runs but its project database was dropped: make it again.
-      if (!embedded || std::string_view(e.what()).find("database \"geolift\" does not exist") ==
-                           std::string_view::npos)
+      if (!home || std::string_view(e.what()).find("database \"geolift\" does not exist") ==
+                       std::string_view::npos)
         throw;
-      EmbeddedCluster(options.home.empty() ? DefaultGeoliftHome() : options.home).EnsureDatabase();
+      EmbeddedCluster(*home).EnsureDatabase();
       return Connection::Open(url);
     }
   }();
