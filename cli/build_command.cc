@@ -204,8 +204,8 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
     for (size_t k : used) job.run.point_sources.push_back(clouds[k].name);
   }
   kept = {};
-  const lift::LiftedModel lifted = lift::ComputeLift(job);
-  lift::StoreLift(conn, job, lifted);
+  lift::ComputeLift(job);
+  lift::StoreLift(conn, job);
   const lift::LiftRun& run = job.run;
   PrintLiftRun(run, out);
   lap("lift");

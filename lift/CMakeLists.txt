@@ -16,7 +16,7 @@ geolift_add_library(lift
           lifter.h lifter.cc lift_db.h lift_db.cc icp.h icp.cc ${GEOLIFT_DEFAULT_RULES_CC}
           ${GEOLIFT_WRITER_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
-  PRIVATE_DEPS CGAL::CGAL yaml-cpp GDAL::GDAL)
+  PRIVATE_DEPS CGAL::CGAL yaml-cpp)
 
 geolift_add_test(writers_test
   SOURCES ${GEOLIFT_WRITER_TEST_SOURCES}

@@ -1,6 +1,5 @@
 #include "lift/lift_db.h"
 
-#include <ogr_geometry.h>
 #include <spdlog/spdlog.h>
 
 #include <bit>
@@ -17,33 +16,6 @@ namespace {
 
 double Since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
-std::vector<PolygonRings> PartsFromWkb(const std::vector<uint8_t>& wkb,
-                                       const Eigen::Vector3d& origin) {
-  OGRGeometry* raw = nullptr;
-  if (OGRGeometryFactory::createFromWkb(wkb.data(), nullptr, &raw, wkb.size()) != OGRERR_NONE ||
-      !raw) {
-    Fail("database: a feature geometry could not be read");
-  }
-  std::unique_ptr<OGRGeometry> g(raw);
-  std::vector<PolygonRings> parts;
-  auto add_polygon = [&](const OGRPolygon* poly) {
-    PolygonRings rings;
-    for (const OGRLinearRing* ring : *poly) {
-      Ring r;
-      for (int i = 0; i + 1 < ring->getNumPoints(); ++i)
-        r.emplace_back(ring->getX(i) - origin.x(), ring->getY(i) - origin.y());
-      rings.push_back(std::move(r));
-    }
-    parts.push_back(std::move(rings));
-  };
-  if (const auto* multi = dynamic_cast<const OGRMultiPolygon*>(g.get())) {
-    for (const OGRPolygon* poly : *multi) add_polygon(poly);
-  } else if (const auto* poly = dynamic_cast<const OGRPolygon*>(g.get())) {
-    add_polygon(poly);
-  }
-  return parts;
 }
 
 PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>& sources,
@@ -184,25 +156,29 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
   job.srid = project->srid;
 
   LiftInput& input = job.input;
-  sql::Result rows = conn.Exec(
-      "SELECT f.id, f.source_id, l.name, lb.name, f.attributes::text, f.height_m, "
-      "ST_AsBinary(f.geom, 'NDR'), "
-      "l.source_path FROM features f JOIN layers l ON l.id = f.layer_id JOIN labels lb ON lb.id = "
-      "f.label_id "
-      "ORDER BY f.id");
+  // Binary COPY: the geometries come as WKB bytes (no hex text to decode), the rest as values.
   std::map<std::tuple<std::string, std::string, std::string>, int64_t> key_to_id;
-  for (int i = 0; i < rows.Rows(); ++i) {
-    LiftFeature f;
-    f.id = rows.Int(i, 0);
-    f.source_id = std::string(rows.Text(i, 1));
-    f.layer = std::string(rows.Text(i, 2));
-    f.label = std::string(rows.Text(i, 3));
-    f.attributes = nlohmann::json::parse(rows.Text(i, 4));
-    f.height_m = rows.OptDouble(i, 5);
-    f.parts = PartsFromWkb(sql::BytesFromByteaText(rows.Text(i, 6)), origin);
-    key_to_id[{f.layer, std::string(rows.Text(i, 7)), f.source_id}] = f.id;
-    input.features.push_back(std::move(f));
-  }
+  const Eigen::Vector2d origin_xy = origin.head<2>();
+  conn.CopyOutBinaryRows(
+      "COPY (SELECT f.id, f.source_id, l.name, lb.name, f.attributes::text, f.height_m, "
+      "ST_AsBinary(f.geom, 'NDR'), l.source_path FROM features f JOIN layers l ON l.id = "
+      "f.layer_id JOIN labels lb ON lb.id = f.label_id ORDER BY f.id) TO STDOUT (FORMAT binary)",
+      [&](const std::vector<sql::CopyField>& c) {
+        LiftFeature f;
+        f.id = sql::CopyInt64(*c[0]);
+        f.source_id = std::string(c[1].value_or(""));
+        f.layer = std::string(*c[2]);
+        f.label = std::string(*c[3]);
+        if (c[4]) f.attributes = nlohmann::json::parse(*c[4]);
+        if (c[5]) f.height_m = sql::CopyFloat8(*c[5]);
+        if (c[6]) {
+          const std::string what = fmt::format("the geometry of feature {}", f.id);
+          f.parts = sql::PolygonsFromWkb(reinterpret_cast<const uint8_t*>(c[6]->data()),
+                                         c[6]->size(), origin_xy, what);
+        }
+        key_to_id[{f.layer, std::string(c[7].value_or("")), f.source_id}] = f.id;
+        input.features.push_back(std::move(f));
+      });
   for (const OverrideRow& o : ListOverrides(conn)) {
     auto it = key_to_id.find({o.layer, o.source_path, o.source_id});
     if (it == key_to_id.end()) continue;  // its feature is not (or no longer) in the project
@@ -219,15 +195,18 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
   return job;
 }
 
-LiftedModel ComputeLift(LiftJob& job) {
+const LiftedModel& ComputeLift(LiftJob& job) {
   job.run.points = static_cast<int64_t>(job.input.points.xyz.size());
   auto t1 = std::chrono::steady_clock::now();
-  LiftedModel model = Lift(job.input, job.request.rules, job.run.report);
+  job.model = LiftMeshes(job.input, job.request.rules, job.run.report, job.sheet_features);
+  job.checks =
+      std::async(std::launch::async, [&job] { return CheckModel(job.model, job.sheet_features); });
   job.run.lift_s = Since(t1);
-  return model;
+  return job.model;
 }
 
-void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model) {
+void StoreLift(sql::Connection& conn, LiftJob& job) {
+  const LiftedModel& model = job.model;
   const LiftRequest& request = job.request;
   const LiftInput& input = job.input;
   const Eigen::Vector3d& origin = job.origin;
@@ -312,6 +291,8 @@ void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model) {
     copy.Finish();
     spdlog::debug("lift: meshes stored in {:.3f} s", Since(t2));
   }
+  // The checks ran meanwhile; whatever of them is left is the store's time too.
+  if (job.checks.valid()) AddChecks(job.checks.get(), run.report);
   conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)",
              request.rules.source, request.rules_yaml, LiftReportJson(run.report).dump());
   run.store_s = Since(t2);
@@ -319,8 +300,8 @@ void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model) {
 
 LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
   LiftJob job = LoadLiftJob(conn, request);
-  const LiftedModel model = ComputeLift(job);
-  StoreLift(conn, job, model);
+  ComputeLift(job);
+  StoreLift(conn, job);
   return job.run;
 }
 

@@ -2,6 +2,7 @@
 // transaction, the caller's); the stored model back for export and ray casting.
 #pragma once
 
+#include <future>
 #include <optional>
 #include <string>
 #include <vector>
@@ -42,13 +43,20 @@ struct LiftJob {
   int srid = 0;
   LiftInput input;
   LiftRun run;
+  LiftedModel model;                    // ComputeLift's
+  std::vector<int64_t> sheet_features;  // for its checks
+  std::future<LiftReport> checks;       // CheckModel of the model, running (after `model`: it
+                                        // is destroyed first, and waits for the checks)
 };
 // Features and overrides; the points too unless `load_points` is false (then the caller fills
 // input.points, in the local frame and in the order LiftProject would read them, and
 // run.point_sources).
 LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load_points = true);
-LiftedModel ComputeLift(LiftJob& job);
-void StoreLift(sql::Connection& conn, LiftJob& job, const LiftedModel& model);
+// Lifts the job's input into job.model and starts its checks on a thread of their own (they only
+// read the model), so that they run while StoreLift stores it.
+const LiftedModel& ComputeLift(LiftJob& job);
+// Stores job.model, then adds the checks to job.run.report and records the run (lift_runs).
+void StoreLift(sql::Connection& conn, LiftJob& job);
 
 // The reconstructions whose points the lift reads, in the order it reads them: those in map
 // coordinates or aligned, that the rules' point_sources admit (by name).

@@ -694,6 +694,23 @@ std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partit
 }  // namespace
 
 LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report) {
+  std::vector<int64_t> sheet_features;
+  LiftedModel model = LiftMeshes(input, rules, report, sheet_features);
+  AddChecks(CheckModel(model, sheet_features), report);
+  return model;
+}
+
+void AddChecks(const LiftReport& checks, LiftReport& report) {
+  report.triangles += checks.triangles;
+  report.buildings += checks.buildings;
+  report.closed_solids += checks.closed_solids;
+  report.open_solids += checks.open_solids;
+  report.crack_edges += checks.crack_edges;
+  report.problems.insert(report.problems.end(), checks.problems.begin(), checks.problems.end());
+}
+
+LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& report,
+                       std::vector<int64_t>& sheet_features) {
   auto section_start = std::chrono::steady_clock::now();
   auto section = [&section_start](const char* what) {
     const auto now = std::chrono::steady_clock::now();
@@ -1369,8 +1386,20 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
   }
 
   section("meshes");
-  // 6. Validity for the report.
-  for (FeatureMesh& mesh : model.meshes) {
+  sheet_features.clear();
+  for (const Face& face : faces) {
+    if (face.stitched) sheet_features.push_back(features[face.feature].id);
+  }
+  std::sort(sheet_features.begin(), sheet_features.end());
+  sheet_features.erase(std::unique(sheet_features.begin(), sheet_features.end()),
+                       sheet_features.end());
+  return model;
+}
+
+LiftReport CheckModel(const LiftedModel& model, const std::vector<int64_t>& sheet_features) {
+  const auto start = std::chrono::steady_clock::now();
+  LiftReport report;
+  for (const FeatureMesh& mesh : model.meshes) {
     report.triangles += static_cast<int64_t>(mesh.triangles.size());
     if (!mesh.solid) continue;
     ++report.buildings;
@@ -1382,7 +1411,7 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
           fmt::format("feature {} ({}): its solid is not closed", mesh.feature_id, mesh.source_id));
     }
   }
-  section("closed solids");
+  const auto solids_done = std::chrono::steady_clock::now();
   // Cracks: boundary edges of the ground sheet (ground faces, their walls, building floors) whose
   // plan view is shared by another boundary edge: two sides of a gap.
   {
@@ -1401,12 +1430,9 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
     };
     std::vector<std::pair<int, int>> edges;  // undirected, one entry per use
     std::vector<Eigen::Vector3d> pos;
-    std::unordered_set<int64_t> stitched_features;
-    for (const Face& face : faces) {
-      if (face.stitched) stitched_features.insert(features[face.feature].id);
-    }
     for (const FeatureMesh& mesh : model.meshes) {
-      if (!stitched_features.count(mesh.feature_id)) continue;
+      if (!std::binary_search(sheet_features.begin(), sheet_features.end(), mesh.feature_id))
+        continue;
       for (size_t t = 0; t < mesh.triangles.size(); ++t) {
         const SurfaceKind k = mesh.kinds[t];
         if (mesh.solid ? k != SurfaceKind::kFloor : false) continue;
@@ -1449,8 +1475,12 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
                     k[0] * 1e-6, k[1] * 1e-6, k[2] * 1e-6, k[3] * 1e-6);
     }
   }
-  section("validity");
-  return model;
+  const auto end = std::chrono::steady_clock::now();
+  spdlog::debug("lift: checks in {:.3f} s (closed solids {:.3f} s, cracks {:.3f} s)",
+                std::chrono::duration<double>(end - start).count(),
+                std::chrono::duration<double>(solids_done - start).count(),
+                std::chrono::duration<double>(end - solids_done).count());
+  return report;
 }
 
 }  // namespace geolift::lift

@@ -68,8 +68,23 @@ struct LiftReport {
 };
 
 // Lifts every feature a rule matches. The origin of the local frame is the caller's (the
-// project's).
+// project's). LiftMeshes, then CheckModel.
 LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report);
+
+// The lift without the checks of its result: the meshes, and in `report` everything but
+// triangles, buildings, closed_solids, open_solids and crack_edges. `sheet_features` gets the ids
+// of the features stitched into the ground sheet (for CheckModel).
+LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& report,
+                       std::vector<int64_t>& sheet_features);
+
+// The checks of a lifted model, as a report of its own (triangles, buildings, closed_solids,
+// open_solids, crack_edges, and a problem per open solid): every building's solid closed and
+// outward (IsClosedOutwardShell); no crack in the ground sheet (the ground meshes of
+// `sheet_features`, their walls and the floors of their buildings: boundary edges whose plan view
+// another boundary edge shares). Reads the model only: it may run beside the model's storage.
+LiftReport CheckModel(const LiftedModel& model, const std::vector<int64_t>& sheet_features);
+// Adds the checks to the lift's report.
+void AddChecks(const LiftReport& checks, LiftReport& report);
 
 // The closedness check used for the report: every undirected edge used by exactly two triangles,
 // in opposite directions, after merging vertices equal within 1e-9 m; and a positive volume.

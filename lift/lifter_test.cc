@@ -196,7 +196,9 @@ TEST(Lifter, SmallJumpsAreStitchedLargeOnesGetWalls) {
       // Shared vertices take one height: the mean.
       for (const auto& m : model.meshes) {
         for (const auto& v : m.vertices) {
-          if (std::abs(v.x() - 10) < 1e-9) EXPECT_NEAR(v.z(), jump / 2, 1e-12);
+          if (std::abs(v.x() - 10) < 1e-9) {
+            EXPECT_NEAR(v.z(), jump / 2, 1e-12);
+          }
         }
       }
     } else {

@@ -176,6 +176,8 @@ fs::path DefaultGeoliftHome() {
   return base / ".geolift";
 }
 
+constexpr const char* kPostgisLibrary = "postgis-3";
+
 fs::path PostgresBinDir() {
   if (const char* env = std::getenv("GEOLIFT_PG_BINDIR"); env && *env) {
     if (!fs::exists(fs::path(env) / "postgres"))
@@ -337,8 +339,13 @@ void EmbeddedCluster::Start(const ClusterStartOptions& options) {
   const int port = ConfiguredPort();
   const RunOptions run = AsServerUser(user, options.timeout_s + 10);
   const fs::path bin = PostgresBinDir();
-  const std::string server_options =
+  std::string server_options =
       fmt::format("-c port={} -c listen_addresses={}", port, tcp ? "localhost" : "''");
+  // PostGIS loaded once by the server, which its connections inherit, instead of by every
+  // connection at its first geometry: 20-30 ms of each geolift command (a lift of the campus takes
+  // 0.3 s). A setting of the start, so that clusters made before have it too.
+  if (fs::exists(bin.parent_path() / "lib" / (std::string(kPostgisLibrary) + ".so")))
+    server_options += fmt::format(" -c shared_preload_libraries={}", kPostgisLibrary);
   spdlog::debug("starting the database server ({})", data_dir().string());
   const std::vector<std::string> start = {(bin / "pg_ctl").string(),
                                           "-D",

@@ -46,6 +46,9 @@ Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
             ") USING ST_SetSRID(center, " + s + ")");
   conn.Exec("ALTER TABLE meshes ALTER COLUMN geom TYPE geometry(PolyhedralSurfaceZ, " + s +
             ") USING ST_SetSRID(geom, " + s + ")");
+  // The type change resets the column's compression: lz4 again (pglz took 40% of the server's
+  // time storing a lift).
+  conn.Exec("SELECT compress_meshes_by_lz4()");
   return *LoadProject(conn);
 }
 

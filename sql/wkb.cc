@@ -72,4 +72,70 @@ WkbMesh MeshFromWkb(const uint8_t* wkb, size_t size, const Eigen::Vector3d& orig
   return mesh;
 }
 
+std::vector<std::vector<WkbRing>> PolygonsFromWkb(const uint8_t* wkb, size_t size,
+                                                  const Eigen::Vector2d& origin_xy,
+                                                  std::string_view what) {
+  size_t at = 0;
+  auto need = [&](size_t bytes) {
+    if (at + bytes > size) Fail("database: {} is truncated", what);
+  };
+  auto u32 = [&]() {
+    need(4);
+    uint32_t v;
+    std::memcpy(&v, wkb + at, 4);
+    at += 4;
+    return v;
+  };
+  // The header of a geometry: its base type (1 point ... 6 multipolygon) and its dimension.
+  auto header = [&](int& dims) {
+    need(1);
+    if (wkb[at] != 1) Fail("database: {} is not little-endian WKB", what);
+    ++at;
+    uint32_t type = u32();
+    bool z = false;
+    if (type & 0x20000000u) u32();  // EWKB SRID
+    if (type & 0x40000000u) Fail("database: {} has M values", what);
+    if (type & 0x80000000u) z = true;
+    type &= 0x0fffffffu;
+    if (type >= 3000) Fail("database: {} has M values", what);
+    if (type >= 1000) z = true, type -= 1000;
+    dims = z ? 3 : 2;
+    return type;
+  };
+  std::vector<std::vector<WkbRing>> polygons;
+  auto polygon = [&](int dims) {
+    const uint32_t rings = u32();
+    std::vector<WkbRing>& out = polygons.emplace_back();
+    out.reserve(rings);
+    for (uint32_t r = 0; r < rings; ++r) {
+      const uint32_t points = u32();
+      const size_t stride = 8 * static_cast<size_t>(dims);
+      if (points > (size - at) / stride) Fail("database: {} is truncated", what);
+      WkbRing& ring = out.emplace_back();
+      if (points > 0) ring.reserve(points - 1);
+      for (uint32_t k = 0; k + 1 < points; ++k) {  // the closing point repeats the first
+        double xy[2];
+        std::memcpy(xy, wkb + at + k * stride, sizeof xy);
+        ring.emplace_back(xy[0] - origin_xy.x(), xy[1] - origin_xy.y());
+      }
+      at += points * stride;
+    }
+  };
+  int dims = 2;
+  const uint32_t type = header(dims);
+  if (type == 3) {
+    polygon(dims);
+  } else if (type == 6) {
+    const uint32_t n = u32();
+    for (uint32_t p = 0; p < n; ++p) {
+      int part_dims = 2;
+      if (header(part_dims) != 3) Fail("database: {} has a part that is not a polygon", what);
+      polygon(part_dims);
+    }
+  } else {
+    Fail("database: {} is not a Polygon or MultiPolygon (WKB type {})", what, type);
+  }
+  return polygons;
+}
+
 }  // namespace geolift::sql

@@ -276,6 +276,9 @@ TEST(Cli, EmbeddedClusterLifecycle) {
   RunResult psql = RunProcess({"/usr/bin/psql", u, "-XAtc", "SHOW listen_addresses"});
   EXPECT_EQ(psql.exit_code, 0) << psql.output;
   EXPECT_EQ(psql.output, "\n") << "listen_addresses must be empty";
+  // The server loads PostGIS once, for all its connections.
+  RunResult preload = RunProcess({"/usr/bin/psql", u, "-XAtc", "SHOW shared_preload_libraries"});
+  EXPECT_EQ(preload.output, "postgis-3\n");
   RunResult tables = RunProcess({"/usr/bin/psql", u, "-XAtc", "SELECT count(*) FROM labels"});
   EXPECT_EQ(tables.output, "6\n") << "search_path reaches the geolift schema: " << tables.output;
 

@@ -80,6 +80,10 @@ TEST(LiftDb, SyntheticCampusLiftsClosedSolidsWithoutCracksAndExports) {
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.meshes WHERE ST_SRID(geom) = 28992 AND "
                      "GeometryType(geom) = 'POLYHEDRALSURFACE'"),
             stats.polygons);
+  // The meshes large enough to compress are compressed by lz4, not pglz (which made storing a
+  // lift 40% slower): the column keeps lz4 through the project's SRID change.
+  EXPECT_EQ(db.Count("SELECT 1 FROM geolift.meshes WHERE pg_column_compression(geom) = 'pglz'"), 0);
+  EXPECT_GT(db.Count("SELECT 1 FROM geolift.meshes WHERE pg_column_compression(geom) = 'lz4'"), 0);
 
   // CityJSON: structurally valid, solids closed and outward, no cracks.
   const fs::path city = dir / "model.city.json";

@@ -4,6 +4,7 @@
 #include "core/error.h"
 #include "sql/connection.h"
 #include "sql/migrate.h"
+#include "sql/wkb.h"
 #include "tests/support/pg_test.h"
 
 namespace geolift {
@@ -113,6 +114,49 @@ TEST(Sql, BinaryCopyRoundTripsEveryType) {
   EXPECT_EQ(db.Scalar("SELECT h::text || cardinality(i) FROM c LIMIT 1"), "{1.25,-2,1e+300}0");
   EXPECT_EQ(db.Scalar("SELECT ST_AsEWKT(j) FROM c LIMIT 1"), "SRID=4326;POINT(1 2)");
   EXPECT_EQ(db.Scalar("SELECT count(*) FROM c WHERE k IS NULL"), "3");
+}
+
+// PostGIS's own WKB of polygons (ISO and EWKB, 2D and Z, with holes, multi) reads back as their
+// rings without the closing point, shifted; anything else, or cut short, is an error.
+TEST(Sql, PolygonWkbFromPostgisReadsBackAsRings) {
+  TestDatabase db;
+  sql::Connection conn = db.Connect();
+  auto wkb = [&](const std::string& sql) {
+    return sql::BytesFromByteaText(conn.Exec("SELECT " + sql).Text(0, 0));
+  };
+  const Eigen::Vector2d origin(100, 200);
+  using Rings = std::vector<sql::WkbRing>;
+  auto rings_of = [&](const std::vector<uint8_t>& b) {
+    return sql::PolygonsFromWkb(b.data(), b.size(), origin);
+  };
+  const Rings square_with_hole = {
+      {{0, 0}, {10, 0}, {10, 10}, {0, 10}},
+      {{2, 2}, {2, 4}, {4, 4}, {4, 2}},
+  };
+  const Rings triangle = {{{20, 0}, {30, 0}, {25, 5}}};
+  for (const std::string function : {"ST_AsBinary", "ST_AsEWKB"}) {
+    SCOPED_TRACE(function);
+    const std::string g =
+        "ST_SetSRID('MULTIPOLYGON(((100 200,110 200,110 210,100 210,100 200),(102 202,102 204,104 "
+        "204,104 202,102 202)),((120 200,130 200,125 205,120 200)))'::geometry, 28992)";
+    const auto multi = rings_of(wkb(function + "(" + g + ", 'NDR')"));
+    ASSERT_EQ(multi.size(), 2u);
+    EXPECT_EQ(multi[0], square_with_hole);
+    EXPECT_EQ(multi[1], triangle);
+    const std::string gz = "ST_Force3D(ST_GeometryN(" + g + ", 2), 7.5)";
+    const auto z = rings_of(wkb(function + "(" + gz + ", 'NDR')"));
+    ASSERT_EQ(z.size(), 1u);
+    EXPECT_EQ(z[0], triangle);
+  }
+  const std::vector<uint8_t> line = wkb("ST_AsBinary('LINESTRING(0 0,1 1)'::geometry, 'NDR')");
+  EXPECT_THROW(rings_of(line), Error);
+  const std::vector<uint8_t> xdr =
+      wkb("ST_AsBinary('POLYGON((0 0,1 0,1 1,0 0))'::geometry, 'XDR')");
+  EXPECT_THROW(rings_of(xdr), Error);
+  std::vector<uint8_t> cut = wkb("ST_AsBinary('POLYGON((0 0,1 0,1 1,0 0))'::geometry, 'NDR')");
+  for (size_t n : {cut.size() - 1, size_t{13}, size_t{3}, size_t{0}}) {
+    EXPECT_THROW(sql::PolygonsFromWkb(cut.data(), n, origin), Error) << n << " bytes";
+  }
 }
 
 TEST(Sql, CopyErrorNamesTheProblemAndLeavesNothing) {
