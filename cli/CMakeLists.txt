@@ -1,6 +1,20 @@
-add_executable(geolift main.cc context.h db_command.cc init_command.cc info_command.cc ingest_command.cc
-  align_command.cc image_command.cc lift_command.cc
-  export_command.cc build_command.cc reports.h render_command.cc eval_command.cc)
-target_link_libraries(geolift PRIVATE geolift_ingest geolift_query geolift_lift geolift_sql geolift_core
-                      CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb)
+# geolift-full: every command. geolift: the commands that need neither GDAL nor OpenCV nor Embree
+# (lift, export, db), linked without them; it runs geolift-full for the others (cli/main.cc).
+# The commands both have are compiled once.
+add_library(geolift_cli_common OBJECT context.h reports.h db_command.cc lift_command.cc
+            export_command.cc)
+target_link_libraries(geolift_cli_common PUBLIC geolift_lift geolift_sql geolift_core CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
+geolift_set_warnings(geolift_cli_common)
+
+add_executable(geolift-full main.cc init_command.cc info_command.cc ingest_command.cc
+  align_command.cc image_command.cc build_command.cc render_command.cc eval_command.cc)
+target_link_libraries(geolift-full PRIVATE geolift_cli_common geolift_ingest geolift_query TBB::tbb)
+geolift_set_warnings(geolift-full)
+
+add_executable(geolift main.cc)
+target_compile_definitions(geolift PRIVATE GEOLIFT_FRONT)
+target_link_libraries(geolift PRIVATE geolift_cli_common)
+# The tests and the scripts run geolift, which needs geolift-full beside it.
+add_dependencies(geolift geolift-full)
 geolift_set_warnings(geolift)

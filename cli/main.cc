@@ -1,7 +1,19 @@
 // geolift: lifts 2D GIS maps into 3D geometric context for photos. One command table; each command
 // lives in a *_command.cc file; exceptions are caught here, once.
+//
+// Built twice. geolift-full has every command. geolift (GEOLIFT_FRONT) has the commands that need
+// neither GDAL nor OpenCV nor Embree (lift, export, db), links only what they use, and starts in a
+// fifth of the time (the dynamic loader's work for GDAL's hundred libraries is 0.1 s of every
+// command); for any other command, and for the overall --help and --version, it becomes
+// geolift-full (exec, same arguments), which lies beside it.
+#include <unistd.h>
+
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <iostream>
+#include <string_view>
 
 #include "cli/context.h"
 #include "core/error.h"
@@ -22,7 +34,42 @@ void PrintJson(const nlohmann::json& json) {
 
 namespace {
 
+#ifdef GEOLIFT_FRONT
+// Whether the command line names one of this binary's commands: the first argument that is not a
+// global option (--db takes a value) or an option's value. --help and --version before the command
+// are the full binary's (its help lists every command).
+bool RunsHere(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view a = argv[i];
+    if (a == "--db") {
+      ++i;
+      continue;
+    }
+    if (!a.empty() && a[0] == '-') {
+      if (a == "-h" || a == "--help" || a == "--version") return false;
+      continue;
+    }
+    return a == "lift" || a == "export" || a == "db";
+  }
+  return false;
+}
+
+[[noreturn]] void ExecFull(char** argv) {
+  std::error_code ec;
+  std::filesystem::path self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec) self = argv[0];
+  const std::string full = (self.parent_path() / "geolift-full").string();
+  execv(full.c_str(), argv);
+  std::fprintf(stderr, "geolift: internal error: cannot run %s: %s\n", full.c_str(),
+               std::strerror(errno));
+  std::exit(3);
+}
+#endif
+
 int Main(int argc, char** argv) {
+#ifdef GEOLIFT_FRONT
+  if (!RunsHere(argc, argv)) ExecFull(argv);
+#endif
   CLI::App app{
       "geolift lifts 2D GIS maps (building footprints, roads, lawns, water) into a 3D model and\n"
       "aligns Structure-from-Motion reconstructions to it, in a PostGIS database.\n\n"
@@ -46,6 +93,11 @@ int Main(int argc, char** argv) {
   app.add_flag("-v,--verbose", ctx.global.verbose, "Debug messages");
   app.set_version_flag("--version", "geolift 0.1.0");
 
+#ifdef GEOLIFT_FRONT
+  RegisterLiftCommands(app, ctx);
+  RegisterExportCommand(app, ctx);
+  RegisterDbCommands(app, ctx);
+#else
   RegisterInitCommand(app, ctx);
   RegisterIngestCommands(app, ctx);
   RegisterAlignCommand(app, ctx);
@@ -57,6 +109,7 @@ int Main(int argc, char** argv) {
   RegisterEvalCommands(app, ctx);
   RegisterInfoCommand(app, ctx);
   RegisterDbCommands(app, ctx);
+#endif
 
   try {
     app.parse(argc, argv);

@@ -25,6 +25,7 @@ namespace geolift {
 namespace {
 
 using testing::CliResult;
+using testing::Json;
 using testing::RunGeolift;
 using testing::SharedDataDir;
 using testing::TempDir;
@@ -64,6 +65,35 @@ TEST(Cli, HelpTeachesTheCommands) {
        {"--name", "--format", "--crs", "colmap", "openmvg", "opensfm", "bundler", "ply", "las"}) {
     EXPECT_NE(sfm.out.find(flag), std::string::npos) << flag;
   }
+}
+
+// geolift runs lift, export and db itself, without GDAL's libraries, and hands every other
+// command (and the overall help) to geolift-full: to the user it is one command.
+TEST(Cli, TheFrontRunsItsCommandsAndHandsTheRestToTheFullBinary) {
+  TestDatabase db;
+  const fs::path front = testing::BinaryDir() / "bin" / "geolift";
+  ASSERT_TRUE(fs::exists(testing::BinaryDir() / "bin" / "geolift-full"));
+  const RunResult libs = RunProcess({"/usr/bin/ldd", front.string()});
+  EXPECT_EQ(libs.output.find("libgdal"), std::string::npos) << libs.output;
+  EXPECT_EQ(libs.output.find("libopencv"), std::string::npos) << libs.output;
+  // Its own commands, after global options (--db takes a value) ...
+  const CliResult lift_help = RunGeolift(db, {"-q", "--db", db.url(), "lift", "--help"});
+  EXPECT_EQ(lift_help.exit_code, 0);
+  EXPECT_NE(lift_help.out.find("--print-default-rules"), std::string::npos) << lift_help.out;
+  EXPECT_EQ(RunGeolift(db, {"export", "--help"}).exit_code, 0);
+  // ... and the full binary's, with their flags, exit codes and errors.
+  const CliResult init = RunGeolift(db, {"--db=" + db.url(), "-v", "init", "--crs", "EPSG:28992"});
+  EXPECT_EQ(init.exit_code, 0) << init.err;
+  const CliResult info = RunGeolift(db, {"info", "--json"});
+  EXPECT_EQ(info.exit_code, 0) << info.err;
+  EXPECT_EQ(Json(info)["features"], 0);
+  const CliResult missing = RunGeolift(db, {"ingest", "gis", "/nonexistent.geojson"});
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_NE(missing.err.find("/nonexistent.geojson"), std::string::npos) << missing.err;
+  EXPECT_EQ(RunGeolift(db, {"nosuchcommand"}).exit_code, 2);
+  const CliResult version = RunGeolift(db, {"--version"});
+  EXPECT_EQ(version.exit_code, 0);
+  EXPECT_NE(version.out.find("geolift"), std::string::npos);
 }
 
 TEST(Cli, UsageErrorsExitWithTwo) {
