@@ -24,7 +24,8 @@ RUN mkdir -p /etc/postgresql-common \
       libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 \
       postgresql-15 postgresql-15-postgis-3 postgresql-client-15 \
  && rm -rf /var/lib/apt/lists/*
-COPY --from=build /build/bin/geolift /usr/local/bin/geolift
+# geolift runs geolift-full (every command but lift, export and db) from beside itself.
+COPY --from=build /build/bin/geolift /build/bin/geolift-full /usr/local/bin/
 COPY examples /opt/geolift/examples
 RUN useradd --create-home --shell /bin/bash geolift
 USER geolift

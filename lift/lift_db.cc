@@ -78,32 +78,31 @@ PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>&
 }
 
 static_assert(std::endian::native == std::endian::little, "WKB is read and written little-endian");
-template <typename T>
-void Put(std::string& out, T v) {
-  out.append(reinterpret_cast<const char*>(&v), sizeof(T));
-}
 
-// EWKB PolyhedralSurface Z (little endian, with SRID) of a mesh, in CRS coordinates.
-std::string MeshEwkb(const FeatureMesh& mesh, const Eigen::Vector3d& origin, int srid) {
-  std::string out;
-  out.reserve(13 + mesh.triangles.size() * 109);
-  out.push_back(1);
-  Put<uint32_t>(out, 15u | 0x80000000u | 0x20000000u);
-  Put<uint32_t>(out, static_cast<uint32_t>(srid));
-  Put<uint32_t>(out, static_cast<uint32_t>(mesh.triangles.size()));
+// EWKB PolyhedralSurface Z (little endian, with SRID) of a mesh, in CRS coordinates: its size, and
+// the bytes written at `out`.
+size_t MeshEwkbSize(const FeatureMesh& mesh) { return 13 + mesh.triangles.size() * 109; }
+void WriteMeshEwkb(const FeatureMesh& mesh, const Eigen::Vector3d& origin, int srid, char* out) {
+  auto put = [&out](auto v) {
+    std::memcpy(out, &v, sizeof v);
+    out += sizeof v;
+  };
+  put(uint8_t{1});
+  put(uint32_t{15u | 0x80000000u | 0x20000000u});
+  put(static_cast<uint32_t>(srid));
+  put(static_cast<uint32_t>(mesh.triangles.size()));
   for (const auto& t : mesh.triangles) {
-    out.push_back(1);
-    Put<uint32_t>(out, 3u | 0x80000000u);
-    Put<uint32_t>(out, 1);
-    Put<uint32_t>(out, 4);
+    put(uint8_t{1});
+    put(uint32_t{3u | 0x80000000u});
+    put(uint32_t{1});
+    put(uint32_t{4});
     for (int k : {t[0], t[1], t[2], t[0]}) {
       const Eigen::Vector3d p = mesh.vertices[k] + origin;
-      Put<double>(out, p.x());
-      Put<double>(out, p.y());
-      Put<double>(out, p.z());
+      const double xyz[3] = {p.x(), p.y(), p.z()};
+      std::memcpy(out, xyz, sizeof xyz);
+      out += sizeof xyz;
     }
   }
-  return out;
 }
 
 }  // namespace
@@ -280,11 +279,9 @@ void StoreLift(sql::Connection& conn, LiftJob& job) {
       const char elevated = m.elevated ? 1 : 0;
       copy.Bytes(&elevated, 1);
       copy.Int32(static_cast<int32_t>(m.triangles.size()));
-      std::string kinds;
-      for (SurfaceKind k : m.kinds) kinds.push_back(static_cast<char>(k));
-      copy.Bytes(kinds.data(), kinds.size());
-      const std::string ewkb = MeshEwkb(m, origin, job.srid);
-      copy.Bytes(ewkb.data(), ewkb.size());
+      static_assert(sizeof(SurfaceKind) == 1);
+      copy.Bytes(m.kinds.data(), m.kinds.size());
+      WriteMeshEwkb(m, origin, job.srid, copy.BytesInPlace(MeshEwkbSize(m)));
       ++run.stored;
     }
     spdlog::debug("lift: meshes encoded and sent in {:.3f} s", Since(t2));

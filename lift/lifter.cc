@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "core/labels.h"
+#include "core/parallel.h"
 #include "lift/triangulate.h"
 
 namespace geolift::lift {
@@ -1267,37 +1268,66 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     return true;
   };
 
-  for (Face& face : faces) {
-    const LiftFeature& f = features[face.feature];
-    FeatureMesh& mesh = mesh_for(face.feature);
-    MeshBuilder b(mesh);
-    // The face's 2D points: its ring vertices, then interior points.
+  // The face's 2D points: its ring vertices, then interior points.
+  struct FacePoints {
     std::vector<Eigen::Vector2d> pts;
     std::vector<std::vector<int>> rings;
     std::vector<int> ring_vertex;  // partition id per local point (ring points only)
+    std::vector<int> interior;
+  };
+  auto face_points = [&](const Face& face) {
+    FacePoints fp;
     for (const auto& ring : face.rings) {
-      rings.emplace_back();
+      fp.rings.emplace_back();
       for (int v : ring) {
-        rings.back().push_back(static_cast<int>(pts.size()));
-        pts.push_back(partition.vertices[v]);
-        ring_vertex.push_back(v);
+        fp.rings.back().push_back(static_cast<int>(fp.pts.size()));
+        fp.pts.push_back(partition.vertices[v]);
+        fp.ring_vertex.push_back(v);
       }
     }
-    if (const auto& plan = stair_plans[&face - faces.data()]; plan && build_stairs(face, *plan, b))
-      continue;
-    std::vector<int> interior;
     for (const auto& t : face.tin_points) {
-      interior.push_back(static_cast<int>(pts.size()));
-      pts.push_back(t.head<2>());
+      fp.interior.push_back(static_cast<int>(fp.pts.size()));
+      fp.pts.push_back(t.head<2>());
     }
-    std::vector<std::array<int, 3>> tris;
+    return fp;
+  };
+  // The faces' triangulations (CGAL's, most of this step) are independent of each other: made on
+  // every core first, then assembled into the meshes in face order. Stairs triangulate with their
+  // cut lines below (and, when they keep to a surface, as the others).
+  struct FaceTriangles {
+    std::vector<std::array<int, 3>> triangles;
+    std::string error;
+  };
+  std::vector<FaceTriangles> face_triangles(faces.size());
+  auto triangulate = [](const FacePoints& fp, FaceTriangles& out) {
     try {
-      tris = TriangulatePolygon(pts, rings, interior);
+      out.triangles = TriangulatePolygon(fp.pts, fp.rings, fp.interior);
     } catch (const Error& e) {
-      report.problems.push_back(
-          fmt::format("feature {} ({} {}): {}", f.id, f.layer, f.source_id, e.what()));
+      out.error = e.what();
+    }
+  };
+  ParallelFor(faces.size(), [&](size_t fi) {
+    if (!stair_plans[fi]) triangulate(face_points(faces[fi]), face_triangles[fi]);
+  });
+  for (Face& face : faces) {
+    const size_t fi = static_cast<size_t>(&face - faces.data());
+    const LiftFeature& f = features[face.feature];
+    FeatureMesh& mesh = mesh_for(face.feature);
+    MeshBuilder b(mesh);
+    const FacePoints fp = face_points(face);
+    const std::vector<Eigen::Vector2d>& pts = fp.pts;
+    const std::vector<std::vector<int>>& rings = fp.rings;
+    const std::vector<int>& ring_vertex = fp.ring_vertex;
+    if (const auto& plan = stair_plans[fi]) {
+      if (build_stairs(face, *plan, b)) continue;
+      triangulate(fp, face_triangles[fi]);
+    }
+    if (!face_triangles[fi].error.empty()) {
+      report.problems.push_back(fmt::format("feature {} ({} {}): {}", f.id, f.layer, f.source_id,
+                                            face_triangles[fi].error));
       continue;
     }
+    const std::vector<std::array<int, 3>> tris = std::move(face_triangles[fi].triangles);
     const size_t n_ring = ring_vertex.size();
     auto height_of = [&](int local) {
       return local < static_cast<int>(n_ring) ? face.final_height.at(ring_vertex[local])

@@ -496,6 +496,12 @@ void BinaryCopyWriter::Bytes(const void* data, size_t size) {
   PutBE32(static_cast<uint32_t>(size));
   buffer_.append(static_cast<const char*>(data), size);
 }
+char* BinaryCopyWriter::BytesInPlace(size_t size) {
+  PutBE32(static_cast<uint32_t>(size));
+  const size_t at = buffer_.size();
+  buffer_.resize(at + size);
+  return buffer_.data() + at;
+}
 void BinaryCopyWriter::Jsonb(std::string_view json) {
   PutBE32(static_cast<uint32_t>(json.size() + 1));
   buffer_.push_back('\1');

@@ -154,6 +154,9 @@ class BinaryCopyWriter {
   void Float8(double v);
   void Text(std::string_view v);
   void Bytes(const void* data, size_t size);
+  // A field of `size` bytes that the caller writes in place (no copy of its own): where they go,
+  // valid until the next call on the writer.
+  char* BytesInPlace(size_t size);
   // jsonb's binary form: a version byte (1) then the JSON text.
   void Jsonb(std::string_view json);
   // A float8[] with one dimension.
