@@ -155,7 +155,10 @@ json_build() {  # json_build PREFIX FILE: the steps of a `build --json` report
   record "$1.triangles" "$(jq -r '.lift.triangles' "$2")"
 }
 delft_steps() {  # delft_steps PREFIX
-  step "$1.version" G --version  # process start alone (not part of the job)
+  # Process start alone (not part of the job): geolift-full, which init, ingest and build run in
+  # (through the front), and the front geolift alone, which lift and export run in.
+  step "$1.version" G --version
+  step "$1.front" G lift --help
   step "$1.init" G init --crs EPSG:28992
   step "$1.gis" G ingest gis "${bgt[@]}"
   step "$1.las1" G ingest sfm "$las1" --name ahn3_1 --crs EPSG:7415
@@ -431,7 +434,8 @@ $(row '`geolift lift`' warm.lift)
 $(row '`geolift export cityjson`' warm.export)
 $(row '**total, server running**' warm.total)
 | CPU of the total, geolift + server (what the job needs without contention) | $(med warm.total.allcpu) s | | |
-$(row '(process start alone: `geolift --version`, once per command above)' warm.version)
+$(row '(process start alone: `geolift --version`, geolift-full through the front: init, ingest, build)' warm.version)
+$(row '(process start alone: `geolift lift --help`, the front only: lift, export)' warm.front)
 | lift phases (its --json): load / compute / store | $(med warm.lift.load) / $(med warm.lift.compute) / $(med warm.lift.store) s | | |
 | \`geolift db start\` (stopped server, existing cluster; it also makes the project database) | $(med cold.start) s | | |
 | total with the server start (same steps after it) | $(med cold.total_start) s | $(med cold.total.cpu) s | $(med cold.total.srv) s |
