@@ -204,6 +204,7 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
     for (size_t k : used) job.run.point_sources.push_back(clouds[k].name);
   }
   kept = {};
+  lift::BeginStore(conn, job);
   lift::ComputeLift(job);
   lift::StoreLift(conn, job);
   const lift::LiftRun& run = job.run;

@@ -194,109 +194,135 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
   return job;
 }
 
-const LiftedModel& ComputeLift(LiftJob& job) {
-  job.run.points = static_cast<int64_t>(job.input.points.xyz.size());
-  auto t1 = std::chrono::steady_clock::now();
-  job.model = LiftMeshes(job.input, job.request.rules, job.run.report, job.sheet_features);
-  job.checks =
-      std::async(std::launch::async, [&job] { return CheckModel(job.model, job.sheet_features); });
-  job.run.lift_s = Since(t1);
-  return job.model;
-}
-
-void StoreLift(sql::Connection& conn, LiftJob& job) {
-  const LiftedModel& model = job.model;
-  const LiftRequest& request = job.request;
-  const LiftInput& input = job.input;
-  const Eigen::Vector3d& origin = job.origin;
-  LiftRun& run = job.run;
-  // Store the selected meshes, replacing what they replace.
-  auto t2 = std::chrono::steady_clock::now();
-  std::set<int64_t> selected;
-  auto wanted = [&](const LiftFeature& f) {
-    const bool layer_ok =
-        request.layers.empty() ||
-        std::find(request.layers.begin(), request.layers.end(), f.layer) != request.layers.end();
-    const bool label_ok =
-        request.labels.empty() ||
-        std::find(request.labels.begin(), request.labels.end(), f.label) != request.labels.end();
-    return layer_ok && label_ok;
-  };
-  std::string ids = "{";
-  for (const LiftFeature& f : input.features) {
-    if (!wanted(f)) continue;
-    selected.insert(f.id);
-    ids += (ids.size() > 1 ? "," : "") + std::to_string(f.id);
-  }
-  ids += "}";
-  // Every mesh is replaced when every feature is selected: then the table is emptied by TRUNCATE,
-  // which gives it new files, so that the COPY below writes no WAL (wal_level = minimal) and
-  // freezes its rows. Its lock makes readers of meshes (a render) wait for the commit instead of
-  // reading the old model meanwhile; either way they never see a half-replaced model.
-  const bool all = request.layers.empty() && request.labels.empty();
-  if (all) {
-    run.replaced = conn.Exec("SELECT count(*) FROM meshes").Int(0, 0);
-    conn.Exec("TRUNCATE meshes");
-  } else {
-    run.replaced =
-        conn.Query("DELETE FROM meshes WHERE feature_id = ANY($1::bigint[])", ids).Affected();
-  }
-  const std::map<std::string, int> label_ids = [&] {
-    std::map<std::string, int> m;
+// The meshes' COPY into the table, begun before the lift so that each mesh goes to the server as
+// soon as it is final, and the server stores the first ones while the lift makes the rest.
+struct MeshStore {
+  MeshStore(sql::Connection& conn, LiftJob& job) : job(job) {
+    const LiftRequest& request = job.request;
+    LiftRun& run = job.run;
+    auto wanted = [&](const LiftFeature& f) {
+      const bool layer_ok =
+          request.layers.empty() ||
+          std::find(request.layers.begin(), request.layers.end(), f.layer) != request.layers.end();
+      const bool label_ok =
+          request.labels.empty() ||
+          std::find(request.labels.begin(), request.labels.end(), f.label) != request.labels.end();
+      return layer_ok && label_ok;
+    };
+    std::string ids = "{";
+    for (const LiftFeature& f : job.input.features) {
+      if (!wanted(f)) continue;
+      selected.insert(f.id);
+      ids += (ids.size() > 1 ? "," : "") + std::to_string(f.id);
+    }
+    ids += "}";
+    // Every mesh is replaced when every feature is selected: then the table is emptied by
+    // TRUNCATE, which gives it new files, so that the COPY below writes no WAL (wal_level =
+    // minimal) and freezes its rows. Its lock makes readers of meshes (a render) wait for the
+    // commit instead of reading the old model meanwhile; either way they never see a
+    // half-replaced model.
+    const bool all = request.layers.empty() && request.labels.empty();
+    if (all) {
+      run.replaced = conn.Exec("SELECT count(*) FROM meshes").Int(0, 0);
+      conn.Exec("TRUNCATE meshes");
+    } else {
+      run.replaced =
+          conn.Query("DELETE FROM meshes WHERE feature_id = ANY($1::bigint[])", ids).Affected();
+    }
     sql::Result r = conn.Exec("SELECT name, id FROM labels");
-    for (int i = 0; i < r.Rows(); ++i) m[std::string(r.Text(i, 0))] = static_cast<int>(r.Int(i, 1));
-    return m;
-  }();
-  {
-    sql::BinaryCopyWriter copy(
+    for (int i = 0; i < r.Rows(); ++i)
+      label_ids[std::string(r.Text(i, 0))] = static_cast<int>(r.Int(i, 1));
+    copy = std::make_unique<sql::BinaryCopyWriter>(
         conn,
         "COPY meshes (feature_id, label_id, rule, height_source, height_points, roof_height_m, "
         "base_height_m, solid, elevated, triangle_count, triangle_kinds, geom) FROM STDIN (FORMAT "
         "binary" +
             std::string(all ? ", FREEZE)" : ")"),
         /*background_send=*/true);
-    for (const FeatureMesh& m : model.meshes) {
-      if (!selected.count(m.feature_id) || m.triangles.empty()) continue;
-      copy.BeginRow(12);
-      copy.Int64(m.feature_id);
-      copy.Int16(static_cast<int16_t>(label_ids.at(m.label)));
-      copy.Text(m.rule);
-      copy.Text(m.height_source);
-      if (m.height_points)
-        copy.Int32(static_cast<int32_t>(*m.height_points));
-      else
-        copy.Null();
-      if (m.roof_height_m)
-        copy.Float8(*m.roof_height_m + origin.z());
-      else
-        copy.Null();
-      if (m.base_height_m)
-        copy.Float8(*m.base_height_m + origin.z());
-      else
-        copy.Null();
-      const char solid = m.solid ? 1 : 0;
-      copy.Bytes(&solid, 1);
-      const char elevated = m.elevated ? 1 : 0;
-      copy.Bytes(&elevated, 1);
-      copy.Int32(static_cast<int32_t>(m.triangles.size()));
-      static_assert(sizeof(SurfaceKind) == 1);
-      copy.Bytes(m.kinds.data(), m.kinds.size());
-      WriteMeshEwkb(m, origin, job.srid, copy.BytesInPlace(MeshEwkbSize(m)));
-      ++run.stored;
-    }
-    spdlog::debug("lift: meshes encoded and sent in {:.3f} s", Since(t2));
-    copy.Finish();
-    spdlog::debug("lift: meshes stored in {:.3f} s", Since(t2));
   }
+
+  void Add(const FeatureMesh& m) {
+    if (!selected.count(m.feature_id) || m.triangles.empty()) return;
+    const double z0 = job.origin.z();
+    copy->BeginRow(12);
+    copy->Int64(m.feature_id);
+    copy->Int16(static_cast<int16_t>(label_ids.at(m.label)));
+    copy->Text(m.rule);
+    copy->Text(m.height_source);
+    if (m.height_points)
+      copy->Int32(static_cast<int32_t>(*m.height_points));
+    else
+      copy->Null();
+    if (m.roof_height_m)
+      copy->Float8(*m.roof_height_m + z0);
+    else
+      copy->Null();
+    if (m.base_height_m)
+      copy->Float8(*m.base_height_m + z0);
+    else
+      copy->Null();
+    const char solid = m.solid ? 1 : 0;
+    copy->Bytes(&solid, 1);
+    const char elevated = m.elevated ? 1 : 0;
+    copy->Bytes(&elevated, 1);
+    copy->Int32(static_cast<int32_t>(m.triangles.size()));
+    static_assert(sizeof(SurfaceKind) == 1);
+    copy->Bytes(m.kinds.data(), m.kinds.size());
+    WriteMeshEwkb(m, job.origin, job.srid, copy->BytesInPlace(MeshEwkbSize(m)));
+    ++job.run.stored;
+  }
+
+  LiftJob& job;
+  std::set<int64_t> selected;
+  std::map<std::string, int> label_ids;
+  std::unique_ptr<sql::BinaryCopyWriter> copy;
+  bool streamed = false;  // the lift sent its meshes as it made them
+};
+
+const LiftedModel& ComputeLift(LiftJob& job) {
+  job.run.points = static_cast<int64_t>(job.input.points.xyz.size());
+  auto t1 = std::chrono::steady_clock::now();
+  MeshSink sink;
+  if (job.store) {
+    job.store->streamed = true;
+    sink = [store = job.store.get()](const FeatureMesh& m) { store->Add(m); };
+  }
+  job.model = LiftMeshes(job.input, job.request.rules, job.run.report, job.sheet_features, sink);
+  job.checks =
+      std::async(std::launch::async, [&job] { return CheckModel(job.model, job.sheet_features); });
+  job.run.lift_s = Since(t1);
+  return job.model;
+}
+
+void BeginStore(sql::Connection& conn, LiftJob& job) {
+  auto t0 = std::chrono::steady_clock::now();
+  job.store = std::make_shared<MeshStore>(conn, job);
+  job.run.store_s += Since(t0);
+}
+
+void StoreLift(sql::Connection& conn, LiftJob& job) {
+  const LiftRequest& request = job.request;
+  LiftRun& run = job.run;
+  auto t2 = std::chrono::steady_clock::now();
+  if (!job.store) job.store = std::make_shared<MeshStore>(conn, job);
+  MeshStore& store = *job.store;
+  if (!store.streamed) {
+    for (const FeatureMesh& m : job.model.meshes) store.Add(m);
+  }
+  spdlog::debug("lift: meshes encoded and sent in {:.3f} s", Since(t2));
+  store.copy->Finish();
+  spdlog::debug("lift: meshes stored in {:.3f} s", Since(t2));
+  job.store.reset();
   // The checks ran meanwhile; whatever of them is left is the store's time too.
   if (job.checks.valid()) AddChecks(job.checks.get(), run.report);
   conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)",
              request.rules.source, request.rules_yaml, LiftReportJson(run.report).dump());
-  run.store_s = Since(t2);
+  run.store_s += Since(t2);
 }
 
 LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
   LiftJob job = LoadLiftJob(conn, request);
+  BeginStore(conn, job);
   ComputeLift(job);
   StoreLift(conn, job);
   return job.run;

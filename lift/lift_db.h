@@ -3,6 +3,7 @@
 #pragma once
 
 #include <future>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -36,7 +37,8 @@ struct LiftRun {
 LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request);
 
 // The steps of LiftProject, for callers that have the points already (geolift build keeps them
-// from its ingest). Only LoadLiftJob and StoreLift use the connection.
+// from its ingest). Only LoadLiftJob, BeginStore and StoreLift use the connection.
+struct MeshStore;
 struct LiftJob {
   LiftRequest request;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // the project's local frame
@@ -45,6 +47,7 @@ struct LiftJob {
   LiftRun run;
   LiftedModel model;                    // ComputeLift's
   std::vector<int64_t> sheet_features;  // for its checks
+  std::shared_ptr<MeshStore> store;     // BeginStore's COPY (aborted if never finished)
   std::future<LiftReport> checks;       // CheckModel of the model, running (after `model`: it
                                         // is destroyed first, and waits for the checks)
 };
@@ -52,10 +55,15 @@ struct LiftJob {
 // input.points, in the local frame and in the order LiftProject would read them, and
 // run.point_sources).
 LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load_points = true);
+// Replaces the meshes that the job's selection replaces and begins the COPY of the new ones, so
+// that ComputeLift sends each mesh as soon as it is final (the server stores the first ones while
+// the lift makes the rest). Optional; the connection stays in the COPY until StoreLift.
+void BeginStore(sql::Connection& conn, LiftJob& job);
 // Lifts the job's input into job.model and starts its checks on a thread of their own (they only
 // read the model), so that they run while StoreLift stores it.
 const LiftedModel& ComputeLift(LiftJob& job);
-// Stores job.model, then adds the checks to job.run.report and records the run (lift_runs).
+// Stores job.model (what BeginStore's COPY has not had yet), then adds the checks to
+// job.run.report and records the run (lift_runs).
 void StoreLift(sql::Connection& conn, LiftJob& job);
 
 // The reconstructions whose points the lift reads, in the order it reads them: those in map

@@ -711,7 +711,7 @@ void AddChecks(const LiftReport& checks, LiftReport& report) {
 }
 
 LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& report,
-                       std::vector<int64_t>& sheet_features) {
+                       std::vector<int64_t>& sheet_features, const MeshSink& sink) {
   auto section_start = std::chrono::steady_clock::now();
   auto section = [&section_start](const char* what) {
     const auto now = std::chrono::steady_clock::now();
@@ -1309,7 +1309,19 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
   ParallelFor(faces.size(), [&](size_t fi) {
     if (!stair_plans[fi]) triangulate(face_points(faces[fi]), face_triangles[fi]);
   });
-  for (Face& face : faces) {
+  // A building's mesh is final after its feature's last face (walls go to ground meshes only):
+  // the sink has it then; every other mesh after the walls.
+  std::vector<size_t> last_face(features.size(), 0);
+  for (size_t fi = 0; fi < faces.size(); ++fi) last_face[faces[fi].feature] = fi;
+  std::vector<char> sunk;  // per mesh
+  auto is_sunk = [&](int m) { return static_cast<size_t>(m) < sunk.size() && sunk[m]; };
+  auto sink_mesh = [&](int m) {
+    if (!sink || is_sunk(m)) return;
+    if (sunk.size() <= static_cast<size_t>(m)) sunk.resize(m + 1, 0);
+    sunk[m] = 1;
+    sink(model.meshes[m]);
+  };
+  auto assemble = [&](Face& face) {
     const size_t fi = static_cast<size_t>(&face - faces.data());
     const LiftFeature& f = features[face.feature];
     FeatureMesh& mesh = mesh_for(face.feature);
@@ -1319,13 +1331,13 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     const std::vector<std::vector<int>>& rings = fp.rings;
     const std::vector<int>& ring_vertex = fp.ring_vertex;
     if (const auto& plan = stair_plans[fi]) {
-      if (build_stairs(face, *plan, b)) continue;
+      if (build_stairs(face, *plan, b)) return;
       triangulate(fp, face_triangles[fi]);
     }
     if (!face_triangles[fi].error.empty()) {
       report.problems.push_back(fmt::format("feature {} ({} {}): {}", f.id, f.layer, f.source_id,
                                             face_triangles[fi].error));
-      continue;
+      return;
     }
     const std::vector<std::array<int, 3>> tris = std::move(face_triangles[fi].triangles);
     const size_t n_ring = ring_vertex.size();
@@ -1357,6 +1369,12 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
         ids[i] = b.Vertex({pts[i].x(), pts[i].y(), height_of(static_cast<int>(i))});
       for (const auto& t : tris) b.Triangle(ids[t[0]], ids[t[1]], ids[t[2]], SurfaceKind::kGround);
     }
+  };
+  for (Face& face : faces) {
+    assemble(face);
+    const size_t fi = static_cast<size_t>(&face - faces.data());
+    if (face.building && last_face[face.feature] == fi && mesh_of[face.feature] >= 0)
+      sink_mesh(mesh_of[face.feature]);
   }
 
   // Walls closing the jumps between stitched neighbours, in the ground face's mesh (the higher of
@@ -1401,6 +1419,8 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
       owner = (h1u + h1v >= h2u + h2v) ? 0 : 1;
     }
     FeatureMesh& mesh = mesh_for(faces[uses[owner].face].feature);
+    if (is_sunk(mesh_of[faces[uses[owner].face].feature]))
+      Fail("internal: feature {} got a wall after its mesh was final", mesh.feature_id);
     MeshBuilder b(mesh);
     const size_t before = mesh.triangles.size();
     // Face 1 lies left of u -> v (its rings are oriented), face 2 right of it.
@@ -1415,6 +1435,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     report.walls += static_cast<int64_t>(mesh.triangles.size() - before);
   }
 
+  for (size_t m = 0; m < model.meshes.size(); ++m) sink_mesh(static_cast<int>(m));
   section("meshes");
   sheet_features.clear();
   for (const Face& face : faces) {

@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -74,8 +75,11 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
 // The lift without the checks of its result: the meshes, and in `report` everything but
 // triangles, buildings, closed_solids, open_solids and crack_edges. `sheet_features` gets the ids
 // of the features stitched into the ground sheet (for CheckModel).
+// `sink`, when given, receives each mesh once, as soon as no later step changes it (a building's
+// after its last face, the others after the walls), while the lift goes on.
+using MeshSink = std::function<void(const FeatureMesh&)>;
 LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& report,
-                       std::vector<int64_t>& sheet_features);
+                       std::vector<int64_t>& sheet_features, const MeshSink& sink = {});
 
 // The checks of a lifted model, as a report of its own (triangles, buildings, closed_solids,
 // open_solids, crack_edges, and a problem per open solid): every building's solid closed and

@@ -219,6 +219,48 @@ TEST(Lifter, SmallJumpsAreStitchedLargeOnesGetWalls) {
   }
 }
 
+// The sink (which streams meshes into the database while the lift goes on) gets every mesh once,
+// already as the lift returns it: a building's mesh (two parts here) after its last face, a ground
+// mesh only once the walls closing its jumps are in it; and the lift is the same with or without.
+TEST(Lifter, TheSinkGetsEveryMeshOnceWhenItIsFinal) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "pavement", {Rect(0, 0, 10, 10)}, {{"z", 0.0}}));
+  in.features.push_back(Feature(2, "plants", {Rect(10, 0, 20, 10)}, {{"z", 2.0}}));
+  in.features.push_back(
+      Feature(3, "building", {Rect(2, 2, 4, 4), Rect(6, 2, 8, 4)}, {{"height", 5.0}}));
+  in.features[2].height_m = 5.0;
+  in.features.push_back(Feature(4, "building", {Rect(12, 2, 14, 4)}));
+  in.features[3].height_m = 7.0;
+  std::vector<std::pair<int64_t, FeatureMesh>> got;
+  LiftReport report;
+  std::vector<int64_t> sheet;
+  const LiftedModel model = LiftMeshes(in, SimpleRules(), report, sheet, [&](const FeatureMesh& m) {
+    got.emplace_back(m.feature_id, m);
+  });
+  ASSERT_EQ(got.size(), model.meshes.size());
+  ASSERT_EQ(model.meshes.size(), 4u);
+  std::map<int64_t, int> times;
+  for (const auto& [id, m] : got) ++times[id];
+  for (const FeatureMesh& final_mesh : model.meshes) {
+    EXPECT_EQ(times[final_mesh.feature_id], 1) << final_mesh.feature_id;
+    for (const auto& [id, m] : got) {
+      if (id != final_mesh.feature_id) continue;
+      EXPECT_EQ(m.triangles, final_mesh.triangles) << "feature " << id << " changed after the sink";
+      EXPECT_EQ(m.vertices, final_mesh.vertices) << id;
+      EXPECT_EQ(m.kinds, final_mesh.kinds) << id;
+    }
+  }
+  EXPECT_GT(report.walls, 0) << "the 2 m jump gets walls, in the higher ground mesh";
+  // The buildings come first, as their faces are done; the ground after the walls.
+  EXPECT_EQ(got[0].first, 3);
+  EXPECT_EQ(got[1].first, 4);
+  LiftReport plain_report;
+  const LiftedModel plain = Lift(in, SimpleRules(), plain_report);
+  ASSERT_EQ(plain.meshes.size(), model.meshes.size());
+  for (size_t i = 0; i < plain.meshes.size(); ++i)
+    EXPECT_EQ(plain.meshes[i].triangles, model.meshes[i].triangles) << i;
+}
+
 TEST(Lifter, TJunctionsAreSplitSoNeighboursMeetEdgeToEdge) {
   LiftInput in;
   in.features.push_back(Feature(1, "pavement", {Rect(0, 0, 10, 10)}, {{"z", 1.0}}));
