@@ -30,6 +30,24 @@ std::string ResolveDatabaseUrl(const DatabaseOptions& options) {
 
 Connection OpenDatabase(const DatabaseOptions& options) {
   const std::optional<std::filesystem::path> home = EmbeddedHome(options);
+  if (home) {
+    // The usual case, a running embedded server with its project database: connect straight
+    // away (making sure of the server first costs a connection of its own, 0.02 s of every
+    // command). Anything else takes the way below, which says what is wrong or mends it.
+    const EmbeddedCluster cluster(*home);
+    std::error_code ec;
+    if (std::filesystem::exists(cluster.socket_file(), ec)) {
+      std::optional<Connection> direct;
+      try {
+        direct.emplace(Connection::Open(cluster.Url()));
+      } catch (const Error&) {
+      }
+      if (direct) {
+        Migrate(*direct);
+        return std::move(*direct);
+      }
+    }
+  }
   const std::string url = ResolveDatabaseUrl(options);
   Connection conn = [&] {
     try {

@@ -234,6 +234,10 @@ std::string EmbeddedCluster::Url(bool tcp) const {
                      PercentEncode(socket_dir().string()), port);
 }
 
+fs::path EmbeddedCluster::socket_file() const {
+  return socket_dir() / fmt::format(".s.PGSQL.{}", ConfiguredPort());
+}
+
 bool EmbeddedCluster::Ping() const {
   const std::string conninfo =
       fmt::format("postgresql://{}@/postgres?host={}&port={}&connect_timeout=5", kRole,

@@ -53,6 +53,8 @@ class EmbeddedCluster {
   const std::filesystem::path& home() const { return home_; }
   std::filesystem::path data_dir() const { return home_ / "pgdata"; }
   std::filesystem::path socket_dir() const { return home_ / "run"; }
+  // The server's socket, there while it runs (or after it crashed).
+  std::filesystem::path socket_file() const;
   std::filesystem::path log_file() const { return home_ / "log" / "postgres.log"; }
 
  private:

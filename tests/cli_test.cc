@@ -331,6 +331,25 @@ TEST(Cli, EmbeddedClusterLifecycle) {
       RunProcess({"/usr/bin/psql", u, "-XAtc", "SELECT max(version) FROM schema_version"});
   EXPECT_EQ(version.output, std::to_string(sql::LatestSchemaVersion()) + "\n") << version.output;
 
+  // A server killed outright leaves its socket and pid file behind: commands connect straight to
+  // the socket, and when that is refused they start the server again.
+  {
+    std::ifstream pid_file(home / "pgdata" / "postmaster.pid");
+    pid_t postmaster = 0;
+    pid_file >> postmaster;
+    ASSERT_GT(postmaster, 0);
+    ASSERT_EQ(kill(postmaster, SIGKILL), 0);
+    for (int i = 0; i < 100 && kill(postmaster, 0) == 0; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    ASSERT_NE(kill(postmaster, 0), 0) << "the killed server is gone";
+    EXPECT_TRUE(fs::exists(home / "run" / ".s.PGSQL.5432")) << "its socket file stays behind";
+    const CliResult revived = RunGeolift(unused, {"info", "--json"}, env);
+    ASSERT_EQ(revived.exit_code, 0) << revived.err;
+    EXPECT_TRUE(
+        nlohmann::json::parse(RunGeolift(unused, {"db", "status", "--json"}, env).out)["running"]
+            .get<bool>());
+  }
+
   // TCP only when asked: restart on a free port with --tcp; the password URL works from psql.
   ASSERT_EQ(RunGeolift(unused, {"db", "stop"}, env).exit_code, 0);
   const int port = FreePort();
