@@ -651,6 +651,32 @@ double SurfaceAt(const Face& face, const Eigen::Vector2d& p) {
 // Interior points for a terrain-following surface: the median point of each 2 m cell inside the
 // polygon, inserted round by round where the surface so far departs from it by more than the
 // tolerance (the worst per triangle each round).
+// A face's rings as local points for triangulation: the ring vertices (partition ids in
+// `ring_vertex`), then `extra` points (interior ones) after them.
+struct FacePoints {
+  std::vector<Eigen::Vector2d> pts;
+  std::vector<std::vector<int>> rings;  // local indices
+  std::vector<int> ring_vertex;         // partition id per ring point
+  std::vector<int> interior;            // local indices of the extra points
+};
+FacePoints FlattenFace(const Face& face, const Partition& partition,
+                       const std::vector<Eigen::Vector3d>& extra = {}) {
+  FacePoints fp;
+  for (const auto& ring : face.rings) {
+    fp.rings.emplace_back();
+    for (int v : ring) {
+      fp.rings.back().push_back(static_cast<int>(fp.pts.size()));
+      fp.pts.push_back(partition.vertices[v]);
+      fp.ring_vertex.push_back(v);
+    }
+  }
+  for (const auto& t : extra) {
+    fp.interior.push_back(static_cast<int>(fp.pts.size()));
+    fp.pts.push_back(t.head<2>());
+  }
+  return fp;
+}
+
 std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partition,
                                        const PointGrid& grid, const HeightSource& source,
                                        const Rule& rule) {
@@ -674,19 +700,11 @@ std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partit
     if (DistanceToRings(face.original, median.head<2>()) > 0.1) candidates.push_back(median);
   }
   // The boundary with its (pre-stitch) heights.
-  std::vector<Eigen::Vector2d> pts;
+  const FacePoints boundary = FlattenFace(face, partition);
   std::vector<double> z;
-  std::vector<std::vector<int>> rings;
-  for (const auto& ring : face.rings) {
-    rings.emplace_back();
-    for (int v : ring) {
-      rings.back().push_back(static_cast<int>(pts.size()));
-      pts.push_back(partition.vertices[v]);
-      z.push_back(face.height.at(v));
-    }
-  }
-  const std::vector<int> chosen =
-      RefineTin(pts, z, rings, candidates, rule.tin_tolerance_m, rule.max_tin_points);
+  for (int v : boundary.ring_vertex) z.push_back(face.height.at(v));
+  const std::vector<int> chosen = RefineTin(boundary.pts, z, boundary.rings, candidates,
+                                            rule.tin_tolerance_m, rule.max_tin_points);
   std::vector<Eigen::Vector3d> out;
   for (int c : chosen) out.push_back(candidates[c]);
   return out;
@@ -1184,23 +1202,19 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     const int n = plan.n;
     auto tread = [&](int k) { return plan.Tread(k); };
     auto band_of = [&](double s) { return plan.BandOf(s); };
-    std::vector<Eigen::Vector2d> pts;
+    const FacePoints outline = FlattenFace(face, partition);
+    const std::vector<Eigen::Vector2d>& pts = outline.pts;
+    const std::vector<std::vector<int>>& rings = outline.rings;
     std::vector<double> line_z;
     std::vector<int> cut_of;
-    std::vector<std::vector<int>> rings;
-    for (const auto& ring : face.rings) {
-      rings.emplace_back();
-      for (int v : ring) {
-        rings.back().push_back(static_cast<int>(pts.size()));
-        pts.push_back(partition.vertices[v]);
-        line_z.push_back(face.final_height.at(v));
-        int cut = -1;
-        const double s = d.dot(partition.vertices[v]);
-        for (int k = 1; k < n; ++k) {
-          if (std::abs(s - plan.Cut(k)) < 1e-7) cut = k;
-        }
-        cut_of.push_back(cut);
+    for (size_t i = 0; i < pts.size(); ++i) {
+      line_z.push_back(face.final_height.at(outline.ring_vertex[i]));
+      int cut = -1;
+      const double s = d.dot(pts[i]);
+      for (int k = 1; k < n; ++k) {
+        if (std::abs(s - plan.Cut(k)) < 1e-7) cut = k;
       }
+      cut_of.push_back(cut);
     }
     // Inner constraints: along each cut, the crossings in order, paired inside-outside.
     const Eigen::Vector2d across(-d.y(), d.x());
@@ -1268,28 +1282,9 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     return true;
   };
 
-  // The face's 2D points: its ring vertices, then interior points.
-  struct FacePoints {
-    std::vector<Eigen::Vector2d> pts;
-    std::vector<std::vector<int>> rings;
-    std::vector<int> ring_vertex;  // partition id per local point (ring points only)
-    std::vector<int> interior;
-  };
+  // The face's 2D points: its ring vertices, then its TIN's interior points.
   auto face_points = [&](const Face& face) {
-    FacePoints fp;
-    for (const auto& ring : face.rings) {
-      fp.rings.emplace_back();
-      for (int v : ring) {
-        fp.rings.back().push_back(static_cast<int>(fp.pts.size()));
-        fp.pts.push_back(partition.vertices[v]);
-        fp.ring_vertex.push_back(v);
-      }
-    }
-    for (const auto& t : face.tin_points) {
-      fp.interior.push_back(static_cast<int>(fp.pts.size()));
-      fp.pts.push_back(t.head<2>());
-    }
-    return fp;
+    return FlattenFace(face, partition, face.tin_points);
   };
   // The faces' triangulations (CGAL's, most of this step) are independent of each other: made on
   // every core first, then assembled into the meshes in face order. Stairs triangulate with their
