@@ -814,19 +814,44 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
   for (const Face& face : faces) {
     for (const Ring& r : face.original) all_rings[face.feature].push_back(r);
   }
+  // The sources' heights (the points inside each footprint: most of this step) are independent
+  // per feature: evaluated on every core first, then applied in feature order.
+  auto override_of = [&](const LiftFeature& f) -> const LiftOverride* {
+    auto it = input.overrides.find(f.id);
+    return it == input.overrides.end() ? nullptr : &it->second;
+  };
+  struct Evaluated {
+    std::optional<Height> base, roof, height;
+  };
+  std::vector<Evaluated> evaluated(features.size());
+  ParallelFor(
+      features.size(),
+      [&](size_t i) {
+        const Rule* rule = rule_of[i];
+        if (!rule) return;
+        const LiftFeature& f = features[i];
+        const LiftOverride* ov = override_of(f);
+        Evaluated& e = evaluated[i];
+        if (rule->kind == LiftKind::kBuilding) {
+          if (!(ov && ov->base_m)) e.base = Evaluate(rule->base, f, all_rings[i], grid);
+          if (!(ov && ov->height_m)) e.roof = Evaluate(rule->roof, f, all_rings[i], grid);
+        } else if (!(ov && ov->height_m)) {
+          e.height = Evaluate(rule->height, f, all_rings[i], grid);
+        }
+      },
+      0, 4);
   for (size_t i = 0; i < features.size(); ++i) {
     const Rule* rule = rule_of[i];
     if (!rule) continue;
     const LiftFeature& f = features[i];
-    const LiftOverride* ov = nullptr;
-    if (auto it = input.overrides.find(f.id); it != input.overrides.end()) ov = &it->second;
+    const LiftOverride* ov = override_of(f);
     FeatureHeights& h = fh[i];
     if (rule->kind == LiftKind::kBuilding) {
       h.terrain_base = !(ov && ov->base_m) && !rule->base.empty() &&
                        rule->base.front().kind == HeightSource::Kind::kTerrain;
       if (ov && ov->base_m) {
         h.base_m = *ov->base_m;
-      } else if (auto b = Evaluate(rule->base, f, all_rings[i], grid); b && !b->relative) {
+      } else if (const auto& b = evaluated[i].base; b && !b->relative) {
         h.base_m = b->value_m;
       } else if (b) {
         h.base_m = rules.terrain_default_m + b->value_m;
@@ -837,7 +862,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
         h.roof_m = h.base_m + *ov->height_m;
         h.relative_height_m = *ov->height_m;
         h.source = "override";
-      } else if (auto r = Evaluate(rule->roof, f, all_rings[i], grid)) {
+      } else if (const auto& r = evaluated[i].roof) {
         h.roof_m = r->relative ? h.base_m + r->value_m : r->value_m;
         if (r->relative) h.relative_height_m = r->value_m;
         h.source = r->source;
@@ -856,7 +881,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
       if (ov && ov->height_m) {
         h.base_m = *ov->height_m;
         h.source = "override";
-      } else if (auto g = Evaluate(rule->height, f, all_rings[i], grid)) {
+      } else if (const auto& g = evaluated[i].height) {
         h.base_m = g->relative && g->source != "default" ? rules.terrain_default_m + g->value_m
                                                          : g->value_m;
         h.source = g->source;
@@ -868,44 +893,50 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     }
     ++report.height_sources[h.source];
   }
-  for (Face& face : faces) {
-    const FeatureHeights& h = fh[face.feature];
-    face.flat_m = h.base_m;
-    face.terrain_base = h.terrain_base;
-    const Rule& rule = *face.rule;
-    const bool overridden = input.overrides.count(features[face.feature].id) &&
-                            input.overrides.at(features[face.feature].id).height_m;
-    const HeightSource* ps = FirstPointsSource(face.building ? rule.base : rule.height);
-    const bool follows_points = !face.building && !overridden && ps && h.points;
-    if (follows_points &&
-        (rule.surface == SurfaceMode::kTilted || rule.kind == LiftKind::kStairs)) {
-      std::vector<int> idx;
-      HeightsIn(grid, face.original, *ps, &idx);
-      face.plane = RobustPlane(grid.cloud(), idx, 0.15);
-    }
-    for (const auto& ring : face.rings) {
-      for (int v : ring) {
-        double z = face.building ? h.base_m : SurfaceAt(face, partition.vertices[v]);
+  // Each face's vertex heights (planes, points near each vertex, TIN points) read the points and
+  // write only the face: on every core too.
+  ParallelFor(
+      faces.size(),
+      [&](size_t fi) {
+        Face& face = faces[fi];
+        const FeatureHeights& h = fh[face.feature];
+        face.flat_m = h.base_m;
+        face.terrain_base = h.terrain_base;
+        const Rule& rule = *face.rule;
+        const bool overridden = input.overrides.count(features[face.feature].id) &&
+                                input.overrides.at(features[face.feature].id).height_m;
+        const HeightSource* ps = FirstPointsSource(face.building ? rule.base : rule.height);
+        const bool follows_points = !face.building && !overridden && ps && h.points;
         if (follows_points &&
-            (rule.surface == SurfaceMode::kVertices || rule.surface == SurfaceMode::kTin)) {
-          const Eigen::Vector2d p = partition.vertices[v];
-          const double r = rule.vertex_radius_m;
-          std::vector<double> near;
-          grid.ForEachInBox(p.x() - r, p.y() - r, p.x() + r, p.y() + r, [&](int k) {
-            if (PointPasses(*ps, grid.cloud().classification[k]) &&
-                (grid.cloud().xyz[k].head<2>() - p).norm() <= r) {
-              near.push_back(grid.cloud().xyz[k].z());
-            }
-          });
-          if (static_cast<int>(near.size()) >= std::max(3, ps->min_points))
-            z = Percentile(std::move(near), ps->percentile);
+            (rule.surface == SurfaceMode::kTilted || rule.kind == LiftKind::kStairs)) {
+          std::vector<int> idx;
+          HeightsIn(grid, face.original, *ps, &idx);
+          face.plane = RobustPlane(grid.cloud(), idx, 0.15);
         }
-        face.height[v] = z;
-      }
-    }
-    if (follows_points && rule.surface == SurfaceMode::kTin)
-      face.tin_points = TinPoints(face, partition, grid, *ps, rule);
-  }
+        for (const auto& ring : face.rings) {
+          for (int v : ring) {
+            double z = face.building ? h.base_m : SurfaceAt(face, partition.vertices[v]);
+            if (follows_points &&
+                (rule.surface == SurfaceMode::kVertices || rule.surface == SurfaceMode::kTin)) {
+              const Eigen::Vector2d p = partition.vertices[v];
+              const double r = rule.vertex_radius_m;
+              std::vector<double> near;
+              grid.ForEachInBox(p.x() - r, p.y() - r, p.x() + r, p.y() + r, [&](int k) {
+                if (PointPasses(*ps, grid.cloud().classification[k]) &&
+                    (grid.cloud().xyz[k].head<2>() - p).norm() <= r) {
+                  near.push_back(grid.cloud().xyz[k].z());
+                }
+              });
+              if (static_cast<int>(near.size()) >= std::max(3, ps->min_points))
+                z = Percentile(std::move(near), ps->percentile);
+            }
+            face.height[v] = z;
+          }
+        }
+        if (follows_points && rule.surface == SurfaceMode::kTin)
+          face.tin_points = TinPoints(face, partition, grid, *ps, rule);
+      },
+      0, 4);
 
   section("heights");
   // 4. Stitching: at every shared vertex, the heights of the stitched faces that differ by less
