@@ -33,7 +33,7 @@ struct LiftRun {
 
 // Lifts the project's features (all of them, so that neighbours stitch the same way whatever is
 // selected) and stores the meshes of the selected ones, replacing their earlier meshes:
-// LoadLiftJob, ComputeLift and StoreLift in a row.
+// LoadLiftJob, BeginStore, ComputeLift and StoreLift in a row.
 LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request);
 
 // The steps of LiftProject, for callers that have the points already (geolift build keeps them

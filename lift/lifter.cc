@@ -648,9 +648,6 @@ double SurfaceAt(const Face& face, const Eigen::Vector2d& p) {
   return face.flat_m;
 }
 
-// Interior points for a terrain-following surface: the median point of each 2 m cell inside the
-// polygon, inserted round by round where the surface so far departs from it by more than the
-// tolerance (the worst per triangle each round).
 // A face's rings as local points for triangulation: the ring vertices (partition ids in
 // `ring_vertex`), then `extra` points (interior ones) after them.
 struct FacePoints {
@@ -677,6 +674,9 @@ FacePoints FlattenFace(const Face& face, const Partition& partition,
   return fp;
 }
 
+// Interior points for a terrain-following surface: the median point of each 2 m cell inside the
+// polygon, inserted round by round where the surface so far departs from it by more than the
+// tolerance (the worst per triangle each round).
 std::vector<Eigen::Vector3d> TinPoints(const Face& face, const Partition& partition,
                                        const PointGrid& grid, const HeightSource& source,
                                        const Rule& rule) {
@@ -903,8 +903,8 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
         face.flat_m = h.base_m;
         face.terrain_base = h.terrain_base;
         const Rule& rule = *face.rule;
-        const bool overridden = input.overrides.count(features[face.feature].id) &&
-                                input.overrides.at(features[face.feature].id).height_m;
+        const LiftOverride* ov = override_of(features[face.feature]);
+        const bool overridden = ov && ov->height_m;
         const HeightSource* ps = FirstPointsSource(face.building ? rule.base : rule.height);
         const bool follows_points = !face.building && !overridden && ps && h.points;
         if (follows_points &&
@@ -1313,27 +1313,26 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     return true;
   };
 
-  // The face's 2D points: its ring vertices, then its TIN's interior points.
-  auto face_points = [&](const Face& face) {
-    return FlattenFace(face, partition, face.tin_points);
-  };
-  // The faces' triangulations (CGAL's, most of this step) are independent of each other: made on
-  // every core first, then assembled into the meshes in face order. Stairs triangulate with their
-  // cut lines below (and, when they keep to a surface, as the others).
+  // Each face's 2D points (its ring vertices, then its TIN's interior points) and their
+  // triangulation (CGAL's, most of this step) are independent of the other faces': made on every
+  // core first, then assembled into the meshes in face order. Stairs triangulate with their cut
+  // lines below (and, when they keep to a surface, as the others).
   struct FaceTriangles {
+    FacePoints points;
     std::vector<std::array<int, 3>> triangles;
     std::string error;
   };
   std::vector<FaceTriangles> face_triangles(faces.size());
-  auto triangulate = [](const FacePoints& fp, FaceTriangles& out) {
+  auto triangulate = [](FaceTriangles& out) {
     try {
-      out.triangles = TriangulatePolygon(fp.pts, fp.rings, fp.interior);
+      out.triangles = TriangulatePolygon(out.points.pts, out.points.rings, out.points.interior);
     } catch (const Error& e) {
       out.error = e.what();
     }
   };
   ParallelFor(faces.size(), [&](size_t fi) {
-    if (!stair_plans[fi]) triangulate(face_points(faces[fi]), face_triangles[fi]);
+    face_triangles[fi].points = FlattenFace(faces[fi], partition, faces[fi].tin_points);
+    if (!stair_plans[fi]) triangulate(face_triangles[fi]);
   });
   // A building's mesh is final after its feature's last face (walls go to ground meshes only):
   // the sink has it then; every other mesh after the walls.
@@ -1352,13 +1351,13 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     const LiftFeature& f = features[face.feature];
     FeatureMesh& mesh = mesh_for(face.feature);
     MeshBuilder b(mesh);
-    const FacePoints fp = face_points(face);
+    const FacePoints& fp = face_triangles[fi].points;
     const std::vector<Eigen::Vector2d>& pts = fp.pts;
     const std::vector<std::vector<int>>& rings = fp.rings;
     const std::vector<int>& ring_vertex = fp.ring_vertex;
     if (const auto& plan = stair_plans[fi]) {
       if (build_stairs(face, *plan, b)) return;
-      triangulate(fp, face_triangles[fi]);
+      triangulate(face_triangles[fi]);
     }
     if (!face_triangles[fi].error.empty()) {
       report.problems.push_back(fmt::format("feature {} ({} {}): {}", f.id, f.layer, f.source_id,

@@ -6,6 +6,41 @@
 #include "core/error.h"
 
 namespace geolift::sql {
+namespace {
+
+// Little-endian WKB read front to back; a read past the end is an error naming `what`.
+class WkbReader {
+ public:
+  WkbReader(const uint8_t* data, size_t size, std::string_view what)
+      : data_(data), size_(size), what_(what) {}
+  void Need(size_t bytes) const {
+    if (bytes > size_ - at_) Fail("database: {} is truncated", what_);
+  }
+  uint8_t U8() { return Get<uint8_t>(); }
+  uint32_t U32() { return Get<uint32_t>(); }
+  double F64() { return Get<double>(); }
+  const uint8_t* Here() const { return data_ + at_; }
+  void Skip(size_t bytes) {
+    Need(bytes);
+    at_ += bytes;
+  }
+
+ private:
+  template <typename T>
+  T Get() {
+    Need(sizeof(T));
+    T v;
+    std::memcpy(&v, data_ + at_, sizeof(T));
+    at_ += sizeof(T);
+    return v;
+  }
+  const uint8_t* data_;
+  size_t size_;
+  size_t at_ = 0;
+  std::string_view what_;
+};
+
+}  // namespace
 
 std::vector<uint8_t> BytesFromByteaText(std::string_view text) {
   if (text.size() < 2 || text[0] != '\\' || text[1] != 'x' || text.size() % 2 != 0)
@@ -21,39 +56,25 @@ std::vector<uint8_t> BytesFromByteaText(std::string_view text) {
 
 WkbMesh MeshFromWkb(const uint8_t* wkb, size_t size, const Eigen::Vector3d& origin,
                     bool merge_vertices, std::string_view what) {
-  size_t at = 0;
-  auto u32 = [&]() {
-    if (at + 4 > size) Fail("database: {} is truncated", what);
-    uint32_t v;
-    std::memcpy(&v, wkb + at, 4);
-    at += 4;
-    return v;
-  };
-  auto f64 = [&]() {
-    if (at + 8 > size) Fail("database: {} is truncated", what);
-    double v;
-    std::memcpy(&v, wkb + at, 8);
-    at += 8;
-    return v;
-  };
   if (size == 0 || wkb[0] != 1) Fail("database: {} is not little-endian WKB", what);
-  ++at;
-  const uint32_t type = u32();
+  WkbReader in(wkb, size, what);
+  in.Skip(1);
+  const uint32_t type = in.U32();
   if (type != 1015 && type != 1016)
     Fail("database: {} is not a PolyhedralSurface Z or TIN Z (WKB type {})", what, type);
-  const uint32_t n = u32();
+  const uint32_t n = in.U32();
   WkbMesh mesh;
   std::map<std::array<double, 3>, int> ids;
   std::vector<int> ring_ids;
   for (uint32_t p = 0; p < n; ++p) {
-    ++at;   // byte order
-    u32();  // polygon / triangle type
-    const uint32_t rings = u32();
+    in.Skip(1);  // byte order
+    in.U32();    // polygon / triangle type
+    const uint32_t rings = in.U32();
     ring_ids.clear();
     for (uint32_t r = 0; r < rings; ++r) {
-      const uint32_t points = u32();
+      const uint32_t points = in.U32();
       for (uint32_t k = 0; k < points; ++k) {
-        const double x = f64(), y = f64(), z = f64();
+        const double x = in.F64(), y = in.F64(), z = in.F64();
         if (r != 0 || k + 1 == points) continue;
         if (merge_vertices) {
           auto [it, fresh] =
@@ -75,25 +96,13 @@ WkbMesh MeshFromWkb(const uint8_t* wkb, size_t size, const Eigen::Vector3d& orig
 std::vector<std::vector<WkbRing>> PolygonsFromWkb(const uint8_t* wkb, size_t size,
                                                   const Eigen::Vector2d& origin_xy,
                                                   std::string_view what) {
-  size_t at = 0;
-  auto need = [&](size_t bytes) {
-    if (at + bytes > size) Fail("database: {} is truncated", what);
-  };
-  auto u32 = [&]() {
-    need(4);
-    uint32_t v;
-    std::memcpy(&v, wkb + at, 4);
-    at += 4;
-    return v;
-  };
+  WkbReader in(wkb, size, what);
   // The header of a geometry: its base type (1 point ... 6 multipolygon) and its dimension.
   auto header = [&](int& dims) {
-    need(1);
-    if (wkb[at] != 1) Fail("database: {} is not little-endian WKB", what);
-    ++at;
-    uint32_t type = u32();
+    if (in.U8() != 1) Fail("database: {} is not little-endian WKB", what);
+    uint32_t type = in.U32();
     bool z = false;
-    if (type & 0x20000000u) u32();  // EWKB SRID
+    if (type & 0x20000000u) in.U32();  // EWKB SRID
     if (type & 0x40000000u) Fail("database: {} has M values", what);
     if (type & 0x80000000u) z = true;
     type &= 0x0fffffffu;
@@ -104,21 +113,21 @@ std::vector<std::vector<WkbRing>> PolygonsFromWkb(const uint8_t* wkb, size_t siz
   };
   std::vector<std::vector<WkbRing>> polygons;
   auto polygon = [&](int dims) {
-    const uint32_t rings = u32();
+    const uint32_t rings = in.U32();
     std::vector<WkbRing>& out = polygons.emplace_back();
     out.reserve(rings);
     for (uint32_t r = 0; r < rings; ++r) {
-      const uint32_t points = u32();
+      const uint32_t points = in.U32();
       const size_t stride = 8 * static_cast<size_t>(dims);
-      if (points > (size - at) / stride) Fail("database: {} is truncated", what);
+      in.Need(points * stride);
       WkbRing& ring = out.emplace_back();
       if (points > 0) ring.reserve(points - 1);
       for (uint32_t k = 0; k + 1 < points; ++k) {  // the closing point repeats the first
         double xy[2];
-        std::memcpy(xy, wkb + at + k * stride, sizeof xy);
+        std::memcpy(xy, in.Here() + k * stride, sizeof xy);
         ring.emplace_back(xy[0] - origin_xy.x(), xy[1] - origin_xy.y());
       }
-      at += points * stride;
+      in.Skip(points * stride);
     }
   };
   int dims = 2;
@@ -126,7 +135,7 @@ std::vector<std::vector<WkbRing>> PolygonsFromWkb(const uint8_t* wkb, size_t siz
   if (type == 3) {
     polygon(dims);
   } else if (type == 6) {
-    const uint32_t n = u32();
+    const uint32_t n = in.U32();
     for (uint32_t p = 0; p < n; ++p) {
       int part_dims = 2;
       if (header(part_dims) != 3) Fail("database: {} has a part that is not a polygon", what);
