@@ -17,6 +17,7 @@
 
 #include "cli/context.h"
 #include "core/error.h"
+#include "core/heap.h"
 #include "core/log.h"
 #include "sql/database.h"
 
@@ -67,6 +68,7 @@ bool RunsHere(int argc, char** argv) {
 #endif
 
 int Main(int argc, char** argv) {
+  UseHugePageHeap();
 #ifdef GEOLIFT_FRONT
   if (!RunsHere(argc, argv)) ExecFull(argv);
 #endif

@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "core/error.h"
+#include "core/heap.h"
 #include "core/process.h"
 #include "sql/connection.h"
 #include "sql/migrate.h"
@@ -341,7 +342,10 @@ void EmbeddedCluster::Start(const ClusterStartOptions& options) {
   }
   const bool tcp = fs::exists(home_ / "tcp");
   const int port = ConfiguredPort();
-  const RunOptions run = AsServerUser(user, options.timeout_s + 10);
+  RunOptions run = AsServerUser(user, options.timeout_s + 10);
+  // The server's malloc on huge pages, like geolift's own (core/heap.h): a lift's COPY of the
+  // campus costs its connection 0.10 s with 4 kB pages and 0.065 s with them.
+  run.env.push_back(HugePageMallocTunablesEnv());
   const fs::path bin = PostgresBinDir();
   std::string server_options =
       fmt::format("-c port={} -c listen_addresses={}", port, tcp ? "localhost" : "''");

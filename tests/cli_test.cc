@@ -309,6 +309,35 @@ TEST(Cli, EmbeddedClusterLifecycle) {
   // The server loads PostGIS once, for all its connections.
   RunResult preload = RunProcess({"/usr/bin/psql", u, "-XAtc", "SHOW shared_preload_libraries"});
   EXPECT_EQ(preload.output, "postgis-3\n");
+  // Its malloc uses huge pages (core/heap.h), set by glibc tunables in its environment: its heap
+  // grew by the 32 MB top pad at once and, where the kernel has transparent huge pages, was
+  // advised for them.
+  {
+    std::ifstream pid_file(home / "pgdata" / "postmaster.pid");
+    pid_t postmaster = 0;
+    pid_file >> postmaster;
+    std::ifstream smaps("/proc/" + std::to_string(postmaster) + "/smaps");
+    std::string line;
+    long heap_kb = -1, eligible = -1;
+    bool in_heap = false;
+    while (std::getline(smaps, line)) {
+      if (line.find(" [heap]") != std::string::npos) {
+        in_heap = true;
+      } else if (in_heap && line.rfind("Size:", 0) == 0) {
+        heap_kb = std::stol(line.substr(5));
+      } else if (in_heap && line.rfind("THPeligible:", 0) == 0) {
+        eligible = std::stol(line.substr(12));
+        in_heap = false;
+      }
+    }
+    EXPECT_GE(heap_kb, 32 << 10) << "the server's heap is " << heap_kb << " kB";
+    std::ifstream thp("/sys/kernel/mm/transparent_hugepage/enabled");
+    std::string modes;
+    std::getline(thp, modes);
+    if (!modes.empty() && modes.find("[never]") == std::string::npos) {
+      EXPECT_EQ(eligible, 1);
+    }
+  }
   RunResult tables = RunProcess({"/usr/bin/psql", u, "-XAtc", "SELECT count(*) FROM labels"});
   EXPECT_EQ(tables.output, "6\n") << "search_path reaches the geolift schema: " << tables.output;
 
