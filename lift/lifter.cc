@@ -607,21 +607,30 @@ bool IsClosedOutwardShell(const std::vector<Eigen::Vector3d>& vertices,
     if (k == 0 || keyed[k].first != keyed[k - 1].first) ++next;
     canonical[keyed[k].second] = next;
   }
-  // Closed and consistently oriented: every directed edge once, and its reverse once.
-  std::vector<std::pair<int, int>> directed;
-  directed.reserve(triangles.size() * 3);
+  // Closed and consistently oriented: every directed edge once, and its reverse once. That is:
+  // no directed edge twice, and the edges reversed are the same set. Edges as one 64-bit key each
+  // (sorting those is several times faster than sorting pairs and searching each reverse).
+  const size_t n = triangles.size() * 3;
+  std::vector<uint64_t> directed, reversed;
+  directed.reserve(n);
+  reversed.reserve(n);
+  auto key = [](int p, int q) {
+    return (uint64_t{static_cast<uint32_t>(p)} << 32) | static_cast<uint32_t>(q);
+  };
   double volume6 = 0;
   for (const auto& t : triangles) {
-    const int a = canonical[t[0]], b = canonical[t[1]], c = canonical[t[2]];
-    directed.insert(directed.end(), {{a, b}, {b, c}, {c, a}});
+    const int v[3] = {canonical[t[0]], canonical[t[1]], canonical[t[2]]};
+    if (v[0] == v[1] || v[1] == v[2] || v[2] == v[0]) return false;  // a degenerate triangle
+    for (int c = 0; c < 3; ++c) {
+      directed.push_back(key(v[c], v[(c + 1) % 3]));
+      reversed.push_back(key(v[(c + 1) % 3], v[c]));
+    }
     volume6 += vertices[t[0]].dot(vertices[t[1]].cross(vertices[t[2]]));
   }
   std::sort(directed.begin(), directed.end());
   if (std::adjacent_find(directed.begin(), directed.end()) != directed.end()) return false;
-  for (const auto& [p, q] : directed) {
-    if (!std::binary_search(directed.begin(), directed.end(), std::pair{q, p})) return false;
-  }
-  return volume6 > 0;
+  std::sort(reversed.begin(), reversed.end());
+  return directed == reversed && volume6 > 0;
 }
 
 namespace {

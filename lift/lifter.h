@@ -90,8 +90,9 @@ LiftReport CheckModel(const LiftedModel& model, const std::vector<int64_t>& shee
 // Adds the checks to the lift's report.
 void AddChecks(const LiftReport& checks, LiftReport& report);
 
-// The closedness check used for the report: every undirected edge used by exactly two triangles,
-// in opposite directions, after merging vertices equal within 1e-9 m; and a positive volume.
+// The closedness check used for the report: after merging vertices equal to the micrometre, no
+// degenerate triangle, every undirected edge used by exactly two triangles, in opposite
+// directions; and a positive volume.
 bool IsClosedOutwardShell(const std::vector<Eigen::Vector3d>& vertices,
                           const std::vector<std::array<int, 3>>& triangles);
 

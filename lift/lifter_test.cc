@@ -122,6 +122,47 @@ int OpenInnerEdges(const LiftedModel& model, double x0, double y0, double x1, do
   return open;
 }
 
+TEST(Lifter, TheShellCheckRejectsEveryWayOfNotBeingAClosedOutwardShell) {
+  // A unit cube, outward: 8 corners (bit 0 x, bit 1 y, bit 2 z), two triangles per side.
+  std::vector<Eigen::Vector3d> v;
+  for (int i = 0; i < 8; ++i) v.emplace_back(i & 1, (i >> 1) & 1, (i >> 2) & 1);
+  const std::vector<std::array<int, 3>> cube = {{0, 2, 3}, {0, 3, 1}, {4, 5, 7}, {4, 7, 6},
+                                                {0, 1, 5}, {0, 5, 4}, {2, 6, 7}, {2, 7, 3},
+                                                {0, 4, 6}, {0, 6, 2}, {1, 3, 7}, {1, 7, 5}};
+  ASSERT_TRUE(IsClosedOutwardShell(v, cube));
+  // The same corners indexed twice (a mesh that does not share its vertices) is still closed.
+  std::vector<Eigen::Vector3d> split;
+  std::vector<std::array<int, 3>> split_tris;
+  for (const auto& t : cube) {
+    split_tris.push_back({0, 1, 2});
+    for (int c = 0; c < 3; ++c) {
+      split.push_back(v[t[c]] + Eigen::Vector3d(1e-8, 0, 0));  // below the micrometre
+      split_tris.back()[c] = static_cast<int>(split.size()) - 1;
+    }
+  }
+  EXPECT_TRUE(IsClosedOutwardShell(split, split_tris));
+  auto without = [&](size_t i) {
+    auto t = cube;
+    t.erase(t.begin() + static_cast<std::ptrdiff_t>(i));
+    return t;
+  };
+  for (size_t i = 0; i < cube.size(); ++i)
+    EXPECT_FALSE(IsClosedOutwardShell(v, without(i))) << "a hole where triangle " << i << " was";
+  auto flipped = cube;
+  std::swap(flipped[5][1], flipped[5][2]);
+  EXPECT_FALSE(IsClosedOutwardShell(v, flipped)) << "one triangle against the others";
+  auto inward = cube;
+  for (auto& t : inward) std::swap(t[1], t[2]);
+  EXPECT_FALSE(IsClosedOutwardShell(v, inward)) << "closed, but facing in: negative volume";
+  auto twice = cube;
+  twice.push_back(cube[0]);
+  EXPECT_FALSE(IsClosedOutwardShell(v, twice)) << "a triangle repeated";
+  auto degenerate = cube;
+  degenerate.push_back({0, 1, 1});
+  EXPECT_FALSE(IsClosedOutwardShell(v, degenerate)) << "a triangle with two equal corners";
+  EXPECT_FALSE(IsClosedOutwardShell(v, {}));
+}
+
 TEST(Lifter, BuildingFromItsHeightFieldIsAClosedPrism) {
   LiftInput in;
   in.features.push_back(Feature(1, "building", {Rect(0, 0, 10, 8)}));
