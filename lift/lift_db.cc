@@ -155,6 +155,9 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
   job.srid = project->srid;
 
   LiftInput& input = job.input;
+  // The features and labels stay as read until the lift commits (an ingest meanwhile waits for
+  // it): the meshes' references to them hold without a lookup of each (MeshStore).
+  conn.Exec("LOCK TABLE features, labels IN SHARE MODE");
   // Binary COPY: the geometries come as WKB bytes (no hex text to decode), the rest as values.
   std::map<std::tuple<std::string, std::string, std::string>, int64_t> key_to_id;
   const Eigen::Vector2d origin_xy = origin.head<2>();
@@ -225,6 +228,20 @@ struct MeshStore {
     if (all) {
       run.replaced = conn.Exec("SELECT count(*) FROM meshes").Int(0, 0);
       conn.Exec("TRUNCATE meshes");
+      // The foreign keys' row triggers, a lookup of a feature and one of a label for every mesh
+      // (40% of the server's work in the COPY), are off for it where this session may turn them
+      // off (a superuser's, as in the embedded cluster); Finish() checks the keys in one query
+      // instead and turns them on again, all within the transaction. Only these triggers: any
+      // of the user's own still fire.
+      if (conn.IsSuperuser()) {
+        sql::Result ri = conn.Exec(
+            "SELECT t.tgname FROM pg_trigger t JOIN pg_constraint c ON c.oid = t.tgconstraint "
+            "WHERE t.tgrelid = 'meshes'::regclass AND c.conrelid = 'meshes'::regclass AND "
+            "c.contype = 'f' AND t.tgenabled <> 'D' ORDER BY t.tgname");
+        for (int i = 0; i < ri.Rows(); ++i)
+          key_triggers.push_back(conn.QuoteIdentifier(ri.Text(i, 0)));
+        if (!key_triggers.empty()) conn.Exec(TriggersSql("DISABLE"));
+      }
     } else {
       run.replaced =
           conn.Query("DELETE FROM meshes WHERE feature_id = ANY($1::bigint[])", ids).Affected();
@@ -272,7 +289,29 @@ struct MeshStore {
     ++job.run.stored;
   }
 
+  // Ends the COPY; where the key triggers were off, checks the keys and turns them on again.
+  void Finish(sql::Connection& conn) {
+    copy->Finish();
+    if (key_triggers.empty()) return;
+    sql::Result bad = conn.Exec(
+        "SELECT m.feature_id, m.label_id, f.id IS NULL FROM meshes m LEFT JOIN features f ON f.id "
+        "= m.feature_id LEFT JOIN labels l ON l.id = m.label_id WHERE f.id IS NULL OR l.id IS "
+        "NULL LIMIT 1");
+    if (bad.Rows() > 0) {
+      Fail("database: the mesh of feature {} names a {} that does not exist", bad.Int(0, 0),
+           bad.Bool(0, 2) ? "feature" : fmt::format("label ({})", bad.Int(0, 1)));
+    }
+    conn.Exec(TriggersSql("ENABLE"));
+  }
+  std::string TriggersSql(const char* what) const {
+    std::string sql = "ALTER TABLE meshes ";
+    for (size_t i = 0; i < key_triggers.size(); ++i)
+      sql += fmt::format("{}{} TRIGGER {}", i ? ", " : "", what, key_triggers[i]);
+    return sql;
+  }
+
   LiftJob& job;
+  std::vector<std::string> key_triggers;  // quoted names of the key triggers turned off
   std::set<int64_t> selected;
   std::map<std::string, int> label_ids;
   std::unique_ptr<sql::BinaryCopyWriter> copy;
@@ -310,7 +349,7 @@ void StoreLift(sql::Connection& conn, LiftJob& job) {
     for (const FeatureMesh& m : job.model.meshes) store.Add(m);
   }
   spdlog::debug("lift: meshes encoded and sent in {:.3f} s", Since(t2));
-  store.copy->Finish();
+  store.Finish(conn);
   spdlog::debug("lift: meshes stored in {:.3f} s", Since(t2));
   job.store.reset();
   // The checks ran meanwhile; whatever of them is left is the store's time too.

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <future>
 #include <numeric>
 #include <unordered_map>
 #include <unordered_set>
@@ -1481,8 +1482,95 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
   return model;
 }
 
+namespace {
+
+// Cracks: boundary edges of the ground sheet (ground faces, their walls, building floors) whose
+// plan view is shared by another boundary edge: two sides of a gap. Vertices are merged across
+// meshes by position (to the micrometre) by sorting their keys, edges are 64-bit keys of the
+// merged ids (no hash map: the campus x10 has 230,000 such vertices).
+int64_t CountCrackEdges(const LiftedModel& model, const std::vector<int64_t>& sheet_features) {
+  int64_t crack_edges = 0;
+  using Key = std::array<int64_t, 3>;
+  auto key_of = [](const Eigen::Vector3d& p) {
+    return Key{std::llround(p.x() * 1e6), std::llround(p.y() * 1e6), std::llround(p.z() * 1e6)};
+  };
+  std::vector<Key> keys;          // one per (mesh, vertex) that a sheet triangle uses
+  std::vector<uint32_t> corners;  // three per sheet triangle: indices into keys
+  std::vector<int> slot;
+  for (const FeatureMesh& mesh : model.meshes) {
+    if (!std::binary_search(sheet_features.begin(), sheet_features.end(), mesh.feature_id))
+      continue;
+    slot.assign(mesh.vertices.size(), -1);
+    for (size_t t = 0; t < mesh.triangles.size(); ++t) {
+      if (mesh.solid && mesh.kinds[t] != SurfaceKind::kFloor) continue;
+      for (int v : mesh.triangles[t]) {
+        if (slot[v] < 0) {
+          slot[v] = static_cast<int>(keys.size());
+          keys.push_back(key_of(mesh.vertices[v]));
+        }
+        corners.push_back(static_cast<uint32_t>(slot[v]));
+      }
+    }
+  }
+  // The merged id of each key: its rank among the distinct keys.
+  std::vector<uint32_t> order(keys.size());
+  std::iota(order.begin(), order.end(), 0u);
+  std::sort(order.begin(), order.end(), [&](uint32_t i, uint32_t j) { return keys[i] < keys[j]; });
+  std::vector<uint32_t> id(keys.size());
+  std::vector<uint32_t> key_of_id;  // a key of each merged id
+  for (size_t r = 0; r < order.size(); ++r) {
+    if (r == 0 || keys[order[r]] != keys[order[r - 1]]) key_of_id.push_back(order[r]);
+    id[order[r]] = static_cast<uint32_t>(key_of_id.size() - 1);
+  }
+  std::vector<uint64_t> edges;  // undirected (smaller id high), one entry per use
+  edges.reserve(corners.size());
+  for (size_t c = 0; c < corners.size(); c += 3) {
+    for (int e = 0; e < 3; ++e) {
+      const uint32_t p = id[corners[c + e]], q = id[corners[c + (e + 1) % 3]];
+      edges.push_back((uint64_t{std::min(p, q)} << 32) | std::max(p, q));
+    }
+  }
+  std::sort(edges.begin(), edges.end());
+  std::vector<std::array<int64_t, 4>> plan;  // the plan view of each boundary edge
+  for (size_t i = 0; i < edges.size();) {
+    size_t j = i;
+    while (j < edges.size() && edges[j] == edges[i]) ++j;
+    const uint64_t e = edges[i];
+    const size_t n = j - i;
+    i = j;
+    if (n != 1) continue;
+    const Key& a = keys[key_of_id[e >> 32]];
+    const Key& c = keys[key_of_id[e & 0xFFFFFFFFu]];
+    std::array<int64_t, 4> k = {a[0], a[1], c[0], c[1]};
+    if (std::make_pair(k[0], k[1]) > std::make_pair(k[2], k[3])) k = {k[2], k[3], k[0], k[1]};
+    plan.push_back(k);
+  }
+  std::sort(plan.begin(), plan.end());
+  for (size_t i = 0; i < plan.size();) {
+    size_t j = i;
+    while (j < plan.size() && plan[j] == plan[i]) ++j;
+    const std::array<int64_t, 4> k = plan[i];
+    const int64_t n = static_cast<int64_t>(j - i);
+    i = j;
+    if (n <= 1) continue;
+    crack_edges += n;
+    spdlog::debug("crack: {} boundary edges at ({:.3f}, {:.3f}) - ({:.3f}, {:.3f})", n, k[0] * 1e-6,
+                  k[1] * 1e-6, k[2] * 1e-6, k[3] * 1e-6);
+  }
+  return crack_edges;
+}
+
+}  // namespace
+
 LiftReport CheckModel(const LiftedModel& model, const std::vector<int64_t>& sheet_features) {
   const auto start = std::chrono::steady_clock::now();
+  // The cracks on a thread of their own, beside the solids.
+  std::chrono::steady_clock::time_point cracks_done;
+  std::future<int64_t> cracks = std::async(std::launch::async, [&] {
+    const int64_t n = CountCrackEdges(model, sheet_features);
+    cracks_done = std::chrono::steady_clock::now();
+    return n;
+  });
   LiftReport report;
   for (const FeatureMesh& mesh : model.meshes) {
     report.triangles += static_cast<int64_t>(mesh.triangles.size());
@@ -1497,74 +1585,11 @@ LiftReport CheckModel(const LiftedModel& model, const std::vector<int64_t>& shee
     }
   }
   const auto solids_done = std::chrono::steady_clock::now();
-  // Cracks: boundary edges of the ground sheet (ground faces, their walls, building floors) whose
-  // plan view is shared by another boundary edge: two sides of a gap.
-  {
-    struct KeyHash {
-      size_t operator()(const std::array<int64_t, 3>& k) const {
-        uint64_t h = 0x9e3779b97f4a7c15ull;
-        for (int64_t v : k) h = (h ^ static_cast<uint64_t>(v)) * 0xff51afd7ed558ccdull;
-        return static_cast<size_t>(h ^ (h >> 33));
-      }
-    };
-    std::unordered_map<std::array<int64_t, 3>, int, KeyHash> ids;
-    auto id_of = [&](const Eigen::Vector3d& p) {
-      const std::array<int64_t, 3> k = {std::llround(p.x() * 1e6), std::llround(p.y() * 1e6),
-                                        std::llround(p.z() * 1e6)};
-      return ids.emplace(k, static_cast<int>(ids.size())).first->second;
-    };
-    std::vector<std::pair<int, int>> edges;  // undirected, one entry per use
-    std::vector<Eigen::Vector3d> pos;
-    for (const FeatureMesh& mesh : model.meshes) {
-      if (!std::binary_search(sheet_features.begin(), sheet_features.end(), mesh.feature_id))
-        continue;
-      for (size_t t = 0; t < mesh.triangles.size(); ++t) {
-        const SurfaceKind k = mesh.kinds[t];
-        if (mesh.solid ? k != SurfaceKind::kFloor : false) continue;
-        int vid[3];
-        for (int c = 0; c < 3; ++c) {
-          vid[c] = id_of(mesh.vertices[mesh.triangles[t][c]]);
-          if (static_cast<int>(pos.size()) <= vid[c]) pos.resize(vid[c] + 1);
-          pos[vid[c]] = mesh.vertices[mesh.triangles[t][c]];
-        }
-        for (int c = 0; c < 3; ++c)
-          edges.emplace_back(std::min(vid[c], vid[(c + 1) % 3]),
-                             std::max(vid[c], vid[(c + 1) % 3]));
-      }
-    }
-    std::sort(edges.begin(), edges.end());
-    std::vector<std::array<int64_t, 4>> plan;  // the plan view of each boundary edge
-    for (size_t i = 0; i < edges.size();) {
-      size_t j = i;
-      while (j < edges.size() && edges[j] == edges[i]) ++j;
-      const std::pair<int, int> e = edges[i];
-      const size_t n = j - i;
-      i = j;
-      if (n != 1) continue;
-      auto a = pos[e.first].head<2>(), c = pos[e.second].head<2>();
-      std::array<int64_t, 4> k = {std::llround(a.x() * 1e6), std::llround(a.y() * 1e6),
-                                  std::llround(c.x() * 1e6), std::llround(c.y() * 1e6)};
-      if (std::make_pair(k[0], k[1]) > std::make_pair(k[2], k[3])) k = {k[2], k[3], k[0], k[1]};
-      plan.push_back(k);
-    }
-    std::sort(plan.begin(), plan.end());
-    for (size_t i = 0; i < plan.size();) {
-      size_t j = i;
-      while (j < plan.size() && plan[j] == plan[i]) ++j;
-      const std::array<int64_t, 4> k = plan[i];
-      const int64_t n = static_cast<int64_t>(j - i);
-      i = j;
-      if (n <= 1) continue;
-      report.crack_edges += n;
-      spdlog::debug("crack: {} boundary edges at ({:.3f}, {:.3f}) - ({:.3f}, {:.3f})", n,
-                    k[0] * 1e-6, k[1] * 1e-6, k[2] * 1e-6, k[3] * 1e-6);
-    }
-  }
-  const auto end = std::chrono::steady_clock::now();
-  spdlog::debug("lift: checks in {:.3f} s (closed solids {:.3f} s, cracks {:.3f} s)",
-                std::chrono::duration<double>(end - start).count(),
+  report.crack_edges = cracks.get();
+  spdlog::debug("lift: checks in {:.3f} s (closed solids {:.3f} s, cracks {:.3f} s, side by side)",
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
                 std::chrono::duration<double>(solids_done - start).count(),
-                std::chrono::duration<double>(end - solids_done).count());
+                std::chrono::duration<double>(cracks_done - start).count());
   return report;
 }
 

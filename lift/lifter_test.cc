@@ -163,6 +163,55 @@ TEST(Lifter, TheShellCheckRejectsEveryWayOfNotBeingAClosedOutwardShell) {
   EXPECT_FALSE(IsClosedOutwardShell(v, {}));
 }
 
+// Two ground squares side by side: a crack where they meet at different heights (two boundary
+// edges with one plan view), none where they meet at one height; a building whose floor lies in
+// the sheet, and one whose shell lacks a triangle.
+TEST(Lifter, TheModelCheckFindsCracksAndOpenSolids) {
+  auto square = [](int64_t id, double x0, double z) {
+    FeatureMesh m;
+    m.feature_id = id;
+    m.vertices = {{x0, 0, z}, {x0 + 1, 0, z}, {x0 + 1, 1, z}, {x0, 1, z}};
+    m.triangles = {{0, 1, 2}, {0, 2, 3}};
+    m.kinds = {SurfaceKind::kGround, SurfaceKind::kGround};
+    return m;
+  };
+  LiftedModel model;
+  model.meshes = {square(1, 0, 0), square(2, 1, 0)};
+  const std::vector<int64_t> sheet = {1, 2};
+  LiftReport flush = CheckModel(model, sheet);
+  EXPECT_EQ(flush.crack_edges, 0);
+  EXPECT_EQ(flush.triangles, 4);
+  model.meshes[1] = square(2, 1, 0.5);
+  EXPECT_EQ(CheckModel(model, sheet).crack_edges, 2);
+  EXPECT_EQ(CheckModel(model, {1}).crack_edges, 0) << "only the sheet's meshes count";
+  model.meshes[1] = square(2, 1, 0);
+
+  // A 1 m cube on the far side of the second square: its floor's edge meets that square's edge.
+  FeatureMesh cube;
+  cube.feature_id = 3;
+  cube.solid = true;
+  for (int i = 0; i < 8; ++i) cube.vertices.emplace_back(2 + (i & 1), (i >> 1) & 1, (i >> 2) & 1);
+  cube.triangles = {{0, 2, 3}, {0, 3, 1}, {4, 5, 7}, {4, 7, 6}, {0, 1, 5}, {0, 5, 4},
+                    {2, 6, 7}, {2, 7, 3}, {0, 4, 6}, {0, 6, 2}, {1, 3, 7}, {1, 7, 5}};
+  cube.kinds.assign(12, SurfaceKind::kWall);
+  cube.kinds[0] = cube.kinds[1] = SurfaceKind::kFloor;
+  model.meshes.push_back(cube);
+  LiftReport with_cube = CheckModel(model, {1, 2, 3});
+  EXPECT_EQ(with_cube.buildings, 1);
+  EXPECT_EQ(with_cube.closed_solids, 1);
+  EXPECT_EQ(with_cube.crack_edges, 0) << "the floor shares the square's edge";
+  model.meshes.back().vertices[0].z() = -0.25;  // the floor's corner off the ground: a gap
+  model.meshes.back().vertices[2].z() = -0.25;
+  EXPECT_EQ(CheckModel(model, {1, 2, 3}).crack_edges, 2);
+  model.meshes.back().triangles.pop_back();
+  model.meshes.back().kinds.pop_back();
+  LiftReport open = CheckModel(model, {1, 2});
+  EXPECT_EQ(open.open_solids, 1);
+  EXPECT_EQ(open.closed_solids, 0);
+  ASSERT_EQ(open.problems.size(), 1u);
+  EXPECT_NE(open.problems[0].find("feature 3"), std::string::npos) << open.problems[0];
+}
+
 TEST(Lifter, BuildingFromItsHeightFieldIsAClosedPrism) {
   LiftInput in;
   in.features.push_back(Feature(1, "building", {Rect(0, 0, 10, 8)}));

@@ -200,6 +200,11 @@ std::string Connection::QuoteIdentifier(std::string_view name) const {
   return out;
 }
 
+bool Connection::IsSuperuser() const {
+  const char* v = PQparameterStatus(conn_, "is_superuser");
+  return v != nullptr && std::string_view(v) == "on";
+}
+
 void Connection::CopyBegin(const std::string& copy_sql) {
   Result r = Check(PQexec(conn_, copy_sql.c_str()), conn_, copy_sql);
   (void)r;

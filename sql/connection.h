@@ -83,6 +83,8 @@ class Connection {
   }
 
   std::string QuoteIdentifier(std::string_view name) const;
+  // Whether the session's role is a superuser (as the server reported it at connection).
+  bool IsSuperuser() const;
 
   // COPY ... FROM STDIN: start, send bytes (buffered by libpq), end (throws on server error).
   void CopyBegin(const std::string& copy_sql);

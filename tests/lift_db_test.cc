@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/delft_metrics.h"
+#include "core/error.h"
 #include "lift/writers/validate.h"
 #include "tests/support/pg_test.h"
 #include "tests/synth/synthetic_campus.h"
@@ -84,6 +85,27 @@ TEST(LiftDb, SyntheticCampusLiftsClosedSolidsWithoutCracksAndExports) {
   // lift 40% slower): the column keeps lz4 through the project's SRID change.
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.meshes WHERE pg_column_compression(geom) = 'pglz'"), 0);
   EXPECT_GT(db.Count("SELECT 1 FROM geolift.meshes WHERE pg_column_compression(geom) = 'lz4'"), 0);
+  // The lift stored its meshes with the foreign keys' row triggers off (the test server's role is
+  // a superuser, like the embedded cluster's) and checked the keys itself: the triggers are on
+  // again afterwards, and the keys hold.
+  EXPECT_EQ(db.Count("SELECT 1 FROM pg_trigger t JOIN pg_constraint c ON c.oid = t.tgconstraint "
+                     "WHERE t.tgrelid = 'geolift.meshes'::regclass AND c.contype = 'f' AND "
+                     "t.tgenabled = 'O'"),
+            4);
+  {
+    sql::Connection conn = db.Connect();
+    try {
+      conn.Exec(
+          "INSERT INTO geolift.meshes (feature_id, label_id, rule, height_source, solid, "
+          "triangle_count, triangle_kinds, geom) SELECT max(feature_id) + 1000, label_id, rule, "
+          "height_source, solid, triangle_count, triangle_kinds, geom FROM geolift.meshes GROUP BY "
+          "2, 3, 4, 5, 6, 7, 8 LIMIT 1");
+      ADD_FAILURE() << "a mesh of no feature was stored";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("meshes_feature_id_fkey"), std::string::npos)
+          << e.what();
+    }
+  }
 
   // CityJSON: structurally valid, solids closed and outward, no cracks.
   const fs::path city = dir / "model.city.json";
