@@ -4,6 +4,7 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -14,6 +15,9 @@ namespace {
 constexpr size_t kHugePageBytes = size_t{2} << 20;
 constexpr int kMmapThresholdBytes = 32 << 20;  // glibc's largest
 constexpr int kTopPadBytes = 64 << 20;         // each later growth of the heap
+constexpr int kDefaultMmapMax = 65536;         // glibc's
+constexpr size_t kMinReserveBytes = size_t{256} << 20;
+constexpr size_t kMaxReserveBytes = size_t{16} << 30;
 
 const char* InheritedTunables() {
   const char* t = std::getenv("GLIBC_TUNABLES");
@@ -24,16 +28,24 @@ const char* InheritedTunables() {
 
 bool UseHugePageHeap(size_t reserve_bytes) {
   if (std::strstr(InheritedTunables(), "glibc.malloc.")) return false;  // the user's choice
+  if (reserve_bytes == 0) {
+    const long pages = sysconf(_SC_PHYS_PAGES), page_bytes = sysconf(_SC_PAGESIZE);
+    const size_t physical = pages > 0 && page_bytes > 0 ? size_t(pages) * size_t(page_bytes) : 0;
+    reserve_bytes = std::clamp(physical / 2, kMinReserveBytes, kMaxReserveBytes);
+  }
   mallopt(M_MMAP_THRESHOLD, kMmapThresholdBytes);
-  mallopt(M_TRIM_THRESHOLD, static_cast<int>(reserve_bytes * 2));
-  // One growth of the heap by the whole reservation: a block of a few megabytes (more than the
-  // heap has free this early, less than the mmap threshold) with the reservation as top pad.
-  mallopt(M_TOP_PAD, static_cast<int>(reserve_bytes));
+  mallopt(M_TRIM_THRESHOLD, -1);  // never trimmed: the reservation stays, and its pages are reused
+  mallopt(M_TOP_PAD, kTopPadBytes);
+  // One growth of the heap by the whole reservation: a block of that size from the heap (mmap off
+  // for it), freed at once; where the system refuses that much, half as much, and so on.
+  mallopt(M_MMAP_MAX, 0);
   const uintptr_t before = reinterpret_cast<uintptr_t>(sbrk(0));
-  void* volatile probe = std::malloc(size_t{4} << 20);  // volatile: the call must happen
+  void* volatile probe = nullptr;  // volatile: the calls must happen
+  for (size_t r = reserve_bytes; probe == nullptr && r >= kMinReserveBytes; r /= 2)
+    probe = std::malloc(r);
   const uintptr_t after = reinterpret_cast<uintptr_t>(sbrk(0));
   std::free(probe);
-  mallopt(M_TOP_PAD, kTopPadBytes);
+  mallopt(M_MMAP_MAX, kDefaultMmapMax);
   if (probe == nullptr || before == uintptr_t(-1) || after <= before) return false;
   const uintptr_t begin = (before + kHugePageBytes - 1) & ~(kHugePageBytes - 1);
   if (after <= begin + kHugePageBytes) return false;
@@ -44,7 +56,7 @@ std::string HugePageMallocTunablesEnv() {
   std::string env = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.mmap_threshold=" +
                     std::to_string(kMmapThresholdBytes) +
                     ":glibc.malloc.top_pad=" + std::to_string(kTopPadBytes / 2) +
-                    ":glibc.malloc.trim_threshold=" + std::to_string(kTopPadBytes * 4);
+                    ":glibc.malloc.trim_threshold=" + std::to_string(size_t{kTopPadBytes} * 4);
   const std::string inherited = InheritedTunables();
   if (!inherited.empty()) env += ":" + inherited;
   return env;

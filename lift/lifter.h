@@ -27,6 +27,8 @@ struct LiftFeature {
   std::string source_id;
   std::string layer;
   std::string label;
+  // The attributes the lift may read (from the database: only those the rules name,
+  // Rules::AttributeNames; the meshes carry these, the exports read all from the database).
   nlohmann::json attributes = nlohmann::json::object();
   std::optional<double> height_m;   // ingest --height-field
   std::vector<PolygonRings> parts;  // local frame

@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 #include <map>
 #include <random>
+#include <set>
 
 #include "core/error.h"
 
@@ -542,6 +543,23 @@ TEST(Rules, DefaultRulesParseAndMatchTheBgt) {
   EXPECT_EQ(rules.Find("water", "waterdeel", {})->name, "water");
   EXPECT_EQ(rules.Find("dirt", "x", {})->name, "other");
   EXPECT_NE(DefaultRulesYaml().find("stitch_threshold_m"), std::string::npos);
+  // The attributes the lift loads for them: those matched and those heights come from.
+  const std::set<std::string> names = rules.AttributeNames();
+  for (const char* n : {"relatievehoogteligging", "function", "levels"})
+    EXPECT_TRUE(names.count(n)) << n;
+  const Rules own = ParseRules(R"(
+rules:
+  - name: b
+    match: {labels: [building], attributes: {kind: [shed]}}
+    lift: building
+    roof: [{attribute: h, unit: cm}, {levels: storeys}, {points: {}}, {default_m: 3}]
+    base: [{attribute: ground_m, unit: m}]
+  - name: g
+    lift: ground
+    height: [{attribute: z}]
+)",
+                               "test");
+  EXPECT_EQ(own.AttributeNames(), (std::set<std::string>{"kind", "h", "storeys", "ground_m", "z"}));
 }
 
 TEST(Rules, MistakesAreErrorsWithTheLine) {

@@ -255,6 +255,20 @@ bool Contains(const std::vector<std::string>& list, const std::string& value) {
 
 }  // namespace
 
+std::set<std::string> Rules::AttributeNames() const {
+  std::set<std::string> names;
+  for (const Rule& rule : rules) {
+    for (const auto& [name, values] : rule.match.attributes) names.insert(name);
+    for (const auto* sources : {&rule.roof, &rule.base, &rule.height}) {
+      for (const HeightSource& h : *sources) {
+        if (h.kind == HeightSource::Kind::kAttribute || h.kind == HeightSource::Kind::kLevels)
+          names.insert(h.attribute);
+      }
+    }
+  }
+  return names;
+}
+
 const Rule* Rules::Find(const std::string& label, const std::string& layer,
                         const std::map<std::string, std::string>& attributes) const {
   const std::string label_n = NormalizeLabelText(label), layer_n = NormalizeLabelText(layer);

@@ -4,6 +4,7 @@
 
 #include <map>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -72,6 +73,9 @@ struct Rules {
   std::vector<std::string> point_sources;  // empty: every usable reconstruction
   std::string source;                      // where the rules came from, for messages
 
+  // The names of the feature attributes the rules read: those they match and those their heights
+  // come from (attribute, levels).
+  std::set<std::string> AttributeNames() const;
   // The first rule that matches, or nullptr.
   const Rule* Find(const std::string& label, const std::string& layer,
                    const std::map<std::string, std::string>& attributes) const;

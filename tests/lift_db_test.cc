@@ -220,6 +220,52 @@ TEST(LiftDb, LayerSelectionAndBadRules) {
   EXPECT_NE(RunGeolift(db, {"export", "cityjson", "/nonexistent/dir/x.json"}).exit_code, 0);
 }
 
+// The lift reads only the attributes its rules name (the rest is dropped as it is parsed, and text
+// that names none of them is not parsed): heights from an attribute whose name jsonb escapes, from
+// levels, and the default where a feature has neither; the export still has every attribute.
+TEST(LiftDb, TheLiftReadsTheAttributesItsRulesName) {
+  TempDir dir;
+  auto square = [](double x, const std::string& props) {
+    return fmt::format(
+        R"({{"type": "Feature", "properties": {2}, "geometry": {{"type": "Polygon", "coordinates":
+        [[[{0}, 0], [{1}, 0], [{1}, 10], [{0}, 10], [{0}, 0]]]}}}})",
+        x, x + 10, props);
+  };
+  std::ofstream(dir / "map.geojson")
+      << R"({"type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": )"
+      << R"("urn:ogc:def:crs:EPSG::28992"}}, "features": [)"
+      << square(0, R"({"id": "a", "eave \"h\"": 7.5, "levels": 9, "note": "x"})") << ", "
+      << square(20, R"({"id": "b", "levels": 4, "note": "eave \"h\""})") << ", "
+      << square(40, R"({"id": "c", "floors": 12, "note": "levels"})") << "]}";
+  std::ofstream(dir / "rules.yaml") << R"(
+rules:
+  - name: buildings
+    match: {labels: [building]}
+    lift: building
+    roof: [{attribute: "eave \"h\"", unit: m}, {levels: levels}, {default_m: 5}]
+    base: [{default_m: 0}]
+)";
+  TestDatabase db;
+  RunOk(db, {"init", "--crs", "EPSG:28992"});
+  RunOk(db, {"ingest", "gis", (dir / "map.geojson").string(), "--label", "building"});
+  RunOk(db, {"lift", "--rules", (dir / "rules.yaml").string()});
+  sql::Connection conn = db.Connect();
+  sql::Result r = conn.Exec(
+      "SELECT f.source_id, m.roof_height_m - m.base_height_m, m.height_source FROM "
+      "geolift.meshes m JOIN geolift.features f ON f.id = m.feature_id ORDER BY 1");
+  ASSERT_EQ(r.Rows(), 3);
+  EXPECT_DOUBLE_EQ(r.Double(0, 1), 7.5) << r.Text(0, 2);
+  EXPECT_DOUBLE_EQ(r.Double(1, 1), 12.0) << r.Text(1, 2);  // 4 levels x 3 m
+  EXPECT_DOUBLE_EQ(r.Double(2, 1), 5.0) << r.Text(2, 2);
+  const fs::path city = dir / "model.city.json";
+  RunOk(db, {"export", "cityjson", city.string()});
+  const nlohmann::json doc = nlohmann::json::parse(std::ifstream(city));
+  int with_note = 0;
+  for (const auto& [id, obj] : doc["CityObjects"].items())
+    with_note += obj["attributes"].contains("note");
+  EXPECT_EQ(with_note, 3);
+}
+
 // The acceptance test of issue 4: Delft's BGT map and AHN3 lidar lifted by the default rules,
 // measured with the lidar as truth beside 3dfier's model of exactly the same input.
 TEST(LiftDb, DelftIsAtLeastAsAccurateAs3dfierWithNoOpenSolidAndNoCrack) {
