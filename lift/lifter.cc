@@ -951,15 +951,22 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
   section("heights");
   // 4. Stitching: at every shared vertex, the heights of the stitched faces that differ by less
   // than the threshold become one; buildings' bases take the ground's height there.
-  std::unordered_map<int, std::vector<int>> faces_at;
+  // The stitched faces at each partition vertex, by vertex id (a hash map of 2.3 million vectors
+  // was most of this step for the campus x100); the vertices made later get theirs as they come.
+  std::vector<std::vector<int>> faces_at(partition.vertices.size());
+  auto faces_at_vertex = [&faces_at](int v) -> std::vector<int>& {
+    if (static_cast<size_t>(v) >= faces_at.size()) faces_at.resize(static_cast<size_t>(v) + 1);
+    return faces_at[static_cast<size_t>(v)];
+  };
   for (size_t k = 0; k < faces.size(); ++k) {
     if (!faces[k].stitched) continue;
     for (const auto& ring : faces[k].rings) {
-      for (int v : ring) faces_at[v].push_back(static_cast<int>(k));
+      for (int v : ring) faces_at_vertex(v).push_back(static_cast<int>(k));
     }
   }
   for (Face& face : faces) face.final_height = face.height;
-  for (auto& [v, incident] : faces_at) {
+  for (int v = 0; v < static_cast<int>(faces_at.size()); ++v) {
+    std::vector<int>& incident = faces_at[static_cast<size_t>(v)];
     std::sort(incident.begin(), incident.end());
     incident.erase(std::unique(incident.begin(), incident.end()), incident.end());
     if (incident.size() < 2) continue;
@@ -1018,7 +1025,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     for (const auto& ring : face.rings) {
       for (int v : ring) {
         bool has_ground = false;
-        for (int k : faces_at[v]) has_ground |= !faces[k].building;
+        for (int k : faces_at_vertex(v)) has_ground |= !faces[k].building;
         if (has_ground) {
           known.push_back(face.final_height[v]);
         } else {
@@ -1032,7 +1039,8 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
   }
   // Buildings meeting at a vertex share one floor height there (their floors close the ground sheet
   // under them): the ground's where a ground surface meets them, else the mean of theirs.
-  for (auto& [v, incident] : faces_at) {
+  for (int v = 0; v < static_cast<int>(faces_at.size()); ++v) {
+    const std::vector<int>& incident = faces_at[static_cast<size_t>(v)];
     std::vector<int> buildings;
     bool has_ground = false;
     for (int k : incident) {
@@ -1229,7 +1237,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
                 if (heights->count(u) && heights->count(v))
                   (*heights)[id] = heights->at(u) + t * (heights->at(v) - heights->at(u));
               }
-              if (face.stitched) faces_at[id].push_back(static_cast<int>(fi));
+              if (face.stitched) faces_at_vertex(id).push_back(static_cast<int>(fi));
               out.push_back(id);
             }
           }
@@ -1461,7 +1469,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
     // Face 1 lies left of u -> v (its rings are oriented), face 2 right of it.
     auto sheet_heights = [&](int vertex) {
       std::vector<double> hs;
-      for (int k : faces_at[vertex]) hs.push_back(faces[k].final_height.at(vertex));
+      for (int k : faces_at_vertex(vertex)) hs.push_back(faces[k].final_height.at(vertex));
       std::sort(hs.begin(), hs.end());
       return hs;
     };
