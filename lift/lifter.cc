@@ -419,6 +419,10 @@ PolygonRings Oriented(PolygonRings rings) {
 
 class Partition {
  public:
+  void Reserve(size_t vertex_count) {
+    vertices.reserve(vertex_count);
+    snap_.reserve(vertex_count);
+  }
   int VertexAt(const Eigen::Vector2d& p) {
     const int64_t cx = static_cast<int64_t>(std::floor(p.x() / kSnapM));
     const int64_t cy = static_cast<int64_t>(std::floor(p.y() / kSnapM));
@@ -437,6 +441,7 @@ class Partition {
   void Node(std::vector<Face>& faces) {
     const double cell = 8.0;
     std::unordered_map<int64_t, std::vector<int>> grid;
+    grid.reserve(vertices.size());
     for (size_t v = 0; v < vertices.size(); ++v) {
       grid[Key(static_cast<int64_t>(std::floor(vertices[v].x() / cell)),
                static_cast<int64_t>(std::floor(vertices[v].y() / cell)))]
@@ -783,6 +788,16 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
   section("rules");
   // 2. Faces and the noded partition of the stitched ones.
   Partition partition;
+  {
+    size_t points = 0;  // at most this many vertices: room for them up front (no rehashing)
+    for (size_t i = 0; i < features.size(); ++i) {
+      if (!rule_of[i]) continue;
+      for (const PolygonRings& part : features[i].parts) {
+        for (const Ring& ring : part) points += ring.size();
+      }
+    }
+    partition.Reserve(points);
+  }
   std::vector<Face> faces;
   for (size_t i = 0; i < features.size(); ++i) {
     if (!rule_of[i]) continue;
