@@ -110,30 +110,43 @@ void WriteMeshEwkb(const FeatureMesh& mesh, const Eigen::Vector3d& origin, int s
 // Of a feature's attributes (jsonb's text), those that the rules read: the others are dropped as
 // they are parsed, and text that names none of them as a key is not parsed at all (the Delft BGT
 // features carry 30 attributes each, the rules read 4 names; the campus x100 has 80 MB of them).
-nlohmann::json RuleAttributes(std::string_view text, const std::set<std::string>& names,
-                              int64_t feature_id) {
-  bool may_name = false;
-  for (const std::string& name : names) {
-    // jsonb writes a key as itself in quotes unless it holds a character to escape.
-    const bool plain = std::none_of(name.begin(), name.end(), [](char c) {
-      return c == '"' || c == '\\' || static_cast<unsigned char>(c) < 0x20;
-    });
-    if (!plain || text.find("\"" + name + "\"") != std::string_view::npos) {
-      may_name = true;
-      break;
+class RuleAttributes {
+ public:
+  explicit RuleAttributes(std::set<std::string> names) : names_(std::move(names)) {
+    for (const std::string& name : names_) {
+      // jsonb writes a key as itself in quotes unless it holds a character to escape.
+      const bool plain = std::none_of(name.begin(), name.end(), [](char c) {
+        return c == '"' || c == '\\' || static_cast<unsigned char>(c) < 0x20;
+      });
+      if (plain)
+        quoted_.push_back("\"" + name + "\"");
+      else
+        escaped_ = true;
     }
   }
-  if (!may_name) return nlohmann::json::object();
-  try {
-    return nlohmann::json::parse(
-        text, [&](int depth, nlohmann::json::parse_event_t event, nlohmann::json& parsed) {
-          return !(depth == 1 && event == nlohmann::json::parse_event_t::key &&
-                   !names.count(parsed.get<std::string>()));
+
+  nlohmann::json Of(std::string_view text, int64_t feature_id) const {
+    const bool may_name =
+        escaped_ || std::any_of(quoted_.begin(), quoted_.end(), [&](const std::string& q) {
+          return text.find(q) != std::string_view::npos;
         });
-  } catch (const nlohmann::json::exception& e) {
-    Fail("database: the attributes of feature {} are not JSON: {}", feature_id, e.what());
+    if (!may_name) return nlohmann::json::object();
+    try {
+      return nlohmann::json::parse(
+          text, [&](int depth, nlohmann::json::parse_event_t event, nlohmann::json& parsed) {
+            return !(depth == 1 && event == nlohmann::json::parse_event_t::key &&
+                     !names_.count(parsed.get<std::string>()));
+          });
+    } catch (const nlohmann::json::exception& e) {
+      Fail("database: the attributes of feature {} are not JSON: {}", feature_id, e.what());
+    }
   }
-}
+
+ private:
+  std::set<std::string> names_;
+  std::vector<std::string> quoted_;  // the plain names, as jsonb's text has a key
+  bool escaped_ = false;             // a name jsonb escapes: every text is parsed
+};
 
 }  // namespace
 
@@ -190,7 +203,7 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
   conn.Exec("LOCK TABLE features, labels IN SHARE MODE");
   // Binary COPY: the geometries come as WKB bytes (no hex text to decode), the rest as values.
   std::map<std::tuple<std::string, std::string, std::string>, int64_t> key_to_id;
-  const std::set<std::string> rule_attributes = request.rules.AttributeNames();
+  const RuleAttributes rule_attributes(request.rules.AttributeNames());
   const Eigen::Vector2d origin_xy = origin.head<2>();
   conn.CopyOutBinaryRows(
       "COPY (SELECT f.id, f.source_id, l.name, lb.name, f.attributes::text, f.height_m, "
@@ -202,7 +215,7 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
         f.source_id = std::string(c[1].value_or(""));
         f.layer = std::string(*c[2]);
         f.label = std::string(*c[3]);
-        if (c[4]) f.attributes = RuleAttributes(*c[4], rule_attributes, f.id);
+        if (c[4]) f.attributes = rule_attributes.Of(*c[4], f.id);
         if (c[5]) f.height_m = sql::CopyFloat8(*c[5]);
         if (c[6]) {
           const std::string what = fmt::format("the geometry of feature {}", f.id);
