@@ -41,6 +41,21 @@ void PrintLiftRun(const lift::LiftRun& run, std::ostream& out) {
       "\n  validity: {} of {} building solids closed, {} open; {} crack edges in the ground; {} "
       "wall triangles close height jumps\n",
       r.closed_solids, r.buildings, r.open_solids, r.crack_edges, r.walls);
+  if (r.overlaps.features_cut > 0) {
+    out << fmt::format(
+        "  overlaps: {} feature(s) cut by higher ones ({} covered whole); area lost:",
+        r.overlaps.features_cut, r.overlaps.features_covered);
+    for (const auto& [rule, m2] : r.overlaps.area_lost_m2)
+      out << fmt::format(" {} {:.1f} m2", rule, m2);
+    bool gained = false;
+    for (const auto& [rule, m2] : r.overlaps.area_gained_m2) gained |= m2 >= 0.05;
+    if (gained) {
+      out << "; gained closing gaps:";
+      for (const auto& [rule, m2] : r.overlaps.area_gained_m2)
+        if (m2 >= 0.05) out << fmt::format(" {} {:.1f} m2", rule, m2);
+    }
+    out << "\n";
+  }
   if (r.stairs > 0)
     out << fmt::format("  stairs: {} lifted with {} steps in all\n", r.stairs, r.stair_steps);
   if (r.not_matched > 0)

@@ -13,10 +13,10 @@ add_custom_command(
 
 geolift_add_library(lift
   SOURCES model.h model.cc rules.h rules.cc triangulate.h triangulate.cc
-          lifter.h lifter.cc lift_db.h lift_db.cc icp.h icp.cc ${GEOLIFT_DEFAULT_RULES_CC}
+          lifter.h lifter.cc overlay.h overlay.cc lift_db.h lift_db.cc icp.h icp.cc ${GEOLIFT_DEFAULT_RULES_CC}
           ${GEOLIFT_WRITER_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
-  PRIVATE_DEPS CGAL::CGAL yaml-cpp)
+  PRIVATE_DEPS CGAL::CGAL GEOS::geos_c yaml-cpp)
 
 geolift_add_test(writers_test
   SOURCES ${GEOLIFT_WRITER_TEST_SOURCES}
@@ -25,5 +25,10 @@ geolift_add_test(writers_test
 
 geolift_add_test(lifter_test
   SOURCES lifter_test.cc
+  DEPS geolift_lift
+  LABELS unit)
+
+geolift_add_test(overlay_test
+  SOURCES overlay_test.cc
   DEPS geolift_lift
   LABELS unit)

@@ -26,6 +26,16 @@ stitch_threshold_m: 0.5   # metres
 terrain_default_m: 0.0    # the ground height where no points say otherwise
 point_sources: all        # or a list of reconstruction names
 
+# Overlapping features (a lawn or landuse under building footprints, paths across lawns) become one
+# planar partition before lifting, so that each place is lifted once: the place goes to the label
+# listed first (labels not listed come after these), then to the layer ingested first, then to the
+# lower feature id. Slivers and gaps narrower than tolerance_m are closed. Features with
+# `stitch: false` (bridges) are left as they are. The database keeps every feature's own geometry.
+overlaps:
+  resolve: true
+  priority: [building, water, pavement, plants, unknown]
+  tolerance_m: 0.05
+
 rules:
   # Bridges and other parts above the ground (Dutch BGT: relatievehoogteligging 1..3): their own
   # surface, not stitched into the ground.

@@ -164,6 +164,11 @@ nlohmann::json LiftReportJson(const LiftReport& r) {
           {"stairs", r.stairs},
           {"stair_steps", r.stair_steps},
           {"triangles", r.triangles},
+          {"overlaps",
+           {{"features_cut", r.overlaps.features_cut},
+            {"features_covered", r.overlaps.features_covered},
+            {"area_lost_m2", r.overlaps.area_lost_m2},
+            {"area_gained_m2", r.overlaps.area_gained_m2}}},
           {"problems", r.problems}};
 }
 

@@ -14,6 +14,7 @@
 #include "core/error.h"
 #include "core/labels.h"
 #include "core/parallel.h"
+#include "lift/overlay.h"
 #include "lift/triangulate.h"
 
 namespace geolift::lift {
@@ -786,13 +787,20 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
   }
 
   section("rules");
-  // 2. Faces and the noded partition of the stitched ones.
+  // 2. Overlaps resolved (each place lifted once), faces and the noded partition of the stitched
+  // ones.
+  OverlayResult overlay = ResolveOverlaps(features, rule_of, rules);
+  report.overlaps = std::move(overlay.report);
+  auto parts_of = [&](size_t i) -> const std::vector<PolygonRings>& {
+    return overlay.parts[i] ? *overlay.parts[i] : features[i].parts;
+  };
+  section("overlaps");
   Partition partition;
   {
     size_t points = 0;  // at most this many vertices: room for them up front (no rehashing)
     for (size_t i = 0; i < features.size(); ++i) {
       if (!rule_of[i]) continue;
-      for (const PolygonRings& part : features[i].parts) {
+      for (const PolygonRings& part : parts_of(i)) {
         for (const Ring& ring : part) points += ring.size();
       }
     }
@@ -801,7 +809,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
   std::vector<Face> faces;
   for (size_t i = 0; i < features.size(); ++i) {
     if (!rule_of[i]) continue;
-    for (const PolygonRings& part : features[i].parts) {
+    for (const PolygonRings& part : parts_of(i)) {
       Face face;
       face.feature = static_cast<int>(i);
       face.rule = rule_of[i];

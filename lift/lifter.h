@@ -53,6 +53,16 @@ struct LiftInput {
   std::map<int64_t, LiftOverride> overrides;  // by feature id
 };
 
+// What resolving overlaps changed (lift/overlay.h).
+struct OverlayReport {
+  int64_t features_cut = 0;      // features that lost area to higher ones (or were snapped)
+  int64_t features_covered = 0;  // features left with no area: lifted nowhere
+  // By rule name: the area the rule's features lost to higher ones (square metres) and gained by
+  // closing gaps.
+  std::map<std::string, double> area_lost_m2;
+  std::map<std::string, double> area_gained_m2;
+};
+
 struct LiftReport {
   std::map<std::string, int64_t> features_per_rule;
   std::map<std::string, int64_t> height_sources;  // "points p50", "default", "override", ...
@@ -67,6 +77,7 @@ struct LiftReport {
   int64_t stairs = 0;       // stairs lifted with steps
   int64_t stair_steps = 0;  // their treads, in all
   int64_t triangles = 0;
+  OverlayReport overlaps;
   std::vector<std::string> problems;  // per-feature issues that did not stop the lift
 };
 

@@ -297,7 +297,7 @@ Rules ParseRules(const std::string& yaml, const std::string& where) {
   }
   Parser p(where);
   if (!root.IsMap()) Fail("{}: the rules file must be a mapping with a `rules:` list", where);
-  p.Keys(root, {"stitch_threshold_m", "terrain_default_m", "point_sources", "rules"},
+  p.Keys(root, {"stitch_threshold_m", "terrain_default_m", "point_sources", "overlaps", "rules"},
          "the rules file");
   Rules out;
   out.source = where;
@@ -313,6 +313,23 @@ Rules ParseRules(const std::string& yaml, const std::string& where) {
         Fail("{}: point_sources is `all` or a list of reconstruction names", p.At(ps));
       for (const auto& item : ps)
         out.point_sources.push_back(p.Text(item, "a reconstruction name"));
+    }
+  }
+  if (const YAML::Node ov = root["overlaps"]) {
+    p.Keys(ov, {"resolve", "priority", "tolerance_m"}, "overlaps");
+    if (ov["resolve"]) out.resolve_overlaps = p.Bool(ov["resolve"], "overlaps: resolve");
+    if (ov["priority"]) {
+      out.overlap_priority = p.TextList(ov["priority"], "overlaps: priority");
+      std::set<std::string> seen;
+      for (const std::string& label : out.overlap_priority) {
+        if (!seen.insert(label).second)
+          Fail("{}: overlaps: priority names '{}' twice", p.At(ov["priority"]), label);
+      }
+    }
+    if (ov["tolerance_m"]) {
+      out.overlap_tolerance_m = p.Number(ov["tolerance_m"], "overlaps: tolerance_m");
+      if (!(out.overlap_tolerance_m >= 0 && out.overlap_tolerance_m <= 1))
+        Fail("{}: overlaps: tolerance_m must be between 0 and 1 m", p.At(ov["tolerance_m"]));
     }
   }
   if (!root["rules"] || !root["rules"].IsSequence())

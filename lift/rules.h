@@ -70,6 +70,13 @@ struct Rules {
   std::vector<Rule> rules;
   double stitch_threshold_m = 0.5;
   double terrain_default_m = 0.0;
+  // Overlaps (lift/overlay.h): where stitched features overlap, the place is lifted once, by the
+  // feature whose label comes first here (labels not listed come after), then the layer ingested
+  // first, then the lower feature id. Slivers and gaps narrower than overlap_tolerance_m close.
+  bool resolve_overlaps = true;
+  std::vector<std::string> overlap_priority = {"building", "water", "pavement", "plants",
+                                               "unknown"};
+  double overlap_tolerance_m = 0.05;
   std::vector<std::string> point_sources;  // empty: every usable reconstruction
   std::string source;                      // where the rules came from, for messages
 
