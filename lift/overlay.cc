@@ -2,12 +2,15 @@
 
 #define GEOS_USE_ONLY_R_API
 #include <geos_c.h>
+#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdarg>
+#include <limits>
 #include <memory>
 #include <tuple>
+#include <unordered_map>
 
 #include "core/error.h"
 
@@ -187,8 +190,124 @@ class Geos {
 struct Participant {
   size_t feature = 0;
   std::tuple<int, int, size_t> rank;  // label, layer, index: lower wins
-  Geom geom;
+  std::vector<PolygonRings> parts;    // snapped
+  bool snapped = false;               // a vertex moved
+  Geom geom;                          // of `parts`
 };
+
+// The ring edges of every participant in a uniform grid, each edge in every cell that its box grown
+// by the tolerance meets, so that one cell holds every edge within the tolerance of a point in it.
+class EdgeGrid {
+ public:
+  struct Edge {
+    int participant;
+    Eigen::Vector2d a, b;
+  };
+  EdgeGrid(const std::vector<Participant>& participants, double tolerance_m)
+      : tolerance_m_(tolerance_m) {
+    for (size_t k = 0; k < participants.size(); ++k) {
+      for (const PolygonRings& part : participants[k].parts) {
+        for (const Ring& ring : part) {
+          for (size_t i = 0; i < ring.size(); ++i) {
+            const Edge e{static_cast<int>(k), ring[i], ring[(i + 1) % ring.size()]};
+            const int64_t x0 = Cell(std::min(e.a.x(), e.b.x()) - tolerance_m);
+            const int64_t x1 = Cell(std::max(e.a.x(), e.b.x()) + tolerance_m);
+            const int64_t y0 = Cell(std::min(e.a.y(), e.b.y()) - tolerance_m);
+            const int64_t y1 = Cell(std::max(e.a.y(), e.b.y()) + tolerance_m);
+            const int id = static_cast<int>(edges_.size());
+            edges_.push_back(e);
+            for (int64_t x = x0; x <= x1; ++x) {
+              for (int64_t y = y0; y <= y1; ++y) cells_[Key(x, y)].push_back(id);
+            }
+          }
+        }
+      }
+    }
+  }
+  // The edges within the tolerance of p, and possibly a few more.
+  template <typename Fn>
+  void ForEachNear(const Eigen::Vector2d& p, Fn&& fn) const {
+    auto it = cells_.find(Key(Cell(p.x()), Cell(p.y())));
+    if (it == cells_.end()) return;
+    for (int id : it->second) fn(edges_[static_cast<size_t>(id)]);
+  }
+
+ private:
+  static constexpr double kCellM = 4.0;
+  static int64_t Cell(double v) { return static_cast<int64_t>(std::floor(v / kCellM)); }
+  static int64_t Key(int64_t x, int64_t y) { return (x << 32) ^ (y & 0xffffffff); }
+  double tolerance_m_;
+  std::vector<Edge> edges_;
+  std::unordered_map<int64_t, std::vector<int>> cells_;
+};
+
+// Where a vertex of participant `self` goes: onto the boundary of the highest feature above it
+// whose boundary comes within the tolerance (its nearest vertex there, else the nearest point of
+// its edges); nullopt where none does. Vertices that several features share go to the same place
+// (the same boundary is chosen for each, as the choice depends on the place and the ranks only,
+// less the feature itself, which ranks below any boundary it takes).
+std::optional<Eigen::Vector2d> SnapTarget(const EdgeGrid& grid,
+                                          const std::vector<Participant>& participants, size_t self,
+                                          const Eigen::Vector2d& v, double tolerance_m) {
+  const auto& own_rank = participants[self].rank;
+  const Participant* best = nullptr;
+  double vertex_d = std::numeric_limits<double>::infinity(), edge_d = vertex_d;
+  Eigen::Vector2d vertex_p, edge_p;
+  grid.ForEachNear(v, [&](const EdgeGrid::Edge& e) {
+    const Participant& other = participants[static_cast<size_t>(e.participant)];
+    if (!(other.rank < own_rank)) return;
+    const Eigen::Vector2d ab = e.b - e.a;
+    const double len2 = ab.squaredNorm();
+    const double t = len2 > 0 ? std::clamp((v - e.a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+    const Eigen::Vector2d q = e.a + t * ab;
+    const double d = (q - v).norm();
+    if (d > tolerance_m) return;
+    if (best && best->rank < other.rank) return;
+    if (!best || other.rank < best->rank) {
+      best = &other;
+      vertex_d = edge_d = std::numeric_limits<double>::infinity();
+    }
+    if (d < edge_d) {
+      edge_d = d;
+      edge_p = q;
+    }
+    for (const Eigen::Vector2d& c : {e.a, e.b}) {
+      const double dc = (c - v).norm();
+      if (dc <= tolerance_m && dc < vertex_d) {
+        vertex_d = dc;
+        vertex_p = c;
+      }
+    }
+  });
+  if (!best) return std::nullopt;
+  return std::isfinite(vertex_d) ? vertex_p : edge_p;
+}
+
+// The participant's rings with every vertex at its snap target; repeated vertices dropped.
+bool SnapParts(const EdgeGrid& grid, const std::vector<Participant>& participants, size_t self,
+               double tolerance_m, std::vector<PolygonRings>& out) {
+  bool moved = false;
+  out = participants[self].parts;
+  for (PolygonRings& part : out) {
+    for (Ring& ring : part) {
+      Ring snapped;
+      snapped.reserve(ring.size());
+      for (const Eigen::Vector2d& v : ring) {
+        Eigen::Vector2d p = v;
+        if (auto target = SnapTarget(grid, participants, self, v, tolerance_m)) {
+          if ((*target - v).norm() > 1e-9) {
+            p = *target;
+            moved = true;
+          }
+        }
+        if (snapped.empty() || snapped.back() != p) snapped.push_back(p);
+      }
+      while (snapped.size() > 1 && snapped.front() == snapped.back()) snapped.pop_back();
+      ring = std::move(snapped);
+    }
+  }
+  return moved;
+}
 
 }  // namespace
 
@@ -213,75 +332,91 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
   for (size_t i = 0; i < features.size(); ++i) {
     if (!rule_of[i] || !rule_of[i]->stitch || rule_of[i]->kind == LiftKind::kSkip) continue;
     const LiftFeature& f = features[i];
+    if (f.parts.empty()) continue;
     const int layer =
         layer_order.emplace(f.layer, static_cast<int>(layer_order.size())).first->second;
-    Geom geom = geos.MultiPolygon(f.parts);
-    if (!geom || GEOSisEmpty_r(ctx, geom.get())) continue;
-    participants.push_back({i, {OverlapRank(rules, f.label), layer, i}, std::move(geom)});
+    Participant p;
+    p.feature = i;
+    p.rank = {OverlapRank(rules, f.label), layer, i};
+    p.parts = f.parts;
+    participants.push_back(std::move(p));
   }
   if (participants.size() < 2) return result;
 
+  // 1. Gaps and slivers: every vertex onto the boundary of the highest feature above it within
+  // the tolerance (all features snapped against the unsnapped map).
+  if (tolerance_m > 0) {
+    const EdgeGrid grid(participants, tolerance_m);
+    std::vector<std::vector<PolygonRings>> snapped(participants.size());
+    std::vector<char> moved(participants.size(), 0);
+    for (size_t k = 0; k < participants.size(); ++k)
+      moved[k] = SnapParts(grid, participants, k, tolerance_m, snapped[k]);
+    for (size_t k = 0; k < participants.size(); ++k) {
+      if (!moved[k]) continue;
+      participants[k].parts = std::move(snapped[k]);
+      participants[k].snapped = true;
+    }
+  }
+  for (Participant& p : participants) {
+    p.geom = geos.MultiPolygon(p.parts);
+    if (p.geom && p.snapped && GEOSisValid_r(ctx, p.geom.get()) != 1)
+      p.geom = geos.Own(GEOSMakeValid_r(ctx, p.geom.get()), "make-valid");
+  }
+  std::erase_if(participants,
+                [&](const Participant& p) { return !p.geom || GEOSisEmpty_r(ctx, p.geom.get()); });
+
+  // 2. Overlaps: each feature cut by the higher ones whose interiors meet its own.
   std::unique_ptr<GEOSSTRtree, TreeDeleter> tree(GEOSSTRtree_create_r(ctx, 10), TreeDeleter{ctx});
   if (!tree) Fail("overlay: GEOS could not make a spatial index: {}", geos.last_error());
   for (size_t k = 0; k < participants.size(); ++k)
     GEOSSTRtree_insert_r(ctx, tree.get(), participants[k].geom.get(), &participants[k]);
-
   struct Query {
     const Participant* self;
     std::vector<const Participant*> higher;
   };
   for (Participant& p : participants) {
-    // The higher features whose boxes come within the tolerance of this one's.
-    double x0 = 0, y0 = 0, x1 = 0, y1 = 0;
-    if (!GEOSGeom_getXMin_r(ctx, p.geom.get(), &x0) ||
-        !GEOSGeom_getYMin_r(ctx, p.geom.get(), &y0) ||
-        !GEOSGeom_getXMax_r(ctx, p.geom.get(), &x1) || !GEOSGeom_getYMax_r(ctx, p.geom.get(), &y1))
-      continue;
-    Geom box = geos.Own(GEOSGeom_createRectangle_r(ctx, x0 - tolerance_m, y0 - tolerance_m,
-                                                   x1 + tolerance_m, y1 + tolerance_m),
-                        "rectangle");
     Query query{&p, {}};
     GEOSSTRtree_query_r(
-        ctx, tree.get(), box.get(),
+        ctx, tree.get(), p.geom.get(),
         [](void* item, void* data) {
           auto* q = static_cast<Query*>(data);
           const auto* other = static_cast<const Participant*>(item);
           if (other->rank < q->self->rank) q->higher.push_back(other);
         },
         &query);
-    if (query.higher.empty()) continue;
-    // Those that overlap it or leave a gap narrower than the tolerance; neighbours that only
-    // touch it already meet it edge to edge.
-    Prepared prepared(GEOSPrepare_r(ctx, p.geom.get()), PreparedDeleter{ctx});
-    if (!prepared) Fail("overlay: GEOS could not prepare a polygon: {}", geos.last_error());
     std::vector<GEOSGeometry*> cutters;
-    for (const Participant* other : query.higher) {
-      if (GEOSPreparedDistanceWithin_r(ctx, prepared.get(), other->geom.get(), tolerance_m) != 1)
-        continue;
-      if (GEOSPreparedTouches_r(ctx, prepared.get(), other->geom.get()) == 1) continue;
-      cutters.push_back(GEOSGeom_clone_r(ctx, other->geom.get()));
+    if (!query.higher.empty()) {
+      Prepared prepared(GEOSPrepare_r(ctx, p.geom.get()), PreparedDeleter{ctx});
+      if (!prepared) Fail("overlay: GEOS could not prepare a polygon: {}", geos.last_error());
+      for (const Participant* other : query.higher) {
+        if (GEOSPreparedIntersects_r(ctx, prepared.get(), other->geom.get()) != 1) continue;
+        if (GEOSPreparedTouches_r(ctx, prepared.get(), other->geom.get()) == 1) continue;
+        cutters.push_back(GEOSGeom_clone_r(ctx, other->geom.get()));
+      }
     }
-    if (cutters.empty()) continue;
-    std::sort(cutters.begin(), cutters.end());  // (any order: the union does not depend on it)
-    Geom collection =
-        geos.Own(GEOSGeom_createCollection_r(ctx, GEOS_GEOMETRYCOLLECTION, cutters.data(),
-                                             static_cast<unsigned>(cutters.size())),
-                 "collection");
-    Geom higher = geos.Own(GEOSUnaryUnion_r(ctx, collection.get()), "union");
-    // Snap onto the higher boundaries (closing gaps and slivers), then cut.
-    Geom snapped = geos.Own(GEOSSnap_r(ctx, p.geom.get(), higher.get(), tolerance_m), "snap");
-    if (GEOSisValid_r(ctx, snapped.get()) != 1)
-      snapped = geos.Own(GEOSMakeValid_r(ctx, snapped.get()), "make-valid");
-    Geom cut = geos.Own(GEOSDifference_r(ctx, snapped.get(), higher.get()), "difference");
-    std::vector<PolygonRings> parts = geos.Polygons(cut.get(), tolerance_m);
+    if (cutters.empty() && !p.snapped) continue;
+    std::vector<PolygonRings> parts;
+    if (cutters.empty()) {
+      parts = geos.Polygons(p.geom.get(), 0.0);
+    } else {
+      Geom collection =
+          geos.Own(GEOSGeom_createCollection_r(ctx, GEOS_GEOMETRYCOLLECTION, cutters.data(),
+                                               static_cast<unsigned>(cutters.size())),
+                   "collection");
+      Geom higher = geos.Own(GEOSUnaryUnion_r(ctx, collection.get()), "union");
+      Geom cut = geos.Own(GEOSDifference_r(ctx, p.geom.get(), higher.get()), "difference");
+      parts = geos.Polygons(cut.get(), tolerance_m);
+    }
+    Geom original = geos.MultiPolygon(features[p.feature].parts);
     Geom kept = geos.MultiPolygon(parts);
-    if (!kept) continue;
-    Geom lost = geos.Own(GEOSDifference_r(ctx, p.geom.get(), kept.get()), "difference");
-    Geom gained = geos.Own(GEOSDifference_r(ctx, kept.get(), p.geom.get()), "difference");
+    if (!original || !kept) continue;
+    Geom lost = geos.Own(GEOSDifference_r(ctx, original.get(), kept.get()), "difference");
+    Geom gained = geos.Own(GEOSDifference_r(ctx, kept.get(), original.get()), "difference");
     const double lost_m2 = geos.Area(lost.get()), gained_m2 = geos.Area(gained.get());
-    // Below a square millimetre: noise of the overlay, not a change.
-    if (lost_m2 < 1e-6 && gained_m2 < 1e-6) continue;
     const std::string& rule = rule_of[p.feature]->name;
+    spdlog::debug("overlay: feature {} ({} {}) cut by {} higher: lost {:.4f} m2, gained {:.4f} m2",
+                  features[p.feature].id, features[p.feature].layer, features[p.feature].source_id,
+                  cutters.size(), lost_m2, gained_m2);
     result.report.area_lost_m2[rule] += lost_m2;
     result.report.area_gained_m2[rule] += gained_m2;
     ++result.report.features_cut;
