@@ -4,6 +4,7 @@
 #include <geos_c.h>
 #include <spdlog/spdlog.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdarg>
@@ -187,12 +188,21 @@ class Geos {
   GeosContext context_;
 };
 
+// Pairs of polygons whose vertex counts multiply to more than this go to GEOS without the quick
+// test (which is quadratic).
+constexpr int64_t kQuickWork = 4096;
+
 struct Participant {
   size_t feature = 0;
-  std::tuple<int, int, size_t> rank;  // label, layer, index: lower wins
-  std::vector<PolygonRings> parts;    // snapped
-  bool snapped = false;               // a vertex moved
-  Geom geom;                          // of `parts`
+  std::tuple<int, int, size_t> rank;                  // label, layer, index: lower wins
+  const std::vector<PolygonRings>* source = nullptr;  // the feature's
+  std::vector<PolygonRings> own;                      // snapped (when `snapped`)
+  bool snapped = false;                               // a vertex moved
+  Eigen::AlignedBox2d box;                            // of the parts
+  int64_t vertices = 0;                               // in `parts`
+  Geom geom;                                          // of parts()
+
+  const std::vector<PolygonRings>& parts() const { return snapped ? own : *source; }
 };
 
 // The ring edges of every participant in a uniform grid, each edge in every cell that its box grown
@@ -206,7 +216,7 @@ class EdgeGrid {
   EdgeGrid(const std::vector<Participant>& participants, double tolerance_m)
       : tolerance_m_(tolerance_m) {
     for (size_t k = 0; k < participants.size(); ++k) {
-      for (const PolygonRings& part : participants[k].parts) {
+      for (const PolygonRings& part : participants[k].parts()) {
         for (const Ring& ring : part) {
           for (size_t i = 0; i < ring.size(); ++i) {
             const Edge e{static_cast<int>(k), ring[i], ring[(i + 1) % ring.size()]};
@@ -287,7 +297,16 @@ std::optional<Eigen::Vector2d> SnapTarget(const EdgeGrid& grid,
 bool SnapParts(const EdgeGrid& grid, const std::vector<Participant>& participants, size_t self,
                double tolerance_m, std::vector<PolygonRings>& out) {
   bool moved = false;
-  out = participants[self].parts;
+  for (const PolygonRings& part : participants[self].parts()) {
+    for (const Ring& ring : part) {
+      for (const Eigen::Vector2d& v : ring) {
+        auto target = SnapTarget(grid, participants, self, v, tolerance_m);
+        moved |= target && (*target - v).norm() > 1e-9;
+      }
+    }
+  }
+  if (!moved) return false;
+  out = participants[self].parts();
   for (PolygonRings& part : out) {
     for (Ring& ring : part) {
       Ring snapped;
@@ -308,6 +327,115 @@ bool SnapParts(const EdgeGrid& grid, const std::vector<Participant>& participant
   }
   return moved;
 }
+
+// A quick test that two polygons' interiors do not meet, before GEOS is asked (its relate is most
+// of the overlay's time where neighbours only touch, as in a clean map). False only where they
+// certainly do not: no edges cross properly, and no vertex and no piece of an edge (edges split
+// where the other's vertices lie on them) of either lies strictly inside the other; where one's
+// boundary lies wholly on the other's (a duplicate) the answer is true. Distances below eps_m count
+// as on the boundary.
+class QuickOverlap {
+ public:
+  static bool InteriorsMayMeet(const std::vector<PolygonRings>& a, const Eigen::AlignedBox2d& a_box,
+                               const std::vector<PolygonRings>& b,
+                               const Eigen::AlignedBox2d& b_box) {
+    constexpr double kEpsM = 1e-9;
+    bool crossing = false;
+    ForEachEdge(a, [&](const Eigen::Vector2d& a0, const Eigen::Vector2d& a1) {
+      ForEachEdge(b, [&](const Eigen::Vector2d& b0, const Eigen::Vector2d& b1) {
+        if (!crossing && Side(b0, b1, a0, kEpsM) * Side(b0, b1, a1, kEpsM) < 0 &&
+            Side(a0, a1, b0, kEpsM) * Side(a0, a1, b1, kEpsM) < 0)
+          crossing = true;
+      });
+    });
+    if (crossing) return true;
+    bool a_off = false, b_off = false;  // a piece of the boundary off the other's boundary
+    if (PieceInside(a, b, b_box, kEpsM, a_off) || PieceInside(b, a, a_box, kEpsM, b_off))
+      return true;
+    return !a_off || !b_off;
+  }
+
+ private:
+  template <typename Fn>
+  static void ForEachEdge(const std::vector<PolygonRings>& parts, Fn&& fn) {
+    for (const PolygonRings& part : parts) {
+      for (const Ring& ring : part) {
+        for (size_t i = 0; i < ring.size(); ++i) fn(ring[i], ring[(i + 1) % ring.size()]);
+      }
+    }
+  }
+  static int Side(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c,
+                  double eps_m) {
+    const Eigen::Vector2d ab = b - a, ac = c - a;
+    const double cross = ab.x() * ac.y() - ab.y() * ac.x();
+    if (std::abs(cross) <= eps_m * ab.norm()) return 0;
+    return cross > 0 ? 1 : -1;
+  }
+  static double SegmentDistance(const Eigen::Vector2d& p, const Eigen::Vector2d& a,
+                                const Eigen::Vector2d& b) {
+    const Eigen::Vector2d ab = b - a;
+    const double len2 = ab.squaredNorm();
+    const double t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+    return (a + t * ab - p).norm();
+  }
+  // 1 strictly inside, 0 on the boundary, -1 outside (even-odd over every ring).
+  static int Locate(const Eigen::Vector2d& p, const std::vector<PolygonRings>& parts,
+                    const Eigen::AlignedBox2d& box, double eps_m) {
+    if (p.x() < box.min().x() - eps_m || p.x() > box.max().x() + eps_m ||
+        p.y() < box.min().y() - eps_m || p.y() > box.max().y() + eps_m)
+      return -1;
+    bool inside = false, on = false;
+    ForEachEdge(parts, [&](const Eigen::Vector2d& u, const Eigen::Vector2d& v) {
+      if (on) return;
+      if (SegmentDistance(p, u, v) <= eps_m) {
+        on = true;
+        return;
+      }
+      if ((u.y() > p.y()) != (v.y() > p.y()) &&
+          p.x() < (v.x() - u.x()) * (p.y() - u.y()) / (v.y() - u.y()) + u.x())
+        inside = !inside;
+    });
+    return on ? 0 : (inside ? 1 : -1);
+  }
+  // True when a vertex or an edge piece of `a` lies strictly inside `b`; `off` tells whether any
+  // lies off b's boundary.
+  static bool PieceInside(const std::vector<PolygonRings>& a, const std::vector<PolygonRings>& b,
+                          const Eigen::AlignedBox2d& b_box, double eps_m, bool& off) {
+    bool inside = false;
+    std::vector<double> cuts;
+    ForEachEdge(a, [&](const Eigen::Vector2d& a0, const Eigen::Vector2d& a1) {
+      if (inside) return;
+      if (std::max(a0.x(), a1.x()) < b_box.min().x() - eps_m ||
+          std::min(a0.x(), a1.x()) > b_box.max().x() + eps_m ||
+          std::max(a0.y(), a1.y()) < b_box.min().y() - eps_m ||
+          std::min(a0.y(), a1.y()) > b_box.max().y() + eps_m) {
+        off = true;  // the edge lies outside b's box
+        return;
+      }
+      const int at_vertex = Locate(a0, b, b_box, eps_m);
+      if (at_vertex > 0) {
+        inside = true;
+        return;
+      }
+      off |= at_vertex < 0;
+      const Eigen::Vector2d d = a1 - a0;
+      const double len2 = d.squaredNorm();
+      if (len2 <= 0) return;
+      cuts.assign({0.0, 1.0});
+      ForEachEdge(b, [&](const Eigen::Vector2d& v, const Eigen::Vector2d&) {
+        const double t = (v - a0).dot(d) / len2;
+        if (t > 0 && t < 1 && SegmentDistance(v, a0, a1) <= eps_m) cuts.push_back(t);
+      });
+      std::sort(cuts.begin(), cuts.end());
+      for (size_t k = 0; k + 1 < cuts.size() && !inside; ++k) {
+        const int at = Locate(a0 + 0.5 * (cuts[k] + cuts[k + 1]) * d, b, b_box, eps_m);
+        inside = at > 0;
+        off |= at < 0;
+      }
+    });
+    return inside;
+  }
+};
 
 }  // namespace
 
@@ -338,7 +466,7 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
     Participant p;
     p.feature = i;
     p.rank = {OverlapRank(rules, f.label), layer, i};
-    p.parts = f.parts;
+    p.source = &f.parts;
     participants.push_back(std::move(p));
   }
   if (participants.size() < 2) return result;
@@ -353,14 +481,22 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
       moved[k] = SnapParts(grid, participants, k, tolerance_m, snapped[k]);
     for (size_t k = 0; k < participants.size(); ++k) {
       if (!moved[k]) continue;
-      participants[k].parts = std::move(snapped[k]);
+      participants[k].own = std::move(snapped[k]);
       participants[k].snapped = true;
     }
   }
   for (Participant& p : participants) {
-    p.geom = geos.MultiPolygon(p.parts);
+    p.geom = geos.MultiPolygon(p.parts());
     if (p.geom && p.snapped && GEOSisValid_r(ctx, p.geom.get()) != 1)
       p.geom = geos.Own(GEOSMakeValid_r(ctx, p.geom.get()), "make-valid");
+  }
+  for (Participant& p : participants) {
+    for (const PolygonRings& part : p.parts()) {
+      for (const Ring& ring : part) {
+        p.vertices += static_cast<int64_t>(ring.size());
+        for (const Eigen::Vector2d& v : ring) p.box.extend(v);
+      }
+    }
   }
   std::erase_if(participants,
                 [&](const Participant& p) { return !p.geom || GEOSisEmpty_r(ctx, p.geom.get()); });
@@ -374,6 +510,7 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
     const Participant* self;
     std::vector<const Participant*> higher;
   };
+  int64_t pairs = 0, work = 0;
   for (Participant& p : participants) {
     Query query{&p, {}};
     GEOSSTRtree_query_r(
@@ -385,14 +522,20 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
         },
         &query);
     std::vector<GEOSGeometry*> cutters;
-    if (!query.higher.empty()) {
-      Prepared prepared(GEOSPrepare_r(ctx, p.geom.get()), PreparedDeleter{ctx});
-      if (!prepared) Fail("overlay: GEOS could not prepare a polygon: {}", geos.last_error());
-      for (const Participant* other : query.higher) {
-        if (GEOSPreparedIntersects_r(ctx, prepared.get(), other->geom.get()) != 1) continue;
-        if (GEOSPreparedTouches_r(ctx, prepared.get(), other->geom.get()) == 1) continue;
-        cutters.push_back(GEOSGeom_clone_r(ctx, other->geom.get()));
+    Prepared prepared(nullptr, PreparedDeleter{ctx});
+    for (const Participant* other : query.higher) {
+      ++pairs;
+      work += p.vertices * other->vertices;
+      if (p.vertices * other->vertices <= kQuickWork &&
+          !QuickOverlap::InteriorsMayMeet(p.parts(), p.box, other->parts(), other->box))
+        continue;
+      if (!prepared) {
+        prepared.reset(GEOSPrepare_r(ctx, p.geom.get()));
+        if (!prepared) Fail("overlay: GEOS could not prepare a polygon: {}", geos.last_error());
       }
+      if (GEOSPreparedIntersects_r(ctx, prepared.get(), other->geom.get()) != 1) continue;
+      if (GEOSPreparedTouches_r(ctx, prepared.get(), other->geom.get()) == 1) continue;
+      cutters.push_back(GEOSGeom_clone_r(ctx, other->geom.get()));
     }
     if (cutters.empty() && !p.snapped) continue;
     std::vector<PolygonRings> parts;
@@ -413,6 +556,8 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
     Geom lost = geos.Own(GEOSDifference_r(ctx, original.get(), kept.get()), "difference");
     Geom gained = geos.Own(GEOSDifference_r(ctx, kept.get(), original.get()), "difference");
     const double lost_m2 = geos.Area(lost.get()), gained_m2 = geos.Area(gained.get());
+    // Below a square millimetre: noise of the overlay, not a change.
+    if (!p.snapped && lost_m2 < 1e-6 && gained_m2 < 1e-6) continue;
     const std::string& rule = rule_of[p.feature]->name;
     spdlog::debug("overlay: feature {} ({} {}) cut by {} higher: lost {:.4f} m2, gained {:.4f} m2",
                   features[p.feature].id, features[p.feature].layer, features[p.feature].source_id,
@@ -423,6 +568,8 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
     if (parts.empty()) ++result.report.features_covered;
     result.parts[p.feature] = std::move(parts);
   }
+  spdlog::debug("overlay: {} features, {} pairs of boxes that meet ({} vertex pairs)",
+                participants.size(), pairs, work);
   return result;
 }
 
