@@ -14,6 +14,10 @@ add_custom_command(
 geolift_add_library(lift
   SOURCES model.h model.cc rules.h rules.cc triangulate.h triangulate.cc
           lifter.h lifter.cc lift_db.h lift_db.cc icp.h icp.cc ${GEOLIFT_DEFAULT_RULES_CC}
+          # The lift's passes, in order (lifter.cc's LiftMeshes calls them), and what they share.
+          points.h points.cc assign_rules.h assign_rules.cc partition.h partition.cc
+          heights.h heights.cc stitching.h stitching.cc mesh_builder.h mesh_builder.cc
+          stairs.h stairs.cc meshes.h meshes.cc
           ${GEOLIFT_WRITER_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
   PRIVATE_DEPS CGAL::CGAL yaml-cpp)
@@ -25,5 +29,12 @@ geolift_add_test(writers_test
 
 geolift_add_test(lifter_test
   SOURCES lifter_test.cc
+  DEPS geolift_lift
+  LABELS unit)
+
+# One test file per pass of the lift.
+geolift_add_test(lift_passes_test
+  SOURCES test_maps.h assign_rules_test.cc partition_test.cc heights_test.cc stitching_test.cc
+          stairs_test.cc meshes_test.cc
   DEPS geolift_lift
   LABELS unit)

@@ -1,0 +1,300 @@
+#include "lift/heights.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Dense>
+#include <map>
+
+#include "core/parallel.h"
+#include "lift/triangulate.h"
+
+namespace geolift::lift {
+namespace {
+
+std::optional<double> NumericAttribute(const LiftFeature& f, const std::string& name) {
+  auto it = f.attributes.find(name);
+  if (it == f.attributes.end() || it->is_null()) return std::nullopt;
+  if (it->is_number()) return it->get<double>();
+  if (it->is_string()) {
+    const std::string text = it->get<std::string>();
+    char* end = nullptr;
+    const double v = std::strtod(text.c_str(), &end);
+    if (end != text.c_str() && *end == '\0' && std::isfinite(v)) return v;
+  }
+  return std::nullopt;
+}
+
+const HeightSource* FirstPointsSource(const std::vector<HeightSource>& sources) {
+  for (const auto& s : sources) {
+    if (s.kind == HeightSource::Kind::kPoints) return &s;
+  }
+  return nullptr;
+}
+
+// Where the surface of a ground face is at (x, y) before stitching.
+double SurfaceAt(const FaceHeights& face, const Eigen::Vector2d& p) {
+  if (face.plane) return face.plane->x() * p.x() + face.plane->y() * p.y() + face.plane->z();
+  return face.flat_m;
+}
+
+// Interior points for a terrain-following surface: the median point of each 2 m cell inside the
+// polygon, inserted round by round where the surface so far departs from it by more than the
+// tolerance (the worst per triangle each round).
+std::vector<Eigen::Vector3d> TinPoints(const Face& face, const FaceHeights& heights,
+                                       const Partition& partition, const PointGrid& grid,
+                                       const HeightSource& source, const Rule& rule) {
+  std::vector<int> idx;
+  HeightSource inside = source;
+  inside.buffer_m = 0;
+  HeightsIn(grid, face.original, inside, &idx);
+  if (idx.empty()) return {};
+  const PointCloud& cloud = grid.cloud();
+  std::map<std::pair<int64_t, int64_t>, std::vector<int>> cells;
+  for (int i : idx) {
+    cells[{static_cast<int64_t>(std::floor(cloud.xyz[i].x() / 2.0)),
+           static_cast<int64_t>(std::floor(cloud.xyz[i].y() / 2.0))}]
+        .push_back(i);
+  }
+  std::vector<Eigen::Vector3d> candidates;
+  for (auto& [cell, members] : cells) {
+    std::sort(members.begin(), members.end(),
+              [&](int a, int b) { return cloud.xyz[a].z() < cloud.xyz[b].z(); });
+    const Eigen::Vector3d& median = cloud.xyz[members[members.size() / 2]];
+    if (DistanceToRings(face.original, median.head<2>()) > 0.1) candidates.push_back(median);
+  }
+  // The boundary with its (pre-stitch) heights.
+  const FacePoints boundary = FlattenFace(face, partition);
+  std::vector<double> z;
+  for (int v : boundary.ring_vertex) z.push_back(heights.height.at(v));
+  const std::vector<int> chosen = RefineTin(boundary.pts, z, boundary.rings, candidates,
+                                            rule.tin_tolerance_m, rule.max_tin_points);
+  std::vector<Eigen::Vector3d> out;
+  for (int c : chosen) out.push_back(candidates[c]);
+  return out;
+}
+
+}  // namespace
+
+std::optional<Height> Evaluate(const std::vector<HeightSource>& sources, const LiftFeature& f,
+                               const PolygonRings& rings, const PointGrid& grid) {
+  for (const HeightSource& s : sources) {
+    switch (s.kind) {
+      case HeightSource::Kind::kHeightField:
+        if (f.height_m) return Height{*f.height_m, "height field", std::nullopt, true};
+        break;
+      case HeightSource::Kind::kAttribute:
+        if (auto v = NumericAttribute(f, s.attribute)) {
+          return Height{*v * s.unit_m, "attribute " + s.attribute, std::nullopt, true};
+        }
+        break;
+      case HeightSource::Kind::kLevels:
+        if (auto v = NumericAttribute(f, s.attribute); v && *v > 0) {
+          return Height{*v * s.level_height_m,
+                        fmt::format("{} x {} m", s.attribute, s.level_height_m), std::nullopt,
+                        true};
+        }
+        break;
+      case HeightSource::Kind::kPoints: {
+        std::vector<double> z = HeightsIn(grid, rings, s, nullptr);
+        if (static_cast<int>(z.size()) >= s.min_points) {
+          const int64_t n = static_cast<int64_t>(z.size());
+          return Height{Percentile(std::move(z), s.percentile),
+                        fmt::format("points p{:g}", s.percentile), n, false};
+        }
+        break;
+      }
+      case HeightSource::Kind::kDefault:
+        return Height{s.value_m, "default", std::nullopt, true};
+      case HeightSource::Kind::kTerrain:
+        break;  // resolved when stitching, from the ground around the footprint
+    }
+  }
+  return std::nullopt;
+}
+
+std::optional<Eigen::Vector3d> RobustPlane(const PointCloud& cloud, const std::vector<int>& idx,
+                                           double band_m) {
+  if (idx.size() < 10) return std::nullopt;
+  uint64_t state = 0x9e3779b97f4a7c15ull;
+  auto next = [&] {
+    state ^= state << 13;
+    state ^= state >> 7;
+    state ^= state << 17;
+    return state;
+  };
+  size_t best_count = 0;
+  Eigen::Vector3d best(0, 0, 0);
+  for (int it = 0; it < 200; ++it) {
+    const Eigen::Vector3d& a = cloud.xyz[idx[next() % idx.size()]];
+    const Eigen::Vector3d& b = cloud.xyz[idx[next() % idx.size()]];
+    const Eigen::Vector3d& c = cloud.xyz[idx[next() % idx.size()]];
+    Eigen::Matrix3d m;
+    m << a.x(), a.y(), 1, b.x(), b.y(), 1, c.x(), c.y(), 1;
+    if (std::abs(m.determinant()) < 1e-6) continue;
+    const Eigen::Vector3d plane =
+        m.colPivHouseholderQr().solve(Eigen::Vector3d(a.z(), b.z(), c.z()));
+    size_t count = 0;
+    for (int i : idx)
+      count += std::abs(plane.x() * cloud.xyz[i].x() + plane.y() * cloud.xyz[i].y() + plane.z() -
+                        cloud.xyz[i].z()) < band_m;
+    if (count > best_count) {
+      best_count = count;
+      best = plane;
+    }
+  }
+  if (best_count < 10) return std::nullopt;
+  Eigen::MatrixXd a(best_count, 3);
+  Eigen::VectorXd z(best_count);
+  size_t row = 0;
+  for (int i : idx) {
+    const Eigen::Vector3d& p = cloud.xyz[i];
+    if (std::abs(best.x() * p.x() + best.y() * p.y() + best.z() - p.z()) < band_m &&
+        row < best_count) {
+      a.row(row) << p.x(), p.y(), 1;
+      z[row++] = p.z();
+    }
+  }
+  return a.topRows(row).colPivHouseholderQr().solve(z.head(row));
+}
+
+Heights LiftHeights(const LiftInput& input, const Rules& rules, const RuleOf& rule_of,
+                    const PartitionedMap& map, const PointGrid& grid, LiftReport& report) {
+  const auto& features = input.features;
+  const std::vector<Face>& faces = map.faces;
+  const Partition& partition = map.partition;
+  Heights heights;
+  std::vector<FeatureHeights>& fh = heights.features;
+  fh.resize(features.size());
+  heights.faces.resize(faces.size());
+  std::vector<PolygonRings> all_rings(features.size());
+  for (const Face& face : faces) {
+    for (const Ring& r : face.original) all_rings[face.feature].push_back(r);
+  }
+  // The sources' heights (the points inside each footprint: most of this step) are independent
+  // per feature: evaluated on every core first, then applied in feature order.
+  auto override_of = [&](const LiftFeature& f) -> const LiftOverride* {
+    auto it = input.overrides.find(f.id);
+    return it == input.overrides.end() ? nullptr : &it->second;
+  };
+  struct Evaluated {
+    std::optional<Height> base, roof, height;
+  };
+  std::vector<Evaluated> evaluated(features.size());
+  ParallelFor(
+      features.size(),
+      [&](size_t i) {
+        const Rule* rule = rule_of[i];
+        if (!rule) return;
+        const LiftFeature& f = features[i];
+        const LiftOverride* ov = override_of(f);
+        Evaluated& e = evaluated[i];
+        if (rule->kind == LiftKind::kBuilding) {
+          if (!(ov && ov->base_m)) e.base = Evaluate(rule->base, f, all_rings[i], grid);
+          if (!(ov && ov->height_m)) e.roof = Evaluate(rule->roof, f, all_rings[i], grid);
+        } else if (!(ov && ov->height_m)) {
+          e.height = Evaluate(rule->height, f, all_rings[i], grid);
+        }
+      },
+      0, 4);
+  for (size_t i = 0; i < features.size(); ++i) {
+    const Rule* rule = rule_of[i];
+    if (!rule) continue;
+    const LiftFeature& f = features[i];
+    const LiftOverride* ov = override_of(f);
+    FeatureHeights& h = fh[i];
+    if (rule->kind == LiftKind::kBuilding) {
+      h.terrain_base = !(ov && ov->base_m) && !rule->base.empty() &&
+                       rule->base.front().kind == HeightSource::Kind::kTerrain;
+      if (ov && ov->base_m) {
+        h.base_m = *ov->base_m;
+      } else if (const auto& b = evaluated[i].base; b && !b->relative) {
+        h.base_m = b->value_m;
+      } else if (b) {
+        h.base_m = rules.terrain_default_m + b->value_m;
+      } else {
+        h.base_m = rules.terrain_default_m;
+      }
+      if (ov && ov->height_m) {
+        h.roof_m = h.base_m + *ov->height_m;
+        h.relative_height_m = *ov->height_m;
+        h.source = "override";
+      } else if (const auto& r = evaluated[i].roof) {
+        h.roof_m = r->relative ? h.base_m + r->value_m : r->value_m;
+        if (r->relative) h.relative_height_m = r->value_m;
+        h.source = r->source;
+        h.points = r->points;
+      } else {
+        h.roof_m = h.base_m + 10.0;
+        h.source = "fallback 10 m";
+      }
+      if (h.roof_m < h.base_m + rule->min_building_height_m) {
+        report.problems.push_back(fmt::format(
+            "feature {} ({}): roof {:.2f} m is less than {} m above its base {:.2f} m; raised",
+            f.id, f.source_id, h.roof_m, rule->min_building_height_m, h.base_m));
+        h.roof_m = h.base_m + rule->min_building_height_m;
+      }
+    } else {
+      if (ov && ov->height_m) {
+        h.base_m = *ov->height_m;
+        h.source = "override";
+      } else if (const auto& g = evaluated[i].height) {
+        h.base_m = g->relative && g->source != "default" ? rules.terrain_default_m + g->value_m
+                                                         : g->value_m;
+        h.source = g->source;
+        h.points = g->points;
+      } else {
+        h.base_m = rules.terrain_default_m;
+        h.source = "terrain default";
+      }
+    }
+    ++report.height_sources[h.source];
+  }
+  // Each face's vertex heights (planes, points near each vertex, TIN points) read the points and
+  // write only the face: on every core too.
+  ParallelFor(
+      faces.size(),
+      [&](size_t fi) {
+        const Face& face = faces[fi];
+        FaceHeights& fhs = heights.faces[fi];
+        const FeatureHeights& h = fh[face.feature];
+        fhs.flat_m = h.base_m;
+        fhs.terrain_base = h.terrain_base;
+        const Rule& rule = *face.rule;
+        const LiftOverride* ov = override_of(features[face.feature]);
+        const bool overridden = ov && ov->height_m;
+        const HeightSource* ps = FirstPointsSource(face.building ? rule.base : rule.height);
+        const bool follows_points = !face.building && !overridden && ps && h.points;
+        if (follows_points &&
+            (rule.surface == SurfaceMode::kTilted || rule.kind == LiftKind::kStairs)) {
+          std::vector<int> idx;
+          HeightsIn(grid, face.original, *ps, &idx);
+          fhs.plane = RobustPlane(grid.cloud(), idx, 0.15);
+        }
+        for (const auto& ring : face.rings) {
+          for (int v : ring) {
+            double z = face.building ? h.base_m : SurfaceAt(fhs, partition.vertices[v]);
+            if (follows_points &&
+                (rule.surface == SurfaceMode::kVertices || rule.surface == SurfaceMode::kTin)) {
+              const Eigen::Vector2d p = partition.vertices[v];
+              const double r = rule.vertex_radius_m;
+              std::vector<double> near;
+              grid.ForEachInBox(p.x() - r, p.y() - r, p.x() + r, p.y() + r, [&](int k) {
+                if (PointPasses(*ps, grid.cloud().classification[k]) &&
+                    (grid.cloud().xyz[k].head<2>() - p).norm() <= r) {
+                  near.push_back(grid.cloud().xyz[k].z());
+                }
+              });
+              if (static_cast<int>(near.size()) >= std::max(3, ps->min_points))
+                z = Percentile(std::move(near), ps->percentile);
+            }
+            fhs.height[v] = z;
+          }
+        }
+        if (follows_points && rule.surface == SurfaceMode::kTin)
+          fhs.tin_points = TinPoints(face, fhs, partition, grid, *ps, rule);
+      },
+      0, 4);
+  return heights;
+}
+
+}  // namespace geolift::lift
