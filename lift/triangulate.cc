@@ -96,6 +96,8 @@ std::vector<std::array<int, 3>> TriangulatePolygon(
   } catch (const CGAL::Failure_exception& e) {
     Fail("the polygon's rings cross each other; it cannot be triangulated ({})", e.message());
   }
+  // No area (nothing, or every point on a line: a polygon that snapping collapsed): no triangle.
+  if (cdt.dimension() < 2) return {};
   MarkDomains(cdt, [&](const Cdt::Edge& e) {
     if (inner.empty()) return true;
     const int a = e.first->vertex(Cdt::cw(e.second))->info(),
