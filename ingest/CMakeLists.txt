@@ -1,11 +1,14 @@
 # SfM and point-cloud readers live in sfm/ and list themselves in sfm/sources.cmake.
 include(${CMAKE_CURRENT_SOURCE_DIR}/sfm/sources.cmake)
 
+# Boost.Math (header-only, installed with CGAL) for the GCP test's chi-square and F quantiles.
+find_package(Boost 1.74 CONFIG REQUIRED)
+
 geolift_add_library(ingest
   SOURCES gdal_util.h gdal_util.cc crs.h crs.cc label_map.h label_map.cc gis.h gis.cc
           sfm_ingest.h sfm_ingest.cc align.h align.cc align_db.h align_db.cc ${GEOLIFT_SFM_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core GDAL::GDAL
-  PRIVATE_DEPS nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib)
+  PRIVATE_DEPS nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib Boost::headers)
 
 geolift_add_test(sfm_readers_test
   SOURCES ${GEOLIFT_SFM_TEST_SOURCES}
@@ -15,4 +18,9 @@ geolift_add_test(sfm_readers_test
 geolift_add_test(align_test
   SOURCES align_test.cc
   DEPS geolift_ingest geolift_synth
+  LABELS unit)
+
+geolift_add_test(gcp_outlier_test
+  SOURCES gcp_outlier_test.cc
+  DEPS geolift_ingest
   LABELS unit)

@@ -1,7 +1,10 @@
 #include "ingest/align.h"
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 #include <algorithm>
+#include <boost/math/distributions/chi_squared.hpp>
+#include <boost/math/distributions/fisher_f.hpp>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -15,8 +18,12 @@ namespace geolift::ingest {
 
 void AlignOptions::Check() const {
   if (min_gcps_for_outlier < 4) FailUsage("the outlier search needs at least 4 GCPs to work with");
-  if (!(outlier_factor > 1)) FailUsage("the outlier factor must exceed 1");
-  if (!(outlier_floor_m >= 0)) FailUsage("the outlier floor must not be negative");
+  if (gcp_sigma_m && !(std::isfinite(*gcp_sigma_m) && *gcp_sigma_m > 0))
+    FailUsage("the GCP sigma must be a positive number of metres (got {})", *gcp_sigma_m);
+  if (!(outlier_alpha > 0 && outlier_alpha < 1))
+    FailUsage("the GCP outlier significance must be between 0 and 1 (got {})", outlier_alpha);
+  if (!(default_gcp_sigma_m > 0) || !(min_gcp_sigma_m > 0))
+    FailUsage("the default and least GCP sigma must be positive");
   if (!(max_up_disagreement_deg > 0 && max_up_disagreement_deg < 90)) {
     FailUsage("the allowed up disagreement must be between 0 and 90 degrees");
   }
@@ -315,55 +322,198 @@ void CheckNotCollinear(const std::vector<Eigen::Vector2d>& pts, const char* fram
   CheckNotCollinear(lifted, frame);
 }
 
-// A fit of type Fit from points Src to Dst, with the leave-one-out search for one gross outlier.
-template <typename Src, typename Dst, typename FitFn>
-auto FitWithOutlierSearch(const std::vector<Src>& src, const std::vector<Dst>& dst, FitFn fit,
-                          const AlignOptions& options, std::optional<size_t>& dropped) {
-  auto rms_of = [&](const auto& model, std::optional<size_t> skip) {
-    double sum2 = 0;
-    int count = 0;
-    for (size_t i = 0; i < src.size(); ++i) {
-      if (skip && *skip == i) continue;
-      sum2 += (model * src[i] - dst[i]).squaredNorm();
-      ++count;
+// ---------------------------------------------------------------------------------------------------
+// The GCP outlier test (AlignOptions): externally studentised residuals of the similarity fit.
+
+template <int D>
+using Vec = Eigen::Matrix<double, D, 1>;
+template <int D>
+using Mat = Eigen::Matrix<double, D, D>;
+template <int D>
+constexpr int kSimilarityParams = D == 3 ? 7 : 4;
+
+// The derivative of a similarity's image of a point with respect to its parameters at the
+// estimate, for a point whose image is c relative to the centroid of the fitted images: a small
+// rotation (3 angles, or 1 in 2D), the relative scale change and the translation. (Rotating and
+// scaling about the centroid instead of the origin only mixes the translation in: the same
+// column space, the same hat matrix.)
+template <int D>
+Eigen::Matrix<double, D, kSimilarityParams<D>> SimilarityJacobian(const Vec<D>& c) {
+  Eigen::Matrix<double, D, kSimilarityParams<D>> j;
+  if constexpr (D == 3) {
+    j.template block<3, 3>(0, 0) << 0, c.z(), -c.y(), -c.z(), 0, c.x(), c.y(), -c.x(), 0;
+    j.col(3) = c;
+    j.template block<3, 3>(0, 4).setIdentity();
+  } else {
+    j.col(0) = Vec<2>(-c.y(), c.x());
+    j.col(1) = c;
+    j.template block<2, 2>(0, 2).setIdentity();
+  }
+  return j;
+}
+
+struct GcpStatistic {
+  double leverage = 0;
+  std::optional<double> normalised;  // sqrt(T_i / d)
+  std::optional<double> p_value;
+};
+
+// One run of the test over the GCPs a fit used.
+struct StudentisedTest {
+  std::string sigma_source;  // "given", "estimated" or "default"
+  double sigma_m = 0;        // given or default; estimated: the fit's pooled estimate
+  int dimensions = 0;
+  std::optional<int> redundancy_without;  // nu of the F test: (n - 1) d - p
+  double per_gcp_alpha = 0;
+  double critical = 0;             // on the normalised residual
+  std::vector<GcpStatistic> gcps;  // in the order of the fit's GCPs
+
+  double PValue(double normalised) const {
+    namespace bm = boost::math;
+    const double statistic = normalised * normalised;  // T_i / d
+    if (redundancy_without) {
+      return bm::cdf(bm::complement(bm::fisher_f(dimensions, *redundancy_without), statistic));
     }
-    return std::sqrt(sum2 / std::max(count, 1));
-  };
+    return bm::cdf(bm::complement(bm::chi_squared(dimensions), dimensions * statistic));
+  }
+  double Critical(double alpha) const {
+    namespace bm = boost::math;
+    if (redundancy_without) {
+      return std::sqrt(
+          bm::quantile(bm::complement(bm::fisher_f(dimensions, *redundancy_without), alpha)));
+    }
+    return std::sqrt(bm::quantile(bm::complement(bm::chi_squared(dimensions), alpha)) / dimensions);
+  }
+  std::string Distribution() const {
+    return redundancy_without ? fmt::format("F({},{})", dimensions, *redundancy_without)
+                              : fmt::format("chi-square({})", dimensions);
+  }
+  nlohmann::json Json(int gcps_tested) const {
+    return {{"statistic", "externally studentised residual (leverage-corrected)"},
+            {"sigma_source", sigma_source},
+            {"sigma_m", sigma_m},
+            {"distribution", Distribution()},
+            {"gcps_tested", gcps_tested},
+            {"per_gcp_alpha", per_gcp_alpha},
+            {"critical_normalised_residual", critical}};
+  }
+};
+
+// Residuals and leverages of `model` fitted to the GCPs src -> dst, and each one's normalised
+// residual and p-value.
+template <int D, typename Model>
+StudentisedTest Studentise(const std::vector<Vec<D>>& src, const std::vector<Vec<D>>& dst,
+                           const Model& model, const AlignOptions& options) {
+  constexpr int p = kSimilarityParams<D>;
+  const int n = static_cast<int>(src.size());
+  std::vector<Vec<D>> fitted(n), residual(n);
+  Vec<D> centroid = Vec<D>::Zero();
+  for (int i = 0; i < n; ++i) {
+    fitted[i] = model * src[i];
+    residual[i] = fitted[i] - dst[i];
+    centroid += fitted[i] / n;
+  }
+  std::vector<Eigen::Matrix<double, D, p>> jacobian(n);
+  Eigen::Matrix<double, p, p> normal = Eigen::Matrix<double, p, p>::Zero();
+  for (int i = 0; i < n; ++i) {
+    jacobian[i] = SimilarityJacobian<D>(fitted[i] - centroid);
+    normal += jacobian[i].transpose() * jacobian[i];
+  }
+  // A pseudo-inverse: the fit is non-degenerate (checked), but a subset may be nearly so.
+  const Eigen::Matrix<double, p, p> normal_inverse =
+      normal.completeOrthogonalDecomposition().pseudoInverse();
+  double rss = 0;
+  for (const auto& r : residual) rss += r.squaredNorm();
+
+  StudentisedTest test;
+  test.dimensions = D;
+  const int redundancy_without = (n - 1) * D - p;
+  if (options.gcp_sigma_m) {
+    test.sigma_source = "given";
+    test.sigma_m = *options.gcp_sigma_m;
+  } else if (redundancy_without >= 1) {
+    test.sigma_source = "estimated";
+    test.redundancy_without = redundancy_without;
+    test.sigma_m = std::max(std::sqrt(rss / (n * D - p)), options.min_gcp_sigma_m);
+  } else {
+    test.sigma_source = "default";
+    test.sigma_m = options.default_gcp_sigma_m;
+  }
+  test.per_gcp_alpha = options.outlier_alpha / n;
+  test.critical = test.Critical(test.per_gcp_alpha);
+  for (int i = 0; i < n; ++i) {
+    const Mat<D> hat = jacobian[i] * normal_inverse * jacobian[i].transpose();
+    const Mat<D> spread = Mat<D>::Identity() - hat;  // the residual's covariance over sigma^2
+    GcpStatistic& g = test.gcps.emplace_back();
+    g.leverage = std::clamp(hat.trace() / D, 0.0, 1.0);
+    // A residual the fit fixes in some direction (I - H_ii singular there) cannot be tested.
+    if (Eigen::SelfAdjointEigenSolver<Mat<D>>(spread).eigenvalues().minCoeff() < 1e-6) continue;
+    const double q = residual[i].dot(spread.inverse() * residual[i]);
+    double sigma2 = test.sigma_m * test.sigma_m;
+    if (test.redundancy_without) {
+      // Without GCP i the residual sum of squares drops by exactly q (for the linearised fit).
+      sigma2 = std::max((rss - q) / *test.redundancy_without,
+                        options.min_gcp_sigma_m * options.min_gcp_sigma_m);
+    }
+    g.normalised = std::sqrt(std::max(q, 0.0) / (D * sigma2));
+    g.p_value = test.PValue(*g.normalised);
+  }
+  return test;
+}
+
+// A fit from points src to dst, with the test for one blunder (AlignOptions). Fills the GCPs'
+// statistics (by index into src), details["gcp_test"] and warnings.
+template <int D, typename FitFn>
+auto FitWithOutlierTest(const std::vector<Vec<D>>& src, const std::vector<Vec<D>>& dst, FitFn fit,
+                        const std::vector<int>& lines, const AlignOptions& options,
+                        std::optional<size_t>& dropped, std::vector<GcpStatistic>& statistics,
+                        Alignment& out) {
+  const size_t n = src.size();
   auto model = fit(src, dst);
+  const StudentisedTest all = Studentise<D>(src, dst, model, options);
+  statistics = all.gcps;
   dropped.reset();
-  if (static_cast<int>(src.size()) < options.min_gcps_for_outlier) return model;
-  double best_ratio = 0;
-  std::optional<size_t> candidate;
-  for (size_t i = 0; i < src.size(); ++i) {
-    std::vector<Src> s;
-    std::vector<Dst> d;
-    for (size_t j = 0; j < src.size(); ++j) {
-      if (j != i) {
-        s.push_back(src[j]);
-        d.push_back(dst[j]);
-      }
-    }
-    auto loo = fit(s, d);
-    const double residual = (loo * src[i] - dst[i]).norm();
-    const double rest = rms_of(loo, i);
-    if (residual <= options.outlier_floor_m || residual <= options.outlier_factor * rest) continue;
-    const double ratio = residual / std::max(rest, 1e-12);
-    if (ratio > best_ratio) {
-      best_ratio = ratio;
-      candidate = i;
+  nlohmann::json summary = all.Json(static_cast<int>(n));
+  summary["alpha"] = options.outlier_alpha;
+  const bool searched = static_cast<int>(n) >= options.min_gcps_for_outlier;
+  summary["searched"] = searched;
+  if (!searched) {
+    summary["note"] =
+        fmt::format("no GCP is dropped with fewer than {} GCPs", options.min_gcps_for_outlier);
+  }
+  std::optional<size_t> worst;
+  for (size_t i = 0; i < n; ++i) {
+    if (all.gcps[i].normalised &&
+        (!worst || *all.gcps[i].normalised > *all.gcps[*worst].normalised)) {
+      worst = i;
     }
   }
-  if (!candidate) return model;
-  dropped = candidate;
-  std::vector<Src> s;
-  std::vector<Dst> d;
-  for (size_t j = 0; j < src.size(); ++j) {
-    if (j != *candidate) {
+  if (searched && worst && *all.gcps[*worst].normalised > all.critical) {
+    dropped = worst;
+    std::vector<Vec<D>> s, d;
+    std::vector<size_t> kept;
+    for (size_t j = 0; j < n; ++j) {
+      if (j == *worst) continue;
       s.push_back(src[j]);
       d.push_back(dst[j]);
+      kept.push_back(j);
     }
+    model = fit(s, d);
+    // The kept GCPs are reported in the final fit, and checked again: only one is dropped.
+    const StudentisedTest rest = Studentise<D>(s, d, model, options);
+    for (size_t k = 0; k < kept.size(); ++k) {
+      statistics[kept[k]] = rest.gcps[k];
+      if (rest.gcps[k].normalised && *rest.gcps[k].normalised > rest.critical) {
+        out.warnings.push_back(fmt::format(
+            "the GCP on line {} is also off after dropping the one on line {} (normalised "
+            "residual {:.2f}, above {:.2f}); only one GCP is dropped: check it",
+            lines[kept[k]], lines[*worst], *rest.gcps[k].normalised, rest.critical));
+      }
+    }
+    summary["after_drop"] = rest.Json(static_cast<int>(kept.size()));
   }
-  return fit(s, d);
+  out.details["gcp_test"] = summary;
+  return model;
 }
 
 }  // namespace
@@ -376,6 +526,9 @@ Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints
   CheckDistinct(gcps, with_heights);
   Alignment out;
   std::optional<size_t> dropped;
+  std::vector<GcpStatistic> statistics;
+  std::vector<int> lines;
+  for (const Gcp& g : gcps) lines.push_back(g.line);
 
   if (with_heights) {
     std::vector<Eigen::Vector3d> src, dst;
@@ -386,7 +539,8 @@ Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints
     CheckNotCollinear(src, "SfM frame");
     CheckNotCollinear(dst, "map");
     out.method = "gcp-3d";
-    out.map_from_sfm = FitWithOutlierSearch(src, dst, EstimateSim3, options, dropped);
+    out.map_from_sfm =
+        FitWithOutlierTest<3>(src, dst, EstimateSim3, lines, options, dropped, statistics, out);
   } else {
     if (hints.cam_from_sfm.empty()) {
       Fail(
@@ -436,7 +590,8 @@ Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints
     }
     CheckNotCollinear(src, "SfM frame (seen from above)");
     CheckNotCollinear(dst, "map");
-    const Sim2d flat = FitWithOutlierSearch(src, dst, EstimateSim2, options, dropped);
+    const Sim2d flat =
+        FitWithOutlierTest<2>(src, dst, EstimateSim2, lines, options, dropped, statistics, out);
     Eigen::Matrix3d turn = Eigen::Matrix3d::Identity();
     turn.topLeftCorner<2, 2>() = flat.rotation;
     out.method = "gcp-2d-gravity";
@@ -469,6 +624,9 @@ Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints
     r.map = {gcps[i].map_xy.x(), gcps[i].map_xy.y(), gcps[i].map_z.value_or(fitted.z())};
     r.residual_m = fitted - r.map;
     r.used = !(dropped && *dropped == i);
+    r.leverage = statistics[i].leverage;
+    r.normalised_residual = statistics[i].normalised;
+    r.p_value = statistics[i].p_value;
     if (r.used) {
       sum2 += r.residual_m.squaredNorm();
       ++used;

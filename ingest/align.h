@@ -32,12 +32,28 @@ std::vector<Gcp> ReadGcpCsv(const std::filesystem::path& path);
 std::vector<std::pair<std::string, Eigen::Vector3d>> ReadGpsCsv(const std::filesystem::path& path);
 
 struct AlignOptions {
-  // With this many GCPs or more, one gross outlier is searched for: the GCP whose residual, with
-  // the transform fitted to the others, exceeds outlier_factor x the others' RMS and
-  // outlier_floor_m.
+  // GCP blunders. Each GCP's residual r_i (fitted minus clicked, d = 3 coordinates, or 2 without
+  // map_z) is judged against its own predicted spread: for the least-squares similarity,
+  // linearised at the estimate (p = 7 parameters in 3D, 4 in 2D), the residual's covariance is
+  // sigma^2 (I - H_ii), where H is the hat matrix and H_ii the GCP's d x d block (its leverage:
+  // a GCP far from the others pulls the fit to itself and has a small residual by nature). The
+  // statistic T_i = r_i^T (I - H_ii)^-1 r_i / sigma^2 (equal to the GCP's prediction error from
+  // the fit without it, over that prediction's covariance) is chi-square(d) when sigma, the click
+  // accuracy per map coordinate, is given; otherwise sigma is estimated without GCP i (externally
+  // studentised) and T_i / d is F(d, nu), nu = (n - 1) d - p. With min_gcps_for_outlier GCPs or
+  // more, the GCP with the largest statistic is dropped when its p-value is below
+  // outlier_alpha / n (Bonferroni: a blunder-free set of n GCPs loses one with probability at
+  // most outlier_alpha). At most one GCP is dropped; the others still over the line are warned
+  // about.
   int min_gcps_for_outlier = 5;
-  double outlier_factor = 5.0;
-  double outlier_floor_m = 0.25;
+  std::optional<double> gcp_sigma_m;  // the click accuracy (1 sigma per coordinate); else estimated
+  double outlier_alpha = 0.001;
+  // Where sigma is not given and cannot be estimated (nu < 1: 3 GCPs): the
+  // normalised residuals are reported with this sigma (no GCP is dropped with so few anyway).
+  double default_gcp_sigma_m = 0.5;
+  // The estimate is held at or above this: residuals of exact GCPs are rounding noise, not a
+  // measure of the clicks' accuracy.
+  double min_gcp_sigma_m = 1e-3;
   // The cameras' mean up and the ground plane's normal may differ by this much before the plane is
   // distrusted (then the cameras' up is used, with a warning).
   double max_up_disagreement_deg = 10.0;
@@ -63,6 +79,13 @@ struct GcpResidual {
   Eigen::Vector3d residual_m =
       Eigen::Vector3d::Zero();  // transformed sfm - map (z 0 without map_z)
   bool used = true;
+  // The outlier test (see AlignOptions): trace(H_ii) / d, in [0, 1]; and sqrt(T_i / d), about 1
+  // for a GCP as good as its sigma, compared with the test's critical value. A used GCP's
+  // statistics are from the final fit, the dropped GCP's from the fit that dropped it. nullopt
+  // where the GCP cannot be tested (too few GCPs, or its residual fixed by the fit).
+  double leverage = 0;
+  std::optional<double> normalised_residual;
+  std::optional<double> p_value;  // of its statistic alone, before the Bonferroni correction
 };
 
 struct Alignment {
@@ -71,6 +94,8 @@ struct Alignment {
   double rms_m = 0;    // over the GCPs (or cameras) used
   std::vector<GcpResidual> gcps;
   std::optional<int> dropped_line;  // the outlier GCP left out
+  // GCP fits: details["gcp_test"] describes the test (sigma and where it came from, the
+  // distribution, alpha, the critical normalised residual).
   nlohmann::json details = nlohmann::json::object();
   std::vector<std::string> warnings;
 };
