@@ -20,9 +20,13 @@ struct AlignCommandOptions {
   lift::IcpOptions icp_options;
   bool json = false;
   ingest::AlignOptions align;
+  bool outlier_factor_given = false;  // deprecated --outlier-factor: accepted, ignored
 };
 
 nlohmann::json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+nlohmann::json Optional(const std::optional<double>& v) {
+  return v ? nlohmann::json(*v) : nlohmann::json();
+}
 
 nlohmann::json ReportJson(const ingest::AlignReport& r) {
   const Sim3d& s = r.alignment.map_from_sfm;
@@ -36,7 +40,10 @@ nlohmann::json ReportJson(const ingest::AlignReport& r) {
                     {"map", Vec(g.map)},
                     {"residual_m", Vec(g.residual_m)},
                     {"error_m", g.residual_m.norm()},
-                    {"used", g.used}});
+                    {"used", g.used},
+                    {"leverage", g.leverage},
+                    {"normalised_residual", Optional(g.normalised_residual)},
+                    {"p_value", Optional(g.p_value)}});
   }
   nlohmann::json cameras = nlohmann::json::array();
   for (const auto& c : r.cameras) {
@@ -71,11 +78,33 @@ void PrintReport(const std::string& name, const ingest::AlignReport& r) {
                              r.alignment.gcps.size() - (r.alignment.dropped_line ? 1 : 0));
   std::cout << "\n";
   for (const auto& w : r.alignment.warnings) std::cout << "  warning: " << w << "\n";
+  const nlohmann::json& test = r.alignment.details.contains("gcp_test")
+                                   ? r.alignment.details["gcp_test"]
+                                   : nlohmann::json::object();
+  if (!test.empty()) {
+    // After a drop, sigma as the kept GCPs give it (the first estimate includes the blunder).
+    const bool after_drop = test.contains("after_drop");
+    const nlohmann::json& final_test = after_drop ? test["after_drop"] : test;
+    std::cout << fmt::format(
+        "  GCP test: residuals over their predicted spread (leverage-corrected, externally "
+        "studentised), sigma {:.3f} m ({}{}); {}\n",
+        final_test.value("sigma_m", 0.0), final_test.value("sigma_source", ""),
+        after_drop && final_test.value("sigma_source", "") == "estimated" ? " from the GCPs kept"
+                                                                          : "",
+        test.value("searched", false)
+            ? fmt::format("a GCP is dropped above {:.2f} ({}, alpha {} over {} GCPs)",
+                          test.value("critical_normalised_residual", 0.0),
+                          test.value("distribution", ""), test.value("alpha", 0.0),
+                          test.value("gcps_tested", 0))
+            : test.value("note", std::string("none dropped")));
+  }
   if (r.alignment.dropped_line) {
     for (const auto& g : r.alignment.gcps) {
       if (g.line == *r.alignment.dropped_line) {
-        std::cout << fmt::format("  dropped the GCP on line {} as a gross outlier: {:.3f} m off\n",
-                                 g.line, g.residual_m.norm());
+        std::cout << fmt::format(
+            "  dropped the GCP on line {} as a gross outlier: {:.3f} m off, normalised residual "
+            "{:.1f}\n",
+            g.line, g.residual_m.norm(), g.normalised_residual.value_or(0.0));
       }
     }
   }
@@ -86,11 +115,14 @@ void PrintReport(const std::string& name, const ingest::AlignReport& r) {
                              s.rotation(i, 1), s.rotation(i, 2));
   }
   if (!r.alignment.gcps.empty()) {
-    std::cout << "  GCP residuals (m):  line      dx        dy        dz     error\n";
+    std::cout << "  GCP residuals (m):  line      dx        dy        dz     error  normalised  "
+                 "leverage\n";
     for (const auto& g : r.alignment.gcps) {
-      std::cout << fmt::format("                    {:>4} {:>9.4f} {:>9.4f} {:>9.4f} {:>9.4f}{}\n",
-                               g.line, g.residual_m.x(), g.residual_m.y(), g.residual_m.z(),
-                               g.residual_m.norm(), g.used ? "" : "  (dropped)");
+      std::cout << fmt::format(
+          "                    {:>4} {:>9.4f} {:>9.4f} {:>9.4f} {:>9.4f} {:>11} {:>9.3f}{}\n",
+          g.line, g.residual_m.x(), g.residual_m.y(), g.residual_m.z(), g.residual_m.norm(),
+          g.normalised_residual ? fmt::format("{:.2f}", *g.normalised_residual) : "-", g.leverage,
+          g.used ? "" : "  (dropped)");
     }
   }
   if (!r.cameras.empty()) {
@@ -170,6 +202,10 @@ int RunAlign(const Context& ctx, const AlignCommandOptions& o) {
   if (!o.gps.empty()) request.gps = o.gps;
   if (!o.images.empty()) request.images_dir = o.images;
   request.options = o.align;
+  if (o.outlier_factor_given) {
+    std::cerr << "warning: --outlier-factor is deprecated and ignored: GCP outliers are now found "
+                 "by their residual over its predicted spread (see --gcp-sigma, --gcp-alpha)\n";
+  }
   request.Check();
   sql::Connection conn = ctx.Connect();
   sql::Transaction tx(conn);
@@ -202,9 +238,22 @@ void RegisterAlignCommand(CLI::App& app, Context& ctx) {
   a->add_option("--images", o->images,
                 "With --from-georef: folder of the images, for their EXIF GPS")
       ->check(CLI::ExistingDirectory);
-  a->add_option("--outlier-factor", o->align.outlier_factor,
-                "A GCP is an outlier when off by this many times the others' RMS")
+  a->add_option_function<double>(
+       "--gcp-sigma", [o](double sigma_m) { o->align.gcp_sigma_m = sigma_m; },
+       "Click accuracy of the GCPs: metres, 1 sigma per map coordinate (e.g. 0.02-0.05 for "
+       "surveyed marks, 0.3-1 for corners picked on a map or orthophoto). Default: estimated from "
+       "the GCPs' residuals, leaving out the GCP judged (possible from 4 GCPs); with 3 nothing "
+       "can be tested and 0.5 m, a corner picked on a large-scale map, is assumed for the report. "
+       "Give it when you know it: with few GCPs the estimate is rough and the test then needs a "
+       "blunder of many sigmas")
+      ->check(CLI::PositiveNumber);
+  a->add_option("--gcp-alpha", o->align.outlier_alpha,
+                "Significance of the GCP outlier test: the chance that a set of good GCPs loses "
+                "one (Bonferroni over the GCPs)")
       ->capture_default_str();
+  a->add_option_function<double>(
+      "--outlier-factor", [o](double) { o->outlier_factor_given = true; },
+      "Deprecated and ignored (the old leave-one-out factor); see --gcp-sigma and --gcp-alpha");
   a->add_option("--ground-height", o->align.ground_height_m,
                 "Map ground height for GCPs without map_z (metres)")
       ->capture_default_str();
@@ -220,7 +269,13 @@ void RegisterAlignCommand(CLI::App& app, Context& ctx) {
       "2D map): the SfM up direction from the cameras, checked against the ground plane of the\n"
       "points, then a 2D similarity and the vertical offset that puts the ground at "
       "--ground-height.\n"
-      "With 5 or more GCPs one gross outlier is found and dropped. The result is the current\n"
+      "With 5 or more GCPs one gross outlier may be dropped: each GCP's residual is divided by "
+      "its\n"
+      "predicted spread, sigma * sqrt(1 - leverage) (a far GCP pulls the fit to itself, so its\n"
+      "residual is small by nature), with sigma from --gcp-sigma or estimated without that GCP;\n"
+      "the worst is dropped when its normalised residual exceeds the chi-square (sigma given) or\n"
+      "F (estimated) quantile at --gcp-alpha / n. Every GCP's normalised residual is reported\n"
+      "(about 1 for a GCP as good as sigma). The result is the current\n"
       "alignment (earlier ones stay in the alignments table); the reconstruction's images become\n"
       "posed images (geolift images) and its points get their map-frame geometry.\n"
       "--icp then refines it against the lifted model (geolift lift first): points near the "

@@ -322,10 +322,16 @@ void FinishAlignment(sql::Connection& conn, sql::Project project_row, const Reco
   nlohmann::json stored = report.alignment.details;
   nlohmann::json gcps = nlohmann::json::array();
   for (const GcpResidual& g : report.alignment.gcps) {
+    auto optional = [](const std::optional<double>& v) {
+      return v ? nlohmann::json(*v) : nlohmann::json();
+    };
     gcps.push_back({{"line", g.line},
                     {"residual_m", {g.residual_m.x(), g.residual_m.y(), g.residual_m.z()}},
                     {"error_m", g.residual_m.norm()},
-                    {"used", g.used}});
+                    {"used", g.used},
+                    {"leverage", g.leverage},
+                    {"normalised_residual", optional(g.normalised_residual)},
+                    {"p_value", optional(g.p_value)}});
   }
   stored["gcps"] = gcps;
   if (report.alignment.dropped_line) stored["dropped_line"] = *report.alignment.dropped_line;

@@ -185,6 +185,82 @@ TEST(AlignDb, AnOutlierIsReportedOnTheCommandLine) {
   EXPECT_NE(text.out.find("dropped the GCP on line 5"), std::string::npos) << text.out;
 }
 
+// The GCP outlier test through the command line: --gcp-sigma, every GCP's normalised residual in
+// --json, the text and the stored report, and the old --outlier-factor still accepted.
+TEST(AlignDb, TheGcpTestIsReportedAndStored) {
+  TempDir dir;
+  WriteCampus(dir.path(), 16);
+  // Eight GCPs spread over the campus, clicked with 5 cm error, the fourth one 2 m off.
+  const std::vector<ingest::Gcp> all = ingest::ReadGcpCsv(dir / "gcp.csv");
+  ASSERT_GT(all.size(), 16u);
+  std::mt19937_64 rng(16);
+  std::normal_distribution<double> click(0.0, 0.05);
+  std::ofstream csv(dir / "gcp_noisy.csv");
+  csv << "sfm_x,sfm_y,sfm_z,map_x,map_y,map_z\n";
+  for (int k = 0; k < 8; ++k) {
+    const ingest::Gcp& g = all[k * (all.size() - 1) / 7];
+    const double blunder_m = k == 3 ? 2.0 : 0.0;
+    csv << fmt::format("{:.9g},{:.9g},{:.9g},{:.4f},{:.4f},{:.4f}\n", g.sfm.x(), g.sfm.y(),
+                       g.sfm.z(), g.map_xy.x() + click(rng) + blunder_m, g.map_xy.y() + click(rng),
+                       *g.map_z + click(rng));
+  }
+  csv.close();
+  const int blunder_line = 5;  // the header is line 1
+  TestDatabase db;
+  IngestCampus(db, dir.path());
+  const std::string file = (dir / "gcp_noisy.csv").string();
+  const nlohmann::json j =
+      Json(RunGeolift(db, {"align", "campus", "--gcp", file, "--gcp-sigma", "0.05", "--json"}));
+  EXPECT_EQ(j["dropped_line"], blunder_line);
+  const nlohmann::json& test = j["details"]["gcp_test"];
+  EXPECT_EQ(test["sigma_source"], "given");
+  EXPECT_DOUBLE_EQ(test["sigma_m"].get<double>(), 0.05);
+  EXPECT_EQ(test["distribution"], "chi-square(3)");
+  const double critical = test["critical_normalised_residual"];
+  ASSERT_EQ(j["gcps"].size(), 8u);
+  for (const auto& g : j["gcps"]) {
+    ASSERT_TRUE(g["normalised_residual"].is_number()) << g.dump();
+    if (g["line"] == blunder_line) {
+      EXPECT_GT(g["normalised_residual"].get<double>(), critical);
+      EXPECT_FALSE(g["used"].get<bool>());
+    } else {
+      EXPECT_LT(g["normalised_residual"].get<double>(), critical) << g.dump();
+    }
+    EXPECT_GT(g["leverage"].get<double>(), 0.0);
+  }
+  // The stored report keeps the same, next to the old keys.
+  const nlohmann::json stored =
+      nlohmann::json::parse(db.Scalar("SELECT report FROM geolift.alignments WHERE is_current"));
+  EXPECT_EQ(stored["dropped_line"], blunder_line);
+  EXPECT_EQ(stored["gcp_test"]["sigma_source"], "given");
+  ASSERT_EQ(stored["gcps"].size(), 8u);
+  for (const auto& g : stored["gcps"]) {
+    for (const char* key :
+         {"line", "residual_m", "error_m", "used", "leverage", "normalised_residual", "p_value"}) {
+      EXPECT_TRUE(g.contains(key)) << key;
+    }
+  }
+  // Without --gcp-sigma it is estimated; the text names the test and prints the column.
+  const CliResult text = RunGeolift(db, {"align", "campus", "--gcp", file});
+  ASSERT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("dropped the GCP on line 5"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("(estimated from the GCPs kept)"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("normalised"), std::string::npos) << text.out;
+  // ... and the estimate from the seven kept is the clicks' accuracy, not the blunder's.
+  const nlohmann::json estimated = nlohmann::json::parse(
+      db.Scalar("SELECT report FROM geolift.alignments WHERE is_current"))["gcp_test"];
+  EXPECT_EQ(estimated["sigma_source"], "estimated");
+  EXPECT_NEAR(estimated["after_drop"]["sigma_m"].get<double>(), 0.05, 0.03);
+  // Scripts that pass the old factor still run, with a warning.
+  const CliResult old =
+      RunGeolift(db, {"align", "campus", "--gcp", file, "--outlier-factor", "5", "--json"});
+  ASSERT_EQ(old.exit_code, 0) << old.err;
+  EXPECT_NE(old.err.find("--outlier-factor is deprecated"), std::string::npos) << old.err;
+  EXPECT_EQ(Json(old)["dropped_line"], blunder_line);
+  const CliResult bad = RunGeolift(db, {"align", "campus", "--gcp", file, "--gcp-sigma", "0"});
+  EXPECT_EQ(bad.exit_code, 2) << bad.err;
+}
+
 TEST(AlignDb, ErrorsLeaveTheDatabaseAsItWas) {
   TempDir dir;
   WriteCampus(dir.path(), 14);
