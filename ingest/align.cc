@@ -499,16 +499,23 @@ auto FitWithOutlierTest(const std::vector<Vec<D>>& src, const std::vector<Vec<D>
       kept.push_back(j);
     }
     model = fit(s, d);
-    // The kept GCPs are reported in the final fit, and checked again: only one is dropped.
+    // The kept GCPs are reported in the final fit, and checked again: only one is dropped, so
+    // the worst still over the line is named (the others over it may be so because of it).
     const StudentisedTest rest = Studentise<D>(s, d, model, options);
+    std::optional<size_t> next;
+    int over = 0;
     for (size_t k = 0; k < kept.size(); ++k) {
       statistics[kept[k]] = rest.gcps[k];
-      if (rest.gcps[k].normalised && *rest.gcps[k].normalised > rest.critical) {
-        out.warnings.push_back(fmt::format(
-            "the GCP on line {} is also off after dropping the one on line {} (normalised "
-            "residual {:.2f}, above {:.2f}); only one GCP is dropped: check it",
-            lines[kept[k]], lines[*worst], *rest.gcps[k].normalised, rest.critical));
-      }
+      if (!rest.gcps[k].normalised || !(*rest.gcps[k].normalised > rest.critical)) continue;
+      ++over;
+      if (!next || *rest.gcps[k].normalised > *rest.gcps[*next].normalised) next = k;
+    }
+    if (next) {
+      out.warnings.push_back(fmt::format(
+          "the GCP on line {} is also off after dropping the one on line {} (normalised residual "
+          "{:.2f}, above {:.2f}{}); only one GCP is dropped: check it",
+          lines[kept[*next]], lines[*worst], *rest.gcps[*next].normalised, rest.critical,
+          over > 1 ? fmt::format("; {} more over the line, perhaps because of it", over - 1) : ""));
     }
     summary["after_drop"] = rest.Json(static_cast<int>(kept.size()));
   }

@@ -45,6 +45,9 @@ struct AlignOptions {
   // outlier_alpha / n (Bonferroni: a blunder-free set of n GCPs loses one with probability at
   // most outlier_alpha). At most one GCP is dropped; the others still over the line are warned
   // about.
+  // sigma covers the click and the SfM point's own error (in map metres). Without map_z the up
+  // direction (from the cameras and the ground plane of many points) is taken as exact: the test
+  // is on the 2D similarity in the horizontal plane.
   int min_gcps_for_outlier = 5;
   std::optional<double> gcp_sigma_m;  // the click accuracy (1 sigma per coordinate); else estimated
   double outlier_alpha = 0.001;

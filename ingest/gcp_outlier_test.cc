@@ -4,6 +4,7 @@
 // assumes, and the case of issue 12 (a far, high-leverage corner among five). Both the 3D path
 // (map_z given) and the 2D-plus-gravity path (no map_z; the up direction from cameras and the
 // ground plane of a few points).
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -101,7 +102,7 @@ TEST(GcpOutliers, FiveGoodGcpsAreKeptInAtLeast99PercentOfRandomLayouts) {
     std::mt19937_64 rng(20261219);
     AlignOptions options;
     options.gcp_sigma_m = mode.sigma_m;
-    int dropped = 0;
+    int dropped = 0, untested = 0;
     const int trials = 1000;
     for (int t = 0; t < trials; ++t) {
       const Sim3d map_from_sfm = RandomSimilarity(rng);
@@ -112,7 +113,10 @@ TEST(GcpOutliers, FiveGoodGcpsAreKeptInAtLeast99PercentOfRandomLayouts) {
       ASSERT_EQ(a.method, mode.with_heights ? "gcp-3d" : "gcp-2d-gravity");
       ASSERT_EQ(a.gcps.size(), 5u);
       dropped += a.dropped_line.has_value();
+      for (const GcpResidual& g : a.gcps) untested += !g.normalised_residual.has_value();
     }
+    // Every GCP was tested: none passed as fixed by the fit (I - H_ii singular).
+    EXPECT_EQ(untested, 0) << mode.Name();
     const double kept_share = 1.0 - static_cast<double>(dropped) / trials;
     std::cout << mode.Name() << ": nothing dropped in " << 100 * kept_share << "% of " << trials
               << " layouts\n";
@@ -236,6 +240,8 @@ TEST(GcpOutliers, AFarGoodCornerAmongFiveIsNotDropped) {
   for (const bool with_heights : {true, false}) {
     for (const double sigma_m : {0.05, 1.0}) {
       for (const bool given : {true, false}) {
+        const std::string what = std::string(with_heights ? "3D" : "2D") + ", click error " +
+                                 std::to_string(sigma_m) + (given ? " (given)" : " (estimated)");
         std::mt19937_64 rng(12);
         AlignOptions options;
         if (given) options.gcp_sigma_m = sigma_m;
@@ -249,6 +255,8 @@ TEST(GcpOutliers, AFarGoodCornerAmongFiveIsNotDropped) {
           dropped += a.dropped_line.has_value();
           far_dropped += a.dropped_line == gcps[4].line;
           if (a.dropped_line) continue;
+          // The far corner is tested (not skipped as fixed by the fit) and passes.
+          ASSERT_TRUE(a.gcps[4].normalised_residual.has_value()) << what;
           // The far corner has the highest leverage, by far.
           for (int i = 0; i < 4; ++i) ASSERT_GT(a.gcps[4].leverage, a.gcps[i].leverage);
           sum_far_leverage += a.gcps[4].leverage;
@@ -256,8 +264,6 @@ TEST(GcpOutliers, AFarGoodCornerAmongFiveIsNotDropped) {
           const Eigen::Vector3d error = estimated - edge;
           sum_edge_error2 += with_heights ? error.squaredNorm() : error.head<2>().squaredNorm();
         }
-        const std::string what = std::string(with_heights ? "3D" : "2D") + ", click error " +
-                                 std::to_string(sigma_m) + (given ? " (given)" : " (estimated)");
         EXPECT_EQ(far_dropped, 0) << what;
         EXPECT_LE(dropped, 2) << what;
         // Keeping all five, the edge is off by sigma * sqrt(trace H_ii) = sigma sqrt(d h) on
@@ -307,6 +313,27 @@ TEST(GcpOutliers, TheReportDescribesTheTest) {
   EXPECT_EQ(few.details["gcp_test"]["sigma_source"], "default");
   EXPECT_FALSE(few.details["gcp_test"]["searched"].get<bool>());
   EXPECT_FALSE(few.dropped_line.has_value());
+}
+
+// Only one GCP is dropped (the worst); a second blunder is named in a warning, and its
+// normalised residual in the final fit shows it.
+TEST(GcpOutliers, ASecondBlunderIsNamedInAWarning) {
+  std::mt19937_64 rng(31);
+  const Sim3d map_from_sfm = RandomSimilarity(rng);
+  std::vector<Gcp> gcps = Clicked(RandomLayout(10, rng), map_from_sfm, 0.05, true, rng);
+  gcps[2].map_xy.x() += 4.0;
+  *gcps[7].map_z -= 3.0;
+  AlignOptions options;
+  options.gcp_sigma_m = 0.05;
+  const Alignment a = AlignWithGcps(gcps, {}, options);
+  ASSERT_EQ(a.dropped_line, gcps[2].line);
+  const double critical =
+      a.details["gcp_test"]["after_drop"]["critical_normalised_residual"].get<double>();
+  EXPECT_GT(*a.gcps[7].normalised_residual, critical);
+  ASSERT_EQ(a.warnings.size(), 1u);
+  EXPECT_NE(a.warnings[0].find(fmt::format("the GCP on line {} is also off", gcps[7].line)),
+            std::string::npos)
+      << a.warnings[0];
 }
 
 TEST(GcpOutliers, ABadSigmaOrSignificanceIsRefused) {
