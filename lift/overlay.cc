@@ -10,6 +10,7 @@
 #include <cstdarg>
 #include <limits>
 #include <memory>
+#include <numeric>
 #include <tuple>
 #include <unordered_map>
 
@@ -213,22 +214,21 @@ class EdgeGrid {
     int participant;
     Eigen::Vector2d a, b;
   };
-  EdgeGrid(const std::vector<Participant>& participants, double tolerance_m)
-      : tolerance_m_(tolerance_m) {
-    for (size_t k = 0; k < participants.size(); ++k) {
-      for (const PolygonRings& part : participants[k].parts()) {
-        for (const Ring& ring : part) {
-          for (size_t i = 0; i < ring.size(); ++i) {
-            const Edge e{static_cast<int>(k), ring[i], ring[(i + 1) % ring.size()]};
-            const int64_t x0 = Cell(std::min(e.a.x(), e.b.x()) - tolerance_m);
-            const int64_t x1 = Cell(std::max(e.a.x(), e.b.x()) + tolerance_m);
-            const int64_t y0 = Cell(std::min(e.a.y(), e.b.y()) - tolerance_m);
-            const int64_t y1 = Cell(std::max(e.a.y(), e.b.y()) + tolerance_m);
-            const int id = static_cast<int>(edges_.size());
-            edges_.push_back(e);
-            for (int64_t x = x0; x <= x1; ++x) {
-              for (int64_t y = y0; y <= y1; ++y) cells_[Key(x, y)].push_back(id);
-            }
+  explicit EdgeGrid(double tolerance_m) : tolerance_m_(tolerance_m) {}
+  // Adds the edges of participant k's parts.
+  void Add(int k, const std::vector<PolygonRings>& parts) {
+    for (const PolygonRings& part : parts) {
+      for (const Ring& ring : part) {
+        for (size_t i = 0; i < ring.size(); ++i) {
+          const Edge e{k, ring[i], ring[(i + 1) % ring.size()]};
+          const int64_t x0 = Cell(std::min(e.a.x(), e.b.x()) - tolerance_m_);
+          const int64_t x1 = Cell(std::max(e.a.x(), e.b.x()) + tolerance_m_);
+          const int64_t y0 = Cell(std::min(e.a.y(), e.b.y()) - tolerance_m_);
+          const int64_t y1 = Cell(std::max(e.a.y(), e.b.y()) + tolerance_m_);
+          const int id = static_cast<int>(edges_.size());
+          edges_.push_back(e);
+          for (int64_t x = x0; x <= x1; ++x) {
+            for (int64_t y = y0; y <= y1; ++y) cells_[Key(x, y)].push_back(id);
           }
         }
       }
@@ -322,6 +322,19 @@ bool SnapParts(const EdgeGrid& grid, const std::vector<Participant>& participant
         if (snapped.empty() || snapped.back() != p) snapped.push_back(p);
       }
       while (snapped.size() > 1 && snapped.front() == snapped.back()) snapped.pop_back();
+      // A vertex between two that snapping made one is a spike: out and back along one edge.
+      for (bool spiked = true; spiked && snapped.size() >= 3;) {
+        spiked = false;
+        for (size_t i = 0; i < snapped.size() && snapped.size() >= 3; ++i) {
+          const size_t prev = (i + snapped.size() - 1) % snapped.size();
+          const size_t next = (i + 1) % snapped.size();
+          if (snapped[prev] == snapped[next]) {
+            snapped.erase(snapped.begin() + static_cast<std::ptrdiff_t>(std::max(i, next)));
+            snapped.erase(snapped.begin() + static_cast<std::ptrdiff_t>(std::min(i, next)));
+            spiked = true;
+          }
+        }
+      }
       ring = std::move(snapped);
     }
   }
@@ -472,17 +485,21 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
   if (participants.size() < 2) return result;
 
   // 1. Gaps and slivers: every vertex onto the boundary of the highest feature above it within
-  // the tolerance (all features snapped against the unsnapped map).
+  // the tolerance. Features go from the highest down, each snapped against the final boundaries
+  // of those above it, so that neighbours that share a vertex move it to the same place.
   if (tolerance_m > 0) {
-    const EdgeGrid grid(participants, tolerance_m);
-    std::vector<std::vector<PolygonRings>> snapped(participants.size());
-    std::vector<char> moved(participants.size(), 0);
-    for (size_t k = 0; k < participants.size(); ++k)
-      moved[k] = SnapParts(grid, participants, k, tolerance_m, snapped[k]);
-    for (size_t k = 0; k < participants.size(); ++k) {
-      if (!moved[k]) continue;
-      participants[k].own = std::move(snapped[k]);
-      participants[k].snapped = true;
+    std::vector<size_t> order(participants.size());
+    std::iota(order.begin(), order.end(), size_t{0});
+    std::sort(order.begin(), order.end(),
+              [&](size_t a, size_t b) { return participants[a].rank < participants[b].rank; });
+    EdgeGrid grid(tolerance_m);
+    for (size_t k : order) {
+      std::vector<PolygonRings> snapped;
+      if (SnapParts(grid, participants, k, tolerance_m, snapped)) {
+        participants[k].own = std::move(snapped);
+        participants[k].snapped = true;
+      }
+      grid.Add(static_cast<int>(k), participants[k].parts());
     }
   }
   for (Participant& p : participants) {
