@@ -3,7 +3,8 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/sfm/sources.cmake)
 
 geolift_add_library(ingest
   SOURCES gdal_util.h gdal_util.cc crs.h crs.cc label_map.h label_map.cc gis.h gis.cc
-          sfm_ingest.h sfm_ingest.cc align.h align.cc align_db.h align_db.cc ${GEOLIFT_SFM_SOURCES}
+          sfm_ingest.h sfm_ingest.cc align.h align.cc align_db.h align_db.cc
+          classify.h classify.cc classify_db.h classify_db.cc ${GEOLIFT_SFM_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core GDAL::GDAL
   PRIVATE_DEPS nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib)
 
@@ -15,4 +16,9 @@ geolift_add_test(sfm_readers_test
 geolift_add_test(align_test
   SOURCES align_test.cc
   DEPS geolift_ingest geolift_synth
+  LABELS unit)
+
+geolift_add_test(classify_test
+  SOURCES classify_test.cc
+  DEPS geolift_ingest
   LABELS unit)

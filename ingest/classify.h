@@ -1,0 +1,85 @@
+// Point classes against the map: a ground filter in the spirit of SMRF (Pingel, Clarke and McBride
+// 2013, "An improved simple morphological filter for the terrain classification of airborne LIDAR
+// data") made aware of the map's building footprints, then buildings, water and vegetation where
+// the map tells them. Pure computation: no database (classify_db.h stores the classes).
+//
+// The filter, step by step:
+//  1. a minimum surface: the lowest point of each grid cell, leaving out the points inside a
+//     building footprint or within `seed_buffer_m` of its edges (facades and roofs are never
+//     terrain; a footprint's ground comes from the ground around it);
+//  2. progressive opening of that surface by square windows of radius 1, 2, ... cells up to
+//     `max_window_m`; a cell whose surface drops by more than `slope` x the window's radius (in
+//     metres) at a step holds an object, not ground. Cells without points are no data (not
+//     interpolated first), so sparse clouds with a few ground points among facades work too;
+//  3. the provisional ground: the minimum surface of the cells left, interpolated across the
+//     others (a harmonic fill, coarse to fine);
+//  4. every point is ground when within `elevation_threshold_m` + `elevation_scaling` x the local
+//     slope of that surface (above or below); ground inside a water polygon is water (9); a point
+//     above the ground by more than `building_min_height_m` inside a footprint or within
+//     `building_buffer_m` of its edges is building (6); above the ground inside a vegetation
+//     polygon (plants) by more than `vegetation_min_height_m`, high vegetation (5); anything else
+//     unclassified (1).
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <vector>
+
+namespace geolift::ingest {
+
+// ASPRS LAS classification codes geolift writes.
+enum AsprsClass : uint8_t {
+  kUnclassified = 1,
+  kGround = 2,
+  kHighVegetation = 5,
+  kBuilding = 6,
+  kWater = 9,
+};
+
+struct GroundFilterOptions {
+  double cell_m = 1.0;         // grid cell of the minimum surface
+  double slope = 0.15;         // rise over run that terrain does not exceed
+  double max_window_m = 18.0;  // the largest opening window's radius: objects up to ~2x wide
+  double elevation_threshold_m = 0.5;    // a point this close to the ground surface is ground
+  double elevation_scaling = 1.25;       // ... plus this times the surface's local slope
+  double seed_buffer_m = 1.0;            // points this close to a footprint's edge seed no ground
+  double building_buffer_m = 1.0;        // points this close to a footprint's edge can be building
+  double building_min_height_m = 0.5;    // ... when this far above the ground
+  double vegetation_min_height_m = 0.5;  // inside a plants polygon, above the ground: vegetation
+  double mask_cell_m = 0.25;             // raster of the map's polygons for the point tests
+
+  void Check() const;
+};
+
+// A polygon of the map in the points' frame: its exterior ring first, then its holes, each without
+// the closing point.
+using MapPolygon = std::vector<std::vector<Eigen::Vector2d>>;
+
+struct ClassifyInput {
+  std::vector<Eigen::Vector3d> xyz;    // map frame (project CRS, any origin shift)
+  std::vector<MapPolygon> buildings;   // footprints, same frame
+  std::vector<MapPolygon> water;       // optional
+  std::vector<MapPolygon> vegetation;  // optional (the map's plants)
+};
+
+struct ClassifyResult {
+  std::vector<uint8_t> classification;  // an ASPRS code per input point
+  int64_t ground_cells = 0;             // cells of the grid that seeded the ground surface
+  int64_t object_cells = 0;             // cells the opening found to hold objects
+  int64_t cells = 0;                    // all cells of the grid
+  bool has_ground = false;              // false: no cell could seed a ground surface
+};
+
+// Classifies every point. Throws Error for options that do not hold (Check) or a grid too large.
+ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOptions& options);
+
+// The share of points whose ground / non-ground decision (class 2 or not) agrees, over the points
+// both give a class (0 is no class: points without a source class are left out).
+struct GroundAgreement {
+  int64_t compared = 0;
+  int64_t agreeing = 0;
+  double share() const { return compared ? static_cast<double>(agreeing) / compared : 0.0; }
+};
+GroundAgreement CompareGround(const std::vector<uint8_t>& ours, const std::vector<int16_t>& source);
+
+}  // namespace geolift::ingest

@@ -1,0 +1,292 @@
+// The ground filter and the map's classes on synthetic terrain with exact truth: a sloped, rolling
+// ground with a canal, mapped buildings (one wider than the filter's largest window, one with a
+// passage at ground level inside its footprint), an unmapped building, and trees; sampled once as
+// airborne lidar would (roofs, crowns, ground between) and once as a ground-level SfM cloud would
+// (mostly facades, a few ground points, some facades seen only from 2 m up).
+#include "ingest/classify.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "core/error.h"
+
+namespace geolift::ingest {
+namespace {
+
+enum class Truth { kGround, kWater, kBuilding, kUnmappedBuilding, kTree };
+
+struct Box {
+  double x0, y0, x1, y1, height_m;
+  bool mapped = true;
+  bool contains(double x, double y) const { return x >= x0 && x <= x1 && y >= y0 && y <= y1; }
+  MapPolygon polygon() const { return {{{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}}}; }
+};
+
+double GroundZ(double x, double y) { return 0.03 * x + 0.02 * y + 0.8 * std::sin(x / 30.0); }
+
+struct Scene {
+  std::vector<Box> buildings = {
+      {20, 20, 45, 35, 12},
+      {60, 20, 80, 60, 20},
+      {100, 100, 170, 170, 15},      // 70 m wide: more than twice the largest window (18 m)
+      {30, 120, 42, 132, 9, false},  // not on the map
+  };
+  // A passage through the first building, at ground level but inside its footprint.
+  Box passage = {30, 20, 34, 35, 0};
+  // A canal along y in [75, 85], 1.5 m below the ground, mapped as water.
+  double canal_y0 = 75, canal_y1 = 85, canal_depth_m = 1.5;
+  std::vector<Eigen::Vector2d> trees = {{10, 60}, {50, 90}, {90, 80}, {180, 40}, {15, 180}};
+  double tree_radius_m = 3, tree_centre_m = 6;
+
+  bool InCanal(double y) const { return y >= canal_y0 && y <= canal_y1; }
+  double TerrainZ(double x, double y) const {
+    return GroundZ(x, y) - (InCanal(y) ? canal_depth_m : 0.0);
+  }
+  const Box* BuildingAt(double x, double y) const {
+    for (const Box& b : buildings)
+      if (b.contains(x, y) && !(&b == &buildings[0] && passage.contains(x, y))) return &b;
+    return nullptr;
+  }
+  double RoofZ(const Box& b) const {
+    return GroundZ((b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2) + b.height_m;
+  }
+  ClassifyInput Map() const {
+    ClassifyInput in;
+    for (const Box& b : buildings)
+      if (b.mapped) in.buildings.push_back(b.polygon());
+    in.water.push_back({{{-10, canal_y0}, {210, canal_y0}, {210, canal_y1}, {-10, canal_y1}}});
+    return in;
+  }
+};
+
+struct Cloud {
+  ClassifyInput input;
+  std::vector<Truth> truth;
+  std::vector<double> height_m;  // above the terrain
+  void Add(const Eigen::Vector3d& p, Truth t, double terrain_z) {
+    input.xyz.push_back(p);
+    truth.push_back(t);
+    height_m.push_back(p.z() - terrain_z);
+  }
+};
+
+// Airborne lidar: 4 points per m^2 from above; roofs for buildings, crowns for trees (a third of
+// the shots through a crown reach the ground).
+Cloud LidarCloud(const Scene& s, uint32_t seed) {
+  Cloud c;
+  c.input = s.Map();
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.03);
+  for (int k = 0; k < 200 * 200 * 4; ++k) {
+    const double x = 200 * u(rng), y = 200 * u(rng);
+    const double ground = s.TerrainZ(x, y);
+    if (const Box* b = s.BuildingAt(x, y)) {
+      c.Add({x, y, s.RoofZ(*b) + noise(rng)},
+            b->mapped ? Truth::kBuilding : Truth::kUnmappedBuilding, ground);
+      continue;
+    }
+    bool crown = false;
+    for (const Eigen::Vector2d& t : s.trees) {
+      const double d2 = (Eigen::Vector2d(x, y) - t).squaredNorm();
+      if (d2 < s.tree_radius_m * s.tree_radius_m && u(rng) > 0.33) {
+        const double top = std::sqrt(s.tree_radius_m * s.tree_radius_m - d2);
+        c.Add({x, y, GroundZ(t.x(), t.y()) + s.tree_centre_m + top * u(rng)}, Truth::kTree, ground);
+        crown = true;
+        break;
+      }
+    }
+    if (crown) continue;
+    c.Add({x, y, ground + noise(rng)}, s.InCanal(y) ? Truth::kWater : Truth::kGround, ground);
+  }
+  return c;
+}
+
+// A ground-level SfM cloud: dense facade points (5 cm off the wall line), a few ground points
+// (0.1 per m^2), some crown points; two facades seen only from 2 m up.
+Cloud SfmCloud(const Scene& s, uint32_t seed) {
+  Cloud c;
+  c.input = s.Map();
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.05);
+  for (size_t bi = 0; bi < s.buildings.size(); ++bi) {
+    const Box& b = s.buildings[bi];
+    if (!b.mapped) continue;
+    const Eigen::Vector2d corners[4] = {{b.x0, b.y0}, {b.x1, b.y0}, {b.x1, b.y1}, {b.x0, b.y1}};
+    for (int e = 0; e < 4; ++e) {
+      const Eigen::Vector2d a = corners[e], d = corners[(e + 1) % 4] - a;
+      const double bottom = (bi == 1 && e < 2) ? 2.0 : 0.0;  // occluded at the base
+      const int n = static_cast<int>(d.norm() * b.height_m * 3);
+      for (int k = 0; k < n; ++k) {
+        const Eigen::Vector2d p = a + d * u(rng) + Eigen::Vector2d(noise(rng), noise(rng));
+        if (bi == 0 && s.passage.contains(p.x(), p.y())) continue;
+        const double ground = GroundZ(p.x(), p.y());
+        const double top = s.RoofZ(b);
+        const double z = ground + bottom + (top - ground - bottom) * u(rng);
+        c.Add({p.x(), p.y(), z}, Truth::kBuilding, ground);
+      }
+    }
+  }
+  for (int k = 0; k < static_cast<int>(200 * 200 * 0.1); ++k) {
+    const double x = 200 * u(rng), y = 200 * u(rng);
+    if (s.BuildingAt(x, y)) continue;
+    const double ground = s.TerrainZ(x, y);
+    c.Add({x, y, ground + noise(rng)}, s.InCanal(y) ? Truth::kWater : Truth::kGround, ground);
+  }
+  for (const Eigen::Vector2d& t : s.trees) {
+    for (int k = 0; k < 200; ++k) {
+      const double a = 2 * M_PI * u(rng), r = s.tree_radius_m * std::sqrt(u(rng));
+      const double x = t.x() + r * std::cos(a), y = t.y() + r * std::sin(a);
+      c.Add({x, y, GroundZ(t.x(), t.y()) + s.tree_centre_m + (2 * u(rng) - 1) * 2.5}, Truth::kTree,
+            s.TerrainZ(x, y));
+    }
+  }
+  return c;
+}
+
+struct Tally {
+  int64_t n = 0, hit = 0;
+  void Add(bool ok) { ++n, hit += ok; }
+  double share() const { return n ? static_cast<double>(hit) / n : 0; }
+};
+
+TEST(ClassifyPoints, LidarOverSlopedGroundWithMappedAndUnmappedBuildingsAndTrees) {
+  const Scene scene;
+  const Cloud cloud = LidarCloud(scene, 7);
+  const ClassifyResult r = ClassifyPoints(cloud.input, GroundFilterOptions{});
+  ASSERT_EQ(r.classification.size(), cloud.input.xyz.size());
+  ASSERT_TRUE(r.has_ground);
+  Tally ground, water, building, unmapped, tree, overall;
+  for (size_t i = 0; i < cloud.truth.size(); ++i) {
+    const uint8_t c = r.classification[i];
+    switch (cloud.truth[i]) {
+      case Truth::kGround:
+        ground.Add(c == kGround);
+        break;
+      case Truth::kWater:
+        water.Add(c == kWater);
+        break;
+      case Truth::kBuilding:
+        building.Add(c == kBuilding);
+        break;
+      case Truth::kUnmappedBuilding:
+        unmapped.Add(c != kGround && c != kWater);
+        break;
+      case Truth::kTree:
+        tree.Add(c == kUnclassified);
+        break;
+    }
+    overall.Add((c == kGround) == (cloud.truth[i] == Truth::kGround));
+  }
+  EXPECT_GE(ground.share(), 0.99) << ground.n;
+  EXPECT_GE(water.share(), 0.99) << water.n;
+  EXPECT_GE(building.share(), 0.99) << building.n;  // the 70 m wide roof included
+  EXPECT_GE(unmapped.share(), 0.99) << unmapped.n;  // found by the opening, without the map
+  EXPECT_GE(tree.share(), 0.99) << tree.n;
+  EXPECT_GE(overall.share(), 0.99);
+  // The passage inside the first footprint is ground: at the footprint's ground level.
+  Tally passage;
+  for (size_t i = 0; i < cloud.truth.size(); ++i) {
+    const Eigen::Vector3d& p = cloud.input.xyz[i];
+    if (scene.passage.contains(p.x(), p.y()) && cloud.truth[i] == Truth::kGround)
+      passage.Add(r.classification[i] == kGround);
+  }
+  EXPECT_GT(passage.n, 100);
+  EXPECT_GE(passage.share(), 0.99);
+}
+
+TEST(ClassifyPoints, WithoutTheMapAWideRoofPassesForGround) {
+  // What the footprints are for: a roof more than twice the largest window is a plateau the
+  // opening cannot remove.
+  const Scene scene;
+  Cloud cloud = LidarCloud(scene, 7);
+  cloud.input.buildings.clear();
+  const ClassifyResult r = ClassifyPoints(cloud.input, GroundFilterOptions{});
+  Tally wide_roof_ground;
+  for (size_t i = 0; i < cloud.truth.size(); ++i) {
+    const Eigen::Vector3d& p = cloud.input.xyz[i];
+    if (cloud.truth[i] == Truth::kBuilding && scene.buildings[2].contains(p.x(), p.y()))
+      wide_roof_ground.Add(r.classification[i] == kGround);
+  }
+  EXPECT_GT(wide_roof_ground.share(), 0.5);
+}
+
+TEST(ClassifyPoints, GroundLevelSfmWithMostlyFacadePoints) {
+  const Scene scene;
+  const Cloud cloud = SfmCloud(scene, 11);
+  int64_t facade = 0;
+  for (Truth t : cloud.truth) facade += t == Truth::kBuilding;
+  ASSERT_GT(facade, static_cast<int64_t>(0.7 * cloud.truth.size())) << "mostly facades";
+  const ClassifyResult r = ClassifyPoints(cloud.input, GroundFilterOptions{});
+  ASSERT_TRUE(r.has_ground);
+  Tally ground, facade_above, facade_low_not_unclassified, tree, overall;
+  for (size_t i = 0; i < cloud.truth.size(); ++i) {
+    const uint8_t c = r.classification[i];
+    const double h = cloud.height_m[i];
+    switch (cloud.truth[i]) {
+      case Truth::kGround:
+        ground.Add(c == kGround);
+        break;
+      case Truth::kWater:
+        ground.Add(c == kWater);
+        break;
+      case Truth::kBuilding:
+        // The lowest half metre of a facade is within the ground's threshold: ground or building.
+        if (h > 0.75)
+          facade_above.Add(c == kBuilding);
+        else
+          facade_low_not_unclassified.Add(c == kGround || c == kBuilding);
+        break;
+      case Truth::kTree:
+        tree.Add(c == kUnclassified);
+        break;
+      default:
+        break;
+    }
+    if (cloud.truth[i] != Truth::kBuilding || h > 0.75)
+      overall.Add((c == kGround || c == kWater) ==
+                  (cloud.truth[i] == Truth::kGround || cloud.truth[i] == Truth::kWater));
+  }
+  EXPECT_GE(ground.share(), 0.98) << ground.n;
+  EXPECT_GE(facade_above.share(), 0.99) << facade_above.n;
+  EXPECT_GE(facade_low_not_unclassified.share(), 0.95) << facade_low_not_unclassified.n;
+  EXPECT_GE(tree.share(), 0.98) << tree.n;
+  EXPECT_GE(overall.share(), 0.99);
+}
+
+TEST(ClassifyPoints, NoGroundAnywhere) {
+  // Only roof points inside a footprint: nothing can seed the ground, nothing is called ground.
+  ClassifyInput in;
+  in.buildings.push_back({{{0, 0}, {10, 0}, {10, 10}, {0, 10}}});
+  for (int i = 0; i < 100; ++i) in.xyz.emplace_back(0.5 + i % 10, 0.5 + i / 10, 12.0);
+  const ClassifyResult r = ClassifyPoints(in, GroundFilterOptions{});
+  EXPECT_FALSE(r.has_ground);
+  for (uint8_t c : r.classification) EXPECT_EQ(c, kUnclassified);
+}
+
+TEST(ClassifyPoints, OptionsAreChecked) {
+  GroundFilterOptions o;
+  o.cell_m = 0;
+  EXPECT_THROW(o.Check(), UsageError);
+  o = {};
+  o.max_window_m = 0.5;
+  EXPECT_THROW(o.Check(), UsageError);
+  o = {};
+  o.elevation_threshold_m = -1;
+  EXPECT_THROW(o.Check(), UsageError);
+  EXPECT_NO_THROW(GroundFilterOptions{}.Check());
+}
+
+TEST(CompareGround, CountsGroundDecisionsOverPointsWithASourceClass) {
+  const std::vector<uint8_t> ours = {2, 2, 6, 1, 9, 2};
+  const std::vector<int16_t> source = {2, 6, 6, 2, 9, -1};
+  const GroundAgreement a = CompareGround(ours, source);
+  EXPECT_EQ(a.compared, 5);
+  EXPECT_EQ(a.agreeing, 3);  // 2/2, 6/6 and 9/9 agree; 2/6 and 1/2 do not
+}
+
+}  // namespace
+}  // namespace geolift::ingest
