@@ -6,6 +6,7 @@
 #include "cli/context.h"
 #include "core/error.h"
 #include "ingest/align_db.h"
+#include "ingest/classify_db.h"
 #include "lift/icp.h"
 #include "lift/lift_db.h"
 
@@ -174,11 +175,20 @@ int RunAlign(const Context& ctx, const AlignCommandOptions& o) {
   sql::Connection conn = ctx.Connect();
   sql::Transaction tx(conn);
   const ingest::AlignReport report = ingest::AlignReconstruction(conn, request);
+  // The points are in the map frame now: classify them against it (geolift classify).
+  ingest::ClassifyOptions classify;
+  classify.refresh = true;
+  const ingest::ClassifyReport classes = ingest::ClassifyReconstruction(conn, o.name, classify);
   tx.Commit();
   if (o.json) {
-    PrintJson(ReportJson(report));
+    nlohmann::json doc = ReportJson(report);
+    doc["classification"] = ingest::ClassifyReportJson(classes);
+    PrintJson(doc);
   } else {
     PrintReport(o.name, report);
+    std::cout << fmt::format("  classified its points: {} ground, {} building (geolift classify)\n",
+                             classes.classes.count(2) ? classes.classes.at(2) : 0,
+                             classes.classes.count(6) ? classes.classes.at(6) : 0);
   }
   return 0;
 }

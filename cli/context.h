@@ -34,6 +34,7 @@ void RegisterInitCommand(CLI::App& app, Context& ctx);
 void RegisterInfoCommand(CLI::App& app, Context& ctx);
 void RegisterIngestCommands(CLI::App& app, Context& ctx);
 void RegisterAlignCommand(CLI::App& app, Context& ctx);
+void RegisterClassifyCommand(CLI::App& app, Context& ctx);
 void RegisterImageCommands(CLI::App& app, Context& ctx);
 void RegisterLiftCommands(CLI::App& app, Context& ctx);
 void RegisterExportCommand(CLI::App& app, Context& ctx);

@@ -103,6 +103,7 @@ int Main(int argc, char** argv) {
   RegisterInitCommand(app, ctx);
   RegisterIngestCommands(app, ctx);
   RegisterAlignCommand(app, ctx);
+  RegisterClassifyCommand(app, ctx);
   RegisterImageCommands(app, ctx);
   RegisterLiftCommands(app, ctx);
   RegisterExportCommand(app, ctx);

@@ -257,9 +257,9 @@ int64_t PositionPoints(sql::Connection& conn, int64_t recon_id, const Sim3d& map
   sql::Result moved = conn.Query(
       "INSERT INTO " + fresh +
           " (recon_id, point_id, x, y, z, rgb, error, track_length, classification, intensity, "
-          "geom) "
+          "source_classification, geom) "
           "SELECT recon_id, point_id, x, y, z, rgb, error, track_length, classification, "
-          "intensity, "
+          "intensity, source_classification, "
           "ST_SetSRID(ST_MakePoint($1 * x + $2 * y + $3 * z + $10, $4 * x + $5 * y + $6 * z + $11, "
           "$7 * x + $8 * y + $9 * z + $12), $13) FROM " +
           table,

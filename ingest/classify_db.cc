@@ -1,0 +1,356 @@
+#include "ingest/classify_db.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cstring>
+#include <string_view>
+
+#include "core/error.h"
+#include "sql/project.h"
+#include "sql/wkb.h"
+
+namespace geolift::ingest {
+namespace {
+
+double Since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+struct ReconInfo {
+  int64_t id = 0;
+  bool in_map = false;   // points in map coordinates (crs set)
+  bool patches = false;  // point_storage = 'patches'
+  bool aligned = false;
+  bool classified_by_geolift = false;  // a current point_classifications row
+};
+
+ReconInfo LoadRecon(sql::Connection& conn, const std::string& name) {
+  sql::Result r = conn.Query(
+      "SELECT r.id, r.crs IS NOT NULL, r.point_storage = 'patches', EXISTS (SELECT 1 FROM "
+      "alignments a WHERE a.recon_id = r.id AND a.is_current), EXISTS (SELECT 1 FROM "
+      "point_classifications c WHERE c.recon_id = r.id AND c.is_current) FROM reconstructions r "
+      "WHERE r.name = $1",
+      name);
+  if (r.Rows() == 0) {
+    sql::Result all = conn.Exec("SELECT string_agg(name, ', ' ORDER BY id) FROM reconstructions");
+    Fail("no reconstruction named '{}' (there are: {})", name,
+         all.IsNull(0, 0) ? "none" : std::string(all.Text(0, 0)));
+  }
+  ReconInfo info;
+  info.id = r.Int(0, 0);
+  info.in_map = r.Bool(0, 1);
+  info.patches = r.Bool(0, 2);
+  info.aligned = r.Bool(0, 3);
+  info.classified_by_geolift = r.Bool(0, 4);
+  return info;
+}
+
+// The points in the map frame (shifted by -origin in x and y), their classes as stored and the
+// source's kept classes (-1: none), and where each came from: a patch (number, count) or a row
+// (point_id).
+struct LoadedPoints {
+  std::vector<Eigen::Vector3d> xyz;
+  std::vector<int16_t> classification, source_classification;
+  std::vector<std::pair<int32_t, uint32_t>> patches;
+  std::vector<int64_t> point_ids;
+};
+
+LoadedPoints LoadPatches(sql::Connection& conn, const ReconInfo& recon, const std::string& name,
+                         const Eigen::Vector2d& origin) {
+  LoadedPoints out;
+  conn.CopyOutBinaryRows(
+      "COPY (SELECT patch, xyz, classification, source_classification FROM point_patches WHERE "
+      "recon_id = " +
+          std::to_string(recon.id) + ") TO STDOUT (FORMAT binary)",
+      [&](const std::vector<sql::CopyField>& f) {
+        const std::string_view wkb = *f[1];
+        auto u32 = [&](size_t at) {
+          uint32_t v;
+          std::memcpy(&v, wkb.data() + at, 4);
+          return v;
+        };
+        if (wkb.size() < 9 || wkb[0] != 1 || u32(1) != (4u | 0x80000000u))
+          Fail("database: a patch of reconstruction {} is not a MultiPoint Z", name);
+        const uint32_t n = u32(5);
+        if (wkb.size() != 9 + size_t{n} * 29 || (f[2] && f[2]->size() != n) ||
+            (f[3] && f[3]->size() != n))
+          Fail("database: a patch of reconstruction {} has a wrong size", name);
+        out.patches.emplace_back(sql::CopyInt32(*f[0]), n);
+        for (uint32_t k = 0; k < n; ++k) {
+          double xyz[3];
+          std::memcpy(xyz, wkb.data() + 9 + size_t{k} * 29 + 5, sizeof xyz);
+          out.xyz.emplace_back(xyz[0] - origin.x(), xyz[1] - origin.y(), xyz[2]);
+          for (auto [field, column] :
+               {std::pair{f[2], &out.classification}, {f[3], &out.source_classification}}) {
+            column->push_back(field ? static_cast<int16_t>(static_cast<uint8_t>((*field)[k]))
+                                    : int16_t{-1});
+          }
+        }
+      });
+  return out;
+}
+
+LoadedPoints LoadRows(sql::Connection& conn, const ReconInfo& recon,
+                      const Eigen::Vector2d& origin) {
+  LoadedPoints out;
+  const std::string id = std::to_string(recon.id);
+  const std::string select =
+      recon.in_map
+          ? "SELECT point_id, x, y, z, classification, source_classification FROM sfm_point_rows "
+            "WHERE recon_id = " +
+                id
+          : "SELECT point_id, ST_X(geom), ST_Y(geom), ST_Z(geom), classification, "
+            "source_classification FROM sfm_point_rows WHERE recon_id = " +
+                id + " AND geom IS NOT NULL";
+  conn.CopyOutBinaryRows(
+      "COPY (" + select + ") TO STDOUT (FORMAT binary)", [&](const std::vector<sql::CopyField>& f) {
+        out.point_ids.push_back(sql::CopyInt64(*f[0]));
+        out.xyz.emplace_back(sql::CopyFloat8(*f[1]) - origin.x(),
+                             sql::CopyFloat8(*f[2]) - origin.y(), sql::CopyFloat8(*f[3]));
+        out.classification.push_back(f[4] ? sql::CopyInt16(*f[4]) : -1);
+        out.source_classification.push_back(f[5] ? sql::CopyInt16(*f[5]) : -1);
+      });
+  return out;
+}
+
+// The map's polygons of `label` over the points' extent, shifted by -origin.
+std::vector<MapPolygon> LoadPolygons(sql::Connection& conn, const std::string& label,
+                                     const Eigen::Vector2d& lo, const Eigen::Vector2d& hi,
+                                     const Eigen::Vector2d& origin, int srid) {
+  std::vector<MapPolygon> out;
+  sql::Result r = conn.Query(
+      "SELECT f.id, ST_AsBinary(f.geom, 'NDR') FROM features f JOIN labels l ON l.id = "
+      "f.label_id WHERE l.name = $1 AND f.geom && ST_MakeEnvelope($2::float8, $3::float8, "
+      "$4::float8, $5::float8, $6::integer) ORDER BY f.id",
+      label, lo.x() + origin.x(), lo.y() + origin.y(), hi.x() + origin.x(), hi.y() + origin.y(),
+      srid);
+  for (int i = 0; i < r.Rows(); ++i) {
+    const std::vector<uint8_t> wkb = sql::BytesFromByteaText(r.Text(i, 1));
+    const std::string what = fmt::format("the geometry of feature {}", r.Int(i, 0));
+    for (auto& rings : sql::PolygonsFromWkb(wkb.data(), wkb.size(), origin, what))
+      out.push_back(std::move(rings));
+  }
+  return out;
+}
+
+std::map<int, int64_t> Histogram(const std::vector<int16_t>& classes) {
+  std::map<int, int64_t> out;
+  for (int16_t c : classes)
+    if (c >= 0) ++out[c];
+  return out;
+}
+
+void StorePatches(sql::Connection& conn, const ReconInfo& recon, const LoadedPoints& points,
+                  const std::vector<uint8_t>& classes, bool save_source) {
+  conn.Exec(
+      "DROP TABLE IF EXISTS pg_temp.classified_patches; CREATE TEMP TABLE classified_patches "
+      "(patch integer PRIMARY KEY, classification bytea NOT NULL) ON COMMIT DROP");
+  {
+    sql::BinaryCopyWriter copy(
+        conn, "COPY pg_temp.classified_patches (patch, classification) FROM STDIN (FORMAT binary)");
+    size_t at = 0;
+    for (const auto& [patch, count] : points.patches) {
+      copy.BeginRow(2);
+      copy.Int32(patch);
+      copy.Bytes(classes.data() + at, count);
+      at += count;
+    }
+    copy.Finish();
+  }
+  conn.Exec("ANALYZE pg_temp.classified_patches");
+  const std::string table = conn.QuoteIdentifier("point_patches_" + std::to_string(recon.id));
+  conn.Exec("UPDATE " + table + " p SET classification = t.classification" +
+            (save_source ? ", source_classification = p.classification" : "") +
+            " FROM pg_temp.classified_patches t WHERE p.patch = t.patch");
+}
+
+void StoreRows(sql::Connection& conn, const ReconInfo& recon, const LoadedPoints& points,
+               const std::vector<uint8_t>& classes, bool save_source) {
+  conn.Exec(
+      "DROP TABLE IF EXISTS pg_temp.classified_points; CREATE TEMP TABLE classified_points "
+      "(point_id bigint NOT NULL, classification smallint NOT NULL) ON COMMIT DROP");
+  {
+    sql::BinaryCopyWriter copy(
+        conn,
+        "COPY pg_temp.classified_points (point_id, classification) FROM STDIN (FORMAT binary)");
+    for (size_t i = 0; i < classes.size(); ++i) {
+      copy.BeginRow(2);
+      copy.Int64(points.point_ids[i]);
+      copy.Int16(classes[i]);
+    }
+    copy.Finish();
+  }
+  conn.Exec("ANALYZE pg_temp.classified_points");
+  const std::string table = conn.QuoteIdentifier("sfm_points_" + std::to_string(recon.id));
+  conn.Exec("UPDATE " + table + " p SET classification = t.classification" +
+            (save_source ? ", source_classification = p.classification" : "") +
+            " FROM pg_temp.classified_points t WHERE p.point_id = t.point_id");
+}
+
+nlohmann::json OptionsJson(const GroundFilterOptions& o) {
+  return {{"cell_m", o.cell_m},
+          {"slope", o.slope},
+          {"max_window_m", o.max_window_m},
+          {"elevation_threshold_m", o.elevation_threshold_m},
+          {"elevation_scaling", o.elevation_scaling},
+          {"seed_buffer_m", o.seed_buffer_m},
+          {"building_buffer_m", o.building_buffer_m},
+          {"building_min_height_m", o.building_min_height_m},
+          {"vegetation_min_height_m", o.vegetation_min_height_m},
+          {"mask_cell_m", o.mask_cell_m}};
+}
+
+nlohmann::json ClassesJson(const std::map<int, int64_t>& classes) {
+  nlohmann::json out = {{"ground", 0}, {"building", 0}, {"unclassified", 0}};
+  for (const auto& [code, n] : classes) out[AsprsClassName(code)] = n;
+  return out;
+}
+
+}  // namespace
+
+std::string AsprsClassName(int code) {
+  switch (code) {
+    case 0:
+      return "never_classified";
+    case 1:
+      return "unclassified";
+    case 2:
+      return "ground";
+    case 3:
+      return "low_vegetation";
+    case 4:
+      return "medium_vegetation";
+    case 5:
+      return "high_vegetation";
+    case 6:
+      return "building";
+    case 7:
+      return "low_point";
+    case 9:
+      return "water";
+    case 17:
+      return "bridge_deck";
+    default:
+      return "class_" + std::to_string(code);
+  }
+}
+
+ClassifyReport ClassifyReconstruction(sql::Connection& conn, const std::string& name,
+                                      const ClassifyOptions& options) {
+  options.Check();
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto project = sql::LoadProject(conn);
+  if (!project) Fail("the project has no CRS yet; ingest a map first");
+  const ReconInfo recon = LoadRecon(conn, name);
+  if (!recon.in_map && !recon.aligned) {
+    Fail(
+        "'{}' is not in the map frame yet: align it first (geolift align {} --gcp FILE.csv, or "
+        "--from-georef), which classifies its points",
+        name, name);
+  }
+  const Eigen::Vector2d origin =
+      project->origin ? Eigen::Vector2d(project->origin->head<2>()) : Eigen::Vector2d::Zero();
+  LoadedPoints points =
+      recon.patches ? LoadPatches(conn, recon, name, origin) : LoadRows(conn, recon, origin);
+  ClassifyReport report;
+  report.name = name;
+  report.recon_id = recon.id;
+  report.points = static_cast<int64_t>(points.xyz.size());
+  const bool has_classes = std::any_of(points.classification.begin(), points.classification.end(),
+                                       [](int16_t c) { return c >= 0; });
+  const bool source_state = has_classes && !recon.classified_by_geolift;
+  // The source's own classes: those stored as they came, or those kept aside by an earlier run.
+  const std::vector<int16_t>& source =
+      source_state ? points.classification : points.source_classification;
+  report.source_classes = Histogram(source);
+
+  const bool keep = (source_state && !options.reclassify) ||
+                    (recon.classified_by_geolift && !options.reclassify && !options.refresh);
+  if (keep) {
+    report.kept = source_state ? "source" : "geolift";
+    report.classes = Histogram(points.classification);
+    report.load_s = Since(t0);
+    return report;
+  }
+
+  // The map over the points' extent.
+  Eigen::Vector2d lo = Eigen::Vector2d::Zero(), hi = Eigen::Vector2d::Zero();
+  if (!points.xyz.empty()) {
+    lo = hi = points.xyz[0].head<2>();
+    for (const auto& p : points.xyz) {
+      lo = lo.cwiseMin(p.head<2>());
+      hi = hi.cwiseMax(p.head<2>());
+    }
+  }
+  ClassifyInput input;
+  const Eigen::Vector2d margin = Eigen::Vector2d::Constant(options.filter.building_buffer_m + 1);
+  input.buildings = LoadPolygons(conn, "building", lo - margin, hi + margin, origin, project->srid);
+  input.water = LoadPolygons(conn, "water", lo - margin, hi + margin, origin, project->srid);
+  input.vegetation = LoadPolygons(conn, "plants", lo - margin, hi + margin, origin, project->srid);
+  report.buildings = static_cast<int64_t>(input.buildings.size());
+  report.water = static_cast<int64_t>(input.water.size());
+  report.vegetation = static_cast<int64_t>(input.vegetation.size());
+  input.xyz = std::move(points.xyz);
+  report.load_s = Since(t0);
+
+  const auto t1 = std::chrono::steady_clock::now();
+  const ClassifyResult result = ClassifyPoints(input, options.filter);
+  report.filter_s = Since(t1);
+  report.classified = true;
+  report.ground_cells = result.ground_cells;
+  report.object_cells = result.object_cells;
+  report.cells = result.cells;
+  if (!result.has_ground && report.points > 0)
+    report.warnings.push_back("no cell could seed a ground surface: no point is ground");
+  for (uint8_t c : result.classification) ++report.classes[c];
+  if (!report.source_classes.empty())
+    report.agreement_with_source = CompareGround(result.classification, source);
+
+  const auto t2 = std::chrono::steady_clock::now();
+  report.source_saved = source_state;
+  if (recon.patches)
+    StorePatches(conn, recon, points, result.classification, source_state);
+  else
+    StoreRows(conn, recon, points, result.classification, source_state);
+  nlohmann::json record = ClassifyReportJson(report);
+  record.erase("timings");
+  conn.Query(
+      "UPDATE point_classifications SET is_current = false WHERE recon_id = $1 AND is_current",
+      recon.id);
+  sql::Result inserted = conn.Query(
+      "INSERT INTO point_classifications (recon_id, method, options, report, source_saved) VALUES "
+      "($1, 'smrf-map', $2::jsonb, $3::jsonb, $4) RETURNING id",
+      recon.id, OptionsJson(options.filter).dump(), record.dump(), report.source_saved);
+  report.classification_id = inserted.Int(0, 0);
+  report.store_s = Since(t2);
+  spdlog::debug("classify {}: load {:.3f} s, filter {:.3f} s, store {:.3f} s", name, report.load_s,
+                report.filter_s, report.store_s);
+  return report;
+}
+
+nlohmann::json ClassifyReportJson(const ClassifyReport& r) {
+  nlohmann::json out = {{"name", r.name},
+                        {"points", r.points},
+                        {"classified", r.classified},
+                        {"classes", ClassesJson(r.classes)}};
+  if (r.kept) out["kept"] = *r.kept;
+  if (!r.source_classes.empty()) out["source_classes"] = ClassesJson(r.source_classes);
+  if (r.agreement_with_source) {
+    out["agreement_with_source"] = r.agreement_with_source->share();
+    out["agreement_points"] = r.agreement_with_source->compared;
+  }
+  if (r.classified) {
+    out["source_saved"] = r.source_saved;
+    out["map"] = {{"buildings", r.buildings}, {"water", r.water}, {"plants", r.vegetation}};
+    out["grid"] = {
+        {"cells", r.cells}, {"ground_cells", r.ground_cells}, {"object_cells", r.object_cells}};
+    out["filter_points_per_s"] = r.filter_s > 0 ? r.points / r.filter_s : 0.0;
+  }
+  if (r.classification_id) out["classification_id"] = *r.classification_id;
+  out["timings"] = {{"load_s", r.load_s}, {"filter_s", r.filter_s}, {"store_s", r.store_s}};
+  out["warnings"] = r.warnings;
+  return out;
+}
+
+}  // namespace geolift::ingest
