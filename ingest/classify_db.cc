@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <array>
 #include <chrono>
 #include <cstring>
 #include <string_view>
@@ -53,7 +54,7 @@ struct LoadedPoints {
   std::vector<Eigen::Vector3d> xyz;
   std::vector<int16_t> classification, source_classification;
   std::vector<std::pair<int32_t, uint32_t>> patches;
-  std::vector<int64_t> point_ids;
+  std::vector<std::array<char, 6>> row_tids;  // rows: ctid (block, offset; as COPY sends it)
 };
 
 LoadedPoints LoadPatches(sql::Connection& conn, const ReconInfo& recon, const std::string& name,
@@ -97,15 +98,16 @@ LoadedPoints LoadRows(sql::Connection& conn, const ReconInfo& recon,
   const std::string id = std::to_string(recon.id);
   const std::string select =
       recon.in_map
-          ? "SELECT point_id, x, y, z, classification, source_classification FROM sfm_point_rows "
+          ? "SELECT ctid, x, y, z, classification, source_classification FROM sfm_point_rows "
             "WHERE recon_id = " +
                 id
-          : "SELECT point_id, ST_X(geom), ST_Y(geom), ST_Z(geom), classification, "
+          : "SELECT ctid, ST_X(geom), ST_Y(geom), ST_Z(geom), classification, "
             "source_classification FROM sfm_point_rows WHERE recon_id = " +
                 id + " AND geom IS NOT NULL";
   conn.CopyOutBinaryRows(
       "COPY (" + select + ") TO STDOUT (FORMAT binary)", [&](const std::vector<sql::CopyField>& f) {
-        out.point_ids.push_back(sql::CopyInt64(*f[0]));
+        if (f[0]->size() != 6) Fail("database: a ctid of {} bytes", f[0]->size());
+        std::memcpy(out.row_tids.emplace_back().data(), f[0]->data(), 6);
         out.xyz.emplace_back(sql::CopyFloat8(*f[1]) - origin.x(),
                              sql::CopyFloat8(*f[2]) - origin.y(), sql::CopyFloat8(*f[3]));
         out.classification.push_back(f[4] ? sql::CopyInt16(*f[4]) : -1);
@@ -141,6 +143,56 @@ std::map<int, int64_t> Histogram(const std::vector<int16_t>& classes) {
   return out;
 }
 
+// Replaces the reconstruction's partition of `parent` by a fresh copy with the classes of
+// pg_temp.`classes` (joined by `join`: the patch number, or the row's ctid) in `classification`
+// and, with `save_source`, the old classification in `source_classification`. A fresh table rather
+// than an UPDATE: the rows stay in their storage order (the lift reads them in it), no dead rows
+// are left, and a table created in the transaction writes no WAL under wal_level = minimal. Indexes
+// defined on the parent come back on ATTACH; the GiST index of aligned SfM points is made again.
+void RewritePartition(sql::Connection& conn, const std::string& parent,
+                      const std::string& partition_name, const std::string& classes,
+                      const std::string& join, int64_t recon_id, bool save_source) {
+  const std::string id = std::to_string(recon_id);
+  const std::string table = conn.QuoteIdentifier(partition_name);
+  const std::string fresh = conn.QuoteIdentifier(partition_name + "_classified");
+  sql::Result columns = conn.Query(
+      "SELECT attname FROM pg_attribute WHERE attrelid = $1::regclass AND attnum > 0 AND NOT "
+      "attisdropped ORDER BY attnum",
+      "geolift." + parent);
+  std::string names, values;
+  for (int i = 0; i < columns.Rows(); ++i) {
+    const std::string name(columns.Text(i, 0));
+    const std::string quoted = conn.QuoteIdentifier(name);
+    names += (i ? ", " : "") + quoted;
+    std::string value = "o." + quoted;
+    if (name == "classification") value = "coalesce(t.classification, o.classification)";
+    if (name == "source_classification" && save_source) value = "o.classification";
+    values += (i ? ", " : "") + value;
+  }
+  const bool geom_index =
+      conn.Query(
+              "SELECT 1 FROM pg_indexes WHERE schemaname = 'geolift' AND tablename = $1 AND "
+              "indexname = $2",
+              partition_name, partition_name + "_geom_idx")
+          .Rows() > 0;
+  conn.Exec("CREATE TABLE " + fresh + " (LIKE " + conn.QuoteIdentifier(parent) +
+            " INCLUDING DEFAULTS INCLUDING STORAGE INCLUDING CONSTRAINTS)");
+  conn.Exec("ALTER TABLE " + fresh + " ADD CONSTRAINT " +
+            conn.QuoteIdentifier(partition_name + "_recon") + " CHECK (recon_id = " + id + ")");
+  conn.Exec("INSERT INTO " + fresh + " (" + names + ") SELECT " + values + " FROM " + table +
+            " o LEFT JOIN pg_temp." + conn.QuoteIdentifier(classes) + " t ON " + join +
+            " ORDER BY o.ctid");
+  conn.Exec("DROP TABLE " + table);
+  conn.Exec("ALTER TABLE " + fresh + " RENAME TO " + table);
+  conn.Exec("ALTER TABLE " + table + " ALTER COLUMN recon_id SET DEFAULT " + id);
+  conn.Exec("ALTER TABLE " + conn.QuoteIdentifier(parent) + " ATTACH PARTITION " + table +
+            " FOR VALUES IN (" + id + ")");
+  if (geom_index) {
+    conn.Exec("CREATE INDEX " + conn.QuoteIdentifier(partition_name + "_geom_idx") + " ON " +
+              table + " USING gist (geom)");
+  }
+}
+
 void StorePatches(sql::Connection& conn, const ReconInfo& recon, const LoadedPoints& points,
                   const std::vector<uint8_t>& classes, bool save_source) {
   conn.Exec(
@@ -159,33 +211,28 @@ void StorePatches(sql::Connection& conn, const ReconInfo& recon, const LoadedPoi
     copy.Finish();
   }
   conn.Exec("ANALYZE pg_temp.classified_patches");
-  const std::string table = conn.QuoteIdentifier("point_patches_" + std::to_string(recon.id));
-  conn.Exec("UPDATE " + table + " p SET classification = t.classification" +
-            (save_source ? ", source_classification = p.classification" : "") +
-            " FROM pg_temp.classified_patches t WHERE p.patch = t.patch");
+  RewritePartition(conn, "point_patches", "point_patches_" + std::to_string(recon.id),
+                   "classified_patches", "t.patch = o.patch", recon.id, save_source);
 }
 
 void StoreRows(sql::Connection& conn, const ReconInfo& recon, const LoadedPoints& points,
                const std::vector<uint8_t>& classes, bool save_source) {
   conn.Exec(
       "DROP TABLE IF EXISTS pg_temp.classified_points; CREATE TEMP TABLE classified_points "
-      "(point_id bigint NOT NULL, classification smallint NOT NULL) ON COMMIT DROP");
+      "(tid tid NOT NULL, classification smallint NOT NULL) ON COMMIT DROP");
   {
     sql::BinaryCopyWriter copy(
-        conn,
-        "COPY pg_temp.classified_points (point_id, classification) FROM STDIN (FORMAT binary)");
+        conn, "COPY pg_temp.classified_points (tid, classification) FROM STDIN (FORMAT binary)");
     for (size_t i = 0; i < classes.size(); ++i) {
       copy.BeginRow(2);
-      copy.Int64(points.point_ids[i]);
+      copy.Bytes(points.row_tids[i].data(), 6);
       copy.Int16(classes[i]);
     }
     copy.Finish();
   }
   conn.Exec("ANALYZE pg_temp.classified_points");
-  const std::string table = conn.QuoteIdentifier("sfm_points_" + std::to_string(recon.id));
-  conn.Exec("UPDATE " + table + " p SET classification = t.classification" +
-            (save_source ? ", source_classification = p.classification" : "") +
-            " FROM pg_temp.classified_points t WHERE p.point_id = t.point_id");
+  RewritePartition(conn, "sfm_point_rows", "sfm_points_" + std::to_string(recon.id),
+                   "classified_points", "t.tid = o.ctid", recon.id, save_source);
 }
 
 nlohmann::json OptionsJson(const GroundFilterOptions& o) {

@@ -99,6 +99,10 @@ TEST_P(ClassifyDelft, ReclassifiedAhn3AgreesWithItsOwnGroundOnAtLeast95Percent) 
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.point_classifications WHERE is_current AND "
                      "method = 'smrf-map' AND source_saved"),
             1);
+  // The patches stay in their storage order (patch order, as ingested: the lift reads them so).
+  EXPECT_EQ(db.Count("SELECT 1 FROM (SELECT patch, row_number() OVER (ORDER BY ctid) - 1 AS k FROM "
+                     "geolift.point_patches) s WHERE patch <> k"),
+            0);
 
   // Again: the source's classes stay the source's (not the first run's), the result is the same.
   const nlohmann::json again = Json(RunGeolift(db, {"classify", "ahn3", "--reclassify", "--json"}));
