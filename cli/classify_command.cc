@@ -108,7 +108,7 @@ void RegisterClassifyCommand(CLI::App& app, Context& ctx) {
       "and a point within --threshold of it is ground. Points inside a building footprint or\n"
       "within a metre of its edges never seed the ground (facades and roofs are not terrain), but\n"
       "are ground where they lie at the ground around the footprint. SfM points are classified in\n"
-      "the map frame: `geolift align` classifies them; run classify after editing the map.\n\n"
+      "the map frame: `geolift align` classifies them; after editing the map, --reclassify.\n\n"
       "A cloud with classes of its own (AHN lidar) keeps them unless --reclassify; then they move\n"
       "to source_classification and agreement_with_source is the share of points whose ground /\n"
       "non-ground decision (class 2 or not) matches theirs. Each run is recorded in\n"
