@@ -50,15 +50,46 @@ struct Grid {
   }
 };
 
+// The grids stay below this many cells (the minimum surface is a few float copies of its grid).
+constexpr double kMaxCells = 5e7;
+
+// The extent to classify: every point's, or, when that would make a grid of more than kMaxCells
+// (an SfM model with a few points far off), the central 99.8% of the points in x and y, so that
+// stray points cannot make the grid of the site too large; the points outside stay unclassified.
+std::pair<Eigen::Vector2d, Eigen::Vector2d> Extent(const std::vector<Eigen::Vector3d>& xyz,
+                                                   double cell) {
+  Eigen::Vector2d lo = xyz[0].head<2>(), hi = lo;
+  for (const Eigen::Vector3d& p : xyz) {
+    lo = lo.cwiseMin(p.head<2>());
+    hi = hi.cwiseMax(p.head<2>());
+  }
+  if (!lo.allFinite() || !hi.allFinite()) Fail("a point has a non-finite coordinate");
+  if ((hi - lo).prod() / (cell * cell) <= kMaxCells / 2) return {lo, hi};
+  for (int axis = 0; axis < 2; ++axis) {
+    std::vector<double> v(xyz.size());
+    for (size_t i = 0; i < xyz.size(); ++i) v[i] = xyz[i][axis];
+    const size_t a = v.size() / 1000, b = v.size() - 1 - v.size() / 1000;
+    std::nth_element(v.begin(), v.begin() + a, v.end());
+    lo[axis] = v[a];
+    std::nth_element(v.begin(), v.begin() + b, v.end());
+    hi[axis] = v[b];
+  }
+  return {lo, hi};
+}
+
+bool Within(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, const Eigen::Vector3d& p) {
+  return p.x() >= lo.x() && p.y() >= lo.y() && p.x() <= hi.x() && p.y() <= hi.y();
+}
+
 Grid MakeGrid(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, double cell, double margin) {
   Grid g;
   g.cell = cell;
   g.origin = lo - Eigen::Vector2d::Constant(margin);
   const double nx = std::floor((hi.x() + margin - g.origin.x()) / cell) + 1;
   const double ny = std::floor((hi.y() + margin - g.origin.y()) / cell) + 1;
-  if (nx * ny > 4e8)
-    Fail("the points span {:.0f} x {:.0f} m: too large a grid at {} m cells", hi.x() - lo.x(),
-         hi.y() - lo.y(), cell);
+  if (nx * ny > kMaxCells)
+    Fail("the points span {:.0f} x {:.0f} m: too large a grid at {} m cells (use larger cells)",
+         hi.x() - lo.x(), hi.y() - lo.y(), cell);
   g.nx = static_cast<int>(nx);
   g.ny = static_cast<int>(ny);
   return g;
@@ -315,14 +346,12 @@ ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOpti
   const size_t n = input.xyz.size();
   result.classification.assign(n, kUnclassified);
   if (n == 0) return result;
-  Eigen::Vector2d lo = input.xyz[0].head<2>(), hi = lo;
-  for (const Eigen::Vector3d& p : input.xyz) {
-    lo = lo.cwiseMin(p.head<2>());
-    hi = hi.cwiseMax(p.head<2>());
-  }
-  if (!lo.allFinite() || !hi.allFinite()) Fail("a point has a non-finite coordinate");
+  const auto [lo, hi] = Extent(input.xyz, o.cell_m);
   const Grid grid = MakeGrid(lo, hi, o.cell_m, 0);
-  const Grid mask_grid = MakeGrid(lo, hi, o.mask_cell_m, 0);
+  // The map's raster at mask_cell_m, coarser where that would exceed the cell limit.
+  const double mask_cell =
+      std::max(o.mask_cell_m, std::sqrt((hi - lo).prod() / (kMaxCells / 4)) * 1.01);
+  const Grid mask_grid = MakeGrid(lo, hi, mask_cell, 0);
   result.cells = static_cast<int64_t>(grid.size());
   const std::vector<uint8_t> mask = MapMask(input, o, mask_grid);
 
@@ -332,7 +361,7 @@ ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOpti
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d& p = input.xyz[i];
     mask_index[i] = static_cast<uint32_t>(mask_grid.Index(p.x(), p.y()));
-    if (mask[mask_index[i]] & (kInsideBuilding | kNearSeedEdge)) continue;
+    if (!Within(lo, hi, p) || (mask[mask_index[i]] & (kInsideBuilding | kNearSeedEdge))) continue;
     float& cell = surface[grid.Index(p.x(), p.y())];
     cell = std::min(cell, static_cast<float>(p.z()));
   }
@@ -373,6 +402,7 @@ ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOpti
   // 4. Each point by its height above that ground and where the map puts it.
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d& p = input.xyz[i];
+    if (!Within(lo, hi, p)) continue;  // a stray point outside the site: unclassified
     const double height = p.z() - Sample(dem, grid, p.x(), p.y());
     const double threshold =
         o.elevation_threshold_m + o.elevation_scaling * slope[grid.Index(p.x(), p.y())];

@@ -70,7 +70,9 @@ struct ClassifyResult {
   bool has_ground = false;              // false: no cell could seed a ground surface
 };
 
-// Classifies every point. Throws Error for options that do not hold (Check) or a grid too large.
+// Classifies every point. A cloud whose extent would make a grid of more than 50 million cells is
+// classified over the central 99.8% of its points in x and y (stray SfM points far off stay
+// unclassified). Throws Error for options that do not hold (Check) or a site still too large.
 ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOptions& options);
 
 // The share of points whose ground / non-ground decision (class 2 or not) agrees, over the points

@@ -257,6 +257,22 @@ TEST(ClassifyPoints, GroundLevelSfmWithMostlyFacadePoints) {
   EXPECT_GE(overall.share(), 0.99);
 }
 
+TEST(ClassifyPoints, StrayPointsFarOffDoNotBlowUpTheGrid) {
+  // An SfM model with a few points 1,000 km off: the site is classified as without them, and they
+  // stay unclassified.
+  const Scene scene;
+  Cloud cloud = LidarCloud(scene, 7);
+  const ClassifyResult plain = ClassifyPoints(cloud.input, GroundFilterOptions{});
+  const size_t n = cloud.input.xyz.size();
+  for (int k = 0; k < 10; ++k) cloud.input.xyz.emplace_back(1e6 + k, -1e6, 0.0);
+  const ClassifyResult r = ClassifyPoints(cloud.input, GroundFilterOptions{});
+  ASSERT_EQ(r.classification.size(), n + 10);
+  int64_t same = 0;
+  for (size_t i = 0; i < n; ++i) same += r.classification[i] == plain.classification[i];
+  EXPECT_GE(same, static_cast<int64_t>(0.99 * n));
+  for (size_t i = n; i < n + 10; ++i) EXPECT_EQ(r.classification[i], kUnclassified);
+}
+
 TEST(ClassifyPoints, NoGroundAnywhere) {
   // Only roof points inside a footprint: nothing can seed the ground, nothing is called ground.
   ClassifyInput in;
