@@ -2,7 +2,8 @@
 // ground with a canal, mapped buildings (one wider than the filter's largest window, one with a
 // passage at ground level inside its footprint), an unmapped building, and trees; sampled once as
 // airborne lidar would (roofs, crowns, ground between) and once as a ground-level SfM cloud would
-// (mostly facades, a few ground points, some facades seen only from 2 m up).
+// (mostly facades, a few ground points, some facades seen only from 2 m up), and a building whose
+// facades are seen only from 4 m up with no ground near it, which only its footprint tells apart.
 #include "ingest/classify.h"
 
 #include <gtest/gtest.h>
@@ -255,6 +256,63 @@ TEST(ClassifyPoints, GroundLevelSfmWithMostlyFacadePoints) {
   EXPECT_GE(facade_low_not_unclassified.share(), 0.95) << facade_low_not_unclassified.n;
   EXPECT_GE(tree.share(), 0.98) << tree.n;
   EXPECT_GE(overall.share(), 0.99);
+}
+
+TEST(ClassifyPoints, FootprintsKeepFacadesSeenFromAboveTheirBaseOutOfTheGround) {
+  // A 20 m building whose facades are seen only from 4 m up (parked cars, hedges), and ground
+  // points only beyond 25 m of it (more than the largest window): the opening alone cannot tell
+  // the facades' lowest points from terrain, the footprint can.
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.05);
+  ClassifyInput in;
+  const double x0 = 90, y0 = 90, side = 20, height_m = 15;
+  in.buildings.push_back({{{x0, y0}, {x0 + side, y0}, {x0 + side, y0 + side}, {x0, y0 + side}}});
+  std::vector<bool> facade;
+  for (int k = 0; k < 20000; ++k) {
+    const double t = 4 * side * u(rng);
+    const int e = static_cast<int>(t / side);
+    const double s = t - e * side;
+    const double x = e == 0 ? x0 + s : e == 1 ? x0 + side : e == 2 ? x0 + side - s : x0;
+    const double y = e == 0 ? y0 : e == 1 ? y0 + s : e == 2 ? y0 + side : y0 + side - s;
+    in.xyz.emplace_back(x + noise(rng), y + noise(rng),
+                        GroundZ(x, y) + 4 + (height_m - 4) * u(rng));
+    facade.push_back(true);
+  }
+  for (int k = 0; k < 4000; ++k) {
+    const double x = 200 * u(rng), y = 200 * u(rng);
+    if (std::abs(x - (x0 + side / 2)) < side / 2 + 25 &&
+        std::abs(y - (y0 + side / 2)) < side / 2 + 25)
+      continue;
+    in.xyz.emplace_back(x, y, GroundZ(x, y) + noise(rng));
+    facade.push_back(false);
+  }
+  auto facade_ground_share = [&](const ClassifyResult& r) {
+    int64_t n = 0, ground = 0;
+    for (size_t i = 0; i < facade.size(); ++i) {
+      if (!facade[i]) continue;
+      ++n;
+      ground += r.classification[i] == kGround;
+    }
+    return static_cast<double>(ground) / n;
+  };
+  const ClassifyResult with_map = ClassifyPoints(in, GroundFilterOptions{});
+  EXPECT_EQ(facade_ground_share(with_map), 0.0);
+  int64_t building = 0, ground_ok = 0, ground_n = 0;
+  for (size_t i = 0; i < facade.size(); ++i) {
+    if (facade[i]) {
+      building += with_map.classification[i] == kBuilding;
+    } else {
+      ++ground_n;
+      ground_ok += with_map.classification[i] == kGround;
+    }
+  }
+  EXPECT_EQ(building, 20000);
+  EXPECT_GE(ground_ok, 0.99 * ground_n);
+  ClassifyInput no_map = in;
+  no_map.buildings.clear();
+  EXPECT_GT(facade_ground_share(ClassifyPoints(no_map, GroundFilterOptions{})), 0.02)
+      << "without the footprint the facades' lowest points pass for terrain";
 }
 
 TEST(ClassifyPoints, StrayPointsFarOffDoNotBlowUpTheGrid) {
