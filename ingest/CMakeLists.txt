@@ -6,7 +6,8 @@ find_package(Boost 1.74 CONFIG REQUIRED)
 
 geolift_add_library(ingest
   SOURCES gdal_util.h gdal_util.cc crs.h crs.cc label_map.h label_map.cc gis.h gis.cc
-          sfm_ingest.h sfm_ingest.cc align.h align.cc align_db.h align_db.cc ${GEOLIFT_SFM_SOURCES}
+          sfm_ingest.h sfm_ingest.cc align.h align.cc align_db.h align_db.cc
+          classify.h classify.cc classify_db.h classify_db.cc ${GEOLIFT_SFM_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core GDAL::GDAL
   PRIVATE_DEPS nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib Boost::headers)
 
@@ -22,5 +23,10 @@ geolift_add_test(align_test
 
 geolift_add_test(gcp_outlier_test
   SOURCES gcp_outlier_test.cc
+  DEPS geolift_ingest
+  LABELS unit)
+
+geolift_add_test(classify_test
+  SOURCES classify_test.cc
   DEPS geolift_ingest
   LABELS unit)
