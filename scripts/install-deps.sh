@@ -5,7 +5,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake ninja-build pkg-config git ca-certificates acl
-  libgdal-dev gdal-bin libgeos-dev
+  libgdal-dev gdal-bin libgeos-dev libboost-dev
   postgresql-15 postgresql-15-postgis-3 postgresql-client-15 libpq-dev
   libgeographiclib-dev libcgal-dev libeigen3-dev libopencv-dev libopengv-dev libembree-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
