@@ -39,3 +39,8 @@ geolift_add_db_test(build_db_test SOURCES build_db_test.cc DEPS geolift_lift geo
 geolift_add_db_test(icp_test SOURCES icp_test.cc DEPS geolift_synth geolift_lift nlohmann_json::nlohmann_json)
 geolift_add_db_test(cli_eval_test SOURCES cli_eval_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
 geolift_add_db_test(render_db_test SOURCES render_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
+# Issue 12's acceptance on exact truth (the targets are asserted: see the file's head).
+geolift_add_db_test(acceptance_db_test SOURCES acceptance_db_test.cc DEPS geolift_synth_score nlohmann_json::nlohmann_json)
+if(TARGET acceptance_db_test)
+  add_dependencies(acceptance_db_test geolift-full)
+endif()

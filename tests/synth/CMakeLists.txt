@@ -18,3 +18,14 @@ geolift_add_test(synth_test
 if(TARGET synth_test)
   add_dependencies(synth_test geolift-synth)  # SynthCommandTest runs it
 endif()
+
+# geolift_synth_score: a pipeline run scored against a scene's exact truth (issue 12's acceptance);
+# geolift-synth-score: the same from the command line, for bench/run_truth_campus.sh.
+add_library(geolift_synth_score STATIC synth_score.h synth_score.cc)
+target_link_libraries(geolift_synth_score
+  PUBLIC geolift_synth geolift_sql geolift_query nlohmann_json::nlohmann_json fmt::fmt)
+geolift_set_warnings(geolift_synth_score)
+
+add_executable(geolift-synth-score synth_score_main.cc)
+target_link_libraries(geolift-synth-score PRIVATE geolift_synth_score)
+geolift_set_warnings(geolift-synth-score)

@@ -29,7 +29,31 @@ constexpr std::string_view kUsage =
     "90000,450000)\n"
     "  --cameras N          ground-level cameras (default 20)\n"
     "  --buildings N        buildings, at least 2 (default 12)\n"
-    "  --aerial-cameras N   cameras high above the site, which also see roofs (default 0)\n";
+    "  --aerial-cameras N   cameras high above the site, which also see roofs (default 0)\n"
+    "\n"
+    "Realism (issue 12; all off by default, so the default scene stays as it was):\n"
+    "  --acceptance small|full  the acceptance scene of tests/acceptance_db_test.cc and\n"
+    "                       bench/run_truth_campus.sh: seed 12, --osm, --no-height-share 1/3,\n"
+    "                       --see-roof-edges, --facade-margin 0, no roof points, three cameras "
+    "per\n"
+    "                       building, --gcp-noise 1 and --truth-maps; later flags override it\n"
+    "  --osm                OpenStreetMap-style overlaps: each lawn covers its whole block, under\n"
+    "                       the buildings, the pond and the plaza; footways cross the lawns. The\n"
+    "                       true surface is the one of highest priority: building > water >\n"
+    "                       pavement > plants > unknown\n"
+    "  --no-height-share F  share of buildings written without height_m and levels (0..1); their\n"
+    "                       heights are in ground_truth.json (\"buildings\")\n"
+    "  --see-roof-edges     cameras tilted so the roof edge of the building they look at is seen\n"
+    "  --facade-margin F    facade points between F and 1 - F of the height (default 0.02)\n"
+    "  --points-per-building N, --ground-points N, --roof-point-fraction F\n"
+    "  --site-size W,H      site size in metres (default 300,300)\n"
+    "  --image-size W,H     image size in pixels (default 1024,768); --focal PX (default 880)\n"
+    "  --gcp-noise M        also write gcp_noisy.csv: two foot corners per building, map_x, map_y\n"
+    "                       and map_z each with its own Gaussian click error of sigma M metres\n"
+    "  --gcp-noise-seed N   the seed of those errors (default 1)\n"
+    "  --truth-maps         also write truth/IMAGE/depth.npy (float32 z-depth in metres, NaN: no\n"
+    "                       hit) and labels.npy (uint8) per camera, exact ray casts of the true\n"
+    "                       scene, and truth/labels.json, in the formats of geolift context\n";
 
 template <typename T>
 T ParseNumber(std::string_view flag, std::string_view text) {
@@ -59,6 +83,7 @@ std::string Quoted(std::string_view arg) {
 
 int Run(int argc, char** argv) {
   geolift::synth::SynthOptions options;
+  geolift::synth::WriteOptions write;
   std::optional<std::string> out_dir;
   std::string command_line = "geolift-synth";
   for (int i = 1; i < argc; ++i) command_line += " " + Quoted(argv[i]);
@@ -100,6 +125,48 @@ int Run(int argc, char** argv) {
       options.buildings = ParseNumber<int>(flag, next_value());
     } else if (flag == "--aerial-cameras") {
       options.aerial_cameras = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--acceptance") {
+      const std::string_view size = next_value();
+      if (size != "small" && size != "full") {
+        geolift::FailUsage("--acceptance wants small or full, got '{}'", size);
+      }
+      options = geolift::synth::AcceptanceOptions(size == "small");
+      write.gcp_click_sigma_m = 1.0;
+      write.truth_maps = true;
+    } else if (flag == "--osm") {
+      options.osm_overlaps = true;
+    } else if (flag == "--no-height-share") {
+      options.no_height_share = ParseNumber<double>(flag, next_value());
+    } else if (flag == "--see-roof-edges") {
+      options.see_roof_edges = true;
+    } else if (flag == "--facade-margin") {
+      options.facade_margin_fraction = ParseNumber<double>(flag, next_value());
+    } else if (flag == "--points-per-building") {
+      options.points_per_building = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--ground-points") {
+      options.ground_points = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--roof-point-fraction") {
+      options.roof_point_fraction = ParseNumber<double>(flag, next_value());
+    } else if (flag == "--site-size" || flag == "--image-size") {
+      const std::string_view text = next_value();
+      const size_t comma = text.find(',');
+      if (comma == std::string_view::npos) geolift::FailUsage("{} wants W,H, got '{}'", flag, text);
+      if (flag == "--site-size") {
+        options.site_size_m.x() = ParseNumber<double>(flag, text.substr(0, comma));
+        options.site_size_m.y() = ParseNumber<double>(flag, text.substr(comma + 1));
+      } else {
+        options.image_width_px = ParseNumber<int>(flag, text.substr(0, comma));
+        options.image_height_px = ParseNumber<int>(flag, text.substr(comma + 1));
+      }
+    } else if (flag == "--focal") {
+      options.focal_length_px = ParseNumber<double>(flag, next_value());
+    } else if (flag == "--gcp-noise") {
+      write.gcp_click_sigma_m = ParseNumber<double>(flag, next_value());
+      if (!(*write.gcp_click_sigma_m >= 0.0)) geolift::FailUsage("--gcp-noise must be >= 0");
+    } else if (flag == "--gcp-noise-seed") {
+      write.gcp_seed = ParseNumber<uint64_t>(flag, next_value());
+    } else if (flag == "--truth-maps") {
+      write.truth_maps = true;
     } else {
       geolift::FailUsage("unknown argument '{}'\n\n{}", arg, kUsage);
     }
@@ -112,7 +179,7 @@ int Run(int argc, char** argv) {
   }
 
   const geolift::synth::SynthScene scene = geolift::synth::GenerateSyntheticCampus(options);
-  geolift::synth::WriteScene(scene, *out_dir, command_line);
+  geolift::synth::WriteScene(scene, *out_dir, command_line, write);
   const geolift::synth::SceneStats stats = geolift::synth::ComputeStats(scene);
   fmt::print("wrote {}: {} polygons ({} buildings), {} cameras, {} points, {} observations\n",
              *out_dir, stats.polygons, stats.buildings, stats.cameras, stats.points,

@@ -6,6 +6,7 @@
 #include <random>
 #include <utility>
 
+#include "core/camera.h"
 #include "core/error.h"
 
 namespace geolift::synth {
@@ -368,6 +369,7 @@ struct PolygonDraft {
   std::optional<double> height_m;
   double base_height_m = 0.0;
   std::optional<int> levels;
+  bool height_in_map = true;
   std::array<uint8_t, 3> rgb{};  // facade colour of buildings
 };
 
@@ -411,7 +413,13 @@ class CampusBuilder {
     size_ = Snap(options_.site_size_m);
     LayOutBlocks();
     PlaceBuildings();
-    AddLawns();
+    ChooseBuildingsWithoutHeights();
+    if (options_.osm_overlaps) {
+      AddBlockLawns();
+      AddFootways();
+    } else {
+      AddLawns();
+    }
     CheckOrientations();
     MakePrisms();
     SampleBuildingPoints();
@@ -688,6 +696,67 @@ class CampusBuilder {
     }
   }
 
+  // A share of the buildings loses its height attributes, chosen by a generator of its own (the
+  // scene's stream of random numbers is not touched).
+  void ChooseBuildingsWithoutHeights() {
+    const int count = static_cast<int>(
+        std::lround(options_.no_height_share * static_cast<double>(buildings_.size())));
+    if (count == 0) return;
+    Rng pick(options_.seed ^ 0x6e6f5f6865696768ULL);
+    std::vector<int> order = buildings_;
+    for (size_t k = order.size(); k > 1; --k) {
+      std::swap(order[k - 1], order[pick.Index(static_cast<int>(k))]);
+    }
+    for (int k = 0; k < count; ++k) drafts_[order[k]].height_in_map = false;
+  }
+
+  // OSM-style lawns: each covers its block's whole interior, plaza, pond and buildings included.
+  void AddBlockLawns() {
+    for (const Block& block : blocks_) {
+      PolygonDraft lawn;
+      lawn.label = "plants";
+      lawn.class_name = "lawn";
+      lawn.shape.exterior = BoxRing(block.interior);
+      AddDraft(std::move(lawn));
+    }
+  }
+
+  // Footways across each block's lawn from side to side, alternately east-west and north-south,
+  // at random places; they run over the lawn and under the buildings in their way.
+  void AddFootways() {
+    const double w = options_.footway_width_m;
+    for (const Block& block : blocks_) {
+      const Eigen::AlignedBox2d& lawn = block.lawn;
+      for (int f = 0; f < options_.footways_per_block; ++f) {
+        const bool east_west = f % 2 == 0;
+        const double lo = east_west ? lawn.min().y() : lawn.min().x();
+        const double hi = east_west ? lawn.max().y() : lawn.max().x();
+        if (hi - lo < 3.0 * w) continue;
+        const double at = Snap(rng_.Uniform(lo + w, hi - 2.0 * w));
+        const Eigen::AlignedBox2d box =
+            east_west ? Eigen::AlignedBox2d(Vector2d(lawn.min().x(), at),
+                                            Vector2d(lawn.max().x(), Snap(at + w)))
+                      : Eigen::AlignedBox2d(Vector2d(at, lawn.min().y()),
+                                            Vector2d(Snap(at + w), lawn.max().y()));
+        AddBoxDraft("pavement", "footway", box);
+      }
+    }
+  }
+
+  // The draft of the true surface at p (local frame): the highest label priority among the
+  // polygons containing p, the later one on a tie.
+  std::optional<int> SurfaceDraftAt(const Vector2d& p) const {
+    std::optional<int> best;
+    int best_priority = -1;
+    for (size_t i = 0; i < drafts_.size(); ++i) {
+      const int priority = LabelPriority(drafts_[i].label);
+      if (priority < best_priority || !InShape(p, drafts_[i].shape)) continue;
+      best = static_cast<int>(i);
+      best_priority = priority;
+    }
+    return best;
+  }
+
   // Exteriors counter-clockwise, holes clockwise: a guard against layout mistakes.
   void CheckOrientations() const {
     for (const PolygonDraft& draft : drafts_) {
@@ -757,7 +826,9 @@ class CampusBuilder {
             static_cast<size_t>(std::upper_bound(cumulative_m.begin(), cumulative_m.end(), at) -
                                 cumulative_m.begin()));
         const Edge& edge = edges[e];
-        const double s = rng_.Uniform(0.02, 0.98), z = base + height * rng_.Uniform(0.02, 0.98);
+        const double margin = options_.facade_margin_fraction;
+        const double s = rng_.Uniform(0.02, 0.98),
+                     z = base + height * rng_.Uniform(margin, 1.0 - margin);
         const Vector2d along = edge.b - edge.a;
         const Vector2d xy = edge.a + s * along;
         PointDraft point;
@@ -859,6 +930,18 @@ class CampusBuilder {
     return std::nullopt;
   }
 
+  // The true ground surface at p when it is the same a margin away in the four axis directions,
+  // and neither a building nor water.
+  std::optional<int> SurfaceGroundAt(const Vector2d& p, double margin_m) const {
+    const std::optional<int> at = SurfaceDraftAt(p);
+    if (!at || drafts_[*at].height_m || drafts_[*at].label == "water") return std::nullopt;
+    for (const Vector2d& d : {Vector2d(margin_m, 0.0), Vector2d(-margin_m, 0.0),
+                              Vector2d(0.0, margin_m), Vector2d(0.0, -margin_m)}) {
+      if (SurfaceDraftAt(p + d) != at) return std::nullopt;
+    }
+    return at;
+  }
+
   double DistanceToBuildings(const Vector2d& p) const {
     double best = std::numeric_limits<double>::infinity();
     for (int b : buildings_) {
@@ -901,10 +984,15 @@ class CampusBuilder {
       for (size_t k = target_order_.size(); k > 1; --k) {
         std::swap(target_order_[k - 1], target_order_[rng_.Index(static_cast<int>(k))]);
       }
+      if (options_.see_roof_edges) {
+        std::stable_partition(target_order_.begin(), target_order_.end(),
+                              [&](int b) { return !drafts_[b].height_in_map; });
+      }
     }
     const int walk = i / options_.cameras_per_building;
     const bool walk_start = i % options_.cameras_per_building == 0;
-    const Ring& target = drafts_[target_order_[walk % target_order_.size()]].shape.exterior;
+    const PolygonDraft& target_draft = drafts_[target_order_[walk % target_order_.size()]];
+    const Ring& target = target_draft.shape.exterior;
     const Vector2d centroid = RingCentroid(target);
     double target_radius = 0.0;
     for (const Vector2d& p : target) target_radius = std::max(target_radius, (p - centroid).norm());
@@ -934,7 +1022,12 @@ class CampusBuilder {
       camera.ground_draft = *ground;
       const Vector2d heading =
           Turn((centroid - p).normalized(), RationalTurn(rng_.Uniform(-yaw_t, yaw_t)));
-      const Vector2d pitch = RationalTurn(rng_.Uniform(pitch_lo, pitch_hi));
+      Vector2d pitch = RationalTurn(rng_.Uniform(pitch_lo, pitch_hi));
+      if (options_.see_roof_edges) {
+        const std::optional<Vector2d> roof_pitch = RoofEdgePitch(camera, target_draft, p, eye_m);
+        if (!roof_pitch) continue;
+        pitch = *roof_pitch;
+      }
       const Vector3d forward(pitch.x() * heading.x(), pitch.x() * heading.y(), pitch.y());
       camera.cam_from_local =
           RotationFromForward(forward, RationalTurn(rng_.Uniform(-roll_t, roll_t)));
@@ -948,6 +1041,25 @@ class CampusBuilder {
         "synthetic campus: found no place for camera {} that sees {} facade points; lower "
         "min_facade_points_per_camera or sample more points",
         i + 1, options_.min_facade_points_per_camera);
+  }
+
+  // The (cos, sin) of a tilt that puts the target's roof edge in the image of a camera at p with
+  // eye height eye_m (above the ground at p): the nearest roof edge, the highest in view, a
+  // quarter of the half field of view below the image's top edge, give or take 10%; nullopt when
+  // that needs more than max_roof_tilt_deg.
+  std::optional<Vector2d> RoofEdgePitch(const CameraDraft& camera, const PolygonDraft& target,
+                                        const Vector2d& p, double eye_m) {
+    const PinholePart pin = PinholeOf(camera.intrinsics);
+    const double half_fov =
+        std::atan(std::min(pin.cy, camera.intrinsics.height_px - pin.cy) / std::abs(pin.fy));
+    const double ground_m = camera.center_local.z() - eye_m;
+    const double roof_m = target.base_height_m + target.height_m.value_or(0.0);
+    const double elevation =
+        std::atan2(roof_m - (ground_m + eye_m), RingDistance(p, target.shape.exterior));
+    const double tilt = elevation - half_fov * rng_.Uniform(0.65, 0.85);
+    if (tilt > DegToRad(options_.max_roof_tilt_deg)) return std::nullopt;
+    const double low = -DegToRad(options_.max_tilt_deg / 2);
+    return Vector2d(std::cos(std::max(tilt, low)), std::sin(std::max(tilt, low)));
   }
 
   // Aerial cameras orbit one building, 30 degrees apart, looking at its foot from 35-70 m away.
@@ -1009,7 +1121,9 @@ class CampusBuilder {
           continue;
         }
         const std::optional<int> ground =
-            GroundDraftAt(p, 0.05, [](const PolygonDraft& d) { return d.label != "water"; });
+            options_.osm_overlaps
+                ? SurfaceGroundAt(p, 0.05)
+                : GroundDraftAt(p, 0.05, [](const PolygonDraft& d) { return d.label != "water"; });
         if (!ground) continue;
         const PolygonDraft& draft = drafts_[*ground];
         PointDraft point;
@@ -1059,6 +1173,7 @@ class CampusBuilder {
       polygon.height_m = draft.height_m;
       polygon.base_height_m = draft.base_height_m;
       polygon.levels = draft.levels;
+      polygon.height_in_map = draft.height_in_map;
       scene.polygons.push_back(std::move(polygon));
     }
 
@@ -1254,6 +1369,240 @@ void SynthOptions::Check() const {
   CheckRange("sfm_origin_offset_m", sfm_origin_offset_m, 0.0, 1e6);
   CheckRange("point_noise_sigma_m", point_noise_sigma_m, 0.0, 1e3);
   CheckRange("pixel_noise_sigma_px", pixel_noise_sigma_px, 0.0, 1e3);
+  CheckRange("footways_per_block", footways_per_block, 0, 100);
+  CheckRange("footway_width_m", footway_width_m, 0.5, 20.0);
+  CheckRange("no_height_share", no_height_share, 0.0, 1.0);
+  CheckRange("facade_margin_fraction", facade_margin_fraction, 0.0, 0.49);
+  CheckRange("max_roof_tilt_deg", max_roof_tilt_deg, 0.0, 80.0);
+}
+
+SynthOptions AcceptanceOptions(bool small) {
+  SynthOptions o;
+  o.seed = 12;
+  o.osm_overlaps = true;
+  o.no_height_share = 1.0 / 3.0;
+  o.see_roof_edges = true;
+  o.facade_margin_fraction = 0.0;
+  o.roof_point_fraction = 0.0;
+  o.cameras_per_building = 3;
+  if (small) {
+    o.site_size_m = {200.0, 200.0};
+    o.buildings = 6;
+    o.points_per_building = 500;
+    o.ground_points = 900;
+    o.image_width_px = 320;
+    o.image_height_px = 240;
+    o.focal_length_px = 275.0;
+  } else {
+    o.points_per_building = 1000;
+    o.ground_points = 2500;
+  }
+  o.cameras = o.cameras_per_building * o.buildings;
+  return o;
+}
+
+void GcpOptions::Check() const {
+  if (corners_per_building) CheckRange("corners_per_building", *corners_per_building, 1, 1000000);
+  CheckRange("click_sigma_m", click_sigma_m, 0.0, 1e4);
+}
+
+GcpOptions NoisyGcpOptions(double click_sigma_m, uint64_t seed) {
+  GcpOptions o;
+  o.with_heights = true;
+  o.foot_only = true;
+  o.corners_per_building = 2;
+  o.click_sigma_m = click_sigma_m;
+  o.seed = seed;
+  return o;
+}
+
+std::string GcpCsv(const SynthScene& scene, const GcpOptions& options) {
+  options.Check();
+  Rng rng(options.seed);
+  std::string text = "sfm_x,sfm_y,sfm_z,map_x,map_y,map_z\n";
+  for (const MapPolygon& polygon : scene.polygons) {
+    if (!polygon.IsBuilding()) continue;
+    const int n = static_cast<int>(polygon.exterior.size());
+    std::vector<int> corners;
+    if (options.corners_per_building && *options.corners_per_building < n) {
+      const int k = *options.corners_per_building;
+      for (int c = 0; c < k; ++c) corners.push_back(c * n / k);
+    } else {
+      for (int c = 0; c < n; ++c) corners.push_back(c);
+    }
+    std::vector<double> heights = {polygon.base_height_m};
+    if (!options.foot_only) heights.push_back(polygon.base_height_m + *polygon.height_m);
+    for (double z : heights) {
+      for (int c : corners) {
+        const Vector3d map(polygon.exterior[c].x(), polygon.exterior[c].y(), z);
+        const Vector3d sfm = scene.sfm_from_map.Apply(map);
+        // Every written coordinate its own draw, in a fixed order (x, y, z).
+        const double ex = options.click_sigma_m * rng.Normal();
+        const double ey = options.click_sigma_m * rng.Normal();
+        const double ez = options.click_sigma_m * rng.Normal();
+        text +=
+            fmt::format("{},{},{},{},{},{}\n", sfm.x(), sfm.y(), sfm.z(), map.x() + ex,
+                        map.y() + ey, options.with_heights ? fmt::format("{}", map.z() + ez) : "");
+      }
+    }
+  }
+  return text;
+}
+
+int LabelPriority(std::string_view label) {
+  if (label == "building") return 4;
+  if (label == "water") return 3;
+  if (label == "pavement") return 2;
+  if (label == "plants") return 1;
+  return 0;
+}
+
+namespace {
+
+bool InPolygon(const Vector2d& p, const MapPolygon& polygon) {
+  if (!InRing(p, polygon.exterior)) return false;
+  for (const auto& hole : polygon.holes) {
+    if (InRing(p, hole)) return false;
+  }
+  return true;
+}
+
+// geolift's label ids (the geolift.labels table of the schema).
+uint8_t LabelId(std::string_view label) {
+  if (label == "building") return 1;
+  if (label == "plants") return 2;
+  if (label == "pavement") return 3;
+  if (label == "water") return 4;
+  return 0;
+}
+constexpr uint8_t kSkyId = 5, kUnknownId = 0;
+
+}  // namespace
+
+std::optional<int> TrueSurfacePolygonAt(const SynthScene& scene, const Eigen::Vector2d& p_map) {
+  std::optional<int> best;
+  int best_priority = -1;
+  for (const MapPolygon& polygon : scene.polygons) {
+    const int priority = LabelPriority(polygon.label);
+    if (priority < best_priority || !InPolygon(p_map, polygon)) continue;
+    best = polygon.id;
+    best_priority = priority;
+  }
+  return best;
+}
+
+std::optional<double> TrueGroundHeightAt(const SynthScene& scene, const Eigen::Vector2d& p_map) {
+  const std::optional<int> id = TrueSurfacePolygonAt(scene, p_map);
+  if (!id) return std::nullopt;
+  return scene.Polygon(*id).base_height_m;
+}
+
+std::string TrueLabelAt(const SynthScene& scene, const Eigen::Vector2d& p_map) {
+  const std::optional<int> id = TrueSurfacePolygonAt(scene, p_map);
+  return id ? scene.Polygon(*id).label : "unknown";
+}
+
+std::string TruthLegendJson() {
+  return "{\n  \"0\": \"unknown\",\n  \"1\": \"building\",\n  \"2\": \"plants\",\n  \"3\": "
+         "\"pavement\",\n  \"4\": \"water\",\n  \"5\": \"sky\"\n}\n";
+}
+
+TruthMaps RenderTruth(const SynthScene& scene, const SynthCamera& camera) {
+  // Everything relative to the camera centre's easting and northing, for precision.
+  const Vector2d reference = camera.center_map.head<2>();
+  const Vector3d center(0.0, 0.0, camera.center_map.z());
+  struct Solid {
+    Prism prism;
+    uint8_t wall_label = 0;
+    bool building = false;
+  };
+  std::vector<Solid> solids;
+  for (const MapPolygon& polygon : scene.polygons) {
+    if (!polygon.height_m && polygon.base_height_m <= 0.0) continue;
+    Solid solid;
+    solid.prism = PrismsOf({polygon}, reference).front();
+    solid.wall_label = LabelId(polygon.label);
+    solid.building = polygon.height_m.has_value();
+    solids.push_back(std::move(solid));
+  }
+  const Eigen::AlignedBox2d site(scene.site_min_map - reference, scene.site_max_map - reference);
+
+  Camera intrinsics;
+  intrinsics.model = camera.intrinsics.model == CameraModel::kPinhole
+                         ? geolift::CameraModel::kPinhole
+                         : geolift::CameraModel::kSimpleRadial;
+  intrinsics.width = camera.intrinsics.width_px;
+  intrinsics.height = camera.intrinsics.height_px;
+  intrinsics.params = camera.intrinsics.params;
+  intrinsics.Check();
+  const Matrix3d map_from_cam = camera.cam_from_map.RotationMatrix().transpose();
+
+  TruthMaps maps;
+  maps.width = intrinsics.width;
+  maps.height = intrinsics.height;
+  const size_t pixels = static_cast<size_t>(maps.width) * maps.height;
+  maps.depth_m.assign(pixels, std::numeric_limits<float>::quiet_NaN());
+  maps.labels.assign(pixels, kUnknownId);
+  for (int v = 0; v < maps.height; ++v) {
+    for (int u = 0; u < maps.width; ++u) {
+      const Eigen::Vector2d xy = intrinsics.CamFromImg(Eigen::Vector2d(u + 0.5, v + 0.5));
+      // With the camera-frame direction (x, y, 1), t is the depth along the optical axis.
+      const Vector3d d = map_from_cam * Vector3d(xy.x(), xy.y(), 1.0);
+      const Vector2d d2 = d.head<2>();
+      double best_t = std::numeric_limits<double>::infinity();
+      std::optional<uint8_t> label;  // nullopt: the ground's label at the hit
+      for (const Solid& solid : solids) {
+        const Prism& prism = solid.prism;
+        // The top, from above.
+        if (d.z() < 0.0 && center.z() > prism.z_max_m) {
+          const double t = (prism.z_max_m - center.z()) / d.z();
+          if (t < best_t) {
+            const Vector2d q = t * d2;
+            if (prism.box.contains(q) && InShape(q, prism.footprint)) {
+              best_t = t;
+              label = solid.building ? std::optional<uint8_t>(1) : std::nullopt;
+            }
+          }
+        }
+        // The walls, from outside: material on the left of every ring edge.
+        auto walls = [&](const Ring& ring) {
+          for (size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) {
+            const Vector2d& a = ring[j];
+            const Vector2d e = ring[i] - a;
+            const Vector2d outward(e.y(), -e.x());
+            if (!(d2.dot(outward) < 0.0)) continue;
+            const double denom = Cross(d2, e);
+            if (denom == 0.0) continue;
+            const double t = Cross(a, e) / denom;   // center2 = 0: (a - 0) x e / (d2 x e)
+            const double w = Cross(a, d2) / denom;  // along the edge
+            if (!(t > 0.0 && t < best_t && w >= 0.0 && w <= 1.0)) continue;
+            const double z = center.z() + t * d.z();
+            if (z < prism.z_min_m || z > prism.z_max_m) continue;
+            best_t = t;
+            label = solid.wall_label;
+          }
+        };
+        walls(prism.footprint.exterior);
+        for (const Ring& hole : prism.footprint.holes) walls(hole);
+      }
+      // The ground plane, over the site.
+      if (d.z() < 0.0) {
+        const double t = -center.z() / d.z();
+        if (t < best_t && site.contains(t * d2)) {
+          best_t = t;
+          label = std::nullopt;
+        }
+      }
+      const size_t i = static_cast<size_t>(v) * maps.width + u;
+      if (!std::isfinite(best_t)) {
+        maps.labels[i] = d.z() > 0.0 ? kSkyId : kUnknownId;
+        continue;
+      }
+      maps.depth_m[i] = static_cast<float>(best_t);
+      maps.labels[i] = label ? *label : LabelId(TrueLabelAt(scene, reference + best_t * d2));
+    }
+  }
+  return maps;
 }
 
 const MapPolygon& SynthScene::Polygon(int id) const {

@@ -148,6 +148,32 @@ struct SynthOptions {
   double point_noise_sigma_m = 0.0;
   double pixel_noise_sigma_px = 0.0;
 
+  // OpenStreetMap-style map (off by default): every block's lawn covers the block's whole interior,
+  // with the plaza, the pond and the buildings on top of it (as OSM landuse runs under footprints),
+  // courtyards get no lawn of their own, and footways (class "footway", label pavement, at ground
+  // level) cross the lawns from side to side, overlapping the lawns, each other and buildings. The
+  // true surface at each place is the polygon of the highest label priority there (LabelPriority);
+  // TrueSurfacePolygonAt and friends answer by that rule, and the ground points follow it.
+  bool osm_overlaps = false;
+  int footways_per_block = 2;  // alternately east-west and north-south
+  double footway_width_m = 2.5;
+
+  // The share of buildings whose map record has no height_m and no levels (rounded to a whole
+  // number of buildings, chosen by a generator of their own so the scene is otherwise unchanged);
+  // their true height stays in MapPolygon::height_m and ground_truth.json.
+  double no_height_share = 0.0;
+
+  // Facade points lie at base + height * U(m, 1 - m) for m = facade_margin_fraction: 0.02 keeps
+  // them 2% off the foot and the roof edge; 0 reaches the roof edge, so that the roof of a building
+  // can be found from the upper envelope of its facade points.
+  double facade_margin_fraction = 0.02;
+
+  // Ground cameras that photograph whole buildings (off by default): each is tilted up so that the
+  // roof edge of the building it looks at is in the image (rejecting places too close for that),
+  // and the walks visit the buildings without a height attribute first.
+  bool see_roof_edges = false;
+  double max_roof_tilt_deg = 35.0;  // the steepest such tilt
+
   // Throws geolift::Error naming the first option that makes no sense.
   void Check() const;
 };
@@ -166,6 +192,9 @@ struct MapPolygon {
   std::optional<double> height_m;                   // buildings: roof above the base
   double base_height_m = 0.0;  // the ground (or the building's foot) above the map's zero
   std::optional<int> levels;
+  // Buildings: whether the map record carries height_m (and levels); when false the height is
+  // truth only (SynthOptions::no_height_share).
+  bool height_in_map = true;
 
   bool IsBuilding() const { return height_m.has_value(); }
 };
@@ -215,6 +244,42 @@ struct SynthScene {
 
 // The campus for these options (which are checked first).
 SynthScene GenerateSyntheticCampus(const SynthOptions& options);
+
+// The options of the acceptance scene of issue 12 (tests/acceptance_db_test.cc and
+// bench/run_truth_campus.sh): an OSM-style map with a third of the buildings without a height
+// attribute, street-level cameras (three per building) that see every roof edge, facade points up
+// to the roof edge, and no roof points. `small` gives a quick scene for the test.
+SynthOptions AcceptanceOptions(bool small);
+
+// ---- Truth queries, by the label priority rule of the issue: building > water > pavement >
+// plants > unknown (4, 3, 2, 1, 0; other labels 0).
+int LabelPriority(std::string_view label);
+// The id of the polygon whose surface is at map point p: of the polygons whose interior contains
+// p, the one with the highest label priority (on a tie the later one); nullopt outside every
+// polygon (points on boundaries may go either way).
+std::optional<int> TrueSurfacePolygonAt(const SynthScene& scene, const Eigen::Vector2d& p_map);
+// The true ground height at p: the foot of the building there, or the height of the ground
+// polygon on top; nullopt outside the map.
+std::optional<double> TrueGroundHeightAt(const SynthScene& scene, const Eigen::Vector2d& p_map);
+// The label of the true surface at p ("unknown" outside the map).
+std::string TrueLabelAt(const SynthScene& scene, const Eigen::Vector2d& p_map);
+
+// The exact picture a camera takes of the true scene (building prisms, the raised plaza and the
+// ground as the priority rule resolves it, over the site; nothing beyond it), ray-cast through the
+// centre of every pixel (COLMAP's convention, distortion undone exactly as geolift::Camera does):
+// the depth along the optical axis in metres (NaN where the ray hits nothing) and the label id
+// of the surface hit, in geolift's legend (0 unknown, 1 building, 2 plants, 3 pavement, 4 water,
+// 5 sky: a ray that misses is sky when it points up, unknown otherwise), as `geolift context`
+// writes them. Row-major, height x width.
+struct TruthMaps {
+  int width = 0;
+  int height = 0;
+  std::vector<float> depth_m;
+  std::vector<uint8_t> labels;
+};
+TruthMaps RenderTruth(const SynthScene& scene, const SynthCamera& camera);
+// {"0": "unknown", "1": "building", ...}: the legend of RenderTruth's labels.
+std::string TruthLegendJson();
 
 // Occlusion: true when the segment from `from_map` to just short of `to_map` passes through the
 // interior of a building prism (footprint x [base, base + height]) or of a raised ground polygon
@@ -269,6 +334,21 @@ ColmapText ColmapTextModel(const SynthScene& scene);
 // With with_heights = false, map_z is left empty on every row (corners clicked on a 2D map).
 std::string GcpCsv(const SynthScene& scene, bool with_heights = true);
 
+// GCPs as a person clicks them: corners of buildings, each map coordinate written (map_x, map_y,
+// and map_z when with_heights) moved by its own independent Gaussian error of click_sigma_m,
+// deterministic for the seed. The SfM coordinates stay exact.
+struct GcpOptions {
+  bool with_heights = true;
+  bool foot_only = false;  // only the corners at the foot (ground level)
+  // Corners per building, spread evenly along its exterior (vertex 0, n/k, 2n/k, ...); nullopt
+  // every corner.
+  std::optional<int> corners_per_building;
+  double click_sigma_m = 0.0;
+  uint64_t seed = 1;
+  void Check() const;
+};
+std::string GcpCsv(const SynthScene& scene, const GcpOptions& options);
+
 // map_from_sfm at the top level ({"scale", "rotation", "translation"}: x_map = scale * R * x_sfm +
 // t), sfm_from_map, and per camera its map-frame pose.
 std::string GroundTruthJson(const SynthScene& scene);
@@ -281,10 +361,26 @@ std::string CameraJsonFileName(const SynthCamera& camera);
 
 std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_line);
 
+// What WriteScene writes beyond the standard files (nothing by default).
+struct WriteOptions {
+  // gcp_noisy.csv: foot corners (two per building) with map_x, map_y, map_z each clicked with an
+  // independent Gaussian error of this sigma.
+  std::optional<double> gcp_click_sigma_m;
+  uint64_t gcp_seed = 1;
+  // truth/<image name>/depth.npy (float32, metres along the optical axis, NaN: no hit) and
+  // labels.npy (uint8), and truth/labels.json (the legend), for every camera (RenderTruth).
+  bool truth_maps = false;
+};
+// The GCP options of gcp_noisy.csv for a click sigma and seed.
+GcpOptions NoisyGcpOptions(double click_sigma_m, uint64_t seed);
+
 // Writes out_dir/map.geojson, out_dir/sfm/{cameras,images,points3D}.txt, out_dir/gcp.csv (and
 // gcp_2d.csv),
-// out_dir/ground_truth.json, out_dir/cameras/<stem>.json and out_dir/README.md, creating folders.
+// out_dir/ground_truth.json, out_dir/cameras/<stem>.json and out_dir/README.md, creating folders;
+// and what `write` asks for.
 void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
-                std::string_view command_line);
+                std::string_view command_line, const WriteOptions& write = {});
+// truth/<image name>/{depth,labels}.npy and truth/labels.json under out_dir.
+void WriteTruthMaps(const SynthScene& scene, const std::filesystem::path& out_dir);
 
 }  // namespace geolift::synth

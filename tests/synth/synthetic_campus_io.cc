@@ -2,12 +2,14 @@
 // JSON.
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "core/npy.h"
 #include "tests/synth/synthetic_campus.h"
 
 namespace geolift::synth {
@@ -68,8 +70,8 @@ std::string MapGeoJson(const SynthScene& scene) {
     Json& properties = feature["properties"];
     properties["id"] = polygon.id;
     properties["class"] = polygon.class_name;
-    if (polygon.height_m) properties["height_m"] = *polygon.height_m;
-    if (polygon.levels) properties["levels"] = *polygon.levels;
+    if (polygon.height_m && polygon.height_in_map) properties["height_m"] = *polygon.height_m;
+    if (polygon.levels && polygon.height_in_map) properties["levels"] = *polygon.levels;
     if (polygon.base_height_m != 0.0) properties["base_height_m"] = polygon.base_height_m;
     Json& geometry = feature["geometry"];
     geometry["type"] = "Polygon";
@@ -202,6 +204,24 @@ std::string GroundTruthJson(const SynthScene& scene) {
   json["seed"] = scene.options.seed;
   json["site_min"] = ArrayOf(scene.site_min_map);
   json["site_max"] = ArrayOf(scene.site_max_map);
+  const bool hidden_heights = std::any_of(scene.polygons.begin(), scene.polygons.end(),
+                                          [](const MapPolygon& p) { return !p.height_in_map; });
+  if (hidden_heights || scene.options.osm_overlaps) {
+    // The truth the map does not say: every building's height (also those without height_m in
+    // the map) and the rule that resolves overlaps.
+    json["label_priority"] = Json::array({"building", "water", "pavement", "plants", "unknown"});
+    Json buildings = Json::array();
+    for (const MapPolygon& polygon : scene.polygons) {
+      if (!polygon.IsBuilding()) continue;
+      Json b;
+      b["id"] = polygon.id;
+      b["height_m"] = *polygon.height_m;
+      b["base_height_m"] = polygon.base_height_m;
+      b["height_in_map"] = polygon.height_in_map;
+      buildings.push_back(std::move(b));
+    }
+    json["buildings"] = std::move(buildings);
+  }
   Json cameras = Json::array();
   for (const SynthCamera& camera : scene.cameras) {
     Json c;
@@ -291,11 +311,51 @@ std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_lin
       stats.aerial_cameras, o.image_width_px, o.image_height_px, stats.points,
       counts(stats.points_per_surface), stats.observations, stats.mean_track_length,
       Num(scene.map_from_sfm.scale), CrsName(o.epsg), surfaces, o.min_track_length);
+  const int hidden = static_cast<int>(
+      std::count_if(scene.polygons.begin(), scene.polygons.end(),
+                    [](const MapPolygon& p) { return p.IsBuilding() && !p.height_in_map; }));
+  if (o.osm_overlaps || hidden > 0) {
+    text += "\n## Realism (issue 12)\n\n";
+    if (o.osm_overlaps) {
+      text +=
+          "- OpenStreetMap-style overlaps: each lawn covers its whole block, under the buildings, "
+          "the pond and the plaza, and footways (class `footway`) cross the lawns. The true "
+          "surface at a place is the polygon of the highest label priority there: building > "
+          "water > pavement > plants > unknown.\n";
+    }
+    if (hidden > 0) {
+      text += fmt::format(
+          "- {} buildings have no `height_m` and no `levels` in the map; every building's true "
+          "height is in ground_truth.json (`buildings`).\n",
+          hidden);
+    }
+    text +=
+        "- With `--gcp-noise M`: `gcp_noisy.csv`, two foot corners per building, each map "
+        "coordinate with its own Gaussian click error. With `--truth-maps`: "
+        "`truth/<image name>/depth.npy` (float32 z-depth, metres, NaN: no hit) and `labels.npy` "
+        "(uint8, legend in `truth/labels.json`), exact ray casts of the true scene.\n";
+  }
   return text;
 }
 
+void WriteTruthMaps(const SynthScene& scene, const std::filesystem::path& out_dir) {
+  const std::filesystem::path truth = out_dir / "truth";
+  for (const SynthCamera& camera : scene.cameras) {
+    const std::filesystem::path dir = truth / camera.name;
+    std::error_code error;
+    std::filesystem::create_directories(dir, error);
+    if (error) Fail("cannot create {}: {}", dir.string(), error.message());
+    const TruthMaps maps = RenderTruth(scene, camera);
+    const std::vector<size_t> shape = {static_cast<size_t>(maps.height),
+                                       static_cast<size_t>(maps.width)};
+    WriteNpy(dir / "depth.npy", maps.depth_m, shape, /*sync=*/false);
+    WriteNpy(dir / "labels.npy", maps.labels, shape, /*sync=*/false);
+  }
+  WriteFile(truth / "labels.json", TruthLegendJson());
+}
+
 void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
-                std::string_view command_line) {
+                std::string_view command_line, const WriteOptions& write) {
   std::error_code error;
   for (const auto& dir : {out_dir, out_dir / "sfm", out_dir / "cameras"}) {
     std::filesystem::create_directories(dir, error);
@@ -312,6 +372,11 @@ void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
   for (const SynthCamera& camera : scene.cameras) {
     WriteFile(out_dir / "cameras" / CameraJsonFileName(camera), CameraJson(scene, camera));
   }
+  if (write.gcp_click_sigma_m) {
+    WriteFile(out_dir / "gcp_noisy.csv",
+              GcpCsv(scene, NoisyGcpOptions(*write.gcp_click_sigma_m, write.gcp_seed)));
+  }
+  if (write.truth_maps) WriteTruthMaps(scene, out_dir);
   WriteFile(out_dir / "README.md", ReadmeMarkdown(scene, command_line));
 }
 

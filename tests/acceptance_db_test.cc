@@ -1,0 +1,144 @@
+// Issue 12's acceptance on exact truth, end to end through the geolift command line against
+// PostGIS:
+//  - TruthCampus: the acceptance campus (OSM-style overlapping lawns and footways, a third of the
+//    buildings without a height attribute, street-level SfM points on facades and ground only,
+//    GCPs clicked with 1 m independent error per coordinate) through ingest, align --gcp, lift,
+//    align --icp, lift and context; every metric printed, then asserted against the issue's
+//    targets.
+//  - DemoCampus: examples/synthetic_campus ingested and lifted as scripts/demo.sh does it; no
+//    ground polygon more than 0.1 m from its true height and no building base off the ground.
+// The scene of TruthCampus is small (6 buildings, 320 x 240 images) to keep the test quick;
+// bench/run_truth_campus.sh runs the full-size one.
+//
+// THE TARGET ASSERTIONS ARE REAL: they fail until the issue's other parts (overlap resolution,
+// point classification and the new height sources, the GCP test, ICP against independent
+// geometry) are merged. Set GEOLIFT_ACCEPTANCE_REPORT_ONLY=1 to print the table and skip them (the
+// pipeline's own steps are still checked).
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "tests/support/pg_test.h"
+#include "tests/synth/synth_score.h"
+#include "tests/synth/synthetic_campus.h"
+
+namespace fs = std::filesystem;
+
+namespace geolift {
+namespace {
+
+using testing::CliResult;
+using testing::RunGeolift;
+using testing::RunOk;
+using testing::TempDir;
+using testing::TestDatabase;
+
+bool ReportOnly() {
+  const char* v = std::getenv("GEOLIFT_ACCEPTANCE_REPORT_ONLY");
+  return v != nullptr && std::string(v) == "1";
+}
+
+std::string ReadText(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Runs a pipeline step; a failing step is reported (with its stderr) and fails the test, and the
+// caller carries on with what there is.
+bool Step(const TestDatabase& db, const std::vector<std::string>& args) {
+  const CliResult r = RunGeolift(db, args, {}, 600);
+  std::string line = "geolift";
+  for (const std::string& a : args) line += " " + a;
+  EXPECT_EQ(r.exit_code, 0) << line << "\n" << r.err;
+  std::cout << "+ " << line << "\n" << r.err;
+  return r.exit_code == 0;
+}
+
+TEST(AcceptanceDb, TruthCampus) {
+  TempDir dir;
+  TestDatabase db;
+  const synth::SynthScene scene = synth::GenerateSyntheticCampus(synth::AcceptanceOptions(true));
+  synth::WriteOptions write;
+  write.gcp_click_sigma_m = 1.0;
+  synth::WriteScene(scene, dir.path(), "geolift-synth --acceptance small", write);
+
+  RunOk(db, {"init", "--crs", "EPSG:28992"});
+  RunOk(db, {"ingest", "gis", (dir / "map.geojson").string(), "--label-field", "class",
+             "--height-field", "height_m"});
+  RunOk(db, {"ingest", "sfm", (dir / "sfm").string(), "--name", "campus"});
+  ASSERT_TRUE(Step(db, {"align", "campus", "--gcp", (dir / "gcp_noisy.csv").string()}));
+
+  sql::Connection conn = db.Connect();
+  synth::PipelineScore score;
+  score.after_gcp = synth::ScoreAlignment(scene, *synth::CurrentAlignment(conn, "campus"));
+  Step(db, {"lift"});
+  Step(db, {"align", "campus", "--icp"});
+  Step(db, {"lift"});
+  score.after_icp = synth::ScoreAlignment(scene, *synth::CurrentAlignment(conn, "campus"));
+  score.meshes = synth::ScoreMeshes(conn, scene, "synthetic_campus");
+  const fs::path context = dir / "context";
+  if (Step(db, {"context", "--all", "--out", context.string()})) {
+    score.images = synth::ScoreImages(scene, context);
+  }
+  const synth::Targets t;
+  std::cout << "Truth campus (small acceptance scene), against issue 12's targets:\n"
+            << synth::FormatScore(score, t) << "json: " << synth::ScoreJson(score).dump() << "\n";
+
+  // Sanity of the scoring itself, whatever the pipeline does: every polygon lifted and scored.
+  EXPECT_EQ(score.meshes.buildings_without_mesh, 0);
+  EXPECT_EQ(score.meshes.point_roofs, 2);
+  EXPECT_EQ(score.meshes.attribute_roofs, 4);
+  EXPECT_GT(score.meshes.ground_meshes, 10);
+  ASSERT_TRUE(score.images.has_value());
+  EXPECT_EQ(score.images->images, static_cast<int>(scene.cameras.size()));
+
+  if (ReportOnly()) GTEST_SKIP() << "GEOLIFT_ACCEPTANCE_REPORT_ONLY=1: targets not asserted";
+  // The targets of issue 12.
+  EXPECT_LE(score.after_icp->edge_max_m, t.edge_m);
+  EXPECT_LE(score.after_icp->rotation_deg, t.rotation_deg);
+  EXPECT_LE(score.meshes.ground_max_m, t.ground_m) << score.meshes.worst_ground;
+  EXPECT_LE(score.meshes.point_roof_max_rel, t.point_roof_rel);
+  EXPECT_GE(score.images->delta_1_25, t.delta_1_25);
+  EXPECT_LE(score.images->median_abs_rel, t.median_abs_rel);
+  EXPECT_GE(score.images->label_agreement, t.labels);
+}
+
+TEST(AcceptanceDb, DemoCampus) {
+  TestDatabase db;
+  const fs::path example = testing::SourceDir() / "examples" / "synthetic_campus";
+  // The truth is the generator's default scene, which is what the example folder holds.
+  const synth::SynthScene scene = synth::GenerateSyntheticCampus(synth::SynthOptions{});
+  ASSERT_EQ(synth::MapGeoJson(scene), ReadText(example / "map.geojson"))
+      << "examples/synthetic_campus is not the generator's default scene";
+
+  RunOk(db, {"init", "--crs", "EPSG:28992"});
+  RunOk(db, {"ingest", "gis", (example / "map.geojson").string(), "--label-field", "class",
+             "--height-field", "height_m"});
+  RunOk(db, {"ingest", "sfm", (example / "sfm").string(), "--name", "synthetic_campus"});
+  RunOk(db, {"align", "synthetic_campus", "--gcp", (example / "gcp_2d.csv").string()});
+  RunOk(db, {"lift"});
+  sql::Connection conn = db.Connect();
+  synth::PipelineScore score;
+  score.after_gcp =
+      synth::ScoreAlignment(scene, *synth::CurrentAlignment(conn, "synthetic_campus"));
+  score.meshes = synth::ScoreMeshes(conn, scene, "synthetic_campus");
+  std::cout << "Demo campus (examples/synthetic_campus as scripts/demo.sh lifts it):\n"
+            << synth::FormatScore(score) << "json: " << synth::ScoreJson(score).dump() << "\n";
+  EXPECT_EQ(score.meshes.buildings_without_mesh, 0);
+  EXPECT_GT(score.meshes.ground_meshes, 20);
+
+  if (ReportOnly()) GTEST_SKIP() << "GEOLIFT_ACCEPTANCE_REPORT_ONLY=1: targets not asserted";
+  // Issue 12: no ground polygon more than 0.1 m from its true height, no building base off the
+  // ground.
+  EXPECT_LE(score.meshes.ground_max_m, 0.1) << score.meshes.worst_ground;
+  EXPECT_LE(score.meshes.base_max_m, 0.1) << score.meshes.worst_base;
+}
+
+}  // namespace
+}  // namespace geolift
