@@ -4,7 +4,7 @@
 add_library(geolift_synth STATIC synthetic_campus.h synthetic_campus.cc synthetic_campus_io.cc)
 target_include_directories(geolift_synth PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(geolift_synth
-  PUBLIC geolift_core Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt)
+  PUBLIC geolift_core Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 geolift_set_warnings(geolift_synth)
 
 add_executable(geolift-synth synth_main.cc)

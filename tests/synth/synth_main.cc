@@ -34,9 +34,9 @@ constexpr std::string_view kUsage =
     "Realism (issue 12; all off by default, so the default scene stays as it was):\n"
     "  --acceptance small|full  the acceptance scene of tests/acceptance_db_test.cc and\n"
     "                       bench/run_truth_campus.sh: seed 12, --osm, --no-height-share 1/3,\n"
-    "                       --see-roof-edges, --facade-margin 0, no roof points, three cameras "
-    "per\n"
-    "                       building, --gcp-noise 1 and --truth-maps; later flags override it\n"
+    "                       --see-roof-edges, --facade-margin 0, --roof-edge-points 0.05, no\n"
+    "                       roof points, three cameras per building, --gcp-noise 1 and\n"
+    "                       --truth-maps; later flags override it\n"
     "  --osm                OpenStreetMap-style overlaps: each lawn covers its whole block, under\n"
     "                       the buildings, the pond and the plaza; footways cross the lawns. The\n"
     "                       true surface is the one of highest priority: building > water >\n"
@@ -45,6 +45,7 @@ constexpr std::string_view kUsage =
     "                       heights are in ground_truth.json (\"buildings\")\n"
     "  --see-roof-edges     cameras tilted so the roof edge of the building they look at is seen\n"
     "  --facade-margin F    facade points between F and 1 - F of the height (default 0.02)\n"
+    "  --roof-edge-points F share of facade points on the roof edge itself (default 0)\n"
     "  --points-per-building N, --ground-points N, --roof-point-fraction F\n"
     "  --site-size W,H      site size in metres (default 300,300)\n"
     "  --image-size W,H     image size in pixels (default 1024,768); --focal PX (default 880)\n"
@@ -141,6 +142,8 @@ int Run(int argc, char** argv) {
       options.see_roof_edges = true;
     } else if (flag == "--facade-margin") {
       options.facade_margin_fraction = ParseNumber<double>(flag, next_value());
+    } else if (flag == "--roof-edge-points") {
+      options.roof_edge_point_fraction = ParseNumber<double>(flag, next_value());
     } else if (flag == "--points-per-building") {
       options.points_per_building = ParseNumber<int>(flag, next_value());
     } else if (flag == "--ground-points") {

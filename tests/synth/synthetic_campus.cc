@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <thread>
 #include <utility>
 
 #include "core/camera.h"
@@ -827,8 +828,12 @@ class CampusBuilder {
                                 cumulative_m.begin()));
         const Edge& edge = edges[e];
         const double margin = options_.facade_margin_fraction;
-        const double s = rng_.Uniform(0.02, 0.98),
-                     z = base + height * rng_.Uniform(margin, 1.0 - margin);
+        const double s = rng_.Uniform(0.02, 0.98);
+        double z = base + height * rng_.Uniform(margin, 1.0 - margin);
+        if (options_.roof_edge_point_fraction > 0.0 &&
+            rng_.Chance(options_.roof_edge_point_fraction)) {
+          z = base + height;
+        }
         const Vector2d along = edge.b - edge.a;
         const Vector2d xy = edge.a + s * along;
         PointDraft point;
@@ -1373,6 +1378,7 @@ void SynthOptions::Check() const {
   CheckRange("footway_width_m", footway_width_m, 0.5, 20.0);
   CheckRange("no_height_share", no_height_share, 0.0, 1.0);
   CheckRange("facade_margin_fraction", facade_margin_fraction, 0.0, 0.49);
+  CheckRange("roof_edge_point_fraction", roof_edge_point_fraction, 0.0, 1.0);
   CheckRange("max_roof_tilt_deg", max_roof_tilt_deg, 0.0, 80.0);
 }
 
@@ -1383,6 +1389,7 @@ SynthOptions AcceptanceOptions(bool small) {
   o.no_height_share = 1.0 / 3.0;
   o.see_roof_edges = true;
   o.facade_margin_fraction = 0.0;
+  o.roof_edge_point_fraction = 0.05;
   o.roof_point_fraction = 0.0;
   o.cameras_per_building = 3;
   if (small) {
@@ -1507,101 +1514,143 @@ std::string TruthLegendJson() {
          "\"pavement\",\n  \"4\": \"water\",\n  \"5\": \"sky\"\n}\n";
 }
 
-TruthMaps RenderTruth(const SynthScene& scene, const SynthCamera& camera) {
-  // Everything relative to the camera centre's easting and northing, for precision.
-  const Vector2d reference = camera.center_map.head<2>();
-  const Vector3d center(0.0, 0.0, camera.center_map.z());
+namespace {
+
+// The true scene seen from one camera: ray casts through any pixel.
+class TruthCaster {
+ public:
+  TruthCaster(const SynthScene& scene, const SynthCamera& camera)
+      : scene_(scene),
+        reference_(camera.center_map.head<2>()),
+        center_(0.0, 0.0, camera.center_map.z()),
+        site_(scene.site_min_map - reference_, scene.site_max_map - reference_),
+        map_from_cam_(camera.cam_from_map.RotationMatrix().transpose()) {
+    for (const MapPolygon& polygon : scene.polygons) {
+      if (!polygon.height_m && polygon.base_height_m <= 0.0) continue;
+      Solid solid;
+      solid.prism = PrismsOf({polygon}, reference_).front();
+      solid.wall_label = LabelId(polygon.label);
+      solid.building = polygon.height_m.has_value();
+      solids_.push_back(std::move(solid));
+    }
+    intrinsics_.model = camera.intrinsics.model == CameraModel::kPinhole
+                            ? geolift::CameraModel::kPinhole
+                            : geolift::CameraModel::kSimpleRadial;
+    intrinsics_.width = camera.intrinsics.width_px;
+    intrinsics_.height = camera.intrinsics.height_px;
+    intrinsics_.params = camera.intrinsics.params;
+    intrinsics_.Check();
+  }
+
+  const Camera& intrinsics() const { return intrinsics_; }
+
+  TruthHit Cast(const Vector2d& pixel) const {
+    const Vector2d xy = intrinsics_.CamFromImg(pixel);
+    // With the camera-frame direction (x, y, 1), t is the depth along the optical axis.
+    const Vector3d d = map_from_cam_ * Vector3d(xy.x(), xy.y(), 1.0);
+    const Vector2d d2 = d.head<2>();
+    double best_t = std::numeric_limits<double>::infinity();
+    std::optional<uint8_t> label;  // nullopt: the ground's label at the hit
+    for (const Solid& solid : solids_) {
+      const Prism& prism = solid.prism;
+      // The top, from above.
+      if (d.z() < 0.0 && center_.z() > prism.z_max_m) {
+        const double t = (prism.z_max_m - center_.z()) / d.z();
+        if (t < best_t) {
+          const Vector2d q = t * d2;
+          if (prism.box.contains(q) && InShape(q, prism.footprint)) {
+            best_t = t;
+            label = solid.building ? std::optional<uint8_t>(1) : std::nullopt;
+          }
+        }
+      }
+      // The walls, from outside: material on the left of every ring edge.
+      auto walls = [&](const Ring& ring) {
+        for (size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) {
+          const Vector2d& a = ring[j];
+          const Vector2d e = ring[i] - a;
+          const Vector2d outward(e.y(), -e.x());
+          if (!(d2.dot(outward) < 0.0)) continue;
+          const double denom = Cross(d2, e);
+          if (denom == 0.0) continue;
+          const double t = Cross(a, e) / denom;   // the ray starts at the 2D origin
+          const double w = Cross(a, d2) / denom;  // along the edge
+          if (!(t > 0.0 && t < best_t && w >= 0.0 && w <= 1.0)) continue;
+          const double z = center_.z() + t * d.z();
+          // A tenth of a micrometre of slack: a point on the roof edge itself is on the wall.
+          if (z < prism.z_min_m - 1e-7 || z > prism.z_max_m + 1e-7) continue;
+          best_t = t;
+          label = solid.wall_label;
+        }
+      };
+      walls(prism.footprint.exterior);
+      for (const Ring& hole : prism.footprint.holes) walls(hole);
+    }
+    // The ground plane, over the site.
+    if (d.z() < 0.0) {
+      const double t = -center_.z() / d.z();
+      if (t < best_t && site_.contains(t * d2)) {
+        best_t = t;
+        label = std::nullopt;
+      }
+    }
+    TruthHit hit;
+    if (!std::isfinite(best_t)) {
+      hit.label_id = d.z() > 0.0 ? kSkyId : kUnknownId;
+      return hit;
+    }
+    hit.depth_m = best_t;
+    hit.label_id = label ? *label : LabelId(TrueLabelAt(scene_, reference_ + best_t * d2));
+    return hit;
+  }
+
+ private:
   struct Solid {
     Prism prism;
     uint8_t wall_label = 0;
     bool building = false;
   };
-  std::vector<Solid> solids;
-  for (const MapPolygon& polygon : scene.polygons) {
-    if (!polygon.height_m && polygon.base_height_m <= 0.0) continue;
-    Solid solid;
-    solid.prism = PrismsOf({polygon}, reference).front();
-    solid.wall_label = LabelId(polygon.label);
-    solid.building = polygon.height_m.has_value();
-    solids.push_back(std::move(solid));
-  }
-  const Eigen::AlignedBox2d site(scene.site_min_map - reference, scene.site_max_map - reference);
+  const SynthScene& scene_;
+  Vector2d reference_;  // everything relative to the camera centre's easting and northing
+  Vector3d center_;
+  Eigen::AlignedBox2d site_;
+  Matrix3d map_from_cam_;
+  std::vector<Solid> solids_;
+  Camera intrinsics_;
+};
 
-  Camera intrinsics;
-  intrinsics.model = camera.intrinsics.model == CameraModel::kPinhole
-                         ? geolift::CameraModel::kPinhole
-                         : geolift::CameraModel::kSimpleRadial;
-  intrinsics.width = camera.intrinsics.width_px;
-  intrinsics.height = camera.intrinsics.height_px;
-  intrinsics.params = camera.intrinsics.params;
-  intrinsics.Check();
-  const Matrix3d map_from_cam = camera.cam_from_map.RotationMatrix().transpose();
+}  // namespace
 
+TruthHit TruthAtPixel(const SynthScene& scene, const SynthCamera& camera,
+                      const Eigen::Vector2d& pixel) {
+  return TruthCaster(scene, camera).Cast(pixel);
+}
+
+TruthMaps RenderTruth(const SynthScene& scene, const SynthCamera& camera) {
+  const TruthCaster caster(scene, camera);
   TruthMaps maps;
-  maps.width = intrinsics.width;
-  maps.height = intrinsics.height;
+  maps.width = caster.intrinsics().width;
+  maps.height = caster.intrinsics().height;
   const size_t pixels = static_cast<size_t>(maps.width) * maps.height;
   maps.depth_m.assign(pixels, std::numeric_limits<float>::quiet_NaN());
   maps.labels.assign(pixels, kUnknownId);
-  for (int v = 0; v < maps.height; ++v) {
-    for (int u = 0; u < maps.width; ++u) {
-      const Eigen::Vector2d xy = intrinsics.CamFromImg(Eigen::Vector2d(u + 0.5, v + 0.5));
-      // With the camera-frame direction (x, y, 1), t is the depth along the optical axis.
-      const Vector3d d = map_from_cam * Vector3d(xy.x(), xy.y(), 1.0);
-      const Vector2d d2 = d.head<2>();
-      double best_t = std::numeric_limits<double>::infinity();
-      std::optional<uint8_t> label;  // nullopt: the ground's label at the hit
-      for (const Solid& solid : solids) {
-        const Prism& prism = solid.prism;
-        // The top, from above.
-        if (d.z() < 0.0 && center.z() > prism.z_max_m) {
-          const double t = (prism.z_max_m - center.z()) / d.z();
-          if (t < best_t) {
-            const Vector2d q = t * d2;
-            if (prism.box.contains(q) && InShape(q, prism.footprint)) {
-              best_t = t;
-              label = solid.building ? std::optional<uint8_t>(1) : std::nullopt;
-            }
-          }
-        }
-        // The walls, from outside: material on the left of every ring edge.
-        auto walls = [&](const Ring& ring) {
-          for (size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) {
-            const Vector2d& a = ring[j];
-            const Vector2d e = ring[i] - a;
-            const Vector2d outward(e.y(), -e.x());
-            if (!(d2.dot(outward) < 0.0)) continue;
-            const double denom = Cross(d2, e);
-            if (denom == 0.0) continue;
-            const double t = Cross(a, e) / denom;   // center2 = 0: (a - 0) x e / (d2 x e)
-            const double w = Cross(a, d2) / denom;  // along the edge
-            if (!(t > 0.0 && t < best_t && w >= 0.0 && w <= 1.0)) continue;
-            const double z = center.z() + t * d.z();
-            if (z < prism.z_min_m || z > prism.z_max_m) continue;
-            best_t = t;
-            label = solid.wall_label;
-          }
-        };
-        walls(prism.footprint.exterior);
-        for (const Ring& hole : prism.footprint.holes) walls(hole);
+  // Rows interleaved over the machine's threads; every pixel is written by one thread only.
+  const int threads =
+      std::max(1, std::min(8, static_cast<int>(std::thread::hardware_concurrency())));
+  auto rows = [&](int first) {
+    for (int v = first; v < maps.height; v += threads) {
+      for (int u = 0; u < maps.width; ++u) {
+        const TruthHit hit = caster.Cast(Vector2d(u + 0.5, v + 0.5));
+        const size_t i = static_cast<size_t>(v) * maps.width + u;
+        if (hit.depth_m) maps.depth_m[i] = static_cast<float>(*hit.depth_m);
+        maps.labels[i] = hit.label_id;
       }
-      // The ground plane, over the site.
-      if (d.z() < 0.0) {
-        const double t = -center.z() / d.z();
-        if (t < best_t && site.contains(t * d2)) {
-          best_t = t;
-          label = std::nullopt;
-        }
-      }
-      const size_t i = static_cast<size_t>(v) * maps.width + u;
-      if (!std::isfinite(best_t)) {
-        maps.labels[i] = d.z() > 0.0 ? kSkyId : kUnknownId;
-        continue;
-      }
-      maps.depth_m[i] = static_cast<float>(best_t);
-      maps.labels[i] = label ? *label : LabelId(TrueLabelAt(scene, reference + best_t * d2));
     }
-  }
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(rows, t);
+  rows(0);
+  for (std::thread& worker : workers) worker.join();
   return maps;
 }
 

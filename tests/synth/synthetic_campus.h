@@ -167,6 +167,9 @@ struct SynthOptions {
   // them 2% off the foot and the roof edge; 0 reaches the roof edge, so that the roof of a building
   // can be found from the upper envelope of its facade points.
   double facade_margin_fraction = 0.02;
+  // The share of the facade points that lie on the roof edge itself (z = base + height), as the
+  // roofline against the sky gives SfM strong features; 0 by default.
+  double roof_edge_point_fraction = 0.0;
 
   // Ground cameras that photograph whole buildings (off by default): each is tilted up so that the
   // roof edge of the building it looks at is in the image (rejecting places too close for that),
@@ -278,6 +281,13 @@ struct TruthMaps {
   std::vector<uint8_t> labels;
 };
 TruthMaps RenderTruth(const SynthScene& scene, const SynthCamera& camera);
+// The same for one ray, through any pixel position.
+struct TruthHit {
+  std::optional<double> depth_m;  // nullopt: nothing is hit
+  uint8_t label_id = 0;
+};
+TruthHit TruthAtPixel(const SynthScene& scene, const SynthCamera& camera,
+                      const Eigen::Vector2d& pixel);
 // {"0": "unknown", "1": "building", ...}: the legend of RenderTruth's labels.
 std::string TruthLegendJson();
 

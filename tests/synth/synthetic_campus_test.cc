@@ -1352,5 +1352,252 @@ TEST(SynthCommandTest, WritesAFolderAndRejectsBadArguments) {
   EXPECT_EQ(run(binary + " --help"), 0);
 }
 
+// ---- Issue 12: OSM-style overlaps, buildings without heights, noisy GCPs, exact truth maps.
+
+SynthOptions SmallAcceptance() { return AcceptanceOptions(/*small=*/true); }
+
+bool InPolygonForTest(const Vector2d& p, const MapPolygon& polygon) {
+  auto in_ring = [](const Vector2d& q, const std::vector<Vector2d>& ring) {
+    bool inside = false;
+    for (size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) {
+      if ((ring[j].y() > q.y()) != (ring[i].y() > q.y()) &&
+          q.x() < ring[j].x() + (q.y() - ring[j].y()) * (ring[i].x() - ring[j].x()) /
+                                    (ring[i].y() - ring[j].y())) {
+        inside = !inside;
+      }
+    }
+    return inside;
+  };
+  if (!in_ring(p, polygon.exterior)) return false;
+  for (const auto& hole : polygon.holes) {
+    if (in_ring(p, hole)) return false;
+  }
+  return true;
+}
+
+TEST(SynthOsmTest, LawnsRunUnderBuildingsAndFootwaysCrossLawns) {
+  const SynthScene scene = GenerateSyntheticCampus(SmallAcceptance());
+  int footways = 0, buildings_on_lawns = 0, footways_on_lawns = 0;
+  for (const MapPolygon& polygon : scene.polygons) {
+    if (polygon.class_name == "lawn") EXPECT_TRUE(polygon.holes.empty());
+    const Vector2d inside = 0.5 * (polygon.exterior[0] + polygon.exterior[2]);
+    const bool on_lawn =
+        std::any_of(scene.polygons.begin(), scene.polygons.end(), [&](const MapPolygon& other) {
+          return other.class_name == "lawn" &&
+                 InPolygonForTest(polygon.exterior[0] + 0.01 * (inside - polygon.exterior[0]),
+                                  other);
+        });
+    if (polygon.IsBuilding() && on_lawn) ++buildings_on_lawns;
+    if (polygon.class_name == "footway") {
+      ++footways;
+      if (on_lawn) ++footways_on_lawns;
+      EXPECT_EQ(polygon.label, "pavement");
+    }
+  }
+  EXPECT_EQ(buildings_on_lawns, 6);
+  EXPECT_GE(footways, 6);
+  EXPECT_EQ(footways_on_lawns, footways);
+}
+
+TEST(SynthOsmTest, TruthFollowsTheLabelPriority) {
+  const SynthScene scene = GenerateSyntheticCampus(SmallAcceptance());
+  EXPECT_GT(LabelPriority("building"), LabelPriority("water"));
+  EXPECT_GT(LabelPriority("water"), LabelPriority("pavement"));
+  EXPECT_GT(LabelPriority("pavement"), LabelPriority("plants"));
+  EXPECT_GT(LabelPriority("plants"), LabelPriority("unknown"));
+  // On a fine grid over the site: the truth is the highest-priority polygon containing the point,
+  // and its height is that polygon's.
+  int plaza = 0, building = 0, footway_on_lawn = 0, water = 0;
+  for (double x = 0.3; x < 200.0; x += 1.7) {
+    for (double y = 0.3; y < 200.0; y += 1.7) {
+      const Vector2d p = scene.site_min_map + Vector2d(x, y);
+      int best = -1;
+      const MapPolygon* top = nullptr;
+      bool lawn = false;
+      for (const MapPolygon& polygon : scene.polygons) {
+        if (!InPolygonForTest(p, polygon)) continue;
+        lawn = lawn || polygon.class_name == "lawn";
+        if (LabelPriority(polygon.label) >= best) {
+          best = LabelPriority(polygon.label);
+          top = &polygon;
+        }
+      }
+      ASSERT_NE(top, nullptr) << "the map covers the site";
+      EXPECT_EQ(TrueSurfacePolygonAt(scene, p), top->id);
+      EXPECT_EQ(TrueLabelAt(scene, p), top->label);
+      EXPECT_EQ(TrueGroundHeightAt(scene, p), top->base_height_m);
+      plaza += top->class_name == "plaza";
+      building += top->IsBuilding();
+      water += top->label == "water";
+      footway_on_lawn += top->class_name == "footway" && lawn;
+    }
+  }
+  EXPECT_GT(plaza, 10);
+  EXPECT_GT(building, 100);
+  EXPECT_GT(water, 5);
+  EXPECT_GT(footway_on_lawn, 50);
+  EXPECT_EQ(TrueLabelAt(scene, scene.site_min_map - Vector2d(1.0, 1.0)), "unknown");
+  EXPECT_FALSE(TrueGroundHeightAt(scene, scene.site_min_map - Vector2d(1.0, 1.0)));
+}
+
+TEST(SynthOsmTest, GroundPointsLieOnTheTrueSurface) {
+  const SynthScene scene = GenerateSyntheticCampus(SmallAcceptance());
+  int ground = 0;
+  for (const SynthPoint& point : scene.points) {
+    EXPECT_NE(point.surface, Surface::kRoof);
+    if (point.surface != Surface::kGround) continue;
+    ++ground;
+    EXPECT_EQ(TrueSurfacePolygonAt(scene, point.xyz_map.head<2>()), point.polygon_id);
+    EXPECT_EQ(point.xyz_map.z(), *TrueGroundHeightAt(scene, point.xyz_map.head<2>()));
+  }
+  EXPECT_GT(ground, 200);
+}
+
+TEST(SynthOsmTest, BuildingsWithoutHeightsKeepTheirTruthAndTheRestIsUnchanged) {
+  SynthOptions with = SmallAcceptance(), without = SmallAcceptance();
+  without.no_height_share = 0.0;
+  const SynthScene a = GenerateSyntheticCampus(with), b = GenerateSyntheticCampus(without);
+  ASSERT_EQ(a.polygons.size(), b.polygons.size());
+  int hidden = 0;
+  for (size_t i = 0; i < a.polygons.size(); ++i) {
+    EXPECT_EQ(a.polygons[i].exterior, b.polygons[i].exterior);
+    EXPECT_EQ(a.polygons[i].height_m, b.polygons[i].height_m);
+    if (a.polygons[i].IsBuilding() && !a.polygons[i].height_in_map) ++hidden;
+  }
+  EXPECT_EQ(hidden, 2);  // a third of 6
+  const auto map = nlohmann::json::parse(MapGeoJson(a));
+  const auto truth = nlohmann::json::parse(GroundTruthJson(a));
+  int without_height = 0;
+  for (const auto& feature : map["features"]) {
+    if (feature["properties"]["class"] != "building") continue;
+    const int id = feature["properties"]["id"];
+    const MapPolygon& polygon = a.Polygon(id);
+    EXPECT_EQ(feature["properties"].contains("height_m"), polygon.height_in_map);
+    if (!polygon.height_in_map) {
+      ++without_height;
+      EXPECT_FALSE(feature["properties"].contains("levels"));
+    }
+  }
+  EXPECT_EQ(without_height, 2);
+  ASSERT_EQ(truth["buildings"].size(), 6u);
+  for (const auto& building : truth["buildings"]) {
+    EXPECT_EQ(building["height_m"].get<double>(), *a.Polygon(building["id"]).height_m);
+  }
+}
+
+TEST(SynthOsmTest, CamerasSeeTheRoofEdgesOfBuildingsWithoutHeights) {
+  const SynthScene scene = GenerateSyntheticCampus(SmallAcceptance());
+  // The upper envelope of each building's tracked facade points reaches its roof within 1%.
+  for (const MapPolygon& polygon : scene.polygons) {
+    if (!polygon.IsBuilding()) continue;
+    double top = -1.0;
+    int seen = 0;
+    for (const SynthPoint& point : scene.points) {
+      if (point.polygon_id != polygon.id || point.surface != Surface::kFacade) continue;
+      top = std::max(top, point.xyz_map.z());
+      ++seen;
+    }
+    EXPECT_GT(seen, 30) << polygon.id;
+    if (!polygon.height_in_map) {
+      EXPECT_GT(top, polygon.base_height_m + 0.99 * *polygon.height_m) << polygon.id;
+    }
+  }
+}
+
+TEST(SynthGcpTest, ClickErrorsAreIndependentGaussianAndDeterministic) {
+  SynthOptions options;
+  options.cameras = 6;
+  const SynthScene scene = GenerateSyntheticCampus(options);
+  GcpOptions exact;
+  EXPECT_EQ(GcpCsv(scene, exact), GcpCsv(scene));
+  GcpOptions noisy;
+  noisy.click_sigma_m = 1.0;
+  noisy.seed = 5;
+  const std::string a = GcpCsv(scene, noisy);
+  EXPECT_EQ(a, GcpCsv(scene, noisy));
+  noisy.seed = 6;
+  EXPECT_NE(a, GcpCsv(scene, noisy));
+  // Against the exact file: the SfM columns are equal, the map columns moved by N(0, 1) each.
+  std::istringstream exact_in(GcpCsv(scene)), noisy_in(a);
+  std::string e_line, n_line;
+  std::getline(exact_in, e_line);
+  std::getline(noisy_in, n_line);
+  std::vector<double> errors;
+  double xy_product = 0.0;
+  while (std::getline(exact_in, e_line) && std::getline(noisy_in, n_line)) {
+    std::vector<double> e, n;
+    for (auto [line, out] : {std::pair{&e_line, &e}, std::pair{&n_line, &n}}) {
+      std::istringstream fields(*line);
+      std::string field;
+      while (std::getline(fields, field, ',')) out->push_back(std::stod(field));
+    }
+    ASSERT_EQ(e.size(), 6u);
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(e[k], n[k]);
+    for (int k = 3; k < 6; ++k) errors.push_back(n[k] - e[k]);
+    xy_product += (n[3] - e[3]) * (n[4] - e[4]);
+  }
+  ASSERT_GT(errors.size(), 150u);
+  double mean = 0.0, var = 0.0;
+  for (double v : errors) mean += v / errors.size();
+  for (double v : errors) var += (v - mean) * (v - mean) / (errors.size() - 1);
+  EXPECT_LT(std::abs(mean), 4.0 / std::sqrt(errors.size()));
+  EXPECT_NEAR(std::sqrt(var), 1.0, 0.15);
+  EXPECT_LT(std::abs(xy_product / (errors.size() / 3)), 0.3);  // x and y errors uncorrelated
+  // gcp_noisy.csv: two foot corners per building, with heights.
+  const std::string foot = GcpCsv(scene, NoisyGcpOptions(1.0, 1));
+  EXPECT_EQ(std::count(foot.begin(), foot.end(), '\n'), 1 + 2 * options.buildings);
+}
+
+TEST(SynthTruthMapsTest, EveryObservedPointIsWhereTheTruthRayHitsAndLabelled) {
+  const SynthScene scene = GenerateSyntheticCampus(SmallAcceptance());
+  int checked = 0, worst_label = 0;
+  double worst_rel = 0.0;
+  for (const SynthPoint& point : scene.points) {
+    for (const Observation& ob : point.observations) {
+      const SynthCamera& camera = scene.cameras[ob.camera_index];
+      const TruthHit hit = TruthAtPixel(scene, camera, ob.pixel);
+      const double z = camera.cam_from_map.Apply(point.xyz_map).z();
+      ASSERT_TRUE(hit.depth_m) << point.point3d_id;
+      worst_rel = std::max(worst_rel, std::abs(*hit.depth_m - z) / z);
+      const uint8_t expected = point.surface == Surface::kFacade                     ? 1
+                               : scene.Polygon(point.polygon_id).label == "pavement" ? 3
+                                                                                     : 2;
+      worst_label += hit.label_id != expected;
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 2000);
+  EXPECT_LT(worst_rel, 1e-6);
+  EXPECT_EQ(worst_label, 0);
+}
+
+TEST(SynthTruthMapsTest, MapsHaveTheContextFormatAndSkyAboveTheHorizon) {
+  const SynthScene scene = GenerateSyntheticCampus(SmallAcceptance());
+  const SynthCamera& camera = scene.cameras[0];
+  const TruthMaps maps = RenderTruth(scene, camera);
+  ASSERT_EQ(maps.width, 320);
+  ASSERT_EQ(maps.height, 240);
+  ASSERT_EQ(maps.depth_m.size(), 320u * 240u);
+  std::map<int, int> counts;
+  for (size_t i = 0; i < maps.labels.size(); ++i) {
+    ++counts[maps.labels[i]];
+    // Depth exactly where something is hit; sky (5) and unknown (0) only where nothing is.
+    EXPECT_EQ(std::isfinite(maps.depth_m[i]), maps.labels[i] != 5 && maps.labels[i] != 0) << i;
+  }
+  EXPECT_GT(counts[1], 1000);  // a building
+  EXPECT_GT(counts[5], 1000);  // sky
+  EXPECT_GT(counts[2] + counts[3], 1000);
+  // The pixel at the centre of the image agrees with TruthAtPixel.
+  const TruthHit centre = TruthAtPixel(scene, camera, Vector2d(160.5, 120.5));
+  EXPECT_EQ(maps.labels[120 * 320 + 160], centre.label_id);
+  ScratchDir dir;
+  WriteTruthMaps(scene, dir.path());
+  const auto legend = nlohmann::json::parse(ReadFile(dir.path() / "truth" / "labels.json"));
+  EXPECT_EQ(legend["1"], "building");
+  EXPECT_EQ(legend["5"], "sky");
+  EXPECT_TRUE(std::filesystem::is_regular_file(dir.path() / "truth" / camera.name / "depth.npy"));
+  EXPECT_TRUE(std::filesystem::is_regular_file(dir.path() / "truth" / camera.name / "labels.npy"));
+}
+
 }  // namespace
 }  // namespace geolift::synth
