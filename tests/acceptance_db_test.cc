@@ -109,6 +109,56 @@ TEST(AcceptanceDb, TruthCampus) {
   EXPECT_GE(score.images->label_agreement, t.labels);
 }
 
+// The harness itself, on a pipeline that must be exact: the acceptance scene without overlaps and
+// with every height in the map, aligned from exact GCPs and lifted from attributes only. The
+// rendered maps then agree with the truth ray casts up to pixel-edge effects, so the scoring
+// (frames, depth convention, label ids, pixel centres, the truth queries) is sound; this passes on
+// main.
+TEST(AcceptanceDb, ScoringIsExactOnAnExactPipeline) {
+  TempDir dir;
+  TestDatabase db;
+  synth::SynthOptions options = synth::AcceptanceOptions(true);
+  options.osm_overlaps = false;
+  options.no_height_share = 0.0;
+  const synth::SynthScene scene = synth::GenerateSyntheticCampus(options);
+  synth::WriteScene(scene, dir.path(), "test");
+  std::ofstream(dir / "rules.yaml") << R"(
+rules:
+  - name: buildings
+    match: {labels: [building]}
+    lift: building
+    roof: [{height_field: {}}]
+    base: [{default_m: 0}]
+  - name: ground
+    match: {}
+    lift: ground
+    height: [{attribute: base_height_m}, {default_m: 0}]
+)";
+  RunOk(db, {"init", "--crs", "EPSG:28992"});
+  RunOk(db, {"ingest", "gis", (dir / "map.geojson").string(), "--label-field", "class",
+             "--height-field", "height_m"});
+  RunOk(db, {"ingest", "sfm", (dir / "sfm").string(), "--name", "campus"});
+  RunOk(db, {"align", "campus", "--gcp", (dir / "gcp.csv").string()});
+  RunOk(db, {"lift", "--rules", (dir / "rules.yaml").string()});
+  const fs::path context = dir / "context";
+  RunOk(db, {"context", "--all", "--out", context.string()});
+  sql::Connection conn = db.Connect();
+  synth::PipelineScore score;
+  score.after_icp = synth::ScoreAlignment(scene, *synth::CurrentAlignment(conn, "campus"));
+  score.meshes = synth::ScoreMeshes(conn, scene, "synthetic_campus");
+  score.images = synth::ScoreImages(scene, context);
+  std::cout << synth::FormatScore(score) << "json: " << synth::ScoreJson(score).dump() << "\n";
+  EXPECT_LT(score.after_icp->edge_max_m, 1e-6);
+  EXPECT_LT(score.after_icp->rotation_deg, 1e-6);
+  EXPECT_LT(score.meshes.ground_max_m, 1e-6) << score.meshes.worst_ground;
+  EXPECT_LT(score.meshes.attribute_roof_max_rel, 1e-6);
+  EXPECT_LT(score.meshes.base_max_m, 1e-6);
+  EXPECT_EQ(score.meshes.point_roofs, 0);
+  EXPECT_GT(score.images->delta_1_25, 0.995);
+  EXPECT_LT(score.images->median_abs_rel, 1e-4);
+  EXPECT_GT(score.images->label_agreement, 0.99);
+}
+
 TEST(AcceptanceDb, DemoCampus) {
   TestDatabase db;
   const fs::path example = testing::SourceDir() / "examples" / "synthetic_campus";
@@ -128,15 +178,18 @@ TEST(AcceptanceDb, DemoCampus) {
   score.after_gcp =
       synth::ScoreAlignment(scene, *synth::CurrentAlignment(conn, "synthetic_campus"));
   score.meshes = synth::ScoreMeshes(conn, scene, "synthetic_campus");
+  synth::Targets demo;
+  demo.ground_m = 0.1;  // the demo's own target
   std::cout << "Demo campus (examples/synthetic_campus as scripts/demo.sh lifts it):\n"
-            << synth::FormatScore(score) << "json: " << synth::ScoreJson(score).dump() << "\n";
+            << synth::FormatScore(score, demo) << "json: " << synth::ScoreJson(score).dump()
+            << "\n";
   EXPECT_EQ(score.meshes.buildings_without_mesh, 0);
   EXPECT_GT(score.meshes.ground_meshes, 20);
 
   if (ReportOnly()) GTEST_SKIP() << "GEOLIFT_ACCEPTANCE_REPORT_ONLY=1: targets not asserted";
   // Issue 12: no ground polygon more than 0.1 m from its true height, no building base off the
   // ground.
-  EXPECT_LE(score.meshes.ground_max_m, 0.1) << score.meshes.worst_ground;
+  EXPECT_LE(score.meshes.ground_max_m, demo.ground_m) << score.meshes.worst_ground;
   EXPECT_LE(score.meshes.base_max_m, 0.1) << score.meshes.worst_base;
 }
 

@@ -67,8 +67,9 @@ AlignmentScore ScoreAlignment(const SynthScene& scene, const Similarity3& estima
   }
   score.edge_mean_m = sum / probes.size();
   const Eigen::Matrix3d d = estimated.rotation * scene.map_from_sfm.rotation.transpose();
-  const double c = std::clamp((d.trace() - 1.0) / 2.0, -1.0, 1.0);
-  score.rotation_deg = std::acos(c) * 180.0 / kPi;
+  // atan2(sin, cos) of the angle: accurate near 0, where acos of the trace is not.
+  const Eigen::Vector3d axis_sin(d(2, 1) - d(1, 2), d(0, 2) - d(2, 0), d(1, 0) - d(0, 1));
+  score.rotation_deg = std::atan2(0.5 * axis_sin.norm(), 0.5 * (d.trace() - 1.0)) * 180.0 / kPi;
   score.scale_ratio = estimated.scale / scene.map_from_sfm.scale;
   return score;
 }

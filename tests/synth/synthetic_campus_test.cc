@@ -1379,7 +1379,9 @@ TEST(SynthOsmTest, LawnsRunUnderBuildingsAndFootwaysCrossLawns) {
   const SynthScene scene = GenerateSyntheticCampus(SmallAcceptance());
   int footways = 0, buildings_on_lawns = 0, footways_on_lawns = 0;
   for (const MapPolygon& polygon : scene.polygons) {
-    if (polygon.class_name == "lawn") EXPECT_TRUE(polygon.holes.empty());
+    if (polygon.class_name == "lawn") {
+      EXPECT_TRUE(polygon.holes.empty());
+    }
     const Vector2d inside = 0.5 * (polygon.exterior[0] + polygon.exterior[2]);
     const bool on_lawn =
         std::any_of(scene.polygons.begin(), scene.polygons.end(), [&](const MapPolygon& other) {
