@@ -34,7 +34,7 @@ constexpr std::string_view kUsage =
     "Realism (issue 12; all off by default, so the default scene stays as it was):\n"
     "  --acceptance small|full  the acceptance scene of tests/acceptance_db_test.cc and\n"
     "                       bench/run_truth_campus.sh: seed 12, --osm, --no-height-share 1/3,\n"
-    "                       --see-roof-edges, --facade-margin 0, --roof-edge-points 0.05, no\n"
+    "                       --see-roof-edges, --facade-margin 0, --roof-edge-points 0.02, no\n"
     "                       roof points, three cameras per building, --gcp-noise 1 and\n"
     "                       --truth-maps; later flags override it\n"
     "  --osm                OpenStreetMap-style overlaps: each lawn covers its whole block, under\n"

@@ -1389,7 +1389,7 @@ SynthOptions AcceptanceOptions(bool small) {
   o.no_height_share = 1.0 / 3.0;
   o.see_roof_edges = true;
   o.facade_margin_fraction = 0.0;
-  o.roof_edge_point_fraction = 0.05;
+  o.roof_edge_point_fraction = 0.02;
   o.roof_point_fraction = 0.0;
   o.cameras_per_building = 3;
   if (small) {
