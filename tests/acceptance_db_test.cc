@@ -157,6 +157,20 @@ rules:
   EXPECT_GT(score.images->delta_1_25, 0.995);
   EXPECT_LT(score.images->median_abs_rel, 1e-4);
   EXPECT_GT(score.images->label_agreement, 0.99);
+
+  // The truth maps the generator writes are what `geolift eval` reads.
+  synth::WriteTruthMaps(scene, dir.path());
+  const std::string image = scene.cameras[0].name;
+  const nlohmann::json depth =
+      testing::Json(RunGeolift(db, {"eval", "depth", (context / image / "depth.npy").string(),
+                                    (dir / "truth" / image / "depth.npy").string(), "--json"}));
+  EXPECT_GT(depth["delta_1_25"].get<double>(), 0.995);
+  EXPECT_LT(depth["abs_rel"].get<double>(), 1e-3);
+  const nlohmann::json labels =
+      testing::Json(RunGeolift(db, {"eval", "labels", (context / image / "labels.npy").string(),
+                                    (dir / "truth" / image / "labels.npy").string(), "--legend",
+                                    (dir / "truth" / "labels.json").string(), "--json"}));
+  EXPECT_GT(labels["pixel_accuracy"].get<double>(), 0.99);
 }
 
 TEST(AcceptanceDb, DemoCampus) {
