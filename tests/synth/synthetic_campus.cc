@@ -1029,7 +1029,7 @@ class CampusBuilder {
           Turn((centroid - p).normalized(), RationalTurn(rng_.Uniform(-yaw_t, yaw_t)));
       Vector2d pitch = RationalTurn(rng_.Uniform(pitch_lo, pitch_hi));
       if (options_.see_roof_edges) {
-        const std::optional<Vector2d> roof_pitch = RoofEdgePitch(camera, target_draft, p, eye_m);
+        const std::optional<Vector2d> roof_pitch = RoofEdgePitch(camera, target_draft, p);
         if (!roof_pitch) continue;
         pitch = *roof_pitch;
       }
@@ -1048,19 +1048,18 @@ class CampusBuilder {
         i + 1, options_.min_facade_points_per_camera);
   }
 
-  // The (cos, sin) of a tilt that puts the target's roof edge in the image of a camera at p with
-  // eye height eye_m (above the ground at p): the nearest roof edge, the highest in view, a
-  // quarter of the half field of view below the image's top edge, give or take 10%; nullopt when
-  // that needs more than max_roof_tilt_deg.
+  // The (cos, sin) of a tilt that puts the target's roof edge in the image of a camera at p (its
+  // centre already placed): the nearest roof edge, the highest in view, between 15% and 35% of the
+  // half field of view below the image's top edge; nullopt when that needs more than
+  // max_roof_tilt_deg.
   std::optional<Vector2d> RoofEdgePitch(const CameraDraft& camera, const PolygonDraft& target,
-                                        const Vector2d& p, double eye_m) {
+                                        const Vector2d& p) {
     const PinholePart pin = PinholeOf(camera.intrinsics);
     const double half_fov =
         std::atan(std::min(pin.cy, camera.intrinsics.height_px - pin.cy) / std::abs(pin.fy));
-    const double ground_m = camera.center_local.z() - eye_m;
     const double roof_m = target.base_height_m + target.height_m.value_or(0.0);
     const double elevation =
-        std::atan2(roof_m - (ground_m + eye_m), RingDistance(p, target.shape.exterior));
+        std::atan2(roof_m - camera.center_local.z(), RingDistance(p, target.shape.exterior));
     const double tilt = elevation - half_fov * rng_.Uniform(0.65, 0.85);
     if (tilt > DegToRad(options_.max_roof_tilt_deg)) return std::nullopt;
     const double low = -DegToRad(options_.max_tilt_deg / 2);

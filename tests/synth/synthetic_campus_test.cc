@@ -1350,6 +1350,18 @@ TEST(SynthCommandTest, WritesAFolderAndRejectsBadArguments) {
   EXPECT_EQ(run(binary + " --out " + out + " --buildings 1"), 2);
   EXPECT_EQ(run(binary + " --out " + out + " --frobnicate"), 2);
   EXPECT_EQ(run(binary + " --help"), 0);
+  // Issue 12's options.
+  const std::string osm = (dir.path() / "osm").string();
+  EXPECT_EQ(run(binary + " --out " + osm +
+                " --cameras 4 --buildings 3 --osm --no-height-share 0.34 --gcp-noise 1"),
+            0);
+  EXPECT_TRUE(std::filesystem::is_regular_file(osm + "/gcp_noisy.csv"));
+  EXPECT_FALSE(std::filesystem::exists(osm + "/truth"));
+  EXPECT_THAT(ReadFile(osm + "/map.geojson"), testing::HasSubstr("\"footway\""));
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(osm + "/ground_truth.json"))["buildings"].size(), 3u);
+  EXPECT_EQ(run(binary + " --out " + osm + " --acceptance huge"), 2);
+  EXPECT_EQ(run(binary + " --out " + osm + " --no-height-share 2"), 2);
+  EXPECT_EQ(run(binary + " --out " + osm + " --gcp-noise -1"), 2);
 }
 
 // ---- Issue 12: OSM-style overlaps, buildings without heights, noisy GCPs, exact truth maps.
