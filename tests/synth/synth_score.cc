@@ -162,6 +162,7 @@ ImageScore ScoreImages(const SynthScene& scene, const std::filesystem::path& con
   int64_t delta_ok = 0, labels_ok = 0;
   double eval_delta_sum = 0.0, eval_abs_rel_sum = 0.0;
   int64_t eval_pixels = 0;
+  std::map<int, std::pair<int64_t, int64_t>> by_truth;  // pixels, agreeing
   for (const SynthCamera& camera : scene.cameras) {
     const std::filesystem::path dir = context_dir / camera.name;
     const NpyArray depth = ReadNpy(dir / "depth.npy");
@@ -177,7 +178,12 @@ ImageScore ScoreImages(const SynthScene& scene, const std::filesystem::path& con
     ++score.images;
     score.pixels += static_cast<int64_t>(n);
     for (size_t i = 0; i < n; ++i) {
-      if (pred_labels[i] == truth.labels[i]) ++labels_ok;
+      auto& [class_pixels, class_ok] = by_truth[truth.labels[i]];
+      ++class_pixels;
+      if (pred_labels[i] == truth.labels[i]) {
+        ++labels_ok;
+        ++class_ok;
+      }
       const double g = truth.depth_m[i];
       if (!std::isfinite(g)) continue;
       ++score.truth_depth_pixels;
@@ -202,6 +208,10 @@ ImageScore ScoreImages(const SynthScene& scene, const std::filesystem::path& con
     score.median_abs_rel = Median(std::move(abs_rel));
   }
   if (score.pixels > 0) score.label_agreement = static_cast<double>(labels_ok) / score.pixels;
+  for (const auto& [id, counts] : by_truth) {
+    score.label_agreement_by_truth[id] = {counts.first,
+                                          static_cast<double>(counts.second) / counts.first};
+  }
   if (eval_pixels > 0) {
     score.eval_delta_1_25 = eval_delta_sum / eval_pixels;
     score.eval_abs_rel = eval_abs_rel_sum / eval_pixels;
@@ -259,6 +269,12 @@ std::string FormatScore(const PipelineScore& s, const Targets& t) {
     }
     row("labels: agreement share", fmt::format("{:.4f}", i.label_agreement),
         fmt::format(">= {}", t.labels), i.label_agreement >= t.labels);
+    static const char* kNames[] = {"unknown", "building", "plants", "pavement", "water", "sky"};
+    for (const auto& [id, share] : i.label_agreement_by_truth) {
+      const std::string name = id >= 0 && id < 6 ? kNames[id] : std::to_string(id);
+      info(fmt::format("labels: true {} ({} px) agreeing", name, share.first),
+           fmt::format("{:.4f}", share.second));
+    }
   }
   return out;
 }
@@ -296,6 +312,10 @@ nlohmann::json ScoreJson(const PipelineScore& s) {
                    {"delta_1_25", i.delta_1_25},
                    {"median_abs_rel", i.median_abs_rel},
                    {"label_agreement", i.label_agreement}};
+    for (const auto& [id, share] : i.label_agreement_by_truth) {
+      j["images"]["label_agreement_by_truth"][std::to_string(id)] = {{"pixels", share.first},
+                                                                     {"agreement", share.second}};
+    }
   }
   return j;
 }

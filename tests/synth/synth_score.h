@@ -4,6 +4,7 @@
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -61,6 +62,9 @@ struct ImageScore {
   double delta_1_25 = 0.0;           // share of truth_depth_pixels with max(p/g, g/p) < 1.25
   double median_abs_rel = 0.0;       // median |p - g| / g over truth_depth_pixels
   double label_agreement = 0.0;      // share of all pixels with the true label id
+  // Per true label id (0 unknown, 1 building, 2 plants, 3 pavement, 4 water, 5 sky): its pixels
+  // and the share of them the render labels alike.
+  std::map<int, std::pair<int64_t, double>> label_agreement_by_truth;
   // geolift eval's (query::EvaluateDepth) over the pixels valid in both maps, for reference.
   std::optional<double> eval_delta_1_25;
   std::optional<double> eval_abs_rel;
