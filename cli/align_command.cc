@@ -1,16 +1,30 @@
 // geolift align NAME (--gcp FILE.csv | --from-georef): place a reconstruction in the map frame.
 #include <fmt/format.h>
 
+#include <Eigen/Geometry>
 #include <iostream>
+#include <map>
 
 #include "cli/context.h"
 #include "core/error.h"
 #include "ingest/align_db.h"
 #include "lift/icp.h"
 #include "lift/lift_db.h"
+#include "lift/rules.h"
 
 namespace geolift::cli {
 namespace {
+
+// --icp: the refine/re-lift loop.
+struct IcpLoopOptions {
+  int rounds = 10;             // at most this many refine + re-lift rounds
+  double tolerance_m = 0.005;  // stop when a round moves the extent's corners less than this
+
+  void Check() const {
+    if (rounds < 1) FailUsage("--icp-rounds must be at least 1");
+    if (!(tolerance_m > 0)) FailUsage("--icp-tolerance-m must be positive");
+  }
+};
 
 struct AlignCommandOptions {
   std::string name;
@@ -18,6 +32,7 @@ struct AlignCommandOptions {
   bool from_georef = false;
   bool icp = false;
   lift::IcpOptions icp_options;
+  IcpLoopOptions icp_loop;
   bool json = false;
   ingest::AlignOptions align;
 };
@@ -105,59 +120,167 @@ void PrintReport(const std::string& name, const ingest::AlignReport& r) {
       name, r.points_positioned);
 }
 
-// --icp: refine the current alignment against the lifted model.
+// How far `after` moves the corners of the box of the points (as `before` places them, map frame)
+// from where `before` puts them, and the angle between the two rotations.
+struct AlignmentChange {
+  double corners_m = 0;
+  double angle_deg = 0;
+};
+AlignmentChange ChangeBetween(const std::vector<Eigen::Vector3d>& points_sfm, const Sim3d& before,
+                              const Sim3d& after) {
+  Eigen::AlignedBox3d box;
+  for (const auto& p : points_sfm) box.extend(before * p);
+  const Sim3d after_from_before = after * before.Inverse();
+  AlignmentChange c;
+  if (!box.isEmpty()) {
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector3d corner = box.corner(static_cast<Eigen::AlignedBox3d::CornerType>(k));
+      c.corners_m = std::max(c.corners_m, (after_from_before * corner - corner).norm());
+    }
+  }
+  c.angle_deg =
+      Eigen::AngleAxisd(NearestRotation(after.rotation * before.rotation.transpose())).angle() *
+      180 / M_PI;
+  return c;
+}
+
+nlohmann::json CountsJson(const std::map<std::string, int64_t>& counts) {
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& [k, n] : counts) j[k] = n;
+  return j;
+}
+
+// Alternates ICP against the surfaces not lifted from this reconstruction's points (see
+// lift::SelectIcpTargets) and a re-lift with the last lift's rules, in one transaction, until a
+// round moves the alignment by less than the tolerance: the stored alignment, the points' map
+// positions and the meshes are all from the last round.
 int RunIcp(const Context& ctx, const AlignCommandOptions& o) {
   if (!o.gcp.empty() || o.from_georef)
     FailUsage(
         "--icp refines the current alignment; give it alone (without --gcp or --from-georef)");
+  o.icp_loop.Check();
+  o.icp_options.Check();
   sql::Connection conn = ctx.Connect();
   sql::Transaction tx(conn);
-  const ingest::CurrentAlignment current = ingest::LoadCurrentAlignment(conn, o.name);
-  const lift::LiftedModel model = lift::LoadModel(conn);
-  const lift::IcpResult icp =
-      lift::RefineByIcp(model, current.points_sfm, current.map_from_sfm, o.icp_options);
-  ingest::Alignment refined;
-  refined.method = "icp";
-  refined.map_from_sfm = icp.map_from_sfm;
-  refined.rms_m = icp.rms_after_m;
-  refined.details = {{"refined_from", current.method},
-                     {"iterations", icp.iterations},
-                     {"converged", icp.converged},
-                     {"points", icp.points},
-                     {"used", icp.used},
-                     {"used_share", icp.points ? static_cast<double>(icp.used) / icp.points : 0.0},
-                     {"median_distance_before_m", icp.median_before_m},
-                     {"median_distance_after_m", icp.median_after_m},
-                     {"rms_before_m", icp.rms_before_m},
-                     {"rms_after_m", icp.rms_after_m}};
-  if (!icp.converged)
-    refined.warnings.push_back(
-        fmt::format("ICP stopped after {} iterations without converging", icp.iterations));
-  const ingest::AlignReport report = ingest::StoreAlignment(conn, o.name, refined);
+  ingest::CurrentAlignment current = ingest::LoadCurrentAlignment(conn, o.name);
+  const std::string refined_from = current.method;
+  lift::LiftedModel model = lift::LoadModel(conn);
+  if (model.meshes.empty()) Fail("the lifted model is empty: run geolift lift first");
+  const std::optional<lift::StoredLiftRun> last_lift = lift::LastLiftRun(conn);
+  if (!last_lift) Fail("no lift is recorded (lift_runs): run geolift lift first");
+  lift::LiftRequest relift;
+  relift.rules = lift::ParseRules(last_lift->rules_yaml, last_lift->rules_source);
+  relift.rules_yaml = last_lift->rules_yaml;
+  std::optional<std::vector<std::string>> point_sources = last_lift->point_sources;
+
+  nlohmann::json rounds = nlohmann::json::array();
+  ingest::AlignReport report;
+  lift::IcpResult first, icp;
+  lift::IcpTargets targets;
+  int total_iterations = 0;
+  bool loop_converged = false;
+  std::vector<std::string> warnings;
+  lift::LiftRun lift_run;
+  for (int round = 1; round <= o.icp_loop.rounds; ++round) {
+    targets = lift::SelectIcpTargets(model, o.name, point_sources);
+    icp = lift::RefineByIcp(model, targets.weights, current.points_sfm, current.map_from_sfm,
+                            o.icp_options);
+    if (round == 1) first = icp;
+    total_iterations += icp.iterations;
+    const AlignmentChange change =
+        ChangeBetween(current.points_sfm, current.map_from_sfm, icp.map_from_sfm);
+    loop_converged = change.corners_m < o.icp_loop.tolerance_m;
+    if (!icp.converged)
+      warnings.push_back(fmt::format("round {}: ICP stopped after {} iterations without converging",
+                                     round, icp.iterations));
+    nlohmann::json r = {{"round", round},
+                        {"iterations", icp.iterations},
+                        {"converged", icp.converged},
+                        {"used", icp.used},
+                        {"used_per_kind", CountsJson(icp.used_per_kind)},
+                        {"vertical_constrained", icp.vertical_constrained},
+                        {"median_distance_before_m", icp.median_before_m},
+                        {"median_distance_after_m", icp.median_after_m},
+                        {"rms_before_m", icp.rms_before_m},
+                        {"rms_after_m", icp.rms_after_m},
+                        {"change_m", change.corners_m},
+                        {"change_deg", change.angle_deg},
+                        {"target_triangles", CountsJson(targets.used)},
+                        {"left_out_triangles", CountsJson(targets.left_out)}};
+    rounds.push_back(r);
+    const bool last = loop_converged || round == o.icp_loop.rounds;
+    if (last && !loop_converged)
+      warnings.push_back(fmt::format(
+          "the alignment still moved by {:.4f} m in round {} (tolerance {} m): raise --icp-rounds",
+          change.corners_m, round, o.icp_loop.tolerance_m));
+    if (last && !icp.vertical_constrained)
+      warnings.push_back(
+          "no horizontal surface with heights independent of these points was near them: the "
+          "vertical offset (at the ground under the points) is kept from the first alignment");
+    ingest::Alignment refined;
+    refined.method = "icp";
+    refined.map_from_sfm = icp.map_from_sfm;
+    refined.rms_m = icp.rms_after_m;
+    refined.warnings = warnings;
+    refined.details = {
+        {"refined_from", refined_from},
+        {"iterations", total_iterations},
+        {"converged", icp.converged},
+        {"points", icp.points},
+        {"used", icp.used},
+        {"used_share", icp.points ? static_cast<double>(icp.used) / icp.points : 0.0},
+        {"median_distance_before_m", first.median_before_m},
+        {"median_distance_after_m", icp.median_after_m},
+        {"rms_before_m", first.rms_before_m},
+        {"rms_after_m", icp.rms_after_m},
+        {"rounds", rounds},
+        {"loop_converged", loop_converged},
+        {"tolerance_m", o.icp_loop.tolerance_m},
+        {"max_rounds", o.icp_loop.rounds},
+        {"vertical_constrained", icp.vertical_constrained},
+        {"lift_point_sources", point_sources ? nlohmann::json(*point_sources) : nlohmann::json()},
+        {"target_triangles", CountsJson(targets.used)},
+        {"left_out_triangles", CountsJson(targets.left_out)}};
+    // Stored and the points positioned for the re-lift (each round's alignment stays in the
+    // history; the last one is current).
+    report = ingest::StoreAlignment(conn, o.name, refined);
+    lift_run = lift::LiftProject(conn, relift);
+    current.map_from_sfm = icp.map_from_sfm;
+    if (last) break;
+    point_sources = lift_run.point_sources;
+    model = lift::LoadModel(conn);
+  }
   tx.Commit();
   if (o.json) {
     PrintJson(ReportJson(report));
     return 0;
   }
+  std::cout << fmt::format(
+      "refined {} by ICP against the surfaces not lifted from its points, re-lifting after each "
+      "of {} round(s){}:\n",
+      o.name, rounds.size(), loop_converged ? "" : " (not converged)");
+  std::cout
+      << "  round  iterations  used points  median before/after (m)  moved (m)  moved (deg)\n";
+  for (const auto& r : rounds) {
+    std::cout << fmt::format(
+        "  {:>5}  {:>6}{:<4}  {:>11}  {:>10.4f} / {:<10.4f}  {:>9.4f}  {:>11.5f}\n",
+        r["round"].get<int>(), r["iterations"].get<int>(), r["converged"].get<bool>() ? "" : " (*)",
+        r["used"].get<int64_t>(), r["median_distance_before_m"].get<double>(),
+        r["median_distance_after_m"].get<double>(), r["change_m"].get<double>(),
+        r["change_deg"].get<double>());
+  }
+  std::cout << "  (*: not converged)  targets (triangles):";
+  for (const auto& [kind, n] : targets.used) std::cout << fmt::format(" {} {}", kind, n);
+  std::cout << "; left out:";
+  for (const auto& [kind, n] : targets.left_out) std::cout << fmt::format(" {} {}", kind, n);
+  std::cout << "\n";
+  for (const auto& w : warnings) std::cout << "  warning: " << w << "\n";
   const Sim3d& s = icp.map_from_sfm;
-  const Sim3d delta = s * current.map_from_sfm.Inverse();
-  const double angle_deg = Eigen::AngleAxisd(delta.rotation).angle() * 180 / M_PI;
-  std::cout << fmt::format("refined {} by ICP against the lifted model ({} iterations{}):\n",
-                           o.name, icp.iterations, icp.converged ? "" : ", not converged");
-  std::cout << fmt::format("  points: {} of {} near the model ({:.0f}%)\n", icp.used, icp.points,
-                           icp.points ? 100.0 * icp.used / icp.points : 0.0);
-  std::cout << fmt::format("  median distance to the model: {:.3f} m before, {:.3f} m after\n",
-                           icp.median_before_m, icp.median_after_m);
-  std::cout << fmt::format("  RMS of the points within {:.1f} m: {:.3f} m before, {:.3f} m after\n",
-                           4 * o.icp_options.min_distance_m, icp.rms_before_m, icp.rms_after_m);
-  std::cout << fmt::format("  the alignment moved by {:.3f} deg and scale x{:.6f}\n", angle_deg,
-                           delta.scale);
   std::cout << fmt::format("  x_map = {:.9g} * R * x_sfm + [{:.4f}, {:.4f}, {:.4f}]\n", s.scale,
                            s.translation.x(), s.translation.y(), s.translation.z());
   std::cout << fmt::format(
-      "  posed {} image(s), positioned {} point(s); re-run geolift lift to use the refined "
-      "points\n",
-      report.posed_images, report.points_positioned);
+      "  posed {} image(s), positioned {} point(s) and re-lifted {} meshes with them\n",
+      report.posed_images, report.points_positioned, lift_run.stored);
   return 0;
 }
 
@@ -213,6 +336,12 @@ void RegisterAlignCommand(CLI::App& app, Context& ctx) {
   a->add_option("--icp-max-distance", o->icp_options.initial_distance_m,
                 "ICP: ignore points farther than this from the model at first (m)")
       ->capture_default_str();
+  a->add_option("--icp-rounds", o->icp_loop.rounds,
+                "ICP: at most this many rounds of refine and re-lift")
+      ->capture_default_str();
+  a->add_option("--icp-tolerance-m", o->icp_loop.tolerance_m,
+                "ICP: stop when a round moves the corners of the points' extent less than this (m)")
+      ->capture_default_str();
   a->add_flag("--json", o->json, "Print {scale, rotation, translation, rms_m, gcps, ...} as JSON");
   a->footer(
       "\nWith heights in the GCP file: a 3D similarity (least squares). Without (corners clicked "
@@ -223,9 +352,15 @@ void RegisterAlignCommand(CLI::App& app, Context& ctx) {
       "With 5 or more GCPs one gross outlier is found and dropped. The result is the current\n"
       "alignment (earlier ones stay in the alignments table); the reconstruction's images become\n"
       "posed images (geolift images) and its points get their map-frame geometry.\n"
-      "--icp then refines it against the lifted model (geolift lift first): points near the "
-      "model's\n"
-      "surfaces count, with Huber weights and a shrinking distance limit; re-lift afterwards.\n\n"
+      "--icp then refines it against the lifted model (geolift lift first) and re-lifts, round\n"
+      "after round, until a round moves the corners of the points' extent by less than\n"
+      "--icp-tolerance-m. Its targets are the surfaces whose geometry does not come from this\n"
+      "reconstruction's points: building walls (from the footprints), and roofs and ground whose\n"
+      "heights come from attributes, levels, overrides, the rules' defaults (ground) or other\n"
+      "clouds. Each point belongs to its nearest surface; only points on targets count (Huber\n"
+      "weights, a shrinking distance limit). Walls fix the rotation (tilt too), scale and\n"
+      "horizontal position; only independent horizontal surfaces fix the vertical offset, which\n"
+      "is kept at the ground under the points otherwise.\n\n"
       "  x_map = scale * rotation * x_sfm + translation   (x_map in the project CRS)");
   a->callback([&ctx, o] { ctx.action = [&ctx, o] { return RunAlign(ctx, *o); }; });
 }

@@ -27,3 +27,8 @@ geolift_add_test(lifter_test
   SOURCES lifter_test.cc
   DEPS geolift_lift
   LABELS unit)
+
+geolift_add_test(icp_targets_test
+  SOURCES icp_targets_test.cc
+  DEPS geolift_lift
+  LABELS unit)

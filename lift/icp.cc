@@ -5,8 +5,9 @@
 #include <CGAL/AABB_triangle_primitive.h>
 #include <CGAL/Simple_cartesian.h>
 
-#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 
 #include "core/error.h"
@@ -15,9 +16,72 @@ namespace geolift::lift {
 
 void IcpOptions::Check() const {
   if (max_iterations < 1 || !(initial_distance_m > 0) || !(min_distance_m > 0) || !(huber_m > 0) ||
-      !(convergence_m > 0) || min_points < 7) {
+      !(convergence_m > 0) || min_points < 7 || !(wall_foot_margin_m >= 0)) {
     FailUsage("ICP options must be positive (and at least 7 points)");
   }
+}
+
+namespace {
+
+bool StartsWith(const std::string& s, const char* prefix) { return s.rfind(prefix, 0) == 0; }
+
+// "NAME x 3 m" (levels times the level height), as the lifter writes a levels source.
+bool IsLevelsSource(const std::string& s) {
+  const size_t x = s.find(" x ");
+  if (x == std::string::npos || x == 0 || s.size() < x + 6 || s.compare(s.size() - 2, 2, " m"))
+    return false;
+  const std::string number = s.substr(x + 3, s.size() - 2 - (x + 3));
+  char* end = nullptr;
+  std::strtod(number.c_str(), &end);
+  return !number.empty() && end == number.c_str() + number.size();
+}
+
+}  // namespace
+
+HeightOrigin HeightOriginOf(const std::string& s) {
+  if (s == "override" || s == "height field" || StartsWith(s, "attribute ") || IsLevelsSource(s))
+    return HeightOrigin::kMeasured;
+  if (s == "default" || s == "terrain default" || StartsWith(s, "fallback"))
+    return HeightOrigin::kDefault;
+  return HeightOrigin::kPoints;
+}
+
+IcpTargets SelectIcpTargets(const LiftedModel& model, const std::string& recon,
+                            const std::optional<std::vector<std::string>>& lift_point_sources) {
+  IcpTargets out;
+  out.lifted_from_recon =
+      !lift_point_sources || std::find(lift_point_sources->begin(), lift_point_sources->end(),
+                                       recon) != lift_point_sources->end();
+  out.weights.reserve(model.meshes.size());
+  for (const FeatureMesh& m : model.meshes) {
+    const HeightOrigin origin = HeightOriginOf(m.height_source);
+    const bool derived = origin == HeightOrigin::kPoints && out.lifted_from_recon;
+    const bool building = m.solid || m.label == "building";
+    std::vector<double>& w = out.weights.emplace_back(m.triangles.size(), 0.0);
+    for (size_t t = 0; t < m.triangles.size(); ++t) {
+      const SurfaceKind kind = t < m.kinds.size() ? m.kinds[t] : SurfaceKind::kGround;
+      bool target = false;
+      switch (kind) {
+        case SurfaceKind::kWall:
+          target = building || !derived;
+          break;
+        case SurfaceKind::kRoof:
+          target = !derived && origin != HeightOrigin::kDefault;
+          break;
+        case SurfaceKind::kGround:
+        case SurfaceKind::kTread:
+        case SurfaceKind::kRiser:
+          target = !derived;
+          break;
+        case SurfaceKind::kFloor:
+          target = false;
+          break;
+      }
+      w[t] = target ? 1.0 : 0.0;
+      ++(target ? out.used : out.left_out)[SurfaceKindName(kind)];
+    }
+  }
+  return out;
 }
 
 namespace {
@@ -34,20 +98,74 @@ double Median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+struct TriangleInfo {
+  Eigen::Vector3d normal;
+  double weight = 0;
+  SurfaceKind kind = SurfaceKind::kGround;
+  double min_z = 0;
+};
+
 struct Match {
   Eigen::Vector3d x, p, n;
-  double distance;
+  double distance = 0;
+  double weight = 0;  // 0: the nearest triangle is no target (or the point is at a wall's foot)
+  SurfaceKind kind = SurfaceKind::kGround;
 };
+
+// The minimum-norm least-squares solution of ata * delta = atb: columns scaled to a unit diagonal,
+// directions with (relatively) no information left at zero. `constrained_z` tells whether the
+// vertical translation (unknown 5) lies in the constrained subspace.
+Eigen::Matrix<double, 7, 1> SolveMinimumNorm(const Eigen::Matrix<double, 7, 7>& ata,
+                                             const Eigen::Matrix<double, 7, 1>& atb,
+                                             bool& constrained_z) {
+  Eigen::Matrix<double, 7, 1> d = ata.diagonal().cwiseMax(0).cwiseSqrt();
+  const double d_max = d.maxCoeff();
+  Eigen::Matrix<double, 7, 1> inv_d = Eigen::Matrix<double, 7, 1>::Zero();
+  for (int j = 0; j < 7; ++j) {
+    if (d[j] > 1e-9 * d_max) inv_d[j] = 1.0 / d[j];
+  }
+  const Eigen::Matrix<double, 7, 7> a = inv_d.asDiagonal() * ata * inv_d.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 7, 7>> eig(a);
+  const double e_max = eig.eigenvalues().maxCoeff();
+  const Eigen::Matrix<double, 7, 1> b = inv_d.asDiagonal() * atb;
+  Eigen::Matrix<double, 7, 1> y = Eigen::Matrix<double, 7, 1>::Zero();
+  double z_share = 0;
+  for (int k = 0; k < 7; ++k) {
+    const double e = eig.eigenvalues()[k];
+    if (!(e > 1e-9 * e_max)) continue;
+    const auto v = eig.eigenvectors().col(k);
+    y += v * (v.dot(b) / e);
+    z_share += v[5] * v[5];
+  }
+  constrained_z = inv_d[5] > 0 && z_share > 0.5;
+  return inv_d.asDiagonal() * y;
+}
 
 }  // namespace
 
 IcpResult RefineByIcp(const LiftedModel& model, const std::vector<Eigen::Vector3d>& points_sfm,
                       const Sim3d& initial, const IcpOptions& options) {
+  std::vector<std::vector<double>> weights;
+  for (const FeatureMesh& m : model.meshes) weights.emplace_back(m.triangles.size(), 1.0);
+  return RefineByIcp(model, weights, points_sfm, initial, options);
+}
+
+IcpResult RefineByIcp(const LiftedModel& model, const std::vector<std::vector<double>>& weights,
+                      const std::vector<Eigen::Vector3d>& points_sfm, const Sim3d& initial,
+                      const IcpOptions& options) {
   options.Check();
+  if (weights.size() != model.meshes.size())
+    Fail("ICP: {} weight lists for {} meshes", weights.size(), model.meshes.size());
   std::vector<Triangle> triangles;
-  std::vector<Eigen::Vector3d> normals;
-  for (const FeatureMesh& m : model.meshes) {
-    for (const auto& t : m.triangles) {
+  std::vector<TriangleInfo> info;
+  bool any_target = false;
+  for (size_t mi = 0; mi < model.meshes.size(); ++mi) {
+    const FeatureMesh& m = model.meshes[mi];
+    if (weights[mi].size() != m.triangles.size())
+      Fail("ICP: {} weights for the {} triangles of feature {}", weights[mi].size(),
+           m.triangles.size(), m.feature_id);
+    for (size_t ti = 0; ti < m.triangles.size(); ++ti) {
+      const auto& t = m.triangles[ti];
       const Eigen::Vector3d& a = m.vertices[t[0]];
       const Eigen::Vector3d& b = m.vertices[t[1]];
       const Eigen::Vector3d& c = m.vertices[t[2]];
@@ -55,10 +173,16 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<Eigen::Vector3
       if (n.norm() < 1e-12) continue;
       triangles.emplace_back(K::Point_3(a.x(), a.y(), a.z()), K::Point_3(b.x(), b.y(), b.z()),
                              K::Point_3(c.x(), c.y(), c.z()));
-      normals.push_back(n.normalized());
+      const SurfaceKind kind = ti < m.kinds.size() ? m.kinds[ti] : SurfaceKind::kGround;
+      info.push_back({n.normalized(), weights[mi][ti], kind, std::min({a.z(), b.z(), c.z()})});
+      any_target = any_target || weights[mi][ti] > 0;
     }
   }
   if (triangles.empty()) Fail("the lifted model is empty: run geolift lift first");
+  if (!any_target)
+    Fail(
+        "no surface of the lifted model is an ICP target (every one was lifted from the points "
+        "being aligned)");
   Tree tree(triangles.begin(), triangles.end());
   tree.accelerate_distance_queries();
 
@@ -73,7 +197,10 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<Eigen::Vector3
       const auto [closest, primitive] =
           tree.closest_point_and_primitive(K::Point_3(x.x(), x.y(), x.z()));
       const Eigen::Vector3d p(closest.x(), closest.y(), closest.z());
-      out[i] = {x, p, normals[primitive - triangles.begin()], (x - p).norm()};
+      const TriangleInfo& tri = info[primitive - triangles.begin()];
+      double w = tri.weight;
+      if (tri.kind == SurfaceKind::kWall && x.z() < tri.min_z + options.wall_foot_margin_m) w = 0;
+      out[i] = {x, p, tri.normal, (x - p).norm(), w, tri.kind};
     }
     return out;
   };
@@ -82,6 +209,7 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<Eigen::Vector3
     double sum2 = 0;
     int n = 0;
     for (const Match& x : m) {
+      if (!(x.weight > 0)) continue;
       d.push_back(x.distance);
       if (x.distance < 4 * options.min_distance_m) {
         sum2 += x.distance * x.distance;
@@ -101,37 +229,54 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<Eigen::Vector3
     result.iterations = iteration + 1;
     std::vector<const Match*> near;
     Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+    std::vector<double> ground_z;
+    Eigen::Vector2d ground_xy = Eigen::Vector2d::Zero();
     for (const Match& m : matches) {
-      if (m.distance < limit) {
+      if (m.kind == SurfaceKind::kGround && m.distance < options.initial_distance_m) {
+        ground_z.push_back(m.x.z());
+        ground_xy += m.x.head<2>();
+      }
+      if (m.weight > 0 && m.distance < limit) {
         near.push_back(&m);
         centre += m.x;
       }
     }
     if (static_cast<int>(near.size()) < options.min_points) {
       Fail(
-          "only {} of {} points lie within {:.2f} m of the lifted model: the alignment is too far "
-          "off for ICP (or "
-          "the model does not cover the reconstruction)",
+          "only {} of {} points lie within {:.2f} m of the ICP targets (the model's surfaces not "
+          "lifted from these points): the alignment is too far off for ICP, or the model does "
+          "not cover the reconstruction",
           near.size(), points_sfm.size(), limit);
     }
     centre /= static_cast<double>(near.size());
+    // The centre in the ground under the points (the ground points' centroid, at their median
+    // height): a direction the targets leave free (the vertical offset, with walls only) then
+    // keeps the ground points' mean height where it was.
+    if (!ground_z.empty()) {
+      centre.head<2>() = ground_xy / static_cast<double>(ground_z.size());
+      centre.z() = Median(ground_z);
+    }
     // Point-to-plane, linearised around the current fit: unknowns w (rotation), dt, ds.
     Eigen::Matrix<double, 7, 7> ata = Eigen::Matrix<double, 7, 7>::Zero();
     Eigen::Matrix<double, 7, 1> atb = Eigen::Matrix<double, 7, 1>::Zero();
     std::vector<double> residuals;
+    std::map<std::string, int64_t> per_kind;
     for (const Match* m : near) {
       const Eigen::Vector3d x = m->x - centre;
       const double r = m->n.dot(m->x - m->p);
       residuals.push_back(std::abs(r));
-      const double w = std::abs(r) <= options.huber_m ? 1.0 : options.huber_m / std::abs(r);
+      const double w =
+          m->weight * (std::abs(r) <= options.huber_m ? 1.0 : options.huber_m / std::abs(r));
       Eigen::Matrix<double, 7, 1> j;
       j << x.cross(m->n), m->n, m->n.dot(x);
       ata += w * j * j.transpose();
       atb -= w * j * r;
+      ++per_kind[SurfaceKindName(m->kind)];
     }
-    const Eigen::Matrix<double, 7, 1> delta = ata.ldlt().solve(atb);
+    bool constrained_z = false;
+    const Eigen::Matrix<double, 7, 1> delta = SolveMinimumNorm(ata, atb, constrained_z);
     if (!delta.allFinite())
-      Fail("ICP is ill-conditioned: the points near the model do not pin the alignment down");
+      Fail("ICP is ill-conditioned: the points near the targets do not pin the alignment down");
     const Eigen::Vector3d w = delta.head<3>();
     Sim3d update;
     update.scale = 1.0 + delta[6];
@@ -147,6 +292,8 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<Eigen::Vector3
     const double sigma = 1.4826 * Median(residuals);
     limit = std::clamp(3.0 * sigma, options.min_distance_m, limit);
     result.used = static_cast<int64_t>(near.size());
+    result.used_per_kind = per_kind;
+    result.vertical_constrained = constrained_z;
     if (moved < options.convergence_m) {
       result.converged = true;
       break;

@@ -398,8 +398,10 @@ void StoreLift(sql::Connection& conn, LiftJob& job) {
   job.store.reset();
   // The checks ran meanwhile; whatever of them is left is the store's time too.
   if (job.checks.valid()) AddChecks(job.checks.get(), run.report);
+  nlohmann::json stored = LiftReportJson(run.report);
+  stored["point_sources"] = run.point_sources;  // what ICP needs to tell measured from derived
   conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)",
-             request.rules.source, request.rules_yaml, LiftReportJson(run.report).dump());
+             request.rules.source, request.rules_yaml, stored.dump());
   run.store_s += Since(t2);
 }
 
@@ -409,6 +411,23 @@ LiftRun LiftProject(sql::Connection& conn, const LiftRequest& request) {
   ComputeLift(job);
   StoreLift(conn, job);
   return job.run;
+}
+
+std::optional<StoredLiftRun> LastLiftRun(sql::Connection& conn) {
+  sql::Result r = conn.Exec(
+      "SELECT id, rules_source, rules_yaml, report->'point_sources' FROM lift_runs ORDER BY id "
+      "DESC "
+      "LIMIT 1");
+  if (r.Rows() == 0) return std::nullopt;
+  StoredLiftRun run;
+  run.id = r.Int(0, 0);
+  run.rules_source = std::string(r.Text(0, 1));
+  run.rules_yaml = std::string(r.Text(0, 2));
+  if (const auto sources = r.OptText(0, 3)) {
+    const nlohmann::json j = nlohmann::json::parse(*sources);
+    if (j.is_array()) run.point_sources = j.get<std::vector<std::string>>();
+  }
+  return run;
 }
 
 LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& labels) {

@@ -80,6 +80,15 @@ std::vector<LiftPointSource> LiftPointSources(sql::Connection& conn, const Rules
 // The lift report as lift_runs.report stores it.
 nlohmann::json LiftReportJson(const LiftReport& report);
 
+// The latest lift_runs row: its rules (to lift again the same way) and the reconstructions whose
+// points it read (nullopt for runs recorded before lift_runs.report had `point_sources`).
+struct StoredLiftRun {
+  int64_t id = 0;
+  std::string rules_source, rules_yaml;
+  std::optional<std::vector<std::string>> point_sources;
+};
+std::optional<StoredLiftRun> LastLiftRun(sql::Connection& conn);
+
 // The stored model (optionally only some labels), in the project's local frame.
 LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& labels = {});
 
