@@ -16,7 +16,8 @@ namespace geolift::lift {
 
 void IcpOptions::Check() const {
   if (max_iterations < 1 || !(initial_distance_m > 0) || !(min_distance_m > 0) || !(huber_m > 0) ||
-      !(convergence_m > 0) || min_points < 7 || !(wall_foot_margin_m >= 0)) {
+      !(convergence_m > 0) || min_points < 7 || !(wall_foot_margin_m >= 0) ||
+      !(roof_edge_margin_m >= 0)) {
     FailUsage("ICP options must be positive (and at least 7 points)");
   }
 }
@@ -185,6 +186,13 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<std::vector<do
         "being aligned)");
   Tree tree(triangles.begin(), triangles.end());
   tree.accelerate_distance_queries();
+  // The walls alone, to tell a point on a roof from one at the top of a facade.
+  std::vector<Triangle> walls;
+  for (size_t i = 0; i < triangles.size(); ++i) {
+    if (info[i].kind == SurfaceKind::kWall) walls.push_back(triangles[i]);
+  }
+  Tree wall_tree(walls.begin(), walls.end());
+  if (!walls.empty()) wall_tree.accelerate_distance_queries();
 
   // Work in the model's local frame: local = map - origin.
   Sim3d local_from_sfm = initial;
@@ -200,6 +208,11 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<std::vector<do
       const TriangleInfo& tri = info[primitive - triangles.begin()];
       double w = tri.weight;
       if (tri.kind == SurfaceKind::kWall && x.z() < tri.min_z + options.wall_foot_margin_m) w = 0;
+      if (w > 0 && tri.kind == SurfaceKind::kRoof && !walls.empty() &&
+          wall_tree.squared_distance(K::Point_3(x.x(), x.y(), x.z())) <
+              options.roof_edge_margin_m * options.roof_edge_margin_m) {
+        w = 0;
+      }
       out[i] = {x, p, tri.normal, (x - p).norm(), w, tri.kind};
     }
     return out;
@@ -229,13 +242,7 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<std::vector<do
     result.iterations = iteration + 1;
     std::vector<const Match*> near;
     Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-    std::vector<double> ground_z;
-    Eigen::Vector2d ground_xy = Eigen::Vector2d::Zero();
     for (const Match& m : matches) {
-      if (m.kind == SurfaceKind::kGround && m.distance < options.initial_distance_m) {
-        ground_z.push_back(m.x.z());
-        ground_xy += m.x.head<2>();
-      }
       if (m.weight > 0 && m.distance < limit) {
         near.push_back(&m);
         centre += m.x;
@@ -248,13 +255,35 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<std::vector<do
           "not cover the reconstruction",
           near.size(), points_sfm.size(), limit);
     }
+    // Horizontal targets count only with enough points on them: a handful of points on a small
+    // patch of independent ground would decide the vertical (and the tilt) alone.
+    const auto horizontal = [](const Match* m) { return std::abs(m->n.z()) > 0.5; };
+    const auto on_horizontal = std::count_if(near.begin(), near.end(), horizontal);
+    if (on_horizontal > 0 && on_horizontal < options.min_points) {
+      near.erase(std::remove_if(near.begin(), near.end(), horizontal), near.end());
+      centre = Eigen::Vector3d::Zero();
+      for (const Match* m : near) centre += m->x;
+      if (static_cast<int>(near.size()) < options.min_points)
+        Fail("only {} of {} points lie within {:.2f} m of the ICP targets", near.size(),
+             points_sfm.size(), limit);
+    }
     centre /= static_cast<double>(near.size());
-    // The centre in the ground under the points (the ground points' centroid, at their median
-    // height): a direction the targets leave free (the vertical offset, with walls only) then
-    // keeps the ground points' mean height where it was.
-    if (!ground_z.empty()) {
-      centre.head<2>() = ground_xy / static_cast<double>(ground_z.size());
-      centre.z() = Median(ground_z);
+    // The centre in the ground under the points (the points nearest ground triangles: their
+    // centroid, at their median height): a direction the targets leave free (the vertical
+    // offset, with walls only) then keeps the ground points' mean height where it was.
+    {
+      std::vector<double> ground_z;
+      Eigen::Vector2d ground_xy = Eigen::Vector2d::Zero();
+      for (const Match& m : matches) {
+        if (m.kind == SurfaceKind::kGround && m.distance < options.initial_distance_m) {
+          ground_z.push_back(m.x.z());
+          ground_xy += m.x.head<2>();
+        }
+      }
+      if (!ground_z.empty()) {
+        centre.head<2>() = ground_xy / static_cast<double>(ground_z.size());
+        centre.z() = Median(ground_z);
+      }
     }
     // Point-to-plane, linearised around the current fit: unknowns w (rotation), dt, ds.
     Eigen::Matrix<double, 7, 7> ata = Eigen::Matrix<double, 7, 7>::Zero();
@@ -297,6 +326,29 @@ IcpResult RefineByIcp(const LiftedModel& model, const std::vector<std::vector<do
     if (moved < options.convergence_m) {
       result.converged = true;
       break;
+    }
+  }
+  if (!result.vertical_constrained) {
+    // Nothing at the end pins the vertical down (walls only), so whatever early iterations did
+    // to it (points at the foot of facades, nearest a ground target while the alignment was off,
+    // lie above it) is undone: the ground under the points goes back to the height the initial
+    // alignment gave it.
+    std::vector<double> ground_z;
+    Eigen::Vector2d ground_xy = Eigen::Vector2d::Zero();
+    for (size_t i = 0; i < matches.size(); ++i) {
+      if (matches[i].kind == SurfaceKind::kGround && matches[i].distance < limit) {
+        ground_z.push_back(matches[i].x.z());
+        ground_xy += matches[i].x.head<2>();
+      }
+    }
+    if (!ground_z.empty()) {
+      const Eigen::Vector3d pivot_local(ground_xy.x() / ground_z.size(),
+                                        ground_xy.y() / ground_z.size(), Median(ground_z));
+      const Eigen::Vector3d pivot_sfm = local_from_sfm.Inverse() * pivot_local;
+      Sim3d initial_local = initial;
+      initial_local.translation -= model.origin;
+      local_from_sfm.translation.z() += (initial_local * pivot_sfm).z() - pivot_local.z();
+      matches = match_all(local_from_sfm);
     }
   }
   summary(matches, result.median_after_m, result.rms_after_m);

@@ -78,6 +78,10 @@ struct IcpOptions {
   // else when the ground there is not a target (or is lifted wrong), and would pull the facade
   // onto them.
   double wall_foot_margin_m = 0.5;
+  // A point whose nearest target is a roof counts only if it lies at least this far from every
+  // wall: the points at the top of a facade are as near the roof's edge as the wall, and would
+  // tie the vertical to a roof whose base may come from the points.
+  double roof_edge_margin_m = 0.5;
 
   void Check() const;
 };
@@ -107,15 +111,16 @@ struct IcpResult {
 //
 // Each iteration solves the linearised point-to-plane problem for a small rotation, translation
 // and scale about a centre in the ground under the points (the centroid of the points nearest
-// ground triangles, at their median height; the used points' centroid when none is). Directions
-// of the similarity that the targets do not constrain (the vertical offset when all targets are
-// walls, whose normals are horizontal) are left as they are: the update is the least-squares
-// solution of smallest norm (eigen-decomposition of the normal equations scaled to a unit
-// diagonal; eigenvalues below 1e-9 of the largest count as zero), so the ground points' mean
-// height stays where the initial alignment put it. Walls of several orientations constrain the
-// rotation (tilt included: a tilted facade's points depart from the vertical plane with height),
-// the scale and the horizontal translation; only horizontal surfaces with independent heights
-// constrain the vertical offset. Throws Error when too few points come near the targets.
+// ground triangles, at their median height; the used points' centroid when there are none).
+// Directions of the similarity that the targets do not constrain (the vertical offset when all
+// targets are walls, whose normals are horizontal) are left as they are: the update is the
+// least-squares solution of smallest norm (eigen-decomposition of the normal equations scaled to a
+// unit diagonal; eigenvalues below 1e-9 of the largest count as zero), so the ground under the
+// points stays at the height the initial alignment gave it. Walls of several orientations constrain
+// the rotation (tilt included: a tilted facade's points depart from the vertical plane with
+// height), the scale and the horizontal translation; only horizontal surfaces with independent
+// heights constrain the vertical offset, and only when at least min_points points lie on them.
+// Throws Error when too few points come near the targets.
 IcpResult RefineByIcp(const LiftedModel& model, const std::vector<std::vector<double>>& weights,
                       const std::vector<Eigen::Vector3d>& points_sfm, const Sim3d& initial,
                       const IcpOptions& options = {});

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <sstream>
 
 #include "core/geometry.h"
@@ -188,6 +189,215 @@ TEST(Icp, RefinesAnAlignmentOffByMetresAndDegreesAndReliftingImprovesPointHeight
   EXPECT_GT(worst_before, 1.0) << "misaligned points give wrong roofs";
   EXPECT_LT(worst_after, 0.1) << "worst roof error before " << worst_before << " m";
   EXPECT_LT(sum_after, 0.25 * sum_before) << "sum before " << sum_before << " m";
+}
+
+// The largest distance between where `map_from_sfm` and the truth put the corners of the site
+// (at the ground, and with `top_m`, also at that height).
+double EdgeError(const synth::SynthScene& scene, const Sim3d& map_from_sfm, double top_m = 0) {
+  double worst = 0;
+  for (double z : {0.0, top_m}) {
+    for (double x : {scene.site_min_map.x(), scene.site_max_map.x()}) {
+      for (double y : {scene.site_min_map.y(), scene.site_max_map.y()}) {
+        const Eigen::Vector3d corner(x, y, z);
+        worst = std::max(worst, (map_from_sfm * scene.sfm_from_map.Apply(corner) - corner).norm());
+      }
+    }
+  }
+  return worst;
+}
+
+double AngleToTruthDeg(const synth::SynthScene& scene, const Sim3d& map_from_sfm) {
+  return Eigen::AngleAxisd(map_from_sfm.rotation * scene.map_from_sfm.rotation.transpose())
+             .angle() *
+         180 / M_PI;
+}
+
+// Five ground-level building corners spread over the site (the one nearest each site corner and
+// the one nearest the centre), clicked on a 2D map with an independent error of sigma_m per
+// horizontal coordinate (a seeded normal): sfm_x,sfm_y,sfm_z,map_x,map_y and map_z empty.
+void WriteClickedGcps(const synth::SynthScene& scene, double sigma_m, uint64_t seed,
+                      const fs::path& out) {
+  std::vector<Eigen::Vector2d> feet;
+  for (const auto& p : scene.polygons) {
+    if (!p.IsBuilding() || p.base_height_m != 0) continue;
+    for (const auto& c : p.exterior) feet.push_back(c);
+  }
+  const Eigen::Vector2d lo = scene.site_min_map, hi = scene.site_max_map;
+  std::vector<Eigen::Vector2d> picked;
+  for (const Eigen::Vector2d& target :
+       {lo, Eigen::Vector2d(hi.x(), lo.y()), hi, Eigen::Vector2d(lo.x(), hi.y()),
+        Eigen::Vector2d(0.5 * (lo + hi))}) {
+    const auto best = std::min_element(feet.begin(), feet.end(), [&](const auto& a, const auto& b) {
+      return (a - target).norm() < (b - target).norm();
+    });
+    if (std::find(picked.begin(), picked.end(), *best) == picked.end()) picked.push_back(*best);
+  }
+  ASSERT_EQ(picked.size(), 5u);
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> click(0.0, sigma_m);
+  std::ofstream os(out);
+  os << "sfm_x,sfm_y,sfm_z,map_x,map_y,map_z\n";
+  for (const Eigen::Vector2d& c : picked) {
+    const Eigen::Vector3d sfm = scene.sfm_from_map.Apply(Eigen::Vector3d(c.x(), c.y(), 0));
+    const double dx = click(rng), dy = click(rng);
+    os << fmt::format("{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},\n", sfm.x(), sfm.y(), sfm.z(),
+                      c.x() + dx, c.y() + dy);
+  }
+}
+
+// Every third building without a height attribute (neither height_m nor levels).
+int StripHeights(const fs::path& geojson) {
+  nlohmann::json map;
+  std::ifstream(geojson) >> map;
+  int building = 0, stripped = 0;
+  for (auto& f : map["features"]) {
+    auto& props = f["properties"];
+    if (props.value("class", "") != "building") continue;
+    if (building++ % 3 != 0) continue;
+    props.erase("height_m");
+    props.erase("levels");
+    ++stripped;
+  }
+  std::ofstream(geojson) << map.dump();
+  return stripped;
+}
+
+// Defect 3 of issue 12: GCPs clicked with 1 m error, the model lifted from the misaligned points
+// (the ground, and the roofs of the buildings without a height attribute, come from them), then
+// `align --icp`. The SfM points lie on facades and the ground only. ICP against the surfaces that
+// do not come from these points (the walls), alternating with re-lifts, ends within 5 cm at the
+// site's corners and 0.05 degrees of the truth; a second run stays there.
+TEST(Icp, LoopAgainstSurfacesNotLiftedFromThePointsRemovesTheGcpError) {
+  TempDir dir;
+  synth::SynthOptions o;
+  o.seed = 11;
+  o.buildings = 10;
+  o.cameras = 30;
+  o.aerial_cameras = 0;  // ground-level views: facades and the ground, no roof
+  o.points_per_building = 3000;
+  o.ground_points = 3000;
+  o.raised_plaza = false;
+  o.point_noise_sigma_m = 0.02;
+  const synth::SynthScene scene = synth::GenerateSyntheticCampus(o);
+  synth::WriteScene(scene, dir.path(), "test");
+  const int stripped = StripHeights(dir / "map.geojson");
+  EXPECT_GE(stripped, 3);
+  WriteClickedGcps(scene, 1.0, 12, dir / "gcp_clicked.csv");
+  double top_m = 0;
+  for (const auto& p : scene.polygons) {
+    if (p.height_m) top_m = std::max(top_m, p.base_height_m + *p.height_m);
+  }
+
+  TestDatabase db;
+  RunOk(db, {"init", "--crs", "EPSG:28992"});
+  RunOk(db, {"ingest", "gis", (dir / "map.geojson").string(), "--label-field", "class",
+             "--height-field", "height_m"});
+  RunOk(db, {"ingest", "sfm", (dir / "sfm").string(), "--name", "campus"});
+  // All five GCPs kept (a leave-one-out residual at a corner is large by nature: issue 12's
+  // defect 2, another part).
+  const nlohmann::json gcp =
+      Json(RunGeolift(db, {"align", "campus", "--gcp", (dir / "gcp_clicked.csv").string(),
+                           "--outlier-factor", "1000000", "--json"}));
+  const double gcp_edge_m = EdgeError(scene, FromJson(gcp));
+  const double gcp_deg = AngleToTruthDeg(scene, FromJson(gcp));
+  {
+    const Eigen::Vector3d c(0.5 * (scene.site_min_map.x() + scene.site_max_map.x()),
+                            0.5 * (scene.site_min_map.y() + scene.site_max_map.y()), 0);
+    const Eigen::Vector3d e = FromJson(gcp) * scene.sfm_from_map.Apply(c) - c;
+    std::cout << fmt::format("  GCP error at the site's centre: [{:.4f}, {:.4f}, {:.4f}] m\n",
+                             e.x(), e.y(), e.z());
+  }
+  EXPECT_GT(gcp_edge_m, 0.3) << "the clicked GCPs leave the alignment well off";
+
+  RunOk(db, {"lift"});
+  {
+    sql::Connection conn = db.Connect();
+    sql::Result r = conn.Exec(
+        "SELECT count(*) FILTER (WHERE m.height_source LIKE 'points%' AND m.solid) FROM "
+        "geolift.meshes m");
+    EXPECT_GE(r.Int(0, 0), 3) << "roofs from the misaligned points";
+  }
+
+  const nlohmann::json icp = Json(RunGeolift(db, {"align", "campus", "--icp", "--json"}));
+  EXPECT_EQ(icp["method"], "icp");
+  const nlohmann::json& d = icp["details"];
+  for (const char* key :
+       {"refined_from", "iterations", "converged", "points", "used", "used_share",
+        "median_distance_before_m", "median_distance_after_m", "rms_before_m", "rms_after_m"}) {
+    EXPECT_TRUE(d.contains(key)) << key;
+  }
+  EXPECT_EQ(d["refined_from"].get<std::string>().rfind("gcp", 0), 0u) << d.dump();
+  ASSERT_TRUE(d["rounds"].is_array());
+  ASSERT_GE(d["rounds"].size(), 2u) << "the first round moves the alignment: another follows";
+  EXPECT_TRUE(d["loop_converged"].get<bool>()) << d.dump();
+  EXPECT_LT(d["rounds"].back()["change_m"].get<double>(), d["tolerance_m"].get<double>());
+  for (const auto& r : d["rounds"]) {
+    for (const char* key :
+         {"iterations", "converged", "median_distance_before_m", "median_distance_after_m",
+          "rms_before_m", "rms_after_m", "change_m", "change_deg"}) {
+      EXPECT_TRUE(r.contains(key)) << key << " in " << r.dump();
+    }
+  }
+  // Targets: the walls and the roofs from attributes; the ground and the point roofs left out.
+  EXPECT_GT(d["target_triangles"].value("wall", 0), 0) << d.dump();
+  EXPECT_GT(d["target_triangles"].value("roof", 0), 0) << d.dump();
+  EXPECT_GT(d["left_out_triangles"].value("ground", 0), 0) << d.dump();
+  EXPECT_GT(d["left_out_triangles"].value("roof", 0), 0) << d.dump();
+  EXPECT_EQ(d["lift_point_sources"], nlohmann::json::array({"campus"}));
+
+  const Sim3d est = FromJson(icp);
+  const double icp_edge_m = EdgeError(scene, est);
+  const double icp_top_m = EdgeError(scene, est, top_m);
+  const double icp_deg = AngleToTruthDeg(scene, est);
+  std::cout << fmt::format(
+      "GCPs: {:.3f} m at the site's corners, {:.4f} deg; ICP loop ({} rounds): {:.4f} m "
+      "({:.4f} m up to {:.0f} m), {:.5f} deg\n",
+      gcp_edge_m, gcp_deg, d["rounds"].size(), icp_edge_m, icp_top_m, top_m, icp_deg);
+  {
+    const Eigen::Vector3d c(0.5 * (scene.site_min_map.x() + scene.site_max_map.x()),
+                            0.5 * (scene.site_min_map.y() + scene.site_max_map.y()), 0);
+    const Eigen::Vector3d e = est * scene.sfm_from_map.Apply(c) - c;
+    auto tilt_deg = [&](const Sim3d& s) {
+      const Eigen::Vector3d up = s.rotation.transpose() * Eigen::Vector3d::UnitZ();
+      const Eigen::Vector3d up_true =
+          scene.map_from_sfm.rotation.transpose() * Eigen::Vector3d::UnitZ();
+      return std::acos(std::clamp(up.dot(up_true), -1.0, 1.0)) * 180 / M_PI;
+    };
+    std::cout << fmt::format(
+        "  error at the site's centre: [{:.4f}, {:.4f}, {:.4f}] m; tilt {:.5f} deg (GCPs {:.5f})\n",
+        e.x(), e.y(), e.z(), tilt_deg(est), tilt_deg(FromJson(gcp)));
+  }
+  EXPECT_LT(icp_edge_m, 0.05) << "from " << gcp_edge_m << " m";
+  EXPECT_LT(icp_deg, 0.05) << "from " << gcp_deg << " deg";
+  EXPECT_NEAR(est.scale / scene.map_from_sfm.scale, 1.0, 2e-4);
+
+  // The stored state is the last round's: the current alignment is the one printed, and the
+  // meshes were lifted from the points it positioned (a fresh lift changes no mesh).
+  {
+    sql::Connection conn = db.Connect();
+    sql::Result cur =
+        conn.Exec("SELECT a.id, a.method FROM geolift.alignments a WHERE a.is_current");
+    ASSERT_EQ(cur.Rows(), 1);
+    EXPECT_EQ(cur.Int(0, 0), icp["alignment_id"].get<int64_t>());
+  }
+  auto meshes = [&] {
+    sql::Connection conn = db.Connect();
+    return std::string(conn.Exec("SELECT md5(string_agg(m.feature_id::text || ':' || "
+                                 "m.height_source || ':' || ST_AsEWKB(m.geom)::text, ',' ORDER BY "
+                                 "m.feature_id)) FROM geolift.meshes m")
+                           .Text(0, 0));
+  };
+  const std::string after_loop = meshes();
+  RunOk(db, {"lift"});
+  EXPECT_EQ(meshes(), after_loop) << "the meshes were lifted with the final alignment";
+
+  // A second run starts where the first ended and stays there (it does not just confirm an
+  // error: it had none left to confirm).
+  const nlohmann::json again = Json(RunGeolift(db, {"align", "campus", "--icp", "--json"}));
+  const Sim3d est2 = FromJson(again);
+  EXPECT_LT(EdgeError(scene, est2), 0.05);
+  EXPECT_LT(AngleToTruthDeg(scene, est2), 0.05);
+  EXPECT_LT(again["details"]["rounds"][0]["change_m"].get<double>(), 0.02);
 }
 
 TEST(Icp, RefusesWithoutALiftedModelOrAnAlignment) {
