@@ -71,7 +71,7 @@ struct IcpOptions {
   double initial_distance_m = 10.0;
   double min_distance_m = 0.25;
   double huber_m = 0.1;         // residuals beyond this get Huber weights
-  double convergence_m = 1e-5;  // stop when no point moves more than this in an iteration
+  double convergence_m = 1e-4;  // stop when no point moves more than this in an iteration
   int min_points = 30;
   // A point whose nearest target is a wall counts only if it lies at least this far above the
   // wall's foot: the ground points at the foot of a facade are nearer the wall than anything

@@ -398,6 +398,14 @@ TEST(Icp, LoopAgainstSurfacesNotLiftedFromThePointsRemovesTheGcpError) {
   EXPECT_LT(EdgeError(scene, est2), 0.05);
   EXPECT_LT(AngleToTruthDeg(scene, est2), 0.05);
   EXPECT_LT(again["details"]["rounds"][0]["change_m"].get<double>(), 0.02);
+
+  // The text report: a line per round and the targets.
+  const CliResult text = RunGeolift(db, {"align", "campus", "--icp", "--icp-rounds", "2"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  std::cout << text.out;
+  EXPECT_NE(text.out.find("targets (triangles): "), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("left out: "), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("re-lifted"), std::string::npos) << text.out;
 }
 
 TEST(Icp, RefusesWithoutALiftedModelOrAnAlignment) {
