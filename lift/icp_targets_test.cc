@@ -181,8 +181,7 @@ Scene MakeScene(const std::string& roof_source = "points p95") {
   for (const B& b :
        {B{-60, -50, 12, 8, 0.1, 22}, B{55, -45, 9, 15, 0.7, 14}, B{-50, 55, 15, 6, -0.4, 9},
         B{60, 60, 10, 10, 1.1, 30}, B{0, 0, 7, 12, 0.3, 18}}) {
-    s.buildings.push_back(
-        Building({b.x, b.y}, b.hx, b.hy, b.angle, 0, b.height, roof_source));
+    s.buildings.push_back(Building({b.x, b.y}, b.hx, b.hy, b.angle, 0, b.height, roof_source));
     const Eigen::Rotation2Dd r(b.angle);
     for (int k = 0; k < 400; ++k) {
       const int side = k % 4;
