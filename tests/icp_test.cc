@@ -2,6 +2,8 @@
 // (GCPs clicked on a shifted, turned map) is refined against the lifted model until it matches the
 // generator's exact similarity, and re-lifting with the refined alignment makes the heights that
 // came from the points right again.
+#include "lift/icp.h"
+
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
@@ -14,6 +16,7 @@
 #include <sstream>
 
 #include "core/geometry.h"
+#include "lift/lift_db.h"
 #include "tests/support/pg_test.h"
 #include "tests/synth/synthetic_campus.h"
 
@@ -317,6 +320,37 @@ TEST(Icp, LoopAgainstSurfacesNotLiftedFromThePointsRemovesTheGcpError) {
         "geolift.meshes m");
     EXPECT_GE(r.Int(0, 0), 3) << "roofs from the misaligned points";
   }
+
+  // One refine by the library on the model the lift stored: with every surface a target (the ICP
+  // of before: the ground and the point roofs were lifted from these misaligned points), and with
+  // the selection.
+  double every_edge_m = 0, every_deg = 0, selected_edge_m = 0;
+  {
+    sql::Connection conn = db.Connect();
+    conn.Exec("SET search_path = geolift, public");
+    const lift::LiftedModel model = lift::LoadModel(conn);
+    sql::Result r = conn.Exec(
+        "SELECT x, y, z FROM sfm_point_rows p JOIN reconstructions r ON r.id = p.recon_id "
+        "WHERE r.name = 'campus'");
+    std::vector<Eigen::Vector3d> points_sfm;
+    for (int i = 0; i < r.Rows(); ++i)
+      points_sfm.emplace_back(r.Double(i, 0), r.Double(i, 1), r.Double(i, 2));
+    const lift::IcpResult every = lift::RefineByIcp(model, points_sfm, FromJson(gcp));
+    const lift::IcpTargets targets =
+        lift::SelectIcpTargets(model, "campus", std::vector<std::string>{"campus"});
+    const lift::IcpResult selected =
+        lift::RefineByIcp(model, targets.weights, points_sfm, FromJson(gcp));
+    every_edge_m = EdgeError(scene, every.map_from_sfm);
+    every_deg = AngleToTruthDeg(scene, every.map_from_sfm);
+    selected_edge_m = EdgeError(scene, selected.map_from_sfm);
+    std::cout << fmt::format(
+        "one refine against every surface: {:.3f} m, {:.4f} deg ({} iterations{}); against the "
+        "selection: {:.4f} m, {:.5f} deg\n",
+        every_edge_m, every_deg, every.iterations, every.converged ? "" : ", not converged",
+        selected_edge_m, AngleToTruthDeg(scene, selected.map_from_sfm));
+  }
+  EXPECT_GT(every_edge_m, 3 * selected_edge_m)
+      << "against surfaces lifted from its own points, ICP confirms the error";
 
   const nlohmann::json icp = Json(RunGeolift(db, {"align", "campus", "--icp", "--json"}));
   EXPECT_EQ(icp["method"], "icp");
