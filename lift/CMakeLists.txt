@@ -44,3 +44,8 @@ geolift_add_test(lift_passes_test
           stairs_test.cc meshes_test.cc
   DEPS geolift_lift
   LABELS unit)
+
+geolift_add_test(icp_targets_test
+  SOURCES icp_targets_test.cc
+  DEPS geolift_lift
+  LABELS unit)
