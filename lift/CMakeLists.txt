@@ -16,7 +16,7 @@ geolift_add_library(lift
           lifter.h lifter.cc lift_db.h lift_db.cc icp.h icp.cc ${GEOLIFT_DEFAULT_RULES_CC}
           # The lift's passes, in order (lifter.cc's LiftMeshes calls them), and what they share.
           points.h points.cc assign_rules.h assign_rules.cc partition.h partition.cc
-          heights.h heights.cc stitching.h stitching.cc mesh_builder.h mesh_builder.cc
+          point_sources.h point_sources.cc heights.h heights.cc stitching.h stitching.cc mesh_builder.h mesh_builder.cc
           stairs.h stairs.cc meshes.h meshes.cc
           ${GEOLIFT_WRITER_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json

@@ -4,6 +4,7 @@
 
 #include <Eigen/Dense>
 #include <map>
+#include <set>
 
 #include "core/parallel.h"
 #include "lift/triangulate.h"
@@ -24,11 +25,20 @@ std::optional<double> NumericAttribute(const LiftFeature& f, const std::string& 
   return std::nullopt;
 }
 
-const HeightSource* FirstPointsSource(const std::vector<HeightSource>& sources) {
-  for (const auto& s : sources) {
-    if (s.kind == HeightSource::Kind::kPoints) return &s;
+// The mean of the interpolated ground at the polygon's vertices.
+std::optional<double> InterpolatedAt(const GroundModel& ground, const PolygonRings& rings) {
+  double sum = 0;
+  int n = 0;
+  for (const Ring& r : rings) {
+    for (const auto& p : r) {
+      if (auto z = ground.At(p)) {
+        sum += *z;
+        ++n;
+      }
+    }
   }
-  return nullptr;
+  if (n == 0) return std::nullopt;
+  return sum / n;
 }
 
 // Where the surface of a ground face is at (x, y) before stitching.
@@ -42,11 +52,11 @@ double SurfaceAt(const FaceHeights& face, const Eigen::Vector2d& p) {
 // tolerance (the worst per triangle each round).
 std::vector<Eigen::Vector3d> TinPoints(const Face& face, const FaceHeights& heights,
                                        const Partition& partition, const PointGrid& grid,
-                                       const HeightSource& source, const Rule& rule) {
+                                       const PointFilter& filter, const Rule& rule) {
   std::vector<int> idx;
-  HeightSource inside = source;
+  HeightSource inside = *filter.source;
   inside.buffer_m = 0;
-  HeightsIn(grid, face.original, inside, &idx);
+  HeightsIn(grid, face.original, PointFilter(inside, filter.near_buildings), &idx);
   if (idx.empty()) return {};
   const PointCloud& cloud = grid.cloud();
   std::map<std::pair<int64_t, int64_t>, std::vector<int>> cells;
@@ -75,36 +85,99 @@ std::vector<Eigen::Vector3d> TinPoints(const Face& face, const FaceHeights& heig
 
 }  // namespace
 
+SourceContext::SourceContext(const PointGrid& grid, const Rules& rules, const RuleOf& rule_of,
+                             const std::vector<const PolygonRings*>& buildings)
+    : grid_(grid) {
+  const PointCloud& cloud = grid.cloud();
+  const bool unclassified = std::any_of(cloud.classification.begin(), cloud.classification.end(),
+                                        [](int16_t c) { return c < 0; });
+  std::set<const Rule*> used(rule_of.begin(), rule_of.end());
+  used.erase(nullptr);
+  for (const Rule* rule : used) {
+    for (const auto* list : {&rule->roof, &rule->base, &rule->height}) {
+      for (const HeightSource& s : *list) {
+        if (unclassified && s.away_from_buildings_m > 0 &&
+            !near_buildings_.count(s.away_from_buildings_m) &&
+            s.cloud != HeightSource::Cloud::kClassified) {
+          near_buildings_[s.away_from_buildings_m] =
+              NearFootprints(grid, buildings, s.away_from_buildings_m);
+        }
+        if (s.kind == HeightSource::Kind::kInterpolated) ground_[KeyOf(s)];
+      }
+    }
+  }
+}
+
+SourceContext::GroundKey SourceContext::KeyOf(const HeightSource& s) {
+  std::vector<int> classes = s.classes;  // the same ground in any order
+  std::sort(classes.begin(), classes.end());
+  return {s.max_distance_m, classes, static_cast<int>(s.cloud), s.away_from_buildings_m};
+}
+
+PointFilter SourceContext::Filter(const HeightSource& s) const {
+  if (s.away_from_buildings_m > 0) {
+    auto it = near_buildings_.find(s.away_from_buildings_m);
+    if (it != near_buildings_.end()) return PointFilter(s, &it->second);
+  }
+  return PointFilter(s);
+}
+
+const GroundModel& SourceContext::Ground(const HeightSource& s) const {
+  LazyGround& lazy = ground_.at(KeyOf(s));
+  std::call_once(lazy.once, [&] { lazy.model = std::make_unique<GroundModel>(grid_, Filter(s)); });
+  return *lazy.model;
+}
+
 std::optional<Height> Evaluate(const std::vector<HeightSource>& sources, const LiftFeature& f,
-                               const PolygonRings& rings, const PointGrid& grid) {
+                               const PolygonRings& rings, const SourceContext& context,
+                               std::optional<double> ground_m) {
+  const PointGrid& grid = context.grid();
   for (const HeightSource& s : sources) {
     switch (s.kind) {
       case HeightSource::Kind::kHeightField:
-        if (f.height_m) return Height{*f.height_m, "height field", std::nullopt, true};
+        if (f.height_m) return Height{*f.height_m, "height field", std::nullopt, true, &s};
         break;
       case HeightSource::Kind::kAttribute:
         if (auto v = NumericAttribute(f, s.attribute)) {
-          return Height{*v * s.unit_m, "attribute " + s.attribute, std::nullopt, true};
+          return Height{*v * s.unit_m, "attribute " + s.attribute, std::nullopt, true, &s};
         }
         break;
       case HeightSource::Kind::kLevels:
         if (auto v = NumericAttribute(f, s.attribute); v && *v > 0) {
           return Height{*v * s.level_height_m,
-                        fmt::format("{} x {} m", s.attribute, s.level_height_m), std::nullopt,
-                        true};
+                        fmt::format("{} x {} m", s.attribute, s.level_height_m), std::nullopt, true,
+                        &s};
         }
         break;
       case HeightSource::Kind::kPoints: {
-        std::vector<double> z = HeightsIn(grid, rings, s, nullptr);
+        std::vector<double> z = HeightsIn(grid, rings, context.Filter(s), nullptr);
         if (static_cast<int>(z.size()) >= s.min_points) {
           const int64_t n = static_cast<int64_t>(z.size());
           return Height{Percentile(std::move(z), s.percentile),
-                        fmt::format("points p{:g}", s.percentile), n, false};
+                        fmt::format("points p{:g}", s.percentile), n, false, &s};
         }
         break;
       }
+      case HeightSource::Kind::kRoofPoints:
+        if (auto v = RoofFromPoints(grid, rings, context.Filter(s), ground_m))
+          return Height{v->value_m, fmt::format("roof points p{:g}", s.percentile), v->points,
+                        false, &s};
+        break;
+      case HeightSource::Kind::kFacadeTop:
+        if (auto v = FacadeTop(grid, rings, context.Filter(s)); v && v->points >= s.min_points)
+          return Height{v->value_m, "facade top", v->points, false, &s};
+        break;
+      case HeightSource::Kind::kGroundAround:
+        if (auto v = GroundAround(grid, rings, context.Filter(s)))
+          return Height{v->value_m, fmt::format("ground around p{:g}", s.percentile), v->points,
+                        false, &s};
+        break;
+      case HeightSource::Kind::kInterpolated:
+        if (auto v = InterpolatedAt(context.Ground(s), rings))
+          return Height{*v, "ground interpolated", std::nullopt, false, &s};
+        break;
       case HeightSource::Kind::kDefault:
-        return Height{s.value_m, "default", std::nullopt, true};
+        return Height{s.value_m, "default", std::nullopt, true, &s};
       case HeightSource::Kind::kTerrain:
         break;  // resolved when stitching, from the ground around the footprint
     }
@@ -167,9 +240,12 @@ Heights LiftHeights(const LiftInput& input, const Rules& rules, const RuleOf& ru
   fh.resize(features.size());
   heights.faces.resize(faces.size());
   std::vector<PolygonRings> all_rings(features.size());
+  std::vector<const PolygonRings*> buildings;
   for (const Face& face : faces) {
     for (const Ring& r : face.original) all_rings[face.feature].push_back(r);
+    if (face.building) buildings.push_back(&face.original);
   }
+  const SourceContext context(grid, rules, rule_of, buildings);
   // The sources' heights (the points inside each footprint: most of this step) are independent
   // per feature: evaluated on every core first, then applied in feature order.
   auto override_of = [&](const LiftFeature& f) -> const LiftOverride* {
@@ -189,10 +265,17 @@ Heights LiftHeights(const LiftInput& input, const Rules& rules, const RuleOf& ru
         const LiftOverride* ov = override_of(f);
         Evaluated& e = evaluated[i];
         if (rule->kind == LiftKind::kBuilding) {
-          if (!(ov && ov->base_m)) e.base = Evaluate(rule->base, f, all_rings[i], grid);
-          if (!(ov && ov->height_m)) e.roof = Evaluate(rule->roof, f, all_rings[i], grid);
+          if (!(ov && ov->base_m)) e.base = Evaluate(rule->base, f, all_rings[i], context);
+          std::optional<double> ground_m;
+          if (ov && ov->base_m) {
+            ground_m = *ov->base_m;
+          } else if (e.base && !e.base->relative) {
+            ground_m = e.base->value_m;
+          }
+          if (!(ov && ov->height_m))
+            e.roof = Evaluate(rule->roof, f, all_rings[i], context, ground_m);
         } else if (!(ov && ov->height_m)) {
-          e.height = Evaluate(rule->height, f, all_rings[i], grid);
+          e.height = Evaluate(rule->height, f, all_rings[i], context);
         }
       },
       0, 4);
@@ -223,6 +306,7 @@ Heights LiftHeights(const LiftInput& input, const Rules& rules, const RuleOf& ru
         if (r->relative) h.relative_height_m = r->value_m;
         h.source = r->source;
         h.points = r->points;
+        h.from = r->from;
       } else {
         h.roof_m = h.base_m + 10.0;
         h.source = "fallback 10 m";
@@ -242,6 +326,7 @@ Heights LiftHeights(const LiftInput& input, const Rules& rules, const RuleOf& ru
                                                          : g->value_m;
         h.source = g->source;
         h.points = g->points;
+        h.from = g->from;
       } else {
         h.base_m = rules.terrain_default_m;
         h.source = "terrain default";
@@ -262,12 +347,21 @@ Heights LiftHeights(const LiftInput& input, const Rules& rules, const RuleOf& ru
         const Rule& rule = *face.rule;
         const LiftOverride* ov = override_of(features[face.feature]);
         const bool overridden = ov && ov->height_m;
-        const HeightSource* ps = FirstPointsSource(face.building ? rule.base : rule.height);
+        // Ground surfaces follow the points (or the interpolated ground) their height came from.
+        const HeightSource* ps =
+            h.from && h.from->kind == HeightSource::Kind::kPoints ? h.from : nullptr;
         const bool follows_points = !face.building && !overridden && ps && h.points;
+        const bool follows_ground =
+            !face.building && !overridden && h.from &&
+            h.from->kind == HeightSource::Kind::kInterpolated &&
+            (rule.surface == SurfaceMode::kVertices || rule.surface == SurfaceMode::kTin);
+        const GroundModel* ground = follows_ground ? &context.Ground(*h.from) : nullptr;
+        const std::optional<PointFilter> filter =
+            ps ? std::optional<PointFilter>(context.Filter(*ps)) : std::nullopt;
         if (follows_points &&
             (rule.surface == SurfaceMode::kTilted || rule.kind == LiftKind::kStairs)) {
           std::vector<int> idx;
-          HeightsIn(grid, face.original, *ps, &idx);
+          HeightsIn(grid, face.original, *filter, &idx);
           fhs.plane = RobustPlane(grid.cloud(), idx, 0.15);
         }
         for (const auto& ring : face.rings) {
@@ -279,7 +373,7 @@ Heights LiftHeights(const LiftInput& input, const Rules& rules, const RuleOf& ru
               const double r = rule.vertex_radius_m;
               std::vector<double> near;
               grid.ForEachInBox(p.x() - r, p.y() - r, p.x() + r, p.y() + r, [&](int k) {
-                if (PointPasses(*ps, grid.cloud().classification[k]) &&
+                if (filter->Accepts(grid.cloud(), k) &&
                     (grid.cloud().xyz[k].head<2>() - p).norm() <= r) {
                   near.push_back(grid.cloud().xyz[k].z());
                 }
@@ -287,11 +381,12 @@ Heights LiftHeights(const LiftInput& input, const Rules& rules, const RuleOf& ru
               if (static_cast<int>(near.size()) >= std::max(3, ps->min_points))
                 z = Percentile(std::move(near), ps->percentile);
             }
+            if (ground) z = ground->At(partition.vertices[v]).value_or(z);
             fhs.height[v] = z;
           }
         }
         if (follows_points && rule.surface == SurfaceMode::kTin)
-          fhs.tin_points = TinPoints(face, fhs, partition, grid, *ps, rule);
+          fhs.tin_points = TinPoints(face, fhs, partition, grid, *filter, rule);
       },
       0, 4);
   return heights;

@@ -6,14 +6,19 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <tuple>
 #include <unordered_map>
 #include <vector>
 
 #include "lift/assign_rules.h"
 #include "lift/lifter.h"
 #include "lift/partition.h"
+#include "lift/point_sources.h"
 #include "lift/points.h"
 
 namespace geolift::lift {
@@ -21,15 +26,43 @@ namespace geolift::lift {
 // What one height source gave.
 struct Height {
   double value_m = 0;
-  std::string source;             // for the report and meshes.height_source
-  std::optional<int64_t> points;  // how many points it came from
-  bool relative = false;          // to the base (building attribute heights)
+  std::string source;                  // for the report and meshes.height_source
+  std::optional<int64_t> points;       // how many points it came from
+  bool relative = false;               // to the base (building attribute heights)
+  const HeightSource* from = nullptr;  // the source that gave it
+};
+
+// What the point sources of one lift share: the grid, the masks of the points near building
+// footprints (made up front, for every away_from_buildings_m the rules name, where the cloud has
+// unclassified points) and the interpolated ground models (each made when first asked for).
+class SourceContext {
+ public:
+  // `buildings`: the footprints of the lifted buildings (outlive the context).
+  SourceContext(const PointGrid& grid, const Rules& rules, const RuleOf& rule_of,
+                const std::vector<const PolygonRings*>& buildings);
+  const PointGrid& grid() const { return grid_; }
+  PointFilter Filter(const HeightSource& s) const;
+  // The ground model of a kInterpolated source; thread-safe.
+  const GroundModel& Ground(const HeightSource& s) const;
+
+ private:
+  using GroundKey = std::tuple<double, std::vector<int>, int, double>;
+  static GroundKey KeyOf(const HeightSource& s);
+  struct LazyGround {
+    std::once_flag once;
+    std::unique_ptr<GroundModel> model;
+  };
+  const PointGrid& grid_;
+  std::map<double, std::vector<char>> near_buildings_;  // by distance
+  mutable std::map<GroundKey, LazyGround> ground_;      // keys made up front
 };
 
 // The first of `sources` that gives a height for feature f with polygons `rings`; nullopt if
-// none does (kTerrain gives none here: the stitching pass resolves it).
+// none does (kTerrain gives none here: the stitching pass resolves it). `ground_m`: the ground's
+// height there where known (a building's base, for its roof points).
 std::optional<Height> Evaluate(const std::vector<HeightSource>& sources, const LiftFeature& f,
-                               const PolygonRings& rings, const PointGrid& grid);
+                               const PolygonRings& rings, const SourceContext& context,
+                               std::optional<double> ground_m = std::nullopt);
 
 // A robust plane z = a x + b y + c through the points `idx` of the cloud: RANSAC on triples, then
 // least squares on the inliers within band_m. nullopt with too few points.
@@ -43,6 +76,7 @@ struct FeatureHeights {
   std::optional<double> relative_height_m;  // a roof given above the base (attributes, overrides)
   std::string source;
   std::optional<int64_t> points;
+  const HeightSource* from = nullptr;  // the source of base_m (ground) / roof_m (buildings)
 };
 
 struct FaceHeights {

@@ -529,6 +529,161 @@ TEST(Lifter, OverridesWinOverEveryRule) {
   EXPECT_EQ(report.features_per_rule["buildings"], 2);
 }
 
+// --- Heights on campus maps (issue 12): ground from ground points only, bases from the ground
+// around, roofs from the facades' top, terrain interpolated where a polygon has no points.
+
+// Facade points of a building: uniform along its walls (about `per_m` a metre of wall) and up its
+// height from `base` to `top`, within 0.15 m of the wall, of class `cls`.
+void AddFacade(PointCloud& cloud, const PolygonRings& footprint, double base, double top,
+               double per_m, int16_t cls, std::mt19937& rng) {
+  const Ring& r = footprint[0];
+  std::uniform_real_distribution<double> u(0.0, 1.0), off(-0.15, 0.15);
+  for (size_t i = 0; i < r.size(); ++i) {
+    const Eigen::Vector2d a = r[i], b = r[(i + 1) % r.size()];
+    const Eigen::Vector2d along = b - a,
+                          normal = Eigen::Vector2d(along.y(), -along.x()).normalized();
+    const int n = static_cast<int>(std::lround(along.norm() * per_m));
+    for (int k = 0; k < n; ++k) {
+      const Eigen::Vector2d xy = a + u(rng) * along + off(rng) * normal;
+      cloud.xyz.emplace_back(xy.x(), xy.y(), base + u(rng) * (top - base));
+      cloud.classification.push_back(cls);
+    }
+  }
+}
+
+// A lawn that runs under two buildings (as OpenStreetMap landuse does), with ground points at
+// 0.5 m between them and, ten times as many, the buildings' facade points up to 20 and 30 m: the
+// lawn lies at the ground, the buildings stand on it and reach their roofs. With the points
+// classified (ground 2, building 6) and unclassified (-1) alike: where they carry no class, the
+// map tells which points are near the footprints.
+TEST(Lifter, ALawnUnderBuildingsIsLiftedAtTheGroundNotAtTheirFacades) {
+  for (const int16_t ground_class : {int16_t{2}, int16_t{-1}}) {
+    const int16_t facade_class = ground_class < 0 ? int16_t{-1} : int16_t{6};
+    LiftInput in;
+    in.features.push_back(Feature(1, "plants", {Rect(0, 0, 60, 40)}));
+    in.features.push_back(Feature(2, "building", {Rect(10, 10, 25, 30)}));
+    in.features.push_back(Feature(3, "building", {Rect(35, 10, 50, 25)}));
+    std::mt19937 rng(7);
+    AddPoints(in.points, 0, 0, 60, 40, 2.0, ground_class, [](double, double) { return 0.5; });
+    // No ground points under the roofs: those are left out of the grid above.
+    PointCloud open;
+    for (size_t i = 0; i < in.points.xyz.size(); ++i) {
+      const Eigen::Vector3d& p = in.points.xyz[i];
+      const bool under = (p.x() > 10 && p.x() < 25 && p.y() > 10 && p.y() < 30) ||
+                         (p.x() > 35 && p.x() < 50 && p.y() > 10 && p.y() < 25);
+      if (under) continue;
+      open.xyz.push_back(p);
+      open.classification.push_back(in.points.classification[i]);
+    }
+    in.points = open;
+    const size_t ground_points = in.points.xyz.size();
+    AddFacade(in.points, in.features[1].parts[0], 0.5, 20.5, 40, facade_class, rng);
+    AddFacade(in.points, in.features[2].parts[0], 0.5, 30.5, 40, facade_class, rng);
+    ASSERT_GT(in.points.xyz.size() - ground_points, 5 * ground_points) << "mostly facade points";
+    LiftReport report;
+    const LiftedModel model = Lift(in, DefaultRules(), report);
+    const std::string what = ground_class < 0 ? "unclassified" : "classified";
+    const FeatureMesh& lawn = MeshOf(model, 1);
+    ASSERT_FALSE(lawn.vertices.empty());
+    for (const auto& v : lawn.vertices) EXPECT_NEAR(v.z(), 0.5, 1e-9) << what;
+    EXPECT_NEAR(*lawn.base_height_m, 0.5, 1e-9) << what;
+    const FeatureMesh& b2 = MeshOf(model, 2);
+    const FeatureMesh& b3 = MeshOf(model, 3);
+    EXPECT_NEAR(*b2.base_height_m, 0.5, 1e-9) << what << ": the base at the ground around it";
+    EXPECT_NEAR(*b3.base_height_m, 0.5, 1e-9) << what;
+    EXPECT_NEAR(*b2.roof_height_m, 20.5, 0.02 * 20) << what << " " << b2.height_source;
+    EXPECT_NEAR(*b3.roof_height_m, 30.5, 0.02 * 30) << what << " " << b3.height_source;
+    EXPECT_EQ(b2.height_source, "facade top") << what;
+    EXPECT_EQ(report.open_solids, 0);
+  }
+}
+
+// A building without a height attribute whose facade points (6 a metre of wall, as the truth
+// campus's SfM has, and a few stray points above it) reach its 22 m roof: the facades' top gives
+// the roof within 2%, where the 95th percentile of the points near it (the old rule) falls short.
+TEST(Lifter, ARoofFromGroundLevelSfmIsTheTopOfItsFacades) {
+  LiftInput in;
+  const PolygonRings footprint = {{{0, 0}, {20, 0}, {20, 14}, {8, 14}, {8, 22}, {0, 22}}};
+  in.features.push_back(Feature(1, "building", {footprint}));
+  std::mt19937 rng(12);
+  AddFacade(in.points, footprint, 0.0, 22.0, 6, -1, rng);
+  for (double x : {3.0, 12.0, 17.0}) {  // strays above the roof
+    in.points.xyz.emplace_back(x, -0.1, 27.0 + x / 10);
+    in.points.classification.push_back(-1);
+  }
+  AddPoints(in.points, -6, -6, 26, 28, 1.0, -1, [](double, double) { return 0.0; });
+  LiftReport report;
+  const LiftedModel model = Lift(in, DefaultRules(), report);
+  const FeatureMesh& m = MeshOf(model, 1);
+  EXPECT_EQ(m.height_source, "facade top");
+  EXPECT_NEAR(*m.base_height_m, 0.0, 1e-9);
+  EXPECT_NEAR(*m.roof_height_m, 22.0, 0.02 * 22.0);
+  EXPECT_TRUE(IsClosedOutwardShell(m.vertices, m.triangles));
+  // The old rule: the 95th percentile of the unclassified points within a metre of the footprint.
+  const Rules old = ParseRules(R"(
+rules:
+  - name: b
+    match: {labels: [building]}
+    lift: building
+    roof: [{points: {cloud: unclassified, percentile: 95, buffer_m: 1.0, min_points: 20}}]
+    base: [{default_m: 0}]
+)",
+                               "old rules");
+  LiftReport old_report;
+  const double old_roof = *MeshOf(Lift(in, old, old_report), 1).roof_height_m;
+  EXPECT_GT(std::abs(old_roof - 22.0), 0.02 * 22.0) << old_roof;
+  // Facade points classified as building (6) give the same; ground (2) points are not facades.
+  for (size_t i = 0; i < in.points.xyz.size(); ++i)
+    in.points.classification[i] = in.points.xyz[i].z() > 0 ? 6 : 2;
+  LiftReport classified_report;
+  const FeatureMesh& classified = MeshOf(Lift(in, DefaultRules(), classified_report), 1);
+  EXPECT_EQ(classified.height_source, "facade top");
+  EXPECT_NEAR(*classified.roof_height_m, 22.0, 0.02 * 22.0);
+}
+
+// Where aerial lidar sees a roof, its building points inside the footprint give it (their median),
+// not the facades' top.
+TEST(Lifter, ARoofSeenFromAboveIsTheMedianOfItsRoofPoints) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "building", {Rect(0, 0, 12, 10)}));
+  AddPoints(in.points, 0, 0, 12, 10, 0.5, 6, [](double x, double) { return 9.0 + 0.1 * x; });
+  AddPoints(in.points, -4, -4, 16, 14, 0.5, 2, [](double, double) { return 0.2; });
+  LiftReport report;
+  const FeatureMesh& m = MeshOf(Lift(in, DefaultRules(), report), 1);
+  EXPECT_EQ(m.height_source, "roof points p50");
+  EXPECT_NEAR(*m.roof_height_m, 9.6, 1e-9);
+  EXPECT_NEAR(*m.base_height_m, 0.2, 1e-9);
+}
+
+// A lawn without a point between two with ground points at 1 and 2 m: its height is the ground
+// around it interpolated (by symmetry, 1.5 m at its middle), not a fixed default; the source says
+// so. Without any ground point in the project, the terrain default is the last resort.
+TEST(Lifter, TerrainWithoutPointsIsTheGroundAroundItInterpolated) {
+  LiftInput in;
+  in.features.push_back(Feature(1, "plants", {Rect(0, 0, 8, 8)}));
+  in.features.push_back(Feature(2, "plants", {Rect(8, 0, 24, 8)}));
+  in.features.push_back(Feature(3, "plants", {Rect(24, 0, 32, 8)}));
+  AddPoints(in.points, 0, 0, 8, 8, 0.5, 2, [](double, double) { return 1.0; });
+  AddPoints(in.points, 24, 0, 32, 8, 0.5, 2, [](double, double) { return 2.0; });
+  LiftReport report;
+  const LiftedModel model = Lift(in, DefaultRules(), report);
+  const FeatureMesh& middle = MeshOf(model, 2);
+  EXPECT_EQ(middle.height_source, "ground interpolated");
+  EXPECT_NEAR(*middle.base_height_m, 1.5, 1e-9);
+  for (const auto& v : middle.vertices) {
+    EXPECT_GE(v.z(), 1.0 - 1e-9);
+    EXPECT_LE(v.z(), 2.0 + 1e-9);
+  }
+  EXPECT_EQ(report.height_sources["ground interpolated"], 1);
+  EXPECT_EQ(report.crack_edges, 0);
+  LiftInput bare = in;
+  bare.points = {};
+  LiftReport bare_report;
+  const LiftedModel bare_model = Lift(bare, DefaultRules(), bare_report);
+  EXPECT_EQ(MeshOf(bare_model, 2).height_source, "terrain default");
+  EXPECT_EQ(bare_report.height_sources["terrain default"], 3);
+}
+
 TEST(Rules, DefaultRulesParseAndMatchTheBgt) {
   const Rules rules = DefaultRules();
   ASSERT_NE(rules.Find("building", "buildingpart", {}), nullptr);
@@ -560,6 +715,49 @@ rules:
 )",
                                "test");
   EXPECT_EQ(own.AttributeNames(), (std::set<std::string>{"kind", "h", "storeys", "ground_m", "z"}));
+}
+
+TEST(Rules, ThePointSourcesOfCampusMapsParseWithTheirDefaults) {
+  const Rules rules = ParseRules(R"(
+rules:
+  - name: b
+    lift: building
+    roof: [{roof_points: {classes: [6]}}, {facade_top: {edge_m: 0.5}}]
+    base: [{ground_around: {away_from_buildings_m: 1}}, {interpolated: {max_distance_m: 50}}]
+)",
+                                 "test");
+  const Rule& r = rules.rules[0];
+  EXPECT_EQ(r.roof[0].kind, HeightSource::Kind::kRoofPoints);
+  EXPECT_EQ(r.roof[0].min_points, 10);
+  EXPECT_DOUBLE_EQ(r.roof[0].min_coverage, 0.5);
+  EXPECT_EQ(r.roof[1].kind, HeightSource::Kind::kFacadeTop);
+  EXPECT_DOUBLE_EQ(r.roof[1].percentile, 90);
+  EXPECT_DOUBLE_EQ(r.roof[1].edge_m, 0.5);
+  EXPECT_EQ(r.base[0].kind, HeightSource::Kind::kGroundAround);
+  EXPECT_DOUBLE_EQ(r.base[0].buffer_m, 3.0);
+  EXPECT_DOUBLE_EQ(r.base[0].away_from_buildings_m, 1.0);
+  EXPECT_EQ(r.base[1].kind, HeightSource::Kind::kInterpolated);
+  EXPECT_DOUBLE_EQ(r.base[1].max_distance_m, 50.0);
+  auto error = [](const std::string& yaml) {
+    try {
+      ParseRules(yaml, "r.yaml");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error("rules:\n  - {name: a, lift: ground, height: [{interpolated: {bin_m: 1}}]}\n")
+                .find("unknown key 'bin_m'"),
+            std::string::npos);
+  EXPECT_NE(
+      error("rules:\n  - {name: a, lift: building, roof: [{roof_points: {min_coverage: 2}}]}\n")
+          .find("min_coverage must be within 0..1"),
+      std::string::npos);
+  EXPECT_NE(
+      error(
+          "rules:\n  - {name: a, lift: ground, height: [{points: {away_from_buildings_m: -1}}]}\n")
+          .find("must not be negative"),
+      std::string::npos);
 }
 
 TEST(Rules, MistakesAreErrorsWithTheLine) {

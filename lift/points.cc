@@ -127,7 +127,8 @@ double PolygonTester::DistanceWithin(const Eigen::Vector2d& p, double limit) con
 }
 
 std::vector<double> HeightsIn(const PointGrid& grid, const PolygonRings& rings,
-                              const HeightSource& s, std::vector<int>* indices) {
+                              const PointFilter& filter, std::vector<int>* indices) {
+  const HeightSource& s = *filter.source;
   std::vector<double> z;
   const Box box = BoxOf(rings);
   const PointCloud& cloud = grid.cloud();
@@ -147,7 +148,7 @@ std::vector<double> HeightsIn(const PointGrid& grid, const PolygonRings& rings,
         if (whole == 0) return;
         for (int k = first; k < last; ++k) {
           const int i = index[k];
-          if (!PointPasses(s, cloud.classification[i])) continue;
+          if (!filter.Accepts(cloud, i)) continue;
           if (whole == 1) {
             z.push_back(cloud.xyz[i].z());
             if (indices) indices->push_back(i);

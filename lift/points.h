@@ -53,6 +53,14 @@ class PointGrid {
 
   const std::vector<int>& indices() const { return index_; }
   const PointCloud& cloud() const { return cloud_; }
+  // The grid's cells: nx() x ny() of cell_m() from origin(); cell (i, j) holds indices()
+  // [CellBegin(i, j), CellEnd(i, j)).
+  int nx() const { return nx_; }
+  int ny() const { return ny_; }
+  double cell_m() const { return cell_; }
+  const Eigen::Vector2d& origin() const { return min_; }
+  int CellBegin(int i, int j) const { return start_[static_cast<size_t>(j) * nx_ + i]; }
+  int CellEnd(int i, int j) const { return start_[static_cast<size_t>(j) * nx_ + i + 1]; }
 
  private:
   int Cell(double x, double y) const {
@@ -69,6 +77,21 @@ class PointGrid {
 
 // Whether a height source takes a point of this class (-1: unclassified).
 bool PointPasses(const HeightSource& s, int16_t cls);
+
+// Which points a source takes: PointPasses, and, where the source keeps away from buildings, no
+// unclassified point that `near_buildings` marks (per point of the cloud: inside a building
+// footprint or within the source's away_from_buildings_m of one).
+struct PointFilter {
+  PointFilter(const HeightSource& s, const std::vector<char>* near = nullptr)  // NOLINT: implicit
+      : source(&s), near_buildings(near) {}
+  bool Accepts(const PointCloud& cloud, int i) const {
+    const int16_t cls = cloud.classification[i];
+    if (!PointPasses(*source, cls)) return false;
+    return !(near_buildings && cls < 0 && (*near_buildings)[i]);
+  }
+  const HeightSource* source;
+  const std::vector<char>* near_buildings;
+};
 
 struct Box {
   Eigen::Vector2d min = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
@@ -106,10 +129,10 @@ class PolygonTester {
   double y0_ = 0, dy_ = 1;
 };
 
-// The point heights inside the polygon (grown by the source's buffer_m) that the source accepts,
+// The point heights inside the polygon (grown by the source's buffer_m) that the filter accepts,
 // in grid order; their cloud indices too when `indices` is given.
 std::vector<double> HeightsIn(const PointGrid& grid, const PolygonRings& rings,
-                              const HeightSource& s, std::vector<int>* indices = nullptr);
+                              const PointFilter& filter, std::vector<int>* indices = nullptr);
 
 // The percentile (0..100) of non-empty values, interpolated between ranks.
 double Percentile(std::vector<double> values, double percentile);

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <set>
 #include <sstream>
+#include <string_view>
 
 #include "core/error.h"
 #include "core/labels.h"
@@ -26,6 +27,10 @@ class Parser {
   }
 
   void Keys(const YAML::Node& map, std::initializer_list<const char*> allowed,
+            const char* what) const {
+    Keys(map, std::vector<const char*>(allowed), what);
+  }
+  void Keys(const YAML::Node& map, const std::vector<const char*>& allowed,
             const char* what) const {
     if (!map.IsMap()) Fail("{}: {} must be a mapping", At(map), what);
     for (const auto& entry : map) {
@@ -77,6 +82,73 @@ class Parser {
     return out;
   }
 
+  // The options of the point sources: those all share, and `extra` ones of the kind.
+  void PointOptions(const YAML::Node& p, HeightSource& s, std::vector<const char*> extra,
+                    const char* what) const {
+    std::vector<const char*> allowed = {"percentile", "min_points", "classes", "cloud",
+                                        "away_from_buildings_m"};
+    allowed.insert(allowed.end(), extra.begin(), extra.end());
+    Keys(p, allowed, what);
+    auto has = [&](const char* key) {
+      return std::find(extra.begin(), extra.end(), std::string_view(key)) != extra.end() && p[key];
+    };
+    if (p["percentile"]) s.percentile = Number(p["percentile"], "percentile");
+    if (!(s.percentile >= 0 && s.percentile <= 100))
+      Fail("{}: percentile must be within 0..100", At(p));
+    if (has("buffer_m")) s.buffer_m = Number(p["buffer_m"], "buffer_m");
+    if (s.buffer_m < 0) Fail("{}: buffer_m must not be negative", At(p));
+    if (p["min_points"]) s.min_points = Integer(p["min_points"], "min_points");
+    if (s.min_points < 1) Fail("{}: min_points must be at least 1", At(p));
+    if (p["classes"]) {
+      if (!p["classes"].IsSequence())
+        Fail("{}: classes must be a list of LAS classes", At(p["classes"]));
+      for (const auto& c : p["classes"]) {
+        const int v = Integer(c, "a LAS class");
+        if (v < 0 || v > 255) Fail("{}: LAS classes are 0..255", At(c));
+        s.classes.push_back(v);
+      }
+    }
+    if (p["cloud"]) {
+      const std::string cloud = Text(p["cloud"], "cloud");
+      if (cloud == "any")
+        s.cloud = HeightSource::Cloud::kAny;
+      else if (cloud == "classified")
+        s.cloud = HeightSource::Cloud::kClassified;
+      else if (cloud == "unclassified")
+        s.cloud = HeightSource::Cloud::kUnclassified;
+      else
+        Fail("{}: cloud must be any, classified or unclassified", At(p["cloud"]));
+    }
+    auto positive = [&](const char* key, double& value) {
+      if (!has(key)) return;
+      value = Number(p[key], key);
+      if (!(value > 0)) Fail("{}: {} must be positive", At(p[key]), key);
+    };
+    if (p["away_from_buildings_m"]) {
+      s.away_from_buildings_m = Number(p["away_from_buildings_m"], "away_from_buildings_m");
+      if (s.away_from_buildings_m < 0)
+        Fail("{}: away_from_buildings_m must not be negative", At(p["away_from_buildings_m"]));
+    }
+    positive("cell_m", s.cell_m);
+    positive("max_cell_range_m", s.max_cell_range_m);
+    positive("edge_m", s.edge_m);
+    positive("bin_m", s.bin_m);
+    positive("max_distance_m", s.max_distance_m);
+    if (has("min_coverage")) {
+      s.min_coverage = Number(p["min_coverage"], "min_coverage");
+      if (!(s.min_coverage >= 0 && s.min_coverage <= 1))
+        Fail("{}: min_coverage must be within 0..1", At(p["min_coverage"]));
+    }
+    if (has("min_height_m")) {
+      s.min_height_m = Number(p["min_height_m"], "min_height_m");
+      if (s.min_height_m < 0) Fail("{}: min_height_m must not be negative", At(p["min_height_m"]));
+    }
+    if (has("min_bin_points")) s.min_bin_points = Integer(p["min_bin_points"], "min_bin_points");
+    if (s.min_bin_points < 2) Fail("{}: min_bin_points must be at least 2", At(p));
+    if (has("min_bins")) s.min_bins = Integer(p["min_bins"], "min_bins");
+    if (s.min_bins < 1) Fail("{}: min_bins must be at least 1", At(p));
+  }
+
   HeightSource Source(const YAML::Node& node) const {
     if (!node.IsMap() || node.size() == 0)
       Fail("{}: a height source is a mapping such as {{default_m: 0}}", At(node));
@@ -106,36 +178,32 @@ class Parser {
       if (!(s.level_height_m > 0)) Fail("{}: level_height_m must be positive", At(node));
     } else if (node["points"]) {
       Keys(node, {"points"}, "a points source");
-      const YAML::Node p = node["points"];
-      Keys(p, {"percentile", "buffer_m", "min_points", "classes", "cloud"}, "points");
       s.kind = HeightSource::Kind::kPoints;
-      if (p["percentile"]) s.percentile = Number(p["percentile"], "percentile");
-      if (!(s.percentile >= 0 && s.percentile <= 100))
-        Fail("{}: percentile must be within 0..100", At(p));
-      if (p["buffer_m"]) s.buffer_m = Number(p["buffer_m"], "buffer_m");
-      if (s.buffer_m < 0) Fail("{}: buffer_m must not be negative", At(p));
-      if (p["min_points"]) s.min_points = Integer(p["min_points"], "min_points");
-      if (s.min_points < 1) Fail("{}: min_points must be at least 1", At(p));
-      if (p["classes"]) {
-        if (!p["classes"].IsSequence())
-          Fail("{}: classes must be a list of LAS classes", At(p["classes"]));
-        for (const auto& c : p["classes"]) {
-          const int v = Integer(c, "a LAS class");
-          if (v < 0 || v > 255) Fail("{}: LAS classes are 0..255", At(c));
-          s.classes.push_back(v);
-        }
-      }
-      if (p["cloud"]) {
-        const std::string cloud = Text(p["cloud"], "cloud");
-        if (cloud == "any")
-          s.cloud = HeightSource::Cloud::kAny;
-        else if (cloud == "classified")
-          s.cloud = HeightSource::Cloud::kClassified;
-        else if (cloud == "unclassified")
-          s.cloud = HeightSource::Cloud::kUnclassified;
-        else
-          Fail("{}: cloud must be any, classified or unclassified", At(p["cloud"]));
-      }
+      PointOptions(node["points"], s, {"buffer_m"}, "points");
+    } else if (node["roof_points"]) {
+      Keys(node, {"roof_points"}, "a roof_points source");
+      s.kind = HeightSource::Kind::kRoofPoints;
+      s.min_points = 10;
+      PointOptions(node["roof_points"], s,
+                   {"cell_m", "min_coverage", "max_cell_range_m", "min_height_m"}, "roof_points");
+    } else if (node["facade_top"]) {
+      Keys(node, {"facade_top"}, "a facade_top source");
+      s.kind = HeightSource::Kind::kFacadeTop;
+      s.percentile = 90;
+      s.min_points = 20;
+      PointOptions(node["facade_top"], s, {"edge_m", "bin_m", "min_bin_points", "min_bins"},
+                   "facade_top");
+    } else if (node["ground_around"]) {
+      Keys(node, {"ground_around"}, "a ground_around source");
+      s.kind = HeightSource::Kind::kGroundAround;
+      s.buffer_m = 3.0;
+      PointOptions(node["ground_around"], s, {"buffer_m"}, "ground_around");
+      if (!(s.buffer_m > 0)) Fail("{}: buffer_m must be positive", At(node["ground_around"]));
+    } else if (node["interpolated"]) {
+      Keys(node, {"interpolated"}, "an interpolated source");
+      s.kind = HeightSource::Kind::kInterpolated;
+      s.min_points = 1;
+      PointOptions(node["interpolated"], s, {"max_distance_m"}, "interpolated");
     } else if (node["terrain"]) {
       Keys(node, {"terrain"}, "a terrain source");
       s.kind = HeightSource::Kind::kTerrain;
@@ -144,8 +212,10 @@ class Parser {
       s.kind = HeightSource::Kind::kDefault;
       s.value_m = Number(node["default_m"], "default_m");
     } else {
-      Fail("{}: unknown height source (use height_field, attribute, levels, points or default_m)",
-           At(node));
+      Fail(
+          "{}: unknown height source (use height_field, attribute, levels, points, roof_points, "
+          "facade_top, ground_around, interpolated, terrain or default_m)",
+          At(node));
     }
     return s;
   }

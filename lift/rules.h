@@ -13,24 +13,41 @@ namespace geolift::lift {
 // One way to get a height; a rule lists several and the first that gives a value wins.
 struct HeightSource {
   enum class Kind {
-    kHeightField,  // the feature's height_m (ingest --height-field)
-    kAttribute,    // a numeric attribute, with a unit
-    kLevels,       // a levels attribute times level_height_m
-    kPoints,       // a percentile of the points inside the polygon (grown by buffer_m)
-    kDefault,      // a fixed value
-    kTerrain,      // buildings' base: the ground surfaces around the footprint, vertex by vertex
+    kHeightField,   // the feature's height_m (ingest --height-field)
+    kAttribute,     // a numeric attribute, with a unit
+    kLevels,        // a levels attribute times level_height_m
+    kPoints,        // a percentile of the points inside the polygon (grown by buffer_m)
+    kDefault,       // a fixed value
+    kTerrain,       // buildings' base: the ground surfaces around the footprint, vertex by vertex
+    kRoofPoints,    // a percentile of the points inside a footprint, where they cover its roof
+    kFacadeTop,     // the upper envelope of the facade points along a footprint's edges
+    kGroundAround,  // a percentile of the points in a ring around the polygon (outside it)
+    kInterpolated,  // the ground points interpolated (inverse distance) at the polygon's vertices
   };
   Kind kind = Kind::kDefault;
   std::string attribute;        // kAttribute, kLevels
   double unit_m = 1.0;          // kAttribute: metres per unit of the attribute
   double level_height_m = 3.0;  // kLevels
-  double percentile = 50.0;     // kPoints
-  double buffer_m = 0.0;        // kPoints: grow the polygon by this much
-  int min_points = 5;           // kPoints: fewer points give no value
-  std::vector<int> classes;     // kPoints: LAS classes to use among classified points (empty: all)
-  // kPoints: which points: classified (lidar, by `classes`), unclassified (SfM), or both.
+  // The point kinds (kPoints, kRoofPoints, kFacadeTop, kGroundAround, kInterpolated):
+  double percentile = 50.0;  // of the points' heights (kFacadeTop: of the bins' tops)
+  double buffer_m = 0.0;     // kPoints: grow the polygon by this much; kGroundAround: the ring
+  int min_points = 5;        // fewer points give no value
+  std::vector<int> classes;  // LAS classes to use among classified points (empty: all)
+  // Which points: classified (lidar, by `classes`), unclassified (SfM), or both.
   enum class Cloud { kAny, kClassified, kUnclassified } cloud = Cloud::kAny;
-  double value_m = 0.0;  // kDefault
+  // Unclassified points inside a building footprint or within this of one are left out (0: none
+  // are): facade points of ground-level SfM, which must not lift the ground.
+  double away_from_buildings_m = 0.0;
+  double cell_m = 1.0;            // kRoofPoints: coverage cells
+  double min_coverage = 0.5;      // kRoofPoints: share of the cells inside that see the roof
+  double max_cell_range_m = 2.0;  // kRoofPoints: a cell's points span at most this (roof, not wall)
+  double min_height_m = 2.0;      // kRoofPoints: only points this far above the base estimate
+  double edge_m = 1.0;            // kFacadeTop: points within this of the footprint's edges
+  double bin_m = 2.0;             // kFacadeTop: bins of about this length along each edge
+  int min_bin_points = 3;         // kFacadeTop: a bin with fewer points gives no top
+  int min_bins = 3;               // kFacadeTop: fewer bins with a top give no value
+  double max_distance_m = 100.0;  // kInterpolated: ground cells farther than this are not used
+  double value_m = 0.0;           // kDefault
 };
 
 struct Match {
