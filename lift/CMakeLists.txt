@@ -35,6 +35,6 @@ geolift_add_test(lifter_test
 # One test file per pass of the lift.
 geolift_add_test(lift_passes_test
   SOURCES test_maps.h assign_rules_test.cc partition_test.cc heights_test.cc stitching_test.cc
-          stairs_test.cc meshes_test.cc
+          stairs_test.cc meshes_test.cc point_sources_test.cc
   DEPS geolift_lift
   LABELS unit)
