@@ -122,6 +122,14 @@ rules:
     height:
       - points: {cloud: classified, classes: [2], percentile: 50, min_points: 3}
       - points: {cloud: unclassified, percentile: 50, min_points: 5, away_from_buildings_m: 1.0}
+      # A raised plaza or terrace: the ground filter calls its points objects (they stand above the
+      # terrain around them), but away from buildings they are the pavement's own surface.
+      - points: {cloud: classified, classes: [1], percentile: 50, min_points: 5,
+                 away_from_buildings_m: 1.0}
+      # No points on it: the map's own height for it, where it gives one (metres above the terrain
+      # default), then the ground around it.
+      - attribute: base_height_m
+        unit: m
       - interpolated: {classes: [2, 9], away_from_buildings_m: 1.0}
 
   # Everything else on the ground follows the terrain: the ground points only (ASPRS 2 and 9, never
