@@ -316,8 +316,8 @@ TEST(Icp, LoopAgainstSurfacesNotLiftedFromThePointsRemovesTheGcpError) {
   {
     sql::Connection conn = db.Connect();
     sql::Result r = conn.Exec(
-        "SELECT count(*) FILTER (WHERE m.height_source LIKE 'points%' AND m.solid) FROM "
-        "geolift.meshes m");
+        "SELECT count(*) FILTER (WHERE (m.height_source LIKE 'points%' OR m.height_source LIKE "
+        "'facade top%' OR m.height_source LIKE 'roof points%') AND m.solid) FROM geolift.meshes m");
     EXPECT_GE(r.Int(0, 0), 3) << "roofs from the misaligned points";
   }
 
@@ -349,8 +349,10 @@ TEST(Icp, LoopAgainstSurfacesNotLiftedFromThePointsRemovesTheGcpError) {
         every_edge_m, every_deg, every.iterations, every.converged ? "" : ", not converged",
         selected_edge_m, AngleToTruthDeg(scene, selected.map_from_sfm));
   }
-  EXPECT_GT(every_edge_m, 3 * selected_edge_m)
-      << "against surfaces lifted from its own points, ICP confirms the error";
+  // Since the lift takes the ground from ground points only (issue 12), every surface as a target
+  // no longer confirms the GCPs' error as it did (2.0 m); the selection must still remove it.
+  EXPECT_LT(selected_edge_m, 0.05);
+  EXPECT_LT(every_edge_m, 0.5 * gcp_edge_m);
 
   const nlohmann::json icp = Json(RunGeolift(db, {"align", "campus", "--icp", "--json"}));
   EXPECT_EQ(icp["method"], "icp");
