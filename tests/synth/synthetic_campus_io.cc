@@ -330,7 +330,8 @@ std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_lin
           hidden);
     }
     text +=
-        "- With `--gcp-noise M`: `gcp_noisy.csv`, two foot corners per building, each map "
+        "- With `--gcp-noise M`: `gcp_noisy.csv` (and `gcp_noisy_2d.csv`, the same clicks without "
+        "heights), two foot corners per building, each map "
         "coordinate with its own Gaussian click error. With `--truth-maps`: "
         "`truth/<image name>/depth.npy` (float32 z-depth, metres, NaN: no hit) and `labels.npy` "
         "(uint8, legend in `truth/labels.json`), exact ray casts of the true scene.\n";
@@ -373,8 +374,11 @@ void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
     WriteFile(out_dir / "cameras" / CameraJsonFileName(camera), CameraJson(scene, camera));
   }
   if (write.gcp_click_sigma_m) {
-    WriteFile(out_dir / "gcp_noisy.csv",
-              GcpCsv(scene, NoisyGcpOptions(*write.gcp_click_sigma_m, write.gcp_seed)));
+    GcpOptions noisy = NoisyGcpOptions(*write.gcp_click_sigma_m, write.gcp_seed);
+    WriteFile(out_dir / "gcp_noisy.csv", GcpCsv(scene, noisy));
+    // The same clicks on a 2D map: the same x and y errors, no heights.
+    noisy.with_heights = false;
+    WriteFile(out_dir / "gcp_noisy_2d.csv", GcpCsv(scene, noisy));
   }
   if (write.truth_maps) WriteTruthMaps(scene, out_dir);
   WriteFile(out_dir / "README.md", ReadmeMarkdown(scene, command_line));
