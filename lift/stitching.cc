@@ -8,6 +8,16 @@
 
 namespace geolift::lift {
 
+namespace {
+
+// A ground face whose height came from the interpolated ground (no points of its own).
+bool IsInferred(const Heights& heights, const Face& face) {
+  const HeightSource* from = heights.features[static_cast<size_t>(face.feature)].from;
+  return from && from->kind == HeightSource::Kind::kInterpolated;
+}
+
+}  // namespace
+
 Stitched Stitch(const LiftInput& input, const Rules& rules, const RuleOf& rule_of,
                 const PartitionedMap& map, Heights& heights, LiftReport& report) {
   const auto& features = input.features;
@@ -32,9 +42,25 @@ Stitched Stitch(const LiftInput& input, const Rules& rules, const RuleOf& rule_o
     std::sort(incident.begin(), incident.end());
     incident.erase(std::unique(incident.begin(), incident.end()), incident.end());
     if (incident.size() < 2) continue;
+    // Ground faces whose height the lift inferred (interpolated from the ground around them: no
+    // points of their own) have no say where a surface with its own evidence meets them: they take
+    // the lowest such surface there, as a terrain-based floor does, or their own guess where that
+    // is lower (a footway between a lawn and a raised plaza is at the lawn's height, a lawn next to
+    // the plaza alone stays on the terrain, each with a wall up to the plaza), instead of pulling
+    // the surfaces that have evidence towards their guess.
     std::vector<std::pair<double, int>> ground;
+    std::vector<int> inferred;
     for (int k : incident) {
-      if (!faces[k].building) ground.emplace_back(face_heights[k].height.at(v), k);
+      if (faces[k].building) continue;
+      if (IsInferred(heights, faces[k])) {
+        inferred.push_back(k);
+      } else {
+        ground.emplace_back(face_heights[k].height.at(v), k);
+      }
+    }
+    if (ground.empty()) {
+      for (int k : inferred) ground.emplace_back(face_heights[k].height.at(v), k);
+      inferred.clear();
     }
     std::sort(ground.begin(), ground.end());
     std::vector<std::pair<double, std::vector<int>>> clusters;  // (mean, members)
@@ -56,6 +82,10 @@ Stitched Stitch(const LiftInput& input, const Rules& rules, const RuleOf& rule_o
       }
       mean = count > 0 ? sum / count : mean / static_cast<double>(members.size());
       for (int k : members) final_height[k][v] = mean;
+    }
+    for (int k : inferred) {
+      if (!clusters.empty())
+        final_height[k][v] = std::min(face_heights[k].height.at(v), clusters.front().first);
     }
     // Buildings whose base follows the terrain stand on the lowest ground surface meeting them
     // here; the others on their own base, snapped to a ground surface within the threshold.
