@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdarg>
 #include <limits>
@@ -57,13 +58,6 @@ struct PreparedDeleter {
   }
 };
 using Prepared = std::unique_ptr<const GEOSPreparedGeometry, PreparedDeleter>;
-
-struct TreeDeleter {
-  GEOSContextHandle_t ctx = nullptr;
-  void operator()(GEOSSTRtree* t) const {
-    if (t) GEOSSTRtree_destroy_r(ctx, t);
-  }
-};
 
 class Geos {
  public:
@@ -191,7 +185,7 @@ class Geos {
 
 // Pairs of polygons whose vertex counts multiply to more than this go to GEOS without the quick
 // test (which is quadratic).
-constexpr int64_t kQuickWork = 4096;
+constexpr int64_t kQuickWork = int64_t{1} << 18;
 
 struct Participant {
   size_t feature = 0;
@@ -243,7 +237,7 @@ class EdgeGrid {
   }
 
  private:
-  static constexpr double kCellM = 4.0;
+  static constexpr double kCellM = 16.0;
   static int64_t Cell(double v) { return static_cast<int64_t>(std::floor(v / kCellM)); }
   static int64_t Key(int64_t x, int64_t y) { return (x << 32) ^ (y & 0xffffffff); }
   double tolerance_m_;
@@ -355,8 +349,17 @@ class QuickOverlap {
     constexpr double kEpsM = 1e-9;
     bool crossing = false;
     ForEachEdge(a, [&](const Eigen::Vector2d& a0, const Eigen::Vector2d& a1) {
+      if (crossing || std::max(a0.x(), a1.x()) < b_box.min().x() ||
+          std::min(a0.x(), a1.x()) > b_box.max().x() ||
+          std::max(a0.y(), a1.y()) < b_box.min().y() || std::min(a0.y(), a1.y()) > b_box.max().y())
+        return;  // this edge of a lies outside b's box
       ForEachEdge(b, [&](const Eigen::Vector2d& b0, const Eigen::Vector2d& b1) {
-        if (!crossing && Side(b0, b1, a0, kEpsM) * Side(b0, b1, a1, kEpsM) < 0 &&
+        if (crossing || std::max(a0.x(), a1.x()) < std::min(b0.x(), b1.x()) ||
+            std::max(b0.x(), b1.x()) < std::min(a0.x(), a1.x()) ||
+            std::max(a0.y(), a1.y()) < std::min(b0.y(), b1.y()) ||
+            std::max(b0.y(), b1.y()) < std::min(a0.y(), a1.y()))
+          return;
+        if (Side(b0, b1, a0, kEpsM) * Side(b0, b1, a1, kEpsM) < 0 &&
             Side(a0, a1, b0, kEpsM) * Side(a0, a1, b1, kEpsM) < 0)
           crossing = true;
       });
@@ -484,6 +487,10 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
   }
   if (participants.size() < 2) return result;
 
+  const auto t0 = std::chrono::steady_clock::now();
+  auto since = [&t0] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
   // 1. Gaps and slivers: every vertex onto the boundary of the highest feature above it within
   // the tolerance. Features go from the highest down, each snapped against the final boundaries
   // of those above it, so that neighbours that share a vertex move it to the same place.
@@ -503,11 +510,6 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
     }
   }
   for (Participant& p : participants) {
-    p.geom = geos.MultiPolygon(p.parts());
-    if (p.geom && p.snapped && GEOSisValid_r(ctx, p.geom.get()) != 1)
-      p.geom = geos.Own(GEOSMakeValid_r(ctx, p.geom.get()), "make-valid");
-  }
-  for (Participant& p : participants) {
     for (const PolygonRings& part : p.parts()) {
       for (const Ring& ring : part) {
         p.vertices += static_cast<int64_t>(ring.size());
@@ -515,64 +517,97 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
       }
     }
   }
-  std::erase_if(participants,
-                [&](const Participant& p) { return !p.geom || GEOSisEmpty_r(ctx, p.geom.get()); });
-
-  // 2. Overlaps: each feature cut by the higher ones whose interiors meet its own.
-  std::unique_ptr<GEOSSTRtree, TreeDeleter> tree(GEOSSTRtree_create_r(ctx, 10), TreeDeleter{ctx});
-  if (!tree) Fail("overlay: GEOS could not make a spatial index: {}", geos.last_error());
-  for (size_t k = 0; k < participants.size(); ++k)
-    GEOSSTRtree_insert_r(ctx, tree.get(), participants[k].geom.get(), &participants[k]);
-  struct Query {
-    const Participant* self;
-    std::vector<const Participant*> higher;
+  std::erase_if(participants, [](const Participant& p) { return p.vertices < 3; });
+  // GEOS geometries are made only for the features a cut involves (most neighbours just touch).
+  auto geom_of = [&](Participant& p) -> const GEOSGeometry* {
+    if (!p.geom) {
+      p.geom = geos.MultiPolygon(p.parts());
+      if (p.geom && p.snapped && GEOSisValid_r(ctx, p.geom.get()) != 1)
+        p.geom = geos.Own(GEOSMakeValid_r(ctx, p.geom.get()), "make-valid");
+    }
+    return p.geom.get();
   };
+
+  const double snap_s = since();
+  // 2. Overlaps: each feature cut by the higher ones whose interiors meet its own. Candidates
+  // are the features whose boxes meet its box, from a grid of the boxes.
+  constexpr double kBoxCellM = 32.0;
+  auto box_cell = [](double v) { return static_cast<int64_t>(std::floor(v / kBoxCellM)); };
+  auto box_key = [](int64_t x, int64_t y) { return (x << 32) ^ (y & 0xffffffff); };
+  std::unordered_map<int64_t, std::vector<int>> box_grid;
+  box_grid.reserve(participants.size());
+  for (size_t k = 0; k < participants.size(); ++k) {
+    const Eigen::AlignedBox2d& b = participants[k].box;
+    for (int64_t x = box_cell(b.min().x()); x <= box_cell(b.max().x()); ++x) {
+      for (int64_t y = box_cell(b.min().y()); y <= box_cell(b.max().y()); ++y)
+        box_grid[box_key(x, y)].push_back(static_cast<int>(k));
+    }
+  }
+  std::vector<size_t> seen(participants.size(), std::numeric_limits<size_t>::max());
   int64_t pairs = 0, work = 0;
-  for (Participant& p : participants) {
-    Query query{&p, {}};
-    GEOSSTRtree_query_r(
-        ctx, tree.get(), p.geom.get(),
-        [](void* item, void* data) {
-          auto* q = static_cast<Query*>(data);
-          const auto* other = static_cast<const Participant*>(item);
-          if (other->rank < q->self->rank) q->higher.push_back(other);
-        },
-        &query);
+  for (size_t pk = 0; pk < participants.size(); ++pk) {
+    Participant& p = participants[pk];
+    std::vector<Participant*> higher;
+    for (int64_t x = box_cell(p.box.min().x()); x <= box_cell(p.box.max().x()); ++x) {
+      for (int64_t y = box_cell(p.box.min().y()); y <= box_cell(p.box.max().y()); ++y) {
+        auto it = box_grid.find(box_key(x, y));
+        if (it == box_grid.end()) continue;
+        for (int k : it->second) {
+          Participant& other = participants[static_cast<size_t>(k)];
+          if (seen[static_cast<size_t>(k)] == pk || !(other.rank < p.rank)) continue;
+          seen[static_cast<size_t>(k)] = pk;
+          if (other.box.intersects(p.box)) higher.push_back(&other);
+        }
+      }
+    }
+    std::sort(higher.begin(), higher.end(),
+              [](const Participant* a, const Participant* b) { return a->rank < b->rank; });
     std::vector<GEOSGeometry*> cutters;
     Prepared prepared(nullptr, PreparedDeleter{ctx});
-    for (const Participant* other : query.higher) {
+    for (Participant* other : higher) {
       ++pairs;
       work += p.vertices * other->vertices;
       if (p.vertices * other->vertices <= kQuickWork &&
           !QuickOverlap::InteriorsMayMeet(p.parts(), p.box, other->parts(), other->box))
         continue;
+      if (!geom_of(p)) break;  // rings that make no polygon: left as they are
       if (!prepared) {
-        prepared.reset(GEOSPrepare_r(ctx, p.geom.get()));
+        prepared.reset(GEOSPrepare_r(ctx, geom_of(p)));
         if (!prepared) Fail("overlay: GEOS could not prepare a polygon: {}", geos.last_error());
       }
-      if (GEOSPreparedIntersects_r(ctx, prepared.get(), other->geom.get()) != 1) continue;
-      if (GEOSPreparedTouches_r(ctx, prepared.get(), other->geom.get()) == 1) continue;
-      cutters.push_back(GEOSGeom_clone_r(ctx, other->geom.get()));
+      const GEOSGeometry* other_geom = geom_of(*other);
+      if (!other_geom) continue;
+      if (GEOSPreparedIntersects_r(ctx, prepared.get(), other_geom) != 1) continue;
+      if (GEOSPreparedTouches_r(ctx, prepared.get(), other_geom) == 1) continue;
+      cutters.push_back(GEOSGeom_clone_r(ctx, other_geom));
     }
-    if (cutters.empty() && !p.snapped) continue;
+    if ((cutters.empty() && !p.snapped) || !geom_of(p)) {
+      for (GEOSGeometry* g : cutters) GEOSGeom_destroy_r(ctx, g);
+      continue;
+    }
     std::vector<PolygonRings> parts;
     if (cutters.empty()) {
-      parts = geos.Polygons(p.geom.get(), 0.0);
+      parts = geos.Polygons(geom_of(p), 0.0);
     } else {
       Geom collection =
           geos.Own(GEOSGeom_createCollection_r(ctx, GEOS_GEOMETRYCOLLECTION, cutters.data(),
                                                static_cast<unsigned>(cutters.size())),
                    "collection");
-      Geom higher = geos.Own(GEOSUnaryUnion_r(ctx, collection.get()), "union");
-      Geom cut = geos.Own(GEOSDifference_r(ctx, p.geom.get(), higher.get()), "difference");
+      Geom higher_union = geos.Own(GEOSUnaryUnion_r(ctx, collection.get()), "union");
+      Geom cut = geos.Own(GEOSDifference_r(ctx, geom_of(p), higher_union.get()), "difference");
       parts = geos.Polygons(cut.get(), tolerance_m);
     }
     Geom original = geos.MultiPolygon(features[p.feature].parts);
     Geom kept = geos.MultiPolygon(parts);
     if (!original || !kept) continue;
-    Geom lost = geos.Own(GEOSDifference_r(ctx, original.get(), kept.get()), "difference");
-    Geom gained = geos.Own(GEOSDifference_r(ctx, kept.get(), original.get()), "difference");
-    const double lost_m2 = geos.Area(lost.get()), gained_m2 = geos.Area(gained.get());
+    // A feature only cut keeps a part of itself: what it lost is the difference of the areas.
+    double lost_m2 = geos.Area(original.get()) - geos.Area(kept.get()), gained_m2 = 0;
+    if (p.snapped) {
+      Geom lost = geos.Own(GEOSDifference_r(ctx, original.get(), kept.get()), "difference");
+      Geom gained = geos.Own(GEOSDifference_r(ctx, kept.get(), original.get()), "difference");
+      lost_m2 = geos.Area(lost.get());
+      gained_m2 = geos.Area(gained.get());
+    }
     // Below a square millimetre: noise of the overlay, not a change.
     if (!p.snapped && lost_m2 < 1e-6 && gained_m2 < 1e-6) continue;
     const std::string& rule = rule_of[p.feature]->name;
@@ -585,8 +620,10 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
     if (parts.empty()) ++result.report.features_covered;
     result.parts[p.feature] = std::move(parts);
   }
-  spdlog::debug("overlay: {} features, {} pairs of boxes that meet ({} vertex pairs)",
-                participants.size(), pairs, work);
+  spdlog::debug(
+      "overlay: {} features, {} pairs of boxes that meet ({} vertex pairs); snapped in {:.3f} s, "
+      "cut in {:.3f} s",
+      participants.size(), pairs, work, snap_s, since() - snap_s);
   return result;
 }
 
