@@ -185,7 +185,7 @@ class Geos {
 
 // Pairs of polygons whose vertex counts multiply to more than this go to GEOS without the quick
 // test (which is quadratic).
-constexpr int64_t kQuickWork = int64_t{1} << 18;
+constexpr int64_t kQuickWork = 4096;
 
 struct Participant {
   size_t feature = 0;
