@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdarg>
@@ -16,6 +17,7 @@
 #include <unordered_map>
 
 #include "core/error.h"
+#include "core/parallel.h"
 
 namespace geolift::lift {
 namespace {
@@ -543,33 +545,46 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
         box_grid[box_key(x, y)].push_back(static_cast<int>(k));
     }
   }
-  std::vector<size_t> seen(participants.size(), std::numeric_limits<size_t>::max());
-  int64_t pairs = 0, work = 0;
+  // The higher features whose interiors may meet each one's: the box grid and the quick test,
+  // plain C++ on every core; GEOS (one context, this thread) only for what is left.
+  std::vector<std::vector<Participant*>> maybe(participants.size());
+  std::atomic<int64_t> pairs{0}, work{0};
+  ParallelFor(
+      participants.size(),
+      [&](size_t pk) {
+        const Participant& p = participants[pk];
+        std::vector<int> near;
+        for (int64_t x = box_cell(p.box.min().x()); x <= box_cell(p.box.max().x()); ++x) {
+          for (int64_t y = box_cell(p.box.min().y()); y <= box_cell(p.box.max().y()); ++y) {
+            auto it = box_grid.find(box_key(x, y));
+            if (it == box_grid.end()) continue;
+            for (int k : it->second) {
+              const Participant& other = participants[static_cast<size_t>(k)];
+              if (other.rank < p.rank && other.box.intersects(p.box)) near.push_back(k);
+            }
+          }
+        }
+        std::sort(near.begin(), near.end());
+        near.erase(std::unique(near.begin(), near.end()), near.end());
+        for (int k : near) {
+          Participant& other = participants[static_cast<size_t>(k)];
+          pairs += 1;
+          work += p.vertices * other.vertices;
+          if (p.vertices * other.vertices <= kQuickWork &&
+              !QuickOverlap::InteriorsMayMeet(p.parts(), p.box, other.parts(), other.box))
+            continue;
+          maybe[pk].push_back(&other);
+        }
+      },
+      0, 8);
   for (size_t pk = 0; pk < participants.size(); ++pk) {
     Participant& p = participants[pk];
-    std::vector<Participant*> higher;
-    for (int64_t x = box_cell(p.box.min().x()); x <= box_cell(p.box.max().x()); ++x) {
-      for (int64_t y = box_cell(p.box.min().y()); y <= box_cell(p.box.max().y()); ++y) {
-        auto it = box_grid.find(box_key(x, y));
-        if (it == box_grid.end()) continue;
-        for (int k : it->second) {
-          Participant& other = participants[static_cast<size_t>(k)];
-          if (seen[static_cast<size_t>(k)] == pk || !(other.rank < p.rank)) continue;
-          seen[static_cast<size_t>(k)] = pk;
-          if (other.box.intersects(p.box)) higher.push_back(&other);
-        }
-      }
-    }
+    std::vector<Participant*>& higher = maybe[pk];
     std::sort(higher.begin(), higher.end(),
               [](const Participant* a, const Participant* b) { return a->rank < b->rank; });
     std::vector<GEOSGeometry*> cutters;
     Prepared prepared(nullptr, PreparedDeleter{ctx});
     for (Participant* other : higher) {
-      ++pairs;
-      work += p.vertices * other->vertices;
-      if (p.vertices * other->vertices <= kQuickWork &&
-          !QuickOverlap::InteriorsMayMeet(p.parts(), p.box, other->parts(), other->box))
-        continue;
       if (!geom_of(p)) break;  // rings that make no polygon: left as they are
       if (!prepared) {
         prepared.reset(GEOSPrepare_r(ctx, geom_of(p)));
@@ -623,7 +638,7 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
   spdlog::debug(
       "overlay: {} features, {} pairs of boxes that meet ({} vertex pairs); snapped in {:.3f} s, "
       "cut in {:.3f} s",
-      participants.size(), pairs, work, snap_s, since() - snap_s);
+      participants.size(), pairs.load(), work.load(), snap_s, since() - snap_s);
   return result;
 }
 
