@@ -3,9 +3,10 @@
 # the generator's exact truth. One run (no timing: the table is accuracy, not speed):
 #   geolift-synth --acceptance full (OSM-style overlapping lawns and footways, a third of the
 #   buildings without a height attribute, street-level SfM points on facades and ground only,
-#   gcp_noisy.csv: two foot corners per building clicked with 1 m independent error per
-#   coordinate, truth/ depth and label maps); then init, ingest gis, ingest sfm,
-#   align --gcp gcp_noisy.csv, lift, align --icp, lift, context --all; and
+#   gcp_noisy_2d.csv: two foot corners per building clicked on the 2D map with 1 m independent
+#   error per coordinate (BENCH_GCP=gcp_noisy.csv: the same clicks with heights, each with its own
+#   1 m error), truth/ depth and label maps); then init, ingest gis, ingest sfm,
+#   align --gcp GCP, lift, align --icp, lift, context --all; and
 #   geolift-synth-score after the GCP alignment and at the end (alignment at the site's edges,
 #   ground and roof heights, depth delta < 1.25, median |relative error|, label agreement), with
 #   the targets of issue 12 and PASS/FAIL.
@@ -61,8 +62,9 @@ step init --crs EPSG:28992
 step ingest gis "$work/campus/map.geojson" --label-field class --height-field height_m --replace
 step ingest sfm "$work/campus/sfm" --name campus --replace
 db=$("$geolift" db url)
-if step align campus --gcp "$work/campus/gcp_noisy.csv"; then
-  echo "== after align --gcp gcp_noisy.csv:"
+gcp_file="${BENCH_GCP:-gcp_noisy_2d.csv}"
+if step align campus --gcp "$work/campus/$gcp_file"; then
+  echo "== after align --gcp $gcp_file:"
   "$score" --scene "$scene" --db "$db" --recon campus --alignment-only
 fi
 step lift || true
