@@ -669,13 +669,24 @@ TEST(Lifter, TerrainWithoutPointsIsTheGroundAroundItInterpolated) {
   const LiftedModel model = Lift(in, DefaultRules(), report);
   const FeatureMesh& middle = MeshOf(model, 2);
   EXPECT_EQ(middle.height_source, "ground interpolated");
-  EXPECT_NEAR(*middle.base_height_m, 1.5, 1e-9);
+  // The terrain is the lower envelope of the ground around it: between ground at 1 m and ground a
+  // metre higher (a terrace, a raised plaza) the polygon stays at 1 m, with a wall up to the
+  // other side, as a building stands on the lowest ground meeting it.
+  EXPECT_NEAR(*middle.base_height_m, 1.0, 1e-9);
   for (const auto& v : middle.vertices) {
     EXPECT_GE(v.z(), 1.0 - 1e-9);
     EXPECT_LE(v.z(), 2.0 + 1e-9);
   }
   EXPECT_EQ(report.height_sources["ground interpolated"], 1);
   EXPECT_EQ(report.crack_edges, 0);
+  // Ground that rises gently (0.4 m from one side to the other) is interpolated between.
+  LiftInput gentle = in;
+  gentle.points = {};
+  AddPoints(gentle.points, 0, 0, 8, 8, 0.5, 2, [](double, double) { return 1.0; });
+  AddPoints(gentle.points, 24, 0, 32, 8, 0.5, 2, [](double, double) { return 1.4; });
+  LiftReport gentle_report;
+  const LiftedModel gentle_model = Lift(gentle, DefaultRules(), gentle_report);
+  EXPECT_NEAR(*MeshOf(gentle_model, 2).base_height_m, 1.2, 1e-9);
   LiftInput bare = in;
   bare.points = {};
   LiftReport bare_report;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace geolift::lift {
 namespace {
@@ -212,7 +213,7 @@ GroundModel::GroundModel(const PointGrid& grid, const PointFilter& filter)
 
 std::optional<double> GroundModel::At(const Eigen::Vector2d& p) const {
   if (cells_.empty()) return std::nullopt;
-  constexpr size_t kNearest = 8;
+  constexpr size_t kNearest = 24;
   const double cell = grid_.cell_m();
   const int nx = grid_.nx(), ny = grid_.ny();
   const int ci = static_cast<int>(std::floor((p.x() - grid_.origin().x()) / cell));
@@ -244,8 +245,15 @@ std::optional<double> GroundModel::At(const Eigen::Vector2d& p) const {
   if (found.empty()) return std::nullopt;
   std::sort(found.begin(), found.end());
   if (found.size() > kNearest) found.resize(kNearest);
+  // The terrain is the lower envelope of what stands on it: cells more than kRaisedM above the
+  // lowest of the nearest are a raised surface (a plaza, a terrace, a bridge's ramp) and left out,
+  // so that a polygon beside one is not lifted part way up it.
+  constexpr double kRaisedM = 0.5;
+  double lowest_m = std::numeric_limits<double>::infinity();
+  for (const auto& [d2, c] : found) lowest_m = std::min(lowest_m, cells_[c].z);
   double sw = 0, swz = 0;
   for (const auto& [d2, c] : found) {
+    if (cells_[c].z > lowest_m + kRaisedM) continue;
     if (d2 < 1e-12) return cells_[c].z;
     sw += 1.0 / d2;
     swz += cells_[c].z / d2;

@@ -48,7 +48,9 @@ std::optional<PointValue> GroundAround(const PointGrid& grid, const PolygonRings
 
 // kInterpolated: the ground of the accepted points in the cells of the lift's point grid (2 m),
 // each its points' median at their mean position, interpolated by inverse squared distance from
-// the 8 nearest cells within max_distance_m.
+// the 24 nearest cells within max_distance_m, less those more than 0.5 m above the lowest of them
+// (the terrain is the lower envelope: a raised plaza's ground among them does not lift a polygon
+// beside it part way up).
 class GroundModel {
  public:
   GroundModel(const PointGrid& grid, const PointFilter& filter);

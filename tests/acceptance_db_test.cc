@@ -11,8 +11,8 @@
 // The scene of TruthCampus is small (6 buildings, 320 x 240 images) to keep the test quick;
 // bench/run_truth_campus.sh runs the full-size one.
 //
-// The target assertions are real; the few targets not met yet are guarded at their measured
-// values (see each test), and GEOLIFT_ACCEPTANCE_ALL=1 asserts them too. Set
+// The target assertions are real: every target in TruthCampus; in TruthCampusWithClickedHeights
+// those the vertical does not decide, the rest guarded at their measured values. Set
 // GEOLIFT_ACCEPTANCE_REPORT_ONLY=1 to print the tables and skip the targets.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -122,12 +122,7 @@ TEST(AcceptanceDb, TruthCampus) {
   EXPECT_GE(score.images->delta_1_25, t.delta_1_25);
   EXPECT_LE(score.images->median_abs_rel, t.median_abs_rel);
   EXPECT_GE(score.images->label_agreement, t.labels);
-  // Not met yet (issue 12 stays open for it): ground polygons without points of their own take
-  // the ground around them interpolated, and next to the raised plaza that mixes its 1 m into
-  // them (worst 1.0 m measured). Guarded against getting worse; GEOLIFT_ACCEPTANCE_ALL=1 asserts
-  // the target.
-  const bool all = std::getenv("GEOLIFT_ACCEPTANCE_ALL") != nullptr;
-  EXPECT_LE(score.meshes.ground_max_m, all ? t.ground_m : 1.05) << score.meshes.worst_ground;
+  EXPECT_LE(score.meshes.ground_max_m, t.ground_m) << score.meshes.worst_ground;
 }
 
 // The same clicks with heights, each with its own 1 m error: nothing in this scene pins the
@@ -145,7 +140,7 @@ TEST(AcceptanceDb, TruthCampusWithClickedHeights) {
   EXPECT_LE(score.images->median_abs_rel, t.median_abs_rel);
   EXPECT_GE(score.images->label_agreement, t.labels);
   EXPECT_LE(score.after_icp->edge_max_m, 0.5);
-  EXPECT_LE(score.meshes.ground_max_m, 1.05) << score.meshes.worst_ground;
+  EXPECT_LE(score.meshes.ground_max_m, 0.5) << score.meshes.worst_ground;
   EXPECT_LE(score.meshes.point_roof_max_rel, 0.08);
 }
 
