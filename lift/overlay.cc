@@ -6,7 +6,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
-#include <atomic>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdarg>
@@ -548,7 +548,8 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
   // The higher features whose interiors may meet each one's: the box grid and the quick test,
   // plain C++ on every core; GEOS (one context, this thread) only for what is left.
   std::vector<std::vector<Participant*>> maybe(participants.size());
-  std::atomic<int64_t> pairs{0}, work{0};
+  // Per feature: the pairs its box meets and their vertex pairs (for the debug line), summed after.
+  std::vector<std::array<int64_t, 2>> tested(participants.size(), {0, 0});
   ParallelFor(
       participants.size(),
       [&](size_t pk) {
@@ -568,8 +569,8 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
         near.erase(std::unique(near.begin(), near.end()), near.end());
         for (int k : near) {
           Participant& other = participants[static_cast<size_t>(k)];
-          pairs += 1;
-          work += p.vertices * other.vertices;
+          tested[pk][0] += 1;
+          tested[pk][1] += p.vertices * other.vertices;
           if (p.vertices * other.vertices <= kQuickWork &&
               !QuickOverlap::InteriorsMayMeet(p.parts(), p.box, other.parts(), other.box))
             continue;
@@ -635,10 +636,15 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
     if (parts.empty()) ++result.report.features_covered;
     result.parts[p.feature] = std::move(parts);
   }
+  int64_t pairs = 0, work = 0;
+  for (const auto& [n, w] : tested) {
+    pairs += n;
+    work += w;
+  }
   spdlog::debug(
       "overlay: {} features, {} pairs of boxes that meet ({} vertex pairs); snapped in {:.3f} s, "
       "cut in {:.3f} s",
-      participants.size(), pairs.load(), work.load(), snap_s, since() - snap_s);
+      participants.size(), pairs, work, snap_s, since() - snap_s);
   return result;
 }
 

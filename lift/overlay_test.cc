@@ -9,6 +9,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "lift/partition.h"
 
 namespace geolift::lift {
 namespace {
@@ -28,21 +29,11 @@ LiftFeature Feature(int64_t id, const std::string& label, std::vector<PolygonRin
   return f;
 }
 
-double RingArea(const Ring& r) {
-  double a = 0;
-  for (size_t i = 0; i < r.size(); ++i) {
-    const auto& p = r[i];
-    const auto& q = r[(i + 1) % r.size()];
-    a += p.x() * q.y() - q.x() * p.y();
-  }
-  return a / 2;
-}
-
 // Area of parts (exterior minus holes, whatever the orientation).
 double Area(const std::vector<PolygonRings>& parts) {
   double a = 0;
   for (const PolygonRings& part : parts) {
-    for (size_t k = 0; k < part.size(); ++k) a += (k == 0 ? 1 : -1) * std::abs(RingArea(part[k]));
+    for (size_t k = 0; k < part.size(); ++k) a += (k == 0 ? 1 : -1) * std::abs(SignedArea(part[k]));
   }
   return a;
 }
