@@ -2,13 +2,13 @@
 # (lift, export, db), linked without them; it runs geolift-full for the others (cli/main.cc).
 # The commands both have are compiled once.
 add_library(geolift_cli_common OBJECT context.h reports.h db_command.cc lift_command.cc
-            export_command.cc)
-target_link_libraries(geolift_cli_common PUBLIC geolift_lift geolift_sql geolift_core CLI11::CLI11
+            export_command.cc classify_command.cc)
+target_link_libraries(geolift_cli_common PUBLIC geolift_lift geolift_classify geolift_sql geolift_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 geolift_set_warnings(geolift_cli_common)
 
 add_executable(geolift-full main.cc init_command.cc info_command.cc ingest_command.cc
-  align_command.cc classify_command.cc image_command.cc build_command.cc render_command.cc eval_command.cc)
+  align_command.cc image_command.cc build_command.cc render_command.cc eval_command.cc)
 target_link_libraries(geolift-full PRIVATE geolift_cli_common geolift_ingest geolift_query TBB::tbb)
 geolift_set_warnings(geolift-full)
 

@@ -97,8 +97,8 @@ void RegisterClassifyCommand(CLI::App& app, Context& ctx) {
                 "... when more than this above the ground (m)")
       ->capture_default_str();
   c->footer(
-      "\nClasses are ASPRS codes, stored where the points are (sfm_point_rows.classification,\n"
-      "point_patches.classification) and seen through the view sfm_points:\n"
+      "\nClasses are ASPRS codes, stored beside the points (sfm_point_rows.classification,\n"
+      "point_patch_classes) and seen through the view sfm_points:\n"
       "  2 ground, 6 building, 9 water (ground inside a water polygon), 5 high vegetation (above\n"
       "  the ground inside a plants polygon), 1 unclassified (anything else: cars, trees, "
       "poles).\n\n"
@@ -109,8 +109,9 @@ void RegisterClassifyCommand(CLI::App& app, Context& ctx) {
       "within a metre of its edges never seed the ground (facades and roofs are not terrain), but\n"
       "are ground where they lie at the ground around the footprint. SfM points are classified in\n"
       "the map frame: `geolift align` classifies them; after editing the map, --reclassify.\n\n"
-      "A cloud with classes of its own (AHN lidar) keeps them unless --reclassify; then they move\n"
-      "to source_classification and agreement_with_source is the share of points whose ground /\n"
+      "A cloud with classes of its own (AHN lidar) keeps them unless --reclassify; then they are\n"
+      "kept as source_classification and agreement_with_source is the share of points whose ground "
+      "/\n"
       "non-ground decision (class 2 or not) matches theirs. Each run is recorded in\n"
       "point_classifications. Example:\n"
       "  geolift ingest sfm ahn3.las --name ahn3 --crs EPSG:7415\n"

@@ -4,11 +4,16 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/sfm/sources.cmake)
 # Boost.Math (header-only, installed with CGAL) for the GCP test's chi-square and F quantiles.
 find_package(Boost 1.74 CONFIG REQUIRED)
 
+# The point classifier needs neither GDAL nor PROJ: a library of its own (geolift_classify), so that
+# the front binary (cli/main.cc) runs `geolift classify` without loading them.
+geolift_add_library(classify
+  SOURCES classify.h classify.cc classify_db.h classify_db.cc
+  PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json)
+
 geolift_add_library(ingest
   SOURCES gdal_util.h gdal_util.cc crs.h crs.cc label_map.h label_map.cc gis.h gis.cc
-          sfm_ingest.h sfm_ingest.cc align.h align.cc align_db.h align_db.cc
-          classify.h classify.cc classify_db.h classify_db.cc ${GEOLIFT_SFM_SOURCES}
-  PUBLIC_DEPS geolift_sql geolift_core GDAL::GDAL
+          sfm_ingest.h sfm_ingest.cc align.h align.cc align_db.h align_db.cc ${GEOLIFT_SFM_SOURCES}
+  PUBLIC_DEPS geolift_classify geolift_sql geolift_core GDAL::GDAL
   PRIVATE_DEPS nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib Boost::headers)
 
 geolift_add_test(sfm_readers_test

@@ -6,8 +6,10 @@
 #include <chrono>
 #include <cstring>
 #include <string_view>
+#include <unordered_map>
 
 #include "core/error.h"
+#include "sql/point_patches.h"
 #include "sql/project.h"
 #include "sql/wkb.h"
 
@@ -55,40 +57,32 @@ struct LoadedPoints {
   std::vector<int16_t> classification, source_classification;
   std::vector<std::pair<int32_t, uint32_t>> patches;
   std::vector<std::array<char, 6>> row_tids;  // rows: ctid (block, offset; as COPY sends it)
+  bool geolift_classes = false;               // patches: point_patch_classes has their classes
 };
 
 LoadedPoints LoadPatches(sql::Connection& conn, const ReconInfo& recon, const std::string& name,
                          const Eigen::Vector2d& origin) {
   LoadedPoints out;
-  conn.CopyOutBinaryRows(
-      "COPY (SELECT patch, xyz, classification, source_classification FROM point_patches WHERE "
-      "recon_id = " +
-          std::to_string(recon.id) + ") TO STDOUT (FORMAT binary)",
-      [&](const std::vector<sql::CopyField>& f) {
-        const std::string_view wkb = *f[1];
-        auto u32 = [&](size_t at) {
-          uint32_t v;
-          std::memcpy(&v, wkb.data() + at, 4);
-          return v;
-        };
-        if (wkb.size() < 9 || wkb[0] != 1 || u32(1) != (4u | 0x80000000u))
-          Fail("database: a patch of reconstruction {} is not a MultiPoint Z", name);
-        const uint32_t n = u32(5);
-        if (wkb.size() != 9 + size_t{n} * 29 || (f[2] && f[2]->size() != n) ||
-            (f[3] && f[3]->size() != n))
-          Fail("database: a patch of reconstruction {} has a wrong size", name);
-        out.patches.emplace_back(sql::CopyInt32(*f[0]), n);
-        for (uint32_t k = 0; k < n; ++k) {
-          double xyz[3];
-          std::memcpy(xyz, wkb.data() + 9 + size_t{k} * 29 + 5, sizeof xyz);
-          out.xyz.emplace_back(xyz[0] - origin.x(), xyz[1] - origin.y(), xyz[2]);
-          for (auto [field, column] :
-               {std::pair{f[2], &out.classification}, {f[3], &out.source_classification}}) {
-            column->push_back(field ? static_cast<int16_t>(static_cast<uint8_t>((*field)[k]))
-                                    : int16_t{-1});
-          }
-        }
-      });
+  const std::unordered_map<int32_t, std::string> ours = sql::LoadPatchClasses(conn, recon.id);
+  out.geolift_classes = !ours.empty();
+  sql::ForEachStoredPatch(conn, recon.id, name, [&](const sql::StoredPatch& p) {
+    out.patches.emplace_back(p.patch, p.count);
+    const auto it = ours.find(p.patch);
+    if (out.geolift_classes && (it == ours.end() || it->second.size() != p.count))
+      Fail("database: geolift's classes of patch {} of reconstruction {} do not match it", p.patch,
+           name);
+    for (uint32_t k = 0; k < p.count; ++k) {
+      const Eigen::Vector3d xyz = p.Point(k);
+      out.xyz.emplace_back(xyz.x() - origin.x(), xyz.y() - origin.y(), xyz.z());
+      const int16_t source =
+          p.source_classes ? static_cast<uint8_t>((*p.source_classes)[k]) : int16_t{-1};
+      // geolift's class where it classified the cloud before (the source's kept aside), else
+      // the source's.
+      out.classification.push_back(out.geolift_classes ? static_cast<uint8_t>(it->second[k])
+                                                       : source);
+      out.source_classification.push_back(out.geolift_classes ? source : int16_t{-1});
+    }
+  });
   return out;
 }
 
@@ -143,12 +137,12 @@ std::map<int, int64_t> Histogram(const std::vector<int16_t>& classes) {
   return out;
 }
 
-// Replaces the reconstruction's partition of `parent` by a fresh copy with the classes of
-// pg_temp.`classes` (joined by `join`: the patch number, or the row's ctid) in `classification`
-// and, with `save_source`, the old classification in `source_classification`. A fresh table rather
-// than an UPDATE: the rows stay in their storage order (the lift reads them in it), no dead rows
-// are left, and a table created in the transaction writes no WAL under wal_level = minimal. Indexes
-// defined on the parent come back on ATTACH; the GiST index of aligned SfM points is made again.
+// SfM points (rows): replaces the reconstruction's partition of `parent` by a fresh copy with the
+// classes of pg_temp.`classes` (joined by `join`, on the row's ctid) in `classification` and, with
+// `save_source`, the old classification in `source_classification`. A fresh table rather than an
+// UPDATE: the rows stay in their storage order (the lift reads them in it), no dead rows are left,
+// and a table created in the transaction writes no WAL under wal_level = minimal. Indexes defined
+// on the parent come back on ATTACH; the GiST index of aligned SfM points is made again.
 void RewritePartition(sql::Connection& conn, const std::string& parent,
                       const std::string& partition_name, const std::string& classes,
                       const std::string& join, int64_t recon_id, bool save_source) {
@@ -193,26 +187,34 @@ void RewritePartition(sql::Connection& conn, const std::string& parent,
   }
 }
 
+// Patches: geolift's classes, a byte per point (0.6 MB for 640,000 points), written into a fresh
+// partition of point_patch_classes that replaces the reconstruction's old one (no WAL under
+// wal_level = minimal, no dead rows); the source's classes stay in point_patches as ingested.
 void StorePatches(sql::Connection& conn, const ReconInfo& recon, const LoadedPoints& points,
-                  const std::vector<uint8_t>& classes, bool save_source) {
-  conn.Exec(
-      "DROP TABLE IF EXISTS pg_temp.classified_patches; CREATE TEMP TABLE classified_patches "
-      "(patch integer PRIMARY KEY, classification bytea NOT NULL) ON COMMIT DROP");
+                  const std::vector<uint8_t>& classes) {
+  const std::string id = std::to_string(recon.id);
+  const std::string table = conn.QuoteIdentifier("point_patch_classes_" + id);
+  const std::string fresh = conn.QuoteIdentifier("point_patch_classes_" + id + "_new");
+  conn.Exec("CREATE TABLE " + fresh +
+            " (LIKE point_patch_classes INCLUDING STORAGE, CHECK (recon_id = " + id + "))");
   {
-    sql::BinaryCopyWriter copy(
-        conn, "COPY pg_temp.classified_patches (patch, classification) FROM STDIN (FORMAT binary)");
+    sql::BinaryCopyWriter copy(conn, "COPY " + fresh +
+                                         " (recon_id, patch, classification) FROM STDIN (FORMAT "
+                                         "binary)");
     size_t at = 0;
     for (const auto& [patch, count] : points.patches) {
-      copy.BeginRow(2);
+      copy.BeginRow(3);
+      copy.Int32(static_cast<int32_t>(recon.id));
       copy.Int32(patch);
       copy.Bytes(classes.data() + at, count);
       at += count;
     }
     copy.Finish();
   }
-  conn.Exec("ANALYZE pg_temp.classified_patches");
-  RewritePartition(conn, "point_patches", "point_patches_" + std::to_string(recon.id),
-                   "classified_patches", "t.patch = o.patch", recon.id, save_source);
+  conn.Exec("DROP TABLE IF EXISTS " + table);
+  conn.Exec("ALTER TABLE " + fresh + " RENAME TO " + table);
+  conn.Exec("ALTER TABLE point_patch_classes ATTACH PARTITION " + table + " FOR VALUES IN (" + id +
+            ")");
 }
 
 void StoreRows(sql::Connection& conn, const ReconInfo& recon, const LoadedPoints& points,
@@ -357,7 +359,7 @@ ClassifyReport ClassifyReconstruction(sql::Connection& conn, const std::string& 
   const auto t2 = std::chrono::steady_clock::now();
   report.source_saved = source_state;
   if (recon.patches)
-    StorePatches(conn, recon, points, result.classification, source_state);
+    StorePatches(conn, recon, points, result.classification);
   else
     StoreRows(conn, recon, points, result.classification, source_state);
   nlohmann::json record = ClassifyReportJson(report);

@@ -6,10 +6,13 @@
 #include <bit>
 #include <chrono>
 #include <cstring>
+#include <optional>
 #include <set>
 #include <string_view>
+#include <unordered_map>
 
 #include "core/error.h"
+#include "sql/point_patches.h"
 #include "sql/project.h"
 #include "sql/wkb.h"
 
@@ -34,32 +37,22 @@ PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>&
   for (const LiftPointSource& s : sources) {
     const std::string id = std::to_string(s.recon_id);
     if (s.in_map && s.patches) {
-      // Patches: the WKB MultiPoint Z of ingest, and a class byte per point. In storage order,
-      // which is patch order (a partition is written once, by one COPY, and never updated), like
-      // the rows below; ORDER BY patch would sort 20 MB on disk.
-      conn.CopyOutBinaryRows(
-          "COPY (SELECT xyz, classification FROM point_patches WHERE recon_id = " + id +
-              ") TO STDOUT (FORMAT binary)",
-          [&](const std::vector<sql::CopyField>& f) {
-            const std::string_view wkb = *f[0];
-            auto u32 = [&](size_t at) {
-              uint32_t v;
-              std::memcpy(&v, wkb.data() + at, 4);
-              return v;
-            };
-            if (wkb.size() < 9 || wkb[0] != 1 || u32(1) != (4u | 0x80000000u))
-              Fail("database: a patch of reconstruction {} is not a MultiPoint Z", s.name);
-            const uint32_t n = u32(5);
-            if (wkb.size() != 9 + size_t{n} * 29 || (f[1] && f[1]->size() != n))
-              Fail("database: a patch of reconstruction {} has a wrong size", s.name);
-            for (uint32_t k = 0; k < n; ++k) {
-              double xyz[3];
-              std::memcpy(xyz, wkb.data() + 9 + size_t{k} * 29 + 5, sizeof xyz);
-              cloud.xyz.emplace_back(xyz[0] - origin.x(), xyz[1] - origin.y(), xyz[2] - origin.z());
-              cloud.classification.push_back(
-                  f[1] ? static_cast<int16_t>(static_cast<uint8_t>((*f[1])[k])) : int16_t{-1});
-            }
-          });
+      // Patches, in storage order (patch order), like the rows below; ORDER BY patch would sort
+      // 20 MB on disk. geolift's classes where it classified the cloud, else the source's.
+      const std::unordered_map<int32_t, std::string> ours = sql::LoadPatchClasses(conn, s.recon_id);
+      sql::ForEachStoredPatch(conn, s.recon_id, s.name, [&](const sql::StoredPatch& p) {
+        const auto it = ours.find(p.patch);
+        const std::optional<std::string_view> classes =
+            it != ours.end() ? std::optional<std::string_view>(it->second) : p.source_classes;
+        if (classes && classes->size() != p.count)
+          Fail("database: the classes of patch {} of reconstruction {} do not match it", p.patch,
+               s.name);
+        for (uint32_t k = 0; k < p.count; ++k) {
+          cloud.xyz.push_back(p.Point(k) - origin);
+          cloud.classification.push_back(
+              classes ? static_cast<int16_t>(static_cast<uint8_t>((*classes)[k])) : int16_t{-1});
+        }
+      });
       continue;
     }
     const std::string select = s.in_map ? "SELECT x, y, z, coalesce(classification, -1)::int2 FROM "

@@ -20,10 +20,14 @@ int CurrentSchemaVersion(Connection& conn) {
   return static_cast<int>(r.Int(0, 0));
 }
 
-int Migrate(Connection& conn) {
+int Migrate(Connection& conn) { return MigrateTo(conn, LatestSchemaVersion()); }
+
+int MigrateTo(Connection& conn, int version) {
   const int latest = LatestSchemaVersion();
+  if (version < 1 || version > latest)
+    Fail("no schema version {} (this geolift knows 1 to {})", version, latest);
   int current = CurrentSchemaVersion(conn);
-  if (current == latest) return 0;
+  if (current >= version && current <= latest) return 0;
   if (current > latest) {
     Fail(
         "the database schema is version {}, newer than this geolift understands ({}); "
@@ -41,7 +45,7 @@ int Migrate(Connection& conn) {
   current = CurrentSchemaVersion(conn);
   int applied = 0;
   for (const Migration& m : Migrations()) {
-    if (m.version <= current) continue;
+    if (m.version <= current || m.version > version) continue;
     spdlog::debug("applying schema migration {:04d}_{}", m.version, m.name);
     try {
       conn.Exec(std::string(m.sql));

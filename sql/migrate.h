@@ -25,5 +25,7 @@ int CurrentSchemaVersion(Connection& conn);
 // serialised against other geolift processes by an advisory lock. Returns how many were applied.
 // Refuses a database whose schema is newer than this build.
 int Migrate(Connection& conn);
+// The same, up to schema `version` only (tests of a migration: data of the version before it).
+int MigrateTo(Connection& conn, int version);
 
 }  // namespace geolift::sql

@@ -188,5 +188,41 @@ TEST(Sql, BadUrlGivesAClearError) {
   }
 }
 
+// Migration 0007 moves geolift's classes of a patched cloud out of point_patches: a cloud that
+// geolift had classified under schema 6 keeps its classes (now in point_patch_classes) and gets
+// the source's back in point_patches; the view shows the same as before; a cloud geolift never
+// classified is left alone.
+TEST(Sql, Migration7KeepsBothClassesOfAPatchedCloud) {
+  TestDatabase db;
+  sql::Connection conn = db.Connect();
+  conn.Exec("DROP SCHEMA geolift CASCADE");
+  ASSERT_EQ(sql::MigrateTo(conn, 6), 6);
+  conn.Exec(
+      "INSERT INTO geolift.reconstructions (id, name, format, source_path, content_hash, crs, "
+      "point_storage) VALUES (1, 'ours', 'las', 'a.las', 'h1', 'EPSG:7415', 'patches'), "
+      "(2, 'theirs', 'las', 'b.las', 'h2', 'EPSG:7415', 'patches');"
+      "CREATE TABLE geolift.point_patches_1 PARTITION OF geolift.point_patches FOR VALUES IN (1);"
+      "CREATE TABLE geolift.point_patches_2 PARTITION OF geolift.point_patches FOR VALUES IN (2);"
+      "INSERT INTO geolift.point_patches (recon_id, patch, first_point_id, point_count, min_x, "
+      "min_y, max_x, max_y, xyz, classification, source_classification) VALUES "
+      "(1, 0, 0, 2, 0, 0, 1, 1, ST_AsBinary(ST_GeomFromText('MULTIPOINT Z (0 0 1, 1 1 2)'), "
+      "'NDR'), '\\x0609', '\\x0201'),"
+      "(2, 0, 0, 2, 0, 0, 1, 1, ST_AsBinary(ST_GeomFromText('MULTIPOINT Z (0 0 1, 1 1 2)'), "
+      "'NDR'), '\\x0206', NULL);"
+      "INSERT INTO geolift.point_classifications (recon_id, method, source_saved) VALUES "
+      "(1, 'smrf-map', true)");
+  ASSERT_EQ(sql::Migrate(conn), sql::LatestSchemaVersion() - 6);
+  EXPECT_EQ(db.Scalar("SELECT string_agg(classification || '/' || coalesce(source_classification "
+                      "|| '', '-'), ' ' ORDER BY recon_id, point_id) FROM geolift.sfm_points"),
+            "6/2 9/1 2/- 6/-");
+  EXPECT_EQ(db.Scalar("SELECT encode(classification, 'hex') FROM geolift.point_patches_1"), "0201");
+  EXPECT_EQ(db.Scalar("SELECT string_agg(recon_id || ':' || encode(classification, 'hex'), ' ') "
+                      "FROM geolift.point_patch_classes"),
+            "1:0609");
+  // Deleting the reconstruction drops its classes' partition too.
+  conn.Exec("DELETE FROM geolift.reconstructions WHERE id = 1");
+  EXPECT_EQ(db.Scalar("SELECT to_regclass('geolift.point_patch_classes_1') IS NULL"), "t");
+}
+
 }  // namespace
 }  // namespace geolift
