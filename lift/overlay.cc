@@ -13,6 +13,7 @@
 #include <limits>
 #include <memory>
 #include <numeric>
+#include <optional>
 #include <tuple>
 #include <unordered_map>
 
@@ -405,7 +406,10 @@ class QuickOverlap {
     bool inside = false, on = false;
     ForEachEdge(parts, [&](const Eigen::Vector2d& u, const Eigen::Vector2d& v) {
       if (on) return;
-      if (SegmentDistance(p, u, v) <= eps_m) {
+      // On the edge: only where p is within eps of the edge's box (most edges are not).
+      if (p.x() >= std::min(u.x(), v.x()) - eps_m && p.x() <= std::max(u.x(), v.x()) + eps_m &&
+          p.y() >= std::min(u.y(), v.y()) - eps_m && p.y() <= std::max(u.y(), v.y()) + eps_m &&
+          SegmentDistance(p, u, v) <= eps_m) {
         on = true;
         return;
       }
@@ -454,6 +458,81 @@ class QuickOverlap {
     return inside;
   }
 };
+
+// GEOS 3.11 computes a geometry's envelope on first use and keeps it (a write): computed here, on
+// every ring and polygon, by the thread that made the geometry, so that the threads that later
+// read it concurrently only read. (GEOS 3.12 computes envelopes when it makes the geometry.)
+void PrimeEnvelopes(GEOSContextHandle_t ctx, const GEOSGeometry* g) {
+  double unused = 0;
+  GEOSGeom_getXMin_r(ctx, g, &unused);
+  const int type = GEOSGeomTypeId_r(ctx, g);
+  if (type == GEOS_POLYGON) {
+    if (const GEOSGeometry* shell = GEOSGetExteriorRing_r(ctx, g)) PrimeEnvelopes(ctx, shell);
+    for (int k = 0, n = GEOSGetNumInteriorRings_r(ctx, g); k < n; ++k)
+      PrimeEnvelopes(ctx, GEOSGetInteriorRingN_r(ctx, g, k));
+  } else if (type == GEOS_MULTIPOLYGON || type == GEOS_GEOMETRYCOLLECTION) {
+    for (int k = 0, n = GEOSGetNumGeometries_r(ctx, g); k < n; ++k)
+      PrimeEnvelopes(ctx, GEOSGetGeometryN_r(ctx, g, k));
+  }
+}
+
+// What a feature keeps once the higher features whose interiors meet its own are taken out (and
+// its snapped vertices applied), with the area it lost and gained; nothing when it is unchanged.
+struct CutResult {
+  std::vector<PolygonRings> parts;
+  double lost_m2 = 0, gained_m2 = 0;
+  size_t cutters = 0;
+};
+
+std::optional<CutResult> CutByHigher(const Geos& geos, const Participant& p,
+                                     const std::vector<Participant*>& higher,
+                                     const std::vector<PolygonRings>& original_parts,
+                                     double tolerance_m) {
+  GEOSContextHandle_t ctx = geos.ctx();
+  if (!p.geom) return std::nullopt;  // rings that make no polygon: left as they are
+  std::vector<Geom> cutters;
+  Prepared prepared(nullptr, PreparedDeleter{ctx});
+  for (const Participant* other : higher) {
+    if (!other->geom) continue;
+    if (!prepared) {
+      prepared.reset(GEOSPrepare_r(ctx, p.geom.get()));
+      if (!prepared) Fail("overlay: GEOS could not prepare a polygon: {}", geos.last_error());
+    }
+    if (GEOSPreparedIntersects_r(ctx, prepared.get(), other->geom.get()) != 1) continue;
+    if (GEOSPreparedTouches_r(ctx, prepared.get(), other->geom.get()) == 1) continue;
+    cutters.push_back(geos.Own(GEOSGeom_clone_r(ctx, other->geom.get()), "clone"));
+  }
+  if (cutters.empty() && !p.snapped) return std::nullopt;
+  CutResult out;
+  out.cutters = cutters.size();
+  if (cutters.empty()) {
+    out.parts = geos.Polygons(p.geom.get(), 0.0);
+  } else {
+    std::vector<GEOSGeometry*> members;
+    for (Geom& g : cutters) members.push_back(g.release());  // the collection takes them
+    Geom collection =
+        geos.Own(GEOSGeom_createCollection_r(ctx, GEOS_GEOMETRYCOLLECTION, members.data(),
+                                             static_cast<unsigned>(members.size())),
+                 "collection");
+    Geom higher_union = geos.Own(GEOSUnaryUnion_r(ctx, collection.get()), "union");
+    Geom cut = geos.Own(GEOSDifference_r(ctx, p.geom.get(), higher_union.get()), "difference");
+    out.parts = geos.Polygons(cut.get(), tolerance_m);
+  }
+  Geom original = geos.MultiPolygon(original_parts);
+  Geom kept = geos.MultiPolygon(out.parts);
+  if (!original || !kept) return std::nullopt;
+  // A feature only cut keeps a part of itself: what it lost is the difference of the areas.
+  out.lost_m2 = geos.Area(original.get()) - geos.Area(kept.get());
+  if (p.snapped) {
+    Geom lost = geos.Own(GEOSDifference_r(ctx, original.get(), kept.get()), "difference");
+    Geom gained = geos.Own(GEOSDifference_r(ctx, kept.get(), original.get()), "difference");
+    out.lost_m2 = geos.Area(lost.get());
+    out.gained_m2 = geos.Area(gained.get());
+  }
+  // Below a square millimetre: noise of the overlay, not a change.
+  if (!p.snapped && out.lost_m2 < 1e-6 && out.gained_m2 < 1e-6) return std::nullopt;
+  return out;
+}
 
 }  // namespace
 
@@ -520,16 +599,6 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
     }
   }
   std::erase_if(participants, [](const Participant& p) { return p.vertices < 3; });
-  // GEOS geometries are made only for the features a cut involves (most neighbours just touch).
-  auto geom_of = [&](Participant& p) -> const GEOSGeometry* {
-    if (!p.geom) {
-      p.geom = geos.MultiPolygon(p.parts());
-      if (p.geom && p.snapped && GEOSisValid_r(ctx, p.geom.get()) != 1)
-        p.geom = geos.Own(GEOSMakeValid_r(ctx, p.geom.get()), "make-valid");
-    }
-    return p.geom.get();
-  };
-
   const double snap_s = since();
   // 2. Overlaps: each feature cut by the higher ones whose interiors meet its own. Candidates
   // are the features whose boxes meet its box, from a grid of the boxes.
@@ -578,63 +647,55 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
         }
       },
       0, 8);
+  // GEOS geometries only for the features a cut involves (most neighbours just touch), then each
+  // feature's cut: both on every core, each thread with a GEOS context of its own (a geometry is
+  // read by several threads, written by none once made), the results applied in feature order.
+  std::vector<char> involved(participants.size(), 0);
   for (size_t pk = 0; pk < participants.size(); ++pk) {
-    Participant& p = participants[pk];
-    std::vector<Participant*>& higher = maybe[pk];
-    std::sort(higher.begin(), higher.end(),
-              [](const Participant* a, const Participant* b) { return a->rank < b->rank; });
-    std::vector<GEOSGeometry*> cutters;
-    Prepared prepared(nullptr, PreparedDeleter{ctx});
-    for (Participant* other : higher) {
-      if (!geom_of(p)) break;  // rings that make no polygon: left as they are
-      if (!prepared) {
-        prepared.reset(GEOSPrepare_r(ctx, geom_of(p)));
-        if (!prepared) Fail("overlay: GEOS could not prepare a polygon: {}", geos.last_error());
-      }
-      const GEOSGeometry* other_geom = geom_of(*other);
-      if (!other_geom) continue;
-      if (GEOSPreparedIntersects_r(ctx, prepared.get(), other_geom) != 1) continue;
-      if (GEOSPreparedTouches_r(ctx, prepared.get(), other_geom) == 1) continue;
-      cutters.push_back(GEOSGeom_clone_r(ctx, other_geom));
-    }
-    if ((cutters.empty() && !p.snapped) || !geom_of(p)) {
-      for (GEOSGeometry* g : cutters) GEOSGeom_destroy_r(ctx, g);
-      continue;
-    }
-    std::vector<PolygonRings> parts;
-    if (cutters.empty()) {
-      parts = geos.Polygons(geom_of(p), 0.0);
-    } else {
-      Geom collection =
-          geos.Own(GEOSGeom_createCollection_r(ctx, GEOS_GEOMETRYCOLLECTION, cutters.data(),
-                                               static_cast<unsigned>(cutters.size())),
-                   "collection");
-      Geom higher_union = geos.Own(GEOSUnaryUnion_r(ctx, collection.get()), "union");
-      Geom cut = geos.Own(GEOSDifference_r(ctx, geom_of(p), higher_union.get()), "difference");
-      parts = geos.Polygons(cut.get(), tolerance_m);
-    }
-    Geom original = geos.MultiPolygon(features[p.feature].parts);
-    Geom kept = geos.MultiPolygon(parts);
-    if (!original || !kept) continue;
-    // A feature only cut keeps a part of itself: what it lost is the difference of the areas.
-    double lost_m2 = geos.Area(original.get()) - geos.Area(kept.get()), gained_m2 = 0;
-    if (p.snapped) {
-      Geom lost = geos.Own(GEOSDifference_r(ctx, original.get(), kept.get()), "difference");
-      Geom gained = geos.Own(GEOSDifference_r(ctx, kept.get(), original.get()), "difference");
-      lost_m2 = geos.Area(lost.get());
-      gained_m2 = geos.Area(gained.get());
-    }
-    // Below a square millimetre: noise of the overlay, not a change.
-    if (!p.snapped && lost_m2 < 1e-6 && gained_m2 < 1e-6) continue;
+    if (maybe[pk].empty() && !participants[pk].snapped) continue;
+    involved[pk] = 1;
+    for (const Participant* other : maybe[pk])
+      involved[static_cast<size_t>(other - participants.data())] = 1;
+  }
+  ParallelFor(
+      participants.size(),
+      [&](size_t pk) {
+        if (!involved[pk]) return;
+        Geos local;
+        Participant& p = participants[pk];
+        Geom made = local.MultiPolygon(p.parts());
+        if (made && p.snapped && GEOSisValid_r(local.ctx(), made.get()) != 1)
+          made = local.Own(GEOSMakeValid_r(local.ctx(), made.get()), "make-valid");
+        if (made) PrimeEnvelopes(local.ctx(), made.get());
+        p.geom = Geom(made.release(), GeomDeleter{ctx});  // outlives `local`
+      },
+      0, 8);
+  std::vector<std::optional<CutResult>> cuts(participants.size());
+  ParallelFor(
+      participants.size(),
+      [&](size_t pk) {
+        if (!involved[pk]) return;
+        std::vector<Participant*>& higher = maybe[pk];
+        std::sort(higher.begin(), higher.end(),
+                  [](const Participant* a, const Participant* b) { return a->rank < b->rank; });
+        Geos local;
+        const Participant& p = participants[pk];
+        cuts[pk] = CutByHigher(local, p, higher, features[p.feature].parts, tolerance_m);
+      },
+      0, 4);
+  for (size_t pk = 0; pk < participants.size(); ++pk) {
+    if (!cuts[pk]) continue;
+    const Participant& p = participants[pk];
+    CutResult& cut = *cuts[pk];
     const std::string& rule = rule_of[p.feature]->name;
     spdlog::debug("overlay: feature {} ({} {}) cut by {} higher: lost {:.4f} m2, gained {:.4f} m2",
                   features[p.feature].id, features[p.feature].layer, features[p.feature].source_id,
-                  cutters.size(), lost_m2, gained_m2);
-    result.report.area_lost_m2[rule] += lost_m2;
-    result.report.area_gained_m2[rule] += gained_m2;
+                  cut.cutters, cut.lost_m2, cut.gained_m2);
+    result.report.area_lost_m2[rule] += cut.lost_m2;
+    result.report.area_gained_m2[rule] += cut.gained_m2;
     ++result.report.features_cut;
-    if (parts.empty()) ++result.report.features_covered;
-    result.parts[p.feature] = std::move(parts);
+    if (cut.parts.empty()) ++result.report.features_covered;
+    result.parts[p.feature] = std::move(cut.parts);
   }
   int64_t pairs = 0, work = 0;
   for (const auto& [n, w] : tested) {
