@@ -31,6 +31,9 @@ Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
              "EPSG:" + std::to_string(srid), srid);
   // The typmods need a literal; srid is an integer we produced, not user text.
   const std::string s = std::to_string(srid);
+  // The named views (migration 0008) depend on the columns: made again after the change, so that
+  // they carry the new types too.
+  conn.Exec("DROP VIEW features_named, meshes_named, posed_images_named");
   conn.Exec("ALTER TABLE features ALTER COLUMN geom TYPE geometry(MultiPolygon, " + s +
             ") USING ST_SetSRID(geom, " + s + ")");
   // The view of all points depends on the column: made again after the change.
@@ -49,6 +52,7 @@ Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
   // The type change resets the column's compression: lz4 again (pglz took 40% of the server's
   // time storing a lift).
   conn.Exec("SELECT compress_meshes_by_lz4()");
+  conn.Exec("SELECT create_named_views()");
   return *LoadProject(conn);
 }
 

@@ -40,6 +40,8 @@ geolift_add_db_test(icp_test SOURCES icp_test.cc DEPS geolift_synth geolift_lift
 geolift_add_db_test(cli_eval_test SOURCES cli_eval_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
 geolift_add_db_test(render_db_test SOURCES render_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
 geolift_add_db_test(classify_db_test SOURCES classify_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
+# Issue 14: the SQL API (migration 0008).
+geolift_add_db_test(query_sql_db_test SOURCES query_sql_db_test.cc DEPS geolift_core)
 # Issue 12's acceptance on exact truth (the targets are asserted: see the file's head).
 geolift_add_db_test(acceptance_db_test SOURCES acceptance_db_test.cc DEPS geolift_synth_score nlohmann_json::nlohmann_json)
 if(TARGET acceptance_db_test)

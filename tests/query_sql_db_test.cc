@@ -1,0 +1,193 @@
+// The SQL API of migration 0008 (issue 14) against PostGIS, on a map whose answers are known
+// exactly: two buildings (A: 20 x 20 m, 10 m high; B: 20 m high) on a lawn, lifted by the default
+// rules, and one camera 1.5 m above the ground 50 m south of the lawn, looking north (PINHOLE,
+// 640 x 480, f = 500 px).
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <string>
+
+#include "tests/support/pg_test.h"
+
+namespace geolift {
+namespace {
+
+using testing::RunOk;
+using testing::TempDir;
+using testing::TestDatabase;
+
+void MakeScene(const TestDatabase& db, const TempDir& dir) {
+  std::ofstream(dir / "map.geojson") << R"({"type": "FeatureCollection",
+  "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::28992"}},
+  "features": [
+  {"type": "Feature", "properties": {"id": "A", "class": "building", "height_m": 10},
+   "geometry": {"type": "Polygon", "coordinates": [[[85000, 447000], [85020, 447000],
+     [85020, 447020], [85000, 447020], [85000, 447000]]]}},
+  {"type": "Feature", "properties": {"id": "B", "class": "building", "height_m": 20},
+   "geometry": {"type": "Polygon", "coordinates": [[[85040, 447000], [85060, 447000],
+     [85060, 447020], [85040, 447020], [85040, 447000]]]}},
+  {"type": "Feature", "properties": {"id": "L", "class": "plants"},
+   "geometry": {"type": "Polygon", "coordinates": [[[84980, 446980], [85080, 446980],
+     [85080, 447040], [84980, 447040], [84980, 446980]]]}}]})";
+  // x_cam = map x, y_cam = -map z, z_cam = map y: a quarter turn about x; centre
+  // (85030, 446950, 1.5).
+  std::ofstream(dir / "north.json") << R"({"name": "north", "width": 640, "height": 480,
+  "model": "PINHOLE", "params": [500, 500, 320, 240],
+  "qvec": [0.7071067811865476, 0.7071067811865476, 0, 0], "tvec": [-85030, 1.5, -446950],
+  "crs": "EPSG:28992"})";
+  RunOk(db, {"init", "--crs", "EPSG:28992"});
+  RunOk(db, {"ingest", "gis", (dir / "map.geojson").string(), "--label-field", "class",
+             "--height-field", "height_m", "--id-field", "id"});
+  RunOk(db, {"image", "add", (dir / "north.json").string()});
+  RunOk(db, {"lift"});
+}
+
+class QuerySql : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir;
+    db_ = new TestDatabase;
+    MakeScene(*db_, *dir_);
+  }
+  static void TearDownTestSuite() {
+    delete db_;
+    delete dir_;
+  }
+  static std::string Q(const std::string& sql) { return db_->Scalar(sql); }
+  // The source ids of features_in(args), in feature order.
+  static std::string In(const std::string& args) {
+    return Q(
+        "SELECT coalesce(string_agg(source_id || ':' || label, ' ' ORDER BY feature_id), '') "
+        "FROM geolift.features_in(" +
+        args + ")");
+  }
+  static std::string ErrorOf(const std::string& sql) {
+    try {
+      db_->Scalar(sql);
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "";
+  }
+  static TempDir* dir_;
+  static TestDatabase* db_;
+};
+TempDir* QuerySql::dir_ = nullptr;
+TestDatabase* QuerySql::db_ = nullptr;
+
+const char* kInsideA = "ST_MakeEnvelope(85005, 447005, 85010, 447010, 28992)";
+
+TEST_F(QuerySql, FeaturesInA2dRegionAreThoseWhoseFootprintMeetsIt) {
+  EXPECT_EQ(In(kInsideA), "A:building L:plants");
+  EXPECT_EQ(In(std::string(kInsideA) + ", ARRAY['building']"), "A:building");
+  EXPECT_EQ(In("ST_MakeEnvelope(85021, 447001, 85039, 447019, 28992)"), "L:plants");
+  EXPECT_EQ(In("ST_MakeEnvelope(0, 0, 1, 1, 28992)"), "");
+  // Any SRID: WGS 84 degrees, or 0 for the project's.
+  EXPECT_EQ(In(std::string("ST_Transform(") + kInsideA + ", 4326)"), "A:building L:plants");
+  EXPECT_EQ(In("ST_MakeEnvelope(85005, 447005, 85010, 447010)"), "A:building L:plants");
+  EXPECT_NE(ErrorOf(std::string("SELECT count(*) FROM geolift.features_in(") + kInsideA +
+                    ", ARRAY['bilding'])")
+                .find("unknown label(s): bilding"),
+            std::string::npos);
+}
+
+TEST_F(QuerySql, FeaturesInA3dRegionAreThoseWhoseMeshMeetsIt) {
+  // A square 5 m up inside A's solid, above its roof, and across B's wall.
+  EXPECT_EQ(In(std::string("ST_Translate(ST_Force3D(") + kInsideA + "), 0, 0, 5)"), "A:building");
+  EXPECT_EQ(In(std::string("ST_Translate(ST_Force3D(") + kInsideA + "), 0, 0, 15)"), "");
+  EXPECT_EQ(In("ST_Translate(ST_Force3D(ST_MakeEnvelope(85035, 447005, 85045, 447010, 28992)), "
+               "0, 0, 5)"),
+            "B:building");
+  // The lawn's surface, crossed by a vertical square.
+  EXPECT_EQ(In("ST_GeomFromText('POLYGON Z ((85030 446990 -1, 85031 446990 -1, 85031 446990 1, "
+               "85030 446990 1, 85030 446990 -1))', 28992)"),
+            "L:plants");
+}
+
+TEST_F(QuerySql, RegionQueriesUseTheSpatialIndexes) {
+  sql::Connection conn = db_->Connect();
+  conn.Exec("SET enable_seqscan = off");
+  auto plan = [&](const std::string& region) {
+    sql::Result r = conn.Exec("EXPLAIN SELECT * FROM geolift.features_in(" + region + ")");
+    std::string text;
+    for (int i = 0; i < r.Rows(); ++i) text += std::string(r.Text(i, 0)) + "\n";
+    return text;
+  };
+  EXPECT_NE(plan(kInsideA).find("features_geom_idx"), std::string::npos) << plan(kInsideA);
+  const std::string three_d = std::string("ST_Force3D(") + kInsideA + ")";
+  EXPECT_NE(plan(three_d).find("meshes_geom_idx"), std::string::npos) << plan(three_d);
+}
+
+TEST_F(QuerySql, SurfaceAtGivesTheTopSurfacesHeightLabelAndFeature) {
+  const std::string a = Q("SELECT id FROM geolift.features WHERE source_id = 'A'");
+  const std::string l = Q("SELECT id FROM geolift.features WHERE source_id = 'L'");
+  EXPECT_EQ(Q("SELECT height_m || ' ' || label || ' ' || feature_id FROM "
+              "geolift.surface_at(85010, 447010)"),
+            "10 building " + a);
+  EXPECT_EQ(Q("SELECT height_m || ' ' || label || ' ' || feature_id FROM "
+              "geolift.surface_at(85030, 447010)"),
+            "0 plants " + l);
+  EXPECT_EQ(Q("SELECT count(*) FROM geolift.surface_at(90000, 400000)"), "0");
+  // In WGS 84: the same place.
+  EXPECT_EQ(Q("SELECT round(s.height_m::numeric, 6) || ' ' || s.label FROM (SELECT ST_Transform("
+              "ST_SetSRID(ST_MakePoint(85010, 447010), 28992), 4326) AS p) q, "
+              "geolift.surface_at(ST_X(q.p), ST_Y(q.p), 4326) s"),
+            "10.000000 building");
+}
+
+TEST_F(QuerySql, FrustumIsTheViewVolumeToTheFarPlane) {
+  // Apex at the centre; the far face 100 m north, +-64 m wide (320 / 500 * 100) and +-48 m high.
+  const std::string f = "geolift.frustum('north', 100)";
+  EXPECT_EQ(Q("SELECT GeometryType(" + f + ") || ' ' || ST_NumGeometries(" + f + ") || ' ' || " +
+              "ST_SRID(" + f + ")"),
+            "POLYHEDRALSURFACE 5 28992");
+  EXPECT_EQ(Q("SELECT concat_ws(' ', round(ST_XMin(g)::numeric, 6), round(ST_XMax(g)::numeric, 6),"
+              " round(ST_YMin(g)::numeric, 6), round(ST_YMax(g)::numeric, 6), "
+              "round(ST_ZMin(g)::numeric, 6), round(ST_ZMax(g)::numeric, 6)) FROM (SELECT " +
+              f + " AS g) q"),
+            "84966.000000 85094.000000 446950.000000 447050.000000 -46.500000 49.500000");
+  EXPECT_NE(ErrorOf("SELECT geolift.frustum('nope', 100)").find("no posed image named nope"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("SELECT geolift.frustum('north', -1)").find("far_m must be a positive"),
+            std::string::npos);
+}
+
+TEST_F(QuerySql, ImagesViewingAreThoseWhoseFrustumMeetsTheRegion) {
+  auto viewing = [&](const std::string& args) {
+    return Q(
+        "SELECT coalesce(string_agg(source || '/' || image || ' ' || round(distance_m::numeric,"
+        " 2), ', '), '') FROM geolift.images_viewing(" +
+        args + ")");
+  };
+  EXPECT_EQ(viewing(kInsideA), "manual/north 58.52");      // hypot(20, 55)
+  EXPECT_EQ(viewing(std::string(kInsideA) + ", 40"), "");  // farther than far_m
+  EXPECT_EQ(viewing("ST_MakeEnvelope(85005, 446900, 85010, 446940, 28992)"), "");  // behind
+  // 3D: a small square in front at eye height, and the same 200 m up (above the view).
+  EXPECT_EQ(viewing("ST_Translate(ST_Force3D(ST_MakeEnvelope(85029, 447000, 85031, 447001, "
+                    "28992)), 0, 0, 1.5)"),
+            "manual/north 50.00");
+  EXPECT_EQ(viewing("ST_Translate(ST_Force3D(ST_MakeEnvelope(85029, 447000, 85031, 447001, "
+                    "28992)), 0, 0, 200)"),
+            "");
+}
+
+TEST_F(QuerySql, NamedViewsCarryTypedGeometryColumns) {
+  EXPECT_EQ(
+      Q("SELECT string_agg(f_table_name || '.' || f_geometry_column || ' ' || type || ' ' || "
+        "coord_dimension || ' ' || srid, ', ' ORDER BY f_table_name) FROM geometry_columns "
+        "WHERE f_table_schema = 'geolift' AND f_table_name LIKE '%named'"),
+      "features_named.geom MULTIPOLYGON 2 28992, meshes_named.geom POLYHEDRALSURFACE 3 28992, "
+      "posed_images_named.center POINT 3 28992");
+  EXPECT_EQ(Q("SELECT string_agg(source_id || ':' || label || ':' || layer, ' ' ORDER BY "
+              "feature_id) FROM geolift.features_named"),
+            "A:building:map B:building:map L:plants:map");
+  EXPECT_EQ(Q("SELECT string_agg(source_id || ':' || round(roof_height_m::numeric, 3), ' ' ORDER "
+              "BY feature_id) FROM geolift.meshes_named WHERE label = 'building'"),
+            "A:10.000 B:20.000");
+  EXPECT_EQ(Q("SELECT name || ' ' || source || ' ' || ST_AsText(center, 6) FROM "
+              "geolift.posed_images_named"),
+            "north manual POINT Z (85030 446950 1.5)");
+}
+
+}  // namespace
+}  // namespace geolift
