@@ -41,6 +41,7 @@ void RegisterExportCommand(CLI::App& app, Context& ctx);
 void RegisterBuildCommand(CLI::App& app, Context& ctx);
 void RegisterEvalCommands(CLI::App& app, Context& ctx);
 void RegisterRenderCommands(CLI::App& app, Context& ctx);
+void RegisterQueryCommands(CLI::App& app, Context& ctx);
 
 // Prints JSON to stdout, pretty, with a final newline.
 void PrintJson(const nlohmann::json& json);

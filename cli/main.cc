@@ -2,9 +2,9 @@
 // lives in a *_command.cc file; exceptions are caught here, once.
 //
 // Built twice. geolift-full has every command. geolift (GEOLIFT_FRONT) has the commands that need
-// neither GDAL nor OpenCV nor Embree (lift, export, classify, db), links only what they use, and
-// starts in a fifth of the time (the dynamic loader's work for GDAL's hundred libraries is 0.1 s of
-// every command); for any other command, and for the overall --help and --version, it becomes
+// neither GDAL nor OpenCV nor Embree (lift, export, classify, query, db), links only what they use,
+// and starts in a fifth of the time (the dynamic loader's work for GDAL's hundred libraries is 0.1
+// s of every command); for any other command, and for the overall --help and --version, it becomes
 // geolift-full (exec, same arguments), which lies beside it.
 #include <unistd.h>
 
@@ -50,7 +50,7 @@ bool RunsHere(int argc, char** argv) {
       if (a == "-h" || a == "--help" || a == "--version") return false;
       continue;
     }
-    return a == "lift" || a == "export" || a == "db" || a == "classify";
+    return a == "lift" || a == "export" || a == "db" || a == "classify" || a == "query";
   }
   return false;
 }
@@ -99,6 +99,7 @@ int Main(int argc, char** argv) {
   RegisterLiftCommands(app, ctx);
   RegisterExportCommand(app, ctx);
   RegisterClassifyCommand(app, ctx);
+  RegisterQueryCommands(app, ctx);
   RegisterDbCommands(app, ctx);
 #else
   RegisterInitCommand(app, ctx);
@@ -112,6 +113,7 @@ int Main(int argc, char** argv) {
   RegisterRenderCommands(app, ctx);
   RegisterEvalCommands(app, ctx);
   RegisterInfoCommand(app, ctx);
+  RegisterQueryCommands(app, ctx);
   RegisterDbCommands(app, ctx);
 #endif
 

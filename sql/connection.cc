@@ -51,6 +51,10 @@ Result& Result::operator=(Result&& other) noexcept {
 }
 int Result::Rows() const { return result_ ? PQntuples(result_) : 0; }
 int Result::Columns() const { return result_ ? PQnfields(result_) : 0; }
+std::string_view Result::ColumnName(int col) const {
+  const char* name = result_ ? PQfname(result_, col) : nullptr;
+  return name ? std::string_view(name) : std::string_view();
+}
 bool Result::IsNull(int row, int col) const { return PQgetisnull(result_, row, col) == 1; }
 std::string_view Result::Text(int row, int col) const {
   return std::string_view(PQgetvalue(result_, row, col), PQgetlength(result_, row, col));

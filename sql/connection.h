@@ -45,6 +45,7 @@ class Result {
 
   int Rows() const;
   int Columns() const;
+  std::string_view ColumnName(int col) const;
   bool IsNull(int row, int col) const;
   std::string_view Text(int row, int col) const;  // "" for NULL
   std::optional<std::string> OptText(int row, int col) const;

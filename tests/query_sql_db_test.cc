@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "tests/support/pg_test.h"
@@ -12,6 +13,9 @@
 namespace geolift {
 namespace {
 
+using testing::CliResult;
+using testing::Json;
+using testing::RunGeolift;
 using testing::RunOk;
 using testing::TempDir;
 using testing::TestDatabase;
@@ -187,6 +191,78 @@ TEST_F(QuerySql, NamedViewsCarryTypedGeometryColumns) {
   EXPECT_EQ(Q("SELECT name || ' ' || source || ' ' || ST_AsText(center, 6) FROM "
               "geolift.posed_images_named"),
             "north manual POINT Z (85030 446950 1.5)");
+}
+
+TEST_F(QuerySql, FeaturesInViewAreTheMeshesInTheFrustumNearestFirst) {
+  // The lawn starts 30 m ahead; both buildings stand 50 m ahead, inside the view.
+  EXPECT_EQ(Q("SELECT string_agg(source_id || ' ' || round(distance_m::numeric, 2), ', ' ORDER BY "
+              "distance_m, feature_id) FROM geolift.features_in_view('north', 100)"),
+            "L 30.04, A 50.99, B 50.99");
+  EXPECT_EQ(Q("SELECT string_agg(source_id, ' ') FROM geolift.features_in_view('north', 40)"), "L");
+}
+
+TEST_F(QuerySql, TheQueryCommandAnswersInEveryFormat) {
+  const nlohmann::json rows = Json(RunGeolift(
+      *db_, {"query", "region", "--bbox", "85005,447005,85010,447010", "--format", "json"}));
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_EQ(rows[0]["source_id"], "A");
+  EXPECT_EQ(rows[0]["label"], "building");
+  EXPECT_EQ(rows[0]["geom"]["type"], "MultiPolygon");
+  EXPECT_EQ(rows[1]["source_id"], "L");
+  const CliResult csv = RunGeolift(*db_, {"query", "region", "--bbox", "85005,447005,85010,447010",
+                                          "--labels", "building", "--format", "csv"});
+  EXPECT_EQ(csv.exit_code, 0) << csv.err;
+  EXPECT_EQ(csv.out.substr(0, csv.out.find('\n')), "feature_id,label,layer,source_id,geom\r");
+  const nlohmann::json fc = Json(RunGeolift(
+      *db_, {"query", "region", "--bbox", "85005,447005,85010,447010", "--format", "geojson"}));
+  EXPECT_EQ(fc["type"], "FeatureCollection");
+  EXPECT_EQ(fc["features"].size(), 2u);
+  EXPECT_EQ(fc["features"][0]["properties"]["source_id"], "A");
+  const nlohmann::json images =
+      Json(RunGeolift(*db_, {"query", "region", "--bbox", "85005,447005,85010,447010", "--images",
+                             "--format", "json"}));
+  ASSERT_EQ(images.size(), 1u);
+  EXPECT_EQ(images[0]["image"], "north");
+  const nlohmann::json at =
+      Json(RunGeolift(*db_, {"query", "at", "85010", "447010", "--format", "json"}));
+  ASSERT_EQ(at.size(), 1u);
+  EXPECT_EQ(at[0]["height_m"], 10);
+  EXPECT_EQ(at[0]["label"], "building");
+  const nlohmann::json image =
+      Json(RunGeolift(*db_, {"query", "image", "north", "--far-m", "100", "--format", "json"}));
+  ASSERT_EQ(image.size(), 1u);
+  EXPECT_EQ(image[0]["features_in_view"].size(), 3u);
+  const nlohmann::json counted =
+      Json(RunGeolift(*db_, {"query", "sql",
+                             "SELECT label, count(*) AS n FROM geolift.features_named GROUP BY 1 "
+                             "ORDER BY 1;",
+                             "--format", "json"}));
+  EXPECT_EQ(counted.dump(), R"([{"label":"building","n":2},{"label":"plants","n":1}])");
+}
+
+TEST_F(QuerySql, TheQueryCommandChangesNothingAndSaysWhatIsWrong) {
+  const std::string before = db_->Fingerprint();
+  const CliResult del = RunGeolift(*db_, {"query", "sql", "DELETE FROM geolift.features"});
+  EXPECT_EQ(del.exit_code, 2);
+  EXPECT_NE(del.err.find("never DELETE"), std::string::npos) << del.err;
+  const CliResult cte = RunGeolift(
+      *db_,
+      {"query", "sql", "WITH d AS (DELETE FROM geolift.features RETURNING 1) SELECT * FROM d"});
+  EXPECT_EQ(cte.exit_code, 1) << cte.err;
+  const CliResult slow =
+      RunGeolift(*db_, {"query", "sql", "SELECT pg_sleep(5)", "--timeout-s", "0.2"});
+  EXPECT_EQ(slow.exit_code, 1);
+  EXPECT_NE(slow.err.find("statement timeout"), std::string::npos) << slow.err;
+  const CliResult nope = RunGeolift(*db_, {"query", "image", "nope"});
+  EXPECT_EQ(nope.exit_code, 1);
+  EXPECT_NE(nope.err.find("no posed image named nope"), std::string::npos) << nope.err;
+  const CliResult bbox = RunGeolift(*db_, {"query", "region", "--bbox", "1,2,3"});
+  EXPECT_EQ(bbox.exit_code, 2);
+  const CliResult label =
+      RunGeolift(*db_, {"query", "region", "--bbox", "0,0,1,1", "--labels", "bilding"});
+  EXPECT_EQ(label.exit_code, 1);
+  EXPECT_NE(label.err.find("unknown label(s): bilding"), std::string::npos) << label.err;
+  EXPECT_EQ(db_->Fingerprint(), before);
 }
 
 }  // namespace

@@ -224,6 +224,33 @@ BEGIN
     ORDER BY 3, p.source, p.name;
 END $$;
 
+-- features_in_view(image, far_m): the features whose lifted mesh is in the camera's frustum (to
+-- far_m, default 200 m): meeting its sides or far face, or wholly inside it. No ray casting, so
+-- occlusion is not considered (features_seen_by is, from the visibility).
+CREATE FUNCTION features_in_view(image text, far_m double precision DEFAULT 200)
+RETURNS TABLE (feature_id bigint, label text, layer text, source_id text, distance_m double precision)
+LANGUAGE plpgsql STABLE AS $$
+DECLARE
+  p geolift.posed_images;
+  f geometry;
+  plan geometry;
+BEGIN
+  PERFORM geolift.check_far(far_m);
+  SELECT * INTO p FROM geolift.posed_images WHERE id = geolift.posed_image_id(image);
+  f := geolift.frustum_of(p, far_m);
+  plan := ST_ConvexHull(ST_Force2D(ST_Collect(ARRAY(SELECT d.geom FROM ST_DumpPoints(f) d))));
+  RETURN QUERY
+    SELECT m.feature_id, l.name, y.name, x.source_id, ST_3DDistance(m.geom, p.center)
+    FROM geolift.meshes m
+    JOIN geolift.features x ON x.id = m.feature_id
+    JOIN geolift.labels l ON l.id = m.label_id
+    JOIN geolift.layers y ON y.id = x.layer_id
+    WHERE m.geom && plan
+      AND (ST_3DIntersects(m.geom, f)
+           OR geolift.in_frustum(p, ST_StartPoint(ST_ExteriorRing(ST_GeometryN(m.geom, 1))), far_m))
+    ORDER BY 5, 1;
+END $$;
+
 -- The height of a triangle (POLYGON Z of 3 corners) at (x, y), if (x, y) lies in its plan view and
 -- the triangle is not vertical.
 CREATE FUNCTION triangle_height_at(t geometry, x double precision, y double precision)
