@@ -104,8 +104,12 @@ void RegisterDbCommands(CLI::App& app, Context& ctx) {
       "\nThe cluster lives in $GEOLIFT_HOME (default ~/.geolift): pgdata/ (data), run/ (unix "
       "socket),\n"
       "log/postgres.log. It listens on the socket only; 'db start --tcp' adds localhost:PORT with\n"
-      "the password kept in $GEOLIFT_HOME/password. As root, the server runs as the OS user\n"
-      "'postgres' (or $GEOLIFT_SERVER_USER). Commands start it on demand.\n\n"
+      "the password kept in $GEOLIFT_HOME/password. The socket (run/, mode 0700) takes only the "
+      "OS\n"
+      "user who made the cluster. As root, the server runs as the OS user 'postgres' (or\n"
+      "$GEOLIFT_SERVER_USER), given search permission on the directories above GEOLIFT_HOME by an\n"
+      "ACL entry for that user alone (setfacl; refused without it). Commands start it on "
+      "demand.\n\n"
       "  psql \"$(geolift db url)\"        open a SQL shell on the project database");
   auto options = std::make_shared<DbOptions>();
 

@@ -90,7 +90,8 @@ int Main(int argc, char** argv) {
   Context ctx;
   app.add_option("--db", ctx.global.db_url,
                  "PostgreSQL/PostGIS connection URL (postgresql://user@host/db); overrides "
-                 "$GEOLIFT_DB and the embedded database");
+                 "$GEOLIFT_DB and the embedded database. Waits 10 s for an answer unless the URL "
+                 "gives connect_timeout; the databases postgres, template0, template1 are refused");
   app.add_flag("-q,--quiet", ctx.global.quiet, "Only warnings and errors; no progress bars");
   app.add_flag("-v,--verbose", ctx.global.verbose, "Debug messages");
   app.set_version_flag("--version", "geolift 0.1.0");

@@ -16,6 +16,7 @@
 #include "ingest/gdal_util.h"
 #include "ingest/label_map.h"
 #include "sql/labels.h"
+#include "sql/locks.h"
 #include "sql/project.h"
 
 namespace fs = std::filesystem;
@@ -309,6 +310,11 @@ ProjectFrame EnsureProject(sql::Connection& conn, const OGRSpatialReference& lay
   if (auto project = sql::LoadProject(conn)) {
     return {project->srid, SrsFromEpsg(project->srid)};
   }
+  // Another command may be fixing the CRS at this moment: wait for it, then take its CRS.
+  sql::LockProjectCreation(conn);
+  if (auto project = sql::LoadProject(conn)) {
+    return {project->srid, SrsFromEpsg(project->srid)};
+  }
   OGREnvelope env;
   if (layer.GetExtent(&env, TRUE) != OGRERR_NONE) {
     env.MinX = env.MaxX = env.MinY = env.MaxY = 0;
@@ -535,29 +541,37 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
   return report;
 }
 
+// init on a project that exists: the same CRS (and origin, if given) is harmless.
+bool MatchExistingProject(sql::Connection& conn, const sql::Project& existing, int epsg,
+                          const std::optional<std::array<double, 3>>& origin) {
+  if (existing.srid != epsg) {
+    Fail(
+        "the project's CRS is already {}; a database holds one project (use another GEOLIFT_HOME "
+        "or --db for another)",
+        existing.crs);
+  }
+  if (origin) {
+    const Eigen::Vector3d wanted((*origin)[0], (*origin)[1], (*origin)[2]);
+    if (existing.origin && (*existing.origin - wanted).norm() > 1e-9) {
+      Fail("the project's origin is already ({}, {}, {})", existing.origin->x(),
+           existing.origin->y(), existing.origin->z());
+    }
+    sql::EnsureProjectOrigin(conn, wanted);
+  }
+  return false;
+}
+
 }  // namespace
 
 bool InitProject(sql::Connection& conn, int epsg,
                  const std::optional<std::array<double, 3>>& origin) {
   CheckProjectEpsg(epsg);
-  if (auto existing = sql::LoadProject(conn)) {
-    if (existing->srid != epsg) {
-      Fail(
-          "the project's CRS is already {}; a database holds one project (use another GEOLIFT_HOME "
-          "or --db for another)",
-          existing->crs);
-    }
-    if (origin) {
-      if (existing->origin &&
-          (*existing->origin - Eigen::Vector3d((*origin)[0], (*origin)[1], (*origin)[2])).norm() >
-              1e-9) {
-        Fail("the project's origin is already ({}, {}, {})", existing->origin->x(),
-             existing->origin->y(), existing->origin->z());
-      }
-      sql::EnsureProjectOrigin(conn, Eigen::Vector3d((*origin)[0], (*origin)[1], (*origin)[2]));
-    }
-    return false;
-  }
+  if (auto existing = sql::LoadProject(conn))
+    return MatchExistingProject(conn, *existing, epsg, origin);
+  // Two commands creating the project at once: the second waits, then finds the first's.
+  sql::LockProjectCreation(conn);
+  if (auto existing = sql::LoadProject(conn))
+    return MatchExistingProject(conn, *existing, epsg, origin);
   SrsPtr srs = SrsFromEpsg(epsg);
   char* wkt = nullptr;
   srs->exportToWkt(&wkt);
@@ -575,6 +589,9 @@ bool InitProject(sql::Connection& conn, int epsg,
 
 GisIngestReport IngestGis(sql::Connection& conn, const GisIngestOptions& options) {
   options.Check();
+  // Concurrent ingests of a layer (the same file, or one with the same name) take turns: the second
+  // then sees the first's layer and says so, as it would had it come later.
+  sql::LockProjectCreation(conn);
   std::optional<LabelMap> label_map;
   if (options.label_map) label_map = LabelMap::Load(*options.label_map);
   if (label_map) {

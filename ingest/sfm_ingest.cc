@@ -13,6 +13,7 @@
 #include "core/progress.h"
 #include "ingest/crs.h"
 #include "ingest/gis.h"
+#include "sql/locks.h"
 #include "sql/project.h"
 
 namespace fs = std::filesystem;
@@ -354,7 +355,9 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   phase("hashing the source");
   const std::string source = fs::absolute(options.path).lexically_normal().string();
 
-  // Same name or same content: refuse, or replace.
+  // Same name or same content: refuse, or replace. Concurrent ingests take turns from here (the
+  // second then finds the first's reconstruction, and its project CRS).
+  sql::LockProjectCreation(conn);
   sql::Result earlier = conn.Query(
       "SELECT id, name, content_hash = $1 FROM reconstructions WHERE content_hash = $1 OR name = "
       "$2 "

@@ -7,6 +7,7 @@
 #include <charconv>
 #include <cmath>
 #include <condition_variable>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <mutex>
@@ -150,12 +151,52 @@ Result Check(pg_result* raw, pg_conn* conn, std::string_view what) {
 
 void IgnoreNotice(void*, const PGresult*) {}
 
+// libpq waits for ever on a server that accepts and never answers unless told otherwise.
+constexpr int kDefaultConnectTimeoutS = 10;
+
+// Connects with connect_timeout = kDefaultConnectTimeoutS unless the conninfo or
+// PGCONNECT_TIMEOUT gives one (keywords later in the list win: the conninfo comes last).
+pg_conn* ConnectWithTimeout(const std::string& conninfo) {
+  const char* env = std::getenv("PGCONNECT_TIMEOUT");
+  const std::string timeout = std::to_string(kDefaultConnectTimeoutS);
+  std::vector<const char*> keys, values;
+  if (!env || !*env) {
+    keys.push_back("connect_timeout");
+    values.push_back(timeout.c_str());
+  }
+  keys.push_back("dbname");
+  values.push_back(conninfo.c_str());
+  keys.push_back(nullptr);
+  values.push_back(nullptr);
+  return PQconnectdbParams(keys.data(), values.data(), /*expand_dbname=*/1);
+}
+
+std::string ConnOption(pg_conn* conn, std::string_view keyword) {
+  std::string value;
+  PQconninfoOption* options = PQconninfo(conn);
+  for (PQconninfoOption* o = options; o && o->keyword; ++o) {
+    if (keyword == o->keyword && o->val) value = o->val;
+  }
+  PQconninfoFree(options);
+  return value;
+}
+
+std::string TimeoutReason(pg_conn* conn) {
+  const char* host = PQhost(conn);
+  const char* port = PQport(conn);
+  return fmt::format(
+      "the server at {}:{} did not answer within {} s (connect_timeout; give connect_timeout=N "
+      "seconds in the URL, or PGCONNECT_TIMEOUT, to wait longer)",
+      host ? host : "?", port ? port : "?", ConnOption(conn, "connect_timeout"));
+}
+
 }  // namespace
 
 Connection Connection::Open(const std::string& conninfo) {
-  pg_conn* conn = PQconnectdb(conninfo.c_str());
+  pg_conn* conn = ConnectWithTimeout(conninfo);
   if (!conn || PQstatus(conn) != CONNECTION_OK) {
     std::string reason = ConnError(conn);
+    if (conn && reason.find("timeout expired") != std::string::npos) reason = TimeoutReason(conn);
     if (conn) PQfinish(conn);
     Fail("cannot connect to the database: {}", reason);
   }

@@ -65,7 +65,8 @@ class Result {
 class Connection {
  public:
   // Connects (libpq URL or key=value string), sets search_path to geolift, public and UTF8 client
-  // encoding. Throws Error with libpq's reason; the password is never echoed.
+  // encoding. Gives up after connect_timeout: 10 s unless the conninfo or PGCONNECT_TIMEOUT gives
+  // another. Throws Error with libpq's reason; the password is never echoed.
   static Connection Open(const std::string& conninfo);
   ~Connection();
   Connection(Connection&&) noexcept;

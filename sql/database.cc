@@ -20,6 +20,19 @@ std::optional<std::filesystem::path> EmbeddedHome(const DatabaseOptions& options
   return options.home.empty() ? DefaultGeoliftHome() : options.home;
 }
 
+// --db naming a server's maintenance or template database would put the geolift schema there.
+void RefuseMaintenanceDatabase(Connection& conn) {
+  Result r = conn.Exec("SELECT current_database()");
+  const std::string name(r.Text(0, 0));
+  if (name == "postgres" || name == "template0" || name == "template1") {
+    Fail(
+        "--db/GEOLIFT_DB names the database '{}', which PostgreSQL keeps for administration and as "
+        "a template; geolift will not install its schema there: create a database for the project "
+        "(createdb geolift) and name it in the URL (dbname=geolift)",
+        name);
+  }
+}
+
 }  // namespace
 
 std::string ResolveDatabaseUrl(const DatabaseOptions& options) {
@@ -43,6 +56,7 @@ Connection OpenDatabase(const DatabaseOptions& options) {
       } catch (const Error&) {
       }
       if (direct) {
+        cluster.CheckServes(*direct);
         Migrate(*direct);
         return std::move(*direct);
       }
@@ -61,6 +75,11 @@ Connection OpenDatabase(const DatabaseOptions& options) {
       return Connection::Open(url);
     }
   }();
+  if (home) {
+    EmbeddedCluster(*home).CheckServes(conn);
+  } else {
+    RefuseMaintenanceDatabase(conn);
+  }
   Migrate(conn);
   return conn;
 }

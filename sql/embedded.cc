@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <libpq-fe.h>
+#include <signal.h>
 #include <spdlog/spdlog.h>
 #include <sys/file.h>
 #include <sys/stat.h>
@@ -10,6 +11,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -65,38 +67,53 @@ OsUser ServerUser() {
       "server as; set GEOLIFT_SERVER_USER");
 }
 
-// The server user must be able to reach GEOLIFT_HOME. Grant exactly that (search permission, by ACL
-// when setfacl exists) on each directory on the way that denies it.
+// A program on $PATH (setfacl: the acl package), if it is there.
+std::optional<fs::path> FindOnPath(const std::string& name) {
+  const char* env = std::getenv("PATH");
+  std::stringstream dirs(env && *env ? env : "/usr/bin:/bin");
+  for (std::string dir; std::getline(dirs, dir, ':');) {
+    if (dir.empty()) continue;
+    const fs::path candidate = fs::path(dir) / name;
+    if (access(candidate.c_str(), X_OK) == 0) return candidate;
+  }
+  return std::nullopt;
+}
+
+// Grants `user` search permission on `dir` by an ACL entry of its own (user:NAME:--x); nothing
+// for anyone else. Refuses, saying what to do, when that cannot be done.
+void GrantSearchByAcl(const OsUser& user, const fs::path& dir, const fs::path& home) {
+  const std::string entry = "u:" + user.name + ":x";
+  const std::string advice = fmt::format(
+      "grant it yourself (setfacl -m {} {}), or set GEOLIFT_HOME to a directory that user can "
+      "reach; geolift never opens a directory to every user",
+      entry, dir.string());
+  const std::optional<fs::path> setfacl = FindOnPath("setfacl");
+  if (!setfacl) {
+    Fail(
+        "the database server runs as OS user '{}', which cannot reach {}: {} gives it no search "
+        "permission, and setfacl (which geolift uses to grant that user alone search permission) "
+        "is not installed; install it (apt-get install acl), {}",
+        user.name, home.string(), dir.string(), advice);
+  }
+  RunResult r = RunProcess({setfacl->string(), "-m", entry, dir.string()});
+  if (r.exit_code != 0 || !UserCanTraverse(user, dir)) {
+    Fail(
+        "the database server runs as OS user '{}', which cannot reach {}: {} gives it no search "
+        "permission, and setfacl -m {} failed ({}); {}",
+        user.name, home.string(), dir.string(), entry, r.output, advice);
+  }
+  spdlog::info("granted OS user {} search permission on {} (ACL entry user:{}:--x)", user.name,
+               dir.string(), user.name);
+}
+
+// The server user must be able to reach GEOLIFT_HOME: each directory on the way that denies it
+// search permission gets an ACL entry for that user alone.
 void EnsureTraversable(const OsUser& user, const fs::path& home) {
   if (user.uid == geteuid()) return;
   fs::path partial;
   for (const auto& part : home) {
     partial /= part;
-    if (UserCanTraverse(user, partial)) continue;
-    const char* setfacl = "/usr/bin/setfacl";
-    bool granted = false;
-    if (access(setfacl, X_OK) == 0) {
-      RunResult r = RunProcess({setfacl, "-m", "u:" + user.name + ":x", partial.string()});
-      granted = r.exit_code == 0;
-    }
-    if (!granted) {
-      struct stat st {};
-      if (stat(partial.c_str(), &st) == 0 && chmod(partial.c_str(), st.st_mode | S_IXOTH) == 0) {
-        spdlog::warn(
-            "{}: added search permission for others so that the database server (user {}) "
-            "can reach {}",
-            partial.string(), user.name, home.string());
-        granted = true;
-      }
-    }
-    if (!granted || !UserCanTraverse(user, partial)) {
-      Fail(
-          "the database server runs as OS user '{}', which cannot reach {} (no search permission "
-          "on "
-          "{}); set GEOLIFT_HOME to a directory it can reach",
-          user.name, home.string(), partial.string());
-    }
-    spdlog::debug("granted user {} search permission on {}", user.name, partial.string());
+    if (!UserCanTraverse(user, partial)) GrantSearchByAcl(user, partial, home);
   }
 }
 
@@ -123,15 +140,6 @@ RunOptions AsServerUser(const OsUser& user, int timeout_s) {
   run.work_dir = "/";
   run.timeout_s = timeout_s;
   return run;
-}
-
-std::string SqlQuote(std::string_view value) {
-  std::string out = "'";
-  for (char c : value) {
-    if (c == '\'') out.push_back('\'');
-    out.push_back(c);
-  }
-  return out + "'";
 }
 
 std::string LogTail(const fs::path& log, size_t max_lines = 15) {
@@ -166,6 +174,98 @@ class HomeLock {
  private:
   int fd_ = -1;
 };
+
+// Marks the settings geolift appends to postgresql.conf: a cluster without them is one whose
+// creation was cut short (by an older geolift, which configured it after initdb).
+constexpr const char* kConfigMarker = "# --- geolift ---";
+// initdb works in GEOLIFT_HOME/pgdata.init-PID-RANDOM, renamed to pgdata/ when complete.
+constexpr const char* kStagingPrefix = "pgdata.init-";
+
+void WritePrivateFile(const fs::path& path, const std::string& line) {
+  {
+    std::ofstream out(path, std::ios::trunc);
+    if (!out) Fail("{}: cannot write it", path.string());
+    out << line << "\n";
+  }
+  fs::permissions(path, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
+}
+
+// Replaces the contents of a file initdb made, keeping its owner (the server user) and mode.
+void Rewrite(const fs::path& path, const std::string& text, std::ios::openmode mode) {
+  std::ofstream out(path, mode);
+  out << text;
+  if (!out) Fail("{}: cannot write it", path.string());
+}
+
+void WriteAuthConfig(const fs::path& data_dir, const std::string& client_os_user) {
+  Rewrite(data_dir / "pg_hba.conf",
+          "# geolift: over the private socket, only the OS user who made this cluster (map\n"
+          "# geolift in pg_ident.conf); over TCP (geolift db start --tcp), the password.\n"
+          "local all all peer map=geolift\n"
+          "host all all 127.0.0.1/32 scram-sha-256\n"
+          "host all all ::1/128 scram-sha-256\n",
+          std::ios::trunc);
+  Rewrite(data_dir / "pg_ident.conf", fmt::format("geolift \"{}\" {}\n", client_os_user, kRole),
+          std::ios::trunc);
+}
+
+// Written before the server first starts. Started by geolift, the server gets its socket
+// directory (GEOLIFT_HOME/run, mode 0700), port and TCP address on its command line; started any
+// other way it has no socket and refuses to start. Connections over the socket are taken only
+// from `client_os_user` (peer authentication), TCP ones (db start --tcp) only with the password.
+void WriteServerConfig(const fs::path& data_dir, const std::string& client_os_user) {
+  // Settings for a single-user, bulk-loading spatial database. wal_level=minimal lets COPY into a
+  // table created in the same transaction skip the WAL (every ingest does that).
+  Rewrite(data_dir / "postgresql.conf",
+          fmt::format("\n{}\n", kConfigMarker) +
+              "listen_addresses = ''\n"
+              "unix_socket_directories = ''\n"
+              "unix_socket_permissions = 0700\n"
+              "wal_level = minimal\n"
+              "max_wal_senders = 0\n"
+              "max_wal_size = 4GB\n"
+              "checkpoint_timeout = 15min\n"
+              "shared_buffers = 256MB\n"
+              "work_mem = 32MB\n"
+              "maintenance_work_mem = 512MB\n"
+              "timezone = 'UTC'\n"
+              "log_timezone = 'UTC'\n",
+          std::ios::app);
+  WriteAuthConfig(data_dir, client_os_user);
+}
+
+std::vector<std::string> ReadLines(const fs::path& path) {
+  std::ifstream in(path);
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+// A cluster made by an older geolift named its socket directory in postgresql.conf (a copy of the
+// home then took over the original's socket) and trusted every local connection: brought to
+// today's settings before it starts.
+void UpgradeOlderConfig(const fs::path& data_dir) {
+  std::vector<std::string> conf = ReadLines(data_dir / "postgresql.conf");
+  bool changed = false;
+  for (std::string& line : conf) {
+    if (line.rfind("unix_socket_directories = '", 0) == 0 &&
+        line != "unix_socket_directories = ''") {
+      line = "unix_socket_directories = ''";
+      changed = true;
+    }
+  }
+  if (changed) {
+    std::string text;
+    for (const std::string& line : conf) text += line + "\n";
+    Rewrite(data_dir / "postgresql.conf", text, std::ios::trunc);
+  }
+  for (const std::string& line : ReadLines(data_dir / "pg_hba.conf")) {
+    if (line.rfind("local", 0) == 0 && line.find("trust") != std::string::npos) {
+      WriteAuthConfig(data_dir, CurrentOsUser().name);
+      return;
+    }
+  }
+}
 
 }  // namespace
 
@@ -217,6 +317,16 @@ EmbeddedCluster::EmbeddedCluster(fs::path home) : home_(fs::absolute(std::move(h
         "shorter one",
         home_.string(), kMaxSocketDirLength - 4);
   }
+  // pg_ctl hands the paths to a shell, and the socket directory is a comma-separated list.
+  constexpr std::string_view kRefused = "\"'$`\\,";
+  for (unsigned char c : home_.string()) {
+    if (c < 0x20 || c == 0x7f || kRefused.find(static_cast<char>(c)) != std::string_view::npos) {
+      Fail(
+          "GEOLIFT_HOME {} holds a character the database server's start command cannot carry "
+          "(one of {} or a control character); choose another directory",
+          home_.string(), kRefused);
+    }
+  }
 }
 
 int EmbeddedCluster::ConfiguredPort() const {
@@ -246,10 +356,41 @@ bool EmbeddedCluster::Ping() const {
   return PQping(conninfo.c_str()) == PQPING_OK;
 }
 
+bool EmbeddedCluster::IsComplete() const {
+  if (!fs::exists(data_dir() / "PG_VERSION")) return false;
+  std::ifstream conf(data_dir() / "postgresql.conf");
+  std::stringstream text;
+  text << conf.rdbuf();
+  return text.str().find(kConfigMarker) != std::string::npos;
+}
+
+std::optional<long> EmbeddedCluster::OwnServerPid() const {
+  const long pid = std::atol(ReadFirstLine(data_dir() / "postmaster.pid").c_str());
+  if (pid <= 0) return std::nullopt;
+  // A postmaster works in its data directory: the pid of a copied postmaster.pid (or of a process
+  // that took a dead server's pid) works elsewhere.
+  std::error_code ec;
+  const bool here = fs::equivalent(fmt::format("/proc/{}/cwd", pid), data_dir(), ec);
+  if (ec || !here) return std::nullopt;
+  return pid;
+}
+
+void EmbeddedCluster::CheckServes(Connection& conn) const {
+  Result r = conn.Exec("SHOW data_directory");
+  const std::string served(r.Text(0, 0));
+  std::error_code ec;
+  if (fs::equivalent(served, data_dir(), ec) && !ec) return;
+  Fail(
+      "the database server answering on {} serves {}, not {} (a server of a copied or moved "
+      "GEOLIFT_HOME, started while that home's files pointed here); stop it (GEOLIFT_HOME={} "
+      "geolift db stop) and run the command again",
+      socket_dir().string(), served, data_dir().string(), fs::path(served).parent_path().string());
+}
+
 ClusterStatus EmbeddedCluster::Status() const {
   ClusterStatus status;
   status.port = ConfiguredPort();
-  status.initialised = fs::exists(data_dir() / "PG_VERSION");
+  status.initialised = IsComplete();
   if (!status.initialised) return status;
   status.version = ReadFirstLine(data_dir() / "PG_VERSION");
   struct stat st {};
@@ -260,75 +401,122 @@ ClusterStatus EmbeddedCluster::Status() const {
     }
     if (st.st_uid == geteuid()) status.server_user = CurrentOsUser().name;
   }
-  status.running = Ping();
-  if (status.running) {
-    const std::string pid = ReadFirstLine(data_dir() / "postmaster.pid");
-    if (!pid.empty()) status.pid = std::atol(pid.c_str());
-    status.tcp = fs::exists(home_ / "tcp");
-  }
+  status.pid = OwnServerPid();
+  status.running = status.pid && Ping();
+  if (status.running) status.tcp = fs::exists(home_ / "tcp");
   return status;
+}
+
+void EmbeddedCluster::DiscardIncomplete() {
+  const OsUser user = ServerUser();
+  if (OwnServerPid()) {
+    RunProcess({(PostgresBinDir() / "pg_ctl").string(), "-D", data_dir().string(), "-m",
+                "immediate", "-w", "stop"},
+               AsServerUser(user, 60));
+  }
+  spdlog::warn("{}: an earlier creation of the database cluster did not finish; making it again",
+               data_dir().string());
+  fs::remove_all(data_dir());
+}
+
+void EmbeddedCluster::RemoveStaleStaging() const {
+  // Under the home lock, a staging directory is one a killed command left; the initdb it ran may
+  // still write in it for a moment (it stops once its directory is gone).
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(home_, ec)) {
+    if (entry.path().filename().string().rfind(kStagingPrefix, 0) != 0) continue;
+    std::error_code ignored;
+    for (int attempt = 0; attempt < 10 && fs::exists(entry.path(), ignored); ++attempt) {
+      if (attempt > 0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      fs::remove_all(entry.path(), ignored);
+    }
+  }
+}
+
+void EmbeddedCluster::RunInitdb(const OsUser& user, const fs::path& target,
+                                const std::string& password) const {
+  const fs::path pwfile = socket_dir() / "initdb.pw";
+  WritePrivateFile(pwfile, password);
+  if (geteuid() == 0 && chown(pwfile.c_str(), user.uid, user.gid) != 0) {
+    Fail("{}: cannot hand it to {}", pwfile.string(), user.name);
+  }
+  spdlog::info("creating the geolift database cluster in {} (server user {})", data_dir().string(),
+               user.name);
+  const fs::path bin = PostgresBinDir();
+  RunResult r =
+      RunProcess({(bin / "initdb").string(), "-D", target.string(), "-U", kRole,
+                  "--auth-local=peer", "--auth-host=scram-sha-256", "--pwfile=" + pwfile.string(),
+                  "-E", "UTF8", "--no-locale", "--no-instructions"},
+                 AsServerUser(user, 300));
+  fs::remove(pwfile);
+  if (r.exit_code != 0) {
+    std::error_code ec;
+    fs::remove_all(target, ec);
+    Fail("initdb failed for {}:\n{}", data_dir().string(), r.output);
+  }
 }
 
 void EmbeddedCluster::Initialise() {
   const OsUser user = ServerUser();
   fs::create_directories(home_);
   EnsureTraversable(user, home_);
-  MakeOwnedDir(data_dir(), user);
+  if (fs::exists(data_dir())) DiscardIncomplete();
+  RemoveStaleStaging();
   MakeOwnedDir(socket_dir(), user);
   MakeOwnedDir(log_file().parent_path(), user);
-
+  // Made aside and moved into place once configured: a kill at any point leaves either no
+  // pgdata/ or a complete one, never a cluster that starts with PostgreSQL's defaults.
+  const fs::path staging =
+      home_ / fmt::format("{}{}-{}", kStagingPrefix, getpid(), RandomPassword().substr(0, 8));
+  MakeOwnedDir(staging, user);
   const std::string password = RandomPassword();
-  {
-    const fs::path path = home_ / "password";
-    std::ofstream out(path, std::ios::trunc);
-    out << password << "\n";
-    fs::permissions(path, fs::perms::owner_read | fs::perms::owner_write,
-                    fs::perm_options::replace);
-  }
-  const fs::path pwfile = socket_dir() / "initdb.pw";
-  {
-    std::ofstream out(pwfile, std::ios::trunc);
-    out << password << "\n";
-  }
-  fs::permissions(pwfile, fs::perms::owner_read | fs::perms::owner_write,
-                  fs::perm_options::replace);
-  if (geteuid() == 0 && chown(pwfile.c_str(), user.uid, user.gid) != 0) {
-    Fail("{}: cannot hand it to {}", pwfile.string(), user.name);
-  }
+  WritePrivateFile(home_ / "password", password);
+  RunInitdb(user, staging, password);
+  WriteServerConfig(staging, CurrentOsUser().name);
+  fs::rename(staging, data_dir());
+}
 
-  spdlog::info("creating the geolift database cluster in {} (server user {})", data_dir().string(),
-               user.name);
-  const RunOptions run = AsServerUser(user, 300);
-  const fs::path bin = PostgresBinDir();
-  RunResult r =
-      RunProcess({(bin / "initdb").string(), "-D", data_dir().string(), "-U", kRole,
-                  "--auth-local=trust", "--auth-host=scram-sha-256", "--pwfile=" + pwfile.string(),
-                  "-E", "UTF8", "--no-locale", "--no-instructions"},
-                 run);
-  fs::remove(pwfile);
-  if (r.exit_code != 0) {
-    // Leave nothing half-made behind: the next attempt starts clean.
-    std::error_code ec;
-    for (const auto& entry : fs::directory_iterator(data_dir(), ec)) fs::remove_all(entry, ec);
-    Fail("initdb failed for {}:\n{}", data_dir().string(), r.output);
-  }
+std::string EmbeddedCluster::ServerOptions(const fs::path& bin) const {
+  const bool tcp = fs::exists(home_ / "tcp");
+  // Where it listens follows the home it is started from, never a path kept in its files (a copy
+  // of the home would take over the original's socket). The shell of pg_ctl reads this line: the
+  // home holds no quote (see the constructor).
+  std::string options = fmt::format(
+      "-c port={} -c listen_addresses={} -c unix_socket_directories='\"{}\"' "
+      "-c unix_socket_permissions=0700",
+      ConfiguredPort(), tcp ? "localhost" : "''", socket_dir().string());
+  // PostGIS loaded once by the server, which its connections inherit, instead of by every
+  // connection at its first geometry: 20-30 ms of each geolift command (a lift of the campus takes
+  // 0.3 s). A setting of the start, so that clusters made before have it too.
+  if (fs::exists(bin.parent_path() / "lib" / (std::string(kPostgisLibrary) + ".so")))
+    options += fmt::format(" -c shared_preload_libraries={}", kPostgisLibrary);
+  return options;
+}
 
-  // Settings for a single-user, bulk-loading spatial database. wal_level=minimal lets COPY into a
-  // table created in the same transaction skip the WAL (every ingest does that).
-  std::ofstream conf(data_dir() / "postgresql.conf", std::ios::app);
-  conf << "\n# --- geolift ---\n"
-       << "listen_addresses = ''\n"
-       << "unix_socket_directories = " << SqlQuote(socket_dir().string()) << "\n"
-       << "unix_socket_permissions = 0700\n"
-       << "wal_level = minimal\n"
-       << "max_wal_senders = 0\n"
-       << "max_wal_size = 4GB\n"
-       << "checkpoint_timeout = 15min\n"
-       << "shared_buffers = 256MB\n"
-       << "work_mem = 32MB\n"
-       << "maintenance_work_mem = 512MB\n"
-       << "timezone = 'UTC'\n"
-       << "log_timezone = 'UTC'\n";
+void EmbeddedCluster::ClearStaleServerFiles(const OsUser& user, const RunOptions& run) {
+  const fs::path pg_ctl = PostgresBinDir() / "pg_ctl";
+  if (OwnServerPid()) {
+    // It runs but cannot be reached: its socket file was removed under it (a /tmp cleaner, say).
+    spdlog::warn("the database server in {} runs but its socket is gone; restarting it",
+                 data_dir().string());
+    RunProcess({pg_ctl.string(), "-D", data_dir().string(), "-m", "fast", "-w", "stop"}, run);
+  }
+  if (OwnServerPid())
+    Fail("cannot stop the unreachable database server in {}", data_dir().string());
+  // No server of this home runs. A postmaster.pid naming a live process came with a copy of the
+  // home (the original's server, which must not be signalled or waited for); one naming a dead
+  // process is left to PostgreSQL, which checks for backends it left behind. Socket files here
+  // are a dead server's or a copy's.
+  std::error_code ec;
+  const long listed = std::atol(ReadFirstLine(data_dir() / "postmaster.pid").c_str());
+  if (listed > 0 && (kill(static_cast<pid_t>(listed), 0) == 0 || errno == EPERM))
+    fs::remove(data_dir() / "postmaster.pid", ec);
+  for (const auto& entry : fs::directory_iterator(socket_dir(), ec)) {
+    if (entry.path().filename().string().rfind(".s.PGSQL.", 0) == 0) fs::remove(entry.path(), ec);
+  }
+  RemoveStaleStaging();
+  MakeOwnedDir(socket_dir(), user);  // 0700 and the server user's, in a copy too
+  MakeOwnedDir(log_file().parent_path(), user);
 }
 
 void EmbeddedCluster::Start(const ClusterStartOptions& options) {
@@ -340,42 +528,18 @@ void EmbeddedCluster::Start(const ClusterStartOptions& options) {
   if (options.tcp) {
     std::ofstream(home_ / "tcp", std::ios::trunc) << "localhost\n";
   }
-  const bool tcp = fs::exists(home_ / "tcp");
-  const int port = ConfiguredPort();
   RunOptions run = AsServerUser(user, options.timeout_s + 10);
   // The server's malloc on huge pages, like geolift's own (core/heap.h): a lift's COPY of the
   // campus costs its connection 0.10 s with 4 kB pages and 0.065 s with them.
   run.env.push_back(HugePageMallocTunablesEnv());
+  ClearStaleServerFiles(user, run);
+  UpgradeOlderConfig(data_dir());
   const fs::path bin = PostgresBinDir();
-  std::string server_options =
-      fmt::format("-c port={} -c listen_addresses={}", port, tcp ? "localhost" : "''");
-  // PostGIS loaded once by the server, which its connections inherit, instead of by every
-  // connection at its first geometry: 20-30 ms of each geolift command (a lift of the campus takes
-  // 0.3 s). A setting of the start, so that clusters made before have it too.
-  if (fs::exists(bin.parent_path() / "lib" / (std::string(kPostgisLibrary) + ".so")))
-    server_options += fmt::format(" -c shared_preload_libraries={}", kPostgisLibrary);
   spdlog::debug("starting the database server ({})", data_dir().string());
-  const std::vector<std::string> start = {(bin / "pg_ctl").string(),
-                                          "-D",
-                                          data_dir().string(),
-                                          "-l",
-                                          log_file().string(),
-                                          "-w",
-                                          "-t",
-                                          std::to_string(options.timeout_s),
-                                          "-o",
-                                          server_options,
-                                          "start"};
-  RunResult r = RunProcess(start, run);
-  if (r.exit_code != 0 && r.output.find("another server might be running") != std::string::npos) {
-    // A server runs but cannot be reached: its socket file was removed under it (a /tmp cleaner,
-    // or the old server of a deleted GEOLIFT_HOME unlinking the same path on exit). Restart it.
-    spdlog::warn("the database server in {} runs but its socket is gone; restarting it",
-                 data_dir().string());
-    RunProcess({(bin / "pg_ctl").string(), "-D", data_dir().string(), "-m", "fast", "-w", "stop"},
-               run);
-    r = RunProcess(start, run);
-  }
+  RunResult r =
+      RunProcess({(bin / "pg_ctl").string(), "-D", data_dir().string(), "-l", log_file().string(),
+                  "-w", "-t", std::to_string(options.timeout_s), "-o", ServerOptions(bin), "start"},
+                 run);
   if (r.exit_code != 0 || !Ping()) {
     Fail("the database server in {} did not start: {}\nlast lines of {}:{}", data_dir().string(),
          r.output, log_file().string(), LogTail(log_file()));
@@ -394,11 +558,12 @@ void EmbeddedCluster::CreateDatabase() {
   };
   Connection admin = [&] {
     try {
-      return Connection::Open(url_of("postgres"));
+      return OpenAdmin();
     } catch (const Error& e) {
       Fail("cannot connect to the geolift database server: {}", e.what());
     }
   }();
+  CheckServes(admin);
   auto exists = [&](const char* database) {
     return admin.Query("SELECT 1 FROM pg_database WHERE datname = $1", std::string(database))
                .Rows() == 1;
@@ -421,13 +586,22 @@ void EmbeddedCluster::CreateDatabase() {
   }
 }
 
+Connection EmbeddedCluster::OpenAdmin() const {
+  return Connection::Open(fmt::format("postgresql://{}@/postgres?host={}&port={}", kRole,
+                                      PercentEncode(socket_dir().string()), ConfiguredPort()));
+}
+
 std::string EmbeddedCluster::EnsureRunning(const ClusterStartOptions& options) {
   options.Check();
   const bool wants_change = options.tcp || options.port != 5432;
-  if (!wants_change && fs::exists(data_dir() / "PG_VERSION") && Ping()) return Url();
+  if (!wants_change && IsComplete() && Ping()) {
+    Connection admin = OpenAdmin();
+    CheckServes(admin);
+    return Url();
+  }
   fs::create_directories(home_);
   HomeLock lock(home_);
-  if (!fs::exists(data_dir() / "PG_VERSION")) Initialise();
+  if (!IsComplete()) Initialise();
   if (Ping() && wants_change) {
     const bool tcp_now = fs::exists(home_ / "tcp");
     if (options.port != ConfiguredPort() || options.tcp != tcp_now) {
@@ -439,7 +613,7 @@ std::string EmbeddedCluster::EnsureRunning(const ClusterStartOptions& options) {
   }
   if (!Ping()) {
     // A server that is starting up or shutting down answers "reject" for a while; wait for it.
-    if (fs::exists(data_dir() / "postmaster.pid")) {
+    if (OwnServerPid()) {
       for (int i = 0; i < 20 && !Ping(); ++i)
         std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
@@ -457,7 +631,8 @@ void EmbeddedCluster::EnsureDatabase() {
 bool EmbeddedCluster::Stop() {
   if (!fs::exists(data_dir() / "PG_VERSION")) return false;
   HomeLock lock(home_);
-  if (!fs::exists(data_dir() / "postmaster.pid")) return false;
+  // Only a server that runs from this data directory: a copied postmaster.pid names another's.
+  if (!OwnServerPid()) return false;
   const OsUser user = ServerUser();
   const RunOptions run = AsServerUser(user, 120);
   RunResult r = RunProcess({(PostgresBinDir() / "pg_ctl").string(), "-D", data_dir().string(), "-m",

@@ -1,13 +1,19 @@
-// geolift's own PostgreSQL + PostGIS cluster under $GEOLIFT_HOME: created on first use, started on
-// demand, reachable only through a unix socket inside GEOLIFT_HOME unless TCP is asked for, and run
-// as an unprivileged OS user when geolift runs as root.
+// geolift's own PostgreSQL + PostGIS cluster under $GEOLIFT_HOME: created on first use (aside, and
+// moved into place once configured), started on demand, reachable only through a unix socket in
+// GEOLIFT_HOME/run (mode 0700, peer authentication for the OS user who made it) unless TCP is
+// asked for, and run as an unprivileged OS user when geolift runs as root. Where it listens follows
+// the home it is started from: a copied GEOLIFT_HOME gets a server of its own.
 #pragma once
 
 #include <filesystem>
 #include <optional>
 #include <string>
 
+#include "core/process.h"
+
 namespace geolift::sql {
+
+class Connection;
 
 // $GEOLIFT_HOME, else ~/.geolift.
 std::filesystem::path DefaultGeoliftHome();
@@ -45,6 +51,9 @@ class EmbeddedCluster {
   // Creates the project database on the running server if it is not there (after a DROP
   // DATABASE, say), from the template database.
   void EnsureDatabase();
+  // Fails unless the server behind `conn` runs from this home's data directory (a server of
+  // another home must never answer for this one).
+  void CheckServes(Connection& conn) const;
 
   // A libpq URL (psql and QGIS accept it) for the unix socket; with `tcp`, for localhost:port with
   // the password.
@@ -59,8 +68,19 @@ class EmbeddedCluster {
 
  private:
   bool Ping() const;
+  // pgdata/ holds a cluster whose creation finished (initdb and geolift's settings).
+  bool IsComplete() const;
+  // The postmaster's pid, when a server runs from this data directory.
+  std::optional<long> OwnServerPid() const;
   void Initialise();
+  void DiscardIncomplete();
+  void RemoveStaleStaging() const;
+  void RunInitdb(const OsUser& user, const std::filesystem::path& target,
+                 const std::string& password) const;
+  std::string ServerOptions(const std::filesystem::path& bin) const;
+  void ClearStaleServerFiles(const OsUser& user, const RunOptions& run);
   void Start(const ClusterStartOptions& options);
+  Connection OpenAdmin() const;
   void CreateDatabase();
   int ConfiguredPort() const;
 

@@ -45,3 +45,14 @@ geolift_add_db_test(acceptance_db_test SOURCES acceptance_db_test.cc DEPS geolif
 if(TARGET acceptance_db_test)
   add_dependencies(acceptance_db_test geolift-full)
 endif()
+# Issue 13: concurrent commands, --db safety (on the shared cluster), and the embedded cluster's
+# safety, whose tests make clusters of their own (so no shared fixture).
+geolift_add_db_test(concurrency_db_test SOURCES concurrency_db_test.cc)
+geolift_add_db_test(external_db_test SOURCES external_db_test.cc DEPS geolift_sql)
+add_executable(embedded_safety_test embedded_safety_test.cc)
+target_link_libraries(embedded_safety_test PRIVATE geolift_test_support geolift_sql GTest::gtest
+                      GTest::gtest_main)
+geolift_set_warnings(embedded_safety_test)
+add_dependencies(embedded_safety_test geolift)
+include(GoogleTest)
+gtest_discover_tests(embedded_safety_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS db TIMEOUT 600)
