@@ -175,6 +175,35 @@ class HomeLock {
   int fd_ = -1;
 };
 
+// Whether one of the process's arguments holds `path` (initdb -D PATH, postgres -D PATH).
+bool CommandLineNames(const fs::path& proc_dir, const std::string& path) {
+  std::ifstream in(proc_dir / "cmdline", std::ios::binary);
+  for (std::string arg; std::getline(in, arg, '\0');) {
+    if (arg.find(path) != std::string::npos) return true;
+  }
+  return false;
+}
+
+// Stops (SIGKILL) the processes working on `dir`, and waits until they are gone.
+void KillProcessesNaming(const fs::path& dir) {
+  std::vector<pid_t> pids;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator("/proc", ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
+    if (CommandLineNames(entry.path(), dir.string())) pids.push_back(std::stoi(name));
+  }
+  for (pid_t pid : pids) kill(pid, SIGKILL);
+  for (int i = 0; i < 50; ++i) {
+    bool alive = false;
+    for (pid_t pid : pids)
+      alive |= fs::exists(fmt::format("/proc/{}/cmdline", pid), ec) &&
+               CommandLineNames(fmt::format("/proc/{}", pid), dir.string());
+    if (!alive) return;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
 // Marks the settings geolift appends to postgresql.conf: a cluster without them is one whose
 // creation was cut short (by an older geolift, which configured it after initdb).
 constexpr const char* kConfigMarker = "# --- geolift ---";
@@ -420,16 +449,14 @@ void EmbeddedCluster::DiscardIncomplete() {
 }
 
 void EmbeddedCluster::RemoveStaleStaging() const {
-  // Under the home lock, a staging directory is one a killed command left; the initdb it ran may
-  // still write in it for a moment (it stops once its directory is gone).
+  // Under the home lock, a staging directory is one a killed command left; the initdb it ran (and
+  // that initdb's postgres) may still be writing in it: they are stopped first.
   std::error_code ec;
   for (const auto& entry : fs::directory_iterator(home_, ec)) {
     if (entry.path().filename().string().rfind(kStagingPrefix, 0) != 0) continue;
+    KillProcessesNaming(entry.path());
     std::error_code ignored;
-    for (int attempt = 0; attempt < 10 && fs::exists(entry.path(), ignored); ++attempt) {
-      if (attempt > 0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-      fs::remove_all(entry.path(), ignored);
-    }
+    fs::remove_all(entry.path(), ignored);
   }
 }
 
