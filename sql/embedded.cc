@@ -10,6 +10,7 @@
 
 #include <chrono>
 #include <cstdlib>
+#include <ctime>
 #include <fstream>
 #include <optional>
 #include <random>
@@ -443,9 +444,13 @@ void EmbeddedCluster::DiscardIncomplete() {
                 "immediate", "-w", "stop"},
                AsServerUser(user, 60));
   }
-  spdlog::warn("{}: an earlier creation of the database cluster did not finish; making it again",
-               data_dir().string());
-  fs::remove_all(data_dir());
+  // Kept aside rather than deleted: a cluster is never removed on a guess.
+  const fs::path aside = home_ / fmt::format("pgdata.incomplete-{}", std::time(nullptr));
+  fs::rename(data_dir(), aside);
+  spdlog::warn(
+      "{}: an earlier creation of the database cluster did not finish (it has no geolift "
+      "settings); moved to {} (remove it when you like) and making the cluster again",
+      data_dir().string(), aside.string());
 }
 
 void EmbeddedCluster::RemoveStaleStaging() const {

@@ -315,5 +315,44 @@ TEST(EmbeddedSafety, RootGrantsSearchByAclOnlyOrRefuses) {
   StopEverything(home);
 }
 
+// A cluster of an older geolift: its postgresql.conf named the socket directory and its pg_hba.conf
+// trusted every local connection. Started by this geolift, it gets today's settings first; a
+// half-made one (initdb done, no geolift settings: the kill of the issue) is moved aside and made
+// again.
+TEST(EmbeddedSafety, OlderClustersAreBroughtUpToDate) {
+  TempDir dir;
+  const fs::path home = dir / "home";
+  ASSERT_EQ(Geolift(home, {"db", "start"}).exit_code, 0);
+  ASSERT_EQ(Geolift(home, {"db", "stop"}).exit_code, 0);
+  const fs::path data = home / "pgdata";
+  std::ofstream(data / "postgresql.conf", std::ios::app)
+      << "unix_socket_directories = '" << (dir / "elsewhere").string() << "'\n";
+  std::ofstream(data / "pg_hba.conf", std::ios::trunc) << "local all all trust\n";
+  const RunResult info = Geolift(home, {"info"});
+  ASSERT_EQ(info.exit_code, 0) << info.error_output;
+  ExpectListensOnlyInside(home);
+  ExpectOnlyOwnerConnects(home);
+  for (const std::string& line : Lines(data / "pg_hba.conf"))
+    EXPECT_EQ(line.find("trust"), std::string::npos) << line;
+  for (const std::string& line : Lines(data / "postgresql.conf"))
+    EXPECT_EQ(line.find("elsewhere"), std::string::npos) << line;
+  ASSERT_EQ(Geolift(home, {"db", "stop"}).exit_code, 0);
+
+  // Half-made: no geolift settings.
+  std::string conf;
+  for (const std::string& line : Lines(data / "postgresql.conf"))
+    if (line != "# --- geolift ---") conf += line + "\n";
+  std::ofstream(data / "postgresql.conf", std::ios::trunc) << conf;
+  const RunResult again = Geolift(home, {"info"});
+  ASSERT_EQ(again.exit_code, 0) << again.error_output;
+  EXPECT_NE(again.error_output.find("did not finish"), std::string::npos) << again.error_output;
+  ExpectListensOnlyInside(home);
+  bool aside = false;
+  for (const auto& entry : fs::directory_iterator(home))
+    aside |= entry.path().filename().string().rfind("pgdata.incomplete-", 0) == 0;
+  EXPECT_TRUE(aside) << "the half-made cluster is kept aside";
+  StopEverything(home);
+}
+
 }  // namespace
 }  // namespace geolift
