@@ -5,6 +5,7 @@
 #include <set>
 
 #include "core/error.h"
+#include "core/input_file.h"
 #include "core/labels.h"
 
 namespace geolift::ingest {
@@ -42,11 +43,10 @@ void AddEntries(const std::filesystem::path& path, const YAML::Node& map, LabelM
 }  // namespace
 
 LabelMap LabelMap::Load(const std::filesystem::path& path) {
+  const std::string text = ReadTextFile(path);
   YAML::Node root;
   try {
-    root = YAML::LoadFile(path.string());
-  } catch (const YAML::BadFile&) {
-    Fail("{}: cannot be read", path.string());
+    root = YAML::Load(text);
   } catch (const YAML::Exception& e) {
     Fail("{}:{}: not valid YAML: {}", path.string(), e.mark.line + 1, e.msg);
   }

@@ -9,6 +9,7 @@
 #include <string_view>
 
 #include "core/error.h"
+#include "core/input_file.h"
 #include "core/labels.h"
 
 namespace geolift::lift {
@@ -413,13 +414,7 @@ Rules ParseRules(const std::string& yaml, const std::string& where) {
   return out;
 }
 
-Rules LoadRules(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) Fail("{}: cannot be read", path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return ParseRules(text.str(), path);
-}
+Rules LoadRules(const std::string& path) { return ParseRules(ReadTextFile(path), path); }
 
 const std::string& DefaultRulesYaml() {
   static const std::string kText = kDefaultRulesYaml;

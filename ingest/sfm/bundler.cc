@@ -78,6 +78,8 @@ struct BundlerCamera {
 
 // Width and height from a PNG IHDR or a JPEG SOF header; nullopt for anything else.
 std::optional<std::pair<int, int>> ReadImageSize(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return std::nullopt;  // a FIFO would block the open
   std::unique_ptr<std::FILE, FileCloser> file(std::fopen(path.c_str(), "rb"));
   if (!file) return std::nullopt;
   unsigned char head[24];

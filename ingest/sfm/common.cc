@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <cstring>
 
+#include "core/input_file.h"
 #include "ingest/sfm/readers.h"
 
 namespace geolift::ingest::sfm_internal {
@@ -60,6 +61,7 @@ std::optional<ColmapModelFiles> FindColmapModel(const fs::path& dir) {
 // --- Files -------------------------------------------------------------------------------------
 
 UniqueFile OpenFile(const fs::path& path) {
+  RequireRegularFile(path);
   UniqueFile file(std::fopen(path.c_str(), "rb"));
   if (!file) Fail("{}: cannot open: {}", path.string(), std::strerror(errno));
   return file;

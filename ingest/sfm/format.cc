@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "core/input_file.h"
 #include "ingest/sfm/readers.h"
 #include "ingest/sfm/reconstruction.h"
 
@@ -121,6 +122,7 @@ class JsonSniffer : public nlohmann::json_sax<nlohmann::json> {
 };
 
 SfmFormat DetectJson(const fs::path& path) {
+  RequireRegularFile(path);
   std::ifstream in(path, std::ios::binary);
   if (!in) Fail("{}: cannot open", path.string());
   JsonSniffer sniffer;

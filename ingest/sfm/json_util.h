@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/input_file.h"
 #include "ingest/sfm/readers.h"
 
 namespace geolift::ingest::sfm_internal {
@@ -20,9 +21,12 @@ class JsonDoc {
   explicit JsonDoc(const fs::path& path) : file_(path.string()) {
     const std::string text = ReadWholeFile(path);
     try {
-      root_ = Json::parse(text);
+      root_ = Json::parse(StripUtf8Bom(text));
     } catch (const Json::parse_error& e) {
       Fail("{}: not valid JSON: {}", file_, e.what());
+    } catch (const Json::exception& e) {
+      // out_of_range.406: a number such as 1e999 that no double holds.
+      Fail("{}: not usable JSON: {}", file_, e.what());
     }
   }
 
