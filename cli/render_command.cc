@@ -122,9 +122,12 @@ struct ContextCommandOptions {
 
 nlohmann::json ReportJson(const query::ContextBatchReport& r, const query::LoadedScene& scene,
                           double build_s) {
+  nlohmann::json failed = nlohmann::json::array();
+  for (const auto& f : r.failed) failed.push_back({{"name", f.name}, {"reason", f.reason}});
   return {{"images", r.images},
           {"rendered", r.rendered},
           {"skipped", r.skipped},
+          {"failed", failed},
           {"seconds", r.seconds},
           {"images_per_second", r.seconds > 0 ? r.rendered / r.seconds : 0.0},
           {"render_seconds", r.render_seconds},
@@ -255,13 +258,17 @@ int RunContext(const Context& ctx, const ContextCommandOptions& o) {
       query::RenderContextBatch(bvh, scene.origin_map, legend, jobs, batch,
                                 [&](const query::ContextJob&, bool) { progress.Add(1); });
   progress.Finish();
+  for (const auto& f : report.failed)
+    std::cerr << fmt::format("geolift: error: image {}: {}\n", f.name, f.reason);
+  const int exit_code = report.failed.empty() ? 0 : 1;
   if (o.common.json) {
     PrintJson(ReportJson(report, scene, bvh.BuildSeconds()));
-    return 0;
+    return exit_code;
   }
   std::cout << fmt::format(
-      "context for {} image(s) in {}: {} rendered, {} already done (--force redoes them)\n",
-      report.images, o.common.out, report.rendered, report.skipped);
+      "context for {} image(s) in {}: {} rendered, {} already done (--force redoes them){}\n",
+      report.images, o.common.out, report.rendered, report.skipped,
+      report.failed.empty() ? "" : fmt::format(", {} failed", report.failed.size()));
   if (report.rendered > 0) {
     std::cout << fmt::format(
         "  {:.2f} s, {:.1f} images/s; per image {:.1f} ms rays, {:.1f} ms files; {:.1f}% of the "
@@ -270,7 +277,7 @@ int RunContext(const Context& ctx, const ContextCommandOptions& o) {
         1e3 * report.render_seconds / report.rendered, 1e3 * report.write_seconds / report.rendered,
         report.rays ? 100.0 * report.hits / report.rays : 0.0);
   }
-  return 0;
+  return exit_code;
 }
 
 }  // namespace

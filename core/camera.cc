@@ -50,6 +50,12 @@ int CameraModelParamCount(CameraModel model) {
 
 void Camera::Check() const {
   if (width <= 0 || height <= 0) Fail("camera size {} x {} is not positive", width, height);
+  if (width > kMaxImageSidePx || height > kMaxImageSidePx)
+    Fail("camera size {} x {} is past the limit of {} pixels a side", width, height,
+         kMaxImageSidePx);
+  if (int64_t{width} * height > kMaxImagePixels)
+    Fail("camera size {} x {} is {} pixels, past the limit of {} (2^28)", width, height,
+         int64_t{width} * height, kMaxImagePixels);
   const int expected = CameraModelParamCount(model);
   if (static_cast<int>(params.size()) != expected) {
     Fail("camera model {} takes {} parameters, got {}", CameraModelName(model), expected,

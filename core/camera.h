@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -18,13 +19,20 @@ const char* CameraModelName(CameraModel model);
 // RADIAL 5 (f, cx, cy, k1, k2), OPENCV 8 (fx, fy, cx, cy, k1, k2, p1, p2).
 int CameraModelParamCount(CameraModel model);
 
+// The largest image geolift renders or stores: 65,535 pixels a side and 2^28 (268 million) pixels
+// in all (a 16384 x 16384 image; the largest photogrammetric sensors have about 150 million). The
+// maps of one image take about 40 bytes a pixel, so the limit keeps one image near 10 GB.
+inline constexpr int kMaxImageSidePx = 65535;
+inline constexpr int64_t kMaxImagePixels = int64_t{1} << 28;
+
 struct Camera {
   CameraModel model = CameraModel::kPinhole;
   int width = 0;
   int height = 0;
   std::vector<double> params;
 
-  // Throws Error saying what is wrong: size, parameter count, non-finite or non-positive focal.
+  // Throws Error saying what is wrong: size (positive, within the limits above), parameter count,
+  // non-finite or non-positive focal.
   void Check() const;
 
   double FocalX() const;

@@ -1,9 +1,9 @@
 #include "core/camera_file.h"
 
 #include <cmath>
-#include <fstream>
 
 #include "core/error.h"
+#include "core/input_file.h"
 
 namespace geolift {
 namespace {
@@ -39,8 +39,13 @@ int Size(const nlohmann::json& doc, const char* key, const std::string& where) {
   const nlohmann::json& v = Member(doc, key, where);
   if (!v.is_number_integer() && !v.is_number_unsigned())
     Fail("{}: \"{}\" must be a whole number of pixels", where, key);
+  if (v.is_number_unsigned() && v.get<uint64_t>() > uint64_t{1} << 62)
+    Fail("{}: \"{}\" is not a usable image size", where, key);
   const int64_t n = v.get<int64_t>();
-  if (n <= 0 || n > 1'000'000) Fail("{}: \"{}\" = {} is not a usable image size", where, key, n);
+  if (n <= 0 || n > kMaxImageSidePx) {
+    Fail("{}: \"{}\" = {} is not a usable image size (1 to {} pixels)", where, key, n,
+         kMaxImageSidePx);
+  }
   return static_cast<int>(n);
 }
 
@@ -53,6 +58,7 @@ PosedCamera ParseCameraJson(const nlohmann::json& doc, const std::string& where)
   if (!name.is_string() || name.get<std::string>().empty())
     Fail("{}: \"name\" must be a non-empty string", where);
   out.name = name.get<std::string>();
+  CheckUtf8Text(out.name, "\"name\"", where);
   out.camera.width = Size(doc, "width", where);
   out.camera.height = Size(doc, "height", where);
   const nlohmann::json& model = Member(doc, "model", where);
@@ -89,13 +95,15 @@ PosedCamera ParseCameraJson(const nlohmann::json& doc, const std::string& where)
 }
 
 PosedCamera ReadCameraFile(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) Fail("{}: cannot be read", path.string());
+  const std::string text = ReadTextFile(path);
   nlohmann::json doc;
   try {
-    doc = nlohmann::json::parse(in);
+    doc = nlohmann::json::parse(text);
   } catch (const nlohmann::json::parse_error& e) {
     Fail("{}: not valid JSON (byte {}): {}", path.string(), e.byte, e.what());
+  } catch (const nlohmann::json::exception& e) {
+    // out_of_range.406: a number such as 1e999 that no double holds.
+    Fail("{}: not usable JSON: {}", path.string(), e.what());
   }
   return ParseCameraJson(doc, path.string());
 }

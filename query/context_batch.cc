@@ -13,6 +13,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <new>
 #include <set>
 
 #include "core/error.h"
@@ -87,6 +88,25 @@ std::string IntrinsicsKey(const Camera& c) {
   return key;
 }
 
+// The pixel rays of `camera` (shared between cameras of the same intrinsics), or null with
+// `reason` set when the camera is unusable or its rays do not fit in memory.
+std::shared_ptr<const PixelRays> RaysFor(
+    const Camera& camera, std::map<std::string, std::shared_ptr<const PixelRays>>& by_intrinsics,
+    std::string& reason) {
+  try {
+    camera.Check();
+    auto& r = by_intrinsics[IntrinsicsKey(camera)];
+    if (!r) r = std::make_shared<const PixelRays>(camera);
+    return r;
+  } catch (const std::bad_alloc&) {
+    reason = fmt::format("not enough memory for the rays of a {} x {} image", camera.width,
+                         camera.height);
+  } catch (const Error& e) {
+    reason = e.what();
+  }
+  return nullptr;
+}
+
 }  // namespace
 
 ContextBatchReport RenderContextBatch(
@@ -113,10 +133,13 @@ ContextBatchReport RenderContextBatch(
       if (on_image) on_image(jobs[i], true);
       continue;
     }
-    jobs[i].camera.camera.Check();
-    auto& r = rays_by_intrinsics[IntrinsicsKey(jobs[i].camera.camera)];
-    if (!r) r = std::make_shared<const PixelRays>(jobs[i].camera.camera);
-    rays[i] = r;
+    std::string reason;
+    rays[i] = RaysFor(jobs[i].camera.camera, rays_by_intrinsics, reason);
+    if (!rays[i]) {
+      report.failed.push_back({jobs[i].name, reason});
+      if (on_image) on_image(jobs[i], false);
+      continue;
+    }
     todo.push_back(i);
   }
 
@@ -130,6 +153,7 @@ ContextBatchReport RenderContextBatch(
     size_t job = 0;
     ContextMaps maps;
     RenderStats stats;
+    std::string error;  // why the image could not be rendered; empty when it was
   };
   std::mutex pool_mutex;
   std::vector<std::unique_ptr<InFlight>> slots;  // owns every slot until the batch ends
@@ -154,6 +178,7 @@ ContextBatchReport RenderContextBatch(
   write.sync_files = false;
 
   std::mutex mutex;
+  std::map<size_t, ContextFailure> failed_at;  // by job index, for a report in job order
   std::atomic<int64_t> total_rays{0}, total_hits{0};
   double render_s = 0, write_s = 0;
   size_t next = 0;
@@ -174,12 +199,29 @@ ContextBatchReport RenderContextBatch(
               [&](InFlight* slot) {
                 const ContextJob& job = jobs[slot->job];
                 const Rigid3d cam_from_local = CamFromLocal(job.camera.cam_from_map, origin_map);
-                slot->stats =
-                    scene.Render(*rays[slot->job], cam_from_local, slot->maps, options.render);
+                slot->error.clear();
+                try {
+                  slot->stats =
+                      scene.Render(*rays[slot->job], cam_from_local, slot->maps, options.render);
+                } catch (const std::bad_alloc&) {
+                  slot->maps = ContextMaps();  // give the memory back for the next images
+                  slot->error = "not enough memory for its maps";
+                } catch (const Error& e) {
+                  slot->error = e.what();
+                }
                 return slot;
               }) &
           tbb::make_filter<InFlight*, void>(tbb::filter_mode::parallel, [&](InFlight* slot) {
             const ContextJob& job = jobs[slot->job];
+            if (!slot->error.empty()) {
+              const std::string reason = slot->error;
+              const size_t index = slot->job;
+              release(slot);
+              std::lock_guard<std::mutex> lock(mutex);
+              failed_at.emplace(index, ContextFailure{job.name, reason});
+              if (on_image) on_image(job, false);
+              return;
+            }
             const RenderStats stats = slot->stats;
             const fs::path final_dir = options.out_dir / job.folder;
             const fs::path partial = options.out_dir / (job.folder + ".partial");
@@ -213,6 +255,7 @@ ContextBatchReport RenderContextBatch(
             total_hits += stats.hits;
           }));
   if (!todo.empty()) SyncFileSystem(options.out_dir);
+  for (auto& [index, failure] : failed_at) report.failed.push_back(std::move(failure));
   report.rays = total_rays;
   report.hits = total_hits;
   report.render_seconds = render_s;

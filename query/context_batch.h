@@ -39,10 +39,17 @@ struct ContextBatchOptions {
   void Check() const;
 };
 
+// An image the batch could not render (an unusable camera, not enough memory): the others go on.
+struct ContextFailure {
+  std::string name;
+  std::string reason;
+};
+
 struct ContextBatchReport {
   int images = 0;
   int rendered = 0;
-  int skipped = 0;  // already complete
+  int skipped = 0;                     // already complete
+  std::vector<ContextFailure> failed;  // in job order
   double seconds = 0;
   double render_seconds = 0;  // summed over images
   double write_seconds = 0;
@@ -55,7 +62,9 @@ struct ContextBatchReport {
 std::string SafeFolderName(const std::string& name);
 
 // Renders `jobs` against `scene` (whose local frame has `origin_map`). `on_image` is called after
-// each image (done or skipped), from any thread, one call at a time.
+// each image (done, skipped or failed), from any thread, one call at a time. An image whose camera
+// is unusable or whose maps do not fit in memory is reported in `failed` and the batch goes on;
+// a failure to write the output stops the batch (Error).
 ContextBatchReport RenderContextBatch(
     const RayScene& scene, const Eigen::Vector3d& origin_map, const LabelLegend& legend,
     const std::vector<ContextJob>& jobs, const ContextBatchOptions& options,
