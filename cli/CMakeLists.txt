@@ -1,7 +1,7 @@
 # geolift-full: every command. geolift: the commands that need neither GDAL nor OpenCV nor Embree
 # (lift, export, db), linked without them; it runs geolift-full for the others (cli/main.cc).
 # The commands both have are compiled once.
-add_library(geolift_cli_common OBJECT context.h reports.h db_command.cc lift_command.cc
+add_library(geolift_cli_common OBJECT context.h reports.h empty_values.cc db_command.cc lift_command.cc
             export_command.cc)
 target_link_libraries(geolift_cli_common PUBLIC geolift_lift geolift_sql geolift_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)

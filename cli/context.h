@@ -42,6 +42,10 @@ void RegisterBuildCommand(CLI::App& app, Context& ctx);
 void RegisterEvalCommands(CLI::App& app, Context& ctx);
 void RegisterRenderCommands(CLI::App& app, Context& ctx);
 
+// Adds to every option of `app` and its subcommands that takes a value a check refusing an empty
+// value (a usage error naming the option), after the commands are registered.
+void RefuseEmptyValues(CLI::App& app);
+
 // Prints JSON to stdout, pretty, with a final newline.
 void PrintJson(const nlohmann::json& json);
 

@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "ingest/gis.h"
 #include "ingest/sfm_ingest.h"
+#include "sql/project.h"
 
 namespace geolift::cli {
 namespace {
@@ -75,6 +76,7 @@ int RunIngestGis(const Context& ctx, GisCommandOptions& o) {
   }
   sql::Connection conn = ctx.Connect();
   sql::Transaction tx(conn);
+  const bool had_project = sql::LoadProject(conn).has_value();
   nlohmann::json all = nlohmann::json::array();
   std::vector<ingest::GisIngestReport> reports;
   for (const std::string& file : o.files) {
@@ -82,11 +84,20 @@ int RunIngestGis(const Context& ctx, GisCommandOptions& o) {
     options.path = file;
     reports.push_back(ingest::IngestGis(conn, options));
   }
-  tx.Commit();
   int64_t total = 0;
   for (const auto& report : reports) {
+    for (const auto& layer : report.layers) total += layer.features;
+  }
+  // The first ingest fixes the project's CRS: not from files that stored nothing (rolled back).
+  if (!had_project && total == 0) {
+    Fail(
+        "{} no polygon, so the project's CRS is not set from it; ingest a source with polygons or "
+        "run geolift init --crs EPSG:N first",
+        o.files.size() == 1 ? o.files.front() + " holds" : std::string("the files hold"));
+  }
+  tx.Commit();
+  for (const auto& report : reports) {
     for (const auto& layer : report.layers) {
-      total += layer.features;
       if (o.json) {
         all.push_back(ReportJson(layer));
       } else {
@@ -177,7 +188,7 @@ void RegisterIngestCommands(CLI::App& app, Context& ctx) {
       "--label", gis->label,
       "One label for every feature (unknown, building, plants, pavement, water, sky, ...)");
   g->add_option("--label-map", gis->label_map,
-                "YAML mapping field values to labels (may add new labels)")
+                "YAML mapping field values to labels (new labels must be declared under labels:)")
       ->check(CLI::ExistingFile);
   g->add_option("--height-field", gis->height_field,
                 "Numeric attribute with the feature's height in metres");

@@ -2,13 +2,16 @@
 // procedural lifting of the map into 3D meshes, with manual corrections.
 #include <fmt/format.h>
 
+#include <cmath>
 #include <fstream>
 #include <iostream>
+#include <set>
 #include <sstream>
 
 #include "cli/context.h"
 #include "cli/reports.h"
 #include "core/error.h"
+#include "core/input_file.h"
 #include "lift/lift_db.h"
 #include "lift/rules.h"
 
@@ -74,11 +77,8 @@ lift::LiftRequest LiftRequestFor(const std::string& rules_path) {
     request.rules = lift::DefaultRules();
     request.rules_yaml = lift::DefaultRulesYaml();
   } else {
-    request.rules = lift::LoadRules(rules_path);
-    std::ifstream in(rules_path);
-    std::stringstream text;
-    text << in.rdbuf();
-    request.rules_yaml = text.str();
+    request.rules_yaml = ReadTextFile(rules_path);
+    request.rules = lift::ParseRules(request.rules_yaml, rules_path);
   }
   return request;
 }
@@ -92,6 +92,34 @@ struct LiftCommandOptions {
   bool json = false;
 };
 
+// The names in `column` of `table` (fixed identifiers, never user text).
+std::set<std::string> NamesIn(sql::Connection& conn, const char* table, const char* column) {
+  const sql::Result r = conn.Exec(fmt::format("SELECT DISTINCT {} FROM {}", column, table));
+  std::set<std::string> names;
+  for (int i = 0; i < r.Rows(); ++i) names.emplace(r.Text(i, 0));
+  return names;
+}
+
+// Fails naming the first of `wanted` that is not in `known` (and the known ones), so a typo in
+// --layer, --label or a rule's point_sources does not lift nothing and report success.
+void RequireKnown(const std::vector<std::string>& wanted, const std::set<std::string>& known,
+                  const std::string& what) {
+  for (const std::string& name : wanted) {
+    if (known.count(name)) continue;
+    std::string names;
+    for (const std::string& k : known) names += (names.empty() ? "" : ", ") + k;
+    Fail("{} '{}' is not in the project ({})", what, name,
+         names.empty() ? "there are none" : names);
+  }
+}
+
+void CheckLiftNames(sql::Connection& conn, const lift::LiftRequest& request) {
+  RequireKnown(request.layers, NamesIn(conn, "layers", "name"), "--layer: the layer");
+  RequireKnown(request.labels, NamesIn(conn, "labels", "name"), "--label: the label");
+  RequireKnown(request.rules.point_sources, NamesIn(conn, "reconstructions", "name"),
+               request.rules.source + ": point_sources: the reconstruction");
+}
+
 int RunLift(const Context& ctx, const LiftCommandOptions& o) {
   if (o.print_default_rules) {
     std::cout << lift::DefaultRulesYaml();
@@ -102,6 +130,7 @@ int RunLift(const Context& ctx, const LiftCommandOptions& o) {
   request.labels = o.labels;
   sql::Connection conn = ctx.Connect();
   sql::Transaction tx(conn);
+  CheckLiftNames(conn, request);
   const lift::LiftRun run = lift::LiftProject(conn, request);
   tx.Commit();
   if (o.json) {
@@ -117,11 +146,23 @@ struct SetOptions {
   std::optional<double> height, base;
   std::string rule;
   bool clear = false;
+
+  // Heights past kMaxHeightM (higher than any mountain, deeper than any mine) are typing errors
+  // that would make every later export fail.
+  static constexpr double kMaxHeightM = 10000;
+  void Check() const {
+    if (!clear && !height && !base && rule.empty())
+      FailUsage("say what to set: --height, --base or --rule (or --clear)");
+    for (const auto& [flag, value] : {std::pair{"--height", height}, std::pair{"--base", base}}) {
+      if (value && !(std::abs(*value) <= kMaxHeightM))
+        FailUsage("{} {} is not a usable height: give metres within +-{}", flag, *value,
+                  kMaxHeightM);
+    }
+  }
 };
 
 int RunSet(const Context& ctx, const SetOptions& o) {
-  if (!o.clear && !o.height && !o.base && o.rule.empty())
-    FailUsage("say what to set: --height, --base or --rule (or --clear)");
+  o.Check();
   lift::LiftOverride value;
   value.height_m = o.height;
   value.base_m = o.base;
@@ -209,8 +250,9 @@ void RegisterLiftCommands(CLI::App& app, Context& ctx) {
   CLI::App* set =
       lift_app->add_subcommand("set", "Correct one feature by hand: height, base or rule");
   set->add_option("FEATURE", s->feature, "Feature id, or LAYER/SOURCE_ID")->required();
-  set->add_option("--height", s->height,
-                  "Buildings: roof height above the base (m); ground: the surface height (m)");
+  set->add_option(
+      "--height", s->height,
+      "Buildings: roof height above the base (m); ground: the surface height (m); within +-10000");
   set->add_option("--base", s->base, "Buildings: the base height (m)");
   set->add_option("--rule", s->rule, "Lift with this rule");
   set->add_flag("--clear", s->clear, "Remove the feature's override");

@@ -113,6 +113,7 @@ int Main(int argc, char** argv) {
   RegisterInfoCommand(app, ctx);
   RegisterDbCommands(app, ctx);
 #endif
+  RefuseEmptyValues(app);
 
   try {
     app.parse(argc, argv);

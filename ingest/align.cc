@@ -9,8 +9,10 @@
 #include <fstream>
 #include <map>
 #include <random>
+#include <sstream>
 
 #include "core/error.h"
+#include "core/input_file.h"
 
 namespace fs = std::filesystem;
 
@@ -57,8 +59,7 @@ std::vector<std::string> SplitCsv(const std::string& line) {
 }  // namespace
 
 std::vector<Gcp> ReadGcpCsv(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) Fail("{}: cannot be read", path.string());
+  std::istringstream in(ReadTextFile(path));
   static const char* kColumns[] = {"sfm_x", "sfm_y", "sfm_z", "map_x", "map_y", "map_z"};
   std::vector<int> index(6, -1);
   std::vector<Gcp> gcps;
@@ -136,8 +137,7 @@ std::vector<Gcp> ReadGcpCsv(const fs::path& path) {
 }
 
 std::vector<std::pair<std::string, Eigen::Vector3d>> ReadGpsCsv(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) Fail("{}: cannot be read", path.string());
+  std::istringstream in(ReadTextFile(path));
   std::vector<std::pair<std::string, Eigen::Vector3d>> out;
   int line_number = 0;
   for (std::string line; std::getline(in, line);) {
@@ -300,6 +300,33 @@ void CheckDistinct(const std::vector<Gcp>& gcps, bool with_heights) {
              gcps[i].line, gcps[j].line);
       }
     }
+  }
+}
+
+template <typename Point, typename Fit>
+double FitRms(const std::vector<Point>& src, const std::vector<Point>& dst, Fit fit) {
+  const auto sim = fit(src, dst);
+  double sum2 = 0;
+  for (size_t i = 0; i < src.size(); ++i) sum2 += (sim * src[i] - dst[i]).squaredNorm();
+  return std::sqrt(sum2 / static_cast<double>(src.size()));
+}
+
+// Fails when the map positions are a mirror image of the SfM ones (two map columns swapped, or
+// one axis flipped): no similarity fits them, so the fit would be accepted with residuals of
+// metres. Told by the fit to the SfM points mirrored in x being far better than the fit to them
+// as they are (for points in one plane both fit alike in 3D, and nothing is said).
+template <typename Point, typename Fit>
+void CheckNotMirrored(const std::vector<Point>& src, const std::vector<Point>& dst, Fit fit) {
+  std::vector<Point> mirrored = src;
+  for (Point& p : mirrored) p.x() = -p.x();
+  const double proper_m = FitRms(src, dst, fit);
+  const double mirrored_m = FitRms(mirrored, dst, fit);
+  if (proper_m > 4 * mirrored_m && proper_m > 1e-3) {
+    Fail(
+        "the GCPs' map positions are a mirror image of their SfM positions: a similarity leaves "
+        "{:.3g} m RMS, a reflection {:.3g} m; are two map columns swapped (map_x and map_y) or one "
+        "axis flipped?",
+        proper_m, mirrored_m);
   }
 }
 
@@ -545,6 +572,7 @@ Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints
     }
     CheckNotCollinear(src, "SfM frame");
     CheckNotCollinear(dst, "map");
+    CheckNotMirrored(src, dst, EstimateSim3);
     out.method = "gcp-3d";
     out.map_from_sfm =
         FitWithOutlierTest<3>(src, dst, EstimateSim3, lines, options, dropped, statistics, out);
@@ -597,6 +625,7 @@ Alignment AlignWithGcps(const std::vector<Gcp>& gcps, const SfmFrameHints& hints
     }
     CheckNotCollinear(src, "SfM frame (seen from above)");
     CheckNotCollinear(dst, "map");
+    CheckNotMirrored(src, dst, EstimateSim2);
     const Sim2d flat =
         FitWithOutlierTest<2>(src, dst, EstimateSim2, lines, options, dropped, statistics, out);
     Eigen::Matrix3d turn = Eigen::Matrix3d::Identity();

@@ -443,7 +443,14 @@ AlignReport AlignReconstruction(sql::Connection& conn, const AlignRequest& reque
   const GeoToMap to_map(project->srid);
   std::map<std::string, Eigen::Vector3d> gps;
   if (request.gcp) {
-    report.alignment = AlignWithGcps(ReadGcpCsv(*request.gcp), hints, request.options);
+    const std::vector<Gcp> gcps = ReadGcpCsv(*request.gcp);  // its errors name the file
+    try {
+      report.alignment = AlignWithGcps(gcps, hints, request.options);
+    } catch (const UsageError&) {
+      throw;
+    } catch (const Error& e) {
+      Fail("{}: {}", request.gcp->string(), e.what());  // "the GCPs on lines 3 and 5 ..."
+    }
   } else {
     gps = GatherGps(request, recon, images);
     if (recon.reference_lla) {

@@ -3,6 +3,7 @@
 #include <ogrsf_frmts.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -10,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/hash.h"
+#include "core/input_file.h"
 #include "core/labels.h"
 #include "core/progress.h"
 #include "ingest/crs.h"
@@ -44,6 +46,7 @@ using FeaturePtr = std::unique_ptr<OGRFeature, FeatureDeleter>;
 DatasetPtr OpenVector(const fs::path& path) {
   InitGdal();
   if (!fs::exists(path)) Fail("{}: no such file", path.string());
+  RequireRegularFileOrDirectory(path);  // GDAL would wait forever on a FIFO with no writer
   GdalErrorCapture capture;
   DatasetPtr ds(
       GDALDataset::Open(path.c_str(), GDAL_OF_VECTOR | GDAL_OF_READONLY | GDAL_OF_VERBOSE_ERROR));
@@ -140,6 +143,39 @@ std::string ToEwkb(const OGRGeometry& g, int srid) {
   out.append(reinterpret_cast<const char*>(&srid_u), 4);
   out.append(wkb, 5, std::string::npos);
   return out;
+}
+
+// The field names and text values of `f` must be UTF-8 (the database's encoding) without NUL: a
+// Latin-1 shapefile without a .cpg would otherwise fail inside the COPY with no file named, or be
+// changed silently when its attributes are written as JSON.
+void CheckFeatureText(const OGRFeature& f, const std::string& where) {
+  for (int i = 0; i < f.GetFieldCount(); ++i) {
+    const OGRFieldDefn* defn = f.GetFieldDefnRef(i);
+    const std::string name = defn->GetNameRef();
+    CheckUtf8Text(name, fmt::format("the field name '{}'", name), where);
+    if (!f.IsFieldSetAndNotNull(i)) continue;
+    if (defn->GetType() == OFTString) {
+      CheckUtf8Text(f.GetFieldAsString(i), fmt::format("the value of field '{}'", name), where);
+    } else if (defn->GetType() == OFTStringList) {
+      for (char** s = f.GetFieldAsStringList(i); s && *s; ++s)
+        CheckUtf8Text(*s, fmt::format("a value of field '{}'", name), where);
+    }
+  }
+}
+
+// GDAL ends a string at a NUL, so a GeoJSON "\u0000" escape would cut the value short, silently:
+// refused, with its line, before the file is read.
+void CheckNoNulEscape(const fs::path& path) {
+  const std::string text = ReadTextFile(path);
+  for (size_t at = text.find("\\u0000"); at != std::string::npos;
+       at = text.find("\\u0000", at + 1)) {
+    size_t backslashes = 0;
+    while (backslashes < at && text[at - 1 - backslashes] == '\\') ++backslashes;
+    if (backslashes % 2 == 1) continue;  // "\\u0000": an escaped backslash, then "u0000"
+    const auto line = 1 + std::count(text.begin(), text.begin() + static_cast<long>(at), '\n');
+    Fail("{}:{}: a string holds a NUL character (\\u0000), which would cut it short", path.string(),
+         line);
+  }
 }
 
 nlohmann::json FieldValue(const OGRFeature& f, int i) {
@@ -347,6 +383,23 @@ std::optional<int64_t> HandleEarlierIngest(sql::Connection& conn, const std::str
   return old_id;
 }
 
+// A project is a site (a campus, a town): a layer reaching kFarFromOriginM past its origin most
+// likely has a wrong CRS or stray polygons. A warning, as some projects are that large.
+void WarnIfFar(const OGREnvelope& extent, const Eigen::Vector3d& origin, const std::string& what) {
+  constexpr double kFarFromOriginM = 100e3;
+  const double dx =
+      std::max(std::abs(extent.MinX - origin.x()), std::abs(extent.MaxX - origin.x()));
+  const double dy =
+      std::max(std::abs(extent.MinY - origin.y()), std::abs(extent.MaxY - origin.y()));
+  const double far_m = std::hypot(dx, dy);
+  if (far_m > kFarFromOriginM) {
+    spdlog::warn(
+        "{}: its polygons reach {:.0f} km from the project's origin ({:.0f}, {:.0f}); check the "
+        "layer's CRS, or look for stray polygons",
+        what, far_m / 1e3, origin.x(), origin.y());
+  }
+}
+
 LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& options,
                               const LabelMap* label_map, GDALDataset& ds, OGRLayer& layer,
                               const std::string& hash, GisIngestReport& overall) {
@@ -354,6 +407,8 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
   report.source = fs::absolute(options.path).lexically_normal().string();
   report.layer = layer.GetName();
   const std::string what = options.path.string() + " layer " + report.layer;
+  CheckUtf8Text(report.source, "the file name", what);
+  CheckUtf8Text(report.layer, "the layer name", what);
 
   // The layer's CRS, or --crs.
   SrsPtr layer_srs;
@@ -442,6 +497,7 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
            id_index >= 0 ? "; --id-field must name a unique attribute" : "");
     }
     const std::string where = FeatureWhere(report, source_id);
+    CheckFeatureText(*feature, where);
 
     GeomPtr geom(feature->StealGeometry());
     if (!geom || geom->IsEmpty()) {
@@ -528,11 +584,32 @@ LayerIngestReport IngestLayer(sql::Connection& conn, const GisIngestOptions& opt
       report.layer_id, report.features, skipped, static_cast<int64_t>(report.repaired_ids.size()),
       unmapped);
   if (have_extent) {
-    sql::EnsureProjectOrigin(
+    const Eigen::Vector3d origin = sql::EnsureProjectOrigin(
         conn, sql::RoundedOrigin(Eigen::Vector3d((extent.MinX + extent.MaxX) / 2,
                                                  (extent.MinY + extent.MaxY) / 2, 0)));
+    WarnIfFar(extent, origin, what);
   }
   return report;
+}
+
+// Adds the labels `map` declares under `labels:`. A label it maps to that is neither declared
+// there nor in the project already is refused: a typo ("buidling") must not become a new label.
+void AddLabelsOfMap(sql::Connection& conn, const LabelMap& map, const fs::path& path) {
+  const std::map<std::string, int> known = sql::LoadLabelIds(conn);
+  for (const std::string& extra : map.ExtraLabels()) {
+    const auto declared = map.new_label_colours.find(extra);
+    if (declared == map.new_label_colours.end() && !known.count(extra)) {
+      std::string names;
+      for (const auto& [name, id] : known) names += (names.empty() ? "" : ", ") + name;
+      Fail(
+          "{}: maps values to the label '{}', which the project does not have ({}); declare a new "
+          "label under 'labels:' with its colour ([r, g, b]) or fix the name",
+          path.string(), extra, names);
+    }
+    std::optional<std::array<uint8_t, 3>> colour;
+    if (declared != map.new_label_colours.end()) colour = declared->second;
+    sql::EnsureLabel(conn, extra, colour);
+  }
 }
 
 }  // namespace
@@ -577,16 +654,11 @@ GisIngestReport IngestGis(sql::Connection& conn, const GisIngestOptions& options
   options.Check();
   std::optional<LabelMap> label_map;
   if (options.label_map) label_map = LabelMap::Load(*options.label_map);
-  if (label_map) {
-    for (const std::string& extra : label_map->ExtraLabels()) {
-      std::optional<std::array<uint8_t, 3>> colour;
-      if (auto c = label_map->new_label_colours.find(extra);
-          c != label_map->new_label_colours.end())
-        colour = c->second;
-      sql::EnsureLabel(conn, extra, colour);
-    }
-  }
+  if (label_map) AddLabelsOfMap(conn, *label_map, *options.label_map);
   DatasetPtr ds = OpenVector(options.path);
+  const std::string driver = ds->GetDriver()->GetDescription();
+  if ((driver == "GeoJSON" || driver == "GeoJSONSeq") && fs::is_regular_file(options.path))
+    CheckNoNulEscape(options.path);
   const std::string hash = ContentHashOfFiles(SourceFiles(*ds, options.path));
 
   std::vector<OGRLayer*> layers;

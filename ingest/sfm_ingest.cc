@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/hash.h"
+#include "core/input_file.h"
 #include "core/progress.h"
 #include "ingest/crs.h"
 #include "ingest/gis.h"
@@ -26,6 +27,7 @@ void SfmIngestOptions::Check() const {
   for (unsigned char c : name) {
     if (c < 0x20 || c == 0x7f) FailUsage("--name: control characters are not allowed");
   }
+  if (!IsValidUtf8(name)) FailUsage("--name: not valid UTF-8");
   if (crs) ParseEpsgCode(*crs);
   if (batch_points == 0) FailUsage("the point batch size must be positive");
 }
@@ -328,6 +330,14 @@ int64_t CopyPatches(sql::Connection& conn, const std::string& table, Reconstruct
   return count;
 }
 
+// The source path and the image names go into text columns: they must be UTF-8 without NUL.
+void CheckNames(const Reconstruction& rec, const fs::path& path) {
+  const std::string where = path.string();
+  CheckUtf8Text(fs::absolute(path).lexically_normal().string(), "the file name", where);
+  for (const SfmImage& im : rec.images)
+    CheckUtf8Text(im.name, fmt::format("image {}: its name", im.image_id), where);
+}
+
 }  // namespace
 
 SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options,
@@ -335,6 +345,7 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   if (!fs::exists(options.path)) Fail("{}: no such file or directory", options.path.string());
+  RequireRegularFileOrDirectory(options.path);
   auto phase = [&, last = start](const char* what) mutable {
     const auto now = std::chrono::steady_clock::now();
     spdlog::debug("ingest sfm: {} took {:.3f} s", what,
@@ -343,6 +354,7 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   };
   Reconstruction rec = ReadReconstruction(options.path, options.format);
   phase("reading the model (points stream later)");
+  CheckNames(rec, options.path);
   SfmIngestReport report;
   report.name = options.name;
   report.format = rec.format;

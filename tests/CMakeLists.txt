@@ -45,3 +45,5 @@ geolift_add_db_test(acceptance_db_test SOURCES acceptance_db_test.cc DEPS geolif
 if(TARGET acceptance_db_test)
   add_dependencies(acceptance_db_test geolift-full)
 endif()
+# Issue 13's bad inputs through the CLI: refused with the reason, the database unchanged.
+geolift_add_db_test(bad_input_db_test SOURCES bad_input_db_test.cc DEPS geolift_synth nlohmann_json::nlohmann_json)

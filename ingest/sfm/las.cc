@@ -44,6 +44,12 @@ struct LasHeader {
   uint32_t num_evlrs = 0;            // 1.4
 };
 
+// Scale factors and offsets any real cloud has: a scale past kMaxLasScale (1 km a step) or an
+// offset past kMaxLasOffset (a million km) would put its points off the Earth, every one of them.
+constexpr double kMinLasScale = 1e-12;
+constexpr double kMaxLasScale = 1e3;
+constexpr double kMaxLasOffset = 1e9;
+
 std::string ReadAt(std::FILE* file, const std::string& name, uint64_t offset, size_t bytes) {
   std::string data(bytes, '\0');
   if (fseeko(file, static_cast<off_t>(offset), SEEK_SET) != 0 ||
@@ -255,11 +261,15 @@ LasHeader ParseHeader(std::string_view bytes, uint64_t file_size, const std::str
   for (int a = 0; a < 3; ++a) {
     h.scale[a] = LoadLittleEndian<double>(bytes.data() + 131 + 8 * a);
     h.offset[a] = LoadLittleEndian<double>(bytes.data() + 155 + 8 * a);
-    if (!std::isfinite(h.scale[a]) || h.scale[a] == 0) {
-      Fail("{}: byte {}: the {} scale factor is {}", name, 131 + 8 * a, axes[a], Num(h.scale[a]));
+    if (!(std::abs(h.scale[a]) >= kMinLasScale && std::abs(h.scale[a]) <= kMaxLasScale)) {
+      Fail(
+          "{}: byte {}: the {} scale factor is {} (a usable one is {} to {}, typically 0.01 or "
+          "0.001)",
+          name, 131 + 8 * a, axes[a], Num(h.scale[a]), kMinLasScale, kMaxLasScale);
     }
-    if (!std::isfinite(h.offset[a])) {
-      Fail("{}: byte {}: the {} offset is {}", name, 155 + 8 * a, axes[a], Num(h.offset[a]));
+    if (!(std::abs(h.offset[a]) <= kMaxLasOffset)) {
+      Fail("{}: byte {}: the {} offset is {} (a usable one is within +-{})", name, 155 + 8 * a,
+           axes[a], Num(h.offset[a]), kMaxLasOffset);
     }
   }
   if (h.version_minor >= 3) h.start_of_waveform = LoadLittleEndian<uint64_t>(bytes.data() + 227);

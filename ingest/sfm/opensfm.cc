@@ -57,6 +57,24 @@ Eigen::Vector3d LlaFromEcef(const Eigen::Vector3d& ecef) {
   return {lat / kDegToRad, lon / kDegToRad, alt};
 }
 
+// A reference on the Earth: latitude within +-90, longitude within +-180 degrees, altitude from the
+// deepest trench to well above the highest mountain (kMaxAltitudeM).
+void CheckGeoReference(const JsonDoc& doc, const GeoReference& r, const std::string& where) {
+  constexpr double kMaxAltitudeM = 100000;
+  if (std::abs(r.latitude_deg) > 90)
+    doc.FailAt(where + ".latitude",
+               fmt::format("{} is not a latitude (-90 to 90)", r.latitude_deg));
+  if (std::abs(r.longitude_deg) > 180) {
+    doc.FailAt(where + ".longitude",
+               fmt::format("{} is not a longitude (-180 to 180)", r.longitude_deg));
+  }
+  if (r.altitude_m < -12000 || r.altitude_m > kMaxAltitudeM) {
+    doc.FailAt(where + ".altitude",
+               fmt::format("{} m is not an altitude on the Earth (-12000 to {} m)", r.altitude_m,
+                           kMaxAltitudeM));
+  }
+}
+
 // Latitude/longitude/altitude of a point in the east-north-up frame at `reference`.
 Eigen::Vector3d LlaFromTopocentric(const Eigen::Vector3d& enu, const GeoReference& reference) {
   const double lat = reference.latitude_deg * kDegToRad;
@@ -171,6 +189,7 @@ Reconstruction ReadOpenSfm(const fs::path& reconstruction_json) {
     out.reference_lla =
         GeoReference{doc.Number(*reference, "latitude", w), doc.Number(*reference, "longitude", w),
                      doc.Number(*reference, "altitude", w)};
+    CheckGeoReference(doc, *out.reference_lla, w);
   }
 
   // Cameras, ids 1..M by sorted name.

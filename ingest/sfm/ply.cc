@@ -1,10 +1,12 @@
 // PLY point clouds (ascii, binary_little_endian, binary_big_endian), streamed.
 //
 // The vertex element gives the points: x, y, z (any scalar type), optional colour red/green/blue
-// (or diffuse_red/...; uchar as is, ushort scaled by >> 8, float/double in 0..1 scaled by 255),
-// optional intensity (integer types, clamped to 16 bits) and classification (integer types,
-// clamped to 8 bits). Every other property and element (normals, faces, edges, ...) is skipped,
-// list properties included. Point ids are the vertex indices 0..N-1.
+// (or diffuse_red/...; uchar as is, ushort scaled by >> 8, float/double in 0..1 scaled by 255; a
+// component outside its type's range is an error, not clamped), optional intensity (integer types,
+// clamped to 16 bits) and classification (integer types, clamped to 8 bits). Every other property
+// and element (normals, faces, edges, ...) is skipped, list properties included. Point ids are the
+// vertex indices 0..N-1. When the vertices are the last element, data after the declared count is
+// an error (it would be lost).
 #include <algorithm>
 #include <cstring>
 #include <limits>
@@ -90,25 +92,35 @@ inline double LoadAsDouble(const char* p, PlyType type) {
   return 0;
 }
 
-// A colour component of `type` as 8 bits.
-inline uint8_t ColourByte(double value, PlyType type) {
+// The largest colour component of `type`: 255 for 8 and 32 bit integers, 65535 for 16 bit ones,
+// 1 for floating point.
+inline double MaxColour(PlyType type) {
   switch (type) {
-    case PlyType::kInt8:
-    case PlyType::kUint8:
-      return static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
     case PlyType::kInt16:
     case PlyType::kUint16:
-      return static_cast<uint8_t>(static_cast<int>(std::clamp(value, 0.0, 65535.0)) >> 8);
-    case PlyType::kInt32:
-    case PlyType::kUint32:
-      return static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
+      return 65535.0;
     case PlyType::kFloat32:
     case PlyType::kFloat64:
-      return std::isfinite(value)
-                 ? static_cast<uint8_t>(std::lround(std::clamp(value, 0.0, 1.0) * 255.0))
-                 : 0;
+      return 1.0;
+    default:
+      return 255.0;
   }
-  return 0;
+}
+
+// A colour component of `type` as 8 bits; nullopt when it is outside 0..MaxColour(type) (it used
+// to be clamped: 999 became 255, silently).
+inline std::optional<uint8_t> ColourByte(double value, PlyType type) {
+  if (!(value >= 0 && value <= MaxColour(type))) return std::nullopt;
+  switch (type) {
+    case PlyType::kInt16:
+    case PlyType::kUint16:
+      return static_cast<uint8_t>(static_cast<int>(value) >> 8);
+    case PlyType::kFloat32:
+    case PlyType::kFloat64:
+      return static_cast<uint8_t>(std::lround(value * 255.0));
+    default:
+      return static_cast<uint8_t>(value);
+  }
 }
 
 struct PlyProperty {
@@ -324,7 +336,10 @@ class PlyPointSource : public PointSource {
       at_vertices_ = true;
     }
     const size_t n = static_cast<size_t>(std::min<uint64_t>(max_points, vertex_.count - next_));
-    if (n == 0) return 0;
+    if (n == 0) {
+      CheckNothingAfterVertices();
+      return 0;
+    }
     out.reserve(out.size() + n);
     switch (header_.encoding) {
       case PlyEncoding::kAscii:
@@ -419,7 +434,8 @@ class PlyPointSource : public PointSource {
       for (int c = 0; c < 3; ++c) {
         const int channel = (*fields_.colour)[c];
         const PlyType type = props[channel].type;
-        rgb[c] = ColourByte(LoadAsDouble<kBigEndian>(record + offsets[channel], type), type);
+        rgb[c] = CheckedColour(LoadAsDouble<kBigEndian>(record + offsets[channel], type), channel,
+                               index);
       }
       point.rgb = rgb;
     }
@@ -542,8 +558,8 @@ class PlyPointSource : public PointSource {
         std::array<uint8_t, 3> rgb;
         for (int c = 0; c < 3; ++c) {
           const int channel = (*fields_.colour)[c];
-          rgb[c] = ColourByte(AsciiValue(tokens_[offsets_[channel]], "a colour", next_),
-                              props[channel].type);
+          rgb[c] = CheckedColour(AsciiValue(tokens_[offsets_[channel]], "a colour", next_), channel,
+                                 next_);
         }
         point.rgb = rgb;
       }
@@ -561,6 +577,38 @@ class PlyPointSource : public PointSource {
   }
 
   // --- Common ---
+
+  uint8_t CheckedColour(double value, int channel, uint64_t index) const {
+    const PlyProperty& p = vertex_.properties[channel];
+    if (auto byte = ColourByte(value, p.type)) return *byte;
+    const std::string where =
+        header_.encoding == PlyEncoding::kAscii ? fmt::format("{}:{}", name_, line_number_) : name_;
+    Fail("{}: vertex {}: {} = {} is outside the colour range 0 to {} of its type", where, index,
+         p.name, Num(value), MaxColour(p.type));
+  }
+
+  // When the vertices are the last element, nothing may follow them: a header that declares fewer
+  // vertices than the file holds would lose the rest.
+  void CheckNothingAfterVertices() {
+    if (checked_end_ || header_.vertex_element + 1 != header_.elements.size()) return;
+    checked_end_ = true;
+    if (header_.encoding == PlyEncoding::kAscii) {
+      std::string_view line;
+      if (NextLine(line)) {
+        Fail(
+            "{}:{}: more data after the {} vertices the header declares (\"{}\"); fix the "
+            "header's element vertex count",
+            name_, line_number_, vertex_.count, line.substr(0, 40));
+      }
+      return;
+    }
+    if (file_->Fill(1) > 0) {
+      Fail(
+          "{}: byte {}: {} more bytes after the {} vertices the header declares; fix the "
+          "header's element vertex count",
+          name_, file_->offset(), file_->size() - file_->offset(), vertex_.count);
+    }
+  }
 
   [[noreturn]] void FailNotFinite(uint64_t index, const Eigen::Vector3d& xyz) const {
     if (header_.encoding == PlyEncoding::kAscii) {
@@ -598,7 +646,8 @@ class PlyPointSource : public PointSource {
   const PlyElement& vertex_;
   VertexFields fields_;
   std::optional<size_t> fixed_size_;  // nullopt: the vertex element has list properties
-  std::vector<size_t> offsets_;       // byte offsets (binary) or token indices (ascii) per property
+  bool checked_end_ = false;
+  std::vector<size_t> offsets_;  // byte offsets (binary) or token indices (ascii) per property
   std::vector<std::string_view> tokens_;
   std::string line_;
   int64_t line_number_ = 0;

@@ -20,4 +20,5 @@ set(GEOLIFT_SFM_TEST_SOURCES
   sfm/opensfm_test.cc
   sfm/bundler_test.cc
   sfm/ply_test.cc
-  sfm/las_test.cc)
+  sfm/las_test.cc
+  sfm/bad_values_test.cc)
