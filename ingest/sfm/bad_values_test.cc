@@ -17,6 +17,8 @@ using test::ReadFully;
 using test::TempDir;
 using test::WriteFile;
 
+namespace fs = std::filesystem;
+
 const fs::path kData = geolift::testing::SharedDataDir();
 
 std::string AsciiPly(int declared, const std::vector<std::string>& rows) {
@@ -61,7 +63,7 @@ TEST(BadValues, BinaryPlyWithMoreVerticesThanDeclaredIsRefused) {
 
 // The real Berlin reconstruction with its reference moved off the Earth, or a number past double.
 TEST(BadValues, OpenSfmReferenceOffTheEarthAndOverflowingNumbers) {
-  GEOLIFT_REQUIRE_SHARED_DATA("berlin_opensfm/reconstruction_example.json");
+  ASSERT_TRUE(fs::exists(kData / "berlin_opensfm/reconstruction_example.json"));
   const std::string original = test::ReadFile(kData / "berlin_opensfm/reconstruction_example.json");
   TempDir dir;
   auto with = [&](const std::string& from, const std::string& to) {
@@ -87,7 +89,7 @@ TEST(BadValues, OpenSfmReferenceOffTheEarthAndOverflowingNumbers) {
 
 // The real DTCC cloud with its X scale factor (header byte 131) set to 1e300.
 TEST(BadValues, LasScaleFactorOffTheEarthIsRefused) {
-  GEOLIFT_REQUIRE_SHARED_DATA("dtcc_minimal/pointcloud.las");
+  ASSERT_TRUE(fs::exists(kData / "dtcc_minimal/pointcloud.las"));
   std::string bytes = test::ReadFile(kData / "dtcc_minimal/pointcloud.las");
   TempDir dir;
   const double huge = 1e300;
