@@ -117,6 +117,7 @@ int Main(int argc, char** argv) {
   RegisterQueryCommands(app, ctx);
   RegisterDbCommands(app, ctx);
 #endif
+  RefuseEmptyValues(app);
 
   try {
     app.parse(argc, argv);

@@ -58,3 +58,5 @@ geolift_set_warnings(embedded_safety_test)
 add_dependencies(embedded_safety_test geolift)
 include(GoogleTest)
 gtest_discover_tests(embedded_safety_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS db TIMEOUT 600)
+# Issue 13's bad inputs through the CLI: refused with the reason, the database unchanged.
+geolift_add_db_test(bad_input_db_test SOURCES bad_input_db_test.cc DEPS geolift_synth nlohmann_json::nlohmann_json)
