@@ -2,7 +2,7 @@
 # (lift, export, db), linked without them; it runs geolift-full for the others (cli/main.cc).
 # The commands both have are compiled once.
 add_library(geolift_cli_common OBJECT context.h reports.h db_command.cc lift_command.cc
-            export_command.cc)
+            export_command.cc export_colmap.h export_colmap.cc)
 target_link_libraries(geolift_cli_common PUBLIC geolift_lift geolift_sql geolift_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 geolift_set_warnings(geolift_cli_common)

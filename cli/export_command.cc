@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "cli/context.h"
+#include "cli/export_colmap.h"
 #include "cli/reports.h"
 #include "core/error.h"
 #include "lift/lift_db.h"
@@ -60,9 +61,16 @@ namespace {
 struct ExportOptions {
   std::string format, out;
   std::vector<std::string> labels;
+  ExportColmapOptions colmap;
 };
 
 int RunExport(const Context& ctx, const ExportOptions& o) {
+  if (o.format == "colmap") {
+    ExportColmapOptions colmap = o.colmap;
+    colmap.dir = o.out;
+    return RunExportColmap(ctx, colmap);
+  }
+  if (!o.colmap.reconstruction.empty()) FailUsage("--reconstruction is for export colmap only");
   sql::Connection conn = ctx.Connect();
   const lift::LiftedModel model = lift::LoadModel(conn, o.labels);
   if (model.meshes.empty()) Fail("there is nothing to export: run geolift lift first");
@@ -75,12 +83,19 @@ int RunExport(const Context& ctx, const ExportOptions& o) {
 void RegisterExportCommand(CLI::App& app, Context& ctx) {
   auto o = std::make_shared<ExportOptions>();
   CLI::App* e = app.add_subcommand(
-      "export", "Write the lifted model: CityJSON 2.0, OBJ (+MTL), PLY or glTF 2.0 binary");
-  e->add_option("FORMAT", o->format, "cityjson | obj | ply | gltf")
+      "export",
+      "Write the lifted model: CityJSON 2.0, OBJ (+MTL), PLY or glTF 2.0 binary; or an aligned "
+      "reconstruction as a COLMAP model");
+  e->add_option("FORMAT", o->format, "cityjson | obj | ply | gltf | colmap")
       ->required()
-      ->check(CLI::IsMember({"cityjson", "obj", "ply", "gltf"}));
+      ->check(CLI::IsMember({"cityjson", "obj", "ply", "gltf", "colmap"}));
   e->add_option("OUT", o->out, "Output file (written whole, then renamed into place)")->required();
   e->add_option("--label", o->labels, "Only meshes with this label (repeatable)");
+  e->add_option("--reconstruction", o->colmap.reconstruction,
+                "colmap: the aligned reconstruction to write (OUT is a directory)");
+  e->add_option("--frame", o->colmap.frame, "colmap: local (project origin subtracted) or crs")
+      ->check(CLI::IsMember({"local", "crs"}))
+      ->capture_default_str();
   e->footer(
       "\nCityJSON: buildings as LoD1 Solids (RoofSurface, WallSurface, GroundSurface), ground as "
       "LoD1\n"
@@ -89,7 +104,8 @@ void RegisterExportCommand(CLI::App& app, Context& ctx) {
       "OBJ: one material per label. PLY: per-face label, feature id and surface kind. glTF: one\n"
       "primitive per label, y up. OBJ, PLY and glTF are in the project's local frame (the origin "
       "is\n"
-      "written in the file).");
+      "written in the file).\n" +
+      std::string(kExportColmapHelp));
   e->callback([&ctx, o] { ctx.action = [&ctx, o] { return RunExport(ctx, *o); }; });
 }
 

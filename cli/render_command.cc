@@ -71,7 +71,8 @@ void AddCommonOptions(CLI::App* c, CommonRenderOptions& o) {
       ->capture_default_str();
   c->add_option(
        "--outputs", o.outputs,
-       "Comma-separated: depth, range, normals, labels, feature_ids, png (labels.png + depth.png), "
+       "Comma-separated: depth, range, normals, labels, feature_ids, png (labels.png, depth.png, "
+       "depth_mm.png), "
        "contact_sheet, or all")
       ->capture_default_str();
   c->add_flag("--contact-sheet", o.contact_sheet,
@@ -100,12 +101,15 @@ const char* kConventions =
     "\"unknown\", ...});\n"
     "                   a ray that hits nothing is sky above the horizon and unknown below it\n"
     "  feature_ids.npy  int64 H x W  the geolift.features id hit, -1 where none\n"
-    "  labels.png, depth.png, contact_sheet.png  pictures; context.json: camera, scene, timings\n"
+    "  labels.png       indexed (palette) PNG: pixel value = label id, palette = label colours\n"
+    "  depth_mm.png     uint16 depth in millimetres, 0 = no depth (or beyond 65.535 m)\n"
+    "  depth.png, contact_sheet.png  pictures; context.json: camera, scene, timings\n"
     "Pixel (u, v) is the ray through the image point (u + 0.5, v + 0.5) (COLMAP's convention); "
     "lens\n"
     "distortion (SIMPLE_RADIAL, RADIAL, OPENCV) is undone exactly. With --format tiff the arrays "
     "are\n"
-    ".tif files (DEFLATE, NaN / -1 nodata); with --compress one context.npz holds them.\n";
+    ".tif files (DEFLATE, NaN / -1 nodata; feature_ids.tif Int32 where the ids fit); with "
+    "--compress one context.npz holds them.\n";
 
 struct RenderCommandOptions {
   CommonRenderOptions common;

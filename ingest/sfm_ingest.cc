@@ -125,6 +125,20 @@ TransformPtr CloudToProject(const OGRSpatialReference& cloud_srs, int project_sr
   return MakeTransform(cloud_srs, *project_srs, what);
 }
 
+// A cloud kept in the project CRS whose CRS is compound (EPSG:7415 over EPSG:28992) has its
+// heights in that compound CRS: the project records it (the first one; another is a warning).
+void RecordHeightCrs(sql::Connection& conn, const OGRSpatialReference& cloud_srs,
+                     const std::string& what) {
+  const std::optional<int> compound = CompoundEpsg(cloud_srs);
+  if (!compound) return;
+  const std::string crs = "EPSG:" + std::to_string(*compound);
+  const std::string in_force = sql::RecordProjectCrs3d(conn, crs);
+  if (in_force != crs) {
+    spdlog::warn("{}: its heights are in {}, but the project's heights are in {} (kept)", what, crs,
+                 in_force);
+  }
+}
+
 // Reprojects a batch in place (when `to_project` is set) and checks that every point is finite.
 class BatchReprojector {
  public:
@@ -398,6 +412,7 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
       spdlog::info("project CRS set to {} from {}", project->crs, options.path.string());
     }
     to_project = CloudToProject(*cloud_srs, project->srid, options.path.string());
+    if (!to_project) RecordHeightCrs(conn, *cloud_srs, options.path.string());
     report.crs = DescribeSrs(*cloud_srs);
     if (report.crs->size() > 40) report.crs = "custom";
   }

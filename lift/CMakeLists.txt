@@ -18,7 +18,7 @@ geolift_add_library(lift
           points.h points.cc assign_rules.h assign_rules.cc overlay.h overlay.cc
           partition.h partition.cc point_sources.h point_sources.cc heights.h heights.cc
           stitching.h stitching.cc mesh_builder.h mesh_builder.cc
-          stairs.h stairs.cc meshes.h meshes.cc
+          stairs.h stairs.cc weld.h weld.cc meshes.h meshes.cc
           ${GEOLIFT_WRITER_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
   PRIVATE_DEPS CGAL::CGAL GEOS::geos_c yaml-cpp)

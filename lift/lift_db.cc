@@ -441,6 +441,7 @@ LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& lab
   LiftedModel model;
   model.crs = project->crs;
   model.srid = project->srid;
+  model.crs_3d = project->crs_3d;
   model.origin = project->origin.value_or(Eigen::Vector3d::Zero());
   std::string label_list = "{";
   for (size_t i = 0; i < labels.size(); ++i) label_list += (i ? "," : "") + labels[i];

@@ -51,6 +51,8 @@ struct FeatureMesh {
 struct LiftedModel {
   std::string crs;  // "EPSG:N" (the project CRS)
   int srid = 0;
+  // The compound (3D) CRS the heights are in ("EPSG:7415"), when the project recorded one.
+  std::optional<std::string> crs_3d;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // local frame origin in CRS coordinates
   std::vector<FeatureMesh> meshes;
 };

@@ -21,3 +21,8 @@ geolift_add_test(raycaster_test
   SOURCES raycaster_test.cc
   DEPS geolift_query
   LABELS unit)
+
+geolift_add_test(query_context_files_test
+  SOURCES context_files_test.cc
+  DEPS geolift_query GDAL::GDAL
+  LABELS unit)

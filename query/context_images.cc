@@ -351,6 +351,11 @@ struct GdalType<uint8_t> {
   static constexpr const char* kPredictor = "2";  // horizontal differencing
 };
 template <>
+struct GdalType<int32_t> {
+  static constexpr GDALDataType kType = GDT_Int32;
+  static constexpr const char* kPredictor = "2";
+};
+template <>
 struct GdalType<int64_t> {
   static constexpr GDALDataType kType = GDT_Int64;
   static constexpr const char* kPredictor = "2";
@@ -394,6 +399,8 @@ void WriteGeoTiffImpl(const fs::path& path, const T* data, int width, int height
       CPLErr err = CE_None;
       if constexpr (std::is_same_v<T, float>) {
         err = band->SetNoDataValue(std::numeric_limits<double>::quiet_NaN());
+      } else if constexpr (std::is_same_v<T, int32_t>) {
+        err = band->SetNoDataValue(-1);
       } else if constexpr (std::is_same_v<T, int64_t>) {
         err = band->SetNoDataValueAsInt64(-1);
       }
@@ -540,6 +547,29 @@ cv::Mat DepthColourImage(const ContextMaps& maps, const DepthColourOptions& opti
 
 // -----------------------------------------------------------------------------------------------
 // Normals.
+
+cv::Mat DepthMillimetreImage(const ContextMaps& maps, int64_t* beyond_range) {
+  RequireMap(maps, maps.depth_m.size(), 1, "depth");
+  cv::Mat out(maps.height, maps.width, CV_16UC1);
+  int64_t beyond = 0;
+  for (int v = 0; v < maps.height; ++v) {
+    auto* row = out.ptr<uint16_t>(v);
+    const float* d = maps.depth_m.data() + static_cast<size_t>(v) * maps.width;
+    for (int u = 0; u < maps.width; ++u) {
+      const double depth_mm = std::round(1000.0 * static_cast<double>(d[u]));
+      if (!std::isfinite(depth_mm) || d[u] <= 0.0f) {
+        row[u] = 0;
+      } else if (depth_mm > 65535.0) {
+        row[u] = 0;
+        ++beyond;
+      } else {
+        row[u] = static_cast<uint16_t>(std::max(1.0, depth_mm));  // 0 means no depth
+      }
+    }
+  }
+  if (beyond_range != nullptr) *beyond_range = beyond;
+  return out;
+}
 
 cv::Mat NormalColourImage(const ContextMaps& maps) {
   RequireMap(maps, maps.normals_map.size(), 3, "normals_map");
@@ -720,6 +750,38 @@ cv::Mat ContactSheet(const ContextMaps& maps, const std::vector<LegendEntry>& le
 // -----------------------------------------------------------------------------------------------
 // Writers.
 
+namespace {
+
+// Writes `mem` (an in-memory dataset) to `path` as PNG by GDAL's PNG driver (libpng), through a
+// temporary file renamed onto `path`.
+void CopyToPng(const fs::path& path, GDALDataset* mem, GdalErrors& errors) {
+  const std::string where = path.string();
+  GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
+  if (png == nullptr) Fail("cannot write PNG {}: GDAL has no PNG driver", where);
+  PendingFile pending(path, "PNG");
+  CPLStringList create_options;
+  create_options.SetNameValue("ZLEVEL", "1");  // fast, as OpenCV's default
+  {
+    DatasetPtr out(png->CreateCopy(pending.temp().c_str(), mem, FALSE, create_options.List(),
+                                   nullptr, nullptr));
+    if (!out) Fail("cannot write PNG {}: {}", where, errors.Message("GDAL cannot write it"));
+  }
+  if (errors.failed()) Fail("cannot write PNG {}: {}", where, errors.Message(""));
+  pending.Commit();
+}
+
+DatasetPtr MemDataset(const fs::path& path, int width, int height, int bands, GDALDataType type,
+                      GdalErrors& errors) {
+  RegisterGdalDrivers();
+  GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
+  if (mem == nullptr) Fail("cannot write PNG {}: GDAL has no MEM driver", path.string());
+  DatasetPtr ds(mem->Create("", width, height, bands, type, nullptr));
+  if (!ds) Fail("cannot write PNG {}: {}", path.string(), errors.Message("GDAL cannot create it"));
+  return ds;
+}
+
+}  // namespace
+
 void WritePng(const fs::path& path, const cv::Mat& image) {
   if (image.empty()) Fail("cannot write PNG {}: the image is empty", path.string());
   if ((image.depth() != CV_8U && image.depth() != CV_16U) ||
@@ -729,19 +791,12 @@ void WritePng(const fs::path& path, const cv::Mat& image) {
         "channels)",
         path.string(), image.channels(), image.depth());
   }
-  // GDAL's PNG driver (libpng) by a copy of an in-memory dataset; OpenCV's channel order is
-  // B, G, R(, A) and PNG's R, G, B(, A).
-  RegisterGdalDrivers();
-  const std::string where = path.string();
+  // A copy of an in-memory dataset; OpenCV's channel order is B, G, R(, A) and PNG's R, G, B(, A).
   GdalErrors errors;
-  GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
-  GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
-  if (mem == nullptr || png == nullptr) Fail("cannot write PNG {}: GDAL has no PNG driver", where);
   const cv::Mat pixels = image.isContinuous() ? image : image.clone();
   const int bands = pixels.channels();
   const GDALDataType type = pixels.depth() == CV_8U ? GDT_Byte : GDT_UInt16;
-  DatasetPtr ds(mem->Create("", pixels.cols, pixels.rows, bands, type, nullptr));
-  if (!ds) Fail("cannot write PNG {}: {}", where, errors.Message("GDAL cannot create it"));
+  DatasetPtr ds = MemDataset(path, pixels.cols, pixels.rows, bands, type, errors);
   int band_map[4] = {1, 2, 3, 4};
   if (bands >= 3) std::swap(band_map[0], band_map[2]);
   const GSpacing pixel_space = static_cast<GSpacing>(pixels.elemSize());
@@ -749,18 +804,37 @@ void WritePng(const fs::path& path, const cv::Mat& image) {
                    pixels.cols, pixels.rows, type, bands, band_map, pixel_space,
                    static_cast<GSpacing>(pixels.step[0]), static_cast<GSpacing>(pixels.elemSize1()),
                    nullptr) != CE_None) {
-    Fail("cannot write PNG {}: {}", where, errors.Message("copying the pixels failed"));
+    Fail("cannot write PNG {}: {}", path.string(), errors.Message("copying the pixels failed"));
   }
-  PendingFile pending(path, "PNG");
-  CPLStringList create_options;
-  create_options.SetNameValue("ZLEVEL", "1");  // fast, as OpenCV's default
-  {
-    DatasetPtr out(png->CreateCopy(pending.temp().c_str(), ds.get(), FALSE, create_options.List(),
-                                   nullptr, nullptr));
-    if (!out) Fail("cannot write PNG {}: {}", where, errors.Message("GDAL cannot write it"));
+  CopyToPng(path, ds.get(), errors);
+}
+
+void WriteLabelPng(const fs::path& path, const ContextMaps& maps,
+                   const std::vector<LegendEntry>& legend) {
+  RequireMap(maps, maps.labels.size(), 1, "labels");
+  CheckLegend(legend);
+  GdalErrors errors;
+  DatasetPtr ds = MemDataset(path, maps.width, maps.height, 1, GDT_Byte, errors);
+  GDALRasterBand* band = ds->GetRasterBand(1);
+  GDALColorTable palette(GPI_RGB);
+  for (int id = 0; id < 256; ++id) {
+    const GDALColorEntry black{0, 0, 0, 255};
+    palette.SetColorEntry(id, &black);
   }
-  if (errors.failed()) Fail("cannot write PNG {}: {}", where, errors.Message(""));
-  pending.Commit();
+  for (const LegendEntry& e : legend) {
+    const GDALColorEntry colour{e.rgb[0], e.rgb[1], e.rgb[2], 255};
+    palette.SetColorEntry(e.id, &colour);
+  }
+  if (band->SetColorTable(&palette) != CE_None ||
+      band->SetColorInterpretation(GCI_PaletteIndex) != CE_None) {
+    Fail("cannot write PNG {}: {}", path.string(), errors.Message("setting the palette failed"));
+  }
+  if (band->RasterIO(GF_Write, 0, 0, maps.width, maps.height,
+                     const_cast<uint8_t*>(maps.labels.data()), maps.width, maps.height, GDT_Byte, 0,
+                     0, nullptr) != CE_None) {
+    Fail("cannot write PNG {}: {}", path.string(), errors.Message("copying the pixels failed"));
+  }
+  CopyToPng(path, ds.get(), errors);
 }
 
 void GeoTiffOptions::Check() const {
@@ -775,6 +849,11 @@ void WriteGeoTiff(const fs::path& path, const float* data, int width, int height
 }
 
 void WriteGeoTiff(const fs::path& path, const uint8_t* data, int width, int height, int bands,
+                  const GeoTiffOptions& options) {
+  WriteGeoTiffImpl(path, data, width, height, bands, options);
+}
+
+void WriteGeoTiff(const fs::path& path, const int32_t* data, int width, int height, int bands,
                   const GeoTiffOptions& options) {
   WriteGeoTiffImpl(path, data, width, height, bands, options);
 }

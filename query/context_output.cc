@@ -1,7 +1,10 @@
 #include "query/context_output.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <fstream>
+#include <limits>
 #include <opencv2/core.hpp>
 #include <sstream>
 
@@ -44,6 +47,32 @@ std::vector<LegendEntry> Legend(const LabelLegend& legend) {
          colour != legend.colours.end() ? colour->second : std::array<uint8_t, 3>{0, 0, 0}});
   }
   return BuildLegend(extra);
+}
+
+// The normals with NaN (the TIFF's NoData) where there is no surface: the maps hold 0 there.
+std::vector<float> NormalsWithNoData(const std::vector<float>& normals_map) {
+  std::vector<float> out = normals_map;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (size_t i = 0; i + 2 < out.size(); i += 3) {
+    if (out[i] == 0.0f && out[i + 1] == 0.0f && out[i + 2] == 0.0f)
+      out[i] = out[i + 1] = out[i + 2] = nan;
+  }
+  return out;
+}
+
+// feature_ids.tif as Int32 (which OpenCV, Pillow and most viewers read) when every id fits, else
+// Int64; -1 where nothing is hit either way.
+void WriteFeatureIdTiff(const fs::path& path, const ContextMaps& maps) {
+  const std::vector<int64_t>& ids = maps.feature_ids;
+  const bool fits = std::all_of(ids.begin(), ids.end(), [](int64_t id) {
+    return id >= std::numeric_limits<int32_t>::min() && id <= std::numeric_limits<int32_t>::max();
+  });
+  if (!fits) {
+    WriteGeoTiff(path, ids.data(), maps.width, maps.height, 1, {{"feature_id"}});
+    return;
+  }
+  const std::vector<int32_t> narrow(ids.begin(), ids.end());
+  WriteGeoTiff(path, narrow.data(), maps.width, maps.height, 1, {{"feature_id"}});
 }
 
 }  // namespace
@@ -168,7 +197,7 @@ double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const Lab
       WriteGeoTiff(dir / "range.tif", maps.range_m.data(), W, H, 1, {{"range_m"}}),
           files.push_back("range.tif");
     if (normals) {
-      WriteGeoTiff(dir / "normals.tif", maps.normals_map.data(), W, H, 3,
+      WriteGeoTiff(dir / "normals.tif", NormalsWithNoData(maps.normals_map).data(), W, H, 3,
                    {{"east", "north", "up"}});
       files.push_back("normals.tif");
     }
@@ -176,7 +205,7 @@ double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const Lab
       WriteGeoTiff(dir / "labels.tif", maps.labels.data(), W, H, 1, {{"label_id"}}),
           files.push_back("labels.tif");
     if (features) {
-      WriteGeoTiff(dir / "feature_ids.tif", maps.feature_ids.data(), W, H, 1, {{"feature_id"}});
+      WriteFeatureIdTiff(dir / "feature_ids.tif", maps);
       files.push_back("feature_ids.tif");
     }
   } else if (options.compress) {
@@ -212,12 +241,19 @@ double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const Lab
   if (o.png || o.contact_sheet) {
     const std::vector<LegendEntry> entries = Legend(legend);
     if (o.png) {
-      WritePng(dir / "labels.png", LabelColourImage(maps, entries));
+      WriteLabelPng(dir / "labels.png", maps, entries);
       std::optional<DepthRange> used;
       WritePng(dir / "depth.png", DepthColourImage(maps, {}, &used));
+      int64_t beyond = 0;
+      WritePng(dir / "depth_mm.png", DepthMillimetreImage(maps, &beyond));
       files.push_back("labels.png");
       files.push_back("depth.png");
+      files.push_back("depth_mm.png");
       if (used) context["depth_png_range_m"] = {used->near_m, used->far_m};
+      context["depth_mm_png"] = {{"metres_per_unit", 0.001},
+                                 {"no_depth", 0},
+                                 {"max_depth_m", kMaxDepthMillimetreImageM},
+                                 {"pixels_beyond_max_depth", beyond}};
     }
     if (o.contact_sheet) {
       ContactSheetOptions sheet;

@@ -45,3 +45,8 @@ geolift_add_db_test(acceptance_db_test SOURCES acceptance_db_test.cc DEPS geolif
 if(TARGET acceptance_db_test)
   add_dependencies(acceptance_db_test geolift-full)
 endif()
+# Issue 13, interoperability: points as typed geometry for GIS tools, the COLMAP export, the 3D CRS
+# and the mesh quality of CityJSON.
+geolift_add_db_test(point_geometry_db_test SOURCES point_geometry_db_test.cc DEPS geolift_synth geolift_core)
+geolift_add_db_test(colmap_export_db_test SOURCES colmap_export_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
+geolift_add_db_test(cityjson_quality_db_test SOURCES cityjson_quality_db_test.cc DEPS geolift_lift nlohmann_json::nlohmann_json)

@@ -96,17 +96,25 @@ bool HasArea(const GridPoint& a, const GridPoint& b, const GridPoint& c) {
   return uy * vz - uz * vy != 0 || uz * vx - ux * vz != 0 || ux * vy - uy * vx != 0;
 }
 
-std::optional<int> EpsgCode(const LiftedModel& model) {
-  if (model.srid > 0) return model.srid;
-  if (model.crs.rfind("EPSG:", 0) == 0) {
-    try {
-      size_t used = 0;
-      const int code = std::stoi(model.crs.substr(5), &used);
-      if (used == model.crs.size() - 5 && code > 0) return code;
-    } catch (const std::exception&) {
-    }
+std::optional<int> EpsgOf(const std::string& crs) {
+  if (crs.rfind("EPSG:", 0) != 0) return std::nullopt;
+  try {
+    size_t used = 0;
+    const int code = std::stoi(crs.substr(5), &used);
+    if (used == crs.size() - 5 && code > 0) return code;
+  } catch (const std::exception&) {
   }
   return std::nullopt;
+}
+
+// The CRS of the file's coordinates, heights included: the compound CRS the heights are in when
+// the project recorded one (EPSG:7415 for heights in NAP over EPSG:28992), else the project CRS.
+std::optional<int> EpsgCode(const LiftedModel& model) {
+  if (model.crs_3d) {
+    if (const std::optional<int> code = EpsgOf(*model.crs_3d)) return code;
+  }
+  if (model.srid > 0) return model.srid;
+  return EpsgOf(model.crs);
 }
 
 json Attributes(const FeatureMesh& mesh) {

@@ -213,6 +213,15 @@ TEST(WriteCityJson, DropsTrianglesThatQuantisationFlattensAndReportsTheOpenedSol
   EXPECT_EQ(doc["CityObjects"]["bgt_pand.sliver"]["geometry"][0]["boundaries"][0].size(), 14u);
 }
 
+TEST(WriteCityJson, NamesTheCompoundCrsTheHeightsAreIn) {
+  LiftedModel model = test::TestModel();
+  model.crs_3d = "EPSG:7415";  // RD New + NAP height, over the project's EPSG:28992
+  const auto path = test::FreshDir("cityjson_crs_3d") / "model.city.json";
+  WriteCityJson(model, path);
+  EXPECT_EQ(ReadJson(path)["metadata"]["referenceSystem"],
+            "https://www.opengis.net/def/crs/EPSG/0/7415");
+}
+
 TEST(WriteCityJson, AnEmptyModelIsAValidEmptyDocument) {
   LiftedModel model;
   model.crs = "EPSG:28992";
