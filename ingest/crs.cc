@@ -81,21 +81,6 @@ std::optional<int> HorizontalEpsg(const OGRSpatialReference& srs) {
   return found;
 }
 
-std::optional<int> CompoundEpsg(const OGRSpatialReference& srs) {
-  if (!srs.IsCompound()) return std::nullopt;
-  GdalErrorCapture capture;
-  SrsPtr copy = CloneSrs(srs);
-  const char* name = copy->GetAuthorityName(nullptr);
-  const char* code = copy->GetAuthorityCode(nullptr);
-  if (!name || !code) {
-    if (copy->AutoIdentifyEPSG() != OGRERR_NONE) return std::nullopt;
-    name = copy->GetAuthorityName(nullptr);
-    code = copy->GetAuthorityCode(nullptr);
-  }
-  if (name && code && std::string_view(name) == "EPSG") return std::atoi(code);
-  return std::nullopt;
-}
-
 int UtmEpsgFor(double longitude_deg, double latitude_deg) {
   int zone = static_cast<int>(std::floor((longitude_deg + 180.0) / 6.0)) + 1;
   zone = std::clamp(zone, 1, 60);

@@ -22,10 +22,6 @@ SrsPtr CloneSrs(const OGRSpatialReference& srs);
 // compound CRS), when GDAL can identify it.
 std::optional<int> HorizontalEpsg(const OGRSpatialReference& srs);
 
-// The EPSG code of `srs` as a whole when it is a compound (horizontal + vertical) CRS with one
-// (EPSG:7415, RD New + NAP height); nullopt for 2D CRSs and compound ones without a code.
-std::optional<int> CompoundEpsg(const OGRSpatialReference& srs);
-
 // EPSG code of the WGS 84 / UTM zone containing (lon, lat): 326zz north, 327zz south.
 int UtmEpsgFor(double longitude_deg, double latitude_deg);
 

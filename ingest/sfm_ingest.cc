@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <string_view>
 
 #include "core/error.h"
 #include "core/hash.h"
@@ -14,6 +15,7 @@
 #include "ingest/crs.h"
 #include "ingest/gis.h"
 #include "sql/project.h"
+#include "sql/project_crs.h"
 
 namespace fs = std::filesystem;
 
@@ -123,6 +125,23 @@ TransformPtr CloudToProject(const OGRSpatialReference& cloud_srs, int project_sr
   if (horizontal->IsCompound()) horizontal->StripVertical();
   if (HorizontalEpsg(*horizontal) == project_srid) return nullptr;
   return MakeTransform(cloud_srs, *project_srs, what);
+}
+
+// The EPSG code of `srs` as a whole when it is a compound (horizontal + vertical) CRS with one
+// (EPSG:7415, RD New + NAP height); nullopt for 2D CRSs and compound ones without a code.
+std::optional<int> CompoundEpsg(const OGRSpatialReference& srs) {
+  if (!srs.IsCompound()) return std::nullopt;
+  GdalErrorCapture capture;
+  SrsPtr copy = CloneSrs(srs);
+  const char* name = copy->GetAuthorityName(nullptr);
+  const char* code = copy->GetAuthorityCode(nullptr);
+  if (!name || !code) {
+    if (copy->AutoIdentifyEPSG() != OGRERR_NONE) return std::nullopt;
+    name = copy->GetAuthorityName(nullptr);
+    code = copy->GetAuthorityCode(nullptr);
+  }
+  if (name && code && std::string_view(name) == "EPSG") return std::atoi(code);
+  return std::nullopt;
 }
 
 // A cloud kept in the project CRS whose CRS is compound (EPSG:7415 over EPSG:28992) has its

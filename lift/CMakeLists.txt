@@ -49,3 +49,8 @@ geolift_add_test(icp_targets_test
   SOURCES icp_targets_test.cc
   DEPS geolift_lift
   LABELS unit)
+
+geolift_add_test(weld_test
+  SOURCES weld_test.cc
+  DEPS geolift_lift
+  LABELS unit)

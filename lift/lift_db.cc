@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "sql/project.h"
+#include "sql/project_crs.h"
 #include "sql/wkb.h"
 
 namespace geolift::lift {
@@ -441,7 +442,9 @@ LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& lab
   LiftedModel model;
   model.crs = project->crs;
   model.srid = project->srid;
-  model.crs_3d = project->crs_3d;
+  if (const std::optional<std::string> crs_3d = sql::LoadProjectCrs3d(conn)) {
+    if (crs_3d->rfind("EPSG:", 0) == 0) model.srid = std::stoi(crs_3d->substr(5));
+  }
   model.origin = project->origin.value_or(Eigen::Vector3d::Zero());
   std::string label_list = "{";
   for (size_t i = 0; i < labels.size(); ++i) label_list += (i ? "," : "") + labels[i];

@@ -8,6 +8,7 @@
 #include "core/parallel.h"
 #include "lift/mesh_builder.h"
 #include "lift/triangulate.h"
+#include "lift/weld.h"
 
 namespace geolift::lift {
 
@@ -74,11 +75,13 @@ LiftedModel BuildMeshes(const LiftInput& input, const RuleOf& rule_of, const Par
   for (size_t fi = 0; fi < faces.size(); ++fi) last_face[faces[fi].feature] = fi;
   std::vector<char> sunk;  // per mesh
   auto is_sunk = [&](int m) { return static_cast<size_t>(m) < sunk.size() && sunk[m]; };
+  // A mesh is final here: welded (no edge under 2 mm: val3dity snaps at 1 mm), then sunk.
   auto sink_mesh = [&](int m) {
-    if (!sink || is_sunk(m)) return;
+    if (is_sunk(m)) return;
     if (sunk.size() <= static_cast<size_t>(m)) sunk.resize(m + 1, 0);
     sunk[m] = 1;
-    sink(model.meshes[m]);
+    WeldMesh(model.meshes[m]);
+    if (sink) sink(model.meshes[m]);
   };
   auto assemble = [&](size_t fi) {
     const Face& face = faces[fi];

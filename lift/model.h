@@ -50,9 +50,7 @@ struct FeatureMesh {
 
 struct LiftedModel {
   std::string crs;  // "EPSG:N" (the project CRS)
-  int srid = 0;
-  // The compound (3D) CRS the heights are in ("EPSG:7415"), when the project recorded one.
-  std::optional<std::string> crs_3d;
+  int srid = 0;     // the EPSG code of x, y and z: the compound CRS of the heights if known (7415)
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // local frame origin in CRS coordinates
   std::vector<FeatureMesh> meshes;
 };

@@ -19,6 +19,7 @@
 
 #include "core/error.h"
 #include "core/labels.h"
+#include "query/context_files.h"
 
 namespace geolift::query {
 

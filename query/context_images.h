@@ -85,15 +85,6 @@ std::optional<DepthRange> ChooseDepthRange(const ContextMaps& maps,
 cv::Mat DepthColourImage(const ContextMaps& maps, const DepthColourOptions& options = {},
                          std::optional<DepthRange>* range_used = nullptr);
 
-// The largest depth a 16-bit millimetre depth image holds: 65.535 m.
-constexpr double kMaxDepthMillimetreImageM = 65.535;
-
-// Depth as 16-bit millimetres (CV_16UC1), the convention of depth PNGs in KITTI-style and RGB-D
-// data sets: value = round(1000 * depth_m), 0 where there is no depth. A depth beyond
-// kMaxDepthMillimetreImageM cannot be stored and is 0 as well; `beyond_range`, when given,
-// receives how many pixels that was. Throws when maps.depth_m is empty or mis-sized.
-cv::Mat DepthMillimetreImage(const ContextMaps& maps, int64_t* beyond_range = nullptr);
-
 // Normals as colours: (n + 1) / 2 scaled to 0..255 with east -> R, north -> G, up -> B (CV_8UC3,
 // BGR), so a flat ground is (128, 128, 255) in RGB. Pixels without a hit (zero or non-finite
 // normal) are black. Throws when maps.normals_map is empty or not width x height x 3.
@@ -126,13 +117,6 @@ cv::Mat ContactSheet(const ContextMaps& maps, const std::vector<LegendEntry>& le
 // and leaves no temporary file behind.
 void WritePng(const std::filesystem::path& path, const cv::Mat& image);
 
-// Writes maps.labels as an 8-bit indexed (palette) PNG: each pixel's value is its label id and the
-// palette gives every id of `legend` its colour (256 entries; ids the legend lacks are black), so
-// segmentation tools read the file as a label map and viewers show the colours. Written like
-// WritePng. Throws when maps.labels is empty or mis-sized, or the legend has an id twice.
-void WriteLabelPng(const std::filesystem::path& path, const ContextMaps& maps,
-                   const std::vector<LegendEntry>& legend);
-
 struct GeoTiffOptions {
   // One description per band ("east", "north", "up" for normals; "depth_m", ...) or none.
   std::vector<std::string> band_descriptions;
@@ -146,13 +130,11 @@ struct GeoTiffOptions {
 // tiled (256 x 256) TIFF through GDAL's GTiff driver, without georeferencing (image space: pixel
 // (u, v) is column u, row v). `data` is row-major and pixel-interleaved:
 // data[(v * width + u) * bands + b], as ContextMaps::normals_map. Nodata: NaN for float32, -1 for
-// int32 and int64, none for uint8. Written to a temporary file in the same folder and renamed onto
-// `path`; throws Error naming `path` on failure.
+// int64, none for uint8. Written to a temporary file in the same folder and renamed onto `path`;
+// throws Error naming `path` on failure.
 void WriteGeoTiff(const std::filesystem::path& path, const float* data, int width, int height,
                   int bands, const GeoTiffOptions& options = {});
 void WriteGeoTiff(const std::filesystem::path& path, const uint8_t* data, int width, int height,
-                  int bands, const GeoTiffOptions& options = {});
-void WriteGeoTiff(const std::filesystem::path& path, const int32_t* data, int width, int height,
                   int bands, const GeoTiffOptions& options = {});
 void WriteGeoTiff(const std::filesystem::path& path, const int64_t* data, int width, int height,
                   int bands, const GeoTiffOptions& options = {});

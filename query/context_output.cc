@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/npy.h"
+#include "query/context_files.h"
 #include "query/context_images.h"
 
 namespace fs = std::filesystem;

@@ -9,7 +9,7 @@ add_custom_command(
 
 geolift_add_library(sql
   SOURCES connection.h connection.cc migrate.h migrate.cc embedded.h embedded.cc project.h project.cc labels.h labels.cc posed_images.h wkb.h wkb.cc
-          posed_images.cc database.h colmap_export.h colmap_export.cc
+          posed_images.cc database.h colmap_export.h colmap_export.cc project_crs.h project_crs.cc
           database.cc ${GEOLIFT_MIGRATIONS_CC}
   PUBLIC_DEPS geolift_core
   PRIVATE_DEPS PostgreSQL::PostgreSQL)

@@ -7,23 +7,14 @@
 namespace geolift::sql {
 
 std::optional<Project> LoadProject(Connection& conn) {
-  Result r =
-      conn.Exec("SELECT crs, srid, origin_x, origin_y, origin_z, crs_3d FROM project WHERE id = 1");
+  Result r = conn.Exec("SELECT crs, srid, origin_x, origin_y, origin_z FROM project WHERE id = 1");
   if (r.Rows() == 0) return std::nullopt;
   Project p;
   p.crs = std::string(r.Text(0, 0));
   p.srid = static_cast<int>(r.Int(0, 1));
   if (!r.IsNull(0, 2))
     p.origin = Eigen::Vector3d(r.Double(0, 2), r.Double(0, 3), r.OptDouble(0, 4).value_or(0));
-  p.crs_3d = r.OptText(0, 5);
   return p;
-}
-
-std::string RecordProjectCrs3d(Connection& conn, const std::string& crs_3d) {
-  conn.Query("UPDATE project SET crs_3d = $1 WHERE id = 1 AND crs_3d IS NULL", crs_3d);
-  const std::optional<Project> project = LoadProject(conn);
-  if (!project || !project->crs_3d) Fail("the project does not exist");
-  return *project->crs_3d;
 }
 
 Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,

@@ -13,8 +13,6 @@ struct Project {
   std::string crs;  // "EPSG:28992"
   int srid = 0;
   std::optional<Eigen::Vector3d> origin;  // local metric origin in the project CRS
-  // The compound (3D) CRS the heights are in, "EPSG:7415", when a cloud in one was ingested.
-  std::optional<std::string> crs_3d;
 };
 
 std::optional<Project> LoadProject(Connection& conn);
@@ -23,10 +21,6 @@ std::optional<Project> LoadProject(Connection& conn);
 // spatial_ref_sys when PostGIS does not know the SRID. Must run inside the caller's transaction.
 Project CreateProject(Connection& conn, int srid, const std::string& srs_wkt,
                       const std::string& proj4);
-
-// Records `crs_3d` as the CRS of the project's heights if none is recorded yet; returns the one in
-// force.
-std::string RecordProjectCrs3d(Connection& conn, const std::string& crs_3d);
 
 // Sets the origin if the project has none yet; returns the origin in force.
 Eigen::Vector3d EnsureProjectOrigin(Connection& conn, const Eigen::Vector3d& proposed);

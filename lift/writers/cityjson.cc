@@ -107,12 +107,9 @@ std::optional<int> EpsgOf(const std::string& crs) {
   return std::nullopt;
 }
 
-// The CRS of the file's coordinates, heights included: the compound CRS the heights are in when
-// the project recorded one (EPSG:7415 for heights in NAP over EPSG:28992), else the project CRS.
+// The CRS of the file's coordinates, heights included: the model's srid (the compound CRS the
+// heights are in when the project recorded one: EPSG:7415 for heights in NAP over EPSG:28992).
 std::optional<int> EpsgCode(const LiftedModel& model) {
-  if (model.crs_3d) {
-    if (const std::optional<int> code = EpsgOf(*model.crs_3d)) return code;
-  }
   if (model.srid > 0) return model.srid;
   return EpsgOf(model.crs);
 }

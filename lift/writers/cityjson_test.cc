@@ -215,7 +215,7 @@ TEST(WriteCityJson, DropsTrianglesThatQuantisationFlattensAndReportsTheOpenedSol
 
 TEST(WriteCityJson, NamesTheCompoundCrsTheHeightsAreIn) {
   LiftedModel model = test::TestModel();
-  model.crs_3d = "EPSG:7415";  // RD New + NAP height, over the project's EPSG:28992
+  model.srid = 7415;  // RD New + NAP height, over the project's EPSG:28992
   const auto path = test::FreshDir("cityjson_crs_3d") / "model.city.json";
   WriteCityJson(model, path);
   EXPECT_EQ(ReadJson(path)["metadata"]["referenceSystem"],
