@@ -60,7 +60,7 @@ TEST(PointGeometryDb, LidarPatchesAreTypedPointZWithTheProjectSrid) {
   EXPECT_EQ(db.Scalar("SELECT sum(ST_NumGeometries(geom)) FROM geolift.point_patch_geometries"),
             std::to_string(points));
 
-  const RunResult summary = Ogrinfo(db, {"-so", "sfm_points"});
+  const RunResult summary = Ogrinfo(db, {"-so", "geolift.sfm_points"});
   ASSERT_EQ(summary.exit_code, 0) << summary.output;
   EXPECT_NE(summary.output.find("Geometry: 3D Point"), std::string::npos) << summary.output;
   EXPECT_NE(summary.output.find(fmt::format("Feature Count: {}", points)), std::string::npos)
@@ -70,13 +70,13 @@ TEST(PointGeometryDb, LidarPatchesAreTypedPointZWithTheProjectSrid) {
   // One point as GDAL reads it: the coordinates the database holds.
   const std::string xyz =
       db.Scalar("SELECT x || ' ' || y || ' ' || z FROM geolift.sfm_points WHERE point_id = 17");
-  const RunResult feature = Ogrinfo(db, {"-where", "point_id = 17", "sfm_points"});
+  const RunResult feature = Ogrinfo(db, {"-where", "point_id = 17", "geolift.sfm_points"});
   ASSERT_EQ(feature.exit_code, 0) << feature.output;
   EXPECT_NE(feature.output.find("POINT Z (" + xyz + ")"), std::string::npos)
       << "want POINT Z (" << xyz << ") in\n"
       << feature.output;
 
-  const RunResult patches = Ogrinfo(db, {"-so", "point_patch_geometries"});
+  const RunResult patches = Ogrinfo(db, {"-so", "geolift.point_patch_geometries"});
   ASSERT_EQ(patches.exit_code, 0) << patches.output;
   EXPECT_NE(patches.output.find("Geometry: 3D Multi Point"), std::string::npos) << patches.output;
 }
@@ -104,7 +104,7 @@ TEST(PointGeometryDb, AlignedSfmPointsAreTypedPointZAndUnalignedOnesHaveNoGeomet
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.sfm_points WHERE geom IS NULL OR ST_SRID(geom) <> "
                      "28992 OR NOT ST_HasZ(geom)"),
             0);
-  const RunResult summary = Ogrinfo(db, {"-so", "sfm_points"});
+  const RunResult summary = Ogrinfo(db, {"-so", "geolift.sfm_points"});
   ASSERT_EQ(summary.exit_code, 0) << summary.output;
   EXPECT_NE(summary.output.find("Geometry: 3D Point"), std::string::npos) << summary.output;
   EXPECT_NE(summary.output.find(fmt::format("Feature Count: {}", points)), std::string::npos)
