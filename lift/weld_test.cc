@@ -33,10 +33,10 @@ FeatureMesh Prism(double extra_x) {
     top.push_back(b.Vertex({p.x(), p.y(), 6}));
     bottom.push_back(b.Vertex({p.x(), p.y(), 0}));
   }
-  // A fan from vertex 0 (counter-clockwise seen from above).
-  for (int i = 1; i + 1 < static_cast<int>(ring.size()); ++i) {
-    b.Triangle(top[0], top[i], top[i + 1], SurfaceKind::kRoof);
-    b.Triangle(bottom[0], bottom[i + 1], bottom[i], SurfaceKind::kFloor);
+  // A fan from the corner (10, 10), counter-clockwise seen from above.
+  for (const auto& [i, j] : std::vector<std::pair<int, int>>{{4, 0}, {0, 1}, {1, 2}}) {
+    b.Triangle(top[3], top[i], top[j], SurfaceKind::kRoof);
+    b.Triangle(bottom[3], bottom[j], bottom[i], SurfaceKind::kFloor);
   }
   for (size_t i = 0; i < ring.size(); ++i) {
     const size_t j = (i + 1) % ring.size();

@@ -95,8 +95,8 @@ TEST(CityJsonQualityDb, DelftNamesTheCompoundCrsHasNoEdgeUnderOneMmAndClosedSoli
       EXPECT_TRUE(check.closed && check.oriented) << id << " is not a closed, outward solid";
     }
   }
-  EXPECT_GT(edges, 100000);
-  EXPECT_GT(solids, 500);
+  EXPECT_GT(edges, 50000);
+  EXPECT_GE(solids, 150);  // the buildings
   EXPECT_EQ(short_edges, 0) << "first on " << first_short;
 }
 

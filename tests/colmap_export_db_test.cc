@@ -3,10 +3,10 @@
 // ingest of DIR as a new reconstruction) and compared with the database: intrinsics, poses,
 // points and tracks exactly (the quaternion to the reader's normalisation); checked by COLMAP's
 // own model_analyzer; and the errors that leave nothing written.
-#include <Eigen/Geometry>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -30,11 +30,11 @@ class ColmapExportDb : public ::testing::Test {
  protected:
   void SetUp() override {
     synth::SynthOptions o;
-    o.seed = 7;
-    o.buildings = 4;
-    o.cameras = 6;
-    o.points_per_building = 120;
-    o.ground_points = 200;
+    o.seed = 11;
+    o.buildings = 8;
+    o.cameras = 10;
+    o.points_per_building = 300;
+    o.ground_points = 600;
     synth::WriteScene(synth::GenerateSyntheticCampus(o), dir_.path(), "test");
     RunOk(db_, {"init", "--crs", "EPSG:28992"});
     RunOk(db_, {"ingest", "gis", (dir_ / "map.geojson").string(), "--label-field", "class"});
@@ -74,7 +74,8 @@ TEST_F(ColmapExportDb, LocalFrameReadsBackExactlyAsTheDatabaseHasIt) {
                       "geolift.reconstructions WHERE name = 'campus')"));
   EXPECT_EQ(Mismatches(db_, "SELECT 1 FROM " + ids +
                                 ", geolift.sfm_cameras a LEFT JOIN geolift.sfm_cameras b ON "
-                                "b.camera_id = a.camera_id AND b.recon_id = c.id WHERE a.recon_id "
+                                "b.camera_id = a.camera_id AND b.recon_id = (SELECT id FROM "
+                                "geolift.reconstructions WHERE name = 'copy') WHERE a.recon_id "
                                 "= o.id AND (b.model IS DISTINCT FROM a.model OR b.params IS "
                                 "DISTINCT FROM a.params OR b.width IS DISTINCT FROM a.width OR "
                                 "b.height IS DISTINCT FROM a.height)"),

@@ -32,8 +32,8 @@ std::string GeometryColumn(const TestDatabase& db, const std::string& view) {
 
 // ogrinfo against the test database; its output (stderr included) and exit code.
 RunResult Ogrinfo(const TestDatabase& db, const std::vector<std::string>& args) {
-  std::vector<std::string> argv = {"/usr/bin/ogrinfo", "-ro",
-                                   "PG:" + db.url() + " schemas=geolift"};
+  // GDAL names a layer outside the public schema "schema.table".
+  std::vector<std::string> argv = {"/usr/bin/ogrinfo", "-ro", "PG:" + db.url()};
   argv.insert(argv.end(), args.begin(), args.end());
   RunOptions options;
   options.timeout_s = 120;
@@ -84,11 +84,11 @@ TEST(PointGeometryDb, LidarPatchesAreTypedPointZWithTheProjectSrid) {
 TEST(PointGeometryDb, AlignedSfmPointsAreTypedPointZAndUnalignedOnesHaveNoGeometry) {
   TempDir dir;
   synth::SynthOptions o;
-  o.seed = 5;
-  o.buildings = 4;
-  o.cameras = 6;
-  o.points_per_building = 100;
-  o.ground_points = 200;
+  o.seed = 11;
+  o.buildings = 8;
+  o.cameras = 10;
+  o.points_per_building = 300;
+  o.ground_points = 600;
   const synth::SynthScene scene = synth::GenerateSyntheticCampus(o);
   synth::WriteScene(scene, dir.path(), "test");
   TestDatabase db;
