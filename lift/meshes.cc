@@ -69,19 +69,20 @@ LiftedModel BuildMeshes(const LiftInput& input, const RuleOf& rule_of, const Par
     face_triangles[fi].points = FlattenFace(faces[fi], partition, heights.faces[fi].tin_points);
     if (!stair_plans[fi]) triangulate(face_triangles[fi]);
   });
-  // A building's mesh is final after its feature's last face (walls go to ground meshes only):
-  // the sink has it then; every other mesh after the walls.
+  // A building's mesh is final after its feature's last face (walls go to ground meshes only);
+  // every other mesh after the walls.
   std::vector<size_t> last_face(features.size(), 0);
   for (size_t fi = 0; fi < faces.size(); ++fi) last_face[faces[fi].feature] = fi;
   std::vector<char> sunk;  // per mesh
   auto is_sunk = [&](int m) { return static_cast<size_t>(m) < sunk.size() && sunk[m]; };
-  // A mesh is final here: welded (no edge under 2 mm: val3dity snaps at 1 mm), then sunk.
+  // A mesh is final here; it goes to the sink once all are welded together (no edge under 2 mm,
+  // val3dity snaps at 1 mm; together, so that no crack opens between neighbours).
+  std::vector<int> final_order;
   auto sink_mesh = [&](int m) {
     if (is_sunk(m)) return;
     if (sunk.size() <= static_cast<size_t>(m)) sunk.resize(m + 1, 0);
     sunk[m] = 1;
-    WeldMesh(model.meshes[m]);
-    if (sink) sink(model.meshes[m]);
+    final_order.push_back(m);
   };
   auto assemble = [&](size_t fi) {
     const Face& face = faces[fi];
@@ -205,6 +206,10 @@ LiftedModel BuildMeshes(const LiftInput& input, const RuleOf& rule_of, const Par
   }
 
   for (size_t m = 0; m < model.meshes.size(); ++m) sink_mesh(static_cast<int>(m));
+  WeldMeshes(model.meshes);
+  if (sink) {
+    for (int m : final_order) sink(model.meshes[m]);
+  }
   sheet_features.clear();
   for (const Face& face : faces) {
     if (face.stitched) sheet_features.push_back(features[face.feature].id);

@@ -2,7 +2,7 @@
 // TIN points) into its feature's mesh: a building face as a prism (roof, floor, walls), a ground
 // face as a surface, a stairs face as steps; then vertical walls closing the height jumps between
 // stitched neighbours, in the ground face's mesh (the higher of two ground faces; the ground face
-// next to a building). Meshes go to the sink as soon as no later step changes them.
+// next to a building). All meshes are then welded together (lift/weld.h) and go to the sink.
 #pragma once
 
 #include <optional>

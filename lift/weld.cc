@@ -64,26 +64,16 @@ std::vector<int> Representatives(const std::vector<Eigen::Vector3d>& vertices, d
   return rep;
 }
 
-}  // namespace
-
-WeldReport WeldMesh(FeatureMesh& mesh, double tolerance_m) {
-  WeldReport report;
-  if (mesh.triangles.empty() || tolerance_m <= 0) return report;
-  const std::vector<int> rep = Representatives(mesh.vertices, tolerance_m);
-  std::vector<char> used(mesh.vertices.size(), 0);
-  for (const auto& t : mesh.triangles)
-    for (int v : t) used[v] = 1;
-  for (size_t v = 0; v < rep.size(); ++v)
-    report.merged_vertices += used[v] && rep[v] != static_cast<int>(v);
+// Drops the triangles (and their kinds) that have a repeated vertex or no area.
+int64_t DropCollapsed(FeatureMesh& mesh) {
+  int64_t dropped = 0;
   size_t out = 0;
   for (size_t i = 0; i < mesh.triangles.size(); ++i) {
-    const std::array<int, 3> t = {rep[mesh.triangles[i][0]], rep[mesh.triangles[i][1]],
-                                  rep[mesh.triangles[i][2]]};
+    const std::array<int, 3>& t = mesh.triangles[i];
     const Eigen::Vector3d& a = mesh.vertices[t[0]];
-    const bool collapsed = t[0] == t[1] || t[1] == t[2] || t[0] == t[2] ||
-                           (mesh.vertices[t[1]] - a).cross(mesh.vertices[t[2]] - a).norm() < 1e-12;
-    if (collapsed) {
-      ++report.dropped_triangles;
+    if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2] ||
+        (mesh.vertices[t[1]] - a).cross(mesh.vertices[t[2]] - a).norm() < 1e-12) {
+      ++dropped;
       continue;
     }
     mesh.triangles[out] = t;
@@ -92,6 +82,50 @@ WeldReport WeldMesh(FeatureMesh& mesh, double tolerance_m) {
   }
   mesh.triangles.resize(out);
   mesh.kinds.resize(out);
+  return dropped;
+}
+
+}  // namespace
+
+WeldReport WeldMeshes(std::vector<FeatureMesh>& meshes, double tolerance_m) {
+  WeldReport report;
+  if (tolerance_m <= 0) return report;
+  std::vector<Eigen::Vector3d> all;
+  std::vector<size_t> first(meshes.size() + 1, 0);
+  for (size_t m = 0; m < meshes.size(); ++m) {
+    first[m] = all.size();
+    all.insert(all.end(), meshes[m].vertices.begin(), meshes[m].vertices.end());
+  }
+  first[meshes.size()] = all.size();
+  const std::vector<int> rep = Representatives(all, tolerance_m);
+  for (size_t m = 0; m < meshes.size(); ++m) {
+    FeatureMesh& mesh = meshes[m];
+    if (mesh.triangles.empty()) continue;
+    // The mesh's own vertex for each place: the first of its vertices there.
+    std::unordered_map<int, int> local_of_place;
+    std::vector<int> remap(mesh.vertices.size());
+    std::vector<char> used(mesh.vertices.size(), 0);
+    for (const auto& t : mesh.triangles)
+      for (int v : t) used[v] = 1;
+    for (size_t v = 0; v < mesh.vertices.size(); ++v) {
+      const int place = rep[first[m] + v];
+      const auto [it, inserted] = local_of_place.emplace(place, static_cast<int>(v));
+      remap[v] = it->second;
+      if (inserted) mesh.vertices[v] = all[static_cast<size_t>(place)];
+      if (used[v] && place != static_cast<int>(first[m] + v)) ++report.merged_vertices;
+    }
+    for (auto& t : mesh.triangles)
+      for (int& v : t) v = remap[v];
+    report.dropped_triangles += DropCollapsed(mesh);
+  }
+  return report;
+}
+
+WeldReport WeldMesh(FeatureMesh& mesh, double tolerance_m) {
+  std::vector<FeatureMesh> one(1);
+  one[0] = std::move(mesh);
+  const WeldReport report = WeldMeshes(one, tolerance_m);
+  mesh = std::move(one[0]);
   return report;
 }
 

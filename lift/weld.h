@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 #include "lift/model.h"
 
@@ -25,5 +26,11 @@ struct WeldReport {
 // vertex array keeps its size: moved vertices are just no longer used. An edge collapse keeps a
 // closed shell closed.
 WeldReport WeldMesh(FeatureMesh& mesh, double tolerance_m = kWeldToleranceM);
+
+// The same over all the meshes together, so that meshes sharing an edge (the ground sheet, its
+// walls and the buildings' floors) weld it alike and no crack opens between them: a vertex moves
+// onto the kept vertex of its place whichever mesh holds that (its coordinates become the kept
+// vertex's), and within a mesh the vertices of one place become one.
+WeldReport WeldMeshes(std::vector<FeatureMesh>& meshes, double tolerance_m = kWeldToleranceM);
 
 }  // namespace geolift::lift

@@ -102,7 +102,7 @@ TEST(PointGeometryDb, AlignedSfmPointsAreTypedPointZAndUnalignedOnesHaveNoGeomet
   RunOk(db, {"align", "campus", "--gcp", (dir / "gcp.csv").string()});
   EXPECT_EQ(GeometryColumn(db, "sfm_points"), "POINT 28992 3");
   EXPECT_EQ(db.Count("SELECT 1 FROM geolift.sfm_points WHERE geom IS NULL OR ST_SRID(geom) <> "
-                     "28992 OR NOT ST_HasZ(geom)"),
+                     "28992 OR ST_NDims(geom) <> 3"),
             0);
   const RunResult summary = Ogrinfo(db, {"-so", "geolift.sfm_points"});
   ASSERT_EQ(summary.exit_code, 0) << summary.output;
