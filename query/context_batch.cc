@@ -43,10 +43,10 @@ namespace {
 // True when every entry of `dir` is a file geolift's context writes.
 bool OnlyContextFiles(const fs::path& dir) {
   static const std::set<std::string> kNames = {
-      "depth.npy",       "range.npy",   "normals.npy",       "labels.npy",
-      "feature_ids.npy", "labels.json", "depth.tif",         "range.tif",
-      "normals.tif",     "labels.tif",  "feature_ids.tif",   "context.npz",
-      "labels.png",      "depth.png",   "contact_sheet.png", "context.json"};
+      "depth.npy",       "range.npy",   "normals.npy", "labels.npy",  "feature_ids.npy",
+      "labels.json",     "depth.tif",   "range.tif",   "normals.tif", "labels.tif",
+      "feature_ids.tif", "context.npz", "labels.png",  "depth.png",   "contact_sheet.png",
+      "context.json",    "depth_mm.png"};
   std::error_code ec;
   for (const auto& entry : fs::directory_iterator(dir, ec)) {
     const std::string name = entry.path().filename().string();

@@ -85,7 +85,7 @@ TEST(RenderDb, ContextOfTheCampusCamerasPutsEveryObservedFacadePointOnItsBuildin
     const fs::path d = out / cam.name;
     for (const char* f :
          {"depth.npy", "range.npy", "normals.npy", "labels.npy", "labels.json", "feature_ids.npy",
-          "labels.png", "depth.png", "contact_sheet.png", "context.json"}) {
+          "labels.png", "depth.png", "depth_mm.png", "contact_sheet.png", "context.json"}) {
       EXPECT_TRUE(fs::exists(d / f)) << d / f;
     }
     const NpyArray depth = ReadNpy(d / "depth.npy");
