@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <string_view>
 
 #include "core/error.h"
 #include "core/hash.h"
@@ -16,6 +17,7 @@
 #include "ingest/gis.h"
 #include "sql/locks.h"
 #include "sql/project.h"
+#include "sql/project_crs.h"
 
 namespace fs = std::filesystem;
 
@@ -126,6 +128,37 @@ TransformPtr CloudToProject(const OGRSpatialReference& cloud_srs, int project_sr
   if (horizontal->IsCompound()) horizontal->StripVertical();
   if (HorizontalEpsg(*horizontal) == project_srid) return nullptr;
   return MakeTransform(cloud_srs, *project_srs, what);
+}
+
+// The EPSG code of `srs` as a whole when it is a compound (horizontal + vertical) CRS with one
+// (EPSG:7415, RD New + NAP height); nullopt for 2D CRSs and compound ones without a code.
+std::optional<int> CompoundEpsg(const OGRSpatialReference& srs) {
+  if (!srs.IsCompound()) return std::nullopt;
+  GdalErrorCapture capture;
+  SrsPtr copy = CloneSrs(srs);
+  const char* name = copy->GetAuthorityName(nullptr);
+  const char* code = copy->GetAuthorityCode(nullptr);
+  if (!name || !code) {
+    if (copy->AutoIdentifyEPSG() != OGRERR_NONE) return std::nullopt;
+    name = copy->GetAuthorityName(nullptr);
+    code = copy->GetAuthorityCode(nullptr);
+  }
+  if (name && code && std::string_view(name) == "EPSG") return std::atoi(code);
+  return std::nullopt;
+}
+
+// A cloud kept in the project CRS whose CRS is compound (EPSG:7415 over EPSG:28992) has its
+// heights in that compound CRS: the project records it (the first one; another is a warning).
+void RecordHeightCrs(sql::Connection& conn, const OGRSpatialReference& cloud_srs,
+                     const std::string& what) {
+  const std::optional<int> compound = CompoundEpsg(cloud_srs);
+  if (!compound) return;
+  const std::string crs = "EPSG:" + std::to_string(*compound);
+  const std::string in_force = sql::RecordProjectCrs3d(conn, crs);
+  if (in_force != crs) {
+    spdlog::warn("{}: its heights are in {}, but the project's heights are in {} (kept)", what, crs,
+                 in_force);
+  }
 }
 
 // Reprojects a batch in place (when `to_project` is set) and checks that every point is finite.
@@ -413,6 +446,7 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
       spdlog::info("project CRS set to {} from {}", project->crs, options.path.string());
     }
     to_project = CloudToProject(*cloud_srs, project->srid, options.path.string());
+    if (!to_project) RecordHeightCrs(conn, *cloud_srs, options.path.string());
     report.crs = DescribeSrs(*cloud_srs);
     if (report.crs->size() > 40) report.crs = "custom";
   }

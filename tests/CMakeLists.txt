@@ -60,3 +60,8 @@ include(GoogleTest)
 gtest_discover_tests(embedded_safety_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS db TIMEOUT 600)
 # Issue 13's bad inputs through the CLI: refused with the reason, the database unchanged.
 geolift_add_db_test(bad_input_db_test SOURCES bad_input_db_test.cc DEPS geolift_synth nlohmann_json::nlohmann_json)
+# Issue 13, interoperability: points as typed geometry for GIS tools, the COLMAP export, the 3D CRS
+# and the mesh quality of CityJSON.
+geolift_add_db_test(point_geometry_db_test SOURCES point_geometry_db_test.cc DEPS geolift_synth geolift_core)
+geolift_add_db_test(colmap_export_db_test SOURCES colmap_export_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
+geolift_add_db_test(cityjson_quality_db_test SOURCES cityjson_quality_db_test.cc DEPS geolift_lift nlohmann_json::nlohmann_json)
