@@ -1,10 +1,13 @@
 # geolift on Debian bookworm: a build stage with the -dev packages, a runtime stage with only the
-# shared libraries, PostgreSQL + PostGIS (for the embedded database) and the examples.
+# shared libraries, PostgreSQL + PostGIS (for the embedded database and for compose's database
+# service) and the examples.
 #   docker build -f docker/Dockerfile -t geolift .
-#   docker run --rm geolift info                 # embedded database inside the container
-#   docker compose -f docker/compose.yaml up     # geolift against a PostGIS service
+#   docker run --rm -v geolift-home:/home/geolift/.geolift geolift info   # embedded database
+#   docker compose -f docker/compose.yaml run --rm geolift info          # against compose's db
+# The base images are pinned to an exact Debian point release (12.8); move both tags together, on
+# purpose (for a byte-exact pin, add the digest: debian:12.8-slim@sha256:...).
 
-FROM debian:bookworm AS build
+FROM debian:12.8 AS build
 ENV DEBIAN_FRONTEND=noninteractive
 COPY scripts/install-deps.sh /src/scripts/install-deps.sh
 RUN /src/scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
@@ -13,7 +16,7 @@ WORKDIR /src
 RUN cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DGEOLIFT_BUILD_TESTS=OFF \
  && cmake --build /build --target geolift
 
-FROM debian:bookworm-slim AS runtime
+FROM debian:12.8-slim AS runtime
 ENV DEBIAN_FRONTEND=noninteractive
 RUN mkdir -p /etc/postgresql-common \
  && echo "create_main_cluster = false" > /etc/postgresql-common/createcluster.conf \
@@ -26,10 +29,18 @@ RUN mkdir -p /etc/postgresql-common \
  && rm -rf /var/lib/apt/lists/*
 # geolift runs geolift-full (every command but lift, export and db) from beside itself.
 COPY --from=build /build/bin/geolift /build/bin/geolift-full /usr/local/bin/
+COPY docker/db-server.sh /usr/local/bin/geolift-db-server
 COPY examples /opt/geolift/examples
-RUN useradd --create-home --shell /bin/bash geolift
+# One fixed uid: compose's database service runs this image too, and peer authentication over
+# their shared socket maps the client's uid to the same user name on both sides.
+RUN useradd --create-home --uid 10001 --shell /bin/bash geolift \
+ && mkdir -p /home/geolift/.geolift /var/lib/geolift-db /run/geolift-db \
+ && chown geolift:geolift /home/geolift/.geolift /var/lib/geolift-db /run/geolift-db \
+ && chmod 700 /home/geolift/.geolift /var/lib/geolift-db
 USER geolift
 WORKDIR /home/geolift
 ENV GEOLIFT_HOME=/home/geolift/.geolift
+# The project (the embedded cluster, its configuration) outlives the container.
+VOLUME ["/home/geolift/.geolift"]
 ENTRYPOINT ["geolift"]
 CMD ["--help"]

@@ -1,33 +1,39 @@
-# geolift against a PostGIS 3 server (the official postgis image on Debian bookworm).
+# geolift against a PostGIS database service. Both run the geolift image (docker/Dockerfile, on a
+# pinned Debian base); they share only the database's socket directory. There is no password
+# anywhere: the database listens on no network port, and lets in the geolift user by peer
+# authentication over that socket (docker/db-server.sh).
 #   docker compose -f docker/compose.yaml run --rm geolift info
 #   docker compose -f docker/compose.yaml run --rm geolift ingest gis /opt/geolift/examples/delft/bgt/bgt_pand.sqlite
 services:
-  postgis:
-    image: postgis/postgis:15-3.3
-    environment:
-      POSTGRES_USER: geolift
-      POSTGRES_PASSWORD: geolift
-      POSTGRES_DB: geolift
+  db:
+    image: geolift:local
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    entrypoint: ["geolift-db-server"]
     volumes:
-      - postgis-data:/var/lib/postgresql/data
+      - db-data:/var/lib/geolift-db
+      - db-socket:/run/geolift-db
     healthcheck:
-      test: ["CMD-SHELL", "pg_isready -U geolift -d geolift"]
+      test: ["CMD", "pg_isready", "-h", "/run/geolift-db", "-U", "geolift", "-d", "geolift"]
       interval: 2s
       timeout: 5s
       retries: 30
 
   geolift:
-    build:
-      context: ..
-      dockerfile: docker/Dockerfile
+    image: geolift:local
     depends_on:
-      postgis:
+      db:
         condition: service_healthy
     environment:
-      GEOLIFT_DB: postgresql://geolift:geolift@postgis:5432/geolift
+      GEOLIFT_DB: postgresql:///geolift?host=/run/geolift-db&user=geolift
     volumes:
+      - db-socket:/run/geolift-db
+      - geolift-home:/home/geolift/.geolift
       - ../examples:/data:ro
     command: ["info"]
 
 volumes:
-  postgis-data:
+  db-data:
+  db-socket:
+  geolift-home:

@@ -9,7 +9,7 @@ packages=(
   postgresql-15 postgresql-15-postgis-3 postgresql-client-15 libpq-dev
   libgeographiclib-dev libcgal-dev libeigen3-dev libopencv-dev libopengv-dev libembree-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
-  libgtest-dev libgmock-dev googletest python3-numpy
+  libgtest-dev libgmock-dev googletest python3-numpy python3-yaml
 )
 
 missing=()

@@ -45,3 +45,9 @@ geolift_add_db_test(acceptance_db_test SOURCES acceptance_db_test.cc DEPS geolif
 if(TARGET acceptance_db_test)
   add_dependencies(acceptance_db_test geolift-full)
 endif()
+
+# docker/: pinned bases, no password, GEOLIFT_HOME on a volume (read with python3-yaml; Docker is
+# not needed).
+add_test(NAME docker_config_test
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/docker_config_test.py ${PROJECT_SOURCE_DIR})
+set_tests_properties(docker_config_test PROPERTIES LABELS unit)
