@@ -1,5 +1,10 @@
 // geolift init --crs EPSG:N: create the project with its CRS (and optionally its local origin).
+#include <array>
+#include <charconv>
+#include <cmath>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include "cli/context.h"
 #include "core/error.h"
@@ -11,23 +16,37 @@ namespace {
 
 struct InitOptions {
   std::string crs;
-  std::vector<double> origin;
+  std::string origin;  // "X,Y" or "X,Y,Z"; empty: none given
 };
+
+// --origin's "X,Y" or "X,Y,Z" (Z 0 when left out), finite numbers.
+std::array<double, 3> ParseOrigin(const std::string& text) {
+  std::vector<std::string> parts(1);
+  for (char c : text) {
+    if (c == ',') {
+      parts.emplace_back();
+    } else {
+      parts.back() += c;
+    }
+  }
+  std::array<double, 3> xyz = {0, 0, 0};
+  bool ok = parts.size() == 2 || parts.size() == 3;
+  for (size_t i = 0; ok && i < parts.size(); ++i) {
+    const char* end = parts[i].data() + parts[i].size();
+    const auto [stop, ec] = std::from_chars(parts[i].data(), end, xyz[i]);
+    ok = ec == std::errc() && stop == end && std::isfinite(xyz[i]);
+  }
+  if (!ok) {
+    FailUsage("--origin: expected X,Y or X,Y,Z (finite metres in the project CRS), got '{}'", text);
+  }
+  return xyz;
+}
 
 int RunInit(const Context& ctx, const InitOptions& options) {
   const int epsg = ingest::ParseEpsgCode(options.crs);
   ingest::CheckProjectEpsg(epsg);
   std::optional<std::array<double, 3>> origin;
-  if (!options.origin.empty()) {
-    if (options.origin.size() != 2 && options.origin.size() != 3) {
-      FailUsage("--origin takes X,Y or X,Y,Z (metres in the project CRS)");
-    }
-    origin = std::array<double, 3>{options.origin[0], options.origin[1],
-                                   options.origin.size() == 3 ? options.origin[2] : 0.0};
-    for (double v : *origin) {
-      if (!std::isfinite(v)) FailUsage("--origin: coordinates must be finite");
-    }
-  }
+  if (!options.origin.empty()) origin = ParseOrigin(options.origin);
   sql::Connection conn = ctx.Connect();
   sql::Transaction tx(conn);
   const bool created = ingest::InitProject(conn, epsg, origin);
@@ -46,10 +65,10 @@ void RegisterInitCommand(CLI::App& app, Context& ctx) {
                    "EPSG:326zz for a UTM zone)")
       ->required();
   init->add_option("--origin", options->origin,
-                   "Local origin X,Y[,Z] near the site (default: the centre of the first data, "
-                   "rounded to 100 m)")
-      ->delimiter(',')
-      ->expected(2, 3);
+                   "Local origin near the site, in metres of the project CRS: X,Y or X,Y,Z (Z "
+                   "0 when left out). Default: the centre of the first data, X and Y rounded to "
+                   "100 m")
+      ->type_name("X,Y[,Z]");
   init->footer(
       "\nWithout init, the first ingested layer sets the project CRS (a geographic layer picks "
       "its\n"

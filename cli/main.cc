@@ -6,14 +6,19 @@
 // fifth of the time (the dynamic loader's work for GDAL's hundred libraries is 0.1 s of every
 // command); for any other command, and for the overall --help and --version, it becomes
 // geolift-full (exec, same arguments), which lies beside it.
+#include <fmt/ranges.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <iostream>
+#include <optional>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #include "cli/context.h"
 #include "core/error.h"
@@ -67,6 +72,36 @@ bool RunsHere(int argc, char** argv) {
 }
 #endif
 
+// The command line's unknown command, as the message to print: the first word that is neither an
+// option nor a command of the group it follows, where that group needs a command (`geolift
+// frobnicate`, `geolift ingest frob`). CLI11 would only say "A subcommand is required". The scan
+// stops at a command's first option: what follows may be the option's value.
+std::optional<std::string> UnknownCommand(const CLI::App& app, int argc, char** argv) {
+  const CLI::App* group = &app;
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view a = argv[i];
+    if (!a.empty() && a[0] == '-') {
+      if (group != &app) return std::nullopt;
+      if (a == "--db") ++i;
+      continue;
+    }
+    if (group->get_require_subcommand_min() == 0) return std::nullopt;
+    const auto commands = group->get_subcommands([](const CLI::App*) { return true; });
+    const auto named = std::find_if(commands.begin(), commands.end(), [&](const CLI::App* c) {
+      return c->check_name(std::string(a));
+    });
+    if (named == commands.end()) {
+      std::vector<std::string> names;
+      for (const CLI::App* c : commands) names.push_back(c->get_name());
+      const std::string where = group == &app ? "" : " " + group->get_name();
+      return fmt::format("unknown command '{}'; the{} commands are: {} (geolift{} --help)", a,
+                         where, fmt::join(names, ", "), where);
+    }
+    group = *named;
+  }
+  return std::nullopt;
+}
+
 int Main(int argc, char** argv) {
   UseHugePageHeap();
 #ifdef GEOLIFT_FRONT
@@ -114,6 +149,10 @@ int Main(int argc, char** argv) {
   RegisterDbCommands(app, ctx);
 #endif
 
+  if (const auto unknown = UnknownCommand(app, argc, argv)) {
+    std::fprintf(stderr, "geolift: %s\n", unknown->c_str());
+    return 2;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

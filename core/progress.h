@@ -1,4 +1,6 @@
-// A progress line on stderr for long work: done/total, rate, time left. Silent when not a terminal.
+// Progress of long work on stderr: done/total, rate, time left. On a terminal, a bar redrawn in
+// place; otherwise (a batch log) a plain log line every $GEOLIFT_PROGRESS_SECONDS (default 10; none
+// for work that ends sooner) and one when it ends. Silent with --quiet.
 #pragma once
 
 #include <chrono>
@@ -21,14 +23,21 @@ class Progress {
   void Finish();
 
  private:
+  enum class Mode { kOff, kBar, kLines };
   void Draw();
+  void LogLine();
+  // "12/40 features (30%, 85/s, 0 s left)" or "12 features (85/s)".
+  std::string Status() const;
+  double ElapsedSeconds() const;
 
   std::string what_;
   std::string unit_;
   uint64_t total_;
   uint64_t done_ = 0;
-  bool enabled_;
+  Mode mode_;
   bool finished_ = false;
+  bool logged_ = false;
+  std::chrono::steady_clock::duration line_interval_;
   std::chrono::steady_clock::time_point start_;
   std::chrono::steady_clock::time_point last_draw_;
 };
