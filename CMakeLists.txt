@@ -14,8 +14,19 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(GEOLIFT_BUILD_TESTS "Build the test suite" ON)
 option(GEOLIFT_WERROR "Treat warnings as errors" OFF)
+# One libFuzzer binary per parser (tests/fuzz, scripts/fuzz.sh); needs clang. Everything is then
+# built with AddressSanitizer and UBSan, so use a build directory of its own.
+option(GEOLIFT_FUZZ "Build the fuzz targets (clang only)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
+if(GEOLIFT_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GEOLIFT_FUZZ=ON needs clang (CXX=clang++), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  add_compile_options(-fsanitize=address,undefined,fuzzer-no-link -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 include(GeoliftHelpers)
 
 # Every dependency comes from Debian 12 packages (scripts/install-deps.sh) through its real CMake config,
@@ -53,4 +64,7 @@ add_subdirectory(cli)
 add_subdirectory(bench)
 if(GEOLIFT_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+if(GEOLIFT_BUILD_TESTS OR GEOLIFT_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs geolift's build and runtime dependencies from Debian 12 (bookworm) packages.
 # Safe to run again: it asks apt only for what is missing. Needs root (or sudo).
+#   scripts/install-deps.sh          # build, run and test
+#   scripts/install-deps.sh --fuzz   # also clang and its libFuzzer runtime (scripts/fuzz.sh)
 set -euo pipefail
 
 packages=(
@@ -11,6 +13,12 @@ packages=(
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
   libgtest-dev libgmock-dev googletest python3-numpy python3-yaml
 )
+if [ "${1:-}" = "--fuzz" ]; then
+  packages+=(clang libclang-rt-dev)  # libclang-rt-dev pulls libclang_rt.fuzzer for bookworm's clang 14
+elif [ $# -gt 0 ]; then
+  echo "usage: scripts/install-deps.sh [--fuzz]" >&2
+  exit 2
+fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -1,0 +1,2 @@
+lawn: plants
+erf: pavement
