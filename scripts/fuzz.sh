@@ -39,10 +39,13 @@ fi
 run_one() {
   local target=$1
   local corpus=$build/corpus/$target findings=$build/findings/$target
+  local kept=tests/fuzz/regressions/$target
   mkdir -p "$corpus" "$findings"
+  local dirs=("$corpus" "tests/fuzz/seeds/$target")
+  [ -d "$kept" ] && dirs+=("$kept")  # replayed first, under the sanitizers
   # The leak checker is off: a parser that throws mid-way may keep a static cache, and leaks are
   # not what this looks for.
-  if "$build/bin/fuzz_$target" "$corpus" "tests/fuzz/seeds/$target" \
+  if "$build/bin/fuzz_$target" "${dirs[@]}" \
       -max_total_time="$seconds" -timeout="$timeout_s" -malloc_limit_mb="$malloc_mb" \
       -rss_limit_mb=$((malloc_mb * 2)) -max_len=65536 -detect_leaks=0 -print_final_stats=1 \
       -artifact_prefix="$findings/" >"$build/fuzz-$target.log" 2>&1; then

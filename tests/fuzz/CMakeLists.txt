@@ -1,34 +1,41 @@
 # Fuzz targets, one per hand-written parser (README.md here). The ordinary build runs every target
-# on its seeds and kept regressions (fuzz_replay_test, with AddressSanitizer and UBSan where the
-# compiler has them); GEOLIFT_FUZZ=ON with clang builds one libFuzzer binary per target instead
-# (scripts/fuzz.sh).
+# on its seeds and kept regressions (fuzz_replay_test); GEOLIFT_FUZZ=ON with clang builds one
+# libFuzzer binary per target instead, with AddressSanitizer and UBSan (scripts/fuzz.sh, which
+# replays the regressions there too).
 set(GEOLIFT_FUZZ_TARGETS
   bundler camera_json colmap_binary colmap_text gcp_csv label_map las openmvg opensfm ply rules_yaml)
 
-find_package(Boost 1.74 CONFIG REQUIRED)  # ingest/align.cc's distributions
-include(${PROJECT_SOURCE_DIR}/ingest/sfm/sources.cmake)
-list(TRANSFORM GEOLIFT_SFM_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/ingest/ OUTPUT_VARIABLE sfm_sources)
+set(harness_sources fuzz_input.h fuzz_input.cc fuzz_target.h fuzz_target.cc sfm_fuzz.h sfm_fuzz.cc)
 
-# The parsers and the core files they use, alone (a fuzz build compiles what it fuzzes and no
-# more, and all of it instrumented), and the harness.
-set(core_sources labels.cc camera.cc camera_file.cc geometry.cc)
-list(TRANSFORM core_sources PREPEND ${PROJECT_SOURCE_DIR}/core/)
-# lift/rules.cc names the embedded default rules (as lift/CMakeLists.txt embeds them).
-set(default_rules_cc ${CMAKE_CURRENT_BINARY_DIR}/default_rules_data.cc)
-add_custom_command(
-  OUTPUT ${default_rules_cc}
-  COMMAND ${CMAKE_COMMAND} -DINPUT=${PROJECT_SOURCE_DIR}/lift/default_rules.yaml
-          -DOUTPUT=${default_rules_cc} -DNAMESPACE=geolift::lift -DSYMBOL=kDefaultRulesYaml
-          -P ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
-  DEPENDS ${PROJECT_SOURCE_DIR}/lift/default_rules.yaml ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake)
-add_library(geolift_fuzz_parsers STATIC
-  ${sfm_sources} ${core_sources} ${default_rules_cc}
-  ${PROJECT_SOURCE_DIR}/ingest/label_map.cc ${PROJECT_SOURCE_DIR}/ingest/align.cc
-  ${PROJECT_SOURCE_DIR}/lift/rules.cc
-  fuzz_input.h fuzz_input.cc fuzz_target.h fuzz_target.cc sfm_fuzz.h sfm_fuzz.cc)
-target_include_directories(geolift_fuzz_parsers PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
-target_link_libraries(geolift_fuzz_parsers PUBLIC fmt::fmt spdlog::spdlog Eigen3::Eigen
-                      nlohmann_json::nlohmann_json yaml-cpp Boost::headers)
+if(GEOLIFT_FUZZ)
+  # The parsers and the core files they use, alone: a fuzz build compiles what it fuzzes and no
+  # more, all of it instrumented.
+  find_package(Boost 1.74 CONFIG REQUIRED)  # ingest/align.cc's distributions
+  include(${PROJECT_SOURCE_DIR}/ingest/sfm/sources.cmake)
+  list(TRANSFORM GEOLIFT_SFM_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/ingest/ OUTPUT_VARIABLE sfm_sources)
+  set(core_sources labels.cc camera.cc camera_file.cc geometry.cc)
+  list(TRANSFORM core_sources PREPEND ${PROJECT_SOURCE_DIR}/core/)
+  # lift/rules.cc names the embedded default rules (as lift/CMakeLists.txt embeds them).
+  set(default_rules_cc ${CMAKE_CURRENT_BINARY_DIR}/default_rules_data.cc)
+  add_custom_command(
+    OUTPUT ${default_rules_cc}
+    COMMAND ${CMAKE_COMMAND} -DINPUT=${PROJECT_SOURCE_DIR}/lift/default_rules.yaml
+            -DOUTPUT=${default_rules_cc} -DNAMESPACE=geolift::lift -DSYMBOL=kDefaultRulesYaml
+            -P ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+    DEPENDS ${PROJECT_SOURCE_DIR}/lift/default_rules.yaml ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake)
+  add_library(geolift_fuzz_parsers STATIC
+    ${sfm_sources} ${core_sources} ${default_rules_cc}
+    ${PROJECT_SOURCE_DIR}/ingest/label_map.cc ${PROJECT_SOURCE_DIR}/ingest/align.cc
+    ${PROJECT_SOURCE_DIR}/lift/rules.cc ${harness_sources})
+  target_include_directories(geolift_fuzz_parsers PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  target_link_libraries(geolift_fuzz_parsers PUBLIC fmt::fmt spdlog::spdlog Eigen3::Eigen
+                        nlohmann_json::nlohmann_json yaml-cpp Boost::headers)
+else()
+  # The ordinary build: the harness on the project's own libraries (nothing compiled twice).
+  add_library(geolift_fuzz_parsers STATIC ${harness_sources})
+  target_include_directories(geolift_fuzz_parsers PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  target_link_libraries(geolift_fuzz_parsers PUBLIC geolift_ingest geolift_lift geolift_core)
+endif()
 geolift_set_warnings(geolift_fuzz_parsers)
 
 if(GEOLIFT_FUZZ)
@@ -52,18 +59,3 @@ geolift_add_test(fuzz_replay_test
   SOURCES fuzz_replay_test.cc ${target_sources}
   DEPS geolift_fuzz_parsers
   LABELS unit fuzz)
-
-# The parsers and the replay under AddressSanitizer and UBSan: a regression that read out of bounds
-# fails here too, not only in the fuzz build.
-include(CheckCXXSourceCompiles)
-set(CMAKE_REQUIRED_FLAGS "-fsanitize=address,undefined")
-set(CMAKE_REQUIRED_LINK_OPTIONS "-fsanitize=address,undefined")
-check_cxx_source_compiles("int main() { return 0; }" GEOLIFT_HAVE_SANITIZERS)
-unset(CMAKE_REQUIRED_FLAGS)
-unset(CMAKE_REQUIRED_LINK_OPTIONS)
-if(GEOLIFT_HAVE_SANITIZERS)
-  set(sanitize -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
-  target_compile_options(geolift_fuzz_parsers PRIVATE ${sanitize})
-  target_link_options(geolift_fuzz_parsers INTERFACE -fsanitize=address,undefined)
-  target_compile_options(fuzz_replay_test PRIVATE ${sanitize})
-endif()

@@ -1,6 +1,6 @@
 // Every fuzz target on its seed corpus (seeds/<target>/) and on the inputs that once crashed it
-// (regressions/<target>/), in the ordinary build: a crash, or a sanitizer report where the build
-// has them, fails the test.
+// (regressions/<target>/), in the ordinary build: a crash fails the test (scripts/fuzz.sh replays
+// the same files under AddressSanitizer and UBSan).
 #include <gtest/gtest.h>
 
 #include <algorithm>
