@@ -33,6 +33,7 @@ geolift_add_db_test(sql_test SOURCES sql_test.cc DEPS geolift_sql)
 geolift_add_db_test(gis_ingest_test SOURCES gis_ingest_test.cc DEPS geolift_ingest geolift_query)
 geolift_add_db_test(sfm_ingest_test SOURCES sfm_ingest_test.cc DEPS geolift_ingest geolift_query geolift_synth)
 geolift_add_db_test(cli_test SOURCES cli_test.cc DEPS geolift_ingest nlohmann_json::nlohmann_json)
+geolift_add_db_test(cli_usage_test SOURCES cli_usage_test.cc DEPS geolift_core)
 geolift_add_db_test(align_db_test SOURCES align_db_test.cc DEPS geolift_synth geolift_ingest nlohmann_json::nlohmann_json)
 geolift_add_db_test(lift_db_test SOURCES lift_db_test.cc DEPS geolift_synth geolift_lift geolift_bench_delft_metrics nlohmann_json::nlohmann_json)
 geolift_add_db_test(build_db_test SOURCES build_db_test.cc DEPS geolift_lift geolift_bench_delft_metrics nlohmann_json::nlohmann_json)
@@ -65,3 +66,9 @@ geolift_add_db_test(bad_input_db_test SOURCES bad_input_db_test.cc DEPS geolift_
 geolift_add_db_test(point_geometry_db_test SOURCES point_geometry_db_test.cc DEPS geolift_synth geolift_core)
 geolift_add_db_test(colmap_export_db_test SOURCES colmap_export_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
 geolift_add_db_test(cityjson_quality_db_test SOURCES cityjson_quality_db_test.cc DEPS geolift_lift nlohmann_json::nlohmann_json)
+
+# docker/: pinned bases, no password, GEOLIFT_HOME on a volume (read with python3-yaml; Docker is
+# not needed).
+add_test(NAME docker_config_test
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/docker_config_test.py ${PROJECT_SOURCE_DIR})
+set_tests_properties(docker_config_test PROPERTIES LABELS unit)
