@@ -2,10 +2,14 @@
 // command and one transaction (init, ingest of the layers and clouds, lift, export), the way
 // 3dfier goes from its inputs to CityJSON.
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
+#include <csignal>
+#include <cstdlib>
 #include <filesystem>
 #include <iostream>
 #include <set>
@@ -18,6 +22,7 @@
 #include "ingest/gis.h"
 #include "ingest/sfm_ingest.h"
 #include "lift/lift_db.h"
+#include "lift/writers/writers.h"
 #include "sql/project.h"
 
 namespace geolift::cli {
@@ -35,6 +40,7 @@ struct BuildOptions {
 
   void Check() const {
     if (gis_files.empty()) FailUsage("--gis: give at least one map layer source");
+    lift::ModelFormatFor(format, out);
     if (!point_files.empty() && points_crs.empty()) {
       FailUsage(
           "--points-crs is required with --points: build takes point clouds that are already in "
@@ -61,17 +67,127 @@ struct BuildOptions {
   }
 };
 
-// A new directory beside `out` (same file system, so that a rename moves a file into place).
+// Build's work folder for OUT: ".<OUT's name>.build-<pid>-<n>" beside OUT (the same file system,
+// so that a rename moves a file into place).
+std::string WorkFolderPrefix(const fs::path& out) {
+  return fmt::format(".{}.build-", out.filename().string());
+}
+
 fs::path StagingDir(const fs::path& out) {
   const fs::path parent = out.parent_path();
   if (!fs::is_directory(parent)) Fail("{}: no such directory", parent.string());
   for (int i = 0; i < 1000; ++i) {
-    const fs::path dir = parent / fmt::format(".{}.build-{}-{}", out.filename().string(),
-                                              static_cast<long>(getpid()), i);
+    const fs::path dir =
+        parent / fmt::format("{}{}-{}", WorkFolderPrefix(out), static_cast<long>(getpid()), i);
     std::error_code ec;
     if (fs::create_directory(dir, ec)) return dir;
   }
   Fail("cannot make a directory for the output beside {}", out.string());
+}
+
+// The pid in a work folder's name, or nullopt when the name is not one for OUT.
+std::optional<long> WorkFolderPid(const fs::path& dir, const fs::path& out) {
+  const std::string name = dir.filename().string();
+  const std::string prefix = WorkFolderPrefix(out);
+  if (name.rfind(prefix, 0) != 0) return std::nullopt;
+  const std::string rest = name.substr(prefix.size());  // "<pid>-<n>"
+  const size_t dash = rest.find('-');
+  if (dash == 0 || dash == std::string::npos ||
+      rest.find_first_not_of("0123456789-") != std::string::npos) {
+    return std::nullopt;
+  }
+  return std::strtol(rest.substr(0, dash).c_str(), nullptr, 10);
+}
+
+// True when no process `pid` runs any more (this process has no work folder yet: its own pid in a
+// folder's name is a build before it in this pid namespace, as in a container).
+bool BuildIsGone(long pid) {
+  if (pid == static_cast<long>(getpid())) return true;
+  return ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH;
+}
+
+// For the tests: GEOLIFT_TEST_CRASH_AT=<point> kills the process there, as a kill -9 would.
+void CrashPointForTests(const char* point) {
+  const char* at = std::getenv("GEOLIFT_TEST_CRASH_AT");
+  if (at != nullptr && std::string_view(at) == point) std::raise(SIGKILL);
+}
+
+// Records in this transaction's lift run (lift_runs.report.build_output) where its files wait, so
+// that a build killed between the commit and the move is finished by the next one.
+void RecordPendingOutput(sql::Connection& conn, const fs::path& staging,
+                         const std::vector<fs::path>& files) {
+  nlohmann::json pending = {{"work_folder", staging.string()}, {"files", nlohmann::json::array()}};
+  for (const fs::path& f : files) pending["files"].push_back(f.string());
+  conn.Query(
+      "UPDATE lift_runs SET report = jsonb_set(report, '{build_output}', $1::jsonb) "
+      "WHERE id = currval(pg_get_serial_sequence('lift_runs', 'id'))",
+      pending.dump());
+}
+
+// Moves the files of a work folder into `dir` (checked: regular files or new names only).
+void MoveIntoPlace(const fs::path& staging, const fs::path& dir) {
+  for (const auto& e : fs::directory_iterator(staging)) {
+    const fs::path target = dir / e.path().filename();
+    lift::CheckOutputFile(target);
+    std::error_code ec;
+    fs::rename(e.path(), target, ec);
+    if (ec) {
+      Fail(
+          "the model is in the database, but {} could not be moved to {}: {} (geolift export "
+          "writes it again)",
+          e.path().string(), dir.string(), ec.message());
+    }
+  }
+}
+
+// A build killed after its commit and before its files were moved into place left them in its
+// work folder. The database holds their model (the database wins), so when the latest lift run is
+// that build's, its files are moved into place now; a later lift made them outdated, and
+// RemoveStaleWorkFolders removes them.
+void FinishKilledBuild(sql::Connection& conn) {
+  sql::Result r = conn.Exec(
+      "SELECT report->'build_output' FROM lift_runs WHERE id = (SELECT max(id) FROM lift_runs)");
+  if (r.Rows() == 0 || !r.OptText(0, 0)) return;
+  const nlohmann::json pending = nlohmann::json::parse(*r.OptText(0, 0), nullptr, false);
+  if (!pending.is_object() || !pending.contains("work_folder") || !pending.contains("files") ||
+      pending["files"].empty()) {
+    return;
+  }
+  const fs::path staging = pending["work_folder"].get<std::string>();
+  const fs::path out = pending["files"][0].get<std::string>();
+  const std::optional<long> pid = WorkFolderPid(staging, out);
+  std::error_code ec;
+  if (!pid || !fs::is_directory(staging, ec) || !BuildIsGone(*pid)) return;
+  try {
+    MoveIntoPlace(staging, out.parent_path());
+  } catch (const Error& e) {
+    spdlog::warn("the build (pid {}) killed after its commit left its files in {}: {}", *pid,
+                 staging.string(), e.what());
+    return;
+  }
+  fs::remove_all(staging, ec);
+  spdlog::warn(
+      "finished the build (pid {}) that was killed after its commit: {} now holds the model in "
+      "the database",
+      *pid, out.string());
+}
+
+// Work folders of OUT whose builds are gone (killed before their commit, or outdated by a later
+// lift): removed.
+void RemoveStaleWorkFolders(const fs::path& out) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(out.parent_path(), ec)) {
+    const std::optional<long> pid = WorkFolderPid(e.path(), out);
+    if (!pid || !e.is_directory(ec) || e.is_symlink(ec) || !BuildIsGone(*pid)) continue;
+    std::error_code removed;
+    fs::remove_all(e.path(), removed);
+    if (removed) {
+      spdlog::warn("cannot remove {}, left by a build that was killed: {}", e.path().string(),
+                   removed.message());
+    } else {
+      spdlog::info("removed {}, left by a build (pid {}) that was killed", e.path().string(), *pid);
+    }
+  }
 }
 
 double SecondsSince(std::chrono::steady_clock::time_point t) {
@@ -103,6 +219,10 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
     clouds.push_back(c);
   }
   lift::LiftRequest request = LiftRequestFor(o.rules);
+  const fs::path final_out = fs::absolute(o.out);
+  const std::vector<fs::path> final_files =
+      lift::FilesWritten(lift::ModelFormatFor(o.format, final_out), final_out);
+  for (const fs::path& f : final_files) lift::CheckOutputFile(f);
 
   std::ostringstream quiet;
   std::ostream& out = o.json ? static_cast<std::ostream&>(quiet) : std::cout;
@@ -114,6 +234,8 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
   };
 
   sql::Connection conn = ctx.Connect();
+  FinishKilledBuild(conn);
+  RemoveStaleWorkFolders(final_out);
   sql::Transaction tx(conn);
   seconds["connect"] = SecondsSince(start);
   t = std::chrono::steady_clock::now();
@@ -213,9 +335,9 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
 
   const lift::LiftedModel model = lift::LoadModel(conn);
   if (model.meshes.empty()) Fail("the lift made no meshes: nothing to write to {}", o.out);
-  // Written into a directory of its own beside OUT, and moved into place only once the database
-  // has committed: a failure before leaves OUT (and an OBJ's MTL) as they were.
-  const fs::path final_out = fs::absolute(o.out);
+  // Written into a work folder of its own beside OUT, and moved into place only once the database
+  // has committed: a failure before leaves OUT (and an OBJ's MTL) as they were. The folder is
+  // recorded in the transaction, so that a build killed after the commit is finished by the next.
   const fs::path staging = StagingDir(final_out);
   struct Cleanup {
     fs::path dir;
@@ -224,20 +346,13 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
       fs::remove_all(dir, ec);
     }
   } cleanup{staging};
-  const nlohmann::json written =
-      WriteModel(model, o.format, (staging / final_out.filename()).string(), out);
+  const nlohmann::json written = WriteModel(
+      model, o.format, (staging / final_out.filename()).string(), out, final_out.string());
   lap("export");
+  RecordPendingOutput(conn, staging, final_files);
   tx.Commit();
-  for (const auto& e : fs::directory_iterator(staging)) {
-    std::error_code ec;
-    fs::rename(e.path(), final_out.parent_path() / e.path().filename(), ec);
-    if (ec) {
-      Fail(
-          "the model is in the database, but {} could not be moved to {}: {} (geolift export "
-          "writes it again)",
-          e.path().string(), final_out.parent_path().string(), ec.message());
-    }
-  }
+  CrashPointForTests("build-before-rename");
+  MoveIntoPlace(staging, final_out.parent_path());
   lap("commit");
   seconds["total"] = SecondsSince(start);
   if (o.json) {
@@ -249,7 +364,8 @@ int RunBuild(const Context& ctx, const BuildOptions& o) {
                {"export", written},
                {"seconds", seconds}});
   } else {
-    std::cout << fmt::format("built {} in {:.2f} s\n", o.out, seconds["total"].get<double>());
+    std::cout << fmt::format("built {} in {:.2f} s\n", final_out.string(),
+                             seconds["total"].get<double>());
   }
   return 0;
 }
@@ -289,7 +405,10 @@ void RegisterBuildCommand(CLI::App& app, Context& ctx) {
       "--replace does: a layer or cloud of the same name, or of the same content, is replaced) "
       "and\n"
       "re-lifts; other layers and clouds of the project stay, and are lifted and written with\n"
-      "them. OUT is moved into place after the commit. What build does is what these commands do\n"
+      "them. OUT is moved into place after the commit; a build killed after its commit and before\n"
+      "that move is finished by the next build (the database wins), and the work folders\n"
+      "(.OUT.build-PID-N) of builds that were killed are removed. OUT's extension must fit\n"
+      "--format (see geolift export --help). What build does is what these commands do\n"
       "one by one:\n"
       "  geolift init --crs CRS; geolift ingest gis FILE...; geolift ingest sfm CLOUD --name NAME\n"
       "  --crs POINTS_CRS (per cloud); geolift lift; geolift export FORMAT OUT\n"

@@ -18,8 +18,11 @@ void PrintLiftRun(const lift::LiftRun& run, std::ostream& out);
 nlohmann::json LiftRunJson(const lift::LiftRun& run);
 
 // Writes the model as FORMAT (cityjson | obj | ply | gltf) to OUT, written whole and then renamed
-// into place; prints a line on what was written to `report` and returns the same as JSON.
+// into place; prints a line on what was written to `report` and returns the same as JSON (path,
+// format, features, triangles, bytes, files). `shown_as` is the path the report names (build
+// writes into a work folder and moves the files to shown_as after its commit); empty: OUT.
 nlohmann::json WriteModel(const lift::LiftedModel& model, const std::string& format,
-                          const std::string& out, std::ostream& report);
+                          const std::string& out, std::ostream& report,
+                          const std::string& shown_as = "");
 
 }  // namespace geolift::cli

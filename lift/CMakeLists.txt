@@ -13,7 +13,7 @@ add_custom_command(
 
 geolift_add_library(lift
   SOURCES model.h model.cc rules.h rules.cc triangulate.h triangulate.cc
-          lifter.h lifter.cc lift_db.h lift_db.cc icp.h icp.cc ${GEOLIFT_DEFAULT_RULES_CC}
+          lifter.h lifter.cc lift_db.h lift_db.cc model_load.cc icp.h icp.cc ${GEOLIFT_DEFAULT_RULES_CC}
           # The lift's passes, in order (lifter.cc's LiftMeshes calls them), and what they share.
           points.h points.cc assign_rules.h assign_rules.cc overlay.h overlay.cc
           partition.h partition.cc point_sources.h point_sources.cc heights.h heights.cc

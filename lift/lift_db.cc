@@ -436,53 +436,9 @@ std::optional<StoredLiftRun> LastLiftRun(sql::Connection& conn) {
 }
 
 LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& labels) {
-  const auto project = sql::LoadProject(conn);
-  if (!project) Fail("the project has no CRS yet; ingest a map first");
-  LiftedModel model;
-  model.crs = project->crs;
-  model.srid = project->srid;
-  model.origin = project->origin.value_or(Eigen::Vector3d::Zero());
-  std::string label_list = "{";
-  for (size_t i = 0; i < labels.size(); ++i) label_list += (i ? "," : "") + labels[i];
-  label_list += "}";
-  sql::Result r = conn.Query(
-      "SELECT m.feature_id, f.source_id, l.name, lb.name, m.rule, m.height_source, "
-      "m.height_points, m.roof_height_m, "
-      "m.base_height_m, m.solid, m.triangle_kinds, ST_AsBinary(m.geom, 'NDR'), f.attributes::text, "
-      "m.elevated "
-      "FROM meshes m JOIN features f ON f.id = m.feature_id JOIN layers l ON l.id = f.layer_id "
-      "JOIN labels lb ON lb.id = m.label_id WHERE cardinality($1::text[]) = 0 OR lb.name = "
-      "ANY($1::text[]) "
-      "ORDER BY m.feature_id",
-      label_list);
-  for (int i = 0; i < r.Rows(); ++i) {
-    FeatureMesh m;
-    m.feature_id = r.Int(i, 0);
-    m.source_id = std::string(r.Text(i, 1));
-    m.layer = std::string(r.Text(i, 2));
-    m.label = std::string(r.Text(i, 3));
-    m.rule = std::string(r.Text(i, 4));
-    m.height_source = std::string(r.Text(i, 5));
-    m.height_points = r.OptInt(i, 6);
-    if (auto v = r.OptDouble(i, 7)) m.roof_height_m = *v - model.origin.z();
-    if (auto v = r.OptDouble(i, 8)) m.base_height_m = *v - model.origin.z();
-    m.solid = r.Bool(i, 9);
-    const std::vector<uint8_t> kinds = sql::BytesFromByteaText(r.Text(i, 10));
-    const std::vector<uint8_t> wkb = sql::BytesFromByteaText(r.Text(i, 11));
-    sql::WkbMesh mesh = sql::MeshFromWkb(wkb.data(), wkb.size(), model.origin, true,
-                                         fmt::format("the mesh of feature {}", m.feature_id));
-    m.vertices = std::move(mesh.vertices);
-    m.triangles = std::move(mesh.triangles);
-    if (kinds.size() != m.triangles.size())
-      Fail("database: mesh of feature {} has {} kinds for {} triangles", m.feature_id, kinds.size(),
-           m.triangles.size());
-    for (uint8_t k : kinds) m.kinds.push_back(static_cast<SurfaceKind>(k));
-    m.attributes = nlohmann::json::parse(r.Text(i, 12));
-    m.elevated = r.Bool(i, 13);
-    if (m.roof_height_m) m.roof_height_m = *m.roof_height_m;
-    model.meshes.push_back(std::move(m));
-  }
-  return model;
+  ModelFilter filter;
+  filter.labels = labels;
+  return LoadModel(conn, filter);
 }
 
 OverrideRow SetOverride(sql::Connection& conn, const std::string& feature,

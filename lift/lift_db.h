@@ -2,6 +2,7 @@
 // transaction, the caller's); the stored model back for export and ray casting.
 #pragma once
 
+#include <array>
 #include <future>
 #include <memory>
 #include <optional>
@@ -89,8 +90,22 @@ struct StoredLiftRun {
 };
 std::optional<StoredLiftRun> LastLiftRun(sql::Connection& conn);
 
-// The stored model (optionally only some labels), in the project's local frame.
+// The stored model (optionally only some labels), in the project's local frame, with the
+// project's labels (model.labels).
 LiftedModel LoadModel(sql::Connection& conn, const std::vector<std::string>& labels = {});
+
+// Which meshes LoadModel reads (model_load.cc); every one when the filter is empty.
+struct ModelFilter {
+  std::vector<std::string> labels;  // labels.name; empty: every label
+  std::vector<std::string> layers;  // layers.name; empty: every layer
+  // MINX, MINY, MAXX, MAXY in the project CRS: the features whose footprint (features.geom)
+  // intersects this box.
+  std::optional<std::array<double, 4>> bbox_crs;
+  // Throws UsageError for an empty or non-finite box.
+  void Check() const;
+};
+// Throws UsageError naming a label or layer the project does not have.
+LiftedModel LoadModel(sql::Connection& conn, const ModelFilter& filter);
 
 // Manual corrections. FEATURE is a feature id, or LAYER/SOURCE_ID.
 struct OverrideRow {

@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "core/labels.h"
+
 namespace geolift::lift {
 
 // What a triangle is part of. Values are stored in the database (meshes.triangle_kinds).
@@ -53,6 +55,9 @@ struct LiftedModel {
   int srid = 0;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // local frame origin in CRS coordinates
   std::vector<FeatureMesh> meshes;
+  // The database's labels (labels.id, name, legend colour), as LoadModel reads them; the writers
+  // number labels by these ids (canonical labels need no entry).
+  std::vector<LabelInfo> labels;
 };
 
 // The legend colour of a label (the paper's: building maroon, plants green, pavement purple, water

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs geolift's build and runtime dependencies from Debian 12 (bookworm) packages.
+# Installs geolift's build and runtime dependencies from Debian 12 (bookworm) packages, then the
+# npm validators the tests use (scripts/install-npm-tools.sh).
 # Safe to run again: it asks apt only for what is missing. Needs root (or sudo).
 set -euo pipefail
 
@@ -9,7 +10,7 @@ packages=(
   postgresql-15 postgresql-15-postgis-3 postgresql-client-15 libpq-dev
   libgeographiclib-dev libcgal-dev libeigen3-dev libopencv-dev libopengv-dev libembree-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
-  libgtest-dev libgmock-dev googletest python3-numpy
+  libgtest-dev libgmock-dev googletest python3-numpy nodejs npm
 )
 
 missing=()
@@ -20,7 +21,7 @@ for p in "${packages[@]}"; do
 done
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#packages[@]} packages are installed"
-  exit 0
+  exec "$(dirname "$0")/install-npm-tools.sh"
 fi
 
 as_root=()
@@ -37,3 +38,4 @@ if [ ! -e /etc/postgresql-common/createcluster.conf ]; then
 fi
 "${as_root[@]}" apt-get update -qq
 "${as_root[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+"$(dirname "$0")/install-npm-tools.sh"

@@ -45,3 +45,6 @@ geolift_add_db_test(acceptance_db_test SOURCES acceptance_db_test.cc DEPS geolif
 if(TARGET acceptance_db_test)
   add_dependencies(acceptance_db_test geolift-full)
 endif()
+# Issue 13: export selections, label ids and output safety; build's recovery after a kill.
+geolift_add_db_test(export_db_test SOURCES export_db_test.cc support/tiny_map.h DEPS nlohmann_json::nlohmann_json)
+geolift_add_db_test(build_recovery_db_test SOURCES build_recovery_db_test.cc support/tiny_map.h DEPS geolift_lift nlohmann_json::nlohmann_json)

@@ -1,52 +1,77 @@
 #include "lift/writers/common.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
 #include <bit>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <functional>
 #include <limits>
+#include <map>
 #include <unordered_set>
 
 #include "core/error.h"
+#include "core/labels.h"
+#include "lift/writers/writers.h"
 
 namespace geolift::lift::writers_internal {
 
-AtomicFile::AtomicFile(std::filesystem::path path)
-    : path_(std::move(path)), tmp_path_(path_.string() + ".tmp") {
-  errno = 0;
-  stream_.open(tmp_path_, std::ios::binary | std::ios::trunc);
-  if (!stream_) {
-    const int error = errno;
-    Fail("{}: cannot be written ({})", path_.string(),
-         error != 0 ? std::strerror(error) : "cannot create " + tmp_path_.string());
+namespace {
+
+// A name for the temporary file beside `path` that no other writer uses.
+std::filesystem::path TemporaryName(const std::filesystem::path& path, int attempt) {
+  static std::atomic<int> counter{0};
+  return path.string() +
+         fmt::format(".tmp-{}-{}-{}", static_cast<long>(getpid()), counter++, attempt);
+}
+
+}  // namespace
+
+AtomicFile::AtomicFile(std::filesystem::path path) : path_(std::move(path)) {
+  CheckOutputFile(path_);
+  for (int attempt = 0; attempt < 100 && fd_ < 0; ++attempt) {
+    tmp_path_ = TemporaryName(path_, attempt);
+    // O_EXCL | O_NOFOLLOW: a new file, never one that a link or an earlier file stands for.
+    fd_ = ::open(tmp_path_.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0666);
+    if (fd_ < 0 && errno != EEXIST) {
+      Fail("{}: cannot be written ({}: {})", path_.string(), tmp_path_.string(),
+           std::strerror(errno));
+    }
   }
+  if (fd_ < 0) Fail("{}: cannot be written (no free temporary name beside it)", path_.string());
 }
 
 AtomicFile::~AtomicFile() {
   if (committed_) return;
-  stream_.close();
+  if (fd_ >= 0) ::close(fd_);
   std::error_code ignored;
   std::filesystem::remove(tmp_path_, ignored);
 }
 
-void AtomicFile::CheckStream(const char* doing) {
-  if (stream_) return;
-  const int error = errno;
-  Fail("{}: {} {} failed ({})", path_.string(), doing, tmp_path_.string(),
-       error != 0 ? std::strerror(error) : "I/O error");
-}
-
 void AtomicFile::Write(std::string_view bytes) {
-  stream_.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  CheckStream("writing");
+  while (!bytes.empty()) {
+    const ssize_t n = ::write(fd_, bytes.data(), bytes.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      Fail("{}: writing {} failed ({})", path_.string(), tmp_path_.string(), std::strerror(errno));
+    }
+    bytes.remove_prefix(static_cast<size_t>(n));
+    bytes_ += n;
+  }
 }
 
 void AtomicFile::Commit() {
-  stream_.flush();
-  CheckStream("writing");
-  stream_.close();
-  CheckStream("closing");
+  const int fd = fd_;
+  fd_ = -1;
+  if (::close(fd) != 0) {
+    Fail("{}: closing {} failed ({})", path_.string(), tmp_path_.string(), std::strerror(errno));
+  }
+  CheckOutputFile(path_);  // again: it may have become something else while we wrote
   std::error_code error;
   std::filesystem::rename(tmp_path_, path_, error);
   if (error) {
@@ -99,13 +124,28 @@ std::vector<std::string> FeatureIds(const LiftedModel& model) {
   return ids;
 }
 
-std::vector<std::string> LabelsInOrder(const LiftedModel& model) {
-  std::vector<std::string> labels;
+std::vector<LegendEntry> Legend(const LiftedModel& model, const std::filesystem::path& out) {
+  std::map<int, LegendEntry> by_id;
   std::unordered_set<std::string> seen;
   for (const FeatureMesh& mesh : model.meshes) {
-    if (seen.insert(mesh.label).second) labels.push_back(mesh.label);
+    if (!seen.insert(mesh.label).second) continue;
+    const auto known = [&](const std::vector<LabelInfo>& labels) -> const LabelInfo* {
+      for (const LabelInfo& l : labels) {
+        if (l.name == mesh.label) return &l;
+      }
+      return nullptr;
+    };
+    const LabelInfo* info = known(model.labels);
+    if (info == nullptr) info = known(CanonicalLabels());
+    if (info == nullptr) {
+      Fail("{}: label '{}' (feature {}) has no id in the model's labels", out.string(), mesh.label,
+           mesh.feature_id);
+    }
+    by_id[info->id] = {info->id, info->name, info->rgb};
   }
-  return labels;
+  std::vector<LegendEntry> legend;
+  for (auto& [id, entry] : by_id) legend.push_back(std::move(entry));
+  return legend;
 }
 
 size_t VertexTable::Hash::operator()(const std::array<double, 3>& k) const {
@@ -137,3 +177,67 @@ void AppendLe(std::string& out, const void* value, size_t size) {
 }
 
 }  // namespace geolift::lift::writers_internal
+
+namespace geolift::lift {
+namespace {
+
+const char* FileKindName(mode_t mode) {
+  if (S_ISLNK(mode)) return "symbolic link";
+  if (S_ISDIR(mode)) return "directory";
+  if (S_ISFIFO(mode)) return "FIFO";
+  if (S_ISCHR(mode)) return "character device";
+  if (S_ISBLK(mode)) return "block device";
+  if (S_ISSOCK(mode)) return "socket";
+  return "special file";
+}
+
+std::string LowerExtension(const std::filesystem::path& out) {
+  std::string ext = out.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext;
+}
+
+}  // namespace
+
+void CheckOutputFile(const std::filesystem::path& path) {
+  struct stat st {};
+  // A path that does not exist (or whose directory does not) is for the open to report.
+  if (::lstat(path.c_str(), &st) != 0) return;
+  if (S_ISREG(st.st_mode)) return;
+  Fail(
+      "{}: is a {}, not a regular file; geolift writes only new or regular files (it never writes "
+      "through a link or replaces a special file): remove it or choose another name",
+      path.string(), FileKindName(st.st_mode));
+}
+
+ModelFormat ModelFormatFor(const std::string& format, const std::filesystem::path& out) {
+  const std::string ext = LowerExtension(out);
+  if (format == "cityjson" && (ext == ".json" || ext == ".cityjson")) return ModelFormat::kCityJson;
+  if (format == "obj" && ext == ".obj") return ModelFormat::kObj;
+  if (format == "ply" && ext == ".ply") return ModelFormat::kPly;
+  if (format == "gltf" && ext == ".gltf") return ModelFormat::kGltfJson;
+  if (format == "gltf" && ext == ".glb") return ModelFormat::kGlb;
+  static const std::map<std::string, std::string> kExtensions = {
+      {"cityjson", ".json (.city.json) or .cityjson"},
+      {"obj", ".obj"},
+      {"ply", ".ply"},
+      {"gltf", ".gltf (JSON glTF with a .bin beside it) or .glb (binary glTF)"}};
+  const auto it = kExtensions.find(format);
+  if (it == kExtensions.end()) FailUsage("unknown model format '{}'", format);
+  FailUsage("{}: a {} file is named {}", out.string(), format, it->second);
+}
+
+std::vector<std::filesystem::path> FilesWritten(ModelFormat format,
+                                                const std::filesystem::path& out) {
+  std::filesystem::path side = out;
+  switch (format) {
+    case ModelFormat::kObj:
+      return {out, side.replace_extension(".mtl")};
+    case ModelFormat::kGltfJson:
+      return {out, side.replace_extension(".bin")};
+    default:
+      return {out};
+  }
+}
+
+}  // namespace geolift::lift

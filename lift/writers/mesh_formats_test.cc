@@ -1,4 +1,4 @@
-// OBJ, PLY and glTF exports, re-parsed here; and the atomic writes of every writer.
+// OBJ and PLY exports, re-parsed here; and the atomic writes of every writer (glTF: gltf_test.cc).
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -136,9 +136,15 @@ TEST(WriteObj, WritesDeduplicatedLocalVerticesObjectsAndMaterials) {
   EXPECT_EQ(kd.size(), 4u);
   for (const std::string label : {"building", "pavement", "water", "grass_verge"}) {
     ASSERT_EQ(kd.count(label), 1u) << label;
-    const auto rgb = LabelColour(label);
+    const auto rgb = test::ColourOf(model, label);
     for (int i = 0; i < 3; ++i) EXPECT_NEAR(kd[label][i], rgb[i] / 255.0, 1e-12) << label;
   }
+  // The legend: the database's label ids, in both files, by increasing id.
+  EXPECT_THAT(obj.comments, ::testing::IsSupersetOf({"# label 1 building", "# label 3 pavement",
+                                                     "# label 4 water", "# label 16 grass_verge"}));
+  EXPECT_THAT(test::ReadBytes(dir / "model.mtl"),
+              HasSubstr("# label 1 building\n# label 3 pavement\n# label 4 water\n# label 16 "
+                        "grass_verge\n"));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -210,8 +216,11 @@ TEST(WritePly, WritesLabelsFeatureIdsAndKindsPerFace) {
                               "property list uchar int vertex_indices", "property uchar label",
                               "property int feature_id", "property uchar kind",
                               "property uchar red", "property uchar green", "property uchar blue"));
-  EXPECT_EQ(labels.size(), 4u);
+  // The labels by their database ids (labels.id), not by first appearance.
+  EXPECT_EQ(labels, (std::map<int, std::string>{
+                        {1, "building"}, {3, "pavement"}, {4, "water"}, {16, "grass_verge"}}));
   EXPECT_EQ(colours.at("water"), (std::array<int, 3>{0, 0, 255}));
+  EXPECT_EQ(colours.at("grass_verge"), (std::array<int, 3>{20, 160, 60}));
 
   size_t at = end + std::strlen("end_header\n");
   std::vector<Eigen::Vector3d> vertices;
@@ -232,7 +241,7 @@ TEST(WritePly, WritesLabelsFeatureIdsAndKindsPerFace) {
       EXPECT_EQ(labels.at(ReadLe<uint8_t>(bytes, at)), mesh.label);
       EXPECT_EQ(ReadLe<int32_t>(bytes, at), mesh.feature_id);
       EXPECT_EQ(ReadLe<uint8_t>(bytes, at), static_cast<uint8_t>(mesh.kinds[t]));
-      const auto rgb = LabelColour(mesh.label);
+      const auto rgb = test::ColourOf(model, mesh.label);
       for (int i = 0; i < 3; ++i) EXPECT_EQ(ReadLe<uint8_t>(bytes, at), rgb[i]);
     }
   }
@@ -245,149 +254,6 @@ TEST(WritePly, RefusesAFeatureIdBeyondInt32) {
   const auto path = test::FreshDir("ply_bigid") / "model.ply";
   EXPECT_THROW(WritePly(model, path), Error);
   EXPECT_FALSE(std::filesystem::exists(path));
-}
-
-// ---------------------------------------------------------------------------------------------
-// glTF
-
-struct Glb {
-  json doc;
-  std::string bin;
-};
-
-Glb ParseGlb(const std::string& bytes) {
-  Glb glb;
-  size_t at = 0;
-  EXPECT_EQ(ReadLe<uint32_t>(bytes, at), 0x46546C67u) << "magic glTF";
-  EXPECT_EQ(ReadLe<uint32_t>(bytes, at), 2u) << "version";
-  EXPECT_EQ(ReadLe<uint32_t>(bytes, at), bytes.size()) << "length";
-  const uint32_t json_length = ReadLe<uint32_t>(bytes, at);
-  EXPECT_EQ(ReadLe<uint32_t>(bytes, at), 0x4E4F534Au) << "JSON chunk";
-  EXPECT_EQ(json_length % 4, 0u);
-  const std::string json_text = bytes.substr(at, json_length);
-  const size_t json_end = json_text.rfind('}') + 1;
-  EXPECT_EQ(json_text.find_first_not_of(' ', json_end), std::string::npos) << "padded with spaces";
-  glb.doc = json::parse(json_text);
-  at += json_length;
-  if (at < bytes.size()) {
-    const uint32_t bin_length = ReadLe<uint32_t>(bytes, at);
-    EXPECT_EQ(ReadLe<uint32_t>(bytes, at), 0x004E4942u) << "BIN chunk";
-    EXPECT_EQ(bin_length % 4, 0u);
-    EXPECT_EQ(at + bin_length, bytes.size());
-    glb.bin = bytes.substr(at, bin_length);
-  }
-  return glb;
-}
-
-std::vector<float> AccessorFloats(const Glb& glb, int accessor_index, int components) {
-  const json& accessor = glb.doc["accessors"][accessor_index];
-  const json& view = glb.doc["bufferViews"][accessor["bufferView"].get<int>()];
-  EXPECT_EQ(accessor["componentType"], 5126);
-  const size_t count = accessor["count"].get<size_t>() * components;
-  const size_t offset = view["byteOffset"].get<size_t>() + accessor.value("byteOffset", 0);
-  EXPECT_LE(offset + count * 4,
-            view["byteOffset"].get<size_t>() + view["byteLength"].get<size_t>());
-  std::vector<float> values(count);
-  if (offset + count * 4 <= glb.bin.size()) {
-    std::memcpy(values.data(), glb.bin.data() + offset, count * 4);
-  }
-  return values;
-}
-
-TEST(WriteGltf, WritesAValidGlbWithFlatNormalsAndFeatureIds) {
-  const LiftedModel model = test::TestModel();
-  const auto path = test::FreshDir("gltf") / "model.glb";
-  WriteGltf(model, path);
-  const Glb glb = ParseGlb(test::ReadBytes(path));
-  const json& doc = glb.doc;
-  EXPECT_EQ(doc["asset"]["version"], "2.0");
-  EXPECT_EQ(doc["extras"]["crs"], "EPSG:28992");
-  EXPECT_EQ(doc["extras"]["origin"], json::array({85000.25, 447500.5, 0.0}));
-  // z-up to y-up on the root node.
-  ASSERT_EQ(doc["scenes"][0]["nodes"], json::array({0}));
-  const json& rotation = doc["nodes"][0]["rotation"];
-  EXPECT_NEAR(rotation[0].get<double>(), -0.7071068, 1e-7);
-  EXPECT_NEAR(rotation[3].get<double>(), 0.7071068, 1e-7);
-
-  ASSERT_EQ(doc["buffers"].size(), 1u);
-  const size_t buffer_length = doc["buffers"][0]["byteLength"].get<size_t>();
-  EXPECT_LE(buffer_length, glb.bin.size());
-  for (const json& view : doc["bufferViews"]) {
-    EXPECT_EQ(view["byteOffset"].get<size_t>() % 4, 0u);
-    EXPECT_LE(view["byteOffset"].get<size_t>() + view["byteLength"].get<size_t>(), buffer_length);
-  }
-
-  const json& primitives = doc["meshes"][0]["primitives"];
-  EXPECT_EQ(primitives.size(), 4u);  // one per label
-  const json& features = doc["extras"]["features"];
-  ASSERT_EQ(features.size(), model.meshes.size());
-  size_t triangles = 0;
-  for (const json& primitive : primitives) {
-    EXPECT_EQ(primitive["mode"], 4);
-    const std::string label = primitive["extras"]["label"];
-    const json& material = doc["materials"][primitive["material"].get<int>()];
-    EXPECT_EQ(material["name"], label);
-    const auto rgb = LabelColour(label);
-    for (int i = 0; i < 3; ++i) {
-      // sRGB legend colour to glTF's linear factor.
-      const double s = rgb[i] / 255.0;
-      const double linear = s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4);
-      EXPECT_NEAR(material["pbrMetallicRoughness"]["baseColorFactor"][i].get<double>(), linear,
-                  1e-12);
-    }
-
-    const json& attributes = primitive["attributes"];
-    const int position_accessor = attributes["POSITION"].get<int>();
-    const std::vector<float> positions = AccessorFloats(glb, position_accessor, 3);
-    const std::vector<float> normals = AccessorFloats(glb, attributes["NORMAL"].get<int>(), 3);
-    const std::vector<float> ids = AccessorFloats(glb, attributes["_FEATURE_ID"].get<int>(), 1);
-    const size_t vertex_count = positions.size() / 3;
-    ASSERT_EQ(vertex_count % 3, 0u);
-    triangles += vertex_count / 3;
-    // min/max are those of the positions.
-    Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e30f), hi = -lo;
-    for (size_t v = 0; v < vertex_count; ++v) {
-      const Eigen::Vector3f p(positions[3 * v], positions[3 * v + 1], positions[3 * v + 2]);
-      lo = lo.cwiseMin(p);
-      hi = hi.cwiseMax(p);
-      const Eigen::Vector3f n(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]);
-      EXPECT_NEAR(n.norm(), 1.0f, 1e-6f);
-      const int feature = static_cast<int>(ids[v]);
-      ASSERT_GE(feature, 0);
-      ASSERT_LT(feature, static_cast<int>(features.size()));
-      EXPECT_EQ(features[feature]["label"], label);
-    }
-    const json& accessor = doc["accessors"][position_accessor];
-    for (int i = 0; i < 3; ++i) {
-      EXPECT_EQ(accessor["min"][i].get<float>(), lo[i]);
-      EXPECT_EQ(accessor["max"][i].get<float>(), hi[i]);
-    }
-    // Flat shading: a triangle's three normals are its face normal.
-    for (size_t t = 0; t < vertex_count / 3; ++t) {
-      Eigen::Vector3f p[3], n[3];
-      for (int k = 0; k < 3; ++k) {
-        const size_t v = 3 * t + k;
-        p[k] = {positions[3 * v], positions[3 * v + 1], positions[3 * v + 2]};
-        n[k] = {normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]};
-      }
-      const Eigen::Vector3f face = (p[1] - p[0]).cross(p[2] - p[0]).normalized();
-      for (int k = 0; k < 3; ++k) EXPECT_LT((n[k] - face).norm(), 1e-5f);
-    }
-  }
-  EXPECT_EQ(triangles, TriangleCount(model));
-  EXPECT_EQ(features[0]["id"], "bgt_pand.cube");
-  EXPECT_EQ(features[0]["feature_id"], 101);
-}
-
-TEST(WriteGltf, AnEmptyModelIsAJsonOnlyGlb) {
-  LiftedModel model;
-  model.crs = "EPSG:28992";
-  const auto path = test::FreshDir("gltf_empty") / "empty.glb";
-  WriteGltf(model, path);
-  const Glb glb = ParseGlb(test::ReadBytes(path));
-  EXPECT_EQ(glb.doc["asset"]["version"], "2.0");
-  EXPECT_FALSE(glb.doc.contains("meshes"));
-  EXPECT_TRUE(glb.bin.empty());
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -404,6 +270,7 @@ const std::vector<NamedWriter>& AllWriters() {
       {"model.obj", WriteObj},
       {"model.ply", WritePly},
       {"model.glb", WriteGltf},
+      {"model.gltf", WriteGltf},
   };
   return kWriters;
 }
@@ -438,22 +305,25 @@ TEST(Writers, ReplaceAnExistingFileAndLeaveNoTemporaryFile) {
     names.push_back(entry.path().filename().string());
   }
   std::sort(names.begin(), names.end());
-  EXPECT_THAT(names, ::testing::ElementsAre("model.city.json", "model.glb", "model.mtl",
-                                            "model.obj", "model.ply"));
+  EXPECT_THAT(names, ::testing::ElementsAre("model.bin", "model.city.json", "model.glb",
+                                            "model.gltf", "model.mtl", "model.obj", "model.ply"));
 }
 
 TEST(Writers, AnInterruptedWriteLeavesTheOldFileAndNoTemporary) {
-  // What every writer does: the bytes go to OUT.tmp; without Commit (an exception on the way)
-  // the temporary goes and OUT keeps its old content.
+  // What every writer does: the bytes go to a temporary file beside OUT; without Commit (an
+  // exception on the way) the temporary goes and OUT keeps its old content.
   const auto path = test::FreshDir("atomic_interrupted") / "model.ply";
   std::ofstream(path) << "old";
+  std::filesystem::path temporary;
   {
     writers_internal::AtomicFile file(path);
     file.Write("half a fi");
-    EXPECT_TRUE(std::filesystem::exists(path.string() + ".tmp"));
+    temporary = file.temporary_path();
+    EXPECT_EQ(temporary.parent_path(), path.parent_path());
+    EXPECT_EQ(test::ReadBytes(temporary), "half a fi");
   }
   EXPECT_EQ(test::ReadBytes(path), "old");
-  EXPECT_FALSE(std::filesystem::exists(path.string() + ".tmp"));
+  EXPECT_FALSE(std::filesystem::exists(temporary));
   // A model a writer refuses leaves the old file too.
   LiftedModel model = test::TestModel();
   model.meshes.back().feature_id = int64_t{1} << 40;  // beyond PLY's int feature_id

@@ -1,7 +1,8 @@
 // Wavefront OBJ + MTL writer. Coordinates stay in the local frame (viewers read OBJ into floats,
 // which cannot hold 447000.123 to the millimetre); the "# origin" comment gives the CRS and the
 // origin to add. Vertices are deduplicated exactly across features and written before the faces
-// of the feature that first uses them; indices are 1-based and global.
+// of the feature that first uses them; indices are 1-based and global. Materials are named by
+// label; "# label <id> <name>" comments in both files give each label's database id.
 #include <cctype>
 #include <iterator>
 
@@ -40,21 +41,27 @@ void WriteObj(const LiftedModel& model, const std::filesystem::path& out) {
 
   AtomicFile obj(out);  // first, so that an unwritable place is reported under the OBJ's name
   AtomicFile mtl(mtl_path);
-  std::string text = fmt::format("# geolift materials: one per label (Kd = the legend colour)\n");
-  for (const std::string& label : writers_internal::LabelsInOrder(model)) {
-    const std::array<uint8_t, 3> rgb = LabelColour(label);
-    fmt::format_to(std::back_inserter(text),
-                   "\nnewmtl {}\nKa 0 0 0\nKd {} {} {}\nKs 0 0 0\nd 1\nillum 1\n", ObjName(label),
-                   rgb[0] / 255.0, rgb[1] / 255.0, rgb[2] / 255.0);
+  const std::vector<writers_internal::LegendEntry> legend = writers_internal::Legend(model, out);
+  std::string legend_text = "# labels: id (labels.id, as in the database) and name\n";
+  for (const auto& entry : legend) {
+    fmt::format_to(std::back_inserter(legend_text), "# label {} {}\n", entry.id,
+                   ObjName(entry.name));
+  }
+  std::string text = "# geolift materials: one per label (Kd = the legend colour)\n" + legend_text;
+  for (const auto& entry : legend) {
+    fmt::format_to(
+        std::back_inserter(text), "\nnewmtl {}\nKa 0 0 0\nKd {} {} {}\nKs 0 0 0\nd 1\nillum 1\n",
+        ObjName(entry.name), entry.rgb[0] / 255.0, entry.rgb[1] / 255.0, entry.rgb[2] / 255.0);
   }
   mtl.Write(text);
 
   text = fmt::format(
       "# geolift model: local frame, metres; CRS coordinates = local + origin\n"
       "# origin {} {} {} {}\n"
+      "{}"
       "mtllib {}\n",
       model.crs.empty() ? std::string("unknown") : ObjName(model.crs), model.origin.x(),
-      model.origin.y(), model.origin.z(), mtl_path.filename().string());
+      model.origin.y(), model.origin.z(), legend_text, mtl_path.filename().string());
   writers_internal::VertexTable vertices;
   std::vector<int> index;  // a mesh's vertex -> the global vertex
   for (size_t m = 0; m < model.meshes.size(); ++m) {

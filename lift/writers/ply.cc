@@ -1,6 +1,7 @@
 // Binary little-endian PLY writer. The vertices that triangles use (double, local frame) are
-// deduplicated exactly across features. Per face: the vertex indices, the label (an index into
-// the "comment label" list), the feature id (features.id, int32), the SurfaceKind, and the label
+// deduplicated exactly across features. Per face: the vertex indices, the label id (labels.id, as
+// in the database and labels.npy; the "comment label <id> <name>" lines are the legend), the
+// feature id (features.id, int32), the SurfaceKind, and the label
 // colour as red/green/blue (which MeshLab and CloudCompare show).
 #include <cctype>
 #include <iterator>
@@ -29,12 +30,14 @@ std::string HeaderWord(const std::string& text) {
 void WritePly(const LiftedModel& model, const std::filesystem::path& out) {
   using writers_internal::AppendLe;
   writers_internal::CheckModel(model, out);
-  const std::vector<std::string> labels = writers_internal::LabelsInOrder(model);
-  if (labels.size() > 256) {
-    Fail("{}: {} labels do not fit PLY's uchar label index", out.string(), labels.size());
+  const std::vector<writers_internal::LegendEntry> legend = writers_internal::Legend(model, out);
+  std::unordered_map<std::string, uint8_t> label_id;
+  for (const auto& entry : legend) {
+    if (entry.id < 0 || entry.id > 255) {
+      Fail("{}: label {} has id {}, outside PLY's uchar label", out.string(), entry.name, entry.id);
+    }
+    label_id[entry.name] = static_cast<uint8_t>(entry.id);
   }
-  std::unordered_map<std::string, uint8_t> label_index;
-  for (size_t i = 0; i < labels.size(); ++i) label_index[labels[i]] = static_cast<uint8_t>(i);
 
   writers_internal::VertexTable vertices;
   std::vector<std::vector<int>> global(model.meshes.size());
@@ -61,13 +64,13 @@ void WritePly(const LiftedModel& model, const std::filesystem::path& out) {
   fmt::format_to(std::back_inserter(header), "comment crs {}\ncomment origin {} {} {}\n",
                  model.crs.empty() ? std::string("unknown") : HeaderWord(model.crs),
                  model.origin.x(), model.origin.y(), model.origin.z());
-  for (size_t i = 0; i < labels.size(); ++i) {
-    fmt::format_to(std::back_inserter(header), "comment label {} {}\n", i, HeaderWord(labels[i]));
+  for (const auto& entry : legend) {
+    fmt::format_to(std::back_inserter(header), "comment label {} {}\n", entry.id,
+                   HeaderWord(entry.name));
   }
-  for (size_t i = 0; i < labels.size(); ++i) {
-    const std::array<uint8_t, 3> rgb = LabelColour(labels[i]);
-    fmt::format_to(std::back_inserter(header), "comment label_colour {} {} {} {}\n", i, rgb[0],
-                   rgb[1], rgb[2]);
+  for (const auto& entry : legend) {
+    fmt::format_to(std::back_inserter(header), "comment label_colour {} {} {} {}\n", entry.id,
+                   entry.rgb[0], entry.rgb[1], entry.rgb[2]);
   }
   for (int k = 0; k <= static_cast<int>(SurfaceKind::kTread); ++k) {
     fmt::format_to(std::back_inserter(header), "comment kind {} {}\n", k,
@@ -102,8 +105,11 @@ void WritePly(const LiftedModel& model, const std::filesystem::path& out) {
   }
   for (size_t m = 0; m < model.meshes.size(); ++m) {
     const FeatureMesh& mesh = model.meshes[m];
-    const uint8_t label = label_index.at(mesh.label);
-    const std::array<uint8_t, 3> rgb = LabelColour(mesh.label);
+    const uint8_t label = label_id.at(mesh.label);
+    std::array<uint8_t, 3> rgb{};
+    for (const auto& entry : legend) {
+      if (entry.id == label) rgb = entry.rgb;
+    }
     for (size_t t = 0; t < mesh.triangles.size(); ++t) {
       AppendLe(body, uint8_t{3});
       for (int v : mesh.triangles[t]) AppendLe(body, static_cast<int32_t>(global[m][v]));

@@ -120,7 +120,18 @@ LiftedModel TestModel() {
   verge.triangles = {{0, 1, 2}};
   verge.kinds = {SurfaceKind::kGround};
   model.meshes.push_back(verge);
+  // The database's labels: the canonical six and one a label map added.
+  model.labels = CanonicalLabels();
+  model.labels.push_back({16, "grass_verge", {20, 160, 60}});
   return model;
+}
+
+std::array<uint8_t, 3> ColourOf(const LiftedModel& model, const std::string& label) {
+  for (const LabelInfo& l : model.labels) {
+    if (l.name == label) return l.rgb;
+  }
+  ADD_FAILURE() << "no label " << label << " in the model";
+  return {};
 }
 
 std::filesystem::path FreshDir(const std::string& name) {

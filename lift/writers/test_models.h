@@ -37,7 +37,11 @@ FeatureMesh GroundSquareHigh();
 
 // The cube, the L, the two squares, and a small "grass_verge" triangle whose layer and source id
 // repeat the low square's (so its CityObject id needs the feature id appended).
+// model.labels: the canonical six and grass_verge (id 16), as a database with a label map has them.
 LiftedModel TestModel();
+
+// The legend colour of `label` in model.labels.
+std::array<uint8_t, 3> ColourOf(const LiftedModel& model, const std::string& label);
 
 // A fresh empty directory under the test temporary directory.
 std::filesystem::path FreshDir(const std::string& name);
