@@ -136,7 +136,9 @@ TEST(ExportDb, LayerBboxAndJsonSelectAndReport) {
   EXPECT_EQ(b1["features"], 1);
   const nlohmann::json city = nlohmann::json::parse(ReadFile(dir / "b1.city.json"));
   EXPECT_EQ(city["CityObjects"].size(), 1u);
-  EXPECT_TRUE(city["CityObjects"].contains("pand.b1")) << city["CityObjects"].dump();
+  for (const auto& [id, object] : city["CityObjects"].items()) {
+    EXPECT_EQ(object["attributes"]["id"], "b1") << id;
+  }
   EXPECT_EQ(exported("gltf", "pond.gltf",
                      {"--bbox", "85045,447045,85046,447046", "--label", "water"})["features"],
             1);
