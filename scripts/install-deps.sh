@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs geolift's build and runtime dependencies from Debian 12 (bookworm) packages.
+# Installs geolift's build and runtime dependencies from Debian 12 (bookworm) packages, then the
+# npm validators the tests use (scripts/install-npm-tools.sh).
 # Safe to run again: it asks apt only for what is missing. Needs root (or sudo).
 #   scripts/install-deps.sh          # build, run and test
 #   scripts/install-deps.sh --fuzz   # also clang and its libFuzzer runtime (scripts/fuzz.sh)
@@ -11,7 +12,7 @@ packages=(
   postgresql-15 postgresql-15-postgis-3 postgresql-client-15 libpq-dev
   libgeographiclib-dev libcgal-dev libeigen3-dev libopencv-dev libopengv-dev libembree-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
-  libgtest-dev libgmock-dev googletest python3-numpy python3-pil python3-yaml colmap
+  libgtest-dev libgmock-dev googletest python3-numpy python3-pil python3-yaml colmap nodejs npm
 )
 if [ "${1:-}" = "--fuzz" ]; then
   packages+=(clang libclang-rt-dev)  # libclang-rt-dev pulls libclang_rt.fuzzer for bookworm's clang 14
@@ -28,7 +29,7 @@ for p in "${packages[@]}"; do
 done
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#packages[@]} packages are installed"
-  exit 0
+  exec "$(dirname "$0")/install-npm-tools.sh"
 fi
 
 as_root=()
@@ -45,3 +46,4 @@ if [ ! -e /etc/postgresql-common/createcluster.conf ]; then
 fi
 "${as_root[@]}" apt-get update -qq
 "${as_root[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+"$(dirname "$0")/install-npm-tools.sh"

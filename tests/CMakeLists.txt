@@ -72,3 +72,6 @@ geolift_add_db_test(cityjson_quality_db_test SOURCES cityjson_quality_db_test.cc
 add_test(NAME docker_config_test
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/docker_config_test.py ${PROJECT_SOURCE_DIR})
 set_tests_properties(docker_config_test PROPERTIES LABELS unit)
+# Issue 13: export selections, label ids and output safety; build's recovery after a kill.
+geolift_add_db_test(export_db_test SOURCES export_db_test.cc support/tiny_map.h DEPS nlohmann_json::nlohmann_json)
+geolift_add_db_test(build_recovery_db_test SOURCES build_recovery_db_test.cc support/tiny_map.h DEPS geolift_lift nlohmann_json::nlohmann_json)
