@@ -12,8 +12,13 @@ packages=(
   postgresql-15 postgresql-15-postgis-3 postgresql-client-15 libpq-dev
   libgeographiclib-dev libcgal-dev libeigen3-dev libopencv-dev libopengv-dev libembree-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
-  libgtest-dev libgmock-dev googletest python3-numpy python3-pil python3-yaml colmap nodejs npm
+  libgtest-dev libgmock-dev googletest python3-numpy python3-pil python3-yaml colmap
 )
+# Node.js and npm (the glTF validator): the machine's own where it has them (a NodeSource nodejs
+# carries npm and conflicts with Debian's npm package), else Debian's.
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
+  packages+=(nodejs npm)
+fi
 if [ "${1:-}" = "--fuzz" ]; then
   packages+=(clang libclang-rt-dev)  # libclang-rt-dev pulls libclang_rt.fuzzer for bookworm's clang 14
 elif [ $# -gt 0 ]; then
