@@ -72,6 +72,21 @@ std::string Cell(const nlohmann::ordered_json& v) {
   return v.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
+// A table cell: a geometry as its type (a point with its coordinates), anything else as text.
+std::string TableCell(const nlohmann::ordered_json& v) {
+  if (v.is_object() && v.contains("type") && v.contains("coordinates")) {
+    const auto& c = v["coordinates"];
+    if (v["type"] == "Point" && c.is_array()) {
+      std::string out = "POINT (";
+      for (size_t i = 0; i < c.size(); ++i)
+        out += fmt::format("{}{:.3f}", i ? " " : "", c[i].get<double>());
+      return out + ")";
+    }
+    return v["type"].get<std::string>();
+  }
+  return Cell(v);
+}
+
 std::string CsvField(const std::string& s) {
   if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
   std::string out = "\"";
@@ -90,7 +105,7 @@ void PrintTable(const Rows& t) {
     auto& line = cells.emplace_back();
     for (size_t c = 0; c < t.columns.size(); ++c) {
       const auto it = row.find(t.columns[c]);
-      line.push_back(it == row.end() ? "" : Cell(*it));
+      line.push_back(it == row.end() ? "" : TableCell(*it));
       width[c] = std::max(width[c], std::min<size_t>(line.back().size(), 60));
     }
   }

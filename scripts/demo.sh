@@ -42,6 +42,10 @@ done
 run context --all --out build/demo/context --contact-sheet --force
 
 run info
+
+# Questions asked of the model (geolift query; the SQL API behind it is in docs/schema.md).
+run query image street_a.jpg --far-m 100
+run query sql "SELECT label, count(*) AS features, round(sum(ST_Area(geom))) AS area_m2 FROM geolift.features_named GROUP BY 1 ORDER BY 2 DESC"
 echo >&2
 echo "The lifted model: build/demo/model.city.json (CityJSON 2.0) and build/demo/model.obj" >&2
 echo "Context per camera: build/demo/context/NAME/ (open contact_sheet.png)" >&2
