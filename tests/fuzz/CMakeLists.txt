@@ -13,7 +13,7 @@ if(GEOLIFT_FUZZ)
   find_package(Boost 1.74 CONFIG REQUIRED)  # ingest/align.cc's distributions
   include(${PROJECT_SOURCE_DIR}/ingest/sfm/sources.cmake)
   list(TRANSFORM GEOLIFT_SFM_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/ingest/ OUTPUT_VARIABLE sfm_sources)
-  set(core_sources labels.cc camera.cc camera_file.cc geometry.cc)
+  set(core_sources labels.cc camera.cc camera_file.cc geometry.cc input_file.cc)
   list(TRANSFORM core_sources PREPEND ${PROJECT_SOURCE_DIR}/core/)
   # lift/rules.cc names the embedded default rules (as lift/CMakeLists.txt embeds them).
   set(default_rules_cc ${CMAKE_CURRENT_BINARY_DIR}/default_rules_data.cc)
