@@ -88,8 +88,9 @@ LiftedModel Lift(const LiftInput& input, const Rules& rules, LiftReport& report)
 // The lift without the checks of its result: the meshes, and in `report` everything but
 // triangles, buildings, closed_solids, open_solids and crack_edges. `sheet_features` gets the ids
 // of the features stitched into the ground sheet (for CheckModel).
-// `sink`, when given, receives each mesh once, as soon as no later step changes it (a building's
-// after its last face, the others after the walls), while the lift goes on.
+// `sink`, when given, receives each mesh once, final, in the order the meshes became final (a
+// building's after its last face, the others after the walls), once the pass has welded all of
+// them together (lift/weld.h: no edge under 2 mm).
 using MeshSink = std::function<void(const FeatureMesh&)>;
 LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& report,
                        std::vector<int64_t>& sheet_features, const MeshSink& sink = {});
