@@ -147,6 +147,7 @@ int Main(int argc, char** argv) {
   RegisterExportCommand(app, ctx);
   RegisterBuildCommand(app, ctx);
   RegisterRenderCommands(app, ctx);
+  RegisterIndexCommand(app, ctx);
   RegisterEvalCommands(app, ctx);
   RegisterInfoCommand(app, ctx);
   RegisterQueryCommands(app, ctx);

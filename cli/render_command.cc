@@ -17,6 +17,7 @@
 #include "query/context_batch.h"
 #include "query/context_output.h"
 #include "query/scene_db.h"
+#include "query/visibility.h"
 #include "sql/posed_images.h"
 #include "sql/project.h"
 
@@ -257,11 +258,25 @@ int RunContext(const Context& ctx, const ContextCommandOptions& o) {
   batch.force = o.force;
   batch.write = write;
   batch.render = o.common.RenderOptions(write, legend);
+  // What each image sees comes out of the same rays: stored with the run (image_visibility).
+  batch.render.depth = batch.render.feature_ids = true;
+  std::mutex seen_mutex;
+  std::map<int64_t, query::ImageVisibility> seen;
+  batch.on_maps = [&](const query::ContextJob& job, const query::ContextMaps& maps) {
+    query::ImageVisibility v = query::VisibilityOf(maps);
+    std::lock_guard<std::mutex> lock(seen_mutex);
+    seen[job.extra.at("posed_image_id").get<int64_t>()] = std::move(v);
+  };
   Progress progress("context", jobs.size(), "images");
   const query::ContextBatchReport report =
       query::RenderContextBatch(bvh, scene.origin_map, legend, jobs, batch,
                                 [&](const query::ContextJob&, bool) { progress.Add(1); });
   progress.Finish();
+  {
+    sql::Transaction tx(conn);
+    for (const auto& [image_id, v] : seen) query::StoreVisibility(conn, image_id, v);
+    tx.Commit();
+  }
   for (const auto& f : report.failed)
     std::cerr << fmt::format("geolift: error: image {}: {}\n", f.name, f.reason);
   const int exit_code = report.failed.empty() ? 0 : 1;

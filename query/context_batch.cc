@@ -242,6 +242,7 @@ ContextBatchReport RenderContextBatch(
                 {"normals",
                  "unit, map frame (east, north, up), facing the camera; 0 where nothing is hit"},
                 {"feature_ids", "geolift.features id; -1 where nothing is hit"}};
+            if (options.on_maps) options.on_maps(job, slot->maps);
             const double written =
                 WriteContextFiles(partial, slot->maps, legend, context, write, job.name);
             release(slot);  // (not reached on an error: the pipeline stops)

@@ -35,6 +35,9 @@ struct ContextBatchOptions {
   bool force = false;  // re-render images whose folder is complete
   ContextWriteOptions write;
   RenderOptions render;  // which maps: from write.outputs unless set by the caller
+  // Called with each image's maps once rendered, before they are written (from any thread, several
+  // at once): e.g. what the image sees (query/visibility.h).
+  std::function<void(const ContextJob&, const ContextMaps&)> on_maps;
 
   void Check() const;
 };

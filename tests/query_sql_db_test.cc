@@ -265,5 +265,39 @@ TEST_F(QuerySql, TheQueryCommandChangesNothingAndSaysWhatIsWrong) {
   EXPECT_EQ(db_->Fingerprint(), before);
 }
 
+TEST_F(QuerySql, VisibilityFromIndexOrContextIsServedOnlyForTheCurrentModel) {
+  const std::string a = Q("SELECT id FROM geolift.features WHERE source_id = 'A'");
+  EXPECT_NE(ErrorOf("SELECT * FROM geolift.features_seen_by('north')").find("geolift index"),
+            std::string::npos);
+  const nlohmann::json indexed = Json(RunGeolift(*db_, {"index", "--all", "--json"}));
+  EXPECT_EQ(indexed["images"], 1);
+  EXPECT_EQ(indexed["sightings"], 3);
+  // A and B show their fronts 50 m ahead (z-depth exactly 50) and a side wall each; the lawn
+  // begins 30 m ahead, where the first pixel row to reach it (v = 264, its centre 24.5 px below
+  // the principal point) meets the ground at 1.5 m x 500 / 24.5 = 30.6 m. Shares are pixels of the
+  // 640 x 480 image.
+  EXPECT_EQ(Q("SELECT string_agg(source_id || ' ' || round(nearest_depth_m::numeric, 1), ', ' "
+              "ORDER BY source_id) FROM geolift.features_seen_by('north')"),
+            "A 50.0, B 50.0, L 30.6");
+  EXPECT_EQ(Q("SELECT bool_and(abs(share - pixels / 307200.0) < 1e-12 AND median_depth_m >= "
+              "nearest_depth_m) FROM geolift.features_seen_by('north')"),
+            "t");
+  EXPECT_EQ(
+      Q("SELECT string_agg(source || '/' || image, ' ') FROM geolift.images_seeing(" + a + ")"),
+      "manual/north");
+  EXPECT_EQ(Q("SELECT count(*) FROM geolift.images_seeing(" + a + ", 1000000)"), "0");
+  // A new lift: the rows are stale and not served until they are made again.
+  RunOk(*db_, {"lift"});
+  EXPECT_EQ(Q("SELECT count(*) FROM geolift.images_seeing(" + a + ")"), "0");
+  EXPECT_NE(ErrorOf("SELECT * FROM geolift.features_seen_by('north')").find("no visibility"),
+            std::string::npos);
+  // geolift context records them from its own rays.
+  RunOk(*db_, {"context", "--all", "--out", (*dir_ / "ctx").string(), "--outputs", "labels"});
+  EXPECT_EQ(Q("SELECT count(*) FROM geolift.features_seen_by('north')"), "3");
+  EXPECT_EQ(
+      Q("SELECT string_agg(source || '/' || image, ' ') FROM geolift.images_seeing(" + a + ")"),
+      "manual/north");
+}
+
 }  // namespace
 }  // namespace geolift
