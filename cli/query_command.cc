@@ -225,7 +225,10 @@ int RunImage(const Context& ctx, const QueryOptions& o) {
   Print(conn, o.format,
         "SELECT p.name, p.source, p.model, p.width, p.height, p.center, ARRAY(SELECT v.feature_id "
         "FROM geolift.features_in_view(p.source || '/' || p.name, $2::float8) v) AS "
-        "features_in_view FROM geolift.posed_images p WHERE p.id = geolift.posed_image_id($1)",
+        "features_in_view, CASE WHEN EXISTS (SELECT 1 FROM geolift.current_visibility_runs r "
+        "WHERE r.image_id = p.id) THEN ARRAY(SELECT s.feature_id FROM "
+        "geolift.features_seen_by(p.source || '/' || p.name) s) END AS features_seen FROM "
+        "geolift.posed_images p WHERE p.id = geolift.posed_image_id($1)",
         {sql::ToParam(o.image), sql::ToParam(o.far_m)});
   return 0;
 }
@@ -335,7 +338,9 @@ void RegisterQueryCommands(CLI::App& app, Context& ctx) {
   region->callback([&ctx, o] { ctx.action = [&ctx, o] { return RunRegion(ctx, *o); }; });
 
   CLI::App* image = q->add_subcommand(
-      "image", "A posed image and the features in its view (its frustum to --far-m)");
+      "image",
+      "A posed image, the features in its view (its frustum to --far-m) and, once geolift index "
+      "or context has run for the current model, those it sees (most pixels first)");
   image->add_option("NAME", o->image, "The image's name (SOURCE/NAME when several sources use it)")
       ->required();
   image->add_option("--far-m", o->far_m, "How far the camera sees (m)")->capture_default_str();

@@ -269,7 +269,14 @@ TEST_F(QuerySql, VisibilityFromIndexOrContextIsServedOnlyForTheCurrentModel) {
   const std::string a = Q("SELECT id FROM geolift.features WHERE source_id = 'A'");
   EXPECT_NE(ErrorOf("SELECT * FROM geolift.features_seen_by('north')").find("geolift index"),
             std::string::npos);
+  EXPECT_TRUE(
+      Json(RunGeolift(*db_, {"query", "image", "north", "--format", "json"}))[0]["features_seen"]
+          .is_null());
   const nlohmann::json indexed = Json(RunGeolift(*db_, {"index", "--all", "--json"}));
+  EXPECT_EQ(
+      Json(RunGeolift(*db_, {"query", "image", "north", "--format", "json"}))[0]["features_seen"]
+          .size(),
+      3u);
   EXPECT_EQ(indexed["images"], 1);
   EXPECT_EQ(indexed["sightings"], 3);
   // A and B show their fronts 50 m ahead (z-depth exactly 50) and a side wall each; the lawn
