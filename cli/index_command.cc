@@ -27,14 +27,7 @@ struct IndexOptions {
 int RunIndex(const Context& ctx, const IndexOptions& o) {
   if (o.all == !o.images.empty()) throw UsageError("give --all or --images NAME...");
   sql::Connection conn = ctx.Connect();
-  std::vector<sql::PosedImageRecord> records;
-  if (o.all) {
-    records = sql::ListPosedImages(conn);
-    if (records.empty())
-      Fail("there are no posed images: align a reconstruction or add images (geolift image add)");
-  } else {
-    for (const std::string& name : o.images) records.push_back(sql::FindPosedImage(conn, name));
-  }
+  const std::vector<sql::PosedImageRecord> records = sql::SelectPosedImages(conn, o.all, o.images);
   query::SceneLoadOptions load;
   load.range_m = o.range_m;
   for (const auto& r : records) load.camera_centres_map.push_back(r.camera.cam_from_map.Origin());

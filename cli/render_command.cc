@@ -220,14 +220,7 @@ int RunContext(const Context& ctx, const ContextCommandOptions& o) {
   const auto threads = o.common.Threads();
   const query::ContextWriteOptions write = o.common.WriteOptions();
   sql::Connection conn = ctx.Connect();
-  std::vector<sql::PosedImageRecord> records;
-  if (o.all) {
-    records = sql::ListPosedImages(conn);
-    if (records.empty())
-      Fail("there are no posed images: align a reconstruction or add images (geolift image add)");
-  } else {
-    for (const std::string& name : o.images) records.push_back(sql::FindPosedImage(conn, name));
-  }
+  const std::vector<sql::PosedImageRecord> records = sql::SelectPosedImages(conn, o.all, o.images);
   // Folder names: the image name, or SOURCE__NAME where two images share a name.
   std::map<std::string, int> name_count;
   for (const auto& r : records) ++name_count[r.camera.name];

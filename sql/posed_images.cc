@@ -112,4 +112,17 @@ PosedImageRecord FindPosedImage(Connection& conn, const std::string& name) {
   Fail("the name '{}' is ambiguous; say which: {}", name, candidates);
 }
 
+std::vector<PosedImageRecord> SelectPosedImages(Connection& conn, bool all,
+                                                const std::vector<std::string>& names) {
+  std::vector<PosedImageRecord> records;
+  if (all) {
+    records = ListPosedImages(conn);
+    if (records.empty())
+      Fail("there are no posed images: align a reconstruction or add images (geolift image add)");
+  } else {
+    for (const std::string& name : names) records.push_back(FindPosedImage(conn, name));
+  }
+  return records;
+}
+
 }  // namespace geolift::sql

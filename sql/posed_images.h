@@ -41,4 +41,8 @@ std::vector<PosedImageRecord> ListPosedImages(Connection& conn);
 // name is ambiguous, or saying there is none.
 PosedImageRecord FindPosedImage(Connection& conn, const std::string& name);
 
+// Every posed image (`all`; an Error when there is none) or those `names` give (FindPosedImage).
+std::vector<PosedImageRecord> SelectPosedImages(Connection& conn, bool all,
+                                                const std::vector<std::string>& names);
+
 }  // namespace geolift::sql
