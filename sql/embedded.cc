@@ -578,6 +578,32 @@ void EmbeddedCluster::Start(const ClusterStartOptions& options) {
   }
 }
 
+namespace {
+
+// A geolift killed while it made the database leaves its backend running: PostgreSQL notices a
+// dead client only between statements, so a CREATE DATABASE (or a migration of the template)
+// carries on, uncommitted, after the process is gone. The next geolift would see no database,
+// then fail on "already exists" when that backend commits, or find the template in use. The
+// caller holds the home lock, so every such backend is an orphan: end it (its work rolls back)
+// and wait until it is gone.
+void EndOrphanedCreation(Connection& admin) {
+  constexpr const char* kOrphans =
+      "SELECT count(*) FROM (SELECT pg_terminate_backend(pid) FROM pg_stat_activity"
+      " WHERE pid <> pg_backend_pid() AND usename = $1"
+      " AND (datname = $2 OR (state = 'active' AND query ILIKE 'CREATE DATABASE%')))"
+      " AS ended";
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    const auto ended = admin.Query(kOrphans, std::string(kRole), std::string(kTemplateDatabase));
+    if (ended.Rows() == 0 || ended.Int(0, 0) == 0) return;
+    if (attempt == 0) spdlog::info("ending the database work of a geolift that was killed");
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  Fail("a backend left by a killed geolift still works on the database after 10 s; run "
+       "geolift db stop, then try again");
+}
+
+}  // namespace
+
 void EmbeddedCluster::CreateDatabase() {
   // The project database is a copy of geolift_template, a database that holds PostGIS and the
   // schema already: copying it takes a tenth of what CREATE EXTENSION postgis and the migrations
@@ -596,6 +622,7 @@ void EmbeddedCluster::CreateDatabase() {
     }
   }();
   CheckServes(admin);
+  EndOrphanedCreation(admin);
   auto exists = [&](const char* database) {
     return admin.Query("SELECT 1 FROM pg_database WHERE datname = $1", std::string(database))
                .Rows() == 1;

@@ -163,9 +163,27 @@ void ExpectOnlyOwnerConnects(const fs::path& home) {
   }
 }
 
-// The recipe: `geolift init & sleep T; kill -9 $!`, then `geolift info`.
+// How long a whole first `geolift init` takes on this machine, in milliseconds.
+int FirstInitMs() {
+  TempDir dir;
+  const auto start = std::chrono::steady_clock::now();
+  const RunResult init = Geolift(dir / "home", {"init", "--crs", "EPSG:28992"});
+  const auto took = std::chrono::steady_clock::now() - start;
+  EXPECT_EQ(init.exit_code, 0) << init.error_output;
+  StopEverything(dir / "home");
+  return static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(took).count());
+}
+
+// The recipe: `geolift init & sleep T; kill -9 $!`, then `geolift info`. The kills fall
+// at fixed times and at fractions of a whole init here, so that one lands in each step (initdb,
+// server start, template, CREATE DATABASE) on a fast machine and a slow one alike: a kill during
+// CREATE DATABASE leaves its backend committing after the process is gone.
 TEST(EmbeddedSafety, KillDuringFirstInitLeavesNoOpenServer) {
-  for (const int delay_ms : {300, 1200, 3000}) {
+  const int whole_ms = FirstInitMs();
+  std::vector<int> delays_ms = {300, 1200};
+  for (const double fraction : {0.6, 0.8, 0.9, 0.97})
+    delays_ms.push_back(static_cast<int>(fraction * whole_ms));
+  for (const int delay_ms : delays_ms) {
     SCOPED_TRACE("killed after " + std::to_string(delay_ms) + " ms");
     TempDir dir;
     const fs::path home = dir / "home";
