@@ -598,8 +598,9 @@ void EndOrphanedCreation(Connection& admin) {
     if (attempt == 0) spdlog::info("ending the database work of a geolift that was killed");
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  Fail("a backend left by a killed geolift still works on the database after 10 s; run "
-       "geolift db stop, then try again");
+  Fail(
+      "a backend left by a killed geolift still works on the database after 10 s; run "
+      "geolift db stop, then try again");
 }
 
 }  // namespace
