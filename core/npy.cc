@@ -738,23 +738,59 @@ NpyArray ParseNpy(std::span<const uint8_t> file_bytes, const std::string& where)
   return ReadFrom(in, where);
 }
 
-void WriteNpz(const std::filesystem::path& path,
-              const std::vector<std::pair<std::string, NpyArrayView>>& arrays, bool compress,
-              bool sync) {
+namespace {
+
+// The .npy headers of `arrays`, after checking their names and sizes (`where` names the archive).
+std::vector<std::string> NpzHeaders(
+    const std::string& where, const std::vector<std::pair<std::string, NpyArrayView>>& arrays) {
   std::set<std::string> names;
   std::vector<std::string> headers;
   headers.reserve(arrays.size());
   for (const auto& [name, array] : arrays) {
-    if (name.empty()) Fail("{}: an array name is empty", path.string());
+    if (name.empty()) Fail("{}: an array name is empty", where);
     if (name.find('\0') != std::string::npos)
-      Fail("{}: array name \"{}\" holds a NUL", path.string(), name);
-    if (!names.insert(name).second) Fail("{}: two arrays are named \"{}\"", path.string(), name);
-    array.Check(fmt::format("{}: array \"{}\"", path.string(), name));
+      Fail("{}: array name \"{}\" holds a NUL", where, name);
+    if (!names.insert(name).second) Fail("{}: two arrays are named \"{}\"", where, name);
+    array.Check(fmt::format("{}: array \"{}\"", where, name));
     headers.push_back(NpyHeader(array));
   }
+  return headers;
+}
+
+// Adds NAME.npy members to an open archive. The fragments (header, then data) are read by
+// zip_close: `headers` and `fragments` must stay until then.
+void AddNpzMembers(zip_t* zip, const std::string& where,
+                   const std::vector<std::pair<std::string, NpyArrayView>>& arrays,
+                   std::vector<std::string>& headers,
+                   std::vector<std::array<zip_buffer_fragment_t, 2>>& fragments, bool compress) {
+  fragments.resize(arrays.size());
+  for (size_t i = 0; i < arrays.size(); ++i) {
+    const auto& [name, array] = arrays[i];
+    fragments[i][0] = {reinterpret_cast<zip_uint8_t*>(headers[i].data()), headers[i].size()};
+    fragments[i][1] = {static_cast<zip_uint8_t*>(const_cast<void*>(array.data)), array.size_bytes};
+    const zip_uint64_t count = array.size_bytes > 0 ? 2 : 1;
+    ZipSourcePtr source(zip_source_buffer_fragment(zip, fragments[i].data(), count, 0));
+    if (!source) Fail("{}: cannot add \"{}\" ({})", where, name, zip_strerror(zip));
+    const std::string member = name + ".npy";
+    const zip_int64_t index = zip_file_add(zip, member.c_str(), source.get(), ZIP_FL_ENC_UTF_8);
+    if (index < 0) Fail("{}: cannot add \"{}\" ({})", where, member, zip_strerror(zip));
+    source.release();  // the archive owns it now
+    const zip_uint64_t idx = static_cast<zip_uint64_t>(index);
+    if (zip_set_file_compression(zip, idx, compress ? ZIP_CM_DEFLATE : ZIP_CM_STORE, 0) != 0)
+      Fail("{}: cannot set the compression of \"{}\" ({})", where, member, zip_strerror(zip));
+  }
+}
+
+constexpr char kEmptyZip[22] = {'P', 'K', 5, 6};
+
+}  // namespace
+
+void WriteNpz(const std::filesystem::path& path,
+              const std::vector<std::pair<std::string, NpyArrayView>>& arrays, bool compress,
+              bool sync) {
+  std::vector<std::string> headers = NpzHeaders(path.string(), arrays);
   if (arrays.empty()) {
     // libzip writes no file for an archive without members; numpy writes the bare end record.
-    static constexpr char kEmptyZip[22] = {'P', 'K', 5, 6};
     AtomicOutput out(path);
     out.Write(kEmptyZip, sizeof(kEmptyZip));
     out.Commit(sync);
@@ -774,32 +810,61 @@ void WriteNpz(const std::filesystem::path& path,
   int code = 0;
   ZipPtr zip(zip_open(tmp.c_str(), ZIP_CREATE | ZIP_EXCL, &code));
   if (!zip) Fail("{}: cannot be written ({})", path.string(), ZipErrorText(code));
-  // The fragments (header, then data) are read by zip_close; they stay here until then.
-  std::vector<std::array<zip_buffer_fragment_t, 2>> fragments(arrays.size());
-  for (size_t i = 0; i < arrays.size(); ++i) {
-    const auto& [name, array] = arrays[i];
-    fragments[i][0] = {reinterpret_cast<zip_uint8_t*>(headers[i].data()), headers[i].size()};
-    fragments[i][1] = {static_cast<zip_uint8_t*>(const_cast<void*>(array.data)), array.size_bytes};
-    const zip_uint64_t count = array.size_bytes > 0 ? 2 : 1;
-    ZipSourcePtr source(zip_source_buffer_fragment(zip.get(), fragments[i].data(), count, 0));
-    if (!source) Fail("{}: cannot add \"{}\" ({})", path.string(), name, zip_strerror(zip.get()));
-    const std::string member = name + ".npy";
-    const zip_int64_t index =
-        zip_file_add(zip.get(), member.c_str(), source.get(), ZIP_FL_ENC_UTF_8);
-    if (index < 0)
-      Fail("{}: cannot add \"{}\" ({})", path.string(), member, zip_strerror(zip.get()));
-    source.release();  // the archive owns it now
-    const zip_uint64_t idx = static_cast<zip_uint64_t>(index);
-    if (zip_set_file_compression(zip.get(), idx, compress ? ZIP_CM_DEFLATE : ZIP_CM_STORE, 0) != 0)
-      Fail("{}: cannot set the compression of \"{}\" ({})", path.string(), member,
-           zip_strerror(zip.get()));
-  }
+  std::vector<std::array<zip_buffer_fragment_t, 2>> fragments;
+  AddNpzMembers(zip.get(), path.string(), arrays, headers, fragments, compress);
   if (zip_close(zip.get()) != 0)
     Fail("{}: cannot be written ({})", path.string(), zip_strerror(zip.get()));
   zip.release();  // closed
   if (sync) SyncFile(tmp, path);
   RenameInto(tmp, path);
   remove_tmp.keep = true;
+}
+
+std::string EncodeNpy(const NpyArrayView& array) {
+  array.Check("npy");
+  std::string out = NpyHeader(array);
+  out.append(static_cast<const char*>(array.data), array.size_bytes);
+  return out;
+}
+
+std::string EncodeNpz(const std::vector<std::pair<std::string, NpyArrayView>>& arrays,
+                      bool compress) {
+  const std::string where = "npz";
+  std::vector<std::string> headers = NpzHeaders(where, arrays);
+  if (arrays.empty()) return std::string(kEmptyZip, sizeof(kEmptyZip));
+  zip_error_t error;
+  zip_error_init(&error);
+  zip_source_t* buffer = zip_source_buffer_create(nullptr, 0, 0, &error);
+  if (!buffer) {
+    const std::string text = zip_error_strerror(&error);
+    zip_error_fini(&error);
+    Fail("npz: cannot make an archive in memory ({})", text);
+  }
+  ZipSourcePtr keep(buffer);
+  zip_source_keep(buffer);  // the archive takes one reference, `keep` holds the other
+  ZipPtr zip(zip_open_from_source(buffer, ZIP_TRUNCATE, &error));
+  if (!zip) {
+    const std::string text = zip_error_strerror(&error);
+    zip_error_fini(&error);
+    Fail("npz: cannot make an archive in memory ({})", text);
+  }
+  zip_error_fini(&error);
+  std::vector<std::array<zip_buffer_fragment_t, 2>> fragments;
+  AddNpzMembers(zip.get(), where, arrays, headers, fragments, compress);
+  if (zip_close(zip.get()) != 0) Fail("npz: cannot be written ({})", zip_strerror(zip.get()));
+  zip.release();  // closed
+  zip_stat_t st;
+  zip_stat_init(&st);
+  if (zip_source_stat(buffer, &st) != 0 || !(st.valid & ZIP_STAT_SIZE) ||
+      zip_source_open(buffer) != 0) {
+    Fail("npz: cannot read back the archive made in memory");
+  }
+  std::string out(static_cast<size_t>(st.size), '\0');
+  const zip_int64_t n = zip_source_read(buffer, out.data(), st.size);
+  zip_source_close(buffer);
+  if (n < 0 || static_cast<zip_uint64_t>(n) != st.size)
+    Fail("npz: cannot read back the archive made in memory");
+  return out;
 }
 
 std::map<std::string, NpyArray> ReadNpz(const std::filesystem::path& path) {

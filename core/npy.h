@@ -154,6 +154,12 @@ void WriteNpz(const std::filesystem::path& path,
               const std::vector<std::pair<std::string, NpyArrayView>>& arrays, bool compress,
               bool sync = true);
 
+// The bytes of an .npy file, and of an .npz archive, in memory (for a server's responses): the
+// same bytes WriteNpy and WriteNpz write.
+std::string EncodeNpy(const NpyArrayView& array);
+std::string EncodeNpz(const std::vector<std::pair<std::string, NpyArrayView>>& arrays,
+                      bool compress);
+
 // Reads every member of an .npz archive, keyed by name without ".npy" (as np.load does).
 std::map<std::string, NpyArray> ReadNpz(const std::filesystem::path& path);
 

@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <fstream>
 #include <sstream>
 
@@ -462,6 +463,43 @@ sys.exit(1 if bad else 0)
   EXPECT_CONTAINS(ErrorOf([&] { ReadNpy(dir / "np_big.npy"); }), "big-endian");
   EXPECT_CONTAINS(ErrorOf([&] { ReadNpy(dir / "np_object.npy"); }), "object arrays");
   EXPECT_CONTAINS(ErrorOf([&] { ReadNpy(dir / "np_unicode.npy"); }), "unsupported dtype '<U2'");
+}
+
+}  // namespace
+}  // namespace geolift
+
+namespace geolift {
+namespace {
+
+// What a server sends is what a file holds: EncodeNpy / EncodeNpz give WriteNpy's and WriteNpz's
+// bytes, and ReadNpz reads the encoded archive back, stored and deflated.
+TEST(Npy, EncodedInMemoryEqualsTheFiles) {
+  TempDir dir;
+  const std::vector<float> depth = {1.5f, std::nanf(""), 3.25f, 4.0f, 5.0f, 6.0f};
+  const std::vector<uint8_t> labels = {0, 1, 2, 3, 4, 5};
+  const NpyArrayView depth_view(depth, {2, 3});
+  WriteNpy(dir / "depth.npy", depth_view);
+  EXPECT_EQ(EncodeNpy(depth_view), ReadBytes(dir / "depth.npy"));
+  for (const bool compress : {false, true}) {
+    const std::vector<std::pair<std::string, NpyArrayView>> arrays = {
+        {"depth", depth_view}, {"labels", NpyArrayView(labels, {2, 3})}};
+    const std::string bytes = EncodeNpz(arrays, compress);
+    WriteBytes(dir / "maps.npz", bytes);
+    const auto back = ReadNpz(dir / "maps.npz");
+    ASSERT_EQ(back.size(), 2u);
+    EXPECT_EQ(back.at("labels").Values<uint8_t>()[5], 5);
+    EXPECT_EQ(back.at("depth").Values<float>()[2], 3.25f);
+    EXPECT_TRUE(std::isnan(back.at("depth").Values<float>()[1]));
+    if (!compress) {
+      WriteNpz(dir / "file.npz", arrays, false);
+      EXPECT_EQ(bytes.size(), ReadBytes(dir / "file.npz").size());
+    }
+  }
+  EXPECT_EQ(EncodeNpz({}, false).size(), 22u);
+  EXPECT_NE(ErrorOf([&] {
+              EncodeNpz({{"a", depth_view}, {"a", depth_view}}, false);
+            }).find("two arrays are named \"a\""),
+            std::string::npos);
 }
 
 }  // namespace

@@ -1,0 +1,160 @@
+#include "serve/server.h"
+
+#include <libpq-fe.h>
+#include <spdlog/spdlog.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "serve/context_routes.h"
+
+// After Eigen: httplib.h brings <resolv.h>, whose _res macro breaks Eigen's headers.
+#include <httplib.h>
+
+namespace geolift::serve {
+
+void ServeOptions::Check() const {
+  if (host.empty()) FailUsage("--host: give an address to listen on, e.g. 127.0.0.1");
+  if (port < 0 || port > 65535) FailUsage("--port {}: give 0..65535 (0: any free port)", port);
+  if (threads < 2 || threads > 1024) FailUsage("--threads {}: give 2..1024", threads);
+  if (db_connections < 1 || db_connections > 256)
+    FailUsage("--db-connections {}: give 1..256", db_connections);
+  if (max_body_bytes < 1024) FailUsage("--max-body-bytes {}: give at least 1024", max_body_bytes);
+  if (max_render_pixels < 1) FailUsage("--max-render-pixels must be positive");
+  if (max_items < 1) FailUsage("--max-items must be positive");
+  if (!(statement_timeout_s > 0) || !std::isfinite(statement_timeout_s))
+    FailUsage("--statement-timeout must be a positive number of seconds");
+  if (!(read_timeout_s > 0) || !std::isfinite(read_timeout_s))
+    FailUsage("--read-timeout must be a positive number of seconds");
+  if (!(scene_poll_s >= 0) || !std::isfinite(scene_poll_s))
+    FailUsage("--poll must be 0 (never) or a positive number of seconds");
+}
+
+void WriteProblem(httplib::Response& res, int status, const std::string& title,
+                  const std::string& detail, const std::string& instance) {
+  res.status = status;
+  const nlohmann::json body = {{"type", "about:blank"},
+                               {"title", title},
+                               {"status", status},
+                               {"detail", detail},
+                               {"instance", instance}};
+  res.set_content(body.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace),
+                  "application/problem+json");
+}
+
+Handler Guarded(Handler handler) {
+  return [handler = std::move(handler)](const httplib::Request& req, httplib::Response& res) {
+    try {
+      handler(req, res);
+    } catch (const HttpError& e) {
+      WriteProblem(res, e.status(), e.title(), e.what(), req.path);
+    } catch (const UsageError& e) {
+      WriteProblem(res, 400, "Bad Request", e.what(), req.path);
+    } catch (const Error& e) {
+      WriteProblem(res, 400, "Bad Request", e.what(), req.path);
+    } catch (const std::bad_alloc&) {
+      WriteProblem(res, 503, "Service Unavailable", "out of memory for this request", req.path);
+    } catch (const std::exception& e) {
+      spdlog::error("{} {}: {}", req.method, req.path, e.what());
+      WriteProblem(res, 500, "Internal Server Error", e.what(), req.path);
+    }
+  };
+}
+
+std::string BaseUrl(const httplib::Request& req) {
+  std::string host = req.get_header_value("Host");
+  // Only what a host[:port] may hold: a forged Host header must not write markup into links.
+  const bool plain = !host.empty() && host.size() < 256 &&
+                     host.find_first_not_of(
+                         "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+                         "0123456789.-:[]") == std::string::npos;
+  if (!plain) host = req.local_addr + ":" + std::to_string(req.local_port);
+  return "http://" + host;
+}
+
+void ServeContext::RethrowIfDisconnected(sql::Connection& conn, const Error& e) {
+  if (PQstatus(conn.raw()) != CONNECTION_OK) {
+    FailUnavailable("the database connection was lost: {}", e.what());
+  }
+  const std::string what = e.what();
+  if (what.find("canceling statement due to statement timeout") != std::string::npos) {
+    FailUnavailable("the query took longer than the server's statement timeout");
+  }
+}
+
+Server::Server(ServeOptions options) : options_(std::move(options)) {
+  options_.Check();
+  pool_ = std::make_unique<ConnectionPool>(
+      options_.db_url, options_.db_connections,
+      std::chrono::milliseconds(static_cast<int64_t>(options_.statement_timeout_s * 1000)));
+  scene_ = std::make_unique<SceneCache>(*pool_, options_.scene_poll_s);
+  context_ = std::make_unique<ServeContext>(options_, *pool_, *scene_);
+  http_ = std::make_unique<httplib::Server>();
+  const int threads = options_.threads;
+  http_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+  http_->set_payload_max_length(static_cast<size_t>(options_.max_body_bytes));
+  const auto read_timeout = std::chrono::duration<double>(options_.read_timeout_s);
+  http_->set_read_timeout(std::chrono::duration_cast<std::chrono::microseconds>(read_timeout));
+  http_->set_write_timeout(std::chrono::seconds(10));
+  http_->set_keep_alive_max_count(10000);
+  http_->set_keep_alive_timeout(5);
+  http_->set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty()) return;  // a handler's own problem details
+    const int status = res.status;
+    const char* title = status == 404   ? "Not Found"
+                        : status == 413 ? "Payload Too Large"
+                        : status == 405 ? "Method Not Allowed"
+                        : status == 414 ? "URI Too Long"
+                        : status == 431 ? "Request Header Fields Too Large"
+                                        : "Bad Request";
+    const std::string detail =
+        status == 404   ? "no such resource; GET / lists what this server offers"
+        : status == 413 ? "the request body is larger than the server accepts (--max-body-bytes)"
+                        : "the request could not be read";
+    WriteProblem(res, status, title, detail, req.path);
+  });
+  http_->set_exception_handler(
+      [](const httplib::Request& req, httplib::Response& res, std::exception_ptr ep) {
+        std::string what = "unknown error";
+        try {
+          if (ep) std::rethrow_exception(ep);
+        } catch (const std::exception& e) {
+          what = e.what();
+        } catch (...) {
+        }
+        spdlog::error("{} {}: {}", req.method, req.path, what);
+        WriteProblem(res, 500, "Internal Server Error", what, req.path);
+      });
+  http_->Get("/health", Guarded([this](const httplib::Request&, httplib::Response& res) {
+               const auto scene = scene_->CurrentOrNull();
+               const nlohmann::json body = {
+                   {"status", "ok"},
+                   {"lift_run", scene ? nlohmann::json(scene->lift_run_id) : nlohmann::json()},
+                   {"triangles", scene ? scene->triangles : 0},
+                   {"bvh_builds", scene_->Builds()},
+                   {"read_only_role", pool_->UsesReaderRole()}};
+               res.set_content(body.dump(), "application/json");
+             }));
+  routes_.push_back(AddContextRoutes(*http_, *context_));
+  if (options_.port == 0) {
+    port_ = http_->bind_to_any_port(options_.host);
+  } else {
+    port_ = http_->bind_to_port(options_.host, options_.port) ? options_.port : -1;
+  }
+  if (port_ <= 0) {
+    Fail("cannot listen on {}:{}: the address is not this machine's or the port is taken",
+         options_.host, options_.port);
+  }
+}
+
+Server::~Server() { Stop(); }
+
+void Server::Run() {
+  if (!http_->listen_after_bind()) Fail("the server on port {} stopped with an error", port_);
+}
+
+void Server::Stop() {
+  if (http_) http_->stop();
+}
+
+}  // namespace geolift::serve
