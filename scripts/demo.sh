@@ -46,7 +46,34 @@ run info
 # Questions asked of the model (geolift query; the SQL API behind it is in docs/schema.md).
 run query image street_a.jpg --far-m 100
 run query sql "SELECT label, count(*) AS features, round(sum(ST_Area(geom))) AS area_m2 FROM geolift.features_named GROUP BY 1 ORDER BY 2 DESC"
+# Serving: geolift serve answers over HTTP on loopback (OGC API - Features, context maps rendered
+# from the model in memory, POST /render). Started here on a free port for one question, then stopped.
+serve_log=$(mktemp)
+trap 'rm -f "$serve_log"' EXIT
+echo "+ geolift serve --port 0" >&2
+"$geolift" serve --port 0 >"$serve_log" 2>&1 &
+serve_pid=$!
+for _ in $(seq 100); do grep -q "listening on" "$serve_log" && break; sleep 0.1; done
+url=$(sed -n 's/^geolift serve: listening on \(http[^ ]*\) .*/\1/p' "$serve_log")
+if [ -z "$url" ]; then
+  cat "$serve_log" >&2
+  kill "$serve_pid" 2>/dev/null || true
+  exit 1
+fi
+echo "+ curl '${url}images/street_a.jpg/features'" >&2
+curl -sf "${url}images/street_a.jpg/features" | python3 -c '
+import json, sys
+features = json.load(sys.stdin)["features"]
+print("street_a.jpg sees %d features; the largest:" % len(features))
+for f in features[:3]:
+    print("  %-10s feature %d: %.1f%% of the image, nearest %.1f m"
+          % (f["label"], f["feature_id"], 100 * f["share"], f["nearest_depth_m"]))'
+kill -TERM "$serve_pid"
+wait "$serve_pid" || true
+
 echo >&2
+echo "Serve the model: $geolift serve   (listens on http://127.0.0.1:8080/; --port, --host)" >&2
+echo "  then e.g.: curl 'http://127.0.0.1:8080/surface?x=85052&y=447540'" >&2
 echo "The lifted model: build/demo/model.city.json (CityJSON 2.0) and build/demo/model.obj" >&2
 echo "Context per camera: build/demo/context/NAME/ (open contact_sheet.png)" >&2
 echo "The project database: psql \"\$($geolift db url)\"" >&2

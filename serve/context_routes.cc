@@ -302,7 +302,7 @@ class Routes {
                           {"width", r.Int(i, 4)},
                           {"height", r.Int(i, 5)},
                           {"center", {r.Double(i, 6), r.Double(i, 7), r.Double(i, 8)}},
-                          {"href", base + "/images/" + PercentEncode(name)}});
+                          {"href", base + "/images/" + PercentEncode(std::string(r.Text(i, 1)) + "/" + name)}});
       }
       json links = json::array();
       if (offset + r.Rows() < total) {
