@@ -295,14 +295,15 @@ class Routes {
       json images = json::array();
       for (int i = 0; i < r.Rows(); ++i) {
         const std::string name = std::string(r.Text(i, 0));
-        images.push_back({{"name", name},
-                          {"source", std::string(r.Text(i, 1))},
-                          {"reconstruction", OrNull(r.OptText(i, 2))},
-                          {"model", std::string(r.Text(i, 3))},
-                          {"width", r.Int(i, 4)},
-                          {"height", r.Int(i, 5)},
-                          {"center", {r.Double(i, 6), r.Double(i, 7), r.Double(i, 8)}},
-                          {"href", base + "/images/" + PercentEncode(std::string(r.Text(i, 1)) + "/" + name)}});
+        images.push_back(
+            {{"name", name},
+             {"source", std::string(r.Text(i, 1))},
+             {"reconstruction", OrNull(r.OptText(i, 2))},
+             {"model", std::string(r.Text(i, 3))},
+             {"width", r.Int(i, 4)},
+             {"height", r.Int(i, 5)},
+             {"center", {r.Double(i, 6), r.Double(i, 7), r.Double(i, 8)}},
+             {"href", base + "/images/" + PercentEncode(std::string(r.Text(i, 1)) + "/" + name)}});
       }
       json links = json::array();
       if (offset + r.Rows() < total) {

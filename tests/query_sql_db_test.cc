@@ -8,6 +8,8 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "core/error.h"
+#include "sql/connection.h"
 #include "tests/support/pg_test.h"
 
 namespace geolift {
@@ -304,6 +306,39 @@ TEST_F(QuerySql, VisibilityFromIndexOrContextIsServedOnlyForTheCurrentModel) {
   EXPECT_EQ(
       Q("SELECT string_agg(source || '/' || image, ' ') FROM geolift.images_seeing(" + a + ")"),
       "manual/north");
+}
+
+}  // namespace
+}  // namespace geolift
+
+namespace geolift {
+namespace {
+
+// Migration 0012: geolift_reader, the role geolift serve works as, reads every table, view and
+// function of the API and can change nothing, not even with its transactions left writable.
+TEST_F(QuerySql, TheReaderRoleReadsEverythingAndChangesNothing) {
+  sql::Connection conn = db_->Connect();
+  conn.Exec("SET ROLE geolift_reader");
+  EXPECT_EQ(conn.Exec("SELECT current_user").Text(0, 0), "geolift_reader");
+  EXPECT_EQ(conn.Exec(std::string("SELECT count(*) FROM features_in(") + kInsideA + ")").Int(0, 0),
+            2);  // building A and the lawn
+  EXPECT_EQ(conn.Exec("SELECT count(*) FROM meshes_named").Int(0, 0), 3);
+  EXPECT_EQ(conn.Exec("SELECT count(*) FROM posed_images_named").Int(0, 0), 1);
+  EXPECT_EQ(conn.Exec("SELECT round(height_m) FROM surface_at(85050, 447010)").Int(0, 0), 20);
+  for (const char* write : {"UPDATE features SET height_m = 1", "DELETE FROM meshes",
+                            "INSERT INTO layers (name) VALUES ('x')", "DROP TABLE meshes",
+                            "CREATE TABLE geolift.mine (a int)"}) {
+    try {
+      conn.Exec(write);
+      ADD_FAILURE() << write << " succeeded as geolift_reader";
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_TRUE(what.find("permission denied") != std::string::npos ||
+                  what.find("must be owner") != std::string::npos)
+          << write << ": " << what;
+    }
+  }
+  EXPECT_EQ(Q("SELECT count(*) FROM geolift.meshes"), "3");
 }
 
 }  // namespace
