@@ -309,6 +309,42 @@ struct TileScratch {
 
 }  // namespace
 
+std::optional<RayHit> RayScene::Cast(const Eigen::Vector3d& origin_local,
+                                     const Eigen::Vector3d& direction,
+                                     double max_distance_m) const {
+  const double length = direction.norm();
+  if (!(length > 0) || !std::isfinite(length) || !(max_distance_m > 0))
+    Fail("a ray needs a non-zero finite direction and a positive length");
+  const Eigen::Vector3f org = (origin_local + impl_->bvh_from_local_shift).cast<float>();
+  const Eigen::Vector3f dir = (direction / length).cast<float>();
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  RTCRayHit rh;
+  rh.ray.org_x = org.x();
+  rh.ray.org_y = org.y();
+  rh.ray.org_z = org.z();
+  rh.ray.tnear = 0;
+  rh.ray.dir_x = dir.x();
+  rh.ray.dir_y = dir.y();
+  rh.ray.dir_z = dir.z();
+  rh.ray.time = 0;
+  rh.ray.tfar = static_cast<float>(std::min(max_distance_m, 1e30));
+  rh.ray.mask = 0xFFFFFFFF;
+  rh.ray.id = 0;
+  rh.ray.flags = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(impl_->scene.get(), &context, &rh);
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return std::nullopt;
+  const uint32_t prim = rh.hit.primID;
+  RayHit hit;
+  hit.distance_m = rh.ray.tfar;
+  hit.normal_local = impl_->normals[prim].head<3>().cast<double>();
+  hit.feature_id = impl_->feature_ids[prim];
+  hit.label_id = impl_->label_ids[prim];
+  return hit;
+}
+
 RenderStats RayScene::Render(const PixelRays& rays, const Rigid3d& cam_from_local,
                              ContextMaps& maps, const RenderOptions& options) const {
   options.Check();

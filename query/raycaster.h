@@ -10,6 +10,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "core/camera.h"
@@ -100,6 +101,14 @@ struct RenderStats {
   double seconds = 0;
 };
 
+// The first surface one ray meets.
+struct RayHit {
+  double distance_m = 0;                                   // along the (unit) direction
+  Eigen::Vector3d normal_local = Eigen::Vector3d::Zero();  // unit, as stored (not flipped)
+  int64_t feature_id = -1;
+  uint8_t label_id = 0;
+};
+
 // The scene's BVH (Embree, high build quality, static). Move-only.
 class RayScene {
  public:
@@ -117,6 +126,11 @@ class RayScene {
   // allocation); the others are emptied.
   RenderStats Render(const PixelRays& rays, const Rigid3d& cam_from_local, ContextMaps& maps,
                      const RenderOptions& options = {}) const;
+
+  // One ray from a local-frame point along `direction` (normalised here), up to max_distance_m:
+  // the first hit, or nullopt. For probes such as "what is under this camera".
+  std::optional<RayHit> Cast(const Eigen::Vector3d& origin_local, const Eigen::Vector3d& direction,
+                             double max_distance_m) const;
 
  private:
   struct Impl;

@@ -212,6 +212,45 @@ TEST(RayCaster, StreetSceneMatchesTheAnalyticDepthRangeNormalsAndLabels) {
   EXPECT_LT(c.worst_normal, 1e-3);
 }
 
+// RayScene::Cast, one ray at a time, agrees with the analytic boxes: down from above onto roofs,
+// the plaza and the pavement, sideways into a wall, from inside a building onto its inside, and up
+// into the sky (no hit); far from the CRS origin too.
+TEST(RayCaster, SingleRaysHitWhatTheAnalyticBoxesSay) {
+  const Eigen::Vector3d origin(85000, 447000, 0);
+  const auto boxes = StreetScene(origin);
+  const RayScene scene(Triangulate(boxes, origin));
+  struct Probe {
+    Eigen::Vector3d from_local, direction;
+  };
+  const std::vector<Probe> probes = {
+      {{-10, 30, 100}, {0, 0, -1}},  // roof of building 2 (12 m)
+      {{40, 20, 100}, {0, 0, -1}},   // courtyard: the pavement
+      {{-25, 10, 100}, {0, 0, -1}},  // the raised plaza (1 m)
+      {{0, 0, 1.6}, {0, 1, 0}},      // north into building 4's wall (y 60)
+      {{-10, 30, 5}, {0, 0, -1}},    // inside building 2: its floor
+      {{-10, 30, 5}, {1, 0, 0}},     // inside building 2: its east wall from inside
+      {{0, 0, 1.6}, {0, 0, 1}},      // up: nothing
+  };
+  for (const Probe& p : probes) {
+    const Eigen::Vector3d from_map = p.from_local + origin;
+    const AnalyticHit want = CastAnalytic(boxes, from_map, p.direction);
+    const std::optional<RayHit> got = scene.Cast(p.from_local, p.direction, 1000);
+    SCOPED_TRACE(testing::Message()
+                 << "from " << p.from_local.transpose() << " along " << p.direction.transpose());
+    if (!std::isfinite(want.t)) {
+      EXPECT_FALSE(got.has_value());
+      continue;
+    }
+    ASSERT_TRUE(got.has_value());
+    EXPECT_NEAR(got->distance_m, want.t, 1e-4);
+    EXPECT_EQ(got->feature_id, want.feature_id);
+    EXPECT_EQ(got->label_id, want.label);
+    EXPECT_NEAR(std::abs(got->normal_local.dot(want.normal)), 1.0, 1e-6);
+  }
+  EXPECT_FALSE(scene.Cast({-10, 30, 100}, {0, 0, -1}, 50).has_value()) << "beyond max distance";
+  EXPECT_THROW(scene.Cast({0, 0, 0}, {0, 0, 0}, 10), Error);
+}
+
 TEST(RayCaster, CourtyardAndPlazaSeenFromAbove) {
   const Eigen::Vector3d origin(0, 0, 0);
   const auto boxes = StreetScene(origin);
