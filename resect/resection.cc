@@ -1,0 +1,231 @@
+#include "resect/resection.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/error.h"
+
+namespace geolift::resect {
+
+void ResectionPoints::Check() const {
+  const size_t n = points_local.size();
+  if (descriptors.size() != n * kSiftDims)
+    Fail("resection: {} points but {} descriptor bytes (want {} each)", n, descriptors.size(),
+         kSiftDims);
+  if (cameras_of_point.size() != n)
+    Fail("resection: {} points but {} camera lists", n, cameras_of_point.size());
+  for (const auto& cams : cameras_of_point) {
+    for (int c : cams) {
+      if (c < 0 || static_cast<size_t>(c) >= camera_centres_local.size())
+        Fail("resection: a point names camera {} of {}", c, camera_centres_local.size());
+    }
+  }
+}
+
+void ResectionOptions::Check() const {
+  pose.Check();
+  gis.Check();
+  if (!(max_contradicted_share >= 0 && max_contradicted_share <= 1))
+    FailUsage("the contradicted share must be in [0, 1]");
+  if (!(behind_wall_margin_m >= 0)) FailUsage("the behind-wall margin must be 0 or more metres");
+  if (render_width_px < 16 || render_width_px > 4096)
+    FailUsage("the check's render width must be 16..4096 pixels");
+  if (!(prior_radius_m > 0)) FailUsage("the prior's radius must be positive");
+}
+
+ResectionModel::ResectionModel(ResectionPoints points, int clusters, const MatchOptions& match)
+    : points_(std::move(points)) {
+  points_.Check();
+  clusters_ = ClusterCameras(points_.camera_centres_local, clusters);
+  points_of_.assign(clusters_.Count(), {});
+  for (size_t p = 0; p < points_.points_local.size(); ++p) {
+    std::vector<bool> in(clusters_.Count(), false);
+    for (int cam : points_.cameras_of_point[p]) in[clusters_.cluster_of_camera[cam]] = true;
+    for (int c = 0; c < clusters_.Count(); ++c)
+      if (in[c]) points_of_[c].push_back(static_cast<int>(p));
+  }
+  indexes_.reserve(clusters_.Count());
+  for (int c = 0; c < clusters_.Count(); ++c) {
+    std::vector<uint8_t> d;
+    d.reserve(points_of_[c].size() * kSiftDims);
+    for (int p : points_of_[c]) {
+      const auto* src = points_.descriptors.data() + static_cast<size_t>(p) * kSiftDims;
+      d.insert(d.end(), src, src + kSiftDims);
+    }
+    indexes_.emplace_back(d, match);
+  }
+}
+
+namespace {
+
+// The camera with its image scaled by `s` (focal lengths and principal point; distortion lives in
+// normalised coordinates and stays).
+Camera Scaled(const Camera& camera, double s) {
+  Camera out = camera;
+  out.width = std::max(1, static_cast<int>(std::lround(camera.width * s)));
+  out.height = std::max(1, static_cast<int>(std::lround(camera.height * s)));
+  const size_t scaled_params =
+      camera.model == CameraModel::kPinhole || camera.model == CameraModel::kOpenCv ? 4 : 3;
+  for (size_t i = 0; i < scaled_params && i < out.params.size(); ++i) out.params[i] *= s;
+  return out;
+}
+
+// The share of the inliers that the model hides (further than the rendered surface along their
+// pixel's ray by the margin, behind a building) and the share of all keypoints that fall where the
+// model shows sky.
+struct Contradiction {
+  double hidden_inliers = 0;
+  double keypoints_in_sky = 0;
+};
+
+Contradiction RenderCheck(const query::RayScene& scene, const Camera& camera,
+                          const Rigid3d& cam_from_local, const PhotoFeatures& photo,
+                          const std::vector<Eigen::Vector3d>& inlier_points,
+                          const std::vector<Eigen::Vector2d>& inlier_pixels,
+                          const ResectionOptions& options) {
+  const double s = std::min(1.0, options.render_width_px / static_cast<double>(camera.width));
+  const Camera small = Scaled(camera, s);
+  const query::PixelRays rays(small);
+  query::RenderOptions render;
+  render.range = render.normals = render.feature_ids = false;
+  render.parallel = false;  // photos are resectioned in parallel already
+  query::ContextMaps maps;
+  scene.Render(rays, cam_from_local, maps, render);
+  auto pixel_of = [&](const Eigen::Vector2d& px) -> std::optional<size_t> {
+    const int u = static_cast<int>(std::floor(px.x() * s)),
+              v = static_cast<int>(std::floor(px.y() * s));
+    if (u < 0 || v < 0 || u >= small.width || v >= small.height) return std::nullopt;
+    return static_cast<size_t>(v) * small.width + u;
+  };
+  Contradiction c;
+  int hidden = 0;
+  for (size_t i = 0; i < inlier_points.size(); ++i) {
+    const auto at = pixel_of(inlier_pixels[i]);
+    if (!at) continue;
+    const double z = (cam_from_local * inlier_points[i]).z();
+    const float surface = maps.depth_m[*at];
+    if (std::isfinite(surface) && z > surface + options.behind_wall_margin_m) ++hidden;
+  }
+  int in_sky = 0;
+  for (const auto& kp : photo.keypoints_px) {
+    const auto at = pixel_of(kp);
+    if (at && !std::isfinite(maps.depth_m[*at]) && maps.labels[*at] == render.sky_label) ++in_sky;
+  }
+  if (!inlier_points.empty()) c.hidden_inliers = hidden / static_cast<double>(inlier_points.size());
+  if (!photo.keypoints_px.empty())
+    c.keypoints_in_sky = in_sky / static_cast<double>(photo.keypoints_px.size());
+  return c;
+}
+
+// Matches against cluster c, the pose from them, and the tests; fills the candidate.
+ClusterCandidate TryCluster(const ResectionModel& model, int c, const Camera& camera,
+                            const PhotoFeatures& photo, const query::RayScene* scene,
+                            const std::set<int>& building_labels, const ResectionOptions& options) {
+  ClusterCandidate cand;
+  cand.cluster = c;
+  const std::vector<DescriptorMatch> matches = model.IndexOf(c).Match(photo.descriptors);
+  cand.matches = static_cast<int>(matches.size());
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<Eigen::Vector3d> points;
+  for (const DescriptorMatch& m : matches) {
+    pixels.push_back(photo.keypoints_px[m.query]);
+    points.push_back(model.points().points_local[model.PointsOf(c)[m.point]]);
+  }
+  const AbsolutePoseResult pose = EstimateAbsolutePose(camera, pixels, points, options.pose);
+  if (!pose.found) {
+    cand.verdict = "no pose";
+    cand.reason = fmt::format("{} matches, fewer than {} agree on a pose", cand.matches,
+                              options.pose.min_inliers);
+    return cand;
+  }
+  cand.pose_found = true;
+  cand.inliers = static_cast<int>(pose.inliers.size());
+  cand.mean_error_px = pose.mean_error_px;
+  cand.cam_from_local = pose.cam_from_world;
+  cand.verdict = "plausible";
+  if (!options.use_gis) return cand;
+  cand.gis = CheckPoseAgainstMap(*scene, pose.cam_from_world, building_labels, options.gis);
+  if (cand.gis->verdict != PoseVerdict::kPlausible) {
+    cand.verdict = PoseVerdictName(cand.gis->verdict);
+    cand.reason = cand.gis->reason;
+    return cand;
+  }
+  if (options.render_check) {
+    std::vector<Eigen::Vector3d> inlier_points;
+    std::vector<Eigen::Vector2d> inlier_pixels;
+    for (int i : pose.inliers) {
+      inlier_points.push_back(points[i]);
+      inlier_pixels.push_back(pixels[i]);
+    }
+    const Contradiction k = RenderCheck(*scene, camera, pose.cam_from_world, photo, inlier_points,
+                                        inlier_pixels, options);
+    cand.contradicted_share = std::max(k.hidden_inliers, k.keypoints_in_sky / 2);
+    if (k.hidden_inliers > options.max_contradicted_share ||
+        k.keypoints_in_sky > 2 * options.max_contradicted_share) {
+      cand.verdict = "contradicted by the model";
+      cand.reason = fmt::format(
+          "{:.0f}% of its inliers lie behind the model's walls, {:.0f}% of the photo's keypoints "
+          "in its sky",
+          100 * k.hidden_inliers, 100 * k.keypoints_in_sky);
+      return cand;
+    }
+  }
+  cand.reason = cand.gis->reason;
+  return cand;
+}
+
+}  // namespace
+
+ResectionResult Resect(const ResectionModel& model, const Camera& camera,
+                       const PhotoFeatures& photo, const query::RayScene* scene,
+                       const std::set<int>& building_labels, const ResectionOptions& options) {
+  options.Check();
+  camera.Check();
+  if (options.use_gis && !scene) Fail("resection: the map test needs the lifted model");
+  if (photo.descriptors.size() != photo.keypoints_px.size() * kSiftDims)
+    Fail("resection: {} keypoints but {} descriptor bytes", photo.keypoints_px.size(),
+         photo.descriptors.size());
+  ResectionResult result;
+  result.keypoints = static_cast<int>(photo.keypoints_px.size());
+  for (int c = 0; c < model.ClusterCount(); ++c) {
+    if (options.prior_local &&
+        (model.clusters().centres[c].head<2>() - *options.prior_local).norm() >
+            options.prior_radius_m) {
+      ClusterCandidate skipped;
+      skipped.cluster = c;
+      skipped.verdict = "too far from the prior";
+      skipped.reason =
+          fmt::format("its cameras stand {:.0f} m from the photo's GPS position",
+                      (model.clusters().centres[c].head<2>() - *options.prior_local).norm());
+      result.candidates.push_back(skipped);
+      continue;
+    }
+    result.candidates.push_back(
+        TryCluster(model, c, camera, photo, scene, building_labels, options));
+  }
+  ClusterCandidate* best = nullptr;
+  for (auto& cand : result.candidates) {
+    if (cand.verdict == "plausible" && (!best || cand.inliers > best->inliers)) best = &cand;
+  }
+  if (!best) {
+    int with_pose = 0;
+    for (const auto& cand : result.candidates) with_pose += cand.pose_found;
+    result.reason = with_pose == 0 ? "too few matches agree on a pose in any cluster"
+                                   : fmt::format(
+                                         "no plausible pose: all {} candidate(s) failed "
+                                         "the map's tests",
+                                         with_pose);
+    return result;
+  }
+  best->verdict = "chosen";
+  result.posed = true;
+  result.cluster = best->cluster;
+  result.cam_from_local = best->cam_from_local;
+  result.inliers = best->inliers;
+  result.mean_error_px = best->mean_error_px;
+  return result;
+}
+
+}  // namespace geolift::resect

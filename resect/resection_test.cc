@@ -1,0 +1,158 @@
+// Resection on a site with two identical buildings (A and B, the same facade 100 m apart): a photo
+// of B matches A's points as well as B's, and only the map tells the poses apart.
+#include "resect/resection.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <random>
+
+#include "core/error.h"
+
+namespace geolift::resect {
+namespace {
+
+constexpr uint8_t kBuilding = 1, kPavement = 3;
+
+void AddBox(query::SceneTriangles& scene, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
+            int64_t feature) {
+  std::vector<Eigen::Vector3d> v;
+  for (int i = 0; i < 8; ++i)
+    v.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
+  const std::vector<std::array<int, 3>> t = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6},
+                                             {0, 1, 4}, {1, 5, 4}, {2, 6, 3}, {3, 6, 7},
+                                             {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
+  scene.Add(v, t, feature, kBuilding);
+}
+
+enum class Across { kBuilding, kWall };
+
+// Pavement; A (x 0..20) and B (x 100..120), y 0..10, 12 m high. Across the street from A only:
+// a building C where the photo's twin position would stand (y -30..-20), or a tall wall between
+// that position and A (y -12..-11).
+query::RayScene Site(Across across) {
+  query::SceneTriangles s;
+  s.Add({{-100, -100, 0}, {250, -100, 0}, {250, 100, 0}, {-100, 100, 0}}, {{0, 1, 2}, {0, 2, 3}}, 1,
+        kPavement);
+  AddBox(s, {0, 0, 0}, {20, 10, 12}, 2);
+  AddBox(s, {100, 0, 0}, {120, 10, 12}, 3);
+  if (across == Across::kBuilding)
+    AddBox(s, {-5, -30, 0}, {25, -20, 10}, 4);
+  else
+    AddBox(s, {-20, -12, 0}, {40, -11, 20}, 4);
+  return query::RayScene(s);
+}
+
+Camera Pinhole() {
+  Camera c;
+  c.model = CameraModel::kPinhole;
+  c.width = 640;
+  c.height = 480;
+  c.params = {500, 500, 320, 240};
+  return c;
+}
+
+struct Scene {
+  ResectionPoints points;
+  PhotoFeatures photo;
+  Rigid3d photo_pose;
+};
+
+// The south facades (y = 0) of A and B carry the same 12 x 8 grid of features; two database
+// cameras look at each facade from 5 m away; the photo stands 25 m south of B.
+Scene MakeScene(uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<int> byte(0, 80), jitter(-3, 3);
+  std::normal_distribution<double> noise_px(0, 0.3);
+  Scene s;
+  std::vector<uint8_t> grid;
+  for (int i = 0; i < 12 * 8 * kSiftDims; ++i) grid.push_back(static_cast<uint8_t>(byte(rng)));
+  s.points.camera_centres_local = {{6, -5, 1.6}, {14, -5, 1.6}, {106, -5, 1.6}, {114, -5, 1.6}};
+  for (int b = 0; b < 2; ++b) {
+    for (int i = 0; i < 12 * 8; ++i) {
+      s.points.points_local.emplace_back(100 * b + 2 + 16.0 * (i % 12) / 11, 0,
+                                         1 + 10.0 * (i / 12) / 7);
+      s.points.descriptors.insert(s.points.descriptors.end(), grid.begin() + i * kSiftDims,
+                                  grid.begin() + (i + 1) * kSiftDims);
+      s.points.cameras_of_point.push_back({2 * b, 2 * b + 1});
+    }
+  }
+  const Camera camera = Pinhole();
+  s.photo_pose = CamFromWorldLookingAt({110, -25, 1.6}, {110, 0, 5});
+  for (int i = 0; i < 12 * 8; ++i) {
+    const Eigen::Vector3d x = s.photo_pose * s.points.points_local[12 * 8 + i];
+    const Eigen::Vector2d px = camera.ImgFromCam(x) + Eigen::Vector2d(noise_px(rng), noise_px(rng));
+    s.photo.keypoints_px.push_back(px);
+    for (int d = 0; d < kSiftDims; ++d)
+      s.photo.descriptors.push_back(
+          static_cast<uint8_t>(std::clamp(grid[i * kSiftDims + d] + jitter(rng), 0, 255)));
+  }
+  return s;
+}
+
+TEST(Resection, TheMapPicksTheRightOneOfTwoIdenticalFacades) {
+  const Scene s = MakeScene(1);
+  const ResectionModel model(s.points, 2);
+  ASSERT_EQ(model.ClusterCount(), 2);
+  const Camera camera = Pinhole();
+  for (const Across across : {Across::kBuilding, Across::kWall}) {
+    SCOPED_TRACE(across == Across::kBuilding ? "a building across from A" : "a wall across from A");
+    const query::RayScene site = Site(across);
+    ResectionOptions no_map;
+    no_map.use_gis = false;
+    const ResectionResult blind = Resect(model, camera, s.photo, &site, {kBuilding}, no_map);
+    ASSERT_EQ(blind.candidates.size(), 2u);
+    for (const auto& cand : blind.candidates) {
+      ASSERT_TRUE(cand.pose_found) << cand.reason;
+      EXPECT_GE(cand.inliers, 90);
+      EXPECT_EQ(cand.verdict == "chosen" || cand.verdict == "plausible", true);
+    }
+    // Without the map the two candidates tie: one of them stands 100 m off, at A's twin spot.
+    const double off_a =
+        (blind.candidates[0].cam_from_local.Origin() - Eigen::Vector3d(10, -25, 1.6)).norm();
+    const double off_b =
+        (blind.candidates[1].cam_from_local.Origin() - Eigen::Vector3d(10, -25, 1.6)).norm();
+    EXPECT_LT(std::min(off_a, off_b), 0.1);
+
+    const ResectionResult seen = Resect(model, camera, s.photo, &site, {kBuilding}, {});
+    ASSERT_TRUE(seen.posed) << seen.reason;
+    EXPECT_LT((seen.cam_from_local.Origin() - s.photo_pose.Origin()).norm(), 0.1);
+    EXPECT_LT(seen.cam_from_local.rotation.angularDistance(s.photo_pose.rotation), 0.005);
+    int rejected = 0;
+    for (const auto& cand : seen.candidates) {
+      if (cand.verdict == "chosen") continue;
+      ++rejected;
+      EXPECT_EQ(cand.verdict,
+                across == Across::kBuilding ? "inside_building" : "contradicted by the model")
+          << cand.reason;
+    }
+    EXPECT_EQ(rejected, 1);
+  }
+}
+
+TEST(Resection, APriorSkipsFarClustersAndNoMatchesMeansNoPose) {
+  const Scene s = MakeScene(2);
+  const ResectionModel model(s.points, 2);
+  const query::RayScene site = Site(Across::kBuilding);
+  ResectionOptions near_b;
+  near_b.use_gis = false;
+  near_b.prior_local = Eigen::Vector2d(112, -20);
+  near_b.prior_radius_m = 50;
+  const ResectionResult r = Resect(model, Pinhole(), s.photo, &site, {kBuilding}, near_b);
+  ASSERT_TRUE(r.posed);
+  EXPECT_LT((r.cam_from_local.Origin() - s.photo_pose.Origin()).norm(), 0.1);
+  int skipped = 0;
+  for (const auto& cand : r.candidates) skipped += cand.verdict == "too far from the prior";
+  EXPECT_EQ(skipped, 1);
+
+  PhotoFeatures blank;
+  blank.keypoints_px = {{10, 10}};
+  blank.descriptors.assign(kSiftDims, 200);
+  const ResectionResult none = Resect(model, Pinhole(), blank, &site, {kBuilding}, {});
+  EXPECT_FALSE(none.posed);
+  EXPECT_NE(none.reason.find("too few matches"), std::string::npos) << none.reason;
+  EXPECT_THROW(Resect(model, Pinhole(), blank, nullptr, {kBuilding}, {}), Error);
+}
+
+}  // namespace
+}  // namespace geolift::resect
