@@ -1,12 +1,13 @@
 # Resection of new photos against a reconstruction, with the map's veto (issue 15).
 geolift_add_library(resect
   SOURCES absolute_pose.h absolute_pose.cc descriptor_match.h descriptor_match.cc
-          camera_clusters.h camera_clusters.cc plausibility.h plausibility.cc resection.h resection.cc
+          camera_clusters.h camera_clusters.cc plausibility.h plausibility.cc resection.h resection.cc photo.h photo.cc
   PUBLIC_DEPS geolift_query geolift_core Eigen3::Eigen
-  PRIVATE_DEPS opengv opencv_core opencv_flann fmt::fmt)
+  PRIVATE_DEPS geolift_ingest opengv opencv_core opencv_flann opencv_features2d opencv_imgcodecs
+               opencv_imgproc GDAL::GDAL fmt::fmt)
 
 geolift_add_test(resect_test
   SOURCES absolute_pose_test.cc descriptor_match_test.cc camera_clusters_test.cc plausibility_test.cc
-          resection_test.cc
-  DEPS geolift_resect
+          resection_test.cc photo_test.cc
+  DEPS geolift_resect opencv_core opencv_features2d opencv_imgcodecs opencv_imgproc GDAL::GDAL
   LABELS unit)
