@@ -44,6 +44,7 @@ void RegisterRenderCommands(CLI::App& app, Context& ctx);
 void RegisterQueryCommands(CLI::App& app, Context& ctx);
 void RegisterIndexCommand(CLI::App& app, Context& ctx);
 void RegisterServeCommand(CLI::App& app, Context& ctx);
+void RegisterResectionCommand(CLI::App& app, Context& ctx);
 
 // Adds to every option of `app` and its subcommands that takes a value a check refusing an empty
 // value (a usage error naming the option), after the commands are registered.

@@ -149,6 +149,7 @@ int Main(int argc, char** argv) {
   RegisterRenderCommands(app, ctx);
   RegisterIndexCommand(app, ctx);
   RegisterServeCommand(app, ctx);
+  RegisterResectionCommand(app, ctx);
   RegisterEvalCommands(app, ctx);
   RegisterInfoCommand(app, ctx);
   RegisterQueryCommands(app, ctx);
