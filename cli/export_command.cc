@@ -10,6 +10,7 @@
 #include "cli/context.h"
 #include "cli/export_colmap.h"
 #include "cli/reports.h"
+#include "core/bbox.h"
 #include "core/error.h"
 #include "lift/lift_db.h"
 #include "lift/writers/writers.h"
@@ -126,21 +127,9 @@ struct ExportOptions {
   }
 
   static std::array<double, 4> ParseBbox(const std::string& text) {
-    std::array<double, 4> box{};
-    std::istringstream parts(text);
-    std::string part;
-    size_t n = 0;
-    while (std::getline(parts, part, ',')) {
-      double v = 0;
-      const auto [end, error] = std::from_chars(part.data(), part.data() + part.size(), v);
-      if (n >= 4 || error != std::errc() || end != part.data() + part.size()) n = 5;
-      if (n < 4) box[n] = v;
-      ++n;
-    }
-    if (n != 4 || text.back() == ',') {
-      FailUsage("--bbox '{}': give MINX,MINY,MAXX,MAXY, four numbers in the project CRS", text);
-    }
-    return box;
+    const BboxParse parsed = geolift::ParseBbox(text);
+    if (!parsed.box) FailUsage("--bbox '{}': {} (in the project CRS)", text, parsed.error);
+    return *parsed.box;
   }
 };
 

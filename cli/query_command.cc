@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "cli/context.h"
+#include "core/bbox.h"
 #include "core/error.h"
 
 namespace geolift::cli {
@@ -167,32 +168,14 @@ int SridOf(const std::string& crs) {
   return std::stoi(digits);
 }
 
-std::array<double, 4> ParseBbox(const std::string& text) {
-  std::array<double, 4> v{};
-  std::stringstream in(text);
-  std::string part;
-  size_t n = 0;
-  while (std::getline(in, part, ',')) {
-    if (n == 4) break;
-    try {
-      size_t used = 0;
-      v[n] = std::stod(part, &used);
-      if (used != part.size() || !std::isfinite(v[n])) throw std::invalid_argument(part);
-    } catch (const std::exception&) {
-      throw UsageError(
-          fmt::format("--bbox: '{}' is not a number (expected MINX,MINY,MAXX,MAXY)", part));
-    }
-    ++n;
-  }
-  if (n != 4 || std::getline(in, part))
-    throw UsageError(fmt::format("--bbox: expected MINX,MINY,MAXX,MAXY, got '{}'", text));
-  if (!(v[0] < v[2] && v[1] < v[3]))
-    throw UsageError(fmt::format("--bbox: MINX < MAXX and MINY < MAXY needed, got '{}'", text));
-  return v;
+std::array<double, 4> ParseBboxOption(const std::string& text) {
+  const BboxParse parsed = ParseBbox(text);
+  if (!parsed.box) FailUsage("--bbox '{}': {}", text, parsed.error);
+  return *parsed.box;
 }
 
 int RunRegion(const Context& ctx, const QueryOptions& o) {
-  const auto b = ParseBbox(o.bbox);
+  const auto b = ParseBboxOption(o.bbox);
   const int srid = SridOf(o.crs);
   if (!(o.far_m > 0) || !std::isfinite(o.far_m)) throw UsageError("--far-m must be positive");
   sql::Connection conn = ctx.Connect();
