@@ -24,6 +24,7 @@
 #include "query/context_images.h"
 #include "query/context_output.h"
 #include "query/visibility.h"
+#include "serve/request_values.h"
 #include "serve/server.h"
 #include "sql/posed_images.h"
 
@@ -38,22 +39,6 @@ using nlohmann::json;
 
 // ---- request values ---------------------------------------------------------------------------
 
-double ParseNumber(const std::string& text, const char* name) {
-  double v = 0;
-  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), v);
-  if (text.empty() || error != std::errc() || end != text.data() + text.size() || !std::isfinite(v))
-    FailBadRequest("{}={}: not a finite number", name, text.substr(0, 64));
-  return v;
-}
-
-int64_t ParseCount(const std::string& text, const char* name, int64_t max) {
-  int64_t v = 0;
-  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), v);
-  if (text.empty() || error != std::errc() || end != text.data() + text.size() || v < 0 || v > max)
-    FailBadRequest("{}={}: give a whole number 0..{}", name, text.substr(0, 64), max);
-  return v;
-}
-
 // "EPSG:N" (or a bare N) -> N.
 int ParseCrs(const std::string& text) {
   std::string digits = text;
@@ -61,22 +46,6 @@ int ParseCrs(const std::string& text) {
     if (digits.rfind(prefix, 0) == 0) digits = digits.substr(5);
   }
   return static_cast<int>(ParseCount(digits, "crs", 999999999));
-}
-
-std::array<double, 4> ParseBbox(const std::string& text) {
-  std::array<double, 4> box{};
-  std::istringstream parts(text);
-  std::string part;
-  size_t n = 0;
-  while (std::getline(parts, part, ',')) {
-    if (n < 4) box[n] = ParseNumber(part, "bbox");
-    ++n;
-  }
-  if (n != 4 || text.back() == ',' || box[0] > box[2] || box[1] > box[3]) {
-    FailBadRequest("bbox={}: give minx,miny,maxx,maxy, four numbers with min <= max",
-                   text.substr(0, 128));
-  }
-  return box;
 }
 
 // How deeply a JSON text nests, counted before parsing it: a body of a million '[' is refused
@@ -101,26 +70,9 @@ void CheckNesting(const std::string& body, int max_depth) {
   }
 }
 
-// A path segment: everything but unreserved characters percent-encoded ("/" too).
-std::string PercentEncode(const std::string& text) {
-  std::string out;
-  for (const unsigned char c : text) {
-    if (std::isalnum(c) || c == '-' || c == '.' || c == '_' || c == '~') {
-      out += static_cast<char>(c);
-    } else {
-      out += fmt::format("%{:02X}", c);
-    }
-  }
-  return out;
-}
-
 // ---- responses --------------------------------------------------------------------------------
 
 json OrNull(const std::optional<std::string>& text) { return text ? json(*text) : json(); }
-
-void SendJson(httplib::Response& res, const json& body) {
-  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
-}
 
 void SendFile(httplib::Response& res, std::string bytes, const char* type,
               const std::string& filename) {

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "serve/context_routes.h"
+#include "serve/ogc_features.h"
 
 // After Eigen: httplib.h brings <resolv.h>, whose _res macro breaks Eigen's headers.
 #include <httplib.h>
@@ -136,6 +137,7 @@ Server::Server(ServeOptions options) : options_(std::move(options)) {
                res.set_content(body.dump(), "application/json");
              }));
   routes_.push_back(AddContextRoutes(*http_, *context_));
+  routes_.push_back(AddOgcRoutes(*http_, *context_));
   if (options_.port == 0) {
     port_ = http_->bind_to_any_port(options_.host);
   } else {

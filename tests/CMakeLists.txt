@@ -2,7 +2,9 @@
 # (synth/).
 add_subdirectory(synth)
 
-add_library(geolift_test_support STATIC support/pg_test.h support/pg_test.cc)
+add_library(geolift_test_support STATIC support/pg_test.h support/pg_test.cc support/lawn_map.h
+            support/serve_process.h
+            support/serve_process.cc)
 target_include_directories(geolift_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(geolift_test_support PUBLIC geolift_sql geolift_core GTest::gtest nlohmann_json::nlohmann_json)
 target_compile_definitions(geolift_test_support PUBLIC
@@ -43,6 +45,9 @@ geolift_add_db_test(render_db_test SOURCES render_db_test.cc DEPS geolift_synth 
 geolift_add_db_test(classify_db_test SOURCES classify_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
 # Issue 14: the SQL API (migration 0008).
 geolift_add_db_test(query_sql_db_test SOURCES query_sql_db_test.cc DEPS geolift_core)
+# geolift serve: OGC API - Features (Part 1 core + GeoJSON, Part 2 CRS) through GDAL's OAPIF driver
+# and curl.
+geolift_add_db_test(serve_ogc_db_test SOURCES serve_ogc_db_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
 # Issue 12's acceptance on exact truth (the targets are asserted: see the file's head).
 geolift_add_db_test(acceptance_db_test SOURCES acceptance_db_test.cc DEPS geolift_synth_score nlohmann_json::nlohmann_json)
 if(TARGET acceptance_db_test)
