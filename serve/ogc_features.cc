@@ -11,9 +11,12 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <set>
+#include <shared_mutex>
+#include <unordered_map>
 
 #include "serve/request_values.h"
 #include "serve/server.h"
+#include "sql/prepared.h"
 
 // After Eigen: httplib.h brings <resolv.h>, whose _res macro breaks Eigen's headers.
 #include <httplib.h>
@@ -27,6 +30,8 @@ constexpr const char* kCrs84 = "http://www.opengis.net/def/crs/OGC/1.3/CRS84";
 constexpr const char* kEpsgUri = "http://www.opengis.net/def/crs/EPSG/0/";
 constexpr const char* kJson = "application/json";
 constexpr const char* kGeoJson = "application/geo+json";
+// The largest offset: offset + limit stays a 32-bit array index in the page query.
+constexpr int64_t kMaxOffset = 1'000'000'000;
 // How long a collection list is used before the database's ingest state is looked at again.
 constexpr auto kCatalogueCheckEvery = std::chrono::seconds(1);
 
@@ -90,6 +95,41 @@ struct Collection {
   std::optional<std::array<double, 4>> bbox_storage;  // project CRS
 };
 
+// A feature as GeoJSON text in one of the API's CRSs, with what decides its collections.
+struct CachedFeature {
+  int64_t layer_id = 0;
+  int64_t label_id = 0;
+  std::string json;
+};
+
+// The features' GeoJSON as the database made it, kept so that a page of items asks the database
+// only which ids it holds. At most kBytes: when full, it starts again empty.
+class FeatureCache {
+ public:
+  static constexpr size_t kBytes = size_t{64} << 20;
+
+  std::shared_ptr<const CachedFeature> Find(int64_t id, size_t crs) const {
+    std::shared_lock lock(mutex_);
+    const auto it = map_.find(Key(id, crs));
+    return it == map_.end() ? nullptr : it->second;
+  }
+  void Put(int64_t id, size_t crs, std::shared_ptr<const CachedFeature> feature) {
+    std::unique_lock lock(mutex_);
+    const size_t size = feature->json.size() + 64;
+    if (bytes_ + size > kBytes) {
+      map_.clear();
+      bytes_ = 0;
+    }
+    if (map_.emplace(Key(id, crs), std::move(feature)).second) bytes_ += size;
+  }
+
+ private:
+  static uint64_t Key(int64_t id, size_t crs) { return static_cast<uint64_t>(id) * 8 + crs; }
+  mutable std::shared_mutex mutex_;
+  std::unordered_map<uint64_t, std::shared_ptr<const CachedFeature>> map_;
+  size_t bytes_ = 0;
+};
+
 // What the collection routes answer from, built once per ingest state.
 struct Catalogue {
   std::string state;        // the database's ingest state it was built for
@@ -98,6 +138,7 @@ struct Catalogue {
   std::vector<Collection> collections;
   // Where every feature lies in lon/lat, with a margin: geographic bboxes are clipped to it.
   std::optional<std::array<double, 4>> lonlat_bounds;
+  mutable FeatureCache features;  // of this state only: a new lift or ingest starts a new one
 
   const Collection& Get(const std::string& id) const {
     for (const Collection& c : collections) {
@@ -105,10 +146,11 @@ struct Catalogue {
     }
     FailNotFound("no collection '{}': GET /collections lists them", id.substr(0, 128));
   }
-  const ApiCrs& Crs(const std::string& text, const char* param) const {
+  // The index in `crs` of the CRS a parameter names.
+  size_t Crs(const std::string& text, const char* param) const {
     const std::string uri = CrsUri(text, param);
-    for (const ApiCrs& c : crs) {
-      if (c.uri == uri) return c;
+    for (size_t i = 0; i < crs.size(); ++i) {
+      if (crs[i].uri == uri) return i;
     }
     std::string known;
     for (const ApiCrs& c : crs) known += (known.empty() ? "" : ", ") + c.uri;
@@ -122,12 +164,13 @@ struct Catalogue {
   std::string StorageCrs() const { return project_srid ? EpsgUri(project_srid) : kCrs84; }
 };
 
-// Cheap to ask (primary keys and tiny tables): changes with every ingest, layer removal and new
-// project CRS.
+// Cheap to ask (primary keys and tiny tables): changes with every ingest, layer removal, new
+// project CRS and lift (which changes the features' heights).
 const char* kStateSql =
     "SELECT concat_ws(',', (SELECT max(id) FROM features), (SELECT max(id) FROM layers), "
     "(SELECT count(*) FROM layers), (SELECT sum(feature_count) FROM layers), "
-    "(SELECT srid FROM project WHERE id = 1), (SELECT count(*) FROM labels))";
+    "(SELECT srid FROM project WHERE id = 1), (SELECT count(*) FROM labels), "
+    "(SELECT max(id) FROM lift_runs))";
 
 // One row per collection: all, each layer (empty ones too), each label with features; counted
 // and bounded in one pass (grouping sets). The CRS84 box is the extent of the storage box's
@@ -238,35 +281,48 @@ const char* kFeatureJson = R"(json_build_object(
     'source_height_m', f.height_m, 'roof_height_m', m.roof_height_m,
     'base_height_m', m.base_height_m, 'rule', m.rule, 'height_source', m.height_source,
     'attributes', f.attributes))::text)";
-const char* kJoins =
-    " JOIN labels l ON l.id = f.label_id JOIN layers y ON y.id = f.layer_id"
-    " LEFT JOIN meshes m ON m.feature_id = f.id ";
-// $4 the layer, $5 the label of the collection (NULL: any).
-const char* kMembers =
-    " ($4::integer IS NULL OR f.layer_id = $4::integer)"
-    " AND ($5::integer IS NULL OR f.label_id = $5::integer) ";
-// What features_in(ST_MakeEnvelope($8..$11, $12)) meets, in the same words (its 2D branch): the
-// box brought into the project CRS $13, the GiST index first, then the exact test.
-const char* kInBox =
-    " AND f.geom && ST_Transform(ST_MakeEnvelope($8::float8, $9::float8, $10::float8, "
-    "$11::float8, $12::integer), $13::integer)"
-    " AND ST_Intersects(f.geom, ST_Transform(ST_MakeEnvelope($8::float8, $9::float8, "
-    "$10::float8, $11::float8, $12::integer), $13::integer)) ";
+// The features of the ids $4 (a bigint[]), with their layer and label.
+const std::string kFeaturesSql =
+    std::string("SELECT f.id, f.layer_id, f.label_id, ") + kFeatureJson +
+    " FROM features f JOIN labels l ON l.id = f.label_id JOIN layers y ON y.id = f.layer_id"
+    " LEFT JOIN meshes m ON m.feature_id = f.id WHERE f.id = ANY($4::bigint[])";
 
-// A page of the collection ($6 limit, $7 offset), in id order; its count from the catalogue.
-const std::string kPageSql = std::string("SELECT NULL::bigint, ") + kFeatureJson +
-                             " FROM features f" + kJoins + "WHERE" + kMembers +
-                             "ORDER BY f.id LIMIT $6::bigint OFFSET $7::bigint";
-// A page of what meets the box, and how many do: always one row at least (the count), with a
-// NULL feature when the page is empty.
-const std::string kPageInBoxSql =
-    std::string("WITH hit AS MATERIALIZED (SELECT f.id FROM features f WHERE") + kMembers + kInBox +
-    ") SELECT (SELECT count(*) FROM hit), q.feature FROM (SELECT 1) one LEFT JOIN "
-    "(SELECT f.id, " +
-    kFeatureJson + " AS feature FROM hit JOIN features f ON f.id = hit.id" + kJoins +
-    "ORDER BY f.id LIMIT $6::bigint OFFSET $7::bigint) q ON true ORDER BY q.id";
-const std::string kItemSql = std::string("SELECT ") + kFeatureJson + " FROM features f" + kJoins +
-                             "WHERE f.id = $6::bigint AND" + kMembers;
+// $1 the layer, $2 the label of the collection (NULL: any).
+const char* kMembers =
+    " ($1::integer IS NULL OR f.layer_id = $1::integer)"
+    " AND ($2::integer IS NULL OR f.label_id = $2::integer) ";
+// The ids of a page of the collection ($3 limit, $4 offset) in id order, as a bigint[]; the count
+// comes from the catalogue.
+const std::string kPageIdsSql =
+    std::string("SELECT NULL::bigint, array(SELECT f.id FROM features f WHERE") + kMembers +
+    "ORDER BY f.id LIMIT $3::bigint OFFSET $4::bigint)::text";
+// How many of the collection meet the box ($5, $6, $7, $8 in SRID $9), and the ids of the page.
+// They are the features features_in(ST_MakeEnvelope($5, $6, $7, $8, $9)) gives, in the same
+// words (its 2D branch): the box brought into the project CRS $10, the GiST index first, then
+// the exact test. The region is made once (a CTE), also when the plan is a generic one.
+const std::string kBoxIdsSql =
+    std::string(
+        "WITH r AS MATERIALIZED (SELECT ST_Transform(ST_MakeEnvelope($5::float8, $6::float8, "
+        "$7::float8, $8::float8, $9::integer), $10::integer) AS region) "
+        "SELECT count(*), coalesce((array_agg(f.id ORDER BY f.id))"
+        "[$4::integer + 1 : $4::integer + $3::integer], '{}')::text "
+        "FROM r, features f WHERE") +
+    kMembers + "AND f.geom && r.region AND ST_Intersects(f.geom, r.region)";
+
+// "{1,2,3}" (a bigint[]'s text) -> 1, 2, 3.
+std::vector<int64_t> IdsOf(std::string_view array) {
+  std::vector<int64_t> ids;
+  const char* p = array.data() + 1;
+  const char* end = array.data() + array.size() - 1;
+  while (p < end) {
+    int64_t id = 0;
+    const auto [next, error] = std::from_chars(p, end, id);
+    if (error != std::errc()) Fail("not a bigint[]: {}", array.substr(0, 64));
+    ids.push_back(id);
+    p = next + 1;
+  }
+  return ids;
+}
 
 // What an items request asks for, checked before the database is asked anything.
 struct ItemsRequest {
@@ -292,7 +348,7 @@ ItemsRequest ParseItemsRequest(const httplib::Request& req, int64_t max_items) {
     if (q.limit == 0) FailBadRequest("limit=0: give 1..{}", max_items);
   }
   if (req.has_param("offset"))
-    q.offset = ParseCount(req.get_param_value("offset"), "offset", INT32_MAX);
+    q.offset = ParseCount(req.get_param_value("offset"), "offset", kMaxOffset);
   if (req.has_param("bbox")) q.bbox = ParseBbox(req.get_param_value("bbox"), "bbox", true);
   if (req.has_param("bbox-crs")) q.bbox_crs = req.get_param_value("bbox-crs");
   if (req.has_param("crs")) q.crs = req.get_param_value("crs");
@@ -314,10 +370,41 @@ std::optional<std::array<double, 4>> RegionOf(const std::array<double, 4>& b, co
   return xy;
 }
 
-std::vector<sql::Param> FeatureParams(const ApiCrs& out, const Collection& c) {
-  return {sql::ToParam(out.srid), sql::ToParam(out.y_first), sql::ToParam(out.geographic ? 9 : 15),
-          c.members == Members::kLayer ? sql::ToParam(c.key) : sql::Param{},
-          c.members == Members::kLabel ? sql::ToParam(c.key) : sql::Param{}};
+// The features of `ids` in the CRS crs[out], from the cache or else the database (which then
+// fills the cache); ids no longer in the database are left out.
+std::vector<std::shared_ptr<const CachedFeature>> FeaturesOf(sql::Connection& conn,
+                                                             const Catalogue& cat, size_t out,
+                                                             const std::vector<int64_t>& ids) {
+  std::vector<std::shared_ptr<const CachedFeature>> found(ids.size());
+  std::string missing;
+  for (size_t i = 0; i < ids.size(); ++i) {
+    found[i] = cat.features.Find(ids[i], out);
+    if (!found[i]) missing += (missing.empty() ? "" : ",") + std::to_string(ids[i]);
+  }
+  if (!missing.empty()) {
+    const ApiCrs& crs = cat.crs[out];
+    const sql::Result r = sql::ExecPrepared(
+        conn, "geolift_ogc_features", kFeaturesSql,
+        {sql::ToParam(crs.srid), sql::ToParam(crs.y_first), sql::ToParam(crs.geographic ? 9 : 15),
+         sql::ToParam("{" + missing + "}")});
+    std::unordered_map<int64_t, std::shared_ptr<const CachedFeature>> fetched;
+    for (int i = 0; i < r.Rows(); ++i) {
+      auto f = std::make_shared<const CachedFeature>(
+          CachedFeature{r.Int(i, 1), r.Int(i, 2), std::string(r.Text(i, 3))});
+      cat.features.Put(r.Int(i, 0), out, f);
+      fetched.emplace(r.Int(i, 0), std::move(f));
+    }
+    for (size_t i = 0; i < ids.size(); ++i) {
+      if (!found[i] && fetched.count(ids[i])) found[i] = fetched[ids[i]];
+    }
+  }
+  std::erase(found, nullptr);
+  return found;
+}
+
+bool Holds(const Collection& c, const CachedFeature& f) {
+  return c.members == Members::kAll || (c.members == Members::kLayer && f.layer_id == c.key) ||
+         (c.members == Members::kLabel && f.label_id == c.key);
 }
 
 // ---- responses --------------------------------------------------------------------------------
@@ -459,14 +546,14 @@ class OgcRoutes {
   void Items(const httplib::Request& req, httplib::Response& res) {
     const ItemsRequest q = ParseItemsRequest(req, ctx_.options().max_items);
     int64_t matched = 0;
-    std::vector<std::string> features;
+    std::vector<std::shared_ptr<const CachedFeature>> features;
     std::string content_crs, collection;
     ctx_.WithDb([&](sql::Connection& conn) {
       const auto cat = CatalogueFor(conn);
       const Collection& c = cat->Get(req.matches[1]);
-      const ApiCrs& out = cat->Crs(q.crs, "crs");
-      const ApiCrs& box_crs = cat->Crs(q.bbox_crs, "bbox-crs");
-      content_crs = out.uri;
+      const size_t out = cat->Crs(q.crs, "crs");
+      const ApiCrs& box_crs = cat->crs[cat->Crs(q.bbox_crs, "bbox-crs")];
+      content_crs = cat->crs[out].uri;
       collection = c.id;
       if (!q.bbox) matched = c.count;
       if (cat->project_srid == 0) return;  // nothing ingested
@@ -475,19 +562,20 @@ class OgcRoutes {
         region = RegionOf(*q.bbox, box_crs, *cat);
         if (!region) return;  // nowhere near the data
       }
-      std::vector<sql::Param> params = FeatureParams(out, c);
-      params.push_back(sql::ToParam(q.limit));
-      params.push_back(sql::ToParam(q.offset));
+      std::vector<sql::Param> params = {
+          c.members == Members::kLayer ? sql::ToParam(c.key) : sql::Param{},
+          c.members == Members::kLabel ? sql::ToParam(c.key) : sql::Param{}, sql::ToParam(q.limit),
+          sql::ToParam(q.offset)};
       if (region) {
         for (double v : *region) params.push_back(sql::ToParam(v));
         params.push_back(sql::ToParam(box_crs.srid));
         params.push_back(sql::ToParam(cat->project_srid));
       }
-      const sql::Result r = conn.ExecParams(q.bbox ? kPageInBoxSql : kPageSql, params);
-      for (int i = 0; i < r.Rows(); ++i) {
-        if (q.bbox) matched = r.Int(i, 0);
-        if (!r.IsNull(i, 1)) features.emplace_back(r.Text(i, 1));
-      }
+      const sql::Result r =
+          region ? sql::ExecPrepared(conn, "geolift_ogc_box_ids", kBoxIdsSql, params)
+                 : sql::ExecPrepared(conn, "geolift_ogc_page_ids", kPageIdsSql, params);
+      if (region) matched = r.Int(0, 0);
+      features = FeaturesOf(conn, *cat, out, IdsOf(r.Text(0, 1)));
     });
     const std::string href = BaseUrl(req) + "/collections/" + collection;
     const std::string items = href + "/items";
@@ -508,7 +596,7 @@ class OgcRoutes {
     std::string body = R"({"type":"FeatureCollection","features":[)";
     for (size_t i = 0; i < features.size(); ++i) {
       if (i) body += ',';
-      body += features[i];
+      body += features[i]->json;
     }
     body += fmt::format(R"(],"numberMatched":{},"numberReturned":{},"timeStamp":"{}","links":{}}})",
                         matched, returned, TimeStampNow(), links.dump());
@@ -525,17 +613,16 @@ class OgcRoutes {
       const auto cat = CatalogueFor(conn);
       const Collection& c = cat->Get(req.matches[1]);
       collection = c.id;
-      const ApiCrs& out =
+      const size_t out =
           cat->Crs(req.has_param("crs") ? req.get_param_value("crs") : kCrs84, "crs");
-      content_crs = out.uri;
+      content_crs = cat->crs[out].uri;
       int64_t feature_id = 0;
       const auto [end, error] = std::from_chars(id.data(), id.data() + id.size(), feature_id);
       const bool numeric = !id.empty() && error == std::errc() && end == id.data() + id.size();
       if (numeric && cat->project_srid != 0) {
-        std::vector<sql::Param> params = FeatureParams(out, c);
-        params.push_back(sql::ToParam(feature_id));
-        const sql::Result r = conn.ExecParams(kItemSql, params);
-        if (r.Rows() == 1) feature = std::string(r.Text(0, 0));
+        for (const auto& f : FeaturesOf(conn, *cat, out, {feature_id})) {
+          if (Holds(c, *f)) feature = f->json;
+        }
       }
       if (feature.empty())
         FailNotFound("no feature {} in the collection '{}'", id.substr(0, 64), c.id);

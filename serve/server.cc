@@ -97,6 +97,9 @@ Server::Server(ServeOptions options) : options_(std::move(options)) {
   const auto read_timeout = std::chrono::duration<double>(options_.read_timeout_s);
   http_->set_read_timeout(std::chrono::duration_cast<std::chrono::microseconds>(read_timeout));
   http_->set_write_timeout(std::chrono::seconds(10));
+  // Headers and body go out in separate writes: without TCP_NODELAY, Nagle's algorithm holds
+  // the body until the client's delayed ACK, 40 ms per keep-alive request.
+  http_->set_tcp_nodelay(true);
   http_->set_keep_alive_max_count(10000);
   http_->set_keep_alive_timeout(5);
   http_->set_error_handler([](const httplib::Request& req, httplib::Response& res) {

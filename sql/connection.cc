@@ -15,6 +15,7 @@
 #include <utility>
 
 #include "core/error.h"
+#include "sql/prepared.h"
 
 namespace geolift::sql {
 
@@ -235,6 +236,28 @@ Result Connection::ExecParams(const std::string& sql, const std::vector<Param>& 
   return Check(PQexecParams(conn_, sql.c_str(), static_cast<int>(params.size()), nullptr,
                             values.data(), nullptr, nullptr, 0),
                conn_, sql);
+}
+
+Result ExecPrepared(Connection& conn, const char* name, const std::string& sql,
+                    const std::vector<Param>& params) {
+  std::vector<const char*> values;
+  values.reserve(params.size());
+  for (const auto& p : params) values.push_back(p ? p->c_str() : nullptr);
+  const int n = static_cast<int>(params.size());
+  // Outside a transaction, asking for a statement the connection lacks costs nothing but the
+  // error; inside one, that error would abort the transaction, so the catalogue is asked first.
+  if (PQtransactionStatus(conn.raw()) != PQTRANS_IDLE &&
+      conn.Query("SELECT 1 FROM pg_prepared_statements WHERE name = $1", name).Rows() == 0) {
+    Check(PQprepare(conn.raw(), name, sql.c_str(), n, nullptr), conn.raw(), sql);
+  }
+  pg_result* raw = PQexecPrepared(conn.raw(), name, n, values.data(), nullptr, nullptr, 0);
+  const char* state = raw ? PQresultErrorField(raw, PG_DIAG_SQLSTATE) : nullptr;
+  if (state && std::string_view(state) == "26000") {  // invalid_sql_statement_name: not yet
+    PQclear(raw);
+    Check(PQprepare(conn.raw(), name, sql.c_str(), n, nullptr), conn.raw(), sql);
+    raw = PQexecPrepared(conn.raw(), name, n, values.data(), nullptr, nullptr, 0);
+  }
+  return Check(raw, conn.raw(), sql);
 }
 
 std::string Connection::QuoteIdentifier(std::string_view name) const {

@@ -54,8 +54,14 @@ class ServeOgc : public ::testing::Test {
     dir_ = new TempDir;
     db_ = new TestDatabase;
     MakeScene(*db_, *dir_);
-    server_ = new ServeProcess(*db_);
+    // Not thrown from here: gtest would report the tests as skipped, and ctest pass them.
+    try {
+      server_ = new ServeProcess(*db_);
+    } catch (const std::exception& e) {
+      start_error_ = e.what();
+    }
   }
+  void SetUp() override { ASSERT_NE(server_, nullptr) << start_error_; }
   static void TearDownTestSuite() {
     delete server_;
     delete db_;
@@ -103,10 +109,12 @@ class ServeOgc : public ::testing::Test {
   static TempDir* dir_;
   static TestDatabase* db_;
   static ServeProcess* server_;
+  static std::string start_error_;
 };
 TempDir* ServeOgc::dir_ = nullptr;
 TestDatabase* ServeOgc::db_ = nullptr;
 ServeProcess* ServeOgc::server_ = nullptr;
+std::string ServeOgc::start_error_;
 
 // A box of the project CRS as lon/lat: the extent of its corners in EPSG:4326, by PostGIS.
 struct LonLatBox {

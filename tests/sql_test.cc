@@ -4,6 +4,7 @@
 #include "core/error.h"
 #include "sql/connection.h"
 #include "sql/migrate.h"
+#include "sql/prepared.h"
 #include "sql/wkb.h"
 #include "tests/support/pg_test.h"
 
@@ -76,6 +77,37 @@ TEST(Sql, TransactionRollsBackUnlessCommitted) {
     tx.Commit();
   }
   EXPECT_EQ(db.Count("t"), 1);
+}
+
+TEST(Sql, PreparedStatementsArePreparedOnceAConnectionAndWorkInTransactions) {
+  TestDatabase db;
+  sql::Connection conn = db.Connect();
+  const std::string text = "SELECT $1::int * 2";
+  auto prepared = [&] {
+    return conn.Exec("SELECT count(*) FROM pg_prepared_statements WHERE name = 'double_it'")
+        .Int(0, 0);
+  };
+  EXPECT_EQ(prepared(), 0);
+  EXPECT_EQ(sql::ExecPrepared(conn, "double_it", text, {sql::ToParam(21)}).Int(0, 0), 42);
+  EXPECT_EQ(prepared(), 1);
+  EXPECT_EQ(sql::ExecPrepared(conn, "double_it", text, {sql::ToParam(5)}).Int(0, 0), 10);
+  EXPECT_EQ(prepared(), 1);
+  // Inside a transaction a statement is prepared without aborting it.
+  {
+    sql::Transaction tx(conn);
+    EXPECT_EQ(sql::ExecPrepared(conn, "add_one", "SELECT $1::int + 1", {sql::ToParam(1)}).Int(0, 0),
+              2);
+    EXPECT_EQ(conn.Exec("SELECT 7").Int(0, 0), 7);
+    tx.Commit();
+  }
+  // The server's errors come through, with what failed.
+  try {
+    sql::ExecPrepared(conn, "bad", "SELECT 1 / $1::int", {sql::ToParam(0)});
+    ADD_FAILURE() << "division by zero passed";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("division by zero"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(sql::ExecPrepared(conn, "broken", "SELEC 1", {}), Error);
 }
 
 TEST(Sql, BinaryCopyRoundTripsEveryType) {
