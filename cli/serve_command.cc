@@ -29,7 +29,9 @@ const char* kServeHelp =
     "geolift_reader in read-only transactions, and picks up a new lift without a restart.\n"
     "Example:\n"
     "  geolift serve --port 8080 &\n"
-    "  curl 'http://127.0.0.1:8080/collections/features/items?bbox=85000,446000,85100,446100'\n";
+    "  curl 'http://127.0.0.1:8080/collections/features/items?bbox=4.36,52.00,4.37,52.01'\n"
+    "  curl 'http://127.0.0.1:8080/collections/features/items?bbox=85000,446000,85100,446100"
+    "&bbox-crs=EPSG:28992'\n";
 
 int RunServe(const Context& ctx, serve::ServeOptions o) {
   o.Check();

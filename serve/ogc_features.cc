@@ -82,7 +82,7 @@ std::string CrsUri(std::string text, const char* param) {
 
 // ---- the collections --------------------------------------------------------------------------
 
-enum class Members { kAll, kLayer, kLabel };
+enum class Members { kAll = 0, kLayer = 1, kLabel = 2 };
 
 struct Collection {
   std::string id;
@@ -287,27 +287,58 @@ const std::string kFeaturesSql =
     " FROM features f JOIN labels l ON l.id = f.label_id JOIN layers y ON y.id = f.layer_id"
     " LEFT JOIN meshes m ON m.feature_id = f.id WHERE f.id = ANY($4::bigint[])";
 
-// $1 the layer, $2 the label of the collection (NULL: any).
-const char* kMembers =
-    " ($1::integer IS NULL OR f.layer_id = $1::integer)"
-    " AND ($2::integer IS NULL OR f.label_id = $2::integer) ";
+// Which features a collection holds: $1 the layer, $2 the label (NULL when not that kind). One
+// text per kind, without ORs, so that a generic plan costs what a custom one does: the page
+// queries are planned once per connection. (The box queries stay custom-planned, ~0.15 ms: their
+// generic plan would count the box's transformation, which a custom plan folds into a constant.)
+std::string MembersSql(Members members) {
+  switch (members) {
+    case Members::kLayer:
+      return " f.layer_id = $1::integer AND $2::integer IS NULL ";
+    case Members::kLabel:
+      return " $1::integer IS NULL AND f.label_id = $2::integer ";
+    case Members::kAll:
+      break;
+  }
+  return " $1::integer IS NULL AND $2::integer IS NULL ";
+}
+
 // The ids of a page of the collection ($3 limit, $4 offset) in id order, as a bigint[]; the count
 // comes from the catalogue.
-const std::string kPageIdsSql =
-    std::string("SELECT NULL::bigint, array(SELECT f.id FROM features f WHERE") + kMembers +
-    "ORDER BY f.id LIMIT $3::bigint OFFSET $4::bigint)::text";
+std::string PageIdsSql(Members members) {
+  return "SELECT NULL::bigint, array(SELECT f.id FROM features f WHERE" + MembersSql(members) +
+         "ORDER BY f.id LIMIT $3::bigint OFFSET $4::bigint)::text";
+}
 // How many of the collection meet the box ($5, $6, $7, $8 in SRID $9), and the ids of the page.
 // They are the features features_in(ST_MakeEnvelope($5, $6, $7, $8, $9)) gives, in the same
 // words (its 2D branch): the box brought into the project CRS $10, the GiST index first, then
-// the exact test. The region is made once (a CTE), also when the plan is a generic one.
-const std::string kBoxIdsSql =
-    std::string(
-        "WITH r AS MATERIALIZED (SELECT ST_Transform(ST_MakeEnvelope($5::float8, $6::float8, "
-        "$7::float8, $8::float8, $9::integer), $10::integer) AS region) "
-        "SELECT count(*), coalesce((array_agg(f.id ORDER BY f.id))"
-        "[$4::integer + 1 : $4::integer + $3::integer], '{}')::text "
-        "FROM r, features f WHERE") +
-    kMembers + "AND f.geom && r.region AND ST_Intersects(f.geom, r.region)";
+// the exact test. The region is made once (a CTE), also should the plan be a generic one.
+std::string BoxIdsSql(Members members) {
+  return "WITH r AS MATERIALIZED (SELECT ST_Transform(ST_MakeEnvelope($5::float8, $6::float8, "
+         "$7::float8, $8::float8, $9::integer), $10::integer) AS region) "
+         "SELECT count(*), coalesce((array_agg(f.id ORDER BY f.id))"
+         "[$4::integer + 1 : $4::integer + $3::integer], '{}')::text "
+         "FROM r, features f WHERE" +
+         MembersSql(members) + "AND f.geom && r.region AND ST_Intersects(f.geom, r.region)";
+}
+
+// The prepared statements of the ids queries, by whether there is a box and the members' kind.
+struct IdsStatement {
+  std::string name;
+  std::string sql;
+};
+const IdsStatement& IdsStatementFor(bool box, Members members) {
+  static const auto statements = [] {
+    std::array<std::array<IdsStatement, 3>, 2> s;
+    for (int kind = 0; kind < 3; ++kind) {
+      const auto m = static_cast<Members>(kind);
+      s[0][kind] = {fmt::format("geolift_ogc_page_ids_{}", kind), PageIdsSql(m)};
+      s[1][kind] = {fmt::format("geolift_ogc_box_ids_{}", kind), BoxIdsSql(m)};
+    }
+    return s;
+  }();
+  return statements[box ? 1 : 0][static_cast<int>(members)];
+}
 
 // "{1,2,3}" (a bigint[]'s text) -> 1, 2, 3.
 std::vector<int64_t> IdsOf(std::string_view array) {
@@ -362,6 +393,12 @@ ItemsRequest ParseItemsRequest(const httplib::Request& req, int64_t max_items) {
 std::optional<std::array<double, 4>> RegionOf(const std::array<double, 4>& b, const ApiCrs& crs,
                                               const Catalogue& cat) {
   std::array<double, 4> xy = crs.y_first ? std::array<double, 4>{b[1], b[0], b[3], b[2]} : b;
+  if (crs.geographic && (xy[0] < -180 || xy[2] > 180 || xy[1] < -90 || xy[3] > 90)) {
+    FailBadRequest(
+        "bbox={},{},{},{}: not longitudes in -180..180 and latitudes in -90..90 ({}); for "
+        "coordinates of the project CRS give bbox-crs={}",
+        b[0], b[1], b[2], b[3], crs.uri, cat.StorageCrs());
+  }
   if (!crs.geographic || crs.srid == cat.project_srid) return xy;
   if (!cat.lonlat_bounds) return std::nullopt;
   const auto& c = *cat.lonlat_bounds;
@@ -556,12 +593,12 @@ class OgcRoutes {
       content_crs = cat->crs[out].uri;
       collection = c.id;
       if (!q.bbox) matched = c.count;
-      if (cat->project_srid == 0) return;  // nothing ingested
       std::optional<std::array<double, 4>> region;
       if (q.bbox) {
         region = RegionOf(*q.bbox, box_crs, *cat);
         if (!region) return;  // nowhere near the data
       }
+      if (cat->project_srid == 0) return;  // nothing ingested
       std::vector<sql::Param> params = {
           c.members == Members::kLayer ? sql::ToParam(c.key) : sql::Param{},
           c.members == Members::kLabel ? sql::ToParam(c.key) : sql::Param{}, sql::ToParam(q.limit),
@@ -571,9 +608,8 @@ class OgcRoutes {
         params.push_back(sql::ToParam(box_crs.srid));
         params.push_back(sql::ToParam(cat->project_srid));
       }
-      const sql::Result r =
-          region ? sql::ExecPrepared(conn, "geolift_ogc_box_ids", kBoxIdsSql, params)
-                 : sql::ExecPrepared(conn, "geolift_ogc_page_ids", kPageIdsSql, params);
+      const IdsStatement& ids = IdsStatementFor(region.has_value(), c.members);
+      const sql::Result r = sql::ExecPrepared(conn, ids.name.c_str(), ids.sql, params);
       if (region) matched = r.Int(0, 0);
       features = FeaturesOf(conn, *cat, out, IdsOf(r.Text(0, 1)));
     });

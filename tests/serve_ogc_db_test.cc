@@ -388,6 +388,7 @@ TEST_F(ServeOgc, BadRequestsAreProblemDetailsWithTheirStatus) {
       {"/collections/features/items?bbox=1,0,0,1", 400},
       {"/collections/features/items?bbox=0,1,1,0", 400},
       {"/collections/features/items?bbox=0,0,1,1,", 400},
+      {"/collections/features/items?bbox=85000,447000,85020,447020", 400},  // RD, not lon/lat
       {"/collections/features/items?limit=-1", 400},
       {"/collections/features/items?limit=0", 400},
       {"/collections/features/items?limit=100000000", 400},
