@@ -5,13 +5,16 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include "core/process.h"
 #include "tests/support/lawn_map.h"
@@ -405,6 +408,57 @@ TEST_F(ServeOgc, BadRequestsAreProblemDetailsWithTheirStatus) {
     EXPECT_EQ(body.value("status", 0), status) << path << "\n" << r.body;
     EXPECT_FALSE(body.value("detail", "").empty()) << path;
   }
+}
+
+// ---- freshness -------------------------------------------------------------------------------
+
+// Polls `path` for up to 10 s until `done` holds for its JSON; the last answer.
+json PollJson(const ServeProcess& server, const std::string& path,
+              const std::function<bool(const json&)>& done) {
+  json body;
+  for (int i = 0; i < 100; ++i) {
+    const HttpReply r = HttpGet(server.url() + path);
+    body = json::parse(r.body, nullptr, false);
+    if (r.status == 200 && done(body)) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return body;
+}
+
+TEST(ServeOgcFreshness, ANewIngestAndANewLiftShowWithoutARestart) {
+  TempDir dir;
+  TestDatabase db;
+  testing::WriteLawnMap(dir / "map.geojson");
+  RunOk(db, {"init", "--crs", "EPSG:28992"});
+  RunOk(db, {"ingest", "gis", (dir / "map.geojson").string(), "--label-field", "class",
+             "--height-field", "height_m", "--id-field", "id"});
+  RunOk(db, {"lift"});
+  ServeProcess server(db);
+  const std::string a = db.Scalar("SELECT id FROM geolift.features WHERE source_id = 'A'");
+  const std::string item = "/collections/features/items/" + a;
+  ASSERT_EQ(PollJson(server, item, [](const json&) { return true; })["properties"]["height_m"], 10);
+  EXPECT_EQ(
+      PollJson(server, "/collections", [](const json&) { return true; })["collections"].size(),
+      4u);  // features, layer-map, label-building, label-plants
+  // A correction and a new lift: the cached feature is not served once the server has seen it.
+  RunOk(db, {"lift", "set", a, "--height", "12"});
+  RunOk(db, {"lift"});
+  const json lifted =
+      PollJson(server, item, [](const json& f) { return f["properties"]["height_m"] == 12; });
+  EXPECT_EQ(lifted["properties"]["height_m"], 12) << lifted.dump();
+  // A new layer: its collections appear, with its feature.
+  std::ofstream(dir / "pond.geojson") << R"({"type": "FeatureCollection",
+  "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::28992"}},
+  "features": [{"type": "Feature", "properties": {"id": "P", "class": "water"},
+   "geometry": {"type": "Polygon", "coordinates": [[[85100, 447000], [85120, 447000],
+     [85120, 447020], [85100, 447020], [85100, 447000]]]}}]})";
+  RunOk(db, {"ingest", "gis", (dir / "pond.geojson").string(), "--label-field", "class",
+             "--id-field", "id"});
+  const json items = PollJson(server, "/collections/layer-pond/items",
+                              [](const json& page) { return page.value("numberMatched", 0) == 1; });
+  EXPECT_EQ(items["numberMatched"], 1) << items.dump();
+  EXPECT_EQ(PollJson(server, "/collections/label-water", [](const json&) { return true; })["id"],
+            "label-water");
 }
 
 }  // namespace
