@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "serve/context_routes.h"
+#include "serve/ogc_features.h"
 
 // After Eigen: httplib.h brings <resolv.h>, whose _res macro breaks Eigen's headers.
 #include <httplib.h>
@@ -96,6 +97,9 @@ Server::Server(ServeOptions options) : options_(std::move(options)) {
   const auto read_timeout = std::chrono::duration<double>(options_.read_timeout_s);
   http_->set_read_timeout(std::chrono::duration_cast<std::chrono::microseconds>(read_timeout));
   http_->set_write_timeout(std::chrono::seconds(10));
+  // Headers and body go out in separate writes: without TCP_NODELAY, Nagle's algorithm holds
+  // the body until the client's delayed ACK, 40 ms per keep-alive request.
+  http_->set_tcp_nodelay(true);
   http_->set_keep_alive_max_count(10000);
   http_->set_keep_alive_timeout(5);
   http_->set_error_handler([](const httplib::Request& req, httplib::Response& res) {
@@ -136,6 +140,7 @@ Server::Server(ServeOptions options) : options_(std::move(options)) {
                res.set_content(body.dump(), "application/json");
              }));
   routes_.push_back(AddContextRoutes(*http_, *context_));
+  routes_.push_back(AddOgcRoutes(*http_, *context_));
   if (options_.port == 0) {
     port_ = http_->bind_to_any_port(options_.host);
   } else {
