@@ -114,8 +114,10 @@ class FeatureCache {
     return it == map_.end() ? nullptr : it->second;
   }
   void Put(int64_t id, size_t crs, std::shared_ptr<const CachedFeature> feature) {
-    std::unique_lock lock(mutex_);
     const size_t size = feature->json.size() + 64;
+    if (size > kBytes / 16)
+      return;  // a giant is fetched each time rather than crowding out the rest
+    std::unique_lock lock(mutex_);
     if (bytes_ + size > kBytes) {
       map_.clear();
       bytes_ = 0;
