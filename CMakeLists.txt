@@ -39,6 +39,7 @@ find_package(Eigen3 3.4 CONFIG REQUIRED)
 find_package(CGAL CONFIG REQUIRED)
 find_package(GEOS 3.10 CONFIG REQUIRED)  # the lift's overlay of overlapping features
 find_package(OpenCV CONFIG REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+find_package(SQLite3 REQUIRED)  # COLMAP's database.db (keypoints, descriptors)
 find_package(opengv CONFIG REQUIRED)
 find_package(embree 3 CONFIG REQUIRED)
 find_package(TBB CONFIG REQUIRED)

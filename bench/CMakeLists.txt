@@ -38,3 +38,8 @@ geolift_add_test(render_bench_test
   SOURCES render_bench_test.cc
   DEPS geolift_query geolift_core
   LABELS unit)
+
+# Loading a reconstruction's point descriptors, packed blocks against a row per point (issue 15).
+add_executable(geolift-bench-descriptors descriptor_bench.cc)
+target_link_libraries(geolift-bench-descriptors PRIVATE geolift_sql fmt::fmt)
+geolift_set_warnings(geolift-bench-descriptors)

@@ -43,6 +43,7 @@ void RegisterEvalCommands(CLI::App& app, Context& ctx);
 void RegisterRenderCommands(CLI::App& app, Context& ctx);
 void RegisterQueryCommands(CLI::App& app, Context& ctx);
 void RegisterIndexCommand(CLI::App& app, Context& ctx);
+void RegisterFeaturesCommand(CLI::App& app, Context& ctx);
 void RegisterServeCommand(CLI::App& app, Context& ctx);
 
 // Adds to every option of `app` and its subcommands that takes a value a check refusing an empty

@@ -117,8 +117,9 @@ int RunIngestGis(const Context& ctx, GisCommandOptions& o) {
 }
 
 struct SfmCommandOptions {
-  std::string path, name, format = "auto", crs;
+  std::string path, name, format = "auto", crs, database;
   bool replace = false;
+  bool no_descriptors = false;
   bool json = false;
 };
 
@@ -130,6 +131,8 @@ int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
   options.format = ingest::ParseSfmFormat(o.format);
   if (!o.crs.empty()) options.crs = o.crs;
   options.replace = o.replace;
+  if (!o.database.empty()) options.database = o.database;
+  options.descriptors = !o.no_descriptors;
   options.Check();
   sql::Connection conn = ctx.Connect();
   sql::Transaction tx(conn);
@@ -139,23 +142,33 @@ int RunIngestSfm(const Context& ctx, const SfmCommandOptions& o) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (o.json) {
-    PrintJson({{"name", r.name},
-               {"id", r.recon_id},
-               {"format", r.format},
-               {"cameras", r.cameras},
-               {"images", r.images},
-               {"points", r.points},
-               {"observations", r.observations},
-               {"crs", r.crs ? nlohmann::json(*r.crs) : nlohmann::json()},
-               {"replaced_id", r.replaced_id ? nlohmann::json(*r.replaced_id) : nlohmann::json()},
-               {"warnings", r.warnings},
-               {"seconds", seconds}});
+    PrintJson(
+        {{"name", r.name},
+         {"id", r.recon_id},
+         {"format", r.format},
+         {"cameras", r.cameras},
+         {"images", r.images},
+         {"points", r.points},
+         {"observations", r.observations},
+         {"crs", r.crs ? nlohmann::json(*r.crs) : nlohmann::json()},
+         {"replaced_id", r.replaced_id ? nlohmann::json(*r.replaced_id) : nlohmann::json()},
+         {"warnings", r.warnings},
+         {"descriptors", r.descriptors ? nlohmann::json({{"database", r.descriptors->database},
+                                                         {"points", r.descriptors->points},
+                                                         {"averaged", r.descriptors->averaged}})
+                                       : nlohmann::json()},
+         {"seconds", seconds}});
   } else {
     std::cout << fmt::format(
         "{} ({}): {} cameras, {} images, {} points, {} observations{}{}\n", r.name, r.format,
         r.cameras, r.images, r.points, r.observations,
         r.crs ? " in " + *r.crs : std::string(" in its own frame"),
         r.replaced_id ? fmt::format(" (replaced reconstruction {})", *r.replaced_id) : "");
+    if (r.descriptors) {
+      std::cout << fmt::format(
+          "  descriptors of {} points (the mean of {} observations') from {}\n",
+          r.descriptors->points, r.descriptors->averaged, r.descriptors->database);
+    }
     if (r.points >= 100000 && seconds > 0) {
       std::cout << fmt::format("  {:.2f} s, {:.2f} M points/s\n", seconds,
                                r.points / seconds / 1e6);
@@ -229,12 +242,20 @@ void RegisterIngestCommands(CLI::App& app, Context& ctx) {
                 "The cloud is already in map coordinates of this CRS (lidar), e.g. EPSG:7415");
   s->add_flag("--replace", sfm->replace,
               "Swap an earlier reconstruction of the same name or content");
+  s->add_option("--database", sfm->database,
+                "COLMAP: the database.db with the images' keypoints and SIFT descriptors (default: "
+                "database.db beside the model, its parent or grandparent, when there is one)");
+  s->add_flag("--no-descriptors", sfm->no_descriptors,
+              "COLMAP: store no point descriptors, whatever database.db there is");
   s->add_flag("--json", sfm->json, "Print the report as JSON");
   s->footer(
       "\nCOLMAP: a sparse model directory (cameras/images/points3D, .bin or .txt). OpenMVG: "
       "sfm_data.json.\n"
       "OpenSfM: reconstruction.json (its reference_lla is kept). Bundler: bundle.out with "
       "list.txt.\n"
+      "A COLMAP model's points get SIFT descriptors (the mean of their track's) from its "
+      "database.db;\n"
+      "for the other formats, geolift features NAME --images DIR computes them.\n"
       "PLY (ascii/binary) and LAS 1.2-1.4 (uncompressed) load as point-only reconstructions.\n\n"
       "  geolift ingest sfm sparse/0 --name campus_sfm\n"
       "  geolift ingest sfm tile.las --name ahn3 --crs EPSG:7415");

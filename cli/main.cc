@@ -148,6 +148,7 @@ int Main(int argc, char** argv) {
   RegisterBuildCommand(app, ctx);
   RegisterRenderCommands(app, ctx);
   RegisterIndexCommand(app, ctx);
+  RegisterFeaturesCommand(app, ctx);
   RegisterServeCommand(app, ctx);
   RegisterEvalCommands(app, ctx);
   RegisterInfoCommand(app, ctx);

@@ -24,7 +24,7 @@ RUN mkdir -p /etc/postgresql-common \
  && apt-get install -y --no-install-recommends \
       ca-certificates acl libgdal32 libpq5 libyaml-cpp0.7 libspdlog1.10 libfmt9 libxxhash0 \
       libembree3-3 libtbb12 libzip4 libgeographiclib23 libgmp10 \
-      libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 \
+      libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libopencv-features2d406 libsqlite3-0 \
       postgresql-15 postgresql-15-postgis-3 postgresql-client-15 \
  && rm -rf /var/lib/apt/lists/*
 # geolift runs geolift-full (every command but lift, export and db) from beside itself.

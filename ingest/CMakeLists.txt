@@ -13,8 +13,11 @@ geolift_add_library(classify
 geolift_add_library(ingest
   SOURCES gdal_util.h gdal_util.cc crs.h crs.cc label_map.h label_map.cc gis.h gis.cc
           sfm_ingest.h sfm_ingest.cc align.h align.cc align_db.h align_db.cc ${GEOLIFT_SFM_SOURCES}
-  PUBLIC_DEPS geolift_classify geolift_sql geolift_core GDAL::GDAL
-  PRIVATE_DEPS nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib Boost::headers)
+          sqlite.h sqlite.cc colmap_database.h colmap_database.cc point_descriptors.h
+          point_descriptors.cc sift_features.h sift_features.cc
+  PUBLIC_DEPS geolift_classify geolift_sql geolift_core GDAL::GDAL opencv_core opencv_features2d
+  PRIVATE_DEPS nlohmann_json::nlohmann_json yaml-cpp PkgConfig::GeographicLib Boost::headers
+               SQLite::SQLite3 opencv_imgcodecs)
 
 geolift_add_test(sfm_readers_test
   SOURCES ${GEOLIFT_SFM_TEST_SOURCES}

@@ -15,7 +15,9 @@
 #include "core/progress.h"
 #include "ingest/crs.h"
 #include "ingest/gis.h"
+#include "ingest/point_descriptors.h"
 #include "sql/locks.h"
+#include "sql/point_descriptors.h"
 #include "sql/project.h"
 #include "sql/project_crs.h"
 
@@ -33,6 +35,9 @@ void SfmIngestOptions::Check() const {
   if (!IsValidUtf8(name)) FailUsage("--name: not valid UTF-8");
   if (crs) ParseEpsgCode(*crs);
   if (batch_points == 0) FailUsage("the point batch size must be positive");
+  if (database && !descriptors) FailUsage("--database and --no-descriptors: give one or the other");
+  if (database && format != SfmFormat::kAuto && format != SfmFormat::kColmap)
+    FailUsage("--database: only a COLMAP model has a database.db");
 }
 
 namespace {
@@ -364,6 +369,46 @@ int64_t CopyPatches(sql::Connection& conn, const std::string& table, Reconstruct
   return count;
 }
 
+// COLMAP: the points' descriptors from the model's database.db (the one named, or the one found
+// beside the model), stored in the ingest's transaction.
+std::optional<SfmDescriptorReport> IngestDescriptors(sql::Connection& conn, int64_t recon_id,
+                                                     const Reconstruction& rec,
+                                                     const SfmIngestOptions& options) {
+  if (!options.descriptors) return std::nullopt;
+  if (rec.format != "colmap") {
+    if (options.database)
+      Fail("{}: a {} model, which has no COLMAP database: --database is for COLMAP models",
+           options.path.string(), rec.format);
+    return std::nullopt;
+  }
+  std::optional<fs::path> database = options.database;
+  if (database) {
+    RequireRegularFile(*database);
+  } else {
+    database = FindColmapDatabase(options.path, rec.model_dir);
+    if (!database) {
+      spdlog::info(
+          "{}: no database.db beside the model: its points get no descriptors (--database FILE "
+          "names one; geolift features {} --images DIR computes them)",
+          options.path.string(), options.name);
+      return std::nullopt;
+    }
+  }
+  spdlog::info("descriptors: reading {}", database->string());
+  SfmDescriptorReport report;
+  report.database = fs::absolute(*database).lexically_normal().string();
+  CheckUtf8Text(report.database, "the file name", database->string());
+  const sql::PointDescriptors points =
+      DescriptorsFromColmapDatabase(rec, *database, report.averaged);
+  sql::DescriptorSetInfo info;
+  info.source = "colmap-database";
+  info.source_path = report.database;
+  info.descriptor_count = report.averaged;
+  sql::StorePointDescriptors(conn, recon_id, points, info);
+  report.points = static_cast<int64_t>(points.size());
+  return report;
+}
+
 // The source path and the image names go into text columns: they must be UTF-8 without NUL.
 void CheckNames(const Reconstruction& rec, const fs::path& path) {
   const std::string where = path.string();
@@ -489,6 +534,8 @@ SfmIngestReport IngestSfm(sql::Connection& conn, const SfmIngestOptions& options
   if (!rec.images.empty()) CopyImages(conn, report.recon_id, rec);
   if (!rec.observations.empty()) CopyObservations(conn, observations_table, rec);
   phase("cameras, images, observations");
+  report.descriptors = IngestDescriptors(conn, report.recon_id, rec, options);
+  phase("descriptors");
   Bounds bounds;
   report.points =
       patches ? CopyPatches(conn, patches_table, rec, to_project.get(), options, on_points, bounds)

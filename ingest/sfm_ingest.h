@@ -24,8 +24,19 @@ struct SfmIngestOptions {
   bool replace = false;
   // Points per COPY batch.
   size_t batch_points = 1 << 16;
+  // COLMAP: the database.db whose keypoints and SIFT descriptors give the points' descriptors
+  // (sql/point_descriptors.h). Unset: database.db beside the model when there is one
+  // (FindColmapDatabase). Other formats have no database: `geolift features` computes theirs.
+  std::optional<std::filesystem::path> database;
+  bool descriptors = true;  // false: no descriptors, whatever database there is
 
   void Check() const;
+};
+
+struct SfmDescriptorReport {
+  std::string database;  // the file read
+  int64_t points = 0;    // points given a descriptor
+  int64_t averaged = 0;  // observations' descriptors averaged into them
 };
 
 struct SfmIngestReport {
@@ -39,6 +50,7 @@ struct SfmIngestReport {
   std::optional<std::string> crs;  // set when the points are in map coordinates
   std::optional<int64_t> replaced_id;
   std::vector<std::string> warnings;
+  std::optional<SfmDescriptorReport> descriptors;  // set when the ingest stored descriptors
   double read_and_load_s = 0;  // wall time of reading + COPY (the caller's commit not included)
 };
 

@@ -48,9 +48,11 @@ nlohmann::json ProjectInfo(sql::Connection& conn) {
 
   nlohmann::json recons = nlohmann::json::array();
   sql::Result rr = conn.Exec(
-      "SELECT id, name, format, source_path, crs, camera_count, image_count, point_count, "
-      "observation_count, reference_lat, reference_lon, reference_alt, min_x, min_y, min_z, max_x, "
-      "max_y, max_z FROM reconstructions ORDER BY id");
+      "SELECT r.id, r.name, r.format, r.source_path, r.crs, r.camera_count, r.image_count, "
+      "r.point_count, r.observation_count, r.reference_lat, r.reference_lon, r.reference_alt, "
+      "r.min_x, r.min_y, r.min_z, r.max_x, r.max_y, r.max_z, d.source, d.source_path, "
+      "d.point_count, d.descriptor_count FROM reconstructions r LEFT JOIN point_descriptor_sets d "
+      "ON d.recon_id = r.id ORDER BY r.id");
   for (int i = 0; i < rr.Rows(); ++i) {
     nlohmann::json r = {{"id", rr.Int(i, 0)},
                         {"name", rr.Text(i, 1)},
@@ -68,6 +70,12 @@ nlohmann::json ProjectInfo(sql::Connection& conn) {
                       ? nlohmann::json()
                       : nlohmann::json({{rr.Double(i, 12), rr.Double(i, 13), rr.Double(i, 14)},
                                         {rr.Double(i, 15), rr.Double(i, 16), rr.Double(i, 17)}});
+    // Point descriptors (migration 0013): null when the points have none.
+    r["descriptors"] = rr.IsNull(i, 18) ? nlohmann::json()
+                                        : nlohmann::json({{"source", rr.Text(i, 18)},
+                                                          {"path", rr.Text(i, 19)},
+                                                          {"points", rr.Int(i, 20)},
+                                                          {"averaged", rr.Int(i, 21)}});
     recons.push_back(r);
   }
   info["reconstructions"] = recons;
@@ -138,6 +146,11 @@ std::string FormatProjectInfo(const nlohmann::json& info) {
         r["cameras"].get<int64_t>(), r["images"].get<int64_t>(), r["points"].get<int64_t>(),
         r["observations"].get<int64_t>(),
         r["crs"].is_null() ? "  (own frame)" : "  (" + r["crs"].get<std::string>() + ")");
+    if (!r["descriptors"].is_null()) {
+      const auto& d = r["descriptors"];
+      out += fmt::format("      {} points with descriptors ({}: {})\n", d["points"].get<int64_t>(),
+                         d["source"].get<std::string>(), d["path"].get<std::string>());
+    }
   }
   out += fmt::format("alignments: {}\n", info["alignments"].size());
   for (const auto& a : info["alignments"]) {

@@ -13,7 +13,7 @@ packages=(
   libgeographiclib-dev libcgal-dev libeigen3-dev libopencv-dev libopengv-dev libembree-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
   libgtest-dev libgmock-dev googletest python3-numpy python3-pil python3-yaml colmap
-  libcpp-httplib-dev wrk curl
+  libcpp-httplib-dev wrk curl libsqlite3-dev
 )
 # Node.js and npm (the glTF validator): the machine's own where it has them (a NodeSource nodejs
 # carries npm and conflicts with Debian's npm package), else Debian's.

@@ -9,7 +9,7 @@ add_custom_command(
 
 geolift_add_library(sql
   SOURCES connection.h connection.cc migrate.h migrate.cc embedded.h embedded.cc project.h project.cc labels.h labels.cc locks.h locks.cc posed_images.h wkb.h wkb.cc point_patches.h point_patches.cc
-          posed_images.cc database.h colmap_export.h colmap_export.cc project_crs.h project_crs.cc
+          posed_images.cc database.h colmap_export.h colmap_export.cc project_crs.h project_crs.cc point_descriptors.h point_descriptors.cc
           database.cc ${GEOLIFT_MIGRATIONS_CC}
   PUBLIC_DEPS geolift_core
   PRIVATE_DEPS PostgreSQL::PostgreSQL)

@@ -75,3 +75,8 @@ set_tests_properties(docker_config_test PROPERTIES LABELS unit)
 # Issue 13: export selections, label ids and output safety; build's recovery after a kill.
 geolift_add_db_test(export_db_test SOURCES export_db_test.cc support/tiny_map.h DEPS nlohmann_json::nlohmann_json)
 geolift_add_db_test(build_recovery_db_test SOURCES build_recovery_db_test.cc support/tiny_map.h DEPS geolift_lift nlohmann_json::nlohmann_json)
+# Issue 15: the points' SIFT descriptors, from COLMAP's database.db and from `geolift features`.
+geolift_add_db_test(descriptors_db_test SOURCES descriptors_db_test.cc DEPS geolift_ingest geolift_synth opencv_imgcodecs opencv_imgproc nlohmann_json::nlohmann_json)
+if(TARGET descriptors_db_test)
+  add_dependencies(descriptors_db_test geolift-full)
+endif()

@@ -488,6 +488,7 @@ Reconstruction ReadColmap(const fs::path& model_dir) {
   }
   Reconstruction out = Finish(model);
   out.source_files = {cameras_path, images_path, points_path};
+  out.model_dir = model_dir;
   return out;
 }
 

@@ -101,6 +101,8 @@ struct Reconstruction {
   std::optional<std::string> declared_crs;
   // Every file read, in a fixed order: their content hash identifies the source.
   std::vector<std::filesystem::path> source_files;
+  // COLMAP: the directory the model was read from (its database.db is looked for from there).
+  std::filesystem::path model_dir;
   // Things worth telling the user that do not stop the ingest.
   std::vector<std::string> warnings;
 };
