@@ -104,12 +104,15 @@ std::vector<cv::KeyPoint> KeypointsAtObservations(const std::vector<cv::KeyPoint
   // octave for an image without detections.
   cv::KeyPoint fallback({0, 0}, 4.0f, 0.0f, 0.0f, 0);
   if (!by_x.empty()) {
+    // By size, equal sizes in detection order: the median is then one detection, whatever the
+    // sort (sizes of different octaves may be equal).
     std::vector<const cv::KeyPoint*> by_size = by_x;
-    const auto middle = by_size.begin() + static_cast<std::ptrdiff_t>(by_size.size() / 2);
-    std::nth_element(by_size.begin(), middle, by_size.end(),
-                     [](const auto* a, const auto* b) { return a->size < b->size; });
-    fallback.size = (*middle)->size;
-    fallback.octave = (*middle)->octave;
+    std::sort(by_size.begin(), by_size.end(), [](const auto* a, const auto* b) {
+      return a->size < b->size || (a->size == b->size && a < b);
+    });
+    const cv::KeyPoint* median = by_size[by_size.size() / 2];
+    fallback.size = median->size;
+    fallback.octave = median->octave;
   }
   std::vector<cv::KeyPoint> out;
   out.reserve(observations_px.size());
