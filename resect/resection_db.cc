@@ -7,8 +7,8 @@
 #include <unordered_map>
 
 #include "core/error.h"
+#include "sql/point_descriptors.h"
 #include "sql/posed_images.h"
-#include "sql/wkb.h"
 
 namespace geolift::resect {
 namespace {
@@ -41,17 +41,6 @@ Alignment CurrentAlignment(sql::Connection& conn, int64_t recon_id, const std::s
   for (int i = 0; i < 9; ++i) a.rotation(i / 3, i % 3) = rot[i];
   a.translation = {t[0], t[1], t[2]};
   return a;
-}
-
-template <typename T>
-std::vector<T> Unpack(const std::vector<uint8_t>& bytes, const char* what,
-                      const std::string& name) {
-  if (bytes.size() % sizeof(T) != 0)
-    Fail("the {} of reconstruction {}'s descriptors are damaged ({} bytes)", what, name,
-         bytes.size());
-  std::vector<T> out(bytes.size() / sizeof(T));
-  std::memcpy(out.data(), bytes.data(), bytes.size());
-  return out;
 }
 
 }  // namespace
@@ -97,39 +86,23 @@ ReconstructionPoints LoadReconstructionPoints(sql::Connection& conn, const std::
     position[pts.Int(i, 0)] = a.scale * (a.rotation * sfm) + a.translation - origin_map;
   }
 
-  const auto blocks = conn.Query(
-      "SELECT point_count, point_ids, descriptors, track_ends, track_images "
-      "FROM point_descriptors WHERE recon_id = $1 ORDER BY block",
-      out.recon_id);
-  for (int b = 0; b < blocks.Rows(); ++b) {
-    const auto n = static_cast<size_t>(blocks.Int(b, 0));
-    const auto ids = Unpack<int64_t>(sql::BytesFromByteaText(blocks.Text(b, 1)), "point ids", name);
-    const std::vector<uint8_t> descriptors = sql::BytesFromByteaText(blocks.Text(b, 2));
-    const auto ends = Unpack<uint32_t>(sql::BytesFromByteaText(blocks.Text(b, 3)), "tracks", name);
-    const auto images =
-        Unpack<uint32_t>(sql::BytesFromByteaText(blocks.Text(b, 4)), "tracks", name);
-    if (ids.size() != n || ends.size() != n || descriptors.size() != n * kSiftDims ||
-        (n > 0 && ends.back() != images.size()))
-      Fail("block {} of reconstruction {}'s descriptors is damaged", b, name);
-    for (size_t i = 0; i < n; ++i) {
-      const auto p = position.find(ids[i]);
-      std::vector<int> cameras;
-      for (uint32_t k = i == 0 ? 0 : ends[i - 1]; k < ends[i]; ++k) {
-        const auto c = camera_of_image.find(images[k]);
-        if (c != camera_of_image.end()) cameras.push_back(c->second);
-      }
-      if (p == position.end() || cameras.empty()) {
-        ++out.points_without_descriptor;
-        continue;
-      }
-      out.point_ids.push_back(ids[i]);
-      out.points.points_local.push_back(p->second);
-      out.points.cameras_of_point.push_back(std::move(cameras));
-      out.points.descriptors.insert(
-          out.points.descriptors.end(),
-          descriptors.begin() + static_cast<std::ptrdiff_t>(i * kSiftDims),
-          descriptors.begin() + static_cast<std::ptrdiff_t>((i + 1) * kSiftDims));
+  const sql::PointDescriptors stored = sql::LoadPointDescriptors(conn, out.recon_id, name);
+  for (size_t i = 0; i < stored.size(); ++i) {
+    const auto p = position.find(stored.point_ids[i]);
+    std::vector<int> cameras;
+    for (const uint32_t image : stored.Images(i)) {
+      const auto c = camera_of_image.find(image);
+      if (c != camera_of_image.end()) cameras.push_back(c->second);
     }
+    if (p == position.end() || cameras.empty()) {
+      ++out.points_without_descriptor;
+      continue;
+    }
+    out.point_ids.push_back(stored.point_ids[i]);
+    out.points.points_local.push_back(p->second);
+    out.points.cameras_of_point.push_back(std::move(cameras));
+    out.points.descriptors.insert(out.points.descriptors.end(), stored.Descriptor(i),
+                                  stored.Descriptor(i) + kSiftDims);
   }
   if (out.points.points_local.empty())
     Fail("reconstruction {}'s descriptors name no point the project has", name);
