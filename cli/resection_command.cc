@@ -6,6 +6,7 @@
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
@@ -177,6 +178,11 @@ json OutcomeJson(const PhotoOutcome& o, const Eigen::Vector3d& origin_map) {
     j["mean_error_px"] = o.result.mean_error_px;
     j["cluster"] = o.result.cluster;
     j["center"] = {c.x(), c.y(), c.z()};
+    // cam_from_map, as a camera file has it: x_cam = R(qvec) x_map + tvec.
+    const Eigen::Quaterniond q = o.result.cam_from_local.rotation;
+    const Eigen::Vector3d t = o.result.cam_from_local.translation - q * origin_map;
+    j["qvec"] = {q.w(), q.x(), q.y(), q.z()};
+    j["tvec"] = {t.x(), t.y(), t.z()};
   } else {
     j["reason"] = o.result.reason;
   }
@@ -192,6 +198,7 @@ struct RunState {
   const query::RayScene* scene = nullptr;
   std::set<int> building_labels;
   std::optional<Camera> fixed_camera;
+  fs::path camera_dir;  // --camera DIR: DIR/<photo stem>.json per photo
   std::unique_ptr<GpsToProject> gps;
   Eigen::Vector3d origin_map = Eigen::Vector3d::Zero();
 };
@@ -204,6 +211,8 @@ PhotoOutcome ResectOne(const fs::path& path, const RunState& run,
   try {
     const resect::PhotoInfo info = resect::ReadPhotoInfo(path);
     std::optional<Camera> camera = run.fixed_camera;
+    if (!run.camera_dir.empty())
+      camera = CameraFromFile((run.camera_dir / (path.stem().string() + ".json")).string());
     if (!camera) camera = resect::CameraFromExif(info);
     if (!camera)
       Fail("{}: no EXIF focal length and no camera given: use --camera FILE or --same-camera NAME",
@@ -255,7 +264,12 @@ int RunResection(const Context& ctx, ResectionCommandOptions& o) {
   run.origin_map = *project->origin;
   const resect::ReconstructionPoints recon =
       resect::LoadReconstructionPoints(conn, o.reconstruction, run.origin_map);
-  if (!o.camera_file.empty()) run.fixed_camera = CameraFromFile(o.camera_file);
+  if (!o.camera_file.empty()) {
+    if (fs::is_directory(o.camera_file))
+      run.camera_dir = o.camera_file;
+    else
+      run.fixed_camera = CameraFromFile(o.camera_file);
+  }
   if (!o.same_camera.empty())
     run.fixed_camera = resect::ReconstructionCamera(conn, recon.recon_id, o.same_camera);
   const resect::ResectionModel model(recon.points, o.clusters, o.match);
@@ -353,7 +367,9 @@ void RegisterResectionCommand(CLI::App& app, Context& ctx) {
   c->add_option("PHOTO", o->photos, "Photos (JPEG, PNG, TIFF) or folders of them")->required();
   c->add_option("--reconstruction", o->reconstruction, "The aligned reconstruction to match")
       ->required();
-  c->add_option("--camera", o->camera_file, "Intrinsics: a camera file (no pose needed)");
+  c->add_option(
+      "--camera", o->camera_file,
+      "Intrinsics: a camera file (no pose needed), or a folder of them named by the photos' stems");
   c->add_option("--same-camera", o->same_camera,
                 "Intrinsics: those of this reconstruction image's camera");
   c->add_option("--clusters", o->clusters, "Camera clusters (k-means of the centres)")
