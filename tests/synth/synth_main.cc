@@ -2,7 +2,9 @@
 #include <fmt/format.h>
 
 #include <charconv>
+#include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -11,12 +13,15 @@
 
 #include "core/error.h"
 #include "tests/synth/synthetic_campus.h"
+#include "tests/synth/synthetic_photo_db.h"
+#include "tests/synth/synthetic_photos.h"
 
 namespace {
 
 constexpr std::string_view kUsage =
     "usage: geolift-synth --out DIR [--seed N] [--epsg N] [--origin E,N] [--cameras N]\n"
-    "                     [--buildings N] [--aerial-cameras N]\n"
+    "                     [--buildings N] [--aerial-cameras N] [--photos] [--test-photos N]\n"
+    "                     [--repeated-facades N]\n"
     "\n"
     "Writes a synthetic campus with exact ground truth to DIR: map.geojson, sfm/{cameras,images,\n"
     "points3D}.txt (COLMAP text, SfM frame), gcp.csv, ground_truth.json, cameras/NAME.json and\n"
@@ -56,7 +61,22 @@ constexpr std::string_view kUsage =
     "  --gcp-noise-seed N   the seed of those errors (default 1)\n"
     "  --truth-maps         also write truth/IMAGE/depth.npy (float32 z-depth in metres, NaN: no\n"
     "                       hit) and labels.npy (uint8) per camera, exact ray casts of the true\n"
-    "                       scene, and truth/labels.json, in the formats of geolift context\n";
+    "                       scene, and truth/labels.json, in the formats of geolift context\n"
+    "\n"
+    "Photos (issue 15; off by default):\n"
+    "  --photos             also write photos/: a COLMAP project built from the exact geometry, "
+    "no\n"
+    "                       SfM run: images/NAME.jpg (rendered database photos), database.db\n"
+    "                       (COLMAP 3.8 schema: SIFT keypoints, RootSIFT descriptors, verified\n"
+    "                       matches) and sparse/{cameras,images,points3D}.txt (SfM frame; 2D point "
+    "i\n"
+    "                       = keypoint i; tracks of keypoints whose exact 3D points coincide)\n"
+    "  --test-photos N      N test cameras away from the database ones (> 3 m or > 20 deg): their\n"
+    "                       photos in test_photos/images/ and exact poses (camera files) in\n"
+    "                       test_photos/ground_truth/\n"
+    "  --repeated-facades N a row of N identical buildings (footprint, height, facades), in\n"
+    "                       addition to --buildings; every other test camera looks at one\n"
+    "  --supersample N      rays per pixel side of the photos (default 2)\n";
 
 template <typename T>
 T ParseNumber(std::string_view flag, std::string_view text) {
@@ -84,9 +104,47 @@ std::string Quoted(std::string_view arg) {
   return out + "'";
 }
 
+struct PhotoRequest {
+  bool database = false;  // --photos
+  geolift::synth::PhotoDatabaseOptions database_options;
+};
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// photos/ (the database from the exact geometry) and test_photos/images/, as asked.
+void WritePhotos(const geolift::synth::SynthScene& scene, const std::filesystem::path& out_dir,
+                 const PhotoRequest& request) {
+  if (!request.database && scene.test_cameras.empty()) return;
+  const geolift::synth::PhotoScene photo_scene(scene);
+  if (request.database) {
+    const auto start = std::chrono::steady_clock::now();
+    const geolift::synth::PhotoDatabase database =
+        geolift::synth::BuildPhotoDatabase(photo_scene, request.database_options);
+    geolift::synth::WritePhotoDatabase(database, out_dir / "photos",
+                                       request.database_options.tracks.min_pair_matches);
+    size_t keypoints = 0, observations = 0;
+    for (const auto& image : database.images) keypoints += image.features.Size();
+    for (const auto& point : database.model.points) observations += point.observations.size();
+    fmt::print("wrote {}: {} photos, {} SIFT keypoints, {} tracks ({} observations) in {:.1f} s\n",
+               (out_dir / "photos").string(), database.images.size(), keypoints,
+               database.model.points.size(), observations, SecondsSince(start));
+  }
+  if (!scene.test_cameras.empty()) {
+    const auto start = std::chrono::steady_clock::now();
+    geolift::synth::WriteTestPhotos(photo_scene, out_dir / "test_photos" / "images",
+                                    request.database_options.photo,
+                                    request.database_options.jpeg_quality);
+    fmt::print("wrote {}: {} test photos in {:.1f} s\n", (out_dir / "test_photos").string(),
+               scene.test_cameras.size(), SecondsSince(start));
+  }
+}
+
 int Run(int argc, char** argv) {
   geolift::synth::SynthOptions options;
   geolift::synth::WriteOptions write;
+  PhotoRequest photos;
   std::optional<std::string> out_dir;
   std::string command_line = "geolift-synth";
   for (int i = 1; i < argc; ++i) command_line += " " + Quoted(argv[i]);
@@ -172,6 +230,14 @@ int Run(int argc, char** argv) {
       write.gcp_seed = ParseNumber<uint64_t>(flag, next_value());
     } else if (flag == "--truth-maps") {
       write.truth_maps = true;
+    } else if (flag == "--photos") {
+      photos.database = true;
+    } else if (flag == "--test-photos") {
+      options.test_cameras = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--repeated-facades") {
+      options.repeated_facades = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--supersample") {
+      photos.database_options.photo.supersample = ParseNumber<int>(flag, next_value());
     } else {
       geolift::FailUsage("unknown argument '{}'\n\n{}", arg, kUsage);
     }
@@ -179,6 +245,7 @@ int Run(int argc, char** argv) {
   if (!out_dir) geolift::FailUsage("--out DIR is required\n\n{}", kUsage);
   try {
     options.Check();
+    photos.database_options.Check();
   } catch (const geolift::Error& error) {
     throw geolift::UsageError(error.what());
   }
@@ -189,6 +256,7 @@ int Run(int argc, char** argv) {
   fmt::print("wrote {}: {} polygons ({} buildings), {} cameras, {} points, {} observations\n",
              *out_dir, stats.polygons, stats.buildings, stats.cameras, stats.points,
              stats.observations);
+  WritePhotos(scene, *out_dir, photos);
   return 0;
 }
 

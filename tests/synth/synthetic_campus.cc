@@ -372,6 +372,7 @@ struct PolygonDraft {
   std::optional<int> levels;
   bool height_in_map = true;
   std::array<uint8_t, 3> rgb{};  // facade colour of buildings
+  bool repeated = false;         // in the row of repeated facades
 };
 
 struct Block {
@@ -399,6 +400,7 @@ struct CameraDraft {
   Vector3d center_local = Vector3d::Zero();
   bool aerial = false;
   int ground_draft = 0;
+  int target_draft = -1;  // ground cameras: the building they look at
 };
 
 enum class BuildingKind { kCourtyard, kLShape, kRectangle };
@@ -407,7 +409,8 @@ uint8_t Channel(double v) { return static_cast<uint8_t>(std::clamp(std::lround(v
 
 class CampusBuilder {
  public:
-  explicit CampusBuilder(const SynthOptions& options) : options_(options), rng_(options.seed) {}
+  explicit CampusBuilder(const SynthOptions& options)
+      : options_(options), rng_(options.seed), test_rng_(options.seed ^ 0x746573745f63616dULL) {}
 
   SynthScene Build() {
     origin_ = Snap(options_.site_origin_m);
@@ -428,6 +431,7 @@ class CampusBuilder {
     for (int i = 0; i < options_.cameras; ++i) PlaceGroundCamera(i);
     for (int i = 0; i < options_.aerial_cameras; ++i) PlaceAerialCamera(i);
     SampleGroundPoints();
+    for (int i = 0; i < options_.test_cameras; ++i) PlaceTestCamera(i);
     return Assemble();
   }
 
@@ -635,8 +639,73 @@ class CampusBuilder {
     return true;
   }
 
+  // The block for the row of repeated facades: the widest lawn without a pond or the plaza, else
+  // the widest.
+  int RowBlock() const {
+    int best = 0;
+    auto score = [&](int b) {
+      const Block& block = blocks_[b];
+      const bool free = block.cutouts.empty() && block.lawn.isApprox(block.interior);
+      return std::pair(free, block.lawn.sizes().x());
+    };
+    for (int b = 1; b < static_cast<int>(blocks_.size()); ++b) {
+      if (score(b) > score(best)) best = b;
+    }
+    return best;
+  }
+
+  // repeated_facades identical rectangles along the south side of one block's lawn, a building gap
+  // apart, centred in the lawn's width.
+  void PlaceRepeatedRow() {
+    constexpr double kLawnMargin = 4.0, kGap = 8.0;
+    const int n = options_.repeated_facades;
+    Block& block = blocks_[RowBlock()];
+    const double room_m = block.lawn.sizes().x() - 2.0 * kLawnMargin;
+    const double w =
+        std::floor(std::min(16.0, (room_m - (n - 1) * kGap) / n) * kGridPerMetre) / kGridPerMetre;
+    const double d = Snap(rng_.Uniform(10.0, 14.0));
+    if (w < 8.0 || d + 2.0 * kLawnMargin > block.lawn.sizes().y()) {
+      Fail(
+          "synthetic campus: no room for a row of {} repeated buildings (at least 8 m wide, 8 m "
+          "apart) in a {:.1f} m wide block; ask for fewer or a larger site",
+          n, block.lawn.sizes().x());
+    }
+    const double height = std::clamp(
+        std::round(rng_.Uniform(options_.min_building_height_m, options_.max_building_height_m) *
+                   4.0) /
+            4.0,
+        options_.min_building_height_m, options_.max_building_height_m);
+    const std::optional<int> levels =
+        rng_.Chance(options_.levels_probability)
+            ? std::optional<int>(std::max(1, static_cast<int>(height / 3.3)))
+            : std::nullopt;
+    const std::array<uint8_t, 3> rgb = {Channel(rng_.Uniform(120, 200)),
+                                        Channel(rng_.Uniform(70, 130)),
+                                        Channel(rng_.Uniform(50, 110))};
+    const double x0 =
+        Snap(block.lawn.min().x() + kLawnMargin + (room_m - n * w - (n - 1) * kGap) / 2);
+    const double y0 = Snap(block.lawn.min().y() + kLawnMargin);
+    for (int k = 0; k < n; ++k) {
+      const Vector2d lo(x0 + k * (w + kGap), y0);
+      PolygonDraft building;
+      building.label = "building";
+      building.class_name = "building";
+      building.shape.exterior = BoxRing(Eigen::AlignedBox2d(lo, lo + Vector2d(w, d)));
+      building.height_m = height;
+      building.levels = levels;
+      building.rgb = rgb;
+      building.repeated = true;
+      const int index = AddDraft(std::move(building));
+      block.cutouts.push_back(index);
+      block.load += 1;
+      buildings_.push_back(index);
+      repeated_.push_back(index);
+    }
+  }
+
   void PlaceBuildings() {
     constexpr int kRounds = 6, kAttempts = 600, kBlockFailures = 60;
+    if (options_.repeated_facades > 0) PlaceRepeatedRow();
     for (int k = 0; k < options_.buildings; ++k) {
       const BuildingKind kind = k == 0   ? BuildingKind::kCourtyard
                                 : k == 1 ? BuildingKind::kLShape
@@ -895,7 +964,8 @@ class CampusBuilder {
     return sfm_scale_ * (sfm_rotation_.toRotationMatrix() * x_local) + sfm_translation_local_;
   }
 
-  Intrinsics MakeIntrinsics(int image_index) {
+  Intrinsics MakeIntrinsics(int image_index) { return MakeIntrinsics(image_index, rng_); }
+  Intrinsics MakeIntrinsics(int image_index, Rng& rng) {
     Intrinsics intrinsics;
     intrinsics.width_px = options_.image_width_px;
     intrinsics.height_px = options_.image_height_px;
@@ -911,13 +981,13 @@ class CampusBuilder {
             image_index % 2 == 0 ? CameraModel::kPinhole : CameraModel::kSimpleRadial;
         break;
     }
-    const double f = options_.focal_length_px * rng_.Uniform(0.95, 1.05);
-    const double cx = options_.image_width_px / 2.0 + rng_.Uniform(-4.0, 4.0);
-    const double cy = options_.image_height_px / 2.0 + rng_.Uniform(-4.0, 4.0);
+    const double f = options_.focal_length_px * rng.Uniform(0.95, 1.05);
+    const double cx = options_.image_width_px / 2.0 + rng.Uniform(-4.0, 4.0);
+    const double cy = options_.image_height_px / 2.0 + rng.Uniform(-4.0, 4.0);
     if (intrinsics.model == CameraModel::kPinhole) {
-      intrinsics.params = {f, f * rng_.Uniform(0.997, 1.003), cx, cy};
+      intrinsics.params = {f, f * rng.Uniform(0.997, 1.003), cx, cy};
     } else {
-      intrinsics.params = {f, cx, cy, rng_.Uniform(-options_.max_radial_k, options_.max_radial_k)};
+      intrinsics.params = {f, cx, cy, rng.Uniform(-options_.max_radial_k, options_.max_radial_k)};
     }
     return intrinsics;
   }
@@ -1025,6 +1095,7 @@ class CampusBuilder {
       const double eye_m = rng_.Uniform(options_.min_eye_height_m, options_.max_eye_height_m);
       camera.center_local = Vector3d(p.x(), p.y(), drafts_[*ground].base_height_m + eye_m);
       camera.ground_draft = *ground;
+      camera.target_draft = target_order_[walk % target_order_.size()];
       const Vector2d heading =
           Turn((centroid - p).normalized(), RationalTurn(rng_.Uniform(-yaw_t, yaw_t)));
       Vector2d pitch = RationalTurn(rng_.Uniform(pitch_lo, pitch_hi));
@@ -1108,6 +1179,78 @@ class CampusBuilder {
          options_.min_facade_points_per_camera);
   }
 
+  // Whether a test camera is away from every database camera: farther than min_test_distance_m or
+  // turned by more than min_test_angle_deg.
+  bool AwayFromDatabase(const CameraDraft& camera) const {
+    const Vector3d forward = camera.cam_from_local.toRotationMatrix().row(2).transpose();
+    const double min_cos = std::cos(DegToRad(options_.min_test_angle_deg));
+    for (const CameraDraft& other : cameras_) {
+      const Vector3d other_forward = other.cam_from_local.toRotationMatrix().row(2).transpose();
+      if ((camera.center_local - other.center_local).norm() <= options_.min_test_distance_m &&
+          forward.dot(other_forward) >= min_cos) {
+        return false;
+      }
+    }
+    return true;
+  }
+
+  // Test cameras: at eye height on a sidewalk or the plaza within max_test_offset_m of a database
+  // camera, looking at the building that one looks at with the heading jittered by up to
+  // max_test_yaw_deg; from a random stream of their own.
+  void PlaceTestCamera(int i) {
+    constexpr int kAttempts = 3000;
+    std::vector<int> anchors;
+    for (size_t c = 0; c < cameras_.size(); ++c) {
+      const int target = cameras_[c].target_draft;
+      if (target >= 0 && (repeated_.empty() || i % 2 == 1 || drafts_[target].repeated))
+        anchors.push_back(static_cast<int>(c));
+    }
+    if (anchors.empty()) Fail("synthetic campus: test cameras need ground cameras to stand near");
+    CameraDraft camera;
+    camera.intrinsics = MakeIntrinsics(i, test_rng_);
+    const double yaw_t = HalfTan(options_.max_test_yaw_deg);
+    const double pitch_lo = HalfTan(-options_.max_tilt_deg / 2);
+    const double pitch_hi = HalfTan(options_.max_tilt_deg);
+    const double roll_t = HalfTan(options_.max_roll_deg);
+    for (int attempt = 0; attempt < kAttempts; ++attempt) {
+      const CameraDraft& anchor =
+          cameras_[anchors[test_rng_.Index(static_cast<int>(anchors.size()))]];
+      const Vector2d centroid = RingCentroid(drafts_[anchor.target_draft].shape.exterior);
+      const Vector2d p =
+          anchor.center_local.head<2>() + test_rng_.InDisk(options_.max_test_offset_m);
+      if (p.x() < 0.5 || p.y() < 0.5 || p.x() > size_.x() - 0.5 || p.y() > size_.y() - 0.5)
+        continue;
+      const std::optional<int> ground = GroundDraftAt(p, 0.3, [](const PolygonDraft& d) {
+        return d.class_name == "sidewalk" || d.class_name == "plaza";
+      });
+      if (!ground || DistanceToBuildings(p) < 1.0) continue;
+      const double eye_m = test_rng_.Uniform(options_.min_eye_height_m, options_.max_eye_height_m);
+      camera.center_local = Vector3d(p.x(), p.y(), drafts_[*ground].base_height_m + eye_m);
+      camera.ground_draft = *ground;
+      camera.target_draft = anchor.target_draft;
+      const Vector2d heading =
+          Turn((centroid - p).normalized(), RationalTurn(test_rng_.Uniform(-yaw_t, yaw_t)));
+      const Vector2d pitch = RationalTurn(test_rng_.Uniform(pitch_lo, pitch_hi));
+      const Vector3d forward(pitch.x() * heading.x(), pitch.x() * heading.y(), pitch.y());
+      camera.cam_from_local =
+          RotationFromForward(forward, RationalTurn(test_rng_.Uniform(-roll_t, roll_t)));
+      if (!AwayFromDatabase(camera)) continue;
+      int facade_count = 0, tracked = 0;
+      for (const auto& [point, pixel] : Observe(camera, &facade_count)) {
+        const PointDraft& draft = points_[point];
+        tracked += draft.surface == Surface::kFacade &&
+                   static_cast<int>(draft.observations.size()) >= options_.min_track_length;
+      }
+      if (tracked < options_.min_facade_points_per_camera) continue;
+      test_cameras_.push_back(std::move(camera));
+      return;
+    }
+    Fail(
+        "synthetic campus: found no place for test camera {} away from the database cameras that "
+        "sees {} tracked facade points",
+        i + 1, options_.min_facade_points_per_camera);
+  }
+
   // Ground points where the cameras look: in a disk of ground_point_radius_m whose centre is that
   // far in front of a random camera.
   void SampleGroundPoints() {
@@ -1154,6 +1297,27 @@ class CampusBuilder {
     }
   }
 
+  SynthCamera MakeCamera(const CameraDraft& draft, int image_id, std::string name) const {
+    const Vector3d origin3(origin_.x(), origin_.y(), 0.0);
+    SynthCamera camera;
+    camera.image_id = image_id;
+    camera.name = std::move(name);
+    camera.intrinsics = draft.intrinsics;
+    camera.aerial = draft.aerial;
+    camera.ground_polygon_id = draft.ground_draft + 1;
+    camera.center_map = origin3 + draft.center_local;
+    camera.cam_from_map.rotation = draft.cam_from_local;
+    camera.cam_from_map.translation =
+        -(draft.cam_from_local.toRotationMatrix() * camera.center_map);
+    // x_cam (scaled by the SfM scale) = R_cam * R_sfm^T * (x_sfm - centre_sfm).
+    camera.cam_from_sfm.rotation =
+        CanonicalQuaternion(draft.cam_from_local * sfm_rotation_.conjugate());
+    const Vector3d center_sfm = SfmFromLocal(draft.center_local);
+    camera.cam_from_sfm.translation =
+        -(camera.cam_from_sfm.rotation.toRotationMatrix() * center_sfm);
+    return camera;
+  }
+
   SynthScene Assemble() {
     SynthScene scene;
     scene.options = options_;
@@ -1178,28 +1342,21 @@ class CampusBuilder {
       polygon.base_height_m = draft.base_height_m;
       polygon.levels = draft.levels;
       polygon.height_in_map = draft.height_in_map;
+      if (draft.height_m) {
+        polygon.facade_style = draft.repeated ? repeated_.front() + 1 : polygon.id;
+      }
       scene.polygons.push_back(std::move(polygon));
     }
+    for (int index : repeated_) scene.repeated_building_ids.push_back(index + 1);
 
     for (size_t i = 0; i < cameras_.size(); ++i) {
-      const CameraDraft& draft = cameras_[i];
-      SynthCamera camera;
-      camera.image_id = static_cast<int>(i) + 1;
-      camera.name = fmt::format("img_{:04d}.jpg", camera.image_id);
-      camera.intrinsics = draft.intrinsics;
-      camera.aerial = draft.aerial;
-      camera.ground_polygon_id = draft.ground_draft + 1;
-      camera.center_map = origin3 + draft.center_local;
-      camera.cam_from_map.rotation = draft.cam_from_local;
-      camera.cam_from_map.translation =
-          -(draft.cam_from_local.toRotationMatrix() * camera.center_map);
-      // x_cam (scaled by the SfM scale) = R_cam * R_sfm^T * (x_sfm - centre_sfm).
-      camera.cam_from_sfm.rotation =
-          CanonicalQuaternion(draft.cam_from_local * sfm_rotation_.conjugate());
-      const Vector3d center_sfm = SfmFromLocal(draft.center_local);
-      camera.cam_from_sfm.translation =
-          -(camera.cam_from_sfm.rotation.toRotationMatrix() * center_sfm);
-      scene.cameras.push_back(std::move(camera));
+      const int id = static_cast<int>(i) + 1;
+      scene.cameras.push_back(MakeCamera(cameras_[i], id, fmt::format("img_{:04d}.jpg", id)));
+    }
+    for (size_t i = 0; i < test_cameras_.size(); ++i) {
+      const int id = static_cast<int>(i) + 1;
+      scene.test_cameras.push_back(
+          MakeCamera(test_cameras_[i], id, fmt::format("test_{:04d}.jpg", id)));
     }
 
     std::vector<int> next_point2d(cameras_.size(), 0);
@@ -1236,6 +1393,7 @@ class CampusBuilder {
 
   const SynthOptions& options_;
   Rng rng_;
+  Rng test_rng_;  // the test cameras' own stream
   Vector2d origin_ = Vector2d::Zero();
   Vector2d size_ = Vector2d::Zero();
   std::vector<PolygonDraft> drafts_;
@@ -1244,6 +1402,8 @@ class CampusBuilder {
   std::vector<Prism> prisms_;
   std::vector<PointDraft> points_;
   std::vector<CameraDraft> cameras_;
+  std::vector<CameraDraft> test_cameras_;
+  std::vector<int> repeated_;  // draft indices of the row of repeated facades
   std::vector<int> target_order_;
   Vector2d aerial_target_ = Vector2d::Zero();
   Vector2d aerial_direction_ = Vector2d::UnitX();
@@ -1379,6 +1539,14 @@ void SynthOptions::Check() const {
   CheckRange("facade_margin_fraction", facade_margin_fraction, 0.0, 0.49);
   CheckRange("roof_edge_point_fraction", roof_edge_point_fraction, 0.0, 1.0);
   CheckRange("max_roof_tilt_deg", max_roof_tilt_deg, 0.0, 80.0);
+  CheckRange("repeated_facades", repeated_facades, 0, 50);
+  if (repeated_facades == 1)
+    Fail("synthetic campus option repeated_facades = 1: a row needs 2 or more");
+  CheckRange("test_cameras", test_cameras, 0, 100000);
+  CheckRange("min_test_distance_m", min_test_distance_m, 0.0, 1000.0);
+  CheckRange("min_test_angle_deg", min_test_angle_deg, 0.0, 180.0);
+  CheckRange("max_test_yaw_deg", max_test_yaw_deg, 0.0, 60.0);
+  CheckRange("max_test_offset_m", max_test_offset_m, 0.1, 1000.0);
 }
 
 SynthOptions AcceptanceOptions(bool small) {
@@ -1463,9 +1631,7 @@ int LabelPriority(std::string_view label) {
   return 0;
 }
 
-namespace {
-
-bool InPolygon(const Vector2d& p, const MapPolygon& polygon) {
+bool PolygonContains(const MapPolygon& polygon, const Eigen::Vector2d& p) {
   if (!InRing(p, polygon.exterior)) return false;
   for (const auto& hole : polygon.holes) {
     if (InRing(p, hole)) return false;
@@ -1474,15 +1640,16 @@ bool InPolygon(const Vector2d& p, const MapPolygon& polygon) {
 }
 
 // geolift's label ids (the geolift.labels table of the schema).
-uint8_t LabelId(std::string_view label) {
+uint8_t TruthLabelId(std::string_view label) {
   if (label == "building") return 1;
   if (label == "plants") return 2;
   if (label == "pavement") return 3;
   if (label == "water") return 4;
   return 0;
 }
-constexpr uint8_t kSkyId = 5, kUnknownId = 0;
 
+namespace {
+constexpr uint8_t kSkyId = 5, kUnknownId = 0;
 }  // namespace
 
 std::optional<int> TrueSurfacePolygonAt(const SynthScene& scene, const Eigen::Vector2d& p_map) {
@@ -1490,7 +1657,7 @@ std::optional<int> TrueSurfacePolygonAt(const SynthScene& scene, const Eigen::Ve
   int best_priority = -1;
   for (const MapPolygon& polygon : scene.polygons) {
     const int priority = LabelPriority(polygon.label);
-    if (priority < best_priority || !InPolygon(p_map, polygon)) continue;
+    if (priority < best_priority || !PolygonContains(polygon, p_map)) continue;
     best = polygon.id;
     best_priority = priority;
   }
@@ -1528,7 +1695,7 @@ class TruthCaster {
       if (!polygon.height_m && polygon.base_height_m <= 0.0) continue;
       Solid solid;
       solid.prism = PrismsOf({polygon}, reference_).front();
-      solid.wall_label = LabelId(polygon.label);
+      solid.wall_label = TruthLabelId(polygon.label);
       solid.building = polygon.height_m.has_value();
       solids_.push_back(std::move(solid));
     }
@@ -1599,7 +1766,7 @@ class TruthCaster {
       return hit;
     }
     hit.depth_m = best_t;
-    hit.label_id = label ? *label : LabelId(TrueLabelAt(scene_, reference_ + best_t * d2));
+    hit.label_id = label ? *label : TruthLabelId(TrueLabelAt(scene_, reference_ + best_t * d2));
     return hit;
   }
 
@@ -1691,6 +1858,12 @@ Eigen::Quaterniond CamFromMapRotationLookingAt(const Eigen::Vector3d& center,
     Fail("a camera cannot look straight up or down, or at its own centre");
   }
   return RotationFromForward(forward, Vector2d(std::cos(roll_rad), std::sin(roll_rad)));
+}
+
+double OpticalAxisAngleDeg(const SynthCamera& a, const SynthCamera& b) {
+  const Vector3d fa = a.cam_from_map.RotationMatrix().row(2).transpose();
+  const Vector3d fb = b.cam_from_map.RotationMatrix().row(2).transpose();
+  return std::acos(std::clamp(fa.dot(fb), -1.0, 1.0)) * 180.0 / kPi;
 }
 
 SceneStats ComputeStats(const SynthScene& scene) {

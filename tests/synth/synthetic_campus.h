@@ -177,6 +177,26 @@ struct SynthOptions {
   bool see_roof_edges = false;
   double max_roof_tilt_deg = 35.0;  // the steepest such tilt
 
+  // Repeated facades (issue 15; 0 = none): a row of this many identical buildings (the same
+  // rectangular footprint, unturned, the same height and levels, and one facade style, so their
+  // photos look alike) along the south side of one block, in addition to `buildings`; a photo of
+  // one matches the others, which is what makes a wrong pose with many inliers.
+  int repeated_facades = 0;
+
+  // Test cameras (issue 15; none by default): ground cameras like the database ones (eye height on
+  // a sidewalk or the plaza), each within max_test_offset_m of a database camera and looking at
+  // the building that one looks at, the heading jittered by up to max_test_yaw_deg; away from every
+  // database camera (farther than min_test_distance_m or turned by more than min_test_angle_deg)
+  // and seeing at least min_facade_points_per_camera tracked facade points. Placed by a random
+  // stream of their own after everything else, so the scene is otherwise unchanged. With repeated
+  // facades, every other one (the first, third, ...) looks at a building of the row. They add no
+  // observations and are not in the SfM model: SynthScene::test_cameras.
+  int test_cameras = 0;
+  double min_test_distance_m = 3.0;
+  double min_test_angle_deg = 20.0;
+  double max_test_yaw_deg = 25.0;
+  double max_test_offset_m = 12.0;
+
   // Throws geolift::Error naming the first option that makes no sense.
   void Check() const;
 };
@@ -198,6 +218,9 @@ struct MapPolygon {
   // Buildings: whether the map record carries height_m (and levels); when false the height is
   // truth only (SynthOptions::no_height_share).
   bool height_in_map = true;
+  // Buildings: the look their facades get in rendered photos (synthetic_photos.h), 1-based; unique
+  // per building except in the row of repeated facades, which shares one.
+  int facade_style = 0;
 
   bool IsBuilding() const { return height_m.has_value(); }
 };
@@ -239,6 +262,11 @@ struct SynthScene {
   std::vector<MapPolygon> polygons;  // ids 1..n in order
   std::vector<SynthCamera> cameras;
   std::vector<SynthPoint> points;  // ids 1..n in order
+  // Cameras away from the database ones (SynthOptions::test_cameras), named "test_0001.jpg", ...;
+  // their image_id counts them from 1; no observations refer to them.
+  std::vector<SynthCamera> test_cameras;
+  // The polygon ids of the row of repeated facades (SynthOptions::repeated_facades), west to east.
+  std::vector<int> repeated_building_ids;
   Similarity3 sfm_from_map;
   Similarity3 map_from_sfm;
 
@@ -266,6 +294,11 @@ std::optional<int> TrueSurfacePolygonAt(const SynthScene& scene, const Eigen::Ve
 std::optional<double> TrueGroundHeightAt(const SynthScene& scene, const Eigen::Vector2d& p_map);
 // The label of the true surface at p ("unknown" outside the map).
 std::string TrueLabelAt(const SynthScene& scene, const Eigen::Vector2d& p_map);
+// Whether p is inside the polygon (its exterior and none of its holes; points on the boundary may
+// go either way).
+bool PolygonContains(const MapPolygon& polygon, const Eigen::Vector2d& p_map);
+// geolift's label id of a canonical label (0 unknown, 1 building, 2 plants, 3 pavement, 4 water).
+uint8_t TruthLabelId(std::string_view label);
 
 // The exact picture a camera takes of the true scene (building prisms, the raised plaza and the
 // ground as the priority rule resolves it, over the site; nothing beyond it), ray-cast through the
@@ -339,6 +372,12 @@ struct ColmapText {
   std::string points3d;
 };
 ColmapText ColmapTextModel(const SynthScene& scene);
+// The same with every image's 2D points given (points2d[i] for scene.cameras[i], e.g. all the
+// keypoints of a photo): the observations index into them (Observation::point2d_index; ERROR is
+// the mean distance of the projections to the observations' pixels), and 2D points no observation
+// refers to are written with POINT3D_ID -1.
+ColmapText ColmapTextModel(const SynthScene& scene,
+                           const std::vector<std::vector<Eigen::Vector2d>>& points2d);
 
 // sfm_x,sfm_y,sfm_z,map_x,map_y,map_z: every building's exterior corners at its foot and roof.
 // With with_heights = false, map_z is left empty on every row (corners clicked on a 2D map).
@@ -368,6 +407,8 @@ std::string GroundTruthJson(const SynthScene& scene);
 std::string CameraJson(const SynthScene& scene, const SynthCamera& camera);
 // The per-camera file's name: the image name's stem plus ".json".
 std::string CameraJsonFileName(const SynthCamera& camera);
+// The angle between the optical axes of two cameras, in degrees.
+double OpticalAxisAngleDeg(const SynthCamera& a, const SynthCamera& b);
 
 std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_line);
 
@@ -387,7 +428,8 @@ GcpOptions NoisyGcpOptions(double click_sigma_m, uint64_t seed);
 // Writes out_dir/map.geojson, out_dir/sfm/{cameras,images,points3D}.txt, out_dir/gcp.csv (and
 // gcp_2d.csv),
 // out_dir/ground_truth.json, out_dir/cameras/<stem>.json and out_dir/README.md, creating folders;
-// and what `write` asks for.
+// with test cameras, their exact poses in out_dir/test_photos/ground_truth/<stem>.json (the camera
+// file format of core/camera_file.h); and what `write` asks for.
 void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
                 std::string_view command_line, const WriteOptions& write = {});
 // truth/<image name>/{depth,labels}.npy and truth/labels.json under out_dir.

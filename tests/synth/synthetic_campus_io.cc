@@ -84,7 +84,12 @@ std::string MapGeoJson(const SynthScene& scene) {
   return text;
 }
 
-ColmapText ColmapTextModel(const SynthScene& scene) {
+namespace {
+
+// With `all_points2d`, every image's 2D points (observations index into them); without, the
+// observations' pixels.
+ColmapText ColmapTextOf(const SynthScene& scene,
+                        const std::vector<std::vector<Eigen::Vector2d>>* all_points2d) {
   ColmapText model;
   const size_t image_count = scene.cameras.size();
 
@@ -107,14 +112,28 @@ ColmapText ColmapTextModel(const SynthScene& scene) {
     int point3d_id;
   };
   std::vector<std::vector<Point2d>> points2d(image_count);
+  if (all_points2d) {
+    if (all_points2d->size() != image_count)
+      Fail("COLMAP text model: 2D points for {} images, but {} images", all_points2d->size(),
+           image_count);
+    for (size_t i = 0; i < image_count; ++i) {
+      for (const Eigen::Vector2d& pixel : (*all_points2d)[i]) points2d[i].push_back({pixel, -1});
+    }
+  }
   size_t observations = 0;
   for (const SynthPoint& point : scene.points) {
     for (const Observation& observation : point.observations) {
       auto& list = points2d[observation.camera_index];
-      if (list.size() <= static_cast<size_t>(observation.point2d_index)) {
-        list.resize(observation.point2d_index + 1, Point2d{Eigen::Vector2d::Zero(), -1});
+      const auto index = static_cast<size_t>(observation.point2d_index);
+      if (all_points2d) {
+        if (index >= list.size())
+          Fail("COLMAP text model: point {} observes 2D point {} of image {}, which has {}",
+               point.point3d_id, index, observation.camera_index + 1, list.size());
+        list[index].point3d_id = point.point3d_id;
+      } else {
+        if (list.size() <= index) list.resize(index + 1, Point2d{Eigen::Vector2d::Zero(), -1});
+        list[index] = Point2d{observation.pixel, point.point3d_id};
       }
-      list[observation.point2d_index] = Point2d{observation.pixel, point.point3d_id};
       ++observations;
     }
   }
@@ -146,11 +165,12 @@ ColmapText ColmapTextModel(const SynthScene& scene) {
       "# Number of points: {}, mean track length: {}\n",
       scene.points.size(),
       Num(scene.points.empty() ? 0.0 : static_cast<double>(observations) / scene.points.size()));
-  const bool noisy =
-      scene.options.point_noise_sigma_m > 0.0 || scene.options.pixel_noise_sigma_px > 0.0;
+  const bool noisy = all_points2d || scene.options.point_noise_sigma_m > 0.0 ||
+                     scene.options.pixel_noise_sigma_px > 0.0;
   for (const SynthPoint& point : scene.points) {
     // ERROR: the mean reprojection error in the SfM frame; exactly 0 without noise, where the
-    // observations are the exact projections (up to double rounding, some 1e-12 px).
+    // observations are the exact projections (up to double rounding, some 1e-12 px); measured
+    // for detected 2D points (all_points2d).
     double error = 0.0;
     if (noisy && !point.observations.empty()) {
       for (const Observation& observation : point.observations) {
@@ -170,6 +190,15 @@ ColmapText ColmapTextModel(const SynthScene& scene) {
     model.points3d += "\n";
   }
   return model;
+}
+
+}  // namespace
+
+ColmapText ColmapTextModel(const SynthScene& scene) { return ColmapTextOf(scene, nullptr); }
+
+ColmapText ColmapTextModel(const SynthScene& scene,
+                           const std::vector<std::vector<Eigen::Vector2d>>& points2d) {
+  return ColmapTextOf(scene, &points2d);
 }
 
 std::string GcpCsv(const SynthScene& scene, bool with_heights) {
@@ -222,19 +251,26 @@ std::string GroundTruthJson(const SynthScene& scene) {
     }
     json["buildings"] = std::move(buildings);
   }
-  Json cameras = Json::array();
-  for (const SynthCamera& camera : scene.cameras) {
-    Json c;
-    c["name"] = camera.name;
-    c["image_id"] = camera.image_id;
-    c["aerial"] = camera.aerial;
-    c["ground_polygon_id"] = camera.ground_polygon_id;
-    c["qvec"] = ArrayOf(camera.cam_from_map.rotation);
-    c["tvec"] = ArrayOf(camera.cam_from_map.translation);
-    c["center"] = ArrayOf(camera.center_map);
-    cameras.push_back(std::move(c));
-  }
-  json["cameras"] = std::move(cameras);
+  auto cameras_json = [](const std::vector<SynthCamera>& list) {
+    Json cameras = Json::array();
+    for (const SynthCamera& camera : list) {
+      Json c;
+      c["name"] = camera.name;
+      c["image_id"] = camera.image_id;
+      c["aerial"] = camera.aerial;
+      c["ground_polygon_id"] = camera.ground_polygon_id;
+      c["qvec"] = ArrayOf(camera.cam_from_map.rotation);
+      c["tvec"] = ArrayOf(camera.cam_from_map.translation);
+      c["center"] = ArrayOf(camera.center_map);
+      cameras.push_back(std::move(c));
+    }
+    return cameras;
+  };
+  json["cameras"] = cameras_json(scene.cameras);
+  // Issue 15's additions, only where the scene has them (the default file stays as it was).
+  if (!scene.test_cameras.empty()) json["test_cameras"] = cameras_json(scene.test_cameras);
+  if (!scene.repeated_building_ids.empty())
+    json["repeated_building_ids"] = scene.repeated_building_ids;
   return json.dump(1) + "\n";
 }
 
@@ -379,6 +415,14 @@ void WriteScene(const SynthScene& scene, const std::filesystem::path& out_dir,
     // The same clicks on a 2D map: the same x and y errors, no heights.
     noisy.with_heights = false;
     WriteFile(out_dir / "gcp_noisy_2d.csv", GcpCsv(scene, noisy));
+  }
+  if (!scene.test_cameras.empty()) {
+    const std::filesystem::path truth = out_dir / "test_photos" / "ground_truth";
+    std::filesystem::create_directories(truth, error);
+    if (error) Fail("cannot create {}: {}", truth.string(), error.message());
+    for (const SynthCamera& camera : scene.test_cameras) {
+      WriteFile(truth / CameraJsonFileName(camera), CameraJson(scene, camera));
+    }
   }
   if (write.truth_maps) WriteTruthMaps(scene, out_dir);
   WriteFile(out_dir / "README.md", ReadmeMarkdown(scene, command_line));
