@@ -85,3 +85,9 @@ geolift_add_db_test(descriptors_db_test SOURCES descriptors_db_test.cc DEPS geol
 if(TARGET descriptors_db_test)
   add_dependencies(descriptors_db_test geolift-full)
 endif()
+
+# Issue 15: geolift resection on the synthetic campus built from its exact geometry.
+geolift_add_db_test(resection_db_test SOURCES resection_db_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
+if(TARGET resection_db_test)
+  add_dependencies(resection_db_test geolift-synth geolift-full)
+endif()

@@ -1,0 +1,149 @@
+// geolift resection against a real PostGIS (issue 15), on the synthetic campus whose database is
+// built from the exact geometry (geolift-synth --photos: rendered photos, SIFT, tracks from the
+// known 3D points, a COLMAP project with database.db) and whose test photos, taken away from the
+// database cameras, have exact poses.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "core/camera_file.h"
+#include "core/process.h"
+#include "tests/support/pg_test.h"
+
+namespace geolift {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::CliResult;
+using testing::Json;
+using testing::RunGeolift;
+using testing::RunOk;
+using testing::TempDir;
+using testing::TestDatabase;
+
+constexpr int kTestPhotos = 4;
+
+class Resection : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir;
+    db_ = new TestDatabase;
+    const RunResult synth =
+        RunProcess({(testing::BinaryDir() / "bin" / "geolift-synth").string(), "--out",
+                    (*dir_ / "scene").string(), "--cameras", "12", "--photos", "--test-photos",
+                    std::to_string(kTestPhotos), "--supersample", "1"},
+                   {.timeout_s = 600});
+    ASSERT_EQ(synth.exit_code, 0) << synth.output;
+    const fs::path scene = *dir_ / "scene";
+    RunOk(*db_, {"init", "--crs", "EPSG:28992"});
+    RunOk(*db_, {"ingest", "gis", (scene / "map.geojson").string(), "--label-field", "class",
+                 "--height-field", "height_m"});
+    RunOk(*db_, {"ingest", "sfm", (scene / "photos" / "sparse").string(), "--name", "photos"});
+    RunOk(*db_, {"align", "photos", "--gcp", (scene / "gcp.csv").string()});
+    RunOk(*db_, {"images"});
+    RunOk(*db_, {"lift"});
+  }
+  static void TearDownTestSuite() {
+    delete db_;
+    delete dir_;
+  }
+  static fs::path Scene() { return *dir_ / "scene"; }
+  static TempDir* dir_;
+  static TestDatabase* db_;
+};
+TempDir* Resection::dir_ = nullptr;
+TestDatabase* Resection::db_ = nullptr;
+
+Rigid3d PoseOf(const nlohmann::json& q, const nlohmann::json& t) {
+  Rigid3d pose;
+  pose.rotation = Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
+                                     q[3].get<double>());
+  pose.translation = {t[0].get<double>(), t[1].get<double>(), t[2].get<double>()};
+  return pose;
+}
+
+TEST_F(Resection, TestPhotosArePosedNearTheirTruthAndStoredForRendering) {
+  const CliResult r = RunGeolift(
+      *db_, {"resection", (Scene() / "test_photos" / "images").string(), "--reconstruction",
+             "photos", "--camera", (Scene() / "test_photos" / "ground_truth").string(), "--json"});
+  const nlohmann::json report = Json(r);
+  ASSERT_EQ(report["results"].size(), static_cast<size_t>(kTestPhotos));
+  int close = 0;
+  for (const auto& photo : report["results"]) {
+    const std::string name = photo["photo"];
+    if (photo["status"] != "posed") {
+      ADD_FAILURE() << name << ": " << photo.dump();
+      continue;
+    }
+    const PosedCamera truth = ReadCameraFile(Scene() / "test_photos" / "ground_truth" /
+                                             (fs::path(name).stem().string() + ".json"));
+    const Rigid3d found = PoseOf(photo["qvec"], photo["tvec"]);
+    const double position_m = (found.Origin() - truth.cam_from_map.Origin()).norm();
+    const double angle_deg =
+        found.rotation.angularDistance(truth.cam_from_map.rotation) * 180 / 3.14159265358979;
+    close += position_m < 0.5 && angle_deg < 5;
+    EXPECT_LT(position_m, 2.0) << name;
+    EXPECT_GE(photo["inliers"].get<int>(), 12) << name;
+    EXPECT_FALSE(photo["candidates"].empty());
+  }
+  EXPECT_GE(close, kTestPhotos - 1) << "posed within 0.5 m and 5 degrees";
+  EXPECT_EQ(db_->Count("SELECT 1 FROM geolift.posed_images WHERE source = 'resection'"),
+            report["posed"].get<int64_t>());
+  EXPECT_EQ(db_->Count("geolift.resections"), kTestPhotos);
+  // Ready for render: the posed photo is a posed image like any other.
+  RunOk(*db_, {"render", "--image", "test_0001.jpg", "--out", (*dir_ / "render").string(),
+               "--outputs", "depth,labels"});
+  EXPECT_TRUE(fs::exists(*dir_ / "render" / "test_0001.jpg" / "depth.npy") ||
+              fs::exists(*dir_ / "render" / "depth.npy"));
+
+  // A second run finds every photo done and changes nothing.
+  const std::string before = db_->Fingerprint();
+  const nlohmann::json again = Json(RunGeolift(
+      *db_, {"resection", (Scene() / "test_photos" / "images").string(), "--reconstruction",
+             "photos", "--camera", (Scene() / "test_photos" / "ground_truth").string(), "--json"}));
+  EXPECT_EQ(again["skipped"], kTestPhotos);
+  EXPECT_EQ(db_->Fingerprint(), before);
+}
+
+TEST_F(Resection, BadPhotosAndReconstructionsWithoutDescriptorsAreRefusedNamingThem) {
+  const fs::path bad = *dir_ / "bad";
+  fs::create_directories(bad);
+  std::ofstream(bad / "notes.jpg") << "not a photo";
+  std::ifstream in(Scene() / "test_photos" / "images" / "test_0001.jpg", std::ios::binary);
+  const std::string jpeg((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::ofstream(bad / "cut.jpg", std::ios::binary) << jpeg.substr(0, jpeg.size() / 2);
+  std::ofstream(bad / "plain.jpg", std::ios::binary) << jpeg;  // no EXIF, no camera given
+  const std::string before = db_->Fingerprint();
+  const CliResult r =
+      RunGeolift(*db_, {"resection", (bad / "notes.jpg").string(), (bad / "cut.jpg").string(),
+                        (bad / "plain.jpg").string(), "--reconstruction", "photos"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("notes.jpg: not an image"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("cut.jpg"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("no EXIF focal length and no camera given"), std::string::npos) << r.out;
+  EXPECT_EQ(db_->Fingerprint(), before) << "nothing stored for unreadable photos";
+
+  // The generator's plain SfM model has no database.db: no descriptors.
+  RunOk(*db_, {"ingest", "sfm", (Scene() / "sfm").string(), "--name", "plain"});
+  RunOk(*db_, {"align", "plain", "--gcp", (Scene() / "gcp.csv").string()});
+  const std::string aligned = db_->Fingerprint();
+  const CliResult none = RunGeolift(
+      *db_, {"resection", (Scene() / "test_photos" / "images" / "test_0001.jpg").string(),
+             "--reconstruction", "plain", "--camera",
+             (Scene() / "test_photos" / "ground_truth").string()});
+  EXPECT_EQ(none.exit_code, 1);
+  EXPECT_NE(none.err.find("reconstruction plain has no descriptors"), std::string::npos)
+      << none.err;
+  EXPECT_NE(none.err.find("geolift features plain --images DIR"), std::string::npos);
+  EXPECT_EQ(db_->Fingerprint(), aligned);
+  const CliResult unknown =
+      RunGeolift(*db_, {"resection", (bad / "plain.jpg").string(), "--reconstruction", "nope"});
+  EXPECT_EQ(unknown.exit_code, 1);
+  EXPECT_NE(unknown.err.find("no reconstruction named nope"), std::string::npos) << unknown.err;
+}
+
+}  // namespace
+}  // namespace geolift
