@@ -2,7 +2,8 @@
 # (synth/).
 add_subdirectory(synth)
 
-add_library(geolift_test_support STATIC support/pg_test.h support/pg_test.cc)
+add_library(geolift_test_support STATIC support/pg_test.h support/pg_test.cc support/serve_process.h
+            support/serve_process.cc)
 target_include_directories(geolift_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(geolift_test_support PUBLIC geolift_sql geolift_core GTest::gtest nlohmann_json::nlohmann_json)
 target_compile_definitions(geolift_test_support PUBLIC
@@ -75,3 +76,9 @@ set_tests_properties(docker_config_test PROPERTIES LABELS unit)
 # Issue 13: export selections, label ids and output safety; build's recovery after a kill.
 geolift_add_db_test(export_db_test SOURCES export_db_test.cc support/tiny_map.h DEPS nlohmann_json::nlohmann_json)
 geolift_add_db_test(build_recovery_db_test SOURCES build_recovery_db_test.cc support/tiny_map.h DEPS geolift_lift nlohmann_json::nlohmann_json)
+# geolift serve over loopback (a child process, real clients): the context routes against the
+# CLI's answers, a new lift while clients render, the database going away; and a storm of
+# malformed requests.
+pkg_check_modules(TestCppHttplib REQUIRED IMPORTED_TARGET cpp-httplib)
+geolift_add_db_test(serve_context_db_test SOURCES serve_context_db_test.cc support/query_scene.h
+  DEPS PkgConfig::TestCppHttplib opencv_imgcodecs GDAL::GDAL nlohmann_json::nlohmann_json)

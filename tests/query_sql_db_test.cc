@@ -9,6 +9,7 @@
 #include <string>
 
 #include "tests/support/pg_test.h"
+#include "tests/support/query_scene.h"
 
 namespace geolift {
 namespace {
@@ -21,29 +22,7 @@ using testing::TempDir;
 using testing::TestDatabase;
 
 void MakeScene(const TestDatabase& db, const TempDir& dir) {
-  std::ofstream(dir / "map.geojson") << R"({"type": "FeatureCollection",
-  "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::28992"}},
-  "features": [
-  {"type": "Feature", "properties": {"id": "A", "class": "building", "height_m": 10},
-   "geometry": {"type": "Polygon", "coordinates": [[[85000, 447000], [85020, 447000],
-     [85020, 447020], [85000, 447020], [85000, 447000]]]}},
-  {"type": "Feature", "properties": {"id": "B", "class": "building", "height_m": 20},
-   "geometry": {"type": "Polygon", "coordinates": [[[85040, 447000], [85060, 447000],
-     [85060, 447020], [85040, 447020], [85040, 447000]]]}},
-  {"type": "Feature", "properties": {"id": "L", "class": "plants"},
-   "geometry": {"type": "Polygon", "coordinates": [[[84980, 446980], [85080, 446980],
-     [85080, 447040], [84980, 447040], [84980, 446980]]]}}]})";
-  // x_cam = map x, y_cam = -map z, z_cam = map y: a quarter turn about x; centre
-  // (85030, 446950, 1.5).
-  std::ofstream(dir / "north.json") << R"({"name": "north", "width": 640, "height": 480,
-  "model": "PINHOLE", "params": [500, 500, 320, 240],
-  "qvec": [0.7071067811865476, 0.7071067811865476, 0, 0], "tvec": [-85030, 1.5, -446950],
-  "crs": "EPSG:28992"})";
-  RunOk(db, {"init", "--crs", "EPSG:28992"});
-  RunOk(db, {"ingest", "gis", (dir / "map.geojson").string(), "--label-field", "class",
-             "--height-field", "height_m", "--id-field", "id"});
-  RunOk(db, {"image", "add", (dir / "north.json").string()});
-  RunOk(db, {"lift"});
+  for (const auto& command : testing::WriteQueryScene(dir.path())) RunOk(db, command);
 }
 
 class QuerySql : public ::testing::Test {

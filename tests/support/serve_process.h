@@ -1,0 +1,44 @@
+// `geolift serve` as a child process for tests of the server over real sockets: started with
+// --port 0 against a database URL, its port read from the line it prints when it listens, stopped
+// (SIGTERM, then SIGKILL) when the object goes.
+#pragma once
+
+#include <sys/types.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "tests/support/pg_test.h"
+
+namespace geolift::testing {
+
+class ServeProcess {
+ public:
+  // Runs `geolift --db URL serve --port 0 ARGS...`; throws std::runtime_error (with the server's
+  // stderr) when it exits or prints no listening line within `start_timeout_s`.
+  ServeProcess(const std::string& db_url, const std::vector<std::string>& args = {},
+               const std::vector<std::string>& env = {}, int start_timeout_s = 120);
+  ~ServeProcess();
+  ServeProcess(const ServeProcess&) = delete;
+  ServeProcess& operator=(const ServeProcess&) = delete;
+
+  int port() const { return port_; }
+  pid_t pid() const { return pid_; }
+  // Whether the child still runs (false once it exited or was killed).
+  bool Alive();
+  // SIGTERM and wait (SIGKILL after `timeout_s`); the exit code, or -signal when it was killed.
+  int Stop(int timeout_s = 30);
+  // What it wrote on stderr so far (spdlog's log), for failure messages.
+  std::string Log() const;
+  // What it wrote on stdout so far.
+  std::string Output() const;
+
+ private:
+  TempDir dir_;
+  pid_t pid_ = -1;
+  int port_ = 0;
+  int exit_status_ = 0;
+};
+
+}  // namespace geolift::testing
