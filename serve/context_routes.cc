@@ -173,18 +173,73 @@ ScratchFiles& Scratch() {
 
 // ---- rendering --------------------------------------------------------------------------------
 
+// Embree takes only finite rays (an assertion aborts the process on others): the normalised
+// coordinates of every pixel must be finite and well inside float's range. 1e6 is a field of view
+// of 179.9999 degrees; a principal point 1e300 px away, or a distortion whose inverse diverges,
+// gives rays past it, and the request is refused instead.
+constexpr float kMaxNormalisedCoordinate = 1e6f;
+// And the camera centre near enough the model for float coordinates (10,000 km).
+constexpr double kMaxCentreDistanceM = 1e7;
+
+void CheckRaysFinite(const query::PixelRays& rays) {
+  const Camera& c = rays.camera();
+  std::vector<float> x(static_cast<size_t>(c.width)), y(x.size());
+  for (int v = 0; v < c.height; ++v) {
+    rays.Row(v, 0, c.width, x.data(), y.data());
+    for (int u = 0; u < c.width; ++u) {
+      if (!(std::abs(x[u]) <= kMaxNormalisedCoordinate) ||
+          !(std::abs(y[u]) <= kMaxNormalisedCoordinate)) {
+        FailBadRequest(
+            "the camera's pixel ({}, {}) has no usable ray (normalised coordinates ({}, {})): the "
+            "focal length, principal point or distortion is out of any real camera's range",
+            u, v, x[u], y[u]);
+      }
+    }
+  }
+}
+
+// A distortion the renderer can undo: on a grid over the image (borders included), undistorting
+// a pixel and distorting it back lands within 0.01 px. Checked before the rays of every pixel are
+// computed, since Newton's method spends its 100 iterations on each pixel of a distortion that
+// cannot be inverted (seconds of CPU for one request), and may end on rays that are not finite.
+void CheckDistortionInvertible(const Camera& camera) {
+  if (!camera.HasDistortion()) return;
+  constexpr int kSteps = 16;
+  for (int i = 0; i <= kSteps; ++i) {
+    for (int j = 0; j <= kSteps; ++j) {
+      const Eigen::Vector2d pixel(camera.width * static_cast<double>(i) / kSteps,
+                                  camera.height * static_cast<double>(j) / kSteps);
+      const Eigen::Vector2d x = camera.CamFromImg(pixel);
+      const bool finite = x.allFinite() && x.cwiseAbs().maxCoeff() <= kMaxNormalisedCoordinate;
+      if (!finite || (camera.ImgFromCam(x.homogeneous()) - pixel).norm() > 0.01) {
+        FailBadRequest(
+            "the camera's distortion cannot be undone at pixel ({:.0f}, {:.0f}): its "
+            "coefficients are out of any real lens's range",
+            pixel.x(), pixel.y());
+      }
+    }
+  }
+}
+
 // The pixel rays of recently seen intrinsics (most images of a reconstruction share one camera).
 class RayCache {
  public:
   std::shared_ptr<const query::PixelRays> For(const Camera& camera) {
-    std::lock_guard lock(mutex_);
-    for (auto it = entries_.begin(); it != entries_.end(); ++it) {
-      if ((*it)->Matches(camera)) {
-        entries_.splice(entries_.begin(), entries_, it);
-        return entries_.front();
+    {
+      std::lock_guard lock(mutex_);
+      for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+        if ((*it)->Matches(camera)) {
+          entries_.splice(entries_.begin(), entries_, it);
+          return entries_.front();
+        }
       }
     }
-    entries_.push_front(std::make_shared<const query::PixelRays>(camera));
+    // Built outside the lock: a new camera's rays do not hold up the renders of known ones.
+    CheckDistortionInvertible(camera);
+    auto rays = std::make_shared<const query::PixelRays>(camera);
+    CheckRaysFinite(*rays);
+    std::lock_guard lock(mutex_);
+    entries_.push_front(std::move(rays));
     if (entries_.size() > 16) entries_.pop_back();
     return entries_.front();
   }
@@ -270,10 +325,15 @@ class Routes {
                    ctx_.options().max_render_pixels);
     }
     camera.camera.Check();
+    const Rigid3d cam_from_local = query::CamFromLocal(camera.cam_from_map, scene.origin_map);
+    const double distance_m = cam_from_local.Origin().norm();
+    if (!(distance_m <= kMaxCentreDistanceM)) {
+      FailBadRequest("the camera centre is {:.3g} m from the model; at most {:.0f} km is served",
+                     distance_m, kMaxCentreDistanceM / 1000);
+    }
     const auto rays = rays_.For(camera.camera);
     query::ContextMaps out;
-    scene.rays.Render(*rays, query::CamFromLocal(camera.cam_from_map, scene.origin_map), out,
-                      RenderFor(maps, scene));
+    scene.rays.Render(*rays, cam_from_local, out, RenderFor(maps, scene));
     return out;
   }
 

@@ -3,6 +3,7 @@
 #include <libpq-fe.h>
 #include <spdlog/spdlog.h>
 
+#include <charconv>
 #include <cmath>
 #include <nlohmann/json.hpp>
 
@@ -41,6 +42,35 @@ void WriteProblem(httplib::Response& res, int status, const std::string& title,
   res.set_content(body.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace),
                   "application/problem+json");
 }
+
+namespace {
+
+// Title and detail of the errors httplib itself answers (before any handler runs).
+std::pair<const char*, const char*> HttpLibProblem(int status) {
+  switch (status) {
+    case 404:
+      return {"Not Found", "no such resource; GET / lists what this server offers"};
+    case 405:
+      return {"Method Not Allowed", "this resource does not take that method"};
+    case 413:
+      return {"Payload Too Large",
+              "the request body is larger than the server accepts (--max-body-bytes)"};
+    case 414:
+      return {"URI Too Long", "the request line is longer than 8192 bytes"};
+    case 415:
+      return {"Unsupported Media Type", "the body's Content-Encoding is not one this server reads"};
+    case 416:
+      return {"Range Not Satisfiable", "the Range header asks for bytes the answer does not have"};
+    case 417:
+      return {"Expectation Failed", "the Expect header asks for what this server does not do"};
+    case 431:
+      return {"Request Header Fields Too Large", "a header line is longer than 8192 bytes"};
+    default:
+      return {"Bad Request", "the request could not be read"};
+  }
+}
+
+}  // namespace
 
 Handler Guarded(Handler handler) {
   return [handler = std::move(handler)](const httplib::Request& req, httplib::Response& res) {
@@ -98,20 +128,67 @@ Server::Server(ServeOptions options) : options_(std::move(options)) {
   http_->set_write_timeout(std::chrono::seconds(10));
   http_->set_keep_alive_max_count(10000);
   http_->set_keep_alive_timeout(5);
+  // An answer is written as headers, then body: with Nagle's algorithm the body waits for the
+  // client's delayed ACK of the headers (40 ms on Linux) on every keep-alive request.
+  http_->set_tcp_nodelay(true);
   http_->set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;  // a handler's own problem details
-    const int status = res.status;
-    const char* title = status == 404   ? "Not Found"
-                        : status == 413 ? "Payload Too Large"
-                        : status == 405 ? "Method Not Allowed"
-                        : status == 414 ? "URI Too Long"
-                        : status == 431 ? "Request Header Fields Too Large"
-                                        : "Bad Request";
-    const std::string detail =
-        status == 404   ? "no such resource; GET / lists what this server offers"
-        : status == 413 ? "the request body is larger than the server accepts (--max-body-bytes)"
-                        : "the request could not be read";
-    WriteProblem(res, status, title, detail, req.path);
+    const auto [title, detail] = HttpLibProblem(res.status);
+    WriteProblem(res, res.status, title, detail, req.path);
+  });
+  // Bodies are checked before they are read. A chunked body is refused (httplib reads one whole,
+  // whatever its size: --max-body-bytes holds only for a Content-Length), and so is a body
+  // declared larger than --max-body-bytes (httplib would read and discard all of it first, or
+  // wait for the read timeout when a client declares more than it sends). The answer says
+  // "Connection: close"; what the client sends after it is read as requests of its own.
+  http_->set_pre_routing_handler([max_bytes = options_.max_body_bytes](const httplib::Request& req,
+                                                                       httplib::Response& res) {
+    using Outcome = httplib::Server::HandlerResponse;
+    if (req.has_header("Transfer-Encoding")) {
+      WriteProblem(res, 411, "Length Required",
+                   "send the body with a Content-Length: this server takes no chunked bodies",
+                   req.path);
+      res.set_header("Connection", "close");
+      return Outcome::Handled;
+    }
+    if (!req.has_header("Content-Length")) return Outcome::Unhandled;
+    const std::string text = req.get_header_value("Content-Length");
+    uint64_t length = 0;
+    const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), length);
+    const bool number = !text.empty() && error == std::errc() && end == text.data() + text.size();
+    if (number && length <= static_cast<uint64_t>(max_bytes)) return Outcome::Unhandled;
+    if (number || error == std::errc::result_out_of_range) {
+      WriteProblem(res, 413, "Payload Too Large",
+                   fmt::format("the request body is {} bytes; this server accepts at most {} "
+                               "(--max-body-bytes)",
+                               text.substr(0, 32), max_bytes),
+                   req.path);
+    } else {
+      WriteProblem(res, 400, "Bad Request",
+                   fmt::format("Content-Length: {}: not a byte count", text.substr(0, 32)),
+                   req.path);
+    }
+    res.set_header("Connection", "close");
+    return Outcome::Handled;
+  });
+  // httplib answers a Range past the end of a handler's answer with an empty 416 in the handler's
+  // content type. This runs after it applied the range (and set Content-Length): the 416 gets
+  // problem details like every other error, with its headers made to fit.
+  http_->set_post_routing_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (res.status != 416 || res.get_header_value("Content-Type") == "application/problem+json")
+      return;
+    const std::string range = res.get_header_value("Content-Range");  // "bytes F-L/TOTAL"
+    const size_t slash = range.find('/');
+    const std::string total = slash == std::string::npos ? "" : range.substr(slash + 1);
+    for (const char* header :
+         {"Content-Range", "Content-Length", "Content-Type", "Content-Disposition"})
+      res.headers.erase(header);
+    WriteProblem(res, 416, "Range Not Satisfiable",
+                 total.empty() ? "the Range header asks for bytes past the answer's end"
+                               : "the Range header asks for bytes past the answer's " + total,
+                 req.path);
+    res.set_header("Content-Length", std::to_string(res.body.size()));
+    if (!total.empty()) res.set_header("Content-Range", "bytes */" + total);
   });
   http_->set_exception_handler(
       [](const httplib::Request& req, httplib::Response& res, std::exception_ptr ep) {

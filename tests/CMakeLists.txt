@@ -80,5 +80,7 @@ geolift_add_db_test(build_recovery_db_test SOURCES build_recovery_db_test.cc sup
 # CLI's answers, a new lift while clients render, the database going away; and a storm of
 # malformed requests.
 pkg_check_modules(TestCppHttplib REQUIRED IMPORTED_TARGET cpp-httplib)
-geolift_add_db_test(serve_context_db_test SOURCES serve_context_db_test.cc support/query_scene.h
+geolift_add_db_test(serve_context_db_test SOURCES serve_context_db_test.cc support/serve_test.h
   DEPS PkgConfig::TestCppHttplib opencv_imgcodecs GDAL::GDAL nlohmann_json::nlohmann_json)
+geolift_add_db_test(serve_abuse_db_test SOURCES serve_abuse_db_test.cc support/serve_test.h
+  DEPS PkgConfig::TestCppHttplib nlohmann_json::nlohmann_json)

@@ -27,82 +27,29 @@
 #include "core/process.h"
 #include "tests/support/pg_test.h"
 #include "tests/support/query_scene.h"
-#include "tests/support/serve_process.h"
-
-// After the project's headers: httplib.h brings <resolv.h>, whose _res macro breaks Eigen.
-#include <httplib.h>
+#include "tests/support/serve_test.h"
 
 namespace geolift {
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using testing::ArrayOf;
+using testing::ClientOf;
+using testing::ExpectProblem;
+using testing::ExpectSameArray;
+using testing::Fetch;
+using testing::FetchJson;
+using testing::NpzOf;
+using testing::PostCamera;
+using testing::ReadFile;
 using testing::RunOk;
 using testing::ServeProcess;
+using testing::ServeScene;
 using testing::TempDir;
 using testing::TestDatabase;
 
 const char* kMaps[] = {"depth", "range", "normals", "labels", "feature_ids"};
-
-std::string ReadFile(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-httplib::Client ClientOf(const ServeProcess& server) {
-  httplib::Client client("127.0.0.1", server.port());
-  client.set_read_timeout(std::chrono::seconds(60));
-  return client;
-}
-
-// The body of a GET that must answer 200 (the test fails with the status and body otherwise).
-std::string Fetch(httplib::Client& client, const std::string& path) {
-  const auto r = client.Get(path.c_str());
-  if (!r) {
-    ADD_FAILURE() << "GET " << path << ": " << httplib::to_string(r.error());
-    return "";
-  }
-  EXPECT_EQ(r->status, 200) << "GET " << path << ": " << r->body.substr(0, 500);
-  return r->body;
-}
-
-json FetchJson(httplib::Client& client, const std::string& path) {
-  return json::parse(Fetch(client, path));
-}
-
-httplib::Result PostCamera(httplib::Client& client, const std::string& path,
-                           const std::string& body) {
-  return client.Post(path.c_str(), body, "application/json");
-}
-
-// A problem-details answer (RFC 7807) with this status.
-void ExpectProblem(const httplib::Result& r, int status, const std::string& what) {
-  ASSERT_TRUE(r) << what << ": " << httplib::to_string(r.error());
-  EXPECT_EQ(r->status, status) << what << ": " << r->body.substr(0, 300);
-  EXPECT_EQ(r->get_header_value("Content-Type"), "application/problem+json") << what;
-  const json body = json::parse(r->body, nullptr, false);
-  EXPECT_EQ(body.value("status", 0), status) << what << ": " << r->body.substr(0, 300);
-}
-
-NpyArray ArrayOf(const std::string& bytes, const std::string& where) {
-  return ParseNpy(std::span(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()), where);
-}
-
-// Equal dtype, shape and every element's bytes (NaN where the reference has NaN).
-void ExpectSameArray(const NpyArray& got, const NpyArray& want) {
-  EXPECT_EQ(NpyDtypeName(got.dtype), NpyDtypeName(want.dtype)) << got.source;
-  EXPECT_EQ(NpyShapeText(got.shape), NpyShapeText(want.shape)) << got.source;
-  if (got.bytes == want.bytes) return;
-  const size_t item = NpyItemSize(want.dtype);
-  for (size_t i = 0; i < std::min(got.bytes.size(), want.bytes.size()); i += item) {
-    if (std::memcmp(&got.bytes[i], &want.bytes[i], item) != 0) {
-      ADD_FAILURE() << got.source << ": element " << i / item << " differs from " << want.source;
-      return;
-    }
-  }
-  ADD_FAILURE() << got.source << ": " << got.bytes.size() << " bytes, " << want.source << " "
-                << want.bytes.size();
-}
 
 // Band 1 of a raster file held in memory, read by GDAL as `type` (GDT_Byte, GDT_Float32, ...).
 template <typename T>
@@ -129,42 +76,18 @@ std::vector<T> RasterBand(const std::string& bytes, GDALDataType type, int* widt
   return out;
 }
 
-// The scene in a database of its own, the maps `geolift render` writes for its camera in
-// DIR/reference, and a server on it.
-struct Scene {
-  TempDir dir;
-  TestDatabase db;
-  fs::path camera = dir / "north.json";
-  fs::path reference = dir / "reference";
-
-  explicit Scene(const std::vector<std::string>& serve_args = {"--poll", "0.2"}) {
-    for (const auto& command : testing::WriteQueryScene(dir.path())) RunOk(db, command);
-    Render(reference);
-    server = std::make_unique<ServeProcess>(db.url(), serve_args);
-  }
-  void Render(const fs::path& out) const {
-    RunOk(db, {"render", camera.string(), "--out", out.string()});
-  }
-  NpyArray Reference(const std::string& map) const { return ReadNpy(reference / (map + ".npy")); }
-  int64_t FeatureId(const std::string& source_id) const {
-    return std::stoll(
-        db.Scalar("SELECT id FROM geolift.features WHERE source_id = '" + source_id + "'"));
-  }
-  std::unique_ptr<ServeProcess> server;
-};
-
 class ServeContext : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() { scene_ = new Scene; }
+  static void SetUpTestSuite() { scene_ = new ServeScene; }
   static void TearDownTestSuite() {
     delete scene_;
     scene_ = nullptr;
   }
   void TearDown() override { EXPECT_TRUE(scene_->server->Alive()) << scene_->server->Log(); }
   static httplib::Client Client() { return ClientOf(*scene_->server); }
-  static Scene* scene_;
+  static ServeScene* scene_;
 };
-Scene* ServeContext::scene_ = nullptr;
+ServeScene* ServeContext::scene_ = nullptr;
 
 TEST_F(ServeContext, ImagesListsTheImageAndGivesItsCameraFile) {
   auto client = Client();
@@ -267,13 +190,6 @@ TEST_F(ServeContext, ContextPicturesHoldTheSameValues) {
   EXPECT_EQ(Fetch(client, "/images/north/context/depth?f=png"), png);
   ExpectProblem(client.Get("/images/north/context/feature_ids.png"), 400, "ids as PNG");
   ExpectProblem(client.Get("/images/north/context/height.npy"), 404, "an unknown map");
-}
-
-// The members of an npz response, read back by core/npy.
-std::map<std::string, NpyArray> NpzOf(const std::string& body) {
-  TempDir dir;
-  std::ofstream(dir / "maps.npz", std::ios::binary) << body;
-  return ReadNpz(dir / "maps.npz");
 }
 
 TEST_F(ServeContext, PostRenderReturnsTheSameMapsAsNpz) {
@@ -432,7 +348,7 @@ std::map<std::string, json> FeaturesBySource(const json& body) {
 }
 
 TEST(ServeImageFeatures, CountTheFeatureIdPixelsRenderedThenStored) {
-  Scene scene;
+  ServeScene scene;
   auto client = ClientOf(*scene.server);
   const NpyArray ids = scene.Reference("feature_ids");
   std::map<int64_t, int64_t> pixels;
@@ -470,7 +386,7 @@ TEST(ServeImageFeatures, CountTheFeatureIdPixelsRenderedThenStored) {
 json Health(httplib::Client& client) { return FetchJson(client, "/health"); }
 
 TEST(ServeReload, ANewLiftIsServedWithoutDroppingARequest) {
-  Scene scene;
+  ServeScene scene;
   auto client = ClientOf(*scene.server);
   const json before = Health(client);
   EXPECT_EQ(before["bvh_builds"], 1);
