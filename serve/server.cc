@@ -3,9 +3,14 @@
 #include <libpq-fe.h>
 #include <spdlog/spdlog.h>
 
+#include <atomic>
 #include <charconv>
 #include <cmath>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "serve/context_routes.h"
 
@@ -70,11 +75,114 @@ std::pair<const char*, const char*> HttpLibProblem(int status) {
   }
 }
 
+// The connections served at once; past it a new connection waits for a thread (and the process
+// is near its default limit of 1024 open files anyway).
+constexpr size_t kMaxConnectionThreads = 1024;
+
+// httplib's task queue, one job per connection, served on one thread from its first byte to its
+// close. A fixed pool of --threads threads let as many clients that send a byte a second (each
+// read arriving within the read timeout) hold every thread, and the server answered nobody. This
+// queue starts a thread for a connection that finds none idle, up to kMaxConnectionThreads; the
+// threads stay for later connections. The requests served at once are bounded by RequestSlots.
+class ConnectionThreads : public httplib::TaskQueue {
+ public:
+  ~ConnectionThreads() override { shutdown(); }
+  void enqueue(std::function<void()> job) override {
+    std::lock_guard lock(mutex_);
+    jobs_.push_back(std::move(job));
+    if (jobs_.size() > idle_ && threads_.size() < kMaxConnectionThreads && !stop_)
+      threads_.emplace_back([this] { Work(); });
+    ready_.notify_one();
+  }
+  void shutdown() override {
+    {
+      std::lock_guard lock(mutex_);
+      stop_ = true;
+    }
+    ready_.notify_all();
+    for (std::thread& t : threads_) {
+      if (t.joinable()) t.join();
+    }
+  }
+
+ private:
+  void Work() {
+    std::unique_lock lock(mutex_);
+    for (;;) {
+      ++idle_;
+      ready_.wait(lock, [&] { return stop_ || !jobs_.empty(); });
+      --idle_;
+      if (jobs_.empty()) return;  // stopping, and nothing is left to serve
+      std::function<void()> job = std::move(jobs_.front());
+      jobs_.pop_front();
+      lock.unlock();
+      job();
+      lock.lock();
+    }
+  }
+
+  std::mutex mutex_;
+  std::condition_variable ready_;
+  std::deque<std::function<void()>> jobs_;
+  std::vector<std::thread> threads_;
+  size_t idle_ = 0;
+  bool stop_ = false;
+};
+
+// --threads: the requests whose handlers run at once (what bounds their memory and CPU, now that a
+// connection that is still sending its request holds a thread but no slot). One per server
+// process, set while a Server lives.
+class RequestSlots {
+ public:
+  explicit RequestSlots(int slots) : free_(slots), slots_(slots) {}
+  // Waits up to 10 s for a slot; HttpError 503 after that.
+  void Acquire() {
+    std::unique_lock lock(mutex_);
+    if (!freed_.wait_for(lock, std::chrono::seconds(10), [&] { return free_ > 0; }))
+      FailUnavailable("all {} request slots stayed busy for 10 s (--threads); try again", slots_);
+    --free_;
+  }
+  void Release() {
+    {
+      std::lock_guard lock(mutex_);
+      ++free_;
+    }
+    freed_.notify_one();
+  }
+  static std::atomic<RequestSlots*>& Current() {
+    static std::atomic<RequestSlots*> current{nullptr};
+    return current;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable freed_;
+  int free_;
+  int slots_;
+};
+
+// Holds a request slot for a handler's run (none while no Server lives).
+class SlotLease {
+ public:
+  SlotLease() : slots_(RequestSlots::Current().load()) {
+    if (slots_) slots_->Acquire();
+  }
+  ~SlotLease() {
+    if (slots_) slots_->Release();
+  }
+  SlotLease(const SlotLease&) = delete;
+  SlotLease& operator=(const SlotLease&) = delete;
+
+ private:
+  RequestSlots* slots_;
+};
+
 }  // namespace
 
 Handler Guarded(Handler handler) {
   return [handler = std::move(handler)](const httplib::Request& req, httplib::Response& res) {
     try {
+      SlotLease slot;
       handler(req, res);
     } catch (const HttpError& e) {
       WriteProblem(res, e.status(), e.title(), e.what(), req.path);
@@ -120,8 +228,10 @@ Server::Server(ServeOptions options) : options_(std::move(options)) {
   scene_ = std::make_unique<SceneCache>(*pool_, options_.scene_poll_s);
   context_ = std::make_unique<ServeContext>(options_, *pool_, *scene_);
   http_ = std::make_unique<httplib::Server>();
-  const int threads = options_.threads;
-  http_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+  auto slots = std::make_shared<RequestSlots>(options_.threads);
+  RequestSlots::Current() = slots.get();
+  routes_.push_back(slots);  // lives as long as the server
+  http_->new_task_queue = [] { return new ConnectionThreads; };
   http_->set_payload_max_length(static_cast<size_t>(options_.max_body_bytes));
   const auto read_timeout = std::chrono::duration<double>(options_.read_timeout_s);
   http_->set_read_timeout(std::chrono::duration_cast<std::chrono::microseconds>(read_timeout));
@@ -224,7 +334,10 @@ Server::Server(ServeOptions options) : options_(std::move(options)) {
   }
 }
 
-Server::~Server() { Stop(); }
+Server::~Server() {
+  Stop();
+  RequestSlots::Current() = nullptr;
+}
 
 void Server::Run() {
   if (!http_->listen_after_bind()) Fail("the server on port {} stopped with an error", port_);

@@ -3,8 +3,8 @@
 // (1e400), NaN and Infinity literals, members of the wrong type or length, image sizes of zero,
 // below zero, past --max-render-pixels (413) and past any image, rays that are not finite, bodies
 // past --max-body-bytes (413) or chunked (411); garbage request lines, absurd headers,
-// Content-Length lies, random bytes; and slow clients that send a byte a second. Every answer is a
-// proper HTTP response, 4xx with problem details (never a 5xx, never a crash), the good requests
+// Content-Length lies, random bytes; and 40 slow clients that send a byte a second. Every answer is
+// a proper HTTP response, 4xx with problem details (never a 5xx, never a crash), the good requests
 // among them keep returning the right maps, a good client keeps getting answers in time while the
 // slow ones hang, and the server is alive at the end.
 #include <arpa/inet.h>
@@ -554,8 +554,9 @@ TEST_F(ServeAbuse, GarbageOnTheWireGetsHttpAnswers) {
 }
 
 TEST_F(ServeAbuse, SlowClientsDoNotHoldUpOthers) {
-  // 20 clients each send a request a byte a second (they never finish while the test runs).
-  const int kSlowClients = 20;
+  // 40 clients each send a request a byte a second (they never finish while the test runs): more
+  // than the 32 requests the server serves at once (--threads), which they must not take.
+  const int kSlowClients = 40;
   const int port = scene_->server->port();
   std::atomic<bool> stop{false};
   std::atomic<int> slow_connected{0};
