@@ -125,7 +125,9 @@ void SendJson(httplib::Response& res, const json& body) {
 void SendFile(httplib::Response& res, std::string bytes, const char* type,
               const std::string& filename) {
   res.set_header("Content-Disposition", "attachment; filename=\"" + filename + "\"");
-  res.set_content(std::move(bytes), type);
+  // What set_content does, without its copy of the bytes (httplib 0.11 takes a const string&).
+  res.body = std::move(bytes);
+  res.set_header("Content-Type", type);
 }
 
 // A private folder for the encoders that only write files (GDAL's PNG palette and GeoTIFF, the
