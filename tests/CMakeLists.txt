@@ -3,7 +3,7 @@
 add_subdirectory(synth)
 
 add_library(geolift_test_support STATIC support/pg_test.h support/pg_test.cc support/lawn_map.h
-            support/serve_process.h
+            support/query_scene.h support/serve_process.h
             support/serve_process.cc)
 target_include_directories(geolift_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(geolift_test_support PUBLIC geolift_sql geolift_core GTest::gtest nlohmann_json::nlohmann_json)
@@ -91,3 +91,12 @@ geolift_add_db_test(resection_db_test SOURCES resection_db_test.cc DEPS geolift_
 if(TARGET resection_db_test)
   add_dependencies(resection_db_test geolift-synth geolift-full)
 endif()
+
+# geolift serve over loopback (a child process, real clients): the context routes against the
+# CLI's answers, a new lift while clients render, the database going away; and a storm of
+# malformed requests.
+pkg_check_modules(TestCppHttplib REQUIRED IMPORTED_TARGET cpp-httplib)
+geolift_add_db_test(serve_context_db_test SOURCES serve_context_db_test.cc support/serve_test.h
+  DEPS PkgConfig::TestCppHttplib opencv_imgcodecs GDAL::GDAL nlohmann_json::nlohmann_json)
+geolift_add_db_test(serve_abuse_db_test SOURCES serve_abuse_db_test.cc support/serve_test.h
+  DEPS PkgConfig::TestCppHttplib nlohmann_json::nlohmann_json)

@@ -10,8 +10,8 @@
 
 #include "core/error.h"
 #include "sql/connection.h"
-#include "tests/support/lawn_map.h"
 #include "tests/support/pg_test.h"
+#include "tests/support/query_scene.h"
 
 namespace geolift {
 namespace {
@@ -24,18 +24,7 @@ using testing::TempDir;
 using testing::TestDatabase;
 
 void MakeScene(const TestDatabase& db, const TempDir& dir) {
-  testing::WriteLawnMap(dir / "map.geojson");
-  // x_cam = map x, y_cam = -map z, z_cam = map y: a quarter turn about x; centre
-  // (85030, 446950, 1.5).
-  std::ofstream(dir / "north.json") << R"({"name": "north", "width": 640, "height": 480,
-  "model": "PINHOLE", "params": [500, 500, 320, 240],
-  "qvec": [0.7071067811865476, 0.7071067811865476, 0, 0], "tvec": [-85030, 1.5, -446950],
-  "crs": "EPSG:28992"})";
-  RunOk(db, {"init", "--crs", "EPSG:28992"});
-  RunOk(db, {"ingest", "gis", (dir / "map.geojson").string(), "--label-field", "class",
-             "--height-field", "height_m", "--id-field", "id"});
-  RunOk(db, {"image", "add", (dir / "north.json").string()});
-  RunOk(db, {"lift"});
+  for (const auto& command : testing::WriteQueryScene(dir.path())) RunOk(db, command);
 }
 
 class QuerySql : public ::testing::Test {

@@ -1,74 +1,127 @@
 #include "tests/support/serve_process.h"
 
 #include <fcntl.h>
-#include <poll.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cstring>
+#include <fstream>
+#include <iterator>
 #include <regex>
 #include <stdexcept>
 #include <thread>
 
+extern char** environ;
+
 #include "core/process.h"
 
 namespace geolift::testing {
+namespace {
 
-ServeProcess::ServeProcess(const TestDatabase& db, const std::vector<std::string>& extra_args) {
-  int fds[2];
-  if (pipe2(fds, O_CLOEXEC) != 0) throw std::runtime_error("pipe failed");
-  std::vector<std::string> args = {"geolift", "--db", db.url(), "serve", "--port", "0"};
-  args.insert(args.end(), extra_args.begin(), extra_args.end());
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const std::string binary = GeoliftBinary().string();
+std::string ReadAll(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// Our environment with `extra` ("NAME=value") added or replacing, built before fork.
+std::vector<std::string> ChildEnvironment(const std::vector<std::string>& extra) {
+  std::vector<std::string> env;
+  auto name_of = [](const std::string& entry) { return entry.substr(0, entry.find('=')); };
+  for (char** e = environ; *e; ++e) {
+    const std::string entry = *e;
+    bool replaced = false;
+    for (const auto& x : extra) replaced |= name_of(x) == name_of(entry);
+    if (!replaced) env.push_back(entry);
+  }
+  env.insert(env.end(), extra.begin(), extra.end());
+  return env;
+}
+
+std::vector<char*> Pointers(std::vector<std::string>& strings) {
+  std::vector<char*> out;
+  for (auto& s : strings) out.push_back(s.data());
+  out.push_back(nullptr);
+  return out;
+}
+
+}  // namespace
+
+ServeProcess::ServeProcess(const std::string& db_url, const std::vector<std::string>& args,
+                           const std::vector<std::string>& env, int start_timeout_s) {
+  std::vector<std::string> argv = {
+      GeoliftBinary().string(), "--db", db_url, "serve", "--port", "0"};
+  argv.insert(argv.end(), args.begin(), args.end());
+  std::vector<std::string> envp = ChildEnvironment(env);
+  std::vector<char*> argv_p = Pointers(argv);
+  std::vector<char*> envp_p = Pointers(envp);
+  const std::string out_path = (dir_ / "stdout").string();
+  const std::string err_path = (dir_ / "stderr").string();
   pid_ = fork();
-  if (pid_ < 0) throw std::runtime_error("fork failed");
+  if (pid_ < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
   if (pid_ == 0) {
-    dup2(fds[1], STDOUT_FILENO);
-    execv(binary.c_str(), argv.data());
+    // The server must not outlive a test that crashed.
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    const int out = ::open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+    const int err = ::open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+    if (out < 0 || err < 0) _exit(126);
+    dup2(out, 1);
+    dup2(err, 2);
+    execve(argv_p[0], argv_p.data(), envp_p.data());
     _exit(127);
   }
-  close(fds[1]);
-  stdout_fd_ = fds[0];
-  // The first line: "geolift serve: listening on http://127.0.0.1:PORT/ (...)".
-  std::string line;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while (line.find('\n') == std::string::npos && std::chrono::steady_clock::now() < deadline) {
-    pollfd p{stdout_fd_, POLLIN, 0};
-    if (poll(&p, 1, 1000) <= 0) continue;
-    char buffer[512];
-    const ssize_t n = read(stdout_fd_, buffer, sizeof buffer);
-    if (n <= 0) break;  // the server ended
-    line.append(buffer, static_cast<size_t>(n));
+  const std::regex listening(R"(listening on http://[^ ]*:(\d+)/)");
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(start_timeout_s);
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::smatch m;
+    const std::string out = Output();
+    if (std::regex_search(out, m, listening)) {
+      port_ = std::stoi(m[1]);
+      return;
+    }
+    if (!Alive()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  std::smatch m;
-  if (!std::regex_search(line, m, std::regex(R"(listening on http://127\.0\.0\.1:(\d+)/)"))) {
-    throw std::runtime_error("geolift serve did not say where it listens; it printed: " + line);
-  }
-  port_ = std::stoi(m[1]);
+  const std::string why = Alive() ? "printed no listening line in time" : "exited";
+  Stop(5);
+  throw std::runtime_error("geolift serve " + why + ":\n" + Output() + Log());
 }
 
-ServeProcess::~ServeProcess() {
-  if (pid_ > 0) {
-    kill(pid_, SIGTERM);
-    int status = 0;
-    bool ended = false;
-    for (int i = 0; i < 200 && !ended; ++i) {
-      ended = waitpid(pid_, &status, WNOHANG) == pid_;
-      if (!ended) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    if (!ended) {
+ServeProcess::~ServeProcess() { Stop(); }
+
+bool ServeProcess::Alive() {
+  if (pid_ <= 0) return false;
+  int status = 0;
+  if (waitpid(pid_, &status, WNOHANG) == pid_) {
+    exit_status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+    pid_ = -1;
+    return false;
+  }
+  return true;
+}
+
+int ServeProcess::Stop(int timeout_s) {
+  if (!Alive()) return exit_status_;
+  kill(pid_, SIGTERM);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(timeout_s);
+  while (Alive()) {
+    if (std::chrono::steady_clock::now() > deadline) {
       kill(pid_, SIGKILL);
+      int status = 0;
       waitpid(pid_, &status, 0);
+      pid_ = -1;
+      exit_status_ = -SIGKILL;
+      break;
     }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
-  if (stdout_fd_ >= 0) close(stdout_fd_);
+  return exit_status_;
 }
 
-std::string ServeProcess::url() const { return "http://127.0.0.1:" + std::to_string(port_); }
+std::string ServeProcess::Log() const { return ReadAll(dir_ / "stderr"); }
+std::string ServeProcess::Output() const { return ReadAll(dir_ / "stdout"); }
 
 std::string HttpReply::Header(const std::string& lower_case_name) const {
   const auto it = headers.find(lower_case_name);

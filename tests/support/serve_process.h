@@ -1,9 +1,11 @@
-// `geolift serve --port 0` as a child process on a test database, for tests that talk to it over
-// loopback with real clients; and a plain HTTP GET through curl.
+// `geolift serve` as a child process for tests of the server over real sockets: started with
+// --port 0 against a database URL, its port read from the line it prints when it listens, stopped
+// (SIGTERM, then SIGKILL) when the object goes.
 #pragma once
 
 #include <sys/types.h>
 
+#include <filesystem>
 #include <map>
 #include <string>
 #include <vector>
@@ -14,21 +16,34 @@ namespace geolift::testing {
 
 class ServeProcess {
  public:
-  // Starts `geolift --db URL serve --port 0 [extra_args]` and waits (up to 120 s) for the line
-  // that names its port; throws std::runtime_error when it does not come.
-  explicit ServeProcess(const TestDatabase& db, const std::vector<std::string>& extra_args = {});
-  // SIGTERM, then SIGKILL if it has not stopped within 10 s.
+  // Runs `geolift --db URL serve --port 0 ARGS...`; throws std::runtime_error (with the server's
+  // stderr) when it exits or prints no listening line within `start_timeout_s`.
+  ServeProcess(const std::string& db_url, const std::vector<std::string>& args = {},
+               const std::vector<std::string>& env = {}, int start_timeout_s = 120);
+  // The same against a test database (its URL), with `args` after --port 0.
+  explicit ServeProcess(const TestDatabase& db, const std::vector<std::string>& args = {})
+      : ServeProcess(db.url(), args) {}
   ~ServeProcess();
   ServeProcess(const ServeProcess&) = delete;
   ServeProcess& operator=(const ServeProcess&) = delete;
 
   int port() const { return port_; }
-  std::string url() const;  // "http://127.0.0.1:PORT"
+  std::string url() const { return "http://127.0.0.1:" + std::to_string(port_); }
+  pid_t pid() const { return pid_; }
+  // Whether the child still runs (false once it exited or was killed).
+  bool Alive();
+  // SIGTERM and wait (SIGKILL after `timeout_s`); the exit code, or -signal when it was killed.
+  int Stop(int timeout_s = 30);
+  // What it wrote on stderr so far (spdlog's log), for failure messages.
+  std::string Log() const;
+  // What it wrote on stdout so far.
+  std::string Output() const;
 
  private:
+  TempDir dir_;
   pid_t pid_ = -1;
-  int stdout_fd_ = -1;
   int port_ = 0;
+  int exit_status_ = 0;
 };
 
 struct HttpReply {
