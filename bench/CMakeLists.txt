@@ -38,3 +38,12 @@ geolift_add_test(render_bench_test
   SOURCES render_bench_test.cc
   DEPS geolift_query geolift_core
   LABELS unit)
+
+# Synthetic photos (issue 15): render speed, SIFT speed and matches between views:
+# bench/run_synth_photos_bench.sh. COLMAP on the same photos: bench/build_synth_colmap.sh.
+if(GEOLIFT_BUILD_TESTS)
+  add_executable(geolift-bench-synth-photos synth_photos_bench.cc)
+  target_link_libraries(geolift-bench-synth-photos
+    PRIVATE geolift_synth_photos opencv_imgcodecs fmt::fmt)
+  geolift_set_warnings(geolift-bench-synth-photos)
+endif()

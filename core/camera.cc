@@ -2,6 +2,7 @@
 
 #include <Eigen/LU>
 #include <cmath>
+#include <optional>
 
 #include "core/error.h"
 
@@ -125,10 +126,39 @@ Eigen::Vector2d Camera::ImgFromCam(const Eigen::Vector3d& x_cam) const {
   return {FocalX() * d.x() + c.x(), FocalY() * d.y() + c.y()};
 }
 
+namespace {
+
+// Radial distortion scales a point by 1 + k1 r^2 + k2 r^4 of its undistorted radius r, so undoing
+// it is one equation in r: Newton's method with the exact derivative, a few multiplications a step
+// (the renderers undistort every pixel of an image). nullopt where the solve leaves the monotonic
+// part of the polynomial or does not converge: the general method takes over.
+std::optional<Eigen::Vector2d> UndistortRadial(const Eigen::Vector2d& distorted, double k1,
+                                               double k2) {
+  const double rd = distorted.norm();
+  if (rd == 0.0) return distorted;
+  double r = rd;
+  for (int iteration = 0; iteration < 50; ++iteration) {
+    const double r2 = r * r;
+    const double slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2;
+    if (!(slope > 0.0)) return std::nullopt;
+    const double step = (r * (1.0 + k1 * r2 + k2 * r2 * r2) - rd) / slope;
+    r -= step;
+    if (!(r > 0.0)) return std::nullopt;
+    if (std::abs(step) <= 4e-16 * r) return distorted * (r / rd);
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
 Eigen::Vector2d Camera::CamFromImg(const Eigen::Vector2d& pixel) const {
   const Eigen::Vector2d c = PrincipalPoint();
   const Eigen::Vector2d distorted((pixel.x() - c.x()) / FocalX(), (pixel.y() - c.y()) / FocalY());
   if (!HasDistortion()) return distorted;
+  if (model == CameraModel::kSimpleRadial || model == CameraModel::kRadial) {
+    const double k2 = model == CameraModel::kRadial ? params[4] : 0.0;
+    if (auto u = UndistortRadial(distorted, params[3], k2)) return *u;
+  }
   // Newton's method on f(u) = u + D(u) - distorted, with a numerical Jacobian (as COLMAP does);
   // converges to double precision in a few steps for any realistic distortion.
   Eigen::Vector2d u = distorted;

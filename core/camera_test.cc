@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <utility>
+#include <vector>
+
 #include "core/error.h"
 
 namespace geolift {
@@ -43,6 +46,29 @@ TEST(Camera, DistortionRoundTripsForEveryModel) {
     }
     EXPECT_LT(worst, 1e-9) << CameraModelName(c.model);
   }
+}
+
+// The radial models' own solver gives what the general one (OPENCV with only k1, k2) gives, also
+// where it hands over to it (a pixel beyond the largest radius the polynomial reaches).
+TEST(Camera, RadialUndistortionAgreesWithTheGeneralSolver) {
+  for (const auto& [k1, k2] : std::vector<std::pair<double, double>>{
+           {-0.08, 0.0}, {0.03, 0.0}, {-0.1, 0.02}, {0.2, -0.05}, {-0.5, 0.0}}) {
+    const Camera radial = Make(CameraModel::kRadial, {1000, 960, 540, k1, k2});
+    const Camera general = Make(CameraModel::kOpenCv, {1000, 1000, 960, 540, k1, k2, 0, 0});
+    double worst = 0;
+    for (double x = 0.5; x < 1920; x += 37.7) {
+      for (double y = 0.5; y < 1080; y += 41.3) {
+        worst = std::max(worst, (radial.CamFromImg({x, y}) - general.CamFromImg({x, y})).norm());
+      }
+    }
+    EXPECT_LT(worst, 1e-12) << k1 << ", " << k2;
+  }
+  // k1 = -0.5 reaches at most radius 0.544: farther pixels have no undistorted point, and both
+  // solvers end where the general one does.
+  const Camera strong = Make(CameraModel::kSimpleRadial, {1000, 960, 540, -0.5});
+  const Camera general = Make(CameraModel::kOpenCv, {1000, 1000, 960, 540, -0.5, 0, 0, 0});
+  const Eigen::Vector2d far(960 + 700, 540 + 300);
+  EXPECT_EQ(strong.CamFromImg(far), general.CamFromImg(far));
 }
 
 TEST(Camera, DistortionMovesPixels) {

@@ -76,6 +76,10 @@ constexpr std::string_view kUsage =
     "                       test_photos/ground_truth/\n"
     "  --repeated-facades N a row of N identical buildings (footprint, height, facades), in\n"
     "                       addition to --buildings; every other test camera looks at one\n"
+    "  --block-walk         the ground cameras walk along the sidewalk of the block with the\n"
+    "                       most buildings, --camera-step apart, looking into it and 30 degrees\n"
+    "                       ahead (overlapping views, as photos taken for SfM)\n"
+    "  --camera-step M      metres between consecutive cameras of a walk (default 8)\n"
     "  --supersample N      rays per pixel side of the photos (default 2)\n";
 
 template <typename T>
@@ -234,6 +238,10 @@ int Run(int argc, char** argv) {
       photos.database = true;
     } else if (flag == "--test-photos") {
       options.test_cameras = ParseNumber<int>(flag, next_value());
+    } else if (flag == "--camera-step") {
+      options.camera_step_m = ParseNumber<double>(flag, next_value());
+    } else if (flag == "--block-walk") {
+      options.block_walk = true;
     } else if (flag == "--repeated-facades") {
       options.repeated_facades = ParseNumber<int>(flag, next_value());
     } else if (flag == "--supersample") {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <random>
 #include <thread>
 #include <utility>
@@ -1052,8 +1053,100 @@ class CampusBuilder {
 
   // Cameras come in walks of cameras_per_building, each a few metres from the last, all looking at
   // the same building; the walks visit the buildings in a random order.
+  // A ground camera's rotation: looking along `heading` (unit, horizontal), tilted by `pitch`
+  // (cos, sin), rolled by a random angle of up to max_roll_deg.
+  Quaterniond GroundRotation(const Vector2d& heading, const Vector2d& pitch, Rng& rng) const {
+    const double roll_t = HalfTan(options_.max_roll_deg);
+    const Vector3d forward(pitch.x() * heading.x(), pitch.x() * heading.y(), pitch.y());
+    return RotationFromForward(forward, RationalTurn(rng.Uniform(-roll_t, roll_t)));
+  }
+
+  // The building of which a camera sees the most facade points (-1: none).
+  int MostSeenBuilding(const std::vector<std::pair<int, Vector2d>>& seen) const {
+    std::map<int, int> counts;
+    for (const auto& [point, pixel] : seen) {
+      if (points_[point].surface == Surface::kFacade) ++counts[points_[point].draft];
+    }
+    int best = -1, most = 0;
+    for (const auto& [draft, count] : counts) {
+      if (count > most) best = draft, most = count;
+    }
+    return best;
+  }
+
+  // The point at arc length s along a box's boundary (counter-clockwise from its south-west
+  // corner), and the unit normal into the box there.
+  static Vector2d BoxBoundaryPoint(const Eigen::AlignedBox2d& box, double s, Vector2d* inward) {
+    const double w = box.sizes().x(), h = box.sizes().y();
+    s = std::fmod(s, 2.0 * (w + h));
+    if (s < 0.0) s += 2.0 * (w + h);
+    if (s < w) return *inward = Vector2d(0, 1), box.min() + Vector2d(s, 0);
+    if ((s -= w) < h) return *inward = Vector2d(-1, 0), Vector2d(box.max().x(), box.min().y() + s);
+    if ((s -= h) < w) return *inward = Vector2d(0, -1), Vector2d(box.max().x() - s, box.max().y());
+    s -= w;
+    return *inward = Vector2d(1, 0), Vector2d(box.min().x(), box.max().y() - s);
+  }
+
+  // block_walk: camera i camera_step_m after the last along the sidewalk of the block with the
+  // most buildings (counter-clockwise), looking into the block and 30 degrees ahead; a place that
+  // sees too little moves on by a quarter of a step, up to 25 steps.
+  void PlaceBlockWalkCamera(int i) {
+    constexpr int kAttempts = 100;
+    if (i == 0) {
+      auto buildings_in = [&](const Block& block) {
+        return std::count_if(block.cutouts.begin(), block.cutouts.end(),
+                             [&](int d) { return drafts_[d].height_m.has_value(); });
+      };
+      for (size_t b = 1; b < blocks_.size(); ++b) {
+        if (buildings_in(blocks_[b]) > buildings_in(blocks_[walk_block_]))
+          walk_block_ = static_cast<int>(b);
+      }
+    }
+    const Block& block = blocks_[walk_block_];
+    const Vector2d half(options_.sidewalk_width_m / 2, options_.sidewalk_width_m / 2);
+    const Eigen::AlignedBox2d ring(block.outer.min() + half, block.outer.max() - half);
+    const double step = options_.camera_step_m;
+    if (i == 0) walk_at_m_ = rng_.Uniform(0.0, 2.0 * ring.sizes().sum());
+    const double yaw_t = HalfTan(15.0);
+    const double pitch_lo = HalfTan(-options_.max_tilt_deg / 2);
+    const double pitch_hi = HalfTan(options_.max_tilt_deg);
+    CameraDraft camera;
+    camera.intrinsics = MakeIntrinsics(static_cast<int>(cameras_.size()));
+    for (int attempt = 0; attempt < kAttempts; ++attempt) {
+      Vector2d inward;
+      const double at_m = walk_at_m_ + 0.25 * attempt * step;
+      const Vector2d p = BoxBoundaryPoint(ring, at_m, &inward);
+      const std::optional<int> ground = GroundDraftAt(p, 0.3, [](const PolygonDraft& d) {
+        return d.class_name == "sidewalk" || d.class_name == "plaza";
+      });
+      if (!ground) continue;
+      const double eye_m = rng_.Uniform(options_.min_eye_height_m, options_.max_eye_height_m);
+      camera.center_local = Vector3d(p.x(), p.y(), drafts_[*ground].base_height_m + eye_m);
+      camera.ground_draft = *ground;
+      // Into the block, turned 30 degrees towards the way the walk goes (clockwise from the
+      // inward normal, as the walk runs counter-clockwise round the block).
+      const Vector2d ahead = Turn(inward, Vector2d(std::sqrt(3.0) / 2, -0.5));
+      const Vector2d heading = Turn(ahead, RationalTurn(rng_.Uniform(-yaw_t, yaw_t)));
+      const Vector2d pitch = RationalTurn(rng_.Uniform(pitch_lo, pitch_hi));
+      camera.cam_from_local = GroundRotation(heading, pitch, rng_);
+      int facade_count = 0;
+      const auto seen = Observe(camera, &facade_count);
+      if (facade_count < options_.min_facade_points_per_camera) continue;
+      camera.target_draft = MostSeenBuilding(seen);
+      Accept(std::move(camera), seen);
+      walk_at_m_ = at_m + step;
+      return;
+    }
+    Fail("synthetic campus: walk camera {} sees fewer than {} facade points wherever it stands",
+         i + 1, options_.min_facade_points_per_camera);
+  }
+
   void PlaceGroundCamera(int i) {
     constexpr int kAttempts = 1000, kNearAttempts = 300;
+    if (options_.block_walk) {
+      PlaceBlockWalkCamera(i);
+      return;
+    }
     if (target_order_.empty()) {
       target_order_ = buildings_;
       for (size_t k = target_order_.size(); k > 1; --k) {
@@ -1076,7 +1169,6 @@ class CampusBuilder {
     const double yaw_t = HalfTan(12.0);
     const double pitch_lo = HalfTan(-options_.max_tilt_deg / 2);
     const double pitch_hi = HalfTan(options_.max_tilt_deg);
-    const double roll_t = HalfTan(options_.max_roll_deg);
     for (int attempt = 0; attempt < kAttempts; ++attempt) {
       Vector2d p;
       if (!walk_start && attempt < kNearAttempts) {
@@ -1104,9 +1196,7 @@ class CampusBuilder {
         if (!roof_pitch) continue;
         pitch = *roof_pitch;
       }
-      const Vector3d forward(pitch.x() * heading.x(), pitch.x() * heading.y(), pitch.y());
-      camera.cam_from_local =
-          RotationFromForward(forward, RationalTurn(rng_.Uniform(-roll_t, roll_t)));
+      camera.cam_from_local = GroundRotation(heading, pitch, rng_);
       int facade_count = 0;
       const auto seen = Observe(camera, &facade_count);
       if (facade_count < options_.min_facade_points_per_camera) continue;
@@ -1211,7 +1301,6 @@ class CampusBuilder {
     const double yaw_t = HalfTan(options_.max_test_yaw_deg);
     const double pitch_lo = HalfTan(-options_.max_tilt_deg / 2);
     const double pitch_hi = HalfTan(options_.max_tilt_deg);
-    const double roll_t = HalfTan(options_.max_roll_deg);
     for (int attempt = 0; attempt < kAttempts; ++attempt) {
       const CameraDraft& anchor =
           cameras_[anchors[test_rng_.Index(static_cast<int>(anchors.size()))]];
@@ -1231,9 +1320,7 @@ class CampusBuilder {
       const Vector2d heading =
           Turn((centroid - p).normalized(), RationalTurn(test_rng_.Uniform(-yaw_t, yaw_t)));
       const Vector2d pitch = RationalTurn(test_rng_.Uniform(pitch_lo, pitch_hi));
-      const Vector3d forward(pitch.x() * heading.x(), pitch.x() * heading.y(), pitch.y());
-      camera.cam_from_local =
-          RotationFromForward(forward, RationalTurn(test_rng_.Uniform(-roll_t, roll_t)));
+      camera.cam_from_local = GroundRotation(heading, pitch, test_rng_);
       if (!AwayFromDatabase(camera)) continue;
       int facade_count = 0, tracked = 0;
       for (const auto& [point, pixel] : Observe(camera, &facade_count)) {
@@ -1405,6 +1492,8 @@ class CampusBuilder {
   std::vector<CameraDraft> test_cameras_;
   std::vector<int> repeated_;  // draft indices of the row of repeated facades
   std::vector<int> target_order_;
+  int walk_block_ = 0;      // block_walk: the block walked round
+  double walk_at_m_ = 0.0;  // and where along its sidewalk the walk is
   Vector2d aerial_target_ = Vector2d::Zero();
   Vector2d aerial_direction_ = Vector2d::UnitX();
   Quaterniond sfm_rotation_ = Quaterniond::Identity();

@@ -177,6 +177,13 @@ struct SynthOptions {
   bool see_roof_edges = false;
   double max_roof_tilt_deg = 35.0;  // the steepest such tilt
 
+  // A walk round one block (issue 15; off by default), as a person photographing a campus for SfM
+  // would take it: the ground cameras stand camera_step_m apart along the sidewalk of the block
+  // with the most buildings (counter-clockwise from a random place, on round the block again if
+  // the walk is longer), each looking into the block and 30 degrees ahead (jittered by up to 15
+  // degrees), so that consecutive photos overlap; cameras_per_building is not used.
+  bool block_walk = false;
+
   // Repeated facades (issue 15; 0 = none): a row of this many identical buildings (the same
   // rectangular footprint, unturned, the same height and levels, and one facade style, so their
   // photos look alike) along the south side of one block, in addition to `buildings`; a photo of

@@ -1,6 +1,7 @@
 // Writers of a synthetic scene: GeoJSON map, COLMAP text model, GCPs, ground truth, per-camera
 // JSON.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -371,6 +372,26 @@ std::string ReadmeMarkdown(const SynthScene& scene, std::string_view command_lin
         "coordinate with its own Gaussian click error. With `--truth-maps`: "
         "`truth/<image name>/depth.npy` (float32 z-depth, metres, NaN: no hit) and `labels.npy` "
         "(uint8, legend in `truth/labels.json`), exact ray casts of the true scene.\n";
+  }
+  if (!scene.test_cameras.empty() || !scene.repeated_building_ids.empty()) {
+    text += "\n## Photos (issue 15)\n\n";
+    if (!scene.repeated_building_ids.empty()) {
+      text += fmt::format(
+          "- A row of {} identical buildings (polygons {}): the same footprint, height and "
+          "facades, so that a photo of one matches the others (`repeated_building_ids` in "
+          "ground_truth.json).\n",
+          scene.repeated_building_ids.size(), fmt::join(scene.repeated_building_ids, ", "));
+    }
+    if (!scene.test_cameras.empty()) {
+      text += fmt::format(
+          "- {} test cameras away from the database cameras: their exact poses as camera files "
+          "in `test_photos/ground_truth/<stem>.json` (and `test_cameras` in ground_truth.json); "
+          "with photos rendered, `test_photos/images/`.\n",
+          scene.test_cameras.size());
+    }
+    text +=
+        "- With `--photos`: `photos/`, a COLMAP project (images, database.db, sparse/) built "
+        "from the exact geometry; see photos/README.md.\n";
   }
   return text;
 }

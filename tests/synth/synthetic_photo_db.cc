@@ -273,6 +273,35 @@ void SetTwoViewGeometry(const SynthCamera& c1, const SynthCamera& c2, ColmapDbPa
   pair.F = k_of(c2).inverse().transpose() * pair.E * k_of(c1).inverse();
 }
 
+// photos/README.md: what is in the folder and the conventions a reader needs.
+std::string PhotoReadme(const PhotoDatabase& database, int min_pair_matches) {
+  size_t keypoints = 0, observations = 0;
+  for (const PhotoDatabaseImage& image : database.images) keypoints += image.features.Size();
+  for (const SynthPoint& point : database.model.points) observations += point.observations.size();
+  return fmt::format(
+      "# Photo database from the exact geometry\n\n"
+      "A COLMAP project made by geolift-synth --photos without an SfM run: the database cameras' "
+      "photos rendered from the synthetic campus, SIFT keypoints detected in them, and tracks of "
+      "keypoints whose exact 3D points coincide (within a few cm, reprojecting within 1.5 px, on "
+      "one plane of the scene).\n\n"
+      "- {} photos, {} keypoints, {} tracks, {} observations\n"
+      "- `images/NAME.jpg`: the photos (JPEG)\n"
+      "- `database.db`: COLMAP 3.8's SQLite schema. image_id = camera_id = the image's id in "
+      "`sparse/images.txt`. `keypoints`: float32 rows x 6 (x, y, a11, a12, a21, a22; the centre "
+      "of the top-left pixel is (0.5, 0.5), the affine shape is scale * rotation(orientation), "
+      "scale the blob's sigma). `descriptors`: uint8 rows x 128, OpenCV's SIFT normalised as "
+      "COLMAP stores its own (L1_ROOT: L1-normalised, square-rooted, 512 * value clamped to 255). "
+      "`matches` and `two_view_geometries` (config 2, CALIBRATED; exact F, E, relative pose): "
+      "the keypoint pairs of the tracks two images share, for pairs sharing at least {}.\n"
+      "- `sparse/{{cameras,images,points3D}}.txt`: the COLMAP text model in the SfM frame of "
+      "`../ground_truth.json`; 2D point i of an image is keypoint i of database.db (POINT3D_ID "
+      "-1 where it is in no track).\n\n"
+      "COLMAP's own database of the same photos (bench/build_synth_colmap.sh) numbers the images "
+      "in its own order: join on the image name.\n",
+      database.images.size(), keypoints, database.model.points.size(), observations,
+      min_pair_matches);
+}
+
 int ColmapModelId(CameraModel model) {
   return model == CameraModel::kPinhole ? kColmapPinhole : kColmapSimpleRadial;
 }
@@ -515,6 +544,8 @@ void WritePhotoDatabase(const PhotoDatabase& database, const std::filesystem::pa
   WriteBytes(dir / "sparse" / "cameras.txt", text.cameras.data(), text.cameras.size());
   WriteBytes(dir / "sparse" / "images.txt", text.images.data(), text.images.size());
   WriteBytes(dir / "sparse" / "points3D.txt", text.points3d.data(), text.points3d.size());
+  const std::string readme = PhotoReadme(database, min_pair_matches);
+  WriteBytes(dir / "README.md", readme.data(), readme.size());
 }
 
 void WriteTestPhotos(const PhotoScene& scene, const std::filesystem::path& dir,

@@ -566,6 +566,50 @@ TEST(SynthTestCamerasTest, TestPhotosMatchTheDatabaseWhereTheirTruePoseSays) {
   }
 }
 
+TEST(SynthBlockWalkTest, CamerasWalkOneSidewalkLookingInAndConsecutivePhotosMatch) {
+  SynthOptions o = SmallOptions();
+  o.block_walk = true;
+  o.cameras = 10;
+  o.camera_step_m = 4.0;
+  o.test_cameras = 0;
+  const SynthScene scene = GenerateSyntheticCampus(o);
+  const PhotoScene photos(scene);
+  const int sidewalk = scene.cameras[0].ground_polygon_id;
+  EXPECT_EQ(scene.Polygon(sidewalk).class_name, "sidewalk");
+  Eigen::AlignedBox2d block;
+  for (const Vector2d& p : scene.Polygon(sidewalk).exterior) block.extend(p);
+  std::vector<SiftFeatures> features;
+  std::vector<std::vector<KeypointTruth>> truths;
+  int regular_steps = 0;
+  for (size_t i = 0; i < scene.cameras.size(); ++i) {
+    const SynthCamera& camera = scene.cameras[i];
+    EXPECT_EQ(camera.ground_polygon_id, sidewalk) << camera.name;
+    const Vector3d forward = camera.cam_from_map.RotationMatrix().row(2).transpose();
+    const Vector2d to_centre = block.center() - camera.center_map.head<2>();
+    EXPECT_GT(forward.head<2>().dot(to_centre), 0.0) << camera.name << " looks out of the block";
+    if (i > 0) {
+      // A step along the sidewalk (shorter round a corner; longer past a place that sees too
+      // little of the buildings).
+      const double step_m = (camera.center_map - scene.cameras[i - 1].center_map).head<2>().norm();
+      regular_steps += step_m >= 2.0 && step_m <= 4.0 + 1e-9;
+    }
+    const Photo photo = photos.Render(camera);
+    features.push_back(FeaturesOf(photo));
+    truths.push_back(KeypointTruths(photos, camera, photo, features.back()));
+  }
+  EXPECT_GE(regular_steps, 7) << "of 9";
+  int overlapping = 0;
+  for (size_t i = 0; i + 1 < features.size(); ++i) {
+    int agree = 0;
+    for (const auto& [a, b] : MatchSift(features[i], features[i + 1])) {
+      agree += truths[i][a].valid && truths[i + 1][b].valid &&
+               (truths[i][a].xyz_map - truths[i + 1][b].xyz_map).norm() < 0.1;
+    }
+    overlapping += agree >= 20;
+  }
+  EXPECT_GE(overlapping, 7) << "of 9 consecutive pairs";
+}
+
 // ---- Repeated facades.
 
 TEST(SynthRepeatedFacadesTest, ARowOfIdenticalBuildingsWithHeightsInTheMap) {
