@@ -43,3 +43,12 @@ geolift_add_test(render_bench_test
 add_executable(geolift-bench-descriptors descriptor_bench.cc)
 target_link_libraries(geolift-bench-descriptors PRIVATE geolift_sql fmt::fmt)
 geolift_set_warnings(geolift-bench-descriptors)
+
+# Synthetic photos (issue 15): render speed, SIFT speed and matches between views:
+# bench/run_synth_photos_bench.sh. COLMAP on the same photos: bench/build_synth_colmap.sh.
+if(GEOLIFT_BUILD_TESTS)
+  add_executable(geolift-bench-synth-photos synth_photos_bench.cc)
+  target_link_libraries(geolift-bench-synth-photos
+    PRIVATE geolift_synth_photos opencv_imgcodecs fmt::fmt)
+  geolift_set_warnings(geolift-bench-synth-photos)
+endif()
