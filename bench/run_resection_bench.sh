@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# Resection benchmark (issue 15): geolift resection, with and without the map's tests, beside
+# COLMAP 3.8's image_registrator (Debian colmap, CPU) on the same photos and the same database, on
+# two synthetic campuses whose database is built from the exact geometry (geolift-synth --photos):
+# the normal one and one with a row of identical buildings (--repeated-facades), where a wrong pose
+# has many inliers. Test photos are taken away from the database cameras; their exact poses score
+# every method at 0.25 m / 2 deg and 0.5 m / 5 deg (bench/score_resection.py). COLMAP gets each
+# photo's true intrinsics and the scene's exact SfM-to-map similarity (geolift uses its own GCP
+# alignment): where they differ, COLMAP has the advantage.
+# Usage: bench/run_resection_bench.sh [TEST_PHOTOS]   (default 20 per scene)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+photos="${1:-20}"
+geolift="$PWD/build/bin/geolift"
+synth="$PWD/build/bin/geolift-synth"
+score=(/usr/bin/python3 "$PWD/bench/score_resection.py")
+work="${BENCH_WORK:-$(mktemp -d /tmp/geolift-resection-bench.XXXXXX)}"
+unset GEOLIFT_DB
+echo "work folder: $work" >&2
+
+colmap_register() {  # SCENE OUT: the test photos into a copy of the COLMAP project
+  local scene=$1 out=$2
+  rm -rf "$out" && mkdir -p "$out/sparse_in" "$out/sparse_out"
+  cp "$scene/photos/database.db" "$out/database.db"
+  cp "$scene/photos/sparse/"*.txt "$out/sparse_in/"
+  local t0 t1
+  t0=$(date +%s.%N)
+  for gt in "$scene"/test_photos/ground_truth/*.json; do
+    local name params
+    name=$(/usr/bin/python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' "$gt")
+    params=$(/usr/bin/python3 -c 'import json,sys; print(",".join(map(str, json.load(open(sys.argv[1]))["params"])))' "$gt")
+    echo "$name" > "$out/list.txt"
+    colmap feature_extractor --database_path "$out/database.db" \
+      --image_path "$scene/test_photos/images" --image_list_path "$out/list.txt" \
+      --ImageReader.camera_model PINHOLE --ImageReader.camera_params "$params" \
+      --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads 2 >/dev/null 2>&1
+  done
+  colmap exhaustive_matcher --database_path "$out/database.db" --SiftMatching.use_gpu 0 \
+    --SiftMatching.num_threads 2 >/dev/null 2>&1
+  colmap image_registrator --database_path "$out/database.db" --input_path "$out/sparse_in" \
+    --output_path "$out/sparse_out" --Mapper.ba_refine_focal_length 0 \
+    --Mapper.ba_refine_extra_params 0 >/dev/null 2>&1 || true
+  t1=$(date +%s.%N)
+  colmap model_converter --input_path "$out/sparse_out" --output_path "$out/sparse_out" \
+    --output_type TXT >/dev/null 2>&1 || true
+  echo "$t0 $t1" > "$out/times"
+}
+
+run_scene() {  # NAME GENERATOR-FLAGS...
+  local name=$1
+  shift
+  local scene="$work/$name"
+  [ -d "$scene/test_photos" ] || "$synth" --out "$scene" --photos --test-photos "$photos" "$@" >&2
+  export GEOLIFT_HOME="$work/home_$name"
+  if [ ! -f "$work/$name.lifted" ]; then
+    "$geolift" -q init --crs EPSG:28992 >/dev/null
+    "$geolift" -q ingest gis "$scene/map.geojson" --label-field class --height-field height_m --replace >/dev/null
+    "$geolift" -q ingest sfm "$scene/photos/sparse" --name photos --replace >/dev/null
+    "$geolift" -q align photos --gcp "$scene/gcp.csv" >/dev/null
+    "$geolift" -q images >/dev/null
+    "$geolift" -q lift >/dev/null
+    touch "$work/$name.lifted"
+  fi
+  for mode in map no-gis; do
+    local flags=()
+    [ "$mode" = no-gis ] && flags=(--no-gis)
+    "$geolift" -q resection "$scene/test_photos/images" --reconstruction photos --retry \
+      --camera "$scene/test_photos/ground_truth" --json "${flags[@]}" > "$work/$name.$mode.json" || true
+    echo "$name geolift-$mode $("${score[@]}" "$scene" geolift "$work/$name.$mode.json")"
+  done
+  if command -v colmap >/dev/null; then
+    colmap_register "$scene" "$work/$name.colmap"
+    read -r t0 t1 < "$work/$name.colmap/times"
+    local per_photo
+    per_photo=$(/usr/bin/python3 -c "print(($t1 - $t0) / $photos)")
+    echo "$name colmap $("${score[@]}" "$scene" colmap "$work/$name.colmap/sparse_out/images.txt") colmap_seconds_per_photo=$per_photo"
+  else
+    echo "$name colmap skipped: colmap is not installed"
+  fi
+}
+
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1 /proc/loadavg)"
+run_scene campus --seed 1
+run_scene repeated --seed 1 --repeated-facades 4 --cameras 30
