@@ -188,6 +188,10 @@ echo "| POST /render?maps=depth,labels, 640 x 480, wrk -t2 -c8 -d$duration | $re
 echo "| geolift render CAMERA --out DIR --outputs depth,labels, $calls calls in a row | $(awk -v m="$cli_ms" 'BEGIN {printf "%.1f", 1000 / m}') | | | | $cli_ms ms (median) | $cli_cpu ms (median) |"
 echo
 echo "server / CLI, requests per second: $(awk -v r="$render_rps" -v m="$cli_ms" 'BEGIN {printf "%.1f", r * m / 1000}')x"
+# What the server got of the machine, and what its CPU per request allows on all of it.
+awk -v r="$render_rps" -v c="$render_cpu" -v n="$(nproc)" 'BEGIN {
+  printf "the server used %.2f of the %d cores during the runs; at %s ms of CPU per request all %d would serve %.0f req/s\n",
+         r * c / 1000, n, c, n, n * 1000 / c }'
 echo "targets: >= 60 req/s ($(awk -v r="$render_rps" 'BEGIN {print (r >= 60) ? "met" : "missed"}')), p99 < 100 ms ($(awk -v p="$render_p99" 'BEGIN {print (p < 100) ? "met" : "missed"}'))"
 
 # --- 3. region queries ----------------------------------------------------------------------------
