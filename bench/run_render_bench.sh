@@ -23,7 +23,6 @@
 # Prints the tables; the raw results are in BENCH_WORK/frames.json and BENCH_WORK/batch.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-root=$PWD
 
 trials=5
 build=build
@@ -37,15 +36,8 @@ images="${BENCH_IMAGES:-500}"
 batch_trials="${BENCH_BATCH_TRIALS:-3}"
 parts="${BENCH_PARTS:-frames batch}"
 data_kind="${BENCH_DATA:-full}"
-shared="${GEOLIFT_SHARED_DATA:-$root/../shared/data}"
-[ -d "$shared/delft" ] || shared=/work/shared/data
-work="${BENCH_WORK:-$(mktemp -d /tmp/bench-render.XXXXXX)}"
-mkdir -p "$work"
-work=$(realpath "$work")
-export GEOLIFT_HOME="$work/home"
-unset GEOLIFT_DB
-G() { "$geolift" -q "$@"; }
-log() { echo "[$(date +%T)] $*" >&2; }
+source bench/bench_lib.sh
+bench_workspace bench-render
 
 cleanup() {
   local ok=1
@@ -58,20 +50,7 @@ cleanup() {
 trap cleanup EXIT
 
 # --- 0. the lifted Delft model -------------------------------------------------------------------
-if [ "$data_kind" = full ]; then
-  bgt=("$shared"/delft/bgt_sqlite/*.sqlite)
-  las=("$shared/delft/ahn3_las/ahn3_cropped_1.las" "$shared/delft/ahn3_las/ahn3_cropped_2.las")
-else
-  bgt=("$root"/examples/delft/bgt/*.sqlite)
-  las=("$root/examples/delft/ahn3_thinned_1.las" "$root/examples/delft/ahn3_thinned_2.las")
-fi
-log "the Delft model ($data_kind data) in $GEOLIFT_HOME"
-G init --crs EPSG:28992 >/dev/null
-G ingest gis "${bgt[@]}" --replace >/dev/null
-G ingest sfm "${las[0]}" --name ahn3_delft_1 --crs EPSG:7415 --replace >/dev/null
-G ingest sfm "${las[1]}" --name ahn3_delft_2 --crs EPSG:7415 --replace >/dev/null
-G lift --json >"$work/lift.json"
-url=$(G db url)
+lift_delft_model "$data_kind"
 log "lifted: $(jq -r '"\(.features) features, \(.triangles) triangles"' "$work/lift.json")"
 
 # --- 1. frames -----------------------------------------------------------------------------------

@@ -29,15 +29,8 @@ runs="${BENCH_RUNS:-3}"
 duration="${BENCH_DURATION:-5s}"
 calls="${BENCH_CALLS:-20}"
 squares="${BENCH_SQUARES:-200}"
-shared="${GEOLIFT_SHARED_DATA:-$PWD/../shared/data}"
-[ -d "$shared/delft" ] || shared=/work/shared/data
-work="${BENCH_WORK:-$(mktemp -d /tmp/bench-serve.XXXXXX)}"
-mkdir -p "$work"
-work=$(realpath "$work")
-export GEOLIFT_HOME="$work/home"
-unset GEOLIFT_DB
-G() { "$geolift" -q "$@"; }
-log() { echo "[$(date +%T)] $*" >&2; }
+source bench/bench_lib.sh
+bench_workspace bench-serve
 server_pid=
 cleanup() {
   [ -n "$server_pid" ] && kill "$server_pid" 2>/dev/null && wait "$server_pid" 2>/dev/null || true
@@ -49,13 +42,7 @@ trap cleanup EXIT
 median() { sort -g | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2}'; }
 
 # --- 0. the lifted Delft model ------------------------------------------------------------------
-log "the Delft model in $GEOLIFT_HOME"
-G init --crs EPSG:28992 >/dev/null
-G ingest gis "$shared"/delft/bgt_sqlite/*.sqlite --replace >/dev/null
-G ingest sfm "$shared/delft/ahn3_las/ahn3_cropped_1.las" --name ahn3_delft_1 --crs EPSG:7415 --replace >/dev/null
-G ingest sfm "$shared/delft/ahn3_las/ahn3_cropped_2.las" --name ahn3_delft_2 --crs EPSG:7415 --replace >/dev/null
-G lift --json >"$work/lift.json"
-url=$(G db url)
+lift_delft_model full
 triangles=$(python3 -c "import json, sys; print(json.load(open(sys.argv[1]))['triangles'])" "$work/lift.json")
 
 # --- the server ----------------------------------------------------------------------------------

@@ -1,0 +1,38 @@
+# Shared by the bench scripts (sourced, after `geolift` is set and the shell is at the repository's
+# root): a work folder with a GEOLIFT_HOME of its own, and the lifted Delft model in it.
+
+# bench_workspace PREFIX: sets `shared` (the shared data), `work` (BENCH_WORK, else a new
+# /tmp/PREFIX.XXXXXX) and GEOLIFT_HOME=$work/home (GEOLIFT_DB unset); defines G (geolift -q) and
+# log (a timed line on stderr).
+bench_workspace() {
+  shared="${GEOLIFT_SHARED_DATA:-$PWD/../shared/data}"
+  [ -d "$shared/delft" ] || shared=/work/shared/data
+  work="${BENCH_WORK:-$(mktemp -d "/tmp/$1.XXXXXX")}"
+  mkdir -p "$work"
+  work=$(realpath "$work")
+  export GEOLIFT_HOME="$work/home"
+  unset GEOLIFT_DB
+}
+G() { "$geolift" -q "$@"; }
+log() { echo "[$(date +%T)] $*" >&2; }
+
+# lift_delft_model full|examples: init, the 12 BGT layers, both AHN3 clouds (EPSG:7415), geolift
+# lift (its report in $work/lift.json); sets `url`. full: the AHN3 crops of ../shared/data/delft
+# (849k points); examples: the thinned clouds of examples/delft, as scripts/demo.sh uses them.
+lift_delft_model() {
+  local bgt las
+  if [ "$1" = full ]; then
+    bgt=("$shared"/delft/bgt_sqlite/*.sqlite)
+    las=("$shared/delft/ahn3_las/ahn3_cropped_1.las" "$shared/delft/ahn3_las/ahn3_cropped_2.las")
+  else
+    bgt=("$PWD"/examples/delft/bgt/*.sqlite)
+    las=("$PWD/examples/delft/ahn3_thinned_1.las" "$PWD/examples/delft/ahn3_thinned_2.las")
+  fi
+  log "the Delft model ($1 data) in $GEOLIFT_HOME"
+  G init --crs EPSG:28992 >/dev/null
+  G ingest gis "${bgt[@]}" --replace >/dev/null
+  G ingest sfm "${las[0]}" --name ahn3_delft_1 --crs EPSG:7415 --replace >/dev/null
+  G ingest sfm "${las[1]}" --name ahn3_delft_2 --crs EPSG:7415 --replace >/dev/null
+  G lift --json >"$work/lift.json"
+  url=$(G db url)
+}
