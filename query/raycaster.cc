@@ -39,8 +39,56 @@ void SceneTriangles::Add(const std::vector<Eigen::Vector3d>& vertices,
   }
 }
 
+namespace {
+
+// Embree takes only finite rays (an assertion aborts the process on others): the normalised
+// coordinates of every pixel must be finite and well inside float's range. 1e6 is a field of view
+// of 179.9999 degrees; a principal point 1e300 px away, or a distortion whose inverse diverges,
+// gives rays past it, and the camera is refused instead.
+constexpr double kMaxNormalisedCoordinate = 1e6;
+
+bool UsableRay(double x, double y) {
+  return std::abs(x) <= kMaxNormalisedCoordinate && std::abs(y) <= kMaxNormalisedCoordinate;
+}
+
+// A distortion the renderer can undo: on a grid over the image (borders included), undistorting
+// a pixel and distorting it back lands within 0.01 px. Checked before the rays of every pixel are
+// computed, since Newton's method spends its iterations on each pixel of a distortion that cannot
+// be inverted (seconds of CPU for one camera), and may end on rays that are not finite.
+void CheckDistortionInvertible(const Camera& camera) {
+  constexpr int kSteps = 16;
+  for (int i = 0; i <= kSteps; ++i) {
+    for (int j = 0; j <= kSteps; ++j) {
+      const Eigen::Vector2d pixel(camera.width * static_cast<double>(i) / kSteps,
+                                  camera.height * static_cast<double>(j) / kSteps);
+      const Eigen::Vector2d x = camera.CamFromImg(pixel);
+      if (!UsableRay(x.x(), x.y()) || (camera.ImgFromCam(x.homogeneous()) - pixel).norm() > 0.01) {
+        Fail(
+            "the camera's distortion cannot be undone at pixel ({:.0f}, {:.0f}): its "
+            "coefficients are out of any real lens's range",
+            pixel.x(), pixel.y());
+      }
+    }
+  }
+}
+
+}  // namespace
+
 PixelRays::PixelRays(const Camera& camera) : camera_(camera) {
   camera_.Check();
+  if (camera_.HasDistortion()) CheckDistortionInvertible(camera_);
+  // Without distortion the rays are linear in the pixel: the corners bound them all.
+  const Eigen::Vector2d pp = camera_.PrincipalPoint();
+  for (const double u : {0.0, static_cast<double>(camera_.width)}) {
+    for (const double v : {0.0, static_cast<double>(camera_.height)}) {
+      if (!UsableRay((u - pp.x()) / camera_.FocalX(), (v - pp.y()) / camera_.FocalY())) {
+        Fail(
+            "the camera's pixel ({:.0f}, {:.0f}) has no usable ray: the focal length or "
+            "principal point is out of any real camera's range",
+            u, v);
+      }
+    }
+  }
   const Eigen::Vector2d c = camera_.PrincipalPoint();
   cx_ = static_cast<float>(c.x());
   cy_ = static_cast<float>(c.y());
@@ -56,6 +104,15 @@ PixelRays::PixelRays(const Camera& camera) : camera_(camera) {
       xy_[i + 1] = static_cast<float>(x.y());
     }
   });
+  for (size_t i = 0; i < xy_.size(); i += 2) {
+    if (!UsableRay(xy_[i], xy_[i + 1])) {
+      const size_t pixel = i / 2;
+      Fail(
+          "the camera's pixel ({}, {}) has no usable ray: its distortion is out of any real "
+          "lens's range",
+          pixel % camera_.width, pixel / camera_.width);
+    }
+  }
 }
 
 bool PixelRays::Matches(const Camera& camera) const {

@@ -127,53 +127,8 @@ ScratchFiles& Scratch() {
 
 // ---- rendering --------------------------------------------------------------------------------
 
-// Embree takes only finite rays (an assertion aborts the process on others): the normalised
-// coordinates of every pixel must be finite and well inside float's range. 1e6 is a field of view
-// of 179.9999 degrees; a principal point 1e300 px away, or a distortion whose inverse diverges,
-// gives rays past it, and the request is refused instead.
-constexpr float kMaxNormalisedCoordinate = 1e6f;
-// And the camera centre near enough the model for float coordinates (10,000 km).
+// The camera centre near enough the model for float coordinates (10,000 km).
 constexpr double kMaxCentreDistanceM = 1e7;
-
-void CheckRaysFinite(const query::PixelRays& rays) {
-  const Camera& c = rays.camera();
-  std::vector<float> x(static_cast<size_t>(c.width)), y(x.size());
-  for (int v = 0; v < c.height; ++v) {
-    rays.Row(v, 0, c.width, x.data(), y.data());
-    for (int u = 0; u < c.width; ++u) {
-      if (!(std::abs(x[u]) <= kMaxNormalisedCoordinate) ||
-          !(std::abs(y[u]) <= kMaxNormalisedCoordinate)) {
-        FailBadRequest(
-            "the camera's pixel ({}, {}) has no usable ray (normalised coordinates ({}, {})): the "
-            "focal length, principal point or distortion is out of any real camera's range",
-            u, v, x[u], y[u]);
-      }
-    }
-  }
-}
-
-// A distortion the renderer can undo: on a grid over the image (borders included), undistorting
-// a pixel and distorting it back lands within 0.01 px. Checked before the rays of every pixel are
-// computed, since Newton's method spends its 100 iterations on each pixel of a distortion that
-// cannot be inverted (seconds of CPU for one request), and may end on rays that are not finite.
-void CheckDistortionInvertible(const Camera& camera) {
-  if (!camera.HasDistortion()) return;
-  constexpr int kSteps = 16;
-  for (int i = 0; i <= kSteps; ++i) {
-    for (int j = 0; j <= kSteps; ++j) {
-      const Eigen::Vector2d pixel(camera.width * static_cast<double>(i) / kSteps,
-                                  camera.height * static_cast<double>(j) / kSteps);
-      const Eigen::Vector2d x = camera.CamFromImg(pixel);
-      const bool finite = x.allFinite() && x.cwiseAbs().maxCoeff() <= kMaxNormalisedCoordinate;
-      if (!finite || (camera.ImgFromCam(x.homogeneous()) - pixel).norm() > 0.01) {
-        FailBadRequest(
-            "the camera's distortion cannot be undone at pixel ({:.0f}, {:.0f}): its "
-            "coefficients are out of any real lens's range",
-            pixel.x(), pixel.y());
-      }
-    }
-  }
-}
 
 // The pixel rays of recently seen intrinsics (most images of a reconstruction share one camera).
 class RayCache {
@@ -189,9 +144,9 @@ class RayCache {
       }
     }
     // Built outside the lock: a new camera's rays do not hold up the renders of known ones.
-    CheckDistortionInvertible(camera);
+    // PixelRays refuses (Error: a 400) a camera without finite rays or with a distortion it
+    // cannot undo.
     auto rays = std::make_shared<const query::PixelRays>(camera);
-    CheckRaysFinite(*rays);
     std::lock_guard lock(mutex_);
     entries_.push_front(std::move(rays));
     if (entries_.size() > 16) entries_.pop_back();
