@@ -44,6 +44,6 @@ geolift_add_test(render_bench_test
 if(GEOLIFT_BUILD_TESTS)
   add_executable(geolift-bench-synth-photos synth_photos_bench.cc)
   target_link_libraries(geolift-bench-synth-photos
-    PRIVATE geolift_synth_photos opencv_imgcodecs fmt::fmt)
+    PRIVATE geolift_synth_photos geolift_ingest opencv_imgcodecs nlohmann_json::nlohmann_json fmt::fmt)
   geolift_set_warnings(geolift-bench-synth-photos)
 endif()

@@ -3,10 +3,13 @@
 # campus photos with COLMAP 3.8 on the CPU (Debian's `colmap`), next to the one geolift-synth builds
 # from the exact geometry (photos/database.db, photos/sparse/). One run, bounded in time:
 #   geolift-synth: a small campus (200 m x 200 m, 6 buildings), 30 ground cameras 4 m apart on a
-#     walk round one block, looking into it (--block-walk), 1024 x 768 photos, 4 test photos;
-#   colmap feature_extractor (--SiftExtraction.use_gpu 0; default camera model SIMPLE_RADIAL, one
-#     camera per image, no focal prior: the photos carry no EXIF), exhaustive_matcher
-#     (--SiftMatching.use_gpu 0), mapper, model_converter to text, model_analyzer.
+#     walk round one block, looking into it (--block-walk), all with one camera's intrinsics
+#     (--same-camera, as one phone), 1024 x 768 photos, 4 test photos;
+#   colmap feature_extractor (--SiftExtraction.use_gpu 0; --ImageReader.single_camera 1, the
+#     default model SIMPLE_RADIAL, no focal prior: the photos carry no EXIF), exhaustive_matcher
+#     (--SiftMatching.use_gpu 0), mapper, model_converter to text, model_analyzer; then
+#     geolift-bench-synth-photos compare: the model's cameras against the true poses (the best
+#     similarity's residuals).
 # Each step gets at most BENCH_STEP_LIMIT seconds (default 900); the script prints each step's
 # wall time and where the model is.
 #
@@ -20,7 +23,10 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build=${1:-$root/build}
 [[ $build = /* ]] || build="$PWD/$build"
 synth="$build/bin/geolift-synth"
-[[ -x $synth ]] || { echo "missing $synth: cmake --build $build --target geolift-synth" >&2; exit 1; }
+compare="$build/bin/geolift-bench-synth-photos"
+for b in "$synth" "$compare"; do
+  [[ -x $b ]] || { echo "missing $b: cmake --build $build --target geolift-synth geolift-bench-synth-photos" >&2; exit 1; }
+done
 command -v colmap >/dev/null || { echo "colmap is not installed (Debian: apt-get install colmap)" >&2; exit 1; }
 
 work=${BENCH_WORK:-$(mktemp -d /tmp/bench-synth-colmap.XXXXXX)}
@@ -48,8 +54,8 @@ step() {
 scene="$work/scene"
 rm -rf "$scene"
 step geolift-synth "$synth" --out "$scene" --seed 15 --site-size 200,200 --buildings 6 \
-  --cameras "${BENCH_CAMERAS:-30}" --camera-step "${BENCH_STEP_M:-4}" --block-walk --photos \
-  --test-photos 4
+  --cameras "${BENCH_CAMERAS:-30}" --camera-step "${BENCH_STEP_M:-4}" --block-walk --same-camera \
+  --photos --test-photos 4
 grep -h "^wrote" "$work/geolift-synth.log" | sed 's/^/  /'
 
 colmap_dir="$work/colmap"
@@ -58,7 +64,7 @@ mkdir -p "$colmap_dir/sparse"
 db="$colmap_dir/database.db"
 images="$scene/photos/images"
 step feature_extractor colmap feature_extractor --database_path "$db" --image_path "$images" \
-  --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$threads"
+  --ImageReader.single_camera 1 --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$threads"
 step exhaustive_matcher colmap exhaustive_matcher --database_path "$db" \
   --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$threads"
 step mapper colmap mapper --database_path "$db" --image_path "$images" \
@@ -71,6 +77,7 @@ for model in $models; do
   colmap model_analyzer --path "$model" 2>&1 |
     grep -E "Cameras|Registered images|Points|Observations|Mean track length|Mean reprojection" |
     sed "s|^|  $(basename "$model"): |"
+  "$compare" compare "$model" "$scene" | sed "s|^|  $(basename "$model") against the truth: |"
 done
 echo "COLMAP database: $db"
 echo "COLMAP model(s): $models (text and binary; images in $images)"

@@ -80,6 +80,7 @@ constexpr std::string_view kUsage =
     "                       most buildings, --camera-step apart, looking into it and 30 degrees\n"
     "                       ahead (overlapping views, as photos taken for SfM)\n"
     "  --camera-step M      metres between consecutive cameras of a walk (default 8)\n"
+    "  --same-camera        one camera (intrinsics) for every database photo\n"
     "  --supersample N      rays per pixel side of the photos (default 2)\n";
 
 template <typename T>
@@ -240,6 +241,8 @@ int Run(int argc, char** argv) {
       options.test_cameras = ParseNumber<int>(flag, next_value());
     } else if (flag == "--camera-step") {
       options.camera_step_m = ParseNumber<double>(flag, next_value());
+    } else if (flag == "--same-camera") {
+      options.same_camera = true;
     } else if (flag == "--block-walk") {
       options.block_walk = true;
     } else if (flag == "--repeated-facades") {

@@ -965,7 +965,10 @@ class CampusBuilder {
     return sfm_scale_ * (sfm_rotation_.toRotationMatrix() * x_local) + sfm_translation_local_;
   }
 
-  Intrinsics MakeIntrinsics(int image_index) { return MakeIntrinsics(image_index, rng_); }
+  Intrinsics MakeIntrinsics(int image_index) {
+    if (options_.same_camera && !cameras_.empty()) return cameras_.front().intrinsics;
+    return MakeIntrinsics(image_index, rng_);
+  }
   Intrinsics MakeIntrinsics(int image_index, Rng& rng) {
     Intrinsics intrinsics;
     intrinsics.width_px = options_.image_width_px;

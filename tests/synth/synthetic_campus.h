@@ -183,6 +183,10 @@ struct SynthOptions {
   // the walk is longer), each looking into the block and 30 degrees ahead (jittered by up to 15
   // degrees), so that consecutive photos overlap; cameras_per_building is not used.
   bool block_walk = false;
+  // One camera for every database photo (issue 15; off by default): the intrinsics of the first
+  // camera for all (as one phone takes them), so that SfM can share them. Test cameras keep
+  // their own.
+  bool same_camera = false;
 
   // Repeated facades (issue 15; 0 = none): a row of this many identical buildings (the same
   // rectangular footprint, unturned, the same height and levels, and one facade style, so their

@@ -282,7 +282,17 @@ std::optional<Eigen::Vector3d> PhotoScene::IntersectPatch(const SynthCamera& cam
 
 namespace {
 
-// One camera's render in progress: the rays, Embree's hits, and the shading of each sample.
+// Where one ray went: the patch it hit (-1: none; then `void_hit` tells a ray that hit the ground
+// plane outside every ground polygon from one that hit nothing), its direction (local frame, (x, y,
+// 1) in the camera) and the ray parameter of the hit.
+struct RayHit {
+  int patch = -1;
+  bool void_hit = false;
+  Vector3d direction = Vector3d::Zero();
+  double t = 0.0;
+};
+
+// One camera's render in progress: the rays, Embree's hits, and their shading.
 class SampleShader {
  public:
   SampleShader(const PhotoScene& scene, const SynthCamera& camera, int supersample)
@@ -294,33 +304,52 @@ class SampleShader {
         focal_px_(std::sqrt(camera_.FocalX() * camera_.FocalY())) {}
 
   const query::PixelRays& rays() const { return rays_; }
-  const Camera& camera() const { return camera_; }
-  Vector3d center() const { return center_; }
 
-  // The colour of sample (u, v) (RGB in [0, 1]) and the patch it hit (-1: none).
-  Vector3d Shade(const query::ContextMaps& maps, int u, int v, int32_t* patch_out) const {
+  RayHit Hit(const query::ContextMaps& maps, int u, int v) const {
     const size_t i = static_cast<size_t>(v) * maps.width + u;
     const Eigen::Vector2f xy = rays_.At(u, v);
-    const Vector3d direction = local_from_cam_ * Vector3d(xy.x(), xy.y(), 1.0);
+    RayHit hit;
+    hit.direction = local_from_cam_ * Vector3d(xy.x(), xy.y(), 1.0);
     const int64_t feature = maps.feature_ids[i];
-    *patch_out = -1;
-    if (feature == -1) return direction.z() > 0.0 ? SkyColour(direction) : VoidColour();
-    double t = maps.depth_m[i];  // the z-depth is the ray parameter for (x, y, 1)
-    int patch = static_cast<int>(feature);
-    if (feature == kGroundPlaneId) {
-      const std::optional<int> ground = scene_.GroundPatchAt((center_ + t * direction).head<2>());
-      if (!ground) return VoidColour();
-      patch = *ground;
+    if (feature == -1) return hit;
+    hit.t = maps.depth_m[i];  // the z-depth is the ray parameter for (x, y, 1)
+    if (feature != kGroundPlaneId) {
+      hit.patch = static_cast<int>(feature);
+      return hit;
     }
-    // Refine the float hit on the patch's plane in double precision.
-    const SurfacePatch& p = scene_.patches()[patch];
+    const std::optional<int> ground =
+        scene_.GroundPatchAt((center_ + hit.t * hit.direction).head<2>());
+    hit.void_hit = !ground;
+    hit.patch = ground.value_or(-1);
+    return hit;
+  }
+
+  // The colour of a ray in `direction` on `patch` (or sky, or void): the hit refined on the
+  // patch's plane in double precision, the texture filtered over the ray's footprint.
+  Vector3d Colour(const RayHit& hit) const {
+    const Vector3d& direction = hit.direction;
+    if (hit.patch < 0) {
+      if (hit.void_hit || direction.z() <= 0.0) return VoidColour();
+      return SkyColour(direction);
+    }
+    const SurfacePatch& p = scene_.patches()[hit.patch];
     const double denom = p.normal.dot(direction);
-    if (std::abs(denom) > 1e-6 * direction.norm()) t = (p.offset - p.normal.dot(center_)) / denom;
+    const double t = std::abs(denom) > 1e-6 * direction.norm()
+                         ? (p.offset - p.normal.dot(center_)) / denom
+                         : hit.t;  // grazing: Embree's float hit
     const double cos_incidence = std::abs(denom) / direction.norm();
     const double footprint_m =
         t * direction.norm() / (focal_px_ * std::sqrt(std::max(cos_incidence, 0.05)));
-    *patch_out = patch;
-    return scene_.SurfaceColour(patch, center_ + t * direction, footprint_m);
+    return scene_.SurfaceColour(hit.patch, center_ + t * direction, footprint_m);
+  }
+
+  // The colour of one output pixel: the mean of its rays' colours. (Shading once through the
+  // pixel's centre where all its rays hit one patch halves the time but blurs or aliases the
+  // texture and costs SIFT a third of its stable tracks.)
+  Vector3d Pixel(const RayHit* hits, int n) const {
+    Vector3d sum = Vector3d::Zero();
+    for (int k = 0; k < n; ++k) sum += Colour(hits[k]);
+    return sum / n;
   }
 
  private:
@@ -331,6 +360,14 @@ class SampleShader {
   Vector3d center_;
   double focal_px_;
 };
+
+void StorePixel(const Vector3d& rgb, bool colour, cv::Mat& image, int u, int v) {
+  if (colour) {
+    image.at<cv::Vec3b>(v, u) = cv::Vec3b(ToByte(rgb.z()), ToByte(rgb.y()), ToByte(rgb.x()));
+  } else {
+    image.at<uint8_t>(v, u) = ToByte(0.299 * rgb.x() + 0.587 * rgb.y() + 0.114 * rgb.z());
+  }
+}
 
 }  // namespace
 
@@ -350,22 +387,16 @@ Photo PhotoScene::Render(const SynthCamera& camera, const PhotoOptions& options)
   photo.image = cv::Mat(height, width, options.colour ? CV_8UC3 : CV_8UC1);
   photo.patch_ids.assign(maps.Pixels(), -1);
   tbb::parallel_for(0, height, [&](int v) {
+    std::vector<RayHit> hits(static_cast<size_t>(ss) * ss);
     for (int u = 0; u < width; ++u) {
-      Vector3d sum = Vector3d::Zero();
-      for (int dv = 0; dv < ss; ++dv) {
-        for (int du = 0; du < ss; ++du) {
+      for (int dv = 0, k = 0; dv < ss; ++dv) {
+        for (int du = 0; du < ss; ++du, ++k) {
           const int su = u * ss + du, sv = v * ss + dv;
-          sum += shader.Shade(maps, su, sv,
-                              &photo.patch_ids[static_cast<size_t>(sv) * maps.width + su]);
+          hits[k] = shader.Hit(maps, su, sv);
+          photo.patch_ids[static_cast<size_t>(sv) * maps.width + su] = hits[k].patch;
         }
       }
-      const Vector3d rgb = sum / (ss * ss);
-      if (options.colour) {
-        auto& bgr = photo.image.at<cv::Vec3b>(v, u);
-        bgr = cv::Vec3b(ToByte(rgb.z()), ToByte(rgb.y()), ToByte(rgb.x()));
-      } else {
-        photo.image.at<uint8_t>(v, u) = ToByte(0.299 * rgb.x() + 0.587 * rgb.y() + 0.114 * rgb.z());
-      }
+      StorePixel(shader.Pixel(hits.data(), ss * ss), options.colour, photo.image, u, v);
     }
   });
   return photo;

@@ -79,28 +79,38 @@ Vector3d WindowAlbedo(const FacadeStyle& style, uint32_t seed, int64_t bay, int6
 
 }  // namespace
 
-uint32_t TextureHash(int64_t a, int64_t b, uint32_t seed) {
-  // Odd multipliers spread the inputs over 64 bits; a multiply-xorshift finaliser mixes them (the
-  // noise samples tens of hashes per ray, so this is the renderer's inner loop).
-  uint64_t h = static_cast<uint64_t>(a) * 0x9e3779b97f4a7c15ULL;
-  h ^= static_cast<uint64_t>(b) * 0xc2b2ae3d27d4eb4fULL;
-  h ^= (static_cast<uint64_t>(seed) + 0x632be59bd9b4e019ULL) * 0x165667b19e3779f9ULL;
+// Odd multipliers spread the inputs over 64 bits; a multiply-xorshift finaliser mixes them (the
+// noise samples tens of hashes per ray, so this is the renderer's inner loop, and the noise reuses
+// the spread terms of a lattice cell's corners).
+constexpr uint64_t kSpreadA = 0x9e3779b97f4a7c15ULL, kSpreadB = 0xc2b2ae3d27d4eb4fULL;
+uint64_t SpreadSeed(uint32_t seed) {
+  return (static_cast<uint64_t>(seed) + 0x632be59bd9b4e019ULL) * 0x165667b19e3779f9ULL;
+}
+uint32_t Finalise(uint64_t h) {
   h ^= h >> 31;
   h *= 0xd6e8feb86659fd93ULL;
   h ^= h >> 32;
   return static_cast<uint32_t>(h);
 }
+double Unit(uint32_t h) { return static_cast<double>(h >> 8) * 0x1.0p-24; }
 
-double TextureUnit(int64_t a, int64_t b, uint32_t seed) {
-  return static_cast<double>(TextureHash(a, b, seed) >> 8) * 0x1.0p-24;
+uint32_t TextureHash(int64_t a, int64_t b, uint32_t seed) {
+  return Finalise(static_cast<uint64_t>(a) * kSpreadA ^ static_cast<uint64_t>(b) * kSpreadB ^
+                  SpreadSeed(seed));
 }
+
+double TextureUnit(int64_t a, int64_t b, uint32_t seed) { return Unit(TextureHash(a, b, seed)); }
 
 double ValueNoise(double x, double y, uint32_t seed) {
   const double fx = std::floor(x), fy = std::floor(y);
   const auto ix = static_cast<int64_t>(fx), iy = static_cast<int64_t>(fy);
   const double tx = Smooth(x - fx), ty = Smooth(y - fy);
-  const double a = TextureUnit(ix, iy, seed), b = TextureUnit(ix + 1, iy, seed);
-  const double c = TextureUnit(ix, iy + 1, seed), d = TextureUnit(ix + 1, iy + 1, seed);
+  const uint64_t s = SpreadSeed(seed);
+  const uint64_t x0 = static_cast<uint64_t>(ix) * kSpreadA, x1 = x0 + kSpreadA;
+  const uint64_t y0 = static_cast<uint64_t>(iy) * kSpreadB ^ s;
+  const uint64_t y1 = (static_cast<uint64_t>(iy) * kSpreadB + kSpreadB) ^ s;
+  const double a = Unit(Finalise(x0 ^ y0)), b = Unit(Finalise(x1 ^ y0));
+  const double c = Unit(Finalise(x0 ^ y1)), d = Unit(Finalise(x1 ^ y1));
   return (a + (b - a) * tx) + ((c + (d - c) * tx) - (a + (b - a) * tx)) * ty;
 }
 
@@ -116,6 +126,10 @@ double FractalNoise(double x, double y, uint32_t seed, double wavelength_m, int 
     }
     amplitude *= 0.6;
     wavelength *= 0.5;
+    if (keep == 0.0) {  // the finer octaves fade out too; they still count in the norm
+      for (int rest = o + 1; rest < octaves; ++rest, amplitude *= 0.6) norm += amplitude;
+      break;
+    }
   }
   return norm > 0.0 ? sum / norm * 1.6 : 0.0;
 }
