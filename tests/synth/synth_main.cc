@@ -114,6 +114,30 @@ struct PhotoRequest {
   geolift::synth::PhotoDatabaseOptions database_options;
 };
 
+// Issue 15's flags (photos, test cameras, repeated facades, walks); false for any other flag.
+template <typename NextValue>
+bool ParsePhotoFlag(std::string_view flag, NextValue& next_value,
+                    geolift::synth::SynthOptions& options, PhotoRequest& photos) {
+  if (flag == "--photos") {
+    photos.database = true;
+  } else if (flag == "--test-photos") {
+    options.test_cameras = ParseNumber<int>(flag, next_value());
+  } else if (flag == "--camera-step") {
+    options.camera_step_m = ParseNumber<double>(flag, next_value());
+  } else if (flag == "--same-camera") {
+    options.same_camera = true;
+  } else if (flag == "--block-walk") {
+    options.block_walk = true;
+  } else if (flag == "--repeated-facades") {
+    options.repeated_facades = ParseNumber<int>(flag, next_value());
+  } else if (flag == "--supersample") {
+    photos.database_options.photo.supersample = ParseNumber<int>(flag, next_value());
+  } else {
+    return false;
+  }
+  return true;
+}
+
 double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
@@ -235,21 +259,7 @@ int Run(int argc, char** argv) {
       write.gcp_seed = ParseNumber<uint64_t>(flag, next_value());
     } else if (flag == "--truth-maps") {
       write.truth_maps = true;
-    } else if (flag == "--photos") {
-      photos.database = true;
-    } else if (flag == "--test-photos") {
-      options.test_cameras = ParseNumber<int>(flag, next_value());
-    } else if (flag == "--camera-step") {
-      options.camera_step_m = ParseNumber<double>(flag, next_value());
-    } else if (flag == "--same-camera") {
-      options.same_camera = true;
-    } else if (flag == "--block-walk") {
-      options.block_walk = true;
-    } else if (flag == "--repeated-facades") {
-      options.repeated_facades = ParseNumber<int>(flag, next_value());
-    } else if (flag == "--supersample") {
-      photos.database_options.photo.supersample = ParseNumber<int>(flag, next_value());
-    } else {
+    } else if (!ParsePhotoFlag(flag, next_value, options, photos)) {
       geolift::FailUsage("unknown argument '{}'\n\n{}", arg, kUsage);
     }
   }

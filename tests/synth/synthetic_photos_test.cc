@@ -269,6 +269,30 @@ TEST(SynthPhotoTest, SiftMatchesBetweenTwoViewsAgreeInTheExactGeometry) {
   EXPECT_GE(inliers, 0.7 * both_valid);
 }
 
+// ---- database.db, read with SQLite's own API.
+
+struct SqliteCloser {
+  void operator()(sqlite3* db) const { sqlite3_close(db); }
+};
+struct StatementCloser {
+  void operator()(sqlite3_stmt* s) const { sqlite3_finalize(s); }
+};
+using Statement = std::unique_ptr<sqlite3_stmt, StatementCloser>;
+
+Statement Prepare(sqlite3* db, const std::string& sql) {
+  sqlite3_stmt* raw = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &raw, nullptr), SQLITE_OK) << sql;
+  return Statement(raw);
+}
+
+std::vector<std::string> Columns(sqlite3* db, const std::string& table) {
+  std::vector<std::string> names;
+  Statement s = Prepare(db, "PRAGMA table_info(" + table + ")");
+  while (sqlite3_step(s.get()) == SQLITE_ROW)
+    names.emplace_back(reinterpret_cast<const char*>(sqlite3_column_text(s.get(), 1)));
+  return names;
+}
+
 // The database of the small scene, written to a scratch folder.
 class SynthPhotoDatabaseTest : public ::testing::Test {
  protected:
@@ -277,6 +301,14 @@ class SynthPhotoDatabaseTest : public ::testing::Test {
         photos(scene),
         database(BuildPhotoDatabase(photos)) {
     WritePhotoDatabase(database, dir.path());
+  }
+  std::unique_ptr<sqlite3, SqliteCloser> OpenDb() const {
+    sqlite3* raw = nullptr;
+    const int rc =
+        sqlite3_open_v2((dir.path() / "database.db").c_str(), &raw, SQLITE_OPEN_READONLY, nullptr);
+    std::unique_ptr<sqlite3, SqliteCloser> db(raw);
+    EXPECT_EQ(rc, SQLITE_OK);
+    return db;
   }
   const SynthScene scene;
   const PhotoScene photos;
@@ -333,30 +365,6 @@ TEST_F(SynthPhotoDatabaseTest, TracksReprojectWithinAPixelAndLieOnTheTrueSurface
   }
 }
 
-// ---- database.db, read with SQLite's own API.
-
-struct SqliteCloser {
-  void operator()(sqlite3* db) const { sqlite3_close(db); }
-};
-struct StatementCloser {
-  void operator()(sqlite3_stmt* s) const { sqlite3_finalize(s); }
-};
-using Statement = std::unique_ptr<sqlite3_stmt, StatementCloser>;
-
-Statement Prepare(sqlite3* db, const std::string& sql) {
-  sqlite3_stmt* raw = nullptr;
-  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &raw, nullptr), SQLITE_OK) << sql;
-  return Statement(raw);
-}
-
-std::vector<std::string> Columns(sqlite3* db, const std::string& table) {
-  std::vector<std::string> names;
-  Statement s = Prepare(db, "PRAGMA table_info(" + table + ")");
-  while (sqlite3_step(s.get()) == SQLITE_ROW)
-    names.emplace_back(reinterpret_cast<const char*>(sqlite3_column_text(s.get(), 1)));
-  return names;
-}
-
 // Per image name, the POINT3D_IDs of its POINTS2D in images.txt, and their pixels.
 struct TextImage {
   int64_t image_id = 0;
@@ -386,14 +394,53 @@ std::map<int64_t, TextImage> ReadImagesTxt(const std::filesystem::path& path) {
   return images;
 }
 
+using Descriptors = std::map<int64_t, std::vector<std::array<uint8_t, 128>>>;
+
+// Every image's keypoints and descriptors rows, checked against images.txt (keypoint i is 2D
+// point i; descriptors have as many rows of 128 bytes); the descriptors by image id.
+Descriptors CheckedRows(sqlite3* db, const std::map<int64_t, TextImage>& text) {
+  Statement k = Prepare(db,
+                        "SELECT i.image_id, k.rows, k.cols, k.data, d.rows, d.cols, d.data "
+                        "FROM images i JOIN keypoints k USING (image_id) JOIN descriptors d "
+                        "USING (image_id) ORDER BY i.image_id");
+  Descriptors descriptors;
+  while (sqlite3_step(k.get()) == SQLITE_ROW) {
+    const int64_t id = sqlite3_column_int64(k.get(), 0);
+    const TextImage& t = text.at(id);
+    const int64_t rows = sqlite3_column_int64(k.get(), 1);
+    EXPECT_EQ(rows, static_cast<int64_t>(t.pixels.size()));
+    EXPECT_EQ(sqlite3_column_int64(k.get(), 2), 6);
+    EXPECT_EQ(sqlite3_column_int64(k.get(), 4), rows);
+    EXPECT_EQ(sqlite3_column_int64(k.get(), 5), 128);
+    if (sqlite3_column_bytes(k.get(), 3) != rows * 6 * 4 ||
+        sqlite3_column_bytes(k.get(), 6) != rows * 128 ||
+        rows != static_cast<int64_t>(t.pixels.size())) {
+      ADD_FAILURE() << "image " << id << ": blobs of the wrong size";
+      continue;
+    }
+    const auto* xy = static_cast<const float*>(sqlite3_column_blob(k.get(), 3));
+    const auto* bytes = static_cast<const uint8_t*>(sqlite3_column_blob(k.get(), 6));
+    for (int64_t r = 0; r < rows; ++r) {
+      EXPECT_EQ(xy[6 * r], t.pixels[r].x());
+      EXPECT_EQ(xy[6 * r + 1], t.pixels[r].y());
+      std::array<uint8_t, 128> d{};
+      std::copy(bytes + 128 * r, bytes + 128 * (r + 1), d.begin());
+      descriptors[id].push_back(d);
+    }
+  }
+  return descriptors;
+}
+
+double Distance(const std::array<uint8_t, 128>& a, const std::array<uint8_t, 128>& b) {
+  double sum = 0;
+  for (int i = 0; i < 128; ++i) sum += (a[i] - b[i]) * (a[i] - b[i]);
+  return std::sqrt(sum);
+}
+
 TEST_F(SynthPhotoDatabaseTest, DatabaseDbHasColmapsSchemaAndOneRowPerTwoDPoint) {
   const auto text = ReadImagesTxt(dir.path() / "sparse" / "images.txt");
   ASSERT_EQ(text.size(), scene.cameras.size());
-  sqlite3* raw = nullptr;
-  ASSERT_EQ(
-      sqlite3_open_v2((dir.path() / "database.db").c_str(), &raw, SQLITE_OPEN_READONLY, nullptr),
-      SQLITE_OK);
-  std::unique_ptr<sqlite3, SqliteCloser> db(raw);
+  const auto db = OpenDb();
   // COLMAP 3.8's tables and columns, in its order.
   using ::testing::ElementsAre;
   EXPECT_THAT(Columns(db.get(), "cameras"),
@@ -407,38 +454,13 @@ TEST_F(SynthPhotoDatabaseTest, DatabaseDbHasColmapsSchemaAndOneRowPerTwoDPoint) 
   EXPECT_THAT(
       Columns(db.get(), "two_view_geometries"),
       ElementsAre("pair_id", "rows", "cols", "data", "config", "F", "E", "H", "qvec", "tvec"));
-  // Keypoint i is 2D point i of images.txt; descriptors have as many rows of 128 bytes.
-  Statement k = Prepare(db.get(),
-                        "SELECT i.image_id, i.name, k.rows, k.cols, k.data, d.rows, d.cols, d.data "
-                        "FROM images i JOIN keypoints k USING (image_id) JOIN descriptors d "
-                        "USING (image_id) ORDER BY i.image_id");
-  std::map<int64_t, std::vector<std::array<uint8_t, 128>>> descriptors;
-  int images = 0;
-  while (sqlite3_step(k.get()) == SQLITE_ROW) {
-    ++images;
-    const int64_t id = sqlite3_column_int64(k.get(), 0);
-    const TextImage& t = text.at(id);
-    const int64_t rows = sqlite3_column_int64(k.get(), 2);
-    EXPECT_EQ(rows, static_cast<int64_t>(t.pixels.size()));
-    EXPECT_EQ(sqlite3_column_int64(k.get(), 3), 6);
-    ASSERT_EQ(sqlite3_column_bytes(k.get(), 4), rows * 6 * 4);
-    const auto* xy = static_cast<const float*>(sqlite3_column_blob(k.get(), 4));
-    for (int64_t r = 0; r < rows; ++r) {
-      EXPECT_EQ(xy[6 * r], t.pixels[r].x());
-      EXPECT_EQ(xy[6 * r + 1], t.pixels[r].y());
-    }
-    EXPECT_EQ(sqlite3_column_int64(k.get(), 5), rows);
-    EXPECT_EQ(sqlite3_column_int64(k.get(), 6), 128);
-    ASSERT_EQ(sqlite3_column_bytes(k.get(), 7), rows * 128);
-    const auto* bytes = static_cast<const uint8_t*>(sqlite3_column_blob(k.get(), 7));
-    for (int64_t r = 0; r < rows; ++r) {
-      std::array<uint8_t, 128> d{};
-      std::copy(bytes + 128 * r, bytes + 128 * (r + 1), d.begin());
-      descriptors[id].push_back(d);
-    }
-  }
-  EXPECT_EQ(images, static_cast<int>(scene.cameras.size()));
-  // Matches join 2D points of one track; the stored essential matrix holds for them.
+  EXPECT_EQ(CheckedRows(db.get(), text).size(), scene.cameras.size());
+}
+
+TEST_F(SynthPhotoDatabaseTest, DatabaseDbMatchesJoinOneTrackAndHoldTheEssentialMatrix) {
+  const auto text = ReadImagesTxt(dir.path() / "sparse" / "images.txt");
+  const auto db = OpenDb();
+  const Descriptors descriptors = CheckedRows(db.get(), text);
   Statement m = Prepare(db.get(),
                         "SELECT m.pair_id, m.rows, m.data, g.rows, g.config, g.E FROM matches m "
                         "JOIN two_view_geometries g USING (pair_id)");
@@ -455,36 +477,27 @@ TEST_F(SynthPhotoDatabaseTest, DatabaseDbHasColmapsSchemaAndOneRowPerTwoDPoint) 
     EXPECT_EQ(sqlite3_column_int64(m.get(), 3), rows);
     EXPECT_EQ(sqlite3_column_int(m.get(), 4), kColmapCalibrated);
     const auto* data = static_cast<const uint32_t*>(sqlite3_column_blob(m.get(), 2));
-    const auto* e = static_cast<const double*>(sqlite3_column_blob(m.get(), 5));
-    Eigen::Matrix3d essential;
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) essential(r, c) = e[3 * r + c];
-    }
+    const Eigen::Matrix3d essential =
+        Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(
+            static_cast<const double*>(sqlite3_column_blob(m.get(), 5)));
     const Camera c1 = ToCamera(scene.cameras[id1 - 1].intrinsics);
     const Camera c2 = ToCamera(scene.cameras[id2 - 1].intrinsics);
+    const TextImage &t1 = text.at(id1), &t2 = text.at(id2);
     for (int64_t r = 0; r < rows; ++r) {
       const uint32_t i = data[2 * r], j = data[2 * r + 1];
-      ASSERT_LT(i, text.at(id1).point3d_ids.size());
-      ASSERT_LT(j, text.at(id2).point3d_ids.size());
-      EXPECT_NE(text.at(id1).point3d_ids[i], -1);
-      EXPECT_EQ(text.at(id1).point3d_ids[i], text.at(id2).point3d_ids[j]);
-      const Vector2d x1 = c1.CamFromImg(text.at(id1).pixels[i]);
-      const Vector2d x2 = c2.CamFromImg(text.at(id2).pixels[j]);
+      ASSERT_LT(i, t1.point3d_ids.size());
+      ASSERT_LT(j, t2.point3d_ids.size());
+      EXPECT_NE(t1.point3d_ids[i], -1);
+      EXPECT_EQ(t1.point3d_ids[i], t2.point3d_ids[j]);
+      const Vector2d x1 = c1.CamFromImg(t1.pixels[i]), x2 = c2.CamFromImg(t2.pixels[j]);
       const double residual =
           Vector3d(x2.x(), x2.y(), 1).dot(essential * Vector3d(x1.x(), x1.y(), 1));
       worst_epipolar = std::max(worst_epipolar, std::abs(residual) * c2.FocalX());
-      // Descriptors of one track are alike; of a keypoint and another one of the track's image
-      // pair, less so.
-      const auto& d1 = descriptors.at(id1)[i];
-      const auto& d2 = descriptors.at(id2)[j];
-      const auto& other = descriptors.at(id2)[(j + 1) % descriptors.at(id2).size()];
-      double same = 0, diff = 0;
-      for (int b = 0; b < 128; ++b) {
-        same += (d1[b] - d2[b]) * (d1[b] - d2[b]);
-        diff += (d1[b] - other[b]) * (d1[b] - other[b]);
-      }
-      track_distance += std::sqrt(same);
-      other_distance += std::sqrt(diff);
+      // Descriptors of one track are alike; of a keypoint and another one of the pair's second
+      // image, less so.
+      const auto& second = descriptors.at(id2);
+      track_distance += Distance(descriptors.at(id1)[i], second[j]);
+      other_distance += Distance(descriptors.at(id1)[i], second[(j + 1) % second.size()]);
       ++counted;
     }
   }
