@@ -80,6 +80,7 @@ constexpr std::string_view kUsage =
     "                       most buildings, --camera-step apart, looking into it and 30 degrees\n"
     "                       ahead (overlapping views, as photos taken for SfM)\n"
     "  --camera-step M      metres between consecutive cameras of a walk (default 8)\n"
+    "  --same-camera        one camera (intrinsics) for every database photo\n"
     "  --supersample N      rays per pixel side of the photos (default 2)\n";
 
 template <typename T>
@@ -112,6 +113,30 @@ struct PhotoRequest {
   bool database = false;  // --photos
   geolift::synth::PhotoDatabaseOptions database_options;
 };
+
+// Issue 15's flags (photos, test cameras, repeated facades, walks); false for any other flag.
+template <typename NextValue>
+bool ParsePhotoFlag(std::string_view flag, NextValue& next_value,
+                    geolift::synth::SynthOptions& options, PhotoRequest& photos) {
+  if (flag == "--photos") {
+    photos.database = true;
+  } else if (flag == "--test-photos") {
+    options.test_cameras = ParseNumber<int>(flag, next_value());
+  } else if (flag == "--camera-step") {
+    options.camera_step_m = ParseNumber<double>(flag, next_value());
+  } else if (flag == "--same-camera") {
+    options.same_camera = true;
+  } else if (flag == "--block-walk") {
+    options.block_walk = true;
+  } else if (flag == "--repeated-facades") {
+    options.repeated_facades = ParseNumber<int>(flag, next_value());
+  } else if (flag == "--supersample") {
+    photos.database_options.photo.supersample = ParseNumber<int>(flag, next_value());
+  } else {
+    return false;
+  }
+  return true;
+}
 
 double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -234,19 +259,7 @@ int Run(int argc, char** argv) {
       write.gcp_seed = ParseNumber<uint64_t>(flag, next_value());
     } else if (flag == "--truth-maps") {
       write.truth_maps = true;
-    } else if (flag == "--photos") {
-      photos.database = true;
-    } else if (flag == "--test-photos") {
-      options.test_cameras = ParseNumber<int>(flag, next_value());
-    } else if (flag == "--camera-step") {
-      options.camera_step_m = ParseNumber<double>(flag, next_value());
-    } else if (flag == "--block-walk") {
-      options.block_walk = true;
-    } else if (flag == "--repeated-facades") {
-      options.repeated_facades = ParseNumber<int>(flag, next_value());
-    } else if (flag == "--supersample") {
-      photos.database_options.photo.supersample = ParseNumber<int>(flag, next_value());
-    } else {
+    } else if (!ParsePhotoFlag(flag, next_value, options, photos)) {
       geolift::FailUsage("unknown argument '{}'\n\n{}", arg, kUsage);
     }
   }
