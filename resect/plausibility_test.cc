@@ -5,23 +5,14 @@
 #include <Eigen/Geometry>
 
 #include "core/error.h"
+#include "resect/test_boxes.h"
 
 namespace geolift::resect {
 namespace {
 
 constexpr uint8_t kBuilding = 1, kPavement = 3;
 
-// A closed box as 12 triangles.
-void AddBox(query::SceneTriangles& scene, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
-            int64_t feature, uint8_t label) {
-  std::vector<Eigen::Vector3d> v;
-  for (int i = 0; i < 8; ++i)
-    v.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
-  const std::vector<std::array<int, 3>> t = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6},
-                                             {0, 1, 4}, {1, 5, 4}, {2, 6, 3}, {3, 6, 7},
-                                             {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
-  scene.Add(v, t, feature, label);
-}
+using test_scenes::AddBox;
 
 // Pavement at z = 0 (100 x 100 m) with a 20 x 20 x 12 m building in the middle; a raised plaza
 // 2 m high to the west.

@@ -8,22 +8,14 @@
 #include <random>
 
 #include "core/error.h"
+#include "resect/test_boxes.h"
 
 namespace geolift::resect {
 namespace {
 
 constexpr uint8_t kBuilding = 1, kPavement = 3;
 
-void AddBox(query::SceneTriangles& scene, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
-            int64_t feature) {
-  std::vector<Eigen::Vector3d> v;
-  for (int i = 0; i < 8; ++i)
-    v.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
-  const std::vector<std::array<int, 3>> t = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6},
-                                             {0, 1, 4}, {1, 5, 4}, {2, 6, 3}, {3, 6, 7},
-                                             {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
-  scene.Add(v, t, feature, kBuilding);
-}
+using test_scenes::AddBox;
 
 enum class Across { kBuilding, kWall };
 
@@ -34,12 +26,12 @@ query::RayScene Site(Across across) {
   query::SceneTriangles s;
   s.Add({{-100, -100, 0}, {250, -100, 0}, {250, 100, 0}, {-100, 100, 0}}, {{0, 1, 2}, {0, 2, 3}}, 1,
         kPavement);
-  AddBox(s, {0, 0, 0}, {20, 10, 12}, 2);
-  AddBox(s, {100, 0, 0}, {120, 10, 12}, 3);
+  AddBox(s, {0, 0, 0}, {20, 10, 12}, 2, kBuilding);
+  AddBox(s, {100, 0, 0}, {120, 10, 12}, 3, kBuilding);
   if (across == Across::kBuilding)
-    AddBox(s, {-5, -30, 0}, {25, -20, 10}, 4);
+    AddBox(s, {-5, -30, 0}, {25, -20, 10}, 4, kBuilding);
   else
-    AddBox(s, {-20, -12, 0}, {40, -11, 20}, 4);
+    AddBox(s, {-20, -12, 0}, {40, -11, 20}, 4, kBuilding);
   return query::RayScene(s);
 }
 
