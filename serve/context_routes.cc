@@ -316,26 +316,27 @@ class Routes {
     res.set_header("X-Geolift-Lift-Run", std::to_string(scene->lift_run_id));
     const std::string file = std::string(req.matches[2]) + "." + format;
     if (format == "npy")
-      return SendFile(res, EncodeMap(maps, map), "application/octet-stream", file);
+      return SendFile(res, EncodeNpy(ArrayOf(maps, map)), "application/octet-stream", file);
     if (format == "png") return SendFile(res, PngOf(maps, map, *scene), "image/png", file);
     SendFile(res, TiffOf(maps, map), "image/tiff", file);
   }
 
-  static std::string EncodeMap(const query::ContextMaps& m, MapName map) {
+  // One map of `m` as an array (H x W, normals H x W x 3), for the .npy and the npz answers.
+  static NpyArrayView ArrayOf(const query::ContextMaps& m, MapName map) {
     const size_t h = static_cast<size_t>(m.height), w = static_cast<size_t>(m.width);
     switch (map) {
       case MapName::kDepth:
-        return EncodeNpy(NpyArrayView(m.depth_m, {h, w}));
+        return NpyArrayView(m.depth_m, {h, w});
       case MapName::kRange:
-        return EncodeNpy(NpyArrayView(m.range_m, {h, w}));
+        return NpyArrayView(m.range_m, {h, w});
       case MapName::kNormals:
-        return EncodeNpy(NpyArrayView(m.normals_map, {h, w, 3}));
+        return NpyArrayView(m.normals_map, {h, w, 3});
       case MapName::kLabels:
-        return EncodeNpy(NpyArrayView(m.labels, {h, w}));
+        return NpyArrayView(m.labels, {h, w});
       case MapName::kFeatureIds:
-        return EncodeNpy(NpyArrayView(m.feature_ids, {h, w}));
+        break;
     }
-    return {};
+    return NpyArrayView(m.feature_ids, {h, w});
   }
 
   static std::string Encoded(const cv::Mat& image) {
@@ -549,27 +550,8 @@ class Routes {
     if (maps.empty()) FailBadRequest("maps= names no map");
     const bool compress = req.has_param("compress") && req.get_param_value("compress") == "1";
     const query::ContextMaps m = RenderCamera(*scene, camera, maps);
-    const size_t h = static_cast<size_t>(m.height), w = static_cast<size_t>(m.width);
     std::vector<std::pair<std::string, NpyArrayView>> arrays;
-    for (size_t i = 0; i < maps.size(); ++i) {
-      switch (maps[i]) {
-        case MapName::kDepth:
-          arrays.emplace_back(names[i], NpyArrayView(m.depth_m, {h, w}));
-          break;
-        case MapName::kRange:
-          arrays.emplace_back(names[i], NpyArrayView(m.range_m, {h, w}));
-          break;
-        case MapName::kNormals:
-          arrays.emplace_back(names[i], NpyArrayView(m.normals_map, {h, w, 3}));
-          break;
-        case MapName::kLabels:
-          arrays.emplace_back(names[i], NpyArrayView(m.labels, {h, w}));
-          break;
-        case MapName::kFeatureIds:
-          arrays.emplace_back(names[i], NpyArrayView(m.feature_ids, {h, w}));
-          break;
-      }
-    }
+    for (size_t i = 0; i < maps.size(); ++i) arrays.emplace_back(names[i], ArrayOf(m, maps[i]));
     res.set_header("X-Geolift-Lift-Run", std::to_string(scene->lift_run_id));
     SendFile(res, EncodeNpz(arrays, compress), "application/octet-stream", "context.npz");
   }
