@@ -42,6 +42,7 @@ struct ResectionCommandOptions {
   bool no_gis = false;
   bool no_gps = false;
   bool no_render_check = false;
+  bool no_guided = false;
   bool retry = false;
   bool json = false;
   resect::ResectionOptions resection;
@@ -159,6 +160,7 @@ json CandidateJson(const resect::ClusterCandidate& c) {
     const Eigen::Vector3d centre = c.cam_from_local.Origin();
     j["center_local"] = {centre.x(), centre.y(), centre.z()};
   }
+  if (c.verified_matches) j["verified_matches"] = *c.verified_matches;
   return j;
 }
 
@@ -359,8 +361,11 @@ void RegisterResectionCommand(CLI::App& app, Context& ctx) {
       "\nEach photo's SIFT is matched to the reconstruction's points cluster by cluster (k-means "
       "of\nthe camera centres); a pose per cluster by RANSAC P3P; a pose below the ground, inside "
       "a\nbuilding, too high or too tilted, or whose inliers the rendered model hides, is "
-      "refused.\nThe plausible pose with most inliers becomes a posed image (source resection) "
-      "named by\nthe file name, ready for geolift render and context. Photos done before are "
+      "refused.\nEach plausible pose is then matched again against the points the model lets it "
+      "see\n(guided, near their projections: repeated facades no longer decide by which twin a "
+      "cluster\nsees alone); the one with most such matches becomes a posed image (source "
+      "resection) named by\nthe file name, ready for geolift render and context. Photos done "
+      "before are "
       "skipped\n(--retry redoes them). Intrinsics: --camera FILE, --same-camera NAME or the "
       "photo's EXIF.\nExample:\n  geolift resection photos/ --reconstruction campus --json > "
       "resection.json\n");
@@ -393,7 +398,12 @@ void RegisterResectionCommand(CLI::App& app, Context& ctx) {
   c->add_flag("--no-gis", o->no_gis, "No map tests: the pose with most inliers wins");
   c->add_flag("--no-gps", o->no_gps, "Ignore the photos' EXIF GPS");
   c->add_flag("--no-render-check", o->no_render_check,
-              "Skip the check of inliers against the rendered model");
+              "Skip the check of inliers against the rendered model (and the guided matching)");
+  c->add_flag("--no-guided", o->no_guided,
+              "Choose among plausible poses by inliers, without guided matching");
+  c->add_option("--guided-radius-px", o->resection.guided_radius_px,
+                "Guided matching: a point is a candidate within this many pixels of a keypoint")
+      ->capture_default_str();
   c->add_flag("--retry", o->retry, "Resection photos done before again");
   c->add_option("--jobs", o->jobs, "Threads (0: one per core)")->capture_default_str();
   c->add_flag("--json", o->json, "Print a JSON report");
@@ -401,6 +411,7 @@ void RegisterResectionCommand(CLI::App& app, Context& ctx) {
     ctx.action = [&ctx, o] {
       o->resection.use_gis = !o->no_gis;
       o->resection.render_check = !o->no_render_check;
+      o->resection.guided_verification = !o->no_guided;
       return RunResection(ctx, *o);
     };
   });

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "resect/guided_matching.h"
 
 namespace geolift::resect {
 
@@ -33,6 +34,8 @@ void ResectionOptions::Check() const {
   if (render_width_px < 16 || render_width_px > 4096)
     FailUsage("the check's render width must be 16..4096 pixels");
   if (!(prior_radius_m > 0)) FailUsage("the prior's radius must be positive");
+  if (!(guided_radius_px > 0 && guided_radius_px <= 100))
+    FailUsage("the guided match radius must be in (0, 100] pixels");
 }
 
 ResectionModel::ResectionModel(ResectionPoints points, int clusters, const MatchOptions& match)
@@ -72,6 +75,22 @@ Camera Scaled(const Camera& camera, double s) {
   return out;
 }
 
+// The model's depth and labels rendered into a pose, at render_width_px across.
+struct RenderedView {
+  query::ContextMaps maps;
+  double scale = 1.0;  // of the photo's pixels
+};
+
+RenderedView RenderAtPose(const query::RayScene& scene, const Camera& camera,
+                          const Rigid3d& cam_from_local, const ResectionOptions& options,
+                          const query::RenderOptions& render) {
+  RenderedView view;
+  view.scale = std::min(1.0, options.render_width_px / static_cast<double>(camera.width));
+  const query::PixelRays rays(Scaled(camera, view.scale));
+  scene.Render(rays, cam_from_local, view.maps, render);
+  return view;
+}
+
 // The share of the inliers that the model hides (further than the rendered surface along their
 // pixel's ray by the margin, behind a building) and the share of all keypoints that fall where the
 // model shows sky.
@@ -80,24 +99,17 @@ struct Contradiction {
   double keypoints_in_sky = 0;
 };
 
-Contradiction RenderCheck(const query::RayScene& scene, const Camera& camera,
-                          const Rigid3d& cam_from_local, const PhotoFeatures& photo,
+Contradiction RenderCheck(const RenderedView& view, const Rigid3d& cam_from_local,
+                          const PhotoFeatures& photo,
                           const std::vector<Eigen::Vector3d>& inlier_points,
-                          const std::vector<Eigen::Vector2d>& inlier_pixels,
+                          const std::vector<Eigen::Vector2d>& inlier_pixels, uint8_t sky_label,
                           const ResectionOptions& options) {
-  const double s = std::min(1.0, options.render_width_px / static_cast<double>(camera.width));
-  const Camera small = Scaled(camera, s);
-  const query::PixelRays rays(small);
-  query::RenderOptions render;
-  render.range = render.normals = render.feature_ids = false;
-  render.parallel = false;  // photos are resectioned in parallel already
-  query::ContextMaps maps;
-  scene.Render(rays, cam_from_local, maps, render);
+  const query::ContextMaps& maps = view.maps;
   auto pixel_of = [&](const Eigen::Vector2d& px) -> std::optional<size_t> {
-    const int u = static_cast<int>(std::floor(px.x() * s)),
-              v = static_cast<int>(std::floor(px.y() * s));
-    if (u < 0 || v < 0 || u >= small.width || v >= small.height) return std::nullopt;
-    return static_cast<size_t>(v) * small.width + u;
+    const int u = static_cast<int>(std::floor(px.x() * view.scale)),
+              v = static_cast<int>(std::floor(px.y() * view.scale));
+    if (u < 0 || v < 0 || u >= maps.width || v >= maps.height) return std::nullopt;
+    return static_cast<size_t>(v) * maps.width + u;
   };
   Contradiction c;
   int hidden = 0;
@@ -111,12 +123,58 @@ Contradiction RenderCheck(const query::RayScene& scene, const Camera& camera,
   int in_sky = 0;
   for (const auto& kp : photo.keypoints_px) {
     const auto at = pixel_of(kp);
-    if (at && !std::isfinite(maps.depth_m[*at]) && maps.labels[*at] == render.sky_label) ++in_sky;
+    if (at && !std::isfinite(maps.depth_m[*at]) && maps.labels[*at] == sky_label) ++in_sky;
   }
   if (!inlier_points.empty()) c.hidden_inliers = hidden / static_cast<double>(inlier_points.size());
   if (!photo.keypoints_px.empty())
     c.keypoints_in_sky = in_sky / static_cast<double>(photo.keypoints_px.size());
   return c;
+}
+
+// Guided matching at the candidate's pose, then the pose re-estimated from those matches and
+// matched again, while that finds more: the candidate keeps the pose with the most guided matches
+// (its inliers and error then those of the re-estimate) and their count as its score.
+void VerifyByGuidedMatching(const ResectionModel& model, const Camera& camera,
+                            const PhotoFeatures& photo, const query::RayScene& scene,
+                            const std::set<int>& building_labels, const ResectionOptions& options,
+                            const query::RenderOptions& render, const RenderedView& first_view,
+                            ClusterCandidate& cand) {
+  constexpr int kRounds = 3;
+  GuidedMatchOptions guided;
+  guided.radius_px = options.guided_radius_px;
+  guided.hidden_margin_m = options.behind_wall_margin_m;
+  Rigid3d pose = cand.cam_from_local;
+  RenderedView view;
+  const RenderedView* seen = &first_view;
+  int inliers = cand.inliers;
+  double mean_error_px = cand.mean_error_px;
+  for (int round = 0; round < kRounds; ++round) {
+    const GuidedMatches g =
+        MatchGuided(model.points(), camera, pose, photo, {&seen->maps, seen->scale}, guided);
+    const int count = static_cast<int>(g.points.size());
+    if (cand.verified_matches && count <= *cand.verified_matches) return;
+    cand.verified_matches = count;
+    cand.cam_from_local = pose;
+    cand.inliers = inliers;
+    cand.mean_error_px = mean_error_px;
+    if (count < options.pose.min_inliers || round + 1 == kRounds) return;
+    std::vector<Eigen::Vector2d> pixels;
+    std::vector<Eigen::Vector3d> points;
+    for (size_t i = 0; i < g.points.size(); ++i) {
+      pixels.push_back(photo.keypoints_px[g.keypoints[i]]);
+      points.push_back(model.points().points_local[g.points[i]]);
+    }
+    const AbsolutePoseResult again = EstimateAbsolutePose(camera, pixels, points, options.pose);
+    if (!again.found) return;
+    if (CheckPoseAgainstMap(scene, again.cam_from_world, building_labels, options.gis).verdict !=
+        PoseVerdict::kPlausible)
+      return;
+    pose = again.cam_from_world;
+    inliers = static_cast<int>(again.inliers.size());
+    mean_error_px = again.mean_error_px;
+    view = RenderAtPose(scene, camera, pose, options, render);
+    seen = &view;
+  }
 }
 
 // Matches against cluster c, the pose from them, and the tests; fills the candidate.
@@ -159,8 +217,12 @@ ClusterCandidate TryCluster(const ResectionModel& model, int c, const Camera& ca
       inlier_points.push_back(points[i]);
       inlier_pixels.push_back(pixels[i]);
     }
-    const Contradiction k = RenderCheck(*scene, camera, pose.cam_from_world, photo, inlier_points,
-                                        inlier_pixels, options);
+    query::RenderOptions render;
+    render.range = render.normals = render.feature_ids = false;
+    render.parallel = false;  // photos are resectioned in parallel already
+    const RenderedView view = RenderAtPose(*scene, camera, pose.cam_from_world, options, render);
+    const Contradiction k = RenderCheck(view, pose.cam_from_world, photo, inlier_points,
+                                        inlier_pixels, render.sky_label, options);
     cand.contradicted_share = std::max(k.hidden_inliers, k.keypoints_in_sky / 2);
     if (k.hidden_inliers > options.max_contradicted_share ||
         k.keypoints_in_sky > 2 * options.max_contradicted_share) {
@@ -171,6 +233,9 @@ ClusterCandidate TryCluster(const ResectionModel& model, int c, const Camera& ca
           100 * k.hidden_inliers, 100 * k.keypoints_in_sky);
       return cand;
     }
+    if (options.guided_verification)
+      VerifyByGuidedMatching(model, camera, photo, *scene, building_labels, options, render, view,
+                             cand);
   }
   cand.reason = cand.gis->reason;
   return cand;
@@ -205,9 +270,13 @@ ResectionResult Resect(const ResectionModel& model, const Camera& camera,
     result.candidates.push_back(
         TryCluster(model, c, camera, photo, scene, building_labels, options));
   }
+  // Verified candidates by their guided matches first, then by inliers.
+  auto score = [](const ClusterCandidate& c) {
+    return std::pair(c.verified_matches.value_or(-1), c.inliers);
+  };
   ClusterCandidate* best = nullptr;
   for (auto& cand : result.candidates) {
-    if (cand.verdict == "plausible" && (!best || cand.inliers > best->inliers)) best = &cand;
+    if (cand.verdict == "plausible" && (!best || score(cand) > score(*best))) best = &cand;
   }
   if (!best) {
     int with_pose = 0;

@@ -3,7 +3,9 @@
 // pose per cluster by RANSAC P3P; each candidate tested against the lifted model (plausibility.h)
 // and, beyond the paper, by rendering the model into the pose: a pose whose inlier points lie far
 // behind the walls it would see, or in its sky, is contradicted by its own matches. The plausible
-// candidate with the most inliers wins; every candidate is reported with why it lost.
+// candidate with the most guided matches at its pose (the photo's keypoints matched to the points
+// the model lets the pose see) wins, else the one with most inliers; every candidate is reported
+// with why it lost.
 #pragma once
 
 #include <Eigen/Core>
@@ -66,6 +68,11 @@ struct ResectionOptions {
   double max_contradicted_share = 0.25;  // of inliers behind walls or in the sky
   double behind_wall_margin_m = 1.0;     // a point this far behind the rendered surface is hidden
   int render_width_px = 256;             // the check renders at this width (height by aspect)
+  // Beyond the render check: each plausible pose is scored by guided matching against the points
+  // the model lets it see (guided_matching.h), and the best score wins instead of the most
+  // inliers; repeated facades no longer decide by which twin a cluster happens to see alone.
+  bool guided_verification = true;
+  double guided_radius_px = 6.0;
   // A prior on where the photo was taken (EXIF GPS, in the local frame): clusters whose centre is
   // further than prior_radius_m from it are not tried.
   std::optional<Eigen::Vector2d> prior_local;
@@ -82,9 +89,10 @@ struct ClusterCandidate {
   double mean_error_px = 0;
   Rigid3d cam_from_local;
   std::optional<GisCheck> gis;
-  double contradicted_share = 0;  // of its inliers, from the render check
-  std::string verdict;            // "chosen", "plausible", "no pose", "too far from the prior",
-                                  // a GisCheck verdict name, "contradicted by the model"
+  double contradicted_share = 0;        // of its inliers, from the render check
+  std::optional<int> verified_matches;  // guided matches at the pose, when verified
+  std::string verdict;  // "chosen", "plausible", "no pose", "too far from the prior",
+                        // a GisCheck verdict name, "contradicted by the model"
   std::string reason;
 };
 

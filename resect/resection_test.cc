@@ -17,7 +17,7 @@ constexpr uint8_t kBuilding = 1, kPavement = 3;
 
 using test_scenes::AddBox;
 
-enum class Across { kBuilding, kWall };
+enum class Across { kBuilding, kWall, kNothing };
 
 // Pavement; A (x 0..20) and B (x 100..120), y 0..10, 12 m high. Across the street from A only:
 // a building C where the photo's twin position would stand (y -30..-20), or a tall wall between
@@ -30,19 +30,12 @@ query::RayScene Site(Across across) {
   AddBox(s, {100, 0, 0}, {120, 10, 12}, 3, kBuilding);
   if (across == Across::kBuilding)
     AddBox(s, {-5, -30, 0}, {25, -20, 10}, 4, kBuilding);
-  else
+  else if (across == Across::kWall)
     AddBox(s, {-20, -12, 0}, {40, -11, 20}, 4, kBuilding);
   return query::RayScene(s);
 }
 
-Camera Pinhole() {
-  Camera c;
-  c.model = CameraModel::kPinhole;
-  c.width = 640;
-  c.height = 480;
-  c.params = {500, 500, 320, 240};
-  return c;
-}
+using test_scenes::Pinhole;
 
 struct Scene {
   ResectionPoints points;
@@ -119,6 +112,46 @@ TEST(Resection, TheMapPicksTheRightOneOfTwoIdenticalFacades) {
           << cand.reason;
     }
     EXPECT_EQ(rejected, 1);
+  }
+}
+
+// Both twin spots plausible, and the ratio test against B's cluster, which sees A's facade as well,
+// loses the facade: B's cluster keeps only the 20 unique ground points before B, A's cluster all
+// 96 facade matches. On inliers the twin spot before A wins; matched again at each pose against
+// what it can see, the true pose has the facade and the ground.
+TEST(Resection, GuidedMatchingPicksTheTwinWhoseSurroundingsThePhotoShows) {
+  Scene s = MakeScene(3);
+  for (size_t p = 0; p < 12 * 8; ++p) s.points.cameras_of_point[p] = {0, 1, 2};
+  std::mt19937 rng(4);
+  std::uniform_int_distribution<int> byte(0, 80), jitter(-3, 3);
+  const Camera camera = Pinhole();
+  for (int i = 0; i < 20; ++i) {
+    const Eigen::Vector3d x(104 + 12.0 * i / 19, -4.0 - 3.0 * (i % 4), 0);
+    std::vector<uint8_t> d(kSiftDims);
+    for (auto& b : d) b = static_cast<uint8_t>(byte(rng));
+    s.points.points_local.push_back(x);
+    s.points.descriptors.insert(s.points.descriptors.end(), d.begin(), d.end());
+    s.points.cameras_of_point.push_back({2, 3});
+    s.photo.keypoints_px.push_back(camera.ImgFromCam(s.photo_pose * x));
+    for (uint8_t b : d)
+      s.photo.descriptors.push_back(static_cast<uint8_t>(std::clamp(b + jitter(rng), 0, 255)));
+  }
+  const ResectionModel model(s.points, 2);
+  const query::RayScene site = Site(Across::kNothing);
+  ResectionOptions by_inliers;
+  by_inliers.guided_verification = false;
+  const ResectionResult blind = Resect(model, camera, s.photo, &site, {kBuilding}, by_inliers);
+  ASSERT_TRUE(blind.posed) << blind.reason;
+  EXPECT_LT((blind.cam_from_local.Origin() - Eigen::Vector3d(10, -25, 1.6)).norm(), 0.1);
+
+  const ResectionResult guided = Resect(model, camera, s.photo, &site, {kBuilding}, {});
+  ASSERT_TRUE(guided.posed) << guided.reason;
+  EXPECT_LT((guided.cam_from_local.Origin() - s.photo_pose.Origin()).norm(), 0.1);
+  for (const auto& cand : guided.candidates) {
+    ASSERT_TRUE(cand.verified_matches) << cand.verdict << ": " << cand.reason;
+    const bool at_b = (cand.cam_from_local.Origin() - s.photo_pose.Origin()).norm() < 0.1;
+    EXPECT_EQ(*cand.verified_matches, at_b ? 116 : 96) << cand.cluster;
+    EXPECT_EQ(cand.verdict, at_b ? "chosen" : "plausible");
   }
 }
 

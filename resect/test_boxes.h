@@ -1,4 +1,5 @@
-// Closed boxes for the resect tests' scenes (plausibility_test.cc, resection_test.cc).
+// Closed boxes and a camera for the resect tests' scenes (plausibility_test.cc, resection_test.cc,
+// guided_matching_test.cc).
 #pragma once
 
 #include <Eigen/Core>
@@ -6,6 +7,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/camera.h"
 #include "query/raycaster.h"
 
 namespace geolift::resect::test_scenes {
@@ -20,6 +22,16 @@ inline void AddBox(query::SceneTriangles& scene, const Eigen::Vector3d& lo,
                                              {0, 1, 4}, {1, 5, 4}, {2, 6, 3}, {3, 6, 7},
                                              {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
   scene.Add(v, t, feature, label);
+}
+
+// 640 x 480, f = 500 px, the principal point in the middle.
+inline Camera Pinhole() {
+  Camera c;
+  c.model = CameraModel::kPinhole;
+  c.width = 640;
+  c.height = 480;
+  c.params = {500, 500, 320, 240};
+  return c;
 }
 
 }  // namespace geolift::resect::test_scenes
