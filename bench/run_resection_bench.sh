@@ -3,7 +3,8 @@
 # COLMAP 3.8's image_registrator (Debian colmap, CPU) on the same photos and the same database, on
 # two synthetic campuses whose database is built from the exact geometry (geolift-synth --photos):
 # the normal one and one with a row of identical buildings (--repeated-facades), where a wrong pose
-# has many inliers. Test photos are taken away from the database cameras; their exact poses score
+# has many inliers, and the same row with an annex before every second twin (--row-annexes: the same
+# design in different surroundings). Test photos are taken away from the database cameras; their exact poses score
 # every method at 0.25 m / 2 deg and 0.5 m / 5 deg (bench/score_resection.py). COLMAP gets each
 # photo's true intrinsics and the scene's exact SfM-to-map similarity (geolift uses its own GCP
 # alignment): where they differ, COLMAP has the advantage.
@@ -61,9 +62,10 @@ run_scene() {  # NAME GENERATOR-FLAGS...
     "$geolift" -q lift >/dev/null
     touch "$work/$name.lifted"
   fi
-  for mode in map no-gis; do
+  for mode in map map-no-guided no-gis; do
     local flags=()
     [ "$mode" = no-gis ] && flags=(--no-gis)
+    [ "$mode" = map-no-guided ] && flags=(--no-guided)
     "$geolift" -q resection "$scene/test_photos/images" --reconstruction photos --retry \
       --camera "$scene/test_photos/ground_truth" --json "${flags[@]}" > "$work/$name.$mode.json" || true
     echo "$name geolift-$mode $("${score[@]}" "$scene" geolift "$work/$name.$mode.json")"
@@ -82,3 +84,4 @@ run_scene() {  # NAME GENERATOR-FLAGS...
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1 /proc/loadavg)"
 run_scene campus --seed 1
 run_scene repeated --seed 1 --repeated-facades 4 --cameras 30
+run_scene annexes --seed 1 --repeated-facades 4 --row-annexes --cameras 30

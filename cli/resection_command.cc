@@ -390,6 +390,10 @@ void RegisterResectionCommand(CLI::App& app, Context& ctx) {
   c->add_option("--min-inliers", o->resection.pose.min_inliers, "Fewer inliers: no pose")
       ->capture_default_str();
   c->add_option("--ratio", o->match.ratio, "Lowe's ratio test")->capture_default_str();
+  c->add_option("--repeats", o->match.max_repeats,
+                "Where up to N points are equally near a descriptor (repeated facades), keep a "
+                "match with each; 1: the ratio test alone")
+      ->capture_default_str();
   c->add_option("--max-features", o->features.max_features, "SIFT keypoints per photo at most")
       ->capture_default_str();
   c->add_option("--gps-radius-m", o->resection.prior_radius_m,

@@ -22,6 +22,8 @@ void MatchOptions::Check() const {
   if (!(ratio > 0 && ratio <= 1)) FailUsage("the ratio test takes (0, 1], not {}", ratio);
   if (trees < 1 || trees > 64) FailUsage("the k-d trees must number 1..64");
   if (checks < 1) FailUsage("the matcher must check at least one leaf");
+  if (max_repeats < 1 || max_repeats > 16) FailUsage("the repeats per match must number 1..16");
+  if (!(repeat_max_distance > 0)) FailUsage("the repeats' distance must be positive");
 }
 
 struct DescriptorIndex::Impl {
@@ -62,14 +64,29 @@ std::vector<DescriptorMatch> DescriptorIndex::Match(const std::vector<uint8_t>& 
   if (!impl_->index || n == 0) return matches;
   cv::Mat q;
   cv::Mat(n, kSiftDims, CV_8U, const_cast<uint8_t*>(query.data())).convertTo(q, CV_32F);
-  cv::Mat indices(n, 2, CV_32S), squared(n, 2, CV_32F);
-  impl_->index->knnSearch(q, indices, squared, 2, cv::flann::SearchParams(impl_->options.checks));
-  const double ratio_sq = impl_->options.ratio * impl_->options.ratio;
+  // One neighbour more than the repeats, to see that the group of equals ends.
+  const int k = std::min(static_cast<int>(Size()), std::max(2, impl_->options.max_repeats + 1));
+  cv::Mat indices(n, k, CV_32S), squared(n, k, CV_32F);
+  impl_->index->knnSearch(q, indices, squared, k, cv::flann::SearchParams(impl_->options.checks));
+  const float ratio_sq = static_cast<float>(impl_->options.ratio * impl_->options.ratio);
+  const float repeat_sq =
+      static_cast<float>(impl_->options.repeat_max_distance * impl_->options.repeat_max_distance);
   for (int i = 0; i < n; ++i) {
-    const float d0 = squared.at<float>(i, 0), d1 = squared.at<float>(i, 1);
-    const int p = indices.at<int>(i, 0);
-    if (p < 0 || indices.at<int>(i, 1) < 0) continue;
-    if (d0 <= ratio_sq * d1) matches.push_back({i, p, std::sqrt(d0)});
+    const int* idx = indices.ptr<int>(i);
+    const float* d = squared.ptr<float>(i);
+    if (idx[0] < 0 || idx[1] < 0) continue;
+    if (d[0] <= ratio_sq * d[1]) {
+      matches.push_back({i, idx[0], std::sqrt(d[0])});
+      continue;
+    }
+    if (impl_->options.max_repeats < 2 || d[0] > repeat_sq) continue;
+    // The equals of the nearest: those within the ratio of it; the group must end inside the k
+    // neighbours, clearly before the next.
+    int group = 1;
+    while (group < k && idx[group] >= 0 && ratio_sq * d[group] <= d[0]) ++group;
+    if (group > impl_->options.max_repeats || group == k) continue;
+    if (idx[group] >= 0 && d[group - 1] > ratio_sq * d[group]) continue;
+    for (int j = 0; j < group; ++j) matches.push_back({i, idx[j], std::sqrt(d[j])});
   }
   return matches;
 }

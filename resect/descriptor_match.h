@@ -1,7 +1,8 @@
 // Matching a photo's SIFT descriptors to the reconstruction's points: RootSIFT (Arandjelovic and
 // Zisserman: L1-normalised, square-rooted), stored as COLMAP stores it (uint8, 512 x RootSIFT,
 // clamped), searched approximately with FLANN's randomised k-d trees, kept where the nearest point
-// is clearly nearer than the second (Lowe's ratio test).
+// is clearly nearer than the second (Lowe's ratio test), or, where a few points are equally near
+// (the same feature on repeated facades), kept with each of them.
 #pragma once
 
 #include <cstdint>
@@ -23,8 +24,14 @@ struct DescriptorMatch {
 
 struct MatchOptions {
   double ratio = 0.8;  // nearest / second nearest distance at most this
-  int trees = 4;       // randomised k-d trees
-  int checks = 64;     // leaves visited per query (more: slower, closer to exact)
+  // Repeated structure: where the ratio test fails because up to this many points are all about as
+  // near as the nearest (within the ratio of it) and clearly nearer than the next one, and near in
+  // absolute terms, each of them is kept as a match of the descriptor (one-to-many), and RANSAC
+  // finds which twin agrees with the others. 1: the plain ratio test.
+  int max_repeats = 3;
+  double repeat_max_distance = 250;  // L2 of RootSIFT x 512 bytes (same keypoint ~50, else ~450)
+  int trees = 4;                     // randomised k-d trees
+  int checks = 64;                   // leaves visited per query (more: slower, closer to exact)
 
   void Check() const;
 };
@@ -39,8 +46,9 @@ class DescriptorIndex {
   DescriptorIndex& operator=(DescriptorIndex&&) noexcept;
 
   size_t Size() const;
-  // Matches of `query` (uint8 RootSIFT rows) that pass the ratio test; with fewer than two
-  // descriptors in the index there is no ratio and no match.
+  // Matches of `query` (uint8 RootSIFT rows) that pass the ratio test, or its repeated-structure
+  // form (MatchOptions::max_repeats; a query can then have several matches, nearest first); with
+  // fewer than two descriptors in the index there is no ratio and no match.
   std::vector<DescriptorMatch> Match(const std::vector<uint8_t>& query) const;
 
  private:

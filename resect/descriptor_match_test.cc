@@ -61,6 +61,42 @@ TEST(DescriptorMatch, NoisyCopiesFindTheirPointsAndStrangersAreRefused) {
   EXPECT_LE(strangers_matched, 20);  // the ratio test refuses most descriptors with no true match
 }
 
+// Points 0-1 are twins (one descriptor, as one feature on two identical facades), 2-6 a feature
+// repeated five times, the rest unrelated: a copy of a twin matches both twins, nearest first; a
+// five-fold repeat is more than max_repeats and refused; max_repeats 1 is the plain ratio test.
+TEST(DescriptorMatch, RepeatedFeaturesMatchEachTwinUpToMaxRepeats) {
+  std::mt19937 rng(12);
+  std::vector<uint8_t> points = RandomDescriptors(500, rng);
+  auto copy = [&](int from, int to) {
+    std::copy_n(points.begin() + from * kSiftDims, kSiftDims, points.begin() + to * kSiftDims);
+  };
+  copy(0, 1);
+  for (int i = 3; i <= 6; ++i) copy(2, i);
+  std::uniform_int_distribution<int> jitter(-4, 4);
+  std::vector<uint8_t> query;
+  for (int p : {0, 2, 100}) {
+    for (int d = 0; d < kSiftDims; ++d)
+      query.push_back(static_cast<uint8_t>(
+          std::clamp(points[static_cast<size_t>(p) * kSiftDims + d] + jitter(rng), 0, 255)));
+  }
+  const std::vector<DescriptorMatch> m = DescriptorIndex(points).Match(query);
+  std::vector<std::pair<int, int>> got;
+  for (const auto& x : m) got.emplace_back(x.query, x.point);
+  std::sort(got.begin(), got.end());
+  EXPECT_EQ(got, (std::vector<std::pair<int, int>>{{0, 0}, {0, 1}, {2, 100}}));
+  MatchOptions plain;
+  plain.max_repeats = 1;
+  const std::vector<DescriptorMatch> p = DescriptorIndex(points, plain).Match(query);
+  ASSERT_EQ(p.size(), 1u);
+  EXPECT_EQ(p[0].point, 100);
+  MatchOptions five;
+  five.max_repeats = 5;
+  EXPECT_EQ(DescriptorIndex(points, five).Match(query).size(), 8u);  // 2 + 5 + 1
+  MatchOptions bad;
+  bad.max_repeats = 0;
+  EXPECT_THROW(DescriptorIndex(points, bad), UsageError);
+}
+
 TEST(DescriptorMatch, BadSizesAreRefused) {
   EXPECT_THROW(DescriptorIndex(std::vector<uint8_t>(100)), Error);
   const DescriptorIndex one(std::vector<uint8_t>(kSiftDims, 1));

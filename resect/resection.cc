@@ -131,50 +131,18 @@ Contradiction RenderCheck(const RenderedView& view, const Rigid3d& cam_from_loca
   return c;
 }
 
-// Guided matching at the candidate's pose, then the pose re-estimated from those matches and
-// matched again, while that finds more: the candidate keeps the pose with the most guided matches
-// (its inliers and error then those of the re-estimate) and their count as its score.
+// The candidate's score: its guided matches, at its pose, to the points the model lets it see.
+// (Re-estimating the pose from them as well was tried: the median error fell by a fifth, but one
+// photo of thirty went from 0.06 m to 0.35 m off, so the pose stays RANSAC's.)
 void VerifyByGuidedMatching(const ResectionModel& model, const Camera& camera,
-                            const PhotoFeatures& photo, const query::RayScene& scene,
-                            const std::set<int>& building_labels, const ResectionOptions& options,
-                            const query::RenderOptions& render, const RenderedView& first_view,
-                            ClusterCandidate& cand) {
-  constexpr int kRounds = 3;
+                            const PhotoFeatures& photo, const ResectionOptions& options,
+                            const RenderedView& view, ClusterCandidate& cand) {
   GuidedMatchOptions guided;
   guided.radius_px = options.guided_radius_px;
   guided.hidden_margin_m = options.behind_wall_margin_m;
-  Rigid3d pose = cand.cam_from_local;
-  RenderedView view;
-  const RenderedView* seen = &first_view;
-  int inliers = cand.inliers;
-  double mean_error_px = cand.mean_error_px;
-  for (int round = 0; round < kRounds; ++round) {
-    const GuidedMatches g =
-        MatchGuided(model.points(), camera, pose, photo, {&seen->maps, seen->scale}, guided);
-    const int count = static_cast<int>(g.points.size());
-    if (cand.verified_matches && count <= *cand.verified_matches) return;
-    cand.verified_matches = count;
-    cand.cam_from_local = pose;
-    cand.inliers = inliers;
-    cand.mean_error_px = mean_error_px;
-    if (count < options.pose.min_inliers || round + 1 == kRounds) return;
-    std::vector<Eigen::Vector2d> pixels;
-    std::vector<Eigen::Vector3d> points;
-    for (size_t i = 0; i < g.points.size(); ++i) {
-      pixels.push_back(photo.keypoints_px[g.keypoints[i]]);
-      points.push_back(model.points().points_local[g.points[i]]);
-    }
-    const AbsolutePoseResult again = EstimateAbsolutePose(camera, pixels, points, options.pose);
-    if (!again.found) return;
-    if (CheckPoseAgainstMap(scene, again.cam_from_world, building_labels, options.gis).verdict !=
-        PoseVerdict::kPlausible)
-      return;
-    pose = again.cam_from_world;
-    inliers = static_cast<int>(again.inliers.size());
-    mean_error_px = again.mean_error_px;
-    view = RenderAtPose(scene, camera, pose, options, render);
-    seen = &view;
-  }
+  const GuidedMatches g = MatchGuided(model.points(), camera, cand.cam_from_local, photo,
+                                      {&view.maps, view.scale}, guided);
+  cand.verified_matches = static_cast<int>(g.points.size());
 }
 
 // Matches against cluster c, the pose from them, and the tests; fills the candidate.
@@ -234,8 +202,7 @@ ClusterCandidate TryCluster(const ResectionModel& model, int c, const Camera& ca
       return cand;
     }
     if (options.guided_verification)
-      VerifyByGuidedMatching(model, camera, photo, *scene, building_labels, options, render, view,
-                             cand);
+      VerifyByGuidedMatching(model, camera, photo, options, view, cand);
   }
   cand.reason = cand.gis->reason;
   return cand;

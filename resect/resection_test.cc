@@ -136,13 +136,22 @@ TEST(Resection, GuidedMatchingPicksTheTwinWhoseSurroundingsThePhotoShows) {
     for (uint8_t b : d)
       s.photo.descriptors.push_back(static_cast<uint8_t>(std::clamp(b + jitter(rng), 0, 255)));
   }
-  const ResectionModel model(s.points, 2);
+  MatchOptions ratio_test_only;
+  ratio_test_only.max_repeats = 1;
+  const ResectionModel model(s.points, 2, ratio_test_only);
   const query::RayScene site = Site(Across::kNothing);
   ResectionOptions by_inliers;
   by_inliers.guided_verification = false;
   const ResectionResult blind = Resect(model, camera, s.photo, &site, {kBuilding}, by_inliers);
   ASSERT_TRUE(blind.posed) << blind.reason;
   EXPECT_LT((blind.cam_from_local.Origin() - Eigen::Vector3d(10, -25, 1.6)).norm(), 0.1);
+  // Keeping the equally near points of a descriptor (the default matching) gives B's cluster the
+  // facade back: then the inliers alone choose right as well.
+  const ResectionModel one_to_many(s.points, 2);
+  const ResectionResult kept = Resect(one_to_many, camera, s.photo, &site, {kBuilding}, by_inliers);
+  ASSERT_TRUE(kept.posed) << kept.reason;
+  EXPECT_LT((kept.cam_from_local.Origin() - s.photo_pose.Origin()).norm(), 0.1);
+  EXPECT_GE(kept.inliers, 110);
 
   const ResectionResult guided = Resect(model, camera, s.photo, &site, {kBuilding}, {});
   ASSERT_TRUE(guided.posed) << guided.reason;

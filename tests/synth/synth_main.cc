@@ -21,7 +21,7 @@ namespace {
 constexpr std::string_view kUsage =
     "usage: geolift-synth --out DIR [--seed N] [--epsg N] [--origin E,N] [--cameras N]\n"
     "                     [--buildings N] [--aerial-cameras N] [--photos] [--test-photos N]\n"
-    "                     [--repeated-facades N]\n"
+    "                     [--repeated-facades N [--row-annexes]]\n"
     "\n"
     "Writes a synthetic campus with exact ground truth to DIR: map.geojson, sfm/{cameras,images,\n"
     "points3D}.txt (COLMAP text, SfM frame), gcp.csv, ground_truth.json, cameras/NAME.json and\n"
@@ -76,6 +76,8 @@ constexpr std::string_view kUsage =
     "                       test_photos/ground_truth/\n"
     "  --repeated-facades N a row of N identical buildings (footprint, height, facades), in\n"
     "                       addition to --buildings; every other test camera looks at one\n"
+    "  --row-annexes        every second building of that row gets a one-storey annex on its\n"
+    "                       front: the same design in different surroundings\n"
     "  --block-walk         the ground cameras walk along the sidewalk of the block with the\n"
     "                       most buildings, --camera-step apart, looking into it and 30 degrees\n"
     "                       ahead (overlapping views, as photos taken for SfM)\n"
@@ -130,6 +132,8 @@ bool ParsePhotoFlag(std::string_view flag, NextValue& next_value,
     options.block_walk = true;
   } else if (flag == "--repeated-facades") {
     options.repeated_facades = ParseNumber<int>(flag, next_value());
+  } else if (flag == "--row-annexes") {
+    options.row_annexes = true;
   } else if (flag == "--supersample") {
     photos.database_options.photo.supersample = ParseNumber<int>(flag, next_value());
   } else {

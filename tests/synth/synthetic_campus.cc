@@ -701,7 +701,25 @@ class CampusBuilder {
       block.load += 1;
       buildings_.push_back(index);
       repeated_.push_back(index);
+      if (options_.row_annexes && k % 2 == 1) PlaceAnnex(block, lo, w);
     }
+  }
+
+  // A one-storey annex on the front (south) of the row's building at lo, w wide.
+  void PlaceAnnex(Block& block, const Vector2d& lo, double w) {
+    constexpr double kDepth = 3.0, kInset = 1.0, kHeight = 4.0;
+    PolygonDraft annex;
+    annex.label = "building";
+    annex.class_name = "building";
+    annex.shape.exterior = BoxRing(Eigen::AlignedBox2d(Vector2d(lo.x() + kInset, lo.y() - kDepth),
+                                                       Vector2d(lo.x() + w - kInset, lo.y())));
+    annex.height_m = kHeight;
+    annex.levels = 1;
+    annex.rgb = {90, 150, 160};  // no draw from rng_: the rest of the campus stays as without
+    const int index = AddDraft(std::move(annex));
+    block.cutouts.push_back(index);
+    block.load += 1;
+    buildings_.push_back(index);
   }
 
   void PlaceBuildings() {

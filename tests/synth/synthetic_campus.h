@@ -193,6 +193,10 @@ struct SynthOptions {
   // photos look alike) along the south side of one block, in addition to `buildings`; a photo of
   // one matches the others, which is what makes a wrong pose with many inliers.
   int repeated_facades = 0;
+  // Every second building of the row gets a one-storey annex on its front (3 m deep, 4 m high):
+  // the same design in different surroundings, as real places have them, so that a twin's pose
+  // meets something the map knows (the annex hides the twin's lower facade).
+  bool row_annexes = false;
 
   // Test cameras (issue 15; none by default): ground cameras like the database ones (eye height on
   // a sidewalk or the plaza), each within max_test_offset_m of a database camera and looking at

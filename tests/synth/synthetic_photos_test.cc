@@ -655,6 +655,38 @@ TEST(SynthRepeatedFacadesTest, ARowOfIdenticalBuildingsWithHeightsInTheMap) {
   EXPECT_THAT(geojson, ::testing::HasSubstr(fmt::format("\"height_m\":{}", *first.height_m)));
 }
 
+// --row-annexes: the second and fourth twin get a 4 m high annex on their front (south) side, 3 m
+// deep, inset 1 m at both ends, touching the twin; the first and third none; the row stays
+// identical.
+TEST(SynthRepeatedFacadesTest, RowAnnexesStandBeforeEverySecondTwin) {
+  SynthOptions options = SmallOptions(4);
+  options.row_annexes = true;
+  const SynthScene scene = GenerateSyntheticCampus(options);
+  ASSERT_EQ(scene.repeated_building_ids.size(), 4u);
+  const std::set<int> row(scene.repeated_building_ids.begin(), scene.repeated_building_ids.end());
+  for (size_t k = 0; k < 4; ++k) {
+    const MapPolygon& twin = scene.Polygon(scene.repeated_building_ids[k]);
+    Eigen::AlignedBox2d box;
+    for (const Vector2d& v : twin.exterior) box.extend(v);
+    int annexes = 0;
+    for (const MapPolygon& p : scene.polygons) {
+      if (!p.IsBuilding() || row.count(p.id)) continue;
+      Eigen::AlignedBox2d a;
+      for (const Vector2d& v : p.exterior) a.extend(v);
+      if (std::abs(a.max().y() - box.min().y()) > 1e-9 || a.min().x() < box.min().x() ||
+          a.max().x() > box.max().x())
+        continue;
+      ++annexes;
+      EXPECT_NEAR(a.min().x() - box.min().x(), 1.0, 1e-9);
+      EXPECT_NEAR(box.max().x() - a.max().x(), 1.0, 1e-9);
+      EXPECT_NEAR(a.sizes().y(), 3.0, 1e-9);
+      EXPECT_EQ(p.height_m, 4.0);
+      EXPECT_NE(p.facade_style, twin.facade_style);
+    }
+    EXPECT_EQ(annexes, k % 2 == 1 ? 1 : 0) << "twin " << k;
+  }
+}
+
 TEST(SynthRepeatedFacadesTest, APhotoOfOneBuildingMatchesTheOthers) {
   const SynthScene scene = GenerateSyntheticCampus(SmallOptions(3));
   const PhotoScene photos(scene);
