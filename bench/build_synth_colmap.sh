@@ -17,6 +17,7 @@
 #   BENCH_WORK=DIR  work directory (default: a new /tmp/bench-synth-colmap.XXXXXX, kept: it holds
 #                   the model)
 #   BENCH_CAMERAS=N, BENCH_STEP_M=M  the walk (default 30 cameras, 4 m)
+#   BENCH_TEST_PHOTOS=N  test photos (default 4)
 #   BENCH_THREADS=N COLMAP's threads (default: 2)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -55,7 +56,7 @@ scene="$work/scene"
 rm -rf "$scene"
 step geolift-synth "$synth" --out "$scene" --seed 15 --site-size 200,200 --buildings 6 \
   --cameras "${BENCH_CAMERAS:-30}" --camera-step "${BENCH_STEP_M:-4}" --block-walk --same-camera \
-  --photos --test-photos 4
+  --photos --test-photos "${BENCH_TEST_PHOTOS:-4}"
 grep -h "^wrote" "$work/geolift-synth.log" | sed 's/^/  /'
 
 colmap_dir="$work/colmap"

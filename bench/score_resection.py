@@ -2,8 +2,10 @@
 """Scores photo poses against the synthetic scene's exact ones (bench/run_resection_bench.sh).
 
   score_resection.py SCENE geolift REPORT.json     # geolift resection --json output (map frame)
-  score_resection.py SCENE colmap IMAGES.txt       # COLMAP text model (SfM frame: the scene's
-                                                   # exact map_from_sfm is applied)
+  score_resection.py SCENE colmap IMAGES.txt [SIMILARITY.json]
+                                                   # COLMAP text model (SfM frame: the scene's
+                                                   # exact map_from_sfm is applied, or the
+                                                   # scale/rotation/translation of the file)
 Prints one JSON line: photos, posed, success at 0.25 m / 2 deg and at 0.5 m / 5 deg, median errors.
 """
 import json
@@ -41,8 +43,10 @@ def geolift_poses(path):
     return poses, report.get("seconds_per_photo")
 
 
-def colmap_poses(scene, images_txt):
-    gt = json.load(open(os.path.join(scene, "ground_truth.json")))
+def colmap_poses(scene, images_txt, similarity=None):
+    # The SfM frame to the map: the scene's exact one, or (a model COLMAP built, in a frame of its
+    # own) the similarity geolift align found for it, which geolift's own poses also went through.
+    gt = json.load(open(similarity or os.path.join(scene, "ground_truth.json")))
     s, r_ms, t_ms = gt["scale"], np.array(gt["rotation"]).reshape(3, 3), np.array(gt["translation"])
     poses = {}
     lines = [l for l in open(images_txt) if not l.startswith("#")]
@@ -59,12 +63,13 @@ def colmap_poses(scene, images_txt):
 
 def main():
     scene, kind, path = sys.argv[1:4]
+    similarity = sys.argv[4] if len(sys.argv) > 4 else None
     want = truth(scene)
     seconds = None
     if kind == "geolift":
         poses, seconds = geolift_poses(path)
     else:
-        poses = colmap_poses(scene, path) if os.path.exists(path) else {}
+        poses = colmap_poses(scene, path, similarity) if os.path.exists(path) else {}
     pos_err, ang_err = [], []
     ok25 = ok50 = 0
     for name, (r_true, c_true) in want.items():
