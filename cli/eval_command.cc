@@ -1,5 +1,6 @@
 // geolift eval depth|labels PRED.npy GT.npy: score a model's depth or segmentation maps against
-// ground truth (Eigen et al.'s depth metrics, PASCAL VOC's IoU). No database.
+// ground truth (Eigen et al.'s depth metrics, PASCAL VOC's IoU); geolift eval detections
+// DETS.json --truth TRUTH.json: PASCAL VOC's average precision. No database.
 #include <fmt/format.h>
 
 #include <iostream>
@@ -7,6 +8,7 @@
 #include "cli/context.h"
 #include "core/error.h"
 #include "core/npy.h"
+#include "detect/average_precision.h"
 #include "query/eval.h"
 
 namespace geolift::cli {
@@ -15,6 +17,12 @@ namespace {
 struct EvalDepthOptions {
   std::string pred, gt;
   query::DepthEvalOptions eval;
+  bool json = false;
+};
+
+struct EvalDetectionsOptions {
+  std::string detections, truth, labels_out;
+  detect::MatchOptions match;
   bool json = false;
 };
 
@@ -83,11 +91,40 @@ int RunEvalLabels(const EvalLabelsOptions& o) {
   return 0;
 }
 
+int RunEvalDetections(const EvalDetectionsOptions& o) {
+  o.match.Check();
+  const detect::DetectionSet dets = detect::ReadDetections(o.detections);
+  const detect::TruthSet truth = detect::ReadTruth(o.truth);
+  const detect::MatchResult m = detect::MatchDetections(dets, truth, o.match);
+  if (m.truth_boxes == 0) Fail("{} holds no box: the average precision is undefined", o.truth);
+  const detect::PrecisionRecall pr =
+      detect::AveragePrecision(dets.Scores(), m.is_true, m.truth_boxes);
+  if (!o.labels_out.empty()) WriteNpy(o.labels_out, m.is_true, {m.is_true.size()});
+  const double recall = pr.recall.empty() ? 0.0 : pr.recall.back();
+  if (o.json) {
+    PrintJson({{"average_precision", pr.average_precision},
+               {"detections", m.is_true.size()},
+               {"true_positives", m.true_positives},
+               {"false_positives", m.is_true.size() - m.true_positives},
+               {"truth_boxes", m.truth_boxes},
+               {"recall", recall},
+               {"min_iou", o.match.min_iou}});
+  } else {
+    std::cout << fmt::format(
+        "detections: {} against ground truth {}\n  average precision {:.4f} (PASCAL VOC, IoU >= "
+        "{})\n  {} detections: {} true, {} false; {} truth boxes, recall {:.4f}\n",
+        o.detections, o.truth, pr.average_precision, o.match.min_iou, m.is_true.size(),
+        m.true_positives, m.is_true.size() - m.true_positives, m.truth_boxes, recall);
+  }
+  return 0;
+}
+
 }  // namespace
 
 void RegisterEvalCommands(CLI::App& app, Context& ctx) {
   CLI::App* eval = app.add_subcommand(
-      "eval", "Score depth or label maps against ground truth (no database needed)");
+      "eval",
+      "Score depth maps, label maps or detections against ground truth (no database needed)");
   eval->require_subcommand(1);
   eval->footer(
       "\nCompare your own model's output with geolift's context maps, or with any ground truth,\n"
@@ -177,6 +214,45 @@ void RegisterEvalCommands(CLI::App& app, Context& ctx) {
       "  geolift eval labels seg/img_0001.npy context/img_0001_labels.npy --legend "
       "context/labels.json --ignore 0 --json");
   labels->callback([&ctx, l] { ctx.action = [l] { return RunEvalLabels(*l); }; });
+
+  auto t = std::make_shared<EvalDetectionsOptions>();
+  CLI::App* detections = eval->add_subcommand(
+      "detections", "PASCAL VOC average precision of detection boxes against ground truth");
+  detections
+      ->add_option("DETS", t->detections,
+                   "DETS.json (or the CSV form): {\"images\": [{\"image\", \"detections\": "
+                   "[{\"box\": [x0, y0, x1, y1], \"score\"}]}]}")
+      ->required()
+      ->check(CLI::ExistingFile);
+  detections
+      ->add_option("--truth", t->truth,
+                   "TRUTH.json: {\"images\": [{\"image\", \"boxes\": [[x0, y0, x1, y1], ...]}]}")
+      ->required()
+      ->check(CLI::ExistingFile);
+  detections->add_option("--iou", t->match.min_iou, "Overlap a true detection needs")
+      ->capture_default_str();
+  detections->add_option("--labels-out", t->labels_out,
+                         "Write 1 (true) / 0 (false) per detection, in file order, as uint8 .npy "
+                         "(for geolift rescore train --labels)");
+  detections->add_flag("--json", t->json,
+                       "Print {average_precision, detections, true_positives, false_positives, "
+                       "truth_boxes, recall, min_iou}");
+  detections->footer(
+      "\nPASCAL VOC's protocol: all detections of all images by decreasing score (ties in file "
+      "order);\n"
+      "each is true when the truth box of its image it overlaps most has IoU >= --iou and no "
+      "higher\n"
+      "scoring detection took it, else false (duplicates are false). AP is the area under the\n"
+      "precision-recall curve with VOC 2010+'s all-point interpolation (precision at recall r = "
+      "the\n"
+      "best precision at any recall >= r), recall counting every truth box. IoU uses continuous\n"
+      "pixel coordinates: area = (x1 - x0) (y1 - y0). Every image with detections needs an "
+      "entry in\n"
+      "the truth (\"boxes\": [] when nobody is there); truth images without detections count "
+      "their\n"
+      "boxes as missed.\n\n"
+      "  geolift eval detections dets.json --truth truth.json --labels-out labels.npy\n");
+  detections->callback([&ctx, t] { ctx.action = [t] { return RunEvalDetections(*t); }; });
 }
 
 }  // namespace geolift::cli

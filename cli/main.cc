@@ -152,6 +152,7 @@ int Main(int argc, char** argv) {
   RegisterServeCommand(app, ctx);
   RegisterResectionCommand(app, ctx);
   RegisterEvalCommands(app, ctx);
+  RegisterDetectCommands(app, ctx);
   RegisterInfoCommand(app, ctx);
   RegisterQueryCommands(app, ctx);
   RegisterDbCommands(app, ctx);

@@ -16,6 +16,7 @@
 #include <set>
 
 #include "cli/context.h"
+#include "cli/photo_files.h"
 #include "core/camera_file.h"
 #include "core/error.h"
 #include "core/progress.h"
@@ -59,40 +60,6 @@ struct ResectionCommandOptions {
     match.Check();
   }
 };
-
-bool IsPhotoFile(const fs::path& p) {
-  std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return std::tolower(c); });
-  return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".tif" || ext == ".tiff";
-}
-
-// Files as given, folders as their photo files (sorted); a name twice is a usage error, since the
-// posed image is named by it.
-std::vector<fs::path> ExpandPhotos(const std::vector<std::string>& given) {
-  std::vector<fs::path> out;
-  for (const std::string& g : given) {
-    std::error_code ec;
-    if (fs::is_directory(g, ec)) {
-      std::vector<fs::path> in;
-      for (const auto& e : fs::directory_iterator(g, ec))
-        if (e.is_regular_file() && IsPhotoFile(e.path())) in.push_back(e.path());
-      std::sort(in.begin(), in.end());
-      if (in.empty()) Fail("{}: no photos (.jpg, .png, .tif) in this folder", g);
-      out.insert(out.end(), in.begin(), in.end());
-    } else {
-      out.emplace_back(g);
-    }
-  }
-  std::map<std::string, fs::path> seen;
-  for (const auto& p : out) {
-    const auto [it, fresh] = seen.emplace(p.filename().string(), p);
-    if (!fresh)
-      FailUsage("two photos are named {} ({} and {}): the posed image takes the file name",
-                p.filename().string(), it->second.string(), p.string());
-  }
-  return out;
-}
 
 // The camera file without a pose: name and pose members are optional there.
 Camera CameraFromFile(const std::string& path) {

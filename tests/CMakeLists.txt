@@ -100,3 +100,9 @@ geolift_add_db_test(serve_context_db_test SOURCES serve_context_db_test.cc suppo
   DEPS PkgConfig::TestCppHttplib opencv_imgcodecs GDAL::GDAL nlohmann_json::nlohmann_json)
 geolift_add_db_test(serve_abuse_db_test SOURCES serve_abuse_db_test.cc support/serve_test.h
   DEPS PkgConfig::TestCppHttplib nlohmann_json::nlohmann_json)
+
+# Issue 16: detect-context, eval detections and rescore on the query scene (exact answers).
+geolift_add_db_test(detect_context_db_test SOURCES detect_context_db_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
+if(TARGET detect_context_db_test)
+  add_dependencies(detect_context_db_test geolift-full)
+endif()
