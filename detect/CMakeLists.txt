@@ -3,7 +3,7 @@
 geolift_add_library(detect
   SOURCES detections.h detections.cc average_precision.h average_precision.cc
           context_features.h context_features.cc context_report.h context_report.cc rescore.h rescore.cc
-          hog_detector.h hog_detector.cc
+          hog_detector.h hog_detector.cc test_figures.h
   PUBLIC_DEPS geolift_query geolift_core Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs opencv_ml opencv_objdetect fmt::fmt)
 

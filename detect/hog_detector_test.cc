@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "detect/test_figures.h"
 
 namespace geolift::detect {
 namespace {
@@ -16,6 +17,21 @@ namespace {
 TEST(HogDetector, FindsNobodyOnAFlatImage) {
   const cv::Mat grey(240, 320, CV_8UC1, cv::Scalar(128));
   EXPECT_TRUE(DetectPeople({grey.cols, grey.rows, 1, grey.data}, {}).empty());
+}
+
+TEST(HogDetector, FindsTheTwoDrawnPedestriansEachWithinIouHalfOfItsExtent) {
+  const auto figures = test_figures::TwoFigures();
+  const test_figures::GreyImage g = test_figures::FiguresImage(figures);
+  const std::vector<Detection> found = DetectPeople({g.width, g.height, 1, g.pixels.data()}, {});
+  ASSERT_EQ(found.size(), 2u);
+  // By decreasing score; each figure has one box overlapping it by IoU >= 0.5.
+  EXPECT_GE(found[0].score, found[1].score);
+  for (const auto& f : figures) {
+    double best = 0;
+    for (const auto& d : found)
+      best = std::max(best, IntersectionOverUnion(d.box, test_figures::FigureBox(f)));
+    EXPECT_GE(best, 0.5) << f.centre_x;
+  }
 }
 
 TEST(HogDetector, BoxesLieInsideTheImageAndComeByDecreasingScore) {

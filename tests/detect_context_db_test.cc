@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/npy.h"
+#include "detect/test_figures.h"
 #include "tests/support/pg_test.h"
 #include "tests/support/query_scene.h"
 
@@ -263,6 +264,52 @@ TEST_F(DetectContextDb, RescoringWithTheContextRaisesTheAveragePrecision) {
       RunGeolift(*db_, {"rescore", "apply", "--model", model.string(), "--features",
                         labels.string(), "--detections", d.string(), "--out", rescored.string()});
   EXPECT_EQ(wrong.exit_code, 1);
+}
+
+// The pipeline out of the box: geolift detect (HOG) on a photo of the posed image "north" with two
+// drawn pedestrians writes a DETS.json that eval detections scores (AP 1: both found) and
+// detect-context turns into features.
+TEST_F(DetectContextDb, BaselineDetectorWritesDetectionsTheOtherCommandsRead) {
+  namespace tf = detect::test_figures;
+  const fs::path photos = *dir_ / "photos";
+  fs::create_directories(photos);
+  // Named as the posed image is; OpenCV reads a PGM whatever its name.
+  Write("photos/north", tf::ToPgm(tf::FiguresImage(tf::TwoFigures())));
+  Write("photos/empty.pgm", tf::ToPgm(tf::FiguresImage({})));
+  const fs::path dets = *dir_ / "hog.json";
+  const nlohmann::json summary =
+      Json(RunGeolift(*db_, {"detect", "--images", (photos / "north").string(),
+                             (photos / "empty.pgm").string(), "--out", dets.string(), "--json"}));
+  EXPECT_EQ(summary["images"], 2);
+  EXPECT_EQ(summary["detections"], 2);
+  const nlohmann::json d = nlohmann::json::parse(std::ifstream(dets));
+  ASSERT_EQ(d["images"].size(), 2u);
+  EXPECT_EQ(d["images"][0]["image"], "north");
+  EXPECT_EQ(d["images"][0]["detections"].size(), 2u);
+  EXPECT_EQ(d["images"][1]["image"], "empty.pgm");
+  EXPECT_TRUE(d["images"][1]["detections"].empty());
+  for (const auto& box : d["images"][0]["detections"]) {
+    EXPECT_EQ(box["component"], 0);
+    EXPECT_GE(box["box"][0].get<double>(), 0);
+    EXPECT_LE(box["box"][3].get<double>(), 480);
+  }
+  nlohmann::json truth_boxes = nlohmann::json::array();
+  for (const auto& f : tf::TwoFigures()) {
+    const detect::Box b = tf::FigureBox(f);
+    truth_boxes.push_back({b.x0, b.y0, b.x1, b.y1});
+  }
+  const fs::path truth = WriteJson(
+      "hog_truth.json", {{"images",
+                          {{{"image", "north"}, {"boxes", truth_boxes}},
+                           {{"image", "empty.pgm"}, {"boxes", nlohmann::json::array()}}}}});
+  const nlohmann::json ap = Json(
+      RunGeolift(*db_, {"eval", "detections", dets.string(), "--truth", truth.string(), "--json"}));
+  EXPECT_DOUBLE_EQ(ap["average_precision"].get<double>(), 1.0);
+  const fs::path features = *dir_ / "hog_features.npy";
+  const CliResult r = RunGeolift(*db_, {"detect-context", "--all-images", "--detections",
+                                        dets.string(), "--out", features.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(ReadNpy(features).shape, (std::vector<size_t>{2, 90}));
 }
 
 }  // namespace
