@@ -128,12 +128,13 @@ void RegisterEvalCommands(CLI::App& app, Context& ctx) {
   eval->require_subcommand(1);
   eval->footer(
       "\nCompare your own model's output with geolift's context maps, or with any ground truth,\n"
-      "using the metrics of the paper: Eigen et al. for depth, PASCAL VOC IoU for labels.\n\n"
+      "using the metrics of the paper: Eigen et al. for depth, PASCAL VOC IoU for labels, PASCAL "
+      "VOC\naverage precision for detections.\n\n"
       "  geolift eval depth mine/img_0001.npy context/img_0001_depth.npy\n"
       "  geolift eval labels mine/img_0001_seg.npy context/img_0001_labels.npy "
-      "--legend context/labels.json\n\n"
-      "Run 'geolift eval depth --help' or 'geolift eval labels --help' for what each metric "
-      "means.");
+      "--legend context/labels.json\n"
+      "  geolift eval detections dets.json --truth truth.json\n\n"
+      "Run 'geolift eval depth|labels|detections --help' for what each metric means.");
 
   auto d = std::make_shared<EvalDepthOptions>();
   CLI::App* depth = eval->add_subcommand(
