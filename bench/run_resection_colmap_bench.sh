@@ -12,10 +12,12 @@
 # Scored on the exact poses at 0.25 m / 2 deg and 0.5 m / 5 deg (bench/score_resection.py).
 # Usage: bench/run_resection_colmap_bench.sh [TEST_PHOTOS]   (default 12)
 #   BENCH_WORK=DIR (default a new /tmp/geolift-resection-colmap.XXXXXX, kept)
+#   BENCH_BUILD=DIR (default build): the build folder whose bin/ holds geolift and geolift-synth
 set -euo pipefail
 cd "$(dirname "$0")/.."
 photos="${1:-12}"
-geolift="$PWD/build/bin/geolift"
+build="${BENCH_BUILD:-$PWD/build}"  # a copy of build/ keeps the run safe from rebuilds
+geolift="$build/bin/geolift"
 score=(/usr/bin/python3 "$PWD/bench/score_resection.py")
 work="${BENCH_WORK:-$(mktemp -d /tmp/geolift-resection-colmap.XXXXXX)}"
 unset GEOLIFT_DB
@@ -24,7 +26,7 @@ echo "work folder: $work" >&2
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1 /proc/loadavg)"
 
 # --- COLMAP builds the database and the model from the photos -------------------------------------
-BENCH_WORK="$work/build" BENCH_TEST_PHOTOS="$photos" bench/build_synth_colmap.sh build
+BENCH_WORK="$work/build" BENCH_TEST_PHOTOS="$photos" bench/build_synth_colmap.sh "$build"
 scene="$work/build/scene"
 colmap_dir="$work/build/colmap"
 model="$colmap_dir/sparse/0"
