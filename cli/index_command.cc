@@ -33,17 +33,11 @@ int RunIndex(const Context& ctx, const IndexOptions& o) {
   for (const auto& r : records) load.camera_centres_map.push_back(r.camera.cam_from_map.Origin());
   const query::LoadedScene scene = query::LoadScene(conn, load);
   const query::RayScene bvh(scene.triangles);
-  query::RenderOptions render;
-  render.range = render.normals = render.labels = false;  // depth and feature ids only
   Progress progress("index", records.size(), "images");
   std::map<int64_t, query::ImageVisibility> seen;
   int64_t sightings = 0;
   for (const auto& r : records) {
-    r.camera.camera.Check();
-    const query::PixelRays rays(r.camera.camera);
-    query::ContextMaps maps;
-    bvh.Render(rays, query::CamFromLocal(r.camera.cam_from_map, scene.origin_map), maps, render);
-    seen[r.id] = query::VisibilityOf(maps);
+    seen[r.id] = query::RenderVisibility(bvh, scene.origin_map, r.camera);
     sightings += static_cast<int64_t>(seen[r.id].features.size());
     progress.Add(1);
   }

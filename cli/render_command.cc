@@ -11,6 +11,7 @@
 #include <mutex>
 
 #include "cli/context.h"
+#include "cli/render_options.h"
 #include "core/camera_file.h"
 #include "core/error.h"
 #include "core/progress.h"
@@ -25,72 +26,6 @@ namespace fs = std::filesystem;
 
 namespace geolift::cli {
 namespace {
-
-struct CommonRenderOptions {
-  std::string out;
-  std::string format = "npy";
-  std::string outputs = "depth,range,normals,labels,feature_ids,png";
-  bool contact_sheet = false;
-  bool compress = false;
-  double range_m = 0;
-  int jobs = 0;
-  std::string api = "stream";
-  bool json = false;
-
-  query::ContextWriteOptions WriteOptions() const {
-    query::ContextWriteOptions w;
-    w.format = format == "tiff" ? query::ArrayFormat::kTiff : query::ArrayFormat::kNpy;
-    w.compress = compress;
-    w.outputs = query::OutputSelection::Parse(outputs);
-    if (contact_sheet) w.outputs.contact_sheet = true;
-    w.Check();
-    return w;
-  }
-  query::RenderOptions RenderOptions(const query::ContextWriteOptions& w,
-                                     const query::LabelLegend& legend) const {
-    query::RenderOptions r;
-    r.api = api == "single"   ? query::RayApi::kSingle
-            : api == "packet" ? query::RayApi::kPacket16
-                              : query::RayApi::kStream;
-    r.sky_label = static_cast<uint8_t>(legend.sky_id);
-    r.unknown_label = static_cast<uint8_t>(legend.unknown_id);
-    return w.outputs.ToRenderOptions(r);
-  }
-  std::unique_ptr<tbb::global_control> Threads() const {
-    if (jobs < 0)
-      FailUsage("--jobs must be positive (0: all {} cores)", tbb::info::default_concurrency());
-    if (jobs == 0) return nullptr;
-    return std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
-                                                 static_cast<size_t>(jobs));
-  }
-};
-
-void AddCommonOptions(CLI::App* c, CommonRenderOptions& o) {
-  c->add_option("--format", o.format,
-                "Arrays as npy (NumPy) or tiff (float GeoTIFF via GDAL, for GIS tools)")
-      ->check(CLI::IsMember({"npy", "tiff"}))
-      ->capture_default_str();
-  c->add_option(
-       "--outputs", o.outputs,
-       "Comma-separated: depth, range, normals, labels, feature_ids, png (labels.png, depth.png, "
-       "depth_mm.png), "
-       "contact_sheet, or all")
-      ->capture_default_str();
-  c->add_flag("--contact-sheet", o.contact_sheet,
-              "Also write contact_sheet.png: depth | normals | labels with a legend");
-  c->add_flag("--compress", o.compress,
-              "One compressed context.npz per image instead of the .npy files");
-  c->add_option("--range", o.range_m,
-                "Load only the meshes within this many metres (horizontally) of the cameras; 0 "
-                "loads the whole model")
-      ->capture_default_str();
-  c->add_option("--jobs", o.jobs, "Threads (0: one per core)")->capture_default_str();
-  c->add_option("--ray-api", o.api,
-                "How rays reach Embree: stream (fastest), packet (16 at a time) or single")
-      ->check(CLI::IsMember({"stream", "packet", "single"}))
-      ->capture_default_str();
-  c->add_flag("--json", o.json, "Print a JSON summary");
-}
 
 const char* kConventions =
     "\nWhat each file holds (H x W = the camera's height x width):\n"
@@ -152,7 +87,7 @@ int RunRender(const Context& ctx, const RenderCommandOptions& o) {
     FailUsage("give either a camera file or --image NAME");
   if (o.common.out.empty()) FailUsage("give an output folder: --out DIR");
   const auto threads = o.common.Threads();
-  const query::ContextWriteOptions write = o.common.WriteOptions();
+  const query::ContextWriteOptions write = o.common.settings.WriteOptions();
   sql::Connection conn = ctx.Connect();
   const auto project = sql::LoadProject(conn);
   if (!project) Fail("the project has no CRS yet: ingest a map and run geolift lift first");
@@ -169,7 +104,7 @@ int RunRender(const Context& ctx, const RenderCommandOptions& o) {
     source = record.source;
   }
   query::SceneLoadOptions load;
-  load.range_m = o.common.range_m;
+  load.range_m = o.common.settings.range_m;
   load.camera_centres_map = {camera.cam_from_map.Origin()};
   const query::LoadedScene scene = query::LoadScene(conn, load);
   const query::LabelLegend legend = query::LoadLabelLegend(conn);
@@ -178,7 +113,7 @@ int RunRender(const Context& ctx, const RenderCommandOptions& o) {
   query::ContextMaps maps;
   const query::RenderStats stats =
       bvh.Render(rays, query::CamFromLocal(camera.cam_from_map, scene.origin_map), maps,
-                 o.common.RenderOptions(write, legend));
+                 o.common.settings.RenderOptionsFor(write, legend));
   nlohmann::json context = {
       {"name", camera.name},
       {"source", source},
@@ -218,24 +153,12 @@ int RunContext(const Context& ctx, const ContextCommandOptions& o) {
   if (o.common.out.empty()) FailUsage("give an output folder: --out DIR");
   if (o.all == !o.images.empty()) FailUsage("give --all or --images NAME...");
   const auto threads = o.common.Threads();
-  const query::ContextWriteOptions write = o.common.WriteOptions();
+  const query::ContextWriteOptions write = o.common.settings.WriteOptions();
   sql::Connection conn = ctx.Connect();
   const std::vector<sql::PosedImageRecord> records = sql::SelectPosedImages(conn, o.all, o.images);
-  // Folder names: the image name, or SOURCE__NAME where two images share a name.
-  std::map<std::string, int> name_count;
-  for (const auto& r : records) ++name_count[r.camera.name];
-  std::vector<query::ContextJob> jobs;
-  for (const auto& r : records) {
-    query::ContextJob job;
-    job.name = r.camera.name;
-    job.folder = query::SafeFolderName(
-        name_count[r.camera.name] > 1 ? r.source + "__" + r.camera.name : r.camera.name);
-    job.camera = r.camera;
-    job.extra = {{"source", r.source}, {"posed_image_id", r.id}};
-    jobs.push_back(std::move(job));
-  }
+  const std::vector<query::ContextJob> jobs = query::ContextJobsOf(records);
   query::SceneLoadOptions load;
-  load.range_m = o.common.range_m;
+  load.range_m = o.common.settings.range_m;
   for (const auto& j : jobs) load.camera_centres_map.push_back(j.camera.cam_from_map.Origin());
   const query::LoadedScene scene = query::LoadScene(conn, load);
   const query::LabelLegend legend = query::LoadLabelLegend(conn);
@@ -250,7 +173,7 @@ int RunContext(const Context& ctx, const ContextCommandOptions& o) {
   batch.out_dir = o.common.out;
   batch.force = o.force;
   batch.write = write;
-  batch.render = o.common.RenderOptions(write, legend);
+  batch.render = o.common.settings.RenderOptionsFor(write, legend);
   // What each image sees comes out of the same rays: stored with the run (image_visibility).
   batch.render.depth = batch.render.feature_ids = true;
   std::mutex seen_mutex;

@@ -2,7 +2,7 @@ geolift_add_library(query
   SOURCES info.h info.cc context_maps.h context_maps.cc
           eval.h eval.cc
           raycaster.h raycaster.cc scene_db.h scene_db.cc
-          context_output.h context_output.cc context_batch.h context_batch.cc visibility.h visibility.cc
+          context_output.h context_output.cc context_batch.h context_batch.cc context_settings.h context_settings.cc visibility.h visibility.cc
           context_images.h context_images.cc context_files.h
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
   PRIVATE_DEPS embree TBB::tbb opencv_core opencv_imgproc GDAL::GDAL)

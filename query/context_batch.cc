@@ -57,21 +57,6 @@ bool OnlyContextFiles(const fs::path& dir) {
   return !ec;
 }
 
-// Replaces `final_dir` by the finished `partial` folder. An existing final folder is removed only
-// when it holds nothing but geolift's context files.
-void MoveIntoPlace(const fs::path& partial, const fs::path& final_dir) {
-  std::error_code ec;
-  if (fs::exists(final_dir)) {
-    if (!fs::is_directory(final_dir) || !OnlyContextFiles(final_dir))
-      Fail("{} exists and holds files that are not geolift's context; not replacing it",
-           final_dir.string());
-    fs::remove_all(final_dir, ec);
-    if (ec) Fail("cannot remove the old {}: {}", final_dir.string(), ec.message());
-  }
-  fs::rename(partial, final_dir, ec);
-  if (ec) Fail("cannot rename {} to {}: {}", partial.string(), final_dir.string(), ec.message());
-}
-
 // Makes everything written under `dir` durable: one syncfs of its file system.
 void SyncFileSystem(const fs::path& dir) {
   const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
@@ -108,6 +93,19 @@ std::shared_ptr<const PixelRays> RaysFor(
 }
 
 }  // namespace
+
+void MoveIntoPlace(const fs::path& partial, const fs::path& final_dir) {
+  std::error_code ec;
+  if (fs::exists(final_dir)) {
+    if (!fs::is_directory(final_dir) || !OnlyContextFiles(final_dir))
+      Fail("{} exists and holds files that are not geolift's context; not replacing it",
+           final_dir.string());
+    fs::remove_all(final_dir, ec);
+    if (ec) Fail("cannot remove the old {}: {}", final_dir.string(), ec.message());
+  }
+  fs::rename(partial, final_dir, ec);
+  if (ec) Fail("cannot rename {} to {}: {}", partial.string(), final_dir.string(), ec.message());
+}
 
 ContextBatchReport RenderContextBatch(
     const RayScene& scene, const Eigen::Vector3d& origin_map, const LabelLegend& legend,

@@ -64,6 +64,11 @@ struct ContextBatchReport {
 // by its source when two images share a name.
 std::string SafeFolderName(const std::string& name);
 
+// Replaces `final_dir` by the finished folder `partial` (a rename on the same file system). An
+// existing final folder is removed first, and only when it holds nothing but geolift's context
+// files; anything else there is an Error.
+void MoveIntoPlace(const std::filesystem::path& partial, const std::filesystem::path& final_dir);
+
 // Renders `jobs` against `scene` (whose local frame has `origin_map`). `on_image` is called after
 // each image (done, skipped or failed), from any thread, one call at a time. An image whose camera
 // is unusable or whose maps do not fit in memory is reported in `failed` and the batch goes on;

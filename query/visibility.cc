@@ -39,6 +39,17 @@ ImageVisibility VisibilityOf(const ContextMaps& maps) {
   return out;
 }
 
+ImageVisibility RenderVisibility(const RayScene& scene, const Eigen::Vector3d& origin_map,
+                                 const PosedCamera& camera) {
+  camera.camera.Check();
+  RenderOptions render;
+  render.range = render.normals = render.labels = false;  // depth and feature ids only
+  const PixelRays rays(camera.camera);
+  ContextMaps maps;
+  scene.Render(rays, CamFromLocal(camera.cam_from_map, origin_map), maps, render);
+  return VisibilityOf(maps);
+}
+
 void StoreVisibility(sql::Connection& conn, int64_t image_id, const ImageVisibility& v) {
   conn.Query("DELETE FROM image_visibility_runs WHERE image_id = $1", image_id);
   sql::Result run = conn.Query(

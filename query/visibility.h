@@ -6,7 +6,9 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/camera_file.h"
 #include "query/context_maps.h"
+#include "query/raycaster.h"
 #include "sql/connection.h"
 
 namespace geolift::query {
@@ -30,6 +32,11 @@ ImageVisibility VisibilityOf(const ContextMaps& maps);
 
 // Replaces the stored visibility of posed image `image_id` by `v`, recorded as computed from the
 // latest lift run and the image's present pose. Runs in the caller's transaction.
+// What `camera` sees of `scene` (whose local frame has `origin_map`): its rays with depth and
+// feature ids only, as `geolift index` casts them. An Error for an unusable camera.
+ImageVisibility RenderVisibility(const RayScene& scene, const Eigen::Vector3d& origin_map,
+                                 const PosedCamera& camera);
+
 void StoreVisibility(sql::Connection& conn, int64_t image_id, const ImageVisibility& v);
 
 }  // namespace geolift::query

@@ -14,6 +14,7 @@ packages=(
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
   libgtest-dev libgmock-dev googletest python3-numpy python3-pil python3-yaml colmap
   libcpp-httplib-dev wrk curl libsqlite3-dev
+  slurm-wlm munge  # the Slurm tests (tests/support/start_slurm.sh: a one-node cluster)
 )
 # Node.js and npm (the glTF validator): the machine's own where it has them (a NodeSource nodejs
 # carries npm and conflicts with Debian's npm package), else Debian's.

@@ -3,7 +3,7 @@
 add_subdirectory(synth)
 
 add_library(geolift_test_support STATIC support/pg_test.h support/pg_test.cc support/lawn_map.h
-            support/query_scene.h support/serve_process.h
+            support/query_scene.h support/serve_process.h support/child_process.h
             support/serve_process.cc)
 target_include_directories(geolift_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(geolift_test_support PUBLIC geolift_sql geolift_core GTest::gtest nlohmann_json::nlohmann_json)
@@ -100,3 +100,14 @@ geolift_add_db_test(serve_context_db_test SOURCES serve_context_db_test.cc suppo
   DEPS PkgConfig::TestCppHttplib opencv_imgcodecs GDAL::GDAL nlohmann_json::nlohmann_json)
 geolift_add_db_test(serve_abuse_db_test SOURCES serve_abuse_db_test.cc support/serve_test.h
   DEPS PkgConfig::TestCppHttplib nlohmann_json::nlohmann_json)
+# Issue 17: work units in the database and geolift worker (context and index jobs, leases, kills).
+geolift_add_db_test(jobs_db_test SOURCES jobs_db_test.cc support/jobs_scene.h DEPS geolift_jobs nlohmann_json::nlohmann_json)
+if(TARGET jobs_db_test)
+  add_dependencies(jobs_db_test geolift-full)
+endif()
+# Issue 17 on Slurm: a one-node cluster (tests/support/start_slurm.sh), started and stopped by the
+# test.
+geolift_add_db_test(slurm_db_test SOURCES slurm_db_test.cc support/jobs_scene.h DEPS geolift_core nlohmann_json::nlohmann_json)
+if(TARGET slurm_db_test)
+  add_dependencies(slurm_db_test geolift-full)
+endif()

@@ -47,13 +47,19 @@ std::vector<char*> Pointers(std::vector<std::string>& strings) {
   return out;
 }
 
-}  // namespace
-
-ServeProcess::ServeProcess(const std::string& db_url, const std::vector<std::string>& args,
-                           const std::vector<std::string>& env, int start_timeout_s) {
+std::vector<std::string> ServeArgv(const std::string& db_url,
+                                   const std::vector<std::string>& args) {
   std::vector<std::string> argv = {
       GeoliftBinary().string(), "--db", db_url, "serve", "--port", "0"};
   argv.insert(argv.end(), args.begin(), args.end());
+  return argv;
+}
+
+}  // namespace
+
+ChildProcess::ChildProcess(const std::vector<std::string>& argv_in,
+                           const std::vector<std::string>& env) {
+  std::vector<std::string> argv = argv_in;
   std::vector<std::string> envp = ChildEnvironment(env);
   std::vector<char*> argv_p = Pointers(argv);
   std::vector<char*> envp_p = Pointers(envp);
@@ -62,7 +68,7 @@ ServeProcess::ServeProcess(const std::string& db_url, const std::vector<std::str
   pid_ = fork();
   if (pid_ < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
   if (pid_ == 0) {
-    // The server must not outlive a test that crashed.
+    // The child must not outlive a test that crashed.
     prctl(PR_SET_PDEATHSIG, SIGKILL);
     const int out = ::open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
     const int err = ::open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
@@ -72,6 +78,53 @@ ServeProcess::ServeProcess(const std::string& db_url, const std::vector<std::str
     execve(argv_p[0], argv_p.data(), envp_p.data());
     _exit(127);
   }
+}
+
+ChildProcess::~ChildProcess() { Stop(); }
+
+bool ChildProcess::Alive() {
+  if (pid_ <= 0) return false;
+  int status = 0;
+  if (waitpid(pid_, &status, WNOHANG) == pid_) {
+    exit_status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+    pid_ = -1;
+    return false;
+  }
+  return true;
+}
+
+void ChildProcess::Signal(int signal) {
+  if (Alive()) kill(pid_, signal);
+}
+
+int ChildProcess::Wait(int timeout_s) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(timeout_s);
+  while (Alive()) {
+    if (std::chrono::steady_clock::now() > deadline) return kStillRunning;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return exit_status_;
+}
+
+int ChildProcess::Stop(int timeout_s) {
+  if (!Alive()) return exit_status_;
+  kill(pid_, SIGTERM);
+  if (Wait(timeout_s) == kStillRunning) {
+    kill(pid_, SIGKILL);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+    exit_status_ = -SIGKILL;
+  }
+  return exit_status_;
+}
+
+std::string ChildProcess::Log() const { return ReadAll(dir_ / "stderr"); }
+std::string ChildProcess::Output() const { return ReadAll(dir_ / "stdout"); }
+
+ServeProcess::ServeProcess(const std::string& db_url, const std::vector<std::string>& args,
+                           const std::vector<std::string>& env, int start_timeout_s)
+    : child_(ServeArgv(db_url, args), env) {
   const std::regex listening(R"(listening on http://[^ ]*:(\d+)/)");
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(start_timeout_s);
   while (std::chrono::steady_clock::now() < deadline) {
@@ -90,38 +143,6 @@ ServeProcess::ServeProcess(const std::string& db_url, const std::vector<std::str
 }
 
 ServeProcess::~ServeProcess() { Stop(); }
-
-bool ServeProcess::Alive() {
-  if (pid_ <= 0) return false;
-  int status = 0;
-  if (waitpid(pid_, &status, WNOHANG) == pid_) {
-    exit_status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-    pid_ = -1;
-    return false;
-  }
-  return true;
-}
-
-int ServeProcess::Stop(int timeout_s) {
-  if (!Alive()) return exit_status_;
-  kill(pid_, SIGTERM);
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(timeout_s);
-  while (Alive()) {
-    if (std::chrono::steady_clock::now() > deadline) {
-      kill(pid_, SIGKILL);
-      int status = 0;
-      waitpid(pid_, &status, 0);
-      pid_ = -1;
-      exit_status_ = -SIGKILL;
-      break;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return exit_status_;
-}
-
-std::string ServeProcess::Log() const { return ReadAll(dir_ / "stderr"); }
-std::string ServeProcess::Output() const { return ReadAll(dir_ / "stdout"); }
 
 std::string HttpReply::Header(const std::string& lower_case_name) const {
   const auto it = headers.find(lower_case_name);

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/support/child_process.h"
 #include "tests/support/pg_test.h"
 
 namespace geolift::testing {
@@ -29,21 +30,19 @@ class ServeProcess {
 
   int port() const { return port_; }
   std::string url() const { return "http://127.0.0.1:" + std::to_string(port_); }
-  pid_t pid() const { return pid_; }
+  pid_t pid() const { return child_.pid(); }
   // Whether the child still runs (false once it exited or was killed).
-  bool Alive();
+  bool Alive() { return child_.Alive(); }
   // SIGTERM and wait (SIGKILL after `timeout_s`); the exit code, or -signal when it was killed.
-  int Stop(int timeout_s = 30);
+  int Stop(int timeout_s = 30) { return child_.Stop(timeout_s); }
   // What it wrote on stderr so far (spdlog's log), for failure messages.
-  std::string Log() const;
+  std::string Log() const { return child_.Log(); }
   // What it wrote on stdout so far.
-  std::string Output() const;
+  std::string Output() const { return child_.Output(); }
 
  private:
-  TempDir dir_;
-  pid_t pid_ = -1;
+  ChildProcess child_;
   int port_ = 0;
-  int exit_status_ = 0;
 };
 
 struct HttpReply {

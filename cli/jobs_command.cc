@@ -1,0 +1,294 @@
+// geolift jobs submit|status|retry, geolift worker and geolift slurm submit (issue 17): work in
+// units claimed from the database by any number of workers, on this machine or on a Slurm
+// cluster, against one shared database.
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include "cli/context.h"
+#include "cli/render_options.h"
+#include "core/error.h"
+#include "jobs/image_jobs.h"
+#include "jobs/queue.h"
+#include "jobs/slurm.h"
+#include "jobs/worker.h"
+#include "sql/database.h"
+#include "sql/posed_images.h"
+
+namespace fs = std::filesystem;
+
+namespace geolift::cli {
+namespace {
+
+// What a job over posed images is made of: the images and, for context, the command's settings.
+struct ImageJobOptions {
+  std::vector<std::string> images;
+  bool all = false;
+  std::string out;
+  bool force = false;
+  query::ContextSettings settings;
+  bool json = false;
+};
+
+void AddImageJobOptions(CLI::App* c, ImageJobOptions& o, bool context) {
+  c->add_option("--images", o.images, "Posed images by name (NAME or SOURCE/NAME)");
+  c->add_flag("--all", o.all, "Every posed image");
+  if (context) {
+    c->add_option("--out", o.out, "The shared output folder; each image gets DIR/NAME/");
+    c->add_flag("--force", o.force, "Re-render images whose folder is already complete");
+    AddContextSettingsOptions(c, o.settings);
+  } else {
+    c->add_option("--range", o.settings.range_m,
+                  "Only meshes within this distance of a camera (m; 0: all)")
+        ->capture_default_str();
+  }
+  c->add_flag("--json", o.json, "Print the job as JSON");
+}
+
+// Makes the job and its units (one per image); returns its id.
+int64_t SubmitImageJob(sql::Connection& conn, const std::string& kind, const ImageJobOptions& o) {
+  if (o.all == !o.images.empty()) FailUsage("give --all or --images NAME...");
+  const std::vector<sql::PosedImageRecord> records = sql::SelectPosedImages(conn, o.all, o.images);
+  if (kind == "context") {
+    if (o.out.empty()) FailUsage("give the shared output folder: --out DIR");
+    o.settings.Check();
+    jobs::ContextJobArguments args;
+    args.out = fs::absolute(o.out).lexically_normal();
+    args.force = o.force;
+    args.settings = o.settings;
+    return jobs::SubmitJob(conn, kind, args.ToJson(), jobs::ContextUnits(records));
+  }
+  if (!(o.settings.range_m >= 0)) FailUsage("--range must be 0 or more metres");
+  return jobs::SubmitJob(conn, kind, {{"range_m", o.settings.range_m}}, jobs::IndexUnits(records));
+}
+
+void PrintSubmitted(int64_t job_id, const std::string& kind, size_t units, bool json) {
+  if (json) {
+    PrintJson({{"job", job_id}, {"kind", kind}, {"units", units}});
+    return;
+  }
+  std::cout << fmt::format(
+      "job {}: {} over {} unit(s), queued; run workers with: geolift worker --job {}\n", job_id,
+      kind, units, job_id);
+}
+
+int RunSubmit(const Context& ctx, const std::string& kind, const ImageJobOptions& o) {
+  sql::Connection conn = ctx.Connect();
+  const int64_t job_id = SubmitImageJob(conn, kind, o);
+  PrintSubmitted(job_id, kind, jobs::LoadUnitArguments(conn, job_id).size(), o.json);
+  return 0;
+}
+
+struct StatusOptions {
+  int64_t job_id = 0;
+  bool json = false;
+};
+
+int RunStatus(const Context& ctx, const StatusOptions& o) {
+  sql::Connection conn = ctx.Connect();
+  const auto statuses =
+      jobs::LoadJobStatus(conn, o.job_id > 0 ? std::optional<int64_t>(o.job_id) : std::nullopt);
+  if (o.json) {
+    nlohmann::json all = nlohmann::json::array();
+    for (const auto& s : statuses) all.push_back(s.ToJson());
+    PrintJson(o.job_id > 0 ? all.at(0) : all);
+    return 0;
+  }
+  if (statuses.empty()) std::cout << "no jobs (geolift jobs submit makes one)\n";
+  for (const auto& s : statuses) {
+    std::cout << fmt::format("job {} ({}, {}): {} queued, {} running, {} done, {} failed\n",
+                             s.job.id, s.job.kind, s.created_at, s.queued, s.running, s.done,
+                             s.failed);
+    for (const auto& f : s.failures)
+      std::cout << fmt::format("  failed {} (attempt {}, {}): {}\n", f.key, f.attempts, f.worker,
+                               f.error);
+  }
+  return 0;
+}
+
+int RunRetry(const Context& ctx, int64_t job_id) {
+  sql::Connection conn = ctx.Connect();
+  const int64_t n = jobs::RetryFailed(conn, job_id);
+  std::cout << fmt::format("job {}: {} failed unit(s) queued again\n", job_id, n);
+  return 0;
+}
+
+struct WorkerCommandOptions {
+  int64_t job_id = 0;
+  double lease_s = 60;
+  int64_t max_units = 0;
+  int threads = 0;
+  bool json = false;
+};
+
+int RunWorkerCommand(const Context& ctx, const WorkerCommandOptions& o) {
+  CommonRenderOptions threads_only;
+  threads_only.jobs = o.threads;
+  const auto threads = threads_only.Threads();
+  jobs::WorkerOptions w;
+  if (o.job_id != 0) w.job_id = o.job_id;
+  w.lease_s = o.lease_s;
+  w.max_units = o.max_units;
+  w.worker = jobs::DefaultWorkerName();
+  w.Check();
+  const bool progress = !ctx.global.quiet && !o.json;
+  const jobs::WorkerReport r = jobs::RunWorker(
+      [&ctx] { return ctx.Connect(); }, w, jobs::MakeImageJobRunner,
+      [&](const jobs::Claim& c, const std::string& outcome) {
+        if (progress)
+          std::cerr << fmt::format("worker: job {} unit {}: {}\n", c.job_id, c.key, outcome);
+      });
+  if (o.json) {
+    PrintJson({{"worker", w.worker},
+               {"done", r.done},
+               {"skipped", r.skipped},
+               {"failed", r.failed},
+               {"lost", r.lost},
+               {"seconds", r.seconds}});
+  } else {
+    std::cout << fmt::format(
+        "worker {}: {} unit(s) done ({} already complete), {} failed, {} lost, in {:.2f} s\n",
+        w.worker, r.done, r.skipped, r.failed, r.lost, r.seconds);
+  }
+  return r.failed == 0 ? 0 : 1;
+}
+
+struct SlurmCommandOptions {
+  ImageJobOptions job;
+  jobs::SlurmOptions slurm;
+  bool dry_run = false;
+};
+
+fs::path ThisBinary() {
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) Fail("cannot find the geolift binary (/proc/self/exe: {})", ec.message());
+  // geolift-full runs the command; the tasks run the front binary beside it, which execs it.
+  return self.parent_path() / "geolift";
+}
+
+int RunSlurmSubmit(const Context& ctx, const std::string& kind, SlurmCommandOptions o) {
+  if (kind == "context" && o.job.out.empty()) FailUsage("give the shared output folder: --out DIR");
+  o.slurm.geolift = ThisBinary();
+  const fs::path base = o.job.out.empty() ? fs::current_path() : fs::absolute(o.job.out);
+  o.slurm.log_dir = (base / ".geolift-slurm").lexically_normal();
+  o.slurm.Check();
+  if (o.dry_run) {
+    // Nothing is made: the job and its units exist only once submitted.
+    std::cout << "# --dry-run: no job was made; geolift slurm submit makes it and puts its id in "
+                 "place of JOB_ID\n"
+              << jobs::SbatchScript(o.slurm, "JOB_ID");
+    return 0;
+  }
+  sql::DatabaseOptions db;
+  db.url = ctx.global.db_url;
+  const std::string url = sql::ResolveDatabaseUrl(db);
+  sql::Connection conn = ctx.Connect();
+  const int64_t job_id = SubmitImageJob(conn, kind, o.job);
+  fs::create_directories(o.slurm.log_dir);
+  const fs::path script = o.slurm.log_dir / fmt::format("job-{}.sbatch", job_id);
+  std::ofstream(script) << jobs::SbatchScript(o.slurm, std::to_string(job_id));
+  if (!fs::exists(script)) Fail("cannot write {}", script.string());
+  const std::string slurm_id = jobs::SubmitSbatch(script, url);
+  if (o.job.json) {
+    PrintJson({{"job", job_id},
+               {"slurm_job", slurm_id},
+               {"script", script.string()},
+               {"workers", o.slurm.workers}});
+  } else {
+    std::cout << fmt::format(
+        "job {}: submitted to Slurm as {} ({} array tasks; script {}); geolift jobs status {}\n",
+        job_id, slurm_id, o.slurm.workers, script.string(), job_id);
+  }
+  return 0;
+}
+
+void RegisterSubmit(CLI::App* parent, Context& ctx) {
+  CLI::App* submit = parent->add_subcommand("submit", "Make a job of units for workers");
+  submit->require_subcommand(1);
+  for (const std::string kind : {"context", "index"}) {
+    auto o = std::make_shared<ImageJobOptions>();
+    CLI::App* c = submit->add_subcommand(
+        kind, kind == "context" ? "A unit per posed image: its context files in the shared --out"
+                                : "A unit per posed image: what it sees (image_visibility)");
+    AddImageJobOptions(c, *o, kind == "context");
+    c->callback(
+        [&ctx, o, kind] { ctx.action = [&ctx, o, kind] { return RunSubmit(ctx, kind, *o); }; });
+  }
+}
+
+void RegisterSlurm(CLI::App& app, Context& ctx) {
+  CLI::App* slurm = app.add_subcommand("slurm", "Run a job's workers as a Slurm job array");
+  slurm->require_subcommand(1);
+  CLI::App* submit = slurm->add_subcommand(
+      "submit", "Make a job and submit an sbatch array whose tasks run geolift worker");
+  submit->require_subcommand(1);
+  for (const std::string kind : {"context", "index"}) {
+    auto o = std::make_shared<SlurmCommandOptions>();
+    CLI::App* c = submit->add_subcommand(kind, "A " + kind + " job, run by --workers array tasks");
+    AddImageJobOptions(c, o->job, kind == "context");
+    c->add_option("--workers", o->slurm.workers, "Array tasks, each one worker")
+        ->capture_default_str();
+    c->add_option("--partition", o->slurm.partition, "Slurm partition (default: the cluster's)");
+    c->add_option("--time", o->slurm.time, "Time limit per task (sbatch --time)");
+    c->add_option("--cpus-per-task", o->slurm.cpus_per_task, "sbatch --cpus-per-task (0: default)");
+    c->add_option("--lease-s", o->slurm.lease_s, "The workers' lease (s)")->capture_default_str();
+    c->add_flag("--dry-run", o->dry_run, "Print the sbatch script; make and submit nothing");
+    c->footer(
+        "\nThe tasks reach the database through GEOLIFT_DB, passed on by sbatch (never written\n"
+        "into the script). The script and the tasks' logs go to DIR/.geolift-slurm/.\n"
+        "  geolift --db postgresql://db.cluster/city slurm submit context --all --out /scratch/ctx "
+        "--workers 64 --partition cpu --time 2:00:00\n");
+    c->callback([&ctx, o, kind] {
+      ctx.action = [&ctx, o, kind] { return RunSlurmSubmit(ctx, kind, *o); };
+    });
+  }
+}
+
+}  // namespace
+
+void RegisterJobsCommands(CLI::App& app, Context& ctx) {
+  CLI::App* jobs_app = app.add_subcommand(
+      "jobs", "Work in units claimed from the database by geolift worker (any number, any host)");
+  jobs_app->require_subcommand(1);
+  RegisterSubmit(jobs_app, ctx);
+
+  auto status = std::make_shared<StatusOptions>();
+  CLI::App* s = jobs_app->add_subcommand("status", "Queued, running, done, failed units per job");
+  s->add_option("ID", status->job_id, "One job (default: every job)");
+  s->add_flag("--json", status->json, "As JSON");
+  s->callback([&ctx, status] { ctx.action = [&ctx, status] { return RunStatus(ctx, *status); }; });
+
+  auto retry_id = std::make_shared<int64_t>(0);
+  CLI::App* r = jobs_app->add_subcommand("retry", "Queue a job's failed units again");
+  r->add_option("ID", *retry_id, "The job")->required();
+  r->callback(
+      [&ctx, retry_id] { ctx.action = [&ctx, retry_id] { return RunRetry(ctx, *retry_id); }; });
+
+  auto w = std::make_shared<WorkerCommandOptions>();
+  CLI::App* worker = app.add_subcommand(
+      "worker",
+      "Claim units of the jobs and run them until none is left (run as many as you like)");
+  worker->add_option("--job", w->job_id, "Only this job's units (default: any job's)");
+  worker
+      ->add_option("--lease-s", w->lease_s,
+                   "Lease of a claimed unit, renewed every third of it; a unit whose worker "
+                   "dies is claimed again after it")
+      ->capture_default_str();
+  worker->add_option("--max-units", w->max_units, "Stop after this many units (0: no limit)")
+      ->capture_default_str();
+  worker->add_option("--jobs", w->threads, "Threads (0: one per core)")->capture_default_str();
+  worker->add_flag("--json", w->json, "Print a JSON summary");
+  worker->footer(
+      "\nA worker stops when no unit is queued and none is running under a lease that could still\n"
+      "expire. Each unit's result (its folder in the job's --out, its rows) is committed with\n"
+      "the unit's completion, only while the worker still holds the unit.\n");
+  worker->callback([&ctx, w] { ctx.action = [&ctx, w] { return RunWorkerCommand(ctx, *w); }; });
+
+  RegisterSlurm(app, ctx);
+}
+
+}  // namespace geolift::cli

@@ -1,0 +1,70 @@
+// The scene of the job tests (issue 17): the query scene (two buildings on a lawn, camera "north")
+// with six more cameras cam_0 .. cam_5, 1.5 m above the ground 50 m south of the buildings at
+// x = 85000, 85010, ..., looking north; and how to compare what two runs wrote.
+#pragma once
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "tests/support/pg_test.h"
+#include "tests/support/query_scene.h"
+
+namespace geolift::testing {
+
+constexpr int kJobsSceneCameras = 6;
+
+// Makes the project in `db` from files written into `dir`.
+inline void MakeJobsScene(const TestDatabase& db, const std::filesystem::path& dir) {
+  for (const auto& command : WriteQueryScene(dir)) RunOk(db, command);
+  for (int i = 0; i < kJobsSceneCameras; ++i) {
+    const std::filesystem::path file = dir / ("cam_" + std::to_string(i) + ".json");
+    // The query scene's rotation (a quarter turn about x: x_cam = x, y_cam = -z, z_cam = y), so
+    // t = -R c = (-cx, cz, -cy).
+    std::ofstream(file) << R"({"name": "cam_)" << i
+                        << R"(", "width": 640, "height": 480, "model": "PINHOLE",
+  "params": [500, 500, 320, 240], "qvec": [0.7071067811865476, 0.7071067811865476, 0, 0],
+  "tvec": [)" << -(85000 + 10 * i)
+                        << R"(, 1.5, -446950], "crs": "EPSG:28992"})";
+    RunOk(db, {"image", "add", file.string()});
+  }
+}
+
+// Every file under `dir` (but the Slurm scripts and logs in .geolift-slurm/) by relative path,
+// with its bytes; context.json as its JSON without the timings, which differ from run to run.
+inline std::map<std::string, std::string> ContextFolderContents(const std::filesystem::path& dir) {
+  std::map<std::string, std::string> out;
+  for (auto it = std::filesystem::recursive_directory_iterator(dir);
+       it != std::filesystem::recursive_directory_iterator(); ++it) {
+    const std::string relative = std::filesystem::relative(it->path(), dir).string();
+    if (relative == ".geolift-slurm") {
+      it.disable_recursion_pending();
+      continue;
+    }
+    if (!it->is_regular_file()) {
+      out[relative + "/"] = "";
+      continue;
+    }
+    std::ifstream in(it->path(), std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (it->path().filename() == "context.json") {
+      nlohmann::json j = nlohmann::json::parse(bytes);
+      j.erase("timings_s");
+      bytes = j.dump();
+    }
+    out[relative] = std::move(bytes);
+  }
+  return out;
+}
+
+// image_visibility as text, in order: what the runs stored of what each image sees.
+inline std::string VisibilityRows(const TestDatabase& db) {
+  return db.Scalar(
+      "SELECT string_agg(concat_ws(' ', image_id, feature_id, pixels, share, nearest_depth_m, "
+      "median_depth_m), '; ' ORDER BY image_id, feature_id) FROM image_visibility");
+}
+
+}  // namespace geolift::testing
