@@ -178,9 +178,11 @@ int RunSlurmSubmit(const Context& ctx, const std::string& kind, SlurmCommandOpti
   o.slurm.Check();
   if (o.dry_run) {
     // Nothing is made: the job and its units exist only once submitted.
-    std::cout << "# --dry-run: no job was made; geolift slurm submit makes it and puts its id in "
-                 "place of JOB_ID\n"
-              << jobs::SbatchScript(o.slurm, "JOB_ID");
+    std::string script = jobs::SbatchScript(o.slurm, "JOB_ID");
+    script.insert(script.find('\n') + 1,
+                  "# --dry-run: no job was made; geolift slurm submit makes it and puts its id "
+                  "in place of JOB_ID\n");
+    std::cout << script;
     return 0;
   }
   sql::DatabaseOptions db;

@@ -1,5 +1,8 @@
 #include "jobs/queue.h"
 
+#include <fmt/format.h>
+
+#include <algorithm>
 #include <set>
 
 #include "core/error.h"
@@ -171,12 +174,15 @@ bool FailUnit(sql::Connection& conn, const Claim& claim, const std::string& erro
 }
 
 std::optional<double> SecondsToNextExpiry(sql::Connection& conn, std::optional<int64_t> job_id) {
-  return conn
-      .Query(
-          "SELECT greatest(0, extract(epoch FROM min(lease_expires) - now()))::float8 "
-          "FROM job_units WHERE state = 'running' AND ($1::bigint IS NULL OR job_id = $1)",
-          job_id)
-      .OptDouble(0, 0);
+  // (Not greatest(0, ...): it would turn the NULL of no running unit into 0.)
+  const std::optional<double> s =
+      conn.Query(
+              "SELECT extract(epoch FROM min(lease_expires) - now())::float8 "
+              "FROM job_units WHERE state = 'running' AND ($1::bigint IS NULL OR job_id = $1)",
+              job_id)
+          .OptDouble(0, 0);
+  if (!s) return std::nullopt;
+  return std::max(0.0, *s);
 }
 
 nlohmann::json JobStatus::ToJson() const {

@@ -5,6 +5,7 @@
 // completed once (job_unit_attempts), no partial folder left; a unit made to fail is shown by
 // `jobs status` with its error and done after `jobs retry`. The queue's own promises (SKIP LOCKED,
 // leases, completion only under the current claim) are tested on the library.
+#include <gmock/gmock.h>
 #include <signal.h>
 
 #include <chrono>
@@ -119,13 +120,14 @@ TEST(JobsDb, AKilledWorkersUnitIsRedoneAfterItsLeaseAndCompletedOnce) {
   EXPECT_EQ(db.Scalar("SELECT state FROM job_units WHERE id = " + u), "running");
 
   auto other = StartWorker(db, job, "3");
+  const pid_t other_pid = other->pid();
   ExpectExits(*other, 0);
   ExpectEachUnitDoneOnce(db, job);
   // The killed worker's claim was lost; the other's second attempt completed the unit.
   EXPECT_EQ(
       db.Scalar("SELECT string_agg(attempt || ' ' || coalesce(outcome, 'open') || ' ' || "
                 "(worker LIKE '%:" +
-                std::to_string(other->pid()) +
+                std::to_string(other_pid) +
                 "')::text, ', ' ORDER BY attempt) FROM job_unit_attempts WHERE unit_id = " + u),
       "1 lost false, 2 done true");
   EXPECT_EQ(db.Scalar("SELECT attempts FROM job_units WHERE id = " + u), "2");

@@ -4,6 +4,7 @@
 // machine), submits a context job over 2 array tasks against the test PostGIS, kills one task's
 // worker in the middle of a unit, and checks that the other redid it and that the files equal a
 // one-process `geolift context`. It is skipped, saying why, only where slurmctld cannot start.
+#include <gmock/gmock.h>
 #include <signal.h>
 
 #include <chrono>
@@ -141,7 +142,7 @@ TEST(SlurmDb, AContextJobOverTwoArrayTasksEqualsOneProcessAndAKilledTasksUnitIsR
   ASSERT_GT(stopped.pid, 0)
       << "no task ever held a unit; task 0's log:\n"
       << RunProcess(
-             {"/bin/cat", (dir / "shared/.geolift-slurm/job-" + job + "-task-0.log").string()})
+             {"/bin/cat", (dir / ("shared/.geolift-slurm/job-" + job + "-task-0.log")).string()})
              .output;
   kill(stopped.pid, SIGKILL);
   ASSERT_TRUE(WaitForSlurmJob(slurm_conf, slurm_job, 300));
@@ -160,7 +161,7 @@ TEST(SlurmDb, AContextJobOverTwoArrayTasksEqualsOneProcessAndAKilledTasksUnitIsR
             0);
   RunOk(db, {"context", "--all", "--out", (dir / "single").string()});
   EXPECT_EQ(ContextFolderContents(dir / "shared"), ContextFolderContents(dir / "single"));
-  EXPECT_TRUE(fs::exists(dir / "shared/.geolift-slurm/job-" + job + ".sbatch"));
+  EXPECT_TRUE(fs::exists(dir / ("shared/.geolift-slurm/job-" + job + ".sbatch")));
 }
 
 }  // namespace

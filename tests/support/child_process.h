@@ -22,13 +22,13 @@ class ChildProcess {
   ChildProcess(const ChildProcess&) = delete;
   ChildProcess& operator=(const ChildProcess&) = delete;
 
-  pid_t pid() const { return pid_; }
+  pid_t pid() const { return pid_; }  // -1 once it has ended
   // Whether the child still runs (false once it exited or was killed).
   bool Alive();
   // Sends `signal` (SIGSTOP, SIGKILL, ...) while it runs.
   void Signal(int signal);
   // Waits up to `timeout_s` for it to end; the exit code, -signal when a signal ended it, or
-  // nullopt-like -1000 when it still runs.
+  // kStillRunning.
   int Wait(int timeout_s);
   // SIGTERM and wait (SIGKILL after `timeout_s`); the exit code, or -signal when it was killed.
   int Stop(int timeout_s = 30);
