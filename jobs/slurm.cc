@@ -76,7 +76,8 @@ std::string SbatchScript(const SlurmOptions& o, const std::string& job_id) {
       "# (a task that dies gives its unit back when its lease of {} s expires).\n",
       job_id, o.lease_s);
   s += "set -euo pipefail\n";
-  s += ": \"${GEOLIFT_DB:?geolift: GEOLIFT_DB must name the job's database (geolift slurm submit "
+  s += ": \"${GEOLIFT_DB:?geolift: GEOLIFT_DB must name the database of the job (geolift slurm "
+       "submit "
        "passes it)}\"\n";
   s += fmt::format("exec {} worker --job {} --lease-s {}\n", ShellQuote(o.geolift.string()), job_id,
                    o.lease_s);
