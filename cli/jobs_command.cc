@@ -48,8 +48,14 @@ void AddImageJobOptions(CLI::App* c, ImageJobOptions& o, bool context) {
   c->add_flag("--json", o.json, "Print the job as JSON");
 }
 
-// Makes the job and its units (one per image); returns its id.
-int64_t SubmitImageJob(sql::Connection& conn, const std::string& kind, const ImageJobOptions& o) {
+struct SubmittedJob {
+  int64_t id = 0;
+  size_t units = 0;
+};
+
+// Makes the job and its units (one per image).
+SubmittedJob SubmitImageJob(sql::Connection& conn, const std::string& kind,
+                            const ImageJobOptions& o) {
   if (o.all == !o.images.empty()) FailUsage("give --all or --images NAME...");
   const std::vector<sql::PosedImageRecord> records = sql::SelectPosedImages(conn, o.all, o.images);
   if (kind == "context") {
@@ -59,10 +65,12 @@ int64_t SubmitImageJob(sql::Connection& conn, const std::string& kind, const Ima
     args.out = fs::absolute(o.out).lexically_normal();
     args.force = o.force;
     args.settings = o.settings;
-    return jobs::SubmitJob(conn, kind, args.ToJson(), jobs::ContextUnits(records));
+    return {jobs::SubmitJob(conn, kind, args.ToJson(), jobs::ContextUnits(records)),
+            records.size()};
   }
   if (!(o.settings.range_m >= 0)) FailUsage("--range must be 0 or more metres");
-  return jobs::SubmitJob(conn, kind, {{"range_m", o.settings.range_m}}, jobs::IndexUnits(records));
+  return {jobs::SubmitJob(conn, kind, {{"range_m", o.settings.range_m}}, jobs::IndexUnits(records)),
+          records.size()};
 }
 
 void PrintSubmitted(int64_t job_id, const std::string& kind, size_t units, bool json) {
@@ -77,8 +85,8 @@ void PrintSubmitted(int64_t job_id, const std::string& kind, size_t units, bool 
 
 int RunSubmit(const Context& ctx, const std::string& kind, const ImageJobOptions& o) {
   sql::Connection conn = ctx.Connect();
-  const int64_t job_id = SubmitImageJob(conn, kind, o);
-  PrintSubmitted(job_id, kind, jobs::LoadUnitArguments(conn, job_id).size(), o.json);
+  const SubmittedJob job = SubmitImageJob(conn, kind, o);
+  PrintSubmitted(job.id, kind, job.units, o.json);
   return 0;
 }
 
@@ -189,7 +197,7 @@ int RunSlurmSubmit(const Context& ctx, const std::string& kind, SlurmCommandOpti
   db.url = ctx.global.db_url;
   const std::string url = sql::ResolveDatabaseUrl(db);
   sql::Connection conn = ctx.Connect();
-  const int64_t job_id = SubmitImageJob(conn, kind, o.job);
+  const int64_t job_id = SubmitImageJob(conn, kind, o.job).id;
   fs::create_directories(o.slurm.log_dir);
   const fs::path script = o.slurm.log_dir / fmt::format("job-{}.sbatch", job_id);
   std::ofstream(script) << jobs::SbatchScript(o.slurm, std::to_string(job_id));
