@@ -46,6 +46,7 @@ void RegisterIndexCommand(CLI::App& app, Context& ctx);
 void RegisterFeaturesCommand(CLI::App& app, Context& ctx);
 void RegisterServeCommand(CLI::App& app, Context& ctx);
 void RegisterResectionCommand(CLI::App& app, Context& ctx);
+void RegisterSegmentCommands(CLI::App& app, Context& ctx);  // seg-context, segment train|apply
 
 // Adds to every option of `app` and its subcommands that takes a value a check refusing an empty
 // value (a usage error naming the option), after the commands are registered.

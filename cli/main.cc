@@ -151,6 +151,7 @@ int Main(int argc, char** argv) {
   RegisterFeaturesCommand(app, ctx);
   RegisterServeCommand(app, ctx);
   RegisterResectionCommand(app, ctx);
+  RegisterSegmentCommands(app, ctx);
   RegisterEvalCommands(app, ctx);
   RegisterInfoCommand(app, ctx);
   RegisterQueryCommands(app, ctx);

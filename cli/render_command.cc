@@ -18,6 +18,7 @@
 #include "query/context_output.h"
 #include "query/scene_db.h"
 #include "query/visibility.h"
+#include "segment/seg_context.h"
 #include "sql/posed_images.h"
 #include "sql/project.h"
 
@@ -36,6 +37,8 @@ struct CommonRenderOptions {
   int jobs = 0;
   std::string api = "stream";
   bool json = false;
+  std::string detections;  // DETS.json for the seg_features output
+  std::string seg_dtype = "float16";
 
   query::ContextWriteOptions WriteOptions() const {
     query::ContextWriteOptions w;
@@ -43,6 +46,16 @@ struct CommonRenderOptions {
     w.compress = compress;
     w.outputs = query::OutputSelection::Parse(outputs);
     if (contact_sheet) w.outputs.contact_sheet = true;
+    if (!detections.empty() && !w.outputs.seg_features)
+      FailUsage("--detections feeds the seg_features output: add it to --outputs");
+    if (w.outputs.seg_features) {
+      std::shared_ptr<const segment::DetectionsByImage> dets;
+      if (!detections.empty())
+        dets = std::make_shared<const segment::DetectionsByImage>(
+            segment::ReadDetectionsFile(detections));
+      w.seg_features_writer = segment::MakeSegFeaturesWriter(
+          std::move(dets), seg_dtype == "float32" ? NpyDtype::kFloat32 : NpyDtype::kFloat16);
+    }
     w.Check();
     return w;
   }
@@ -74,7 +87,14 @@ void AddCommonOptions(CLI::App* c, CommonRenderOptions& o) {
        "--outputs", o.outputs,
        "Comma-separated: depth, range, normals, labels, feature_ids, png (labels.png, depth.png, "
        "depth_mm.png), "
-       "contact_sheet, or all")
+       "contact_sheet, seg_features (seg_features.npy + .json, as geolift seg-context), or all "
+       "(all but seg_features)")
+      ->capture_default_str();
+  c->add_option("--detections", o.detections,
+                "DETS.json: detections for the seg_features output's detection channel")
+      ->check(CLI::ExistingFile);
+  c->add_option("--seg-dtype", o.seg_dtype, "Element type of seg_features.npy")
+      ->check(CLI::IsMember({"float16", "float32"}))
       ->capture_default_str();
   c->add_flag("--contact-sheet", o.contact_sheet,
               "Also write contact_sheet.png: depth | normals | labels with a legend");
@@ -105,6 +125,8 @@ const char* kConventions =
     "  labels.png       indexed (palette) PNG: pixel value = label id, palette = label colours\n"
     "  depth_mm.png     uint16 depth in millimetres, 0 = no depth (or beyond 65.535 m)\n"
     "  depth.png, contact_sheet.png  pictures; context.json: camera, scene, timings\n"
+    "  seg_features.npy (--outputs seg_features) float16 H x W x C segmentation context, named\n"
+    "                   by seg_features.json (geolift seg-context --help)\n"
     "Pixel (u, v) is the ray through the image point (u + 0.5, v + 0.5) (COLMAP's convention); "
     "lens\n"
     "distortion (SIMPLE_RADIAL, RADIAL, OPENCV) is undone exactly. With --format tiff the arrays "
@@ -191,7 +213,8 @@ int RunRender(const Context& ctx, const RenderCommandOptions& o) {
         {"bvh_build", bvh.BuildSeconds()},
         {"render", stats.seconds}}}};
   const double write_s =
-      query::WriteContextFiles(o.common.out, maps, legend, context, write, camera.name);
+      query::WriteContextFiles(o.common.out, maps, legend, context, write, camera.name,
+                               &camera.camera);
   if (o.common.json) {
     PrintJson({{"out", o.common.out},
                {"name", camera.name},

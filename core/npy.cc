@@ -54,6 +54,7 @@ constexpr DtypeInfo kDtypes[] = {
     {NpyDtype::kUInt64, "<u8", "uint64", 8, false},
     {NpyDtype::kInt64, "<i8", "int64", 8, false},
     {NpyDtype::kBool, "|b1", "bool", 1, false},
+    {NpyDtype::kFloat16, "<f2", "float16", 2, true},
 };
 
 const DtypeInfo& Info(NpyDtype dtype) {
@@ -665,6 +666,14 @@ void ForEachElement(const NpyArray& a, F&& f) {
       return each(int64_t{});
     case NpyDtype::kBool:
       return each(uint8_t{});
+    case NpyDtype::kFloat16:
+      // Widened to float (exactly) so that callers see a floating-point element.
+      for (size_t i = 0; i < a.bytes.size() / 2; ++i) {
+        Float16 h;
+        std::memcpy(&h.bits, a.bytes.data() + 2 * i, 2);
+        f(i, HalfToFloat(h));
+      }
+      return;
   }
 }
 

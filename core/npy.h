@@ -14,6 +14,8 @@
 #include <utility>
 #include <vector>
 
+#include "core/float16.h"
+
 namespace geolift {
 
 // The element types geolift reads and writes, with numpy's names for them.
@@ -29,6 +31,7 @@ enum class NpyDtype {
   kUInt64,   // '<u8'
   kInt64,    // '<i8'
   kBool,     // '|b1'
+  kFloat16,  // '<f2' (geolift::Float16, core/float16.h)
 };
 
 std::string_view NpyDescr(NpyDtype dtype);      // "<f4"
@@ -62,6 +65,8 @@ constexpr NpyDtype NpyDtypeOf() {
     return NpyDtype::kInt64;
   else if constexpr (std::is_same_v<U, bool>)
     return NpyDtype::kBool;
+  else if constexpr (std::is_same_v<U, Float16>)
+    return NpyDtype::kFloat16;
   else
     static_assert(sizeof(U) == 0, "no npy dtype for this element type");
 }

@@ -234,8 +234,8 @@ TEST(Npy, BadFilesAreRefusedWithFileAndReason) {
          "unsupported dtype '<c8'");
   expect(Hand(1, "{'descr': '<U2', 'fortran_order': False, 'shape': (3,), }", six),
          "unsupported dtype '<U2'");
-  expect(Hand(1, "{'descr': '<f2', 'fortran_order': False, 'shape': (3,), }", six),
-         "unsupported dtype '<f2'");
+  expect(Hand(1, "{'descr': '<m8', 'fortran_order': False, 'shape': (3,), }", six),
+         "unsupported dtype '<m8'");  // (float16 '<f2' is read: core/float16_test.cc)
   expect(Hand(1, "{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }", six),
          "Fortran-order");
   expect(Hand(1, "{'descr': '|O', 'fortran_order': False, 'shape': (3,), }", six), "object arrays");

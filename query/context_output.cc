@@ -20,7 +20,7 @@ namespace geolift::query {
 namespace {
 
 constexpr const char* kOutputNames =
-    "depth, range, normals, labels, feature_ids, png, contact_sheet";
+    "depth, range, normals, labels, feature_ids, png, contact_sheet, seg_features";
 
 void WriteTextAtomically(const fs::path& path, const std::string& text) {
   const fs::path tmp = path.string() + ".tmp";
@@ -81,6 +81,7 @@ void WriteFeatureIdTiff(const fs::path& path, const ContextMaps& maps) {
 OutputSelection OutputSelection::Parse(const std::string& comma_separated) {
   OutputSelection s;
   s.depth = s.range = s.normals = s.labels = s.feature_ids = s.png = s.contact_sheet = false;
+  s.seg_features = false;
   std::stringstream in(comma_separated);
   std::string name;
   int count = 0;
@@ -103,6 +104,8 @@ OutputSelection OutputSelection::Parse(const std::string& comma_separated) {
       s.png = true;
     else if (name == "contact_sheet")
       s.contact_sheet = true;
+    else if (name == "seg_features")
+      s.seg_features = true;
     else if (name == "all")
       s.depth = s.range = s.normals = s.labels = s.feature_ids = s.png = s.contact_sheet = true;
     else
@@ -124,15 +127,16 @@ std::string OutputSelection::Text() const {
   add(feature_ids, "feature_ids");
   add(png, "png");
   add(contact_sheet, "contact_sheet");
+  add(seg_features, "seg_features");
   return out;
 }
 
 RenderOptions OutputSelection::ToRenderOptions(RenderOptions base) const {
   const bool pictures = png || contact_sheet;
-  base.depth = depth || pictures;
+  base.depth = depth || pictures || seg_features;
   base.range = range;
-  base.normals = normals || contact_sheet;
-  base.labels = labels || pictures;
+  base.normals = normals || contact_sheet || seg_features;
+  base.labels = labels || pictures || seg_features;
   base.feature_ids = feature_ids;
   return base;
 }
@@ -168,7 +172,7 @@ bool ContextComplete(const fs::path& dir) {
 
 double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const LabelLegend& legend,
                          nlohmann::json context, const ContextWriteOptions& options,
-                         const std::string& title) {
+                         const std::string& title, const Camera* camera) {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   std::error_code ec;
@@ -262,6 +266,13 @@ double WriteContextFiles(const fs::path& dir, const ContextMaps& maps, const Lab
       WritePng(dir / "contact_sheet.png", ContactSheet(maps, entries, sheet));
       files.push_back("contact_sheet.png");
     }
+  }
+  if (o.seg_features) {
+    if (!options.seg_features_writer || !camera)
+      Fail("internal: seg_features asked for without its writer or the camera");
+    for (std::string& name :
+         options.seg_features_writer(dir, maps, *camera, title, options.sync_files))
+      files.push_back(std::move(name));
   }
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

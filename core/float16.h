@@ -1,0 +1,20 @@
+// IEEE 754 binary16 ("half", numpy's float16) conversions, for compact feature stacks: C++20 has no
+// std::float16_t, and core depends on nothing that has one.
+#pragma once
+
+#include <cstdint>
+
+namespace geolift {
+
+// A half-precision float as its 16 bits (little-endian in an .npy file like any other element).
+struct Float16 {
+  uint16_t bits = 0;
+};
+
+// Rounds to the nearest half, ties to even (as numpy's astype(np.float16)): values beyond 65504
+// become infinity, tiny ones subnormal halves or signed zero, NaN stays NaN.
+Float16 FloatToHalf(float value);
+// Exact: every half is a float.
+float HalfToFloat(Float16 half);
+
+}  // namespace geolift
