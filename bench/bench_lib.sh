@@ -36,3 +36,14 @@ lift_delft_model() {
   G lift --json >"$work/lift.json"
   url=$(G db url)
 }
+
+# bench_cleanup: for `trap bench_cleanup EXIT`: stops the workspace's database and removes $work
+# unless BENCH_KEEP is set (or the database did not stop).
+bench_cleanup() {
+  local ok=1
+  if [ -d "$GEOLIFT_HOME/pgdata" ]; then
+    "$geolift" -q db stop >/dev/null 2>&1 || true
+    [ -f "$GEOLIFT_HOME/pgdata/postmaster.pid" ] && ok=0
+  fi
+  if [ -z "${BENCH_KEEP:-}" ] && [ "$ok" = 1 ]; then rm -rf "$work"; fi
+}

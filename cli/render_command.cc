@@ -212,9 +212,8 @@ int RunRender(const Context& ctx, const RenderCommandOptions& o) {
        {{"scene_load", scene.load_seconds},
         {"bvh_build", bvh.BuildSeconds()},
         {"render", stats.seconds}}}};
-  const double write_s =
-      query::WriteContextFiles(o.common.out, maps, legend, context, write, camera.name,
-                               &camera.camera);
+  const double write_s = query::WriteContextFiles(o.common.out, maps, legend, context, write,
+                                                  camera.name, &camera.camera);
   if (o.common.json) {
     PrintJson({{"out", o.common.out},
                {"name", camera.name},

@@ -67,14 +67,15 @@ int RunSegContext(const Context& ctx, const SegContextCommandOptions& o) {
                                                     static_cast<size_t>(o.jobs));
   std::shared_ptr<const segment::DetectionsByImage> detections;
   if (!o.detections.empty())
-    detections =
-        std::make_shared<const segment::DetectionsByImage>(segment::ReadDetectionsFile(o.detections));
+    detections = std::make_shared<const segment::DetectionsByImage>(
+        segment::ReadDetectionsFile(o.detections));
   segment::SegContextOptions options;
   options.threads = static_cast<unsigned>(o.jobs);
   const NpyDtype dtype = o.dtype == "float32" ? NpyDtype::kFloat32 : NpyDtype::kFloat16;
 
   sql::Connection conn = ctx.Connect();
-  if (!sql::LoadProject(conn)) Fail("the project has no CRS yet: ingest a map and run geolift lift first");
+  if (!sql::LoadProject(conn))
+    Fail("the project has no CRS yet: ingest a map and run geolift lift first");
   const sql::PosedImageRecord record = sql::FindPosedImage(conn, o.image);
   const PosedCamera& camera = record.camera;
   query::SceneLoadOptions load;
@@ -122,10 +123,11 @@ int RunSegContext(const Context& ctx, const SegContextCommandOptions& o) {
                {"compute_ms", 1e3 * stack.seconds}});
     return 0;
   }
-  std::cout << fmt::format("seg-context for {} ({} x {}, {} channels) in {}: rays {:.0f} ms, "
-                           "features {:.0f} ms\n",
-                           camera.name, stack.width, stack.height, stack.channels, o.out,
-                           1e3 * stats.seconds, 1e3 * stack.seconds);
+  std::cout << fmt::format(
+      "seg-context for {} ({} x {}, {} channels) in {}: rays {:.0f} ms, "
+      "features {:.0f} ms\n",
+      camera.name, stack.width, stack.height, stack.channels, o.out, 1e3 * stats.seconds,
+      1e3 * stack.seconds);
   return 0;
 }
 
@@ -157,10 +159,11 @@ int RunTrain(const TrainCommandOptions& o) {
                {"seconds", r.seconds}});
     return 0;
   }
-  std::cout << fmt::format("trained {} on {} pixels of {} image(s): {} classes, {} features ({}), "
-                           "{:.1f} s\n",
-                           o.out, r.samples, inputs.size(), r.class_ids.size(), r.features,
-                           inputs[0].context_dir ? "colour + context" : "colour alone", r.seconds);
+  std::cout << fmt::format(
+      "trained {} on {} pixels of {} image(s): {} classes, {} features ({}), "
+      "{:.1f} s\n",
+      o.out, r.samples, inputs.size(), r.class_ids.size(), r.features,
+      inputs[0].context_dir ? "colour + context" : "colour alone", r.seconds);
   return 0;
 }
 
@@ -206,7 +209,8 @@ void RegisterSegContext(CLI::App& app, Context& ctx) {
 
 void RegisterSegment(CLI::App& app, Context& ctx) {
   CLI::App* seg = app.add_subcommand(
-      "segment", "Baseline segmenter: random forest on colour (+ seg-context) with Potts smoothing");
+      "segment",
+      "Baseline segmenter: random forest on colour (+ seg-context) with Potts smoothing");
   seg->require_subcommand(1);
   seg->footer(
       "\nNo database needed. Colour features: Lab, its 5 x 5 mean, the 5 x 5 standard deviation "
@@ -243,7 +247,8 @@ void RegisterSegment(CLI::App& app, Context& ctx) {
   apply->add_flag("--no-context", a->no_context, "Ignore --context");
   apply->add_option("--out", a->out, "Labels to write: .npy (uint8 H x W) or .png (indexed)")
       ->required();
-  apply->add_option("--unsmoothed", a->unsmoothed, "Also write the forest's labels before smoothing");
+  apply->add_option("--unsmoothed", a->unsmoothed,
+                    "Also write the forest's labels before smoothing");
   apply
       ->add_option("--potts", a->apply.potts,
                    "Weight of a label change between 4-neighbours, in units of -log p (0: none)")

@@ -21,11 +21,11 @@ TEST(Float16, KnownValuesHaveTheirBits) {
   EXPECT_EQ(Bits(1.0f), 0x3c00);
   EXPECT_EQ(Bits(-2.0f), 0xc000);
   EXPECT_EQ(Bits(0.5f), 0x3800);
-  EXPECT_EQ(Bits(65504.0f), 0x7bff);                    // the largest half
-  EXPECT_EQ(Bits(65536.0f), 0x7c00);                    // beyond: infinity
-  EXPECT_EQ(Bits(std::ldexp(1.0f, -14)), 0x0400);       // the smallest normal
-  EXPECT_EQ(Bits(std::ldexp(1.0f, -24)), 0x0001);       // the smallest subnormal
-  EXPECT_EQ(Bits(std::ldexp(1.0f, -26)), 0x0000);       // below half of it: zero
+  EXPECT_EQ(Bits(65504.0f), 0x7bff);               // the largest half
+  EXPECT_EQ(Bits(65536.0f), 0x7c00);               // beyond: infinity
+  EXPECT_EQ(Bits(std::ldexp(1.0f, -14)), 0x0400);  // the smallest normal
+  EXPECT_EQ(Bits(std::ldexp(1.0f, -24)), 0x0001);  // the smallest subnormal
+  EXPECT_EQ(Bits(std::ldexp(1.0f, -26)), 0x0000);  // below half of it: zero
   EXPECT_EQ(Bits(std::numeric_limits<float>::infinity()), 0x7c00);
   EXPECT_EQ(Bits(-std::numeric_limits<float>::infinity()), 0xfc00);
   const uint16_t nan = Bits(std::numeric_limits<float>::quiet_NaN());

@@ -44,10 +44,11 @@ namespace {
 // True when every entry of `dir` is a file geolift's context writes.
 bool OnlyContextFiles(const fs::path& dir) {
   static const std::set<std::string> kNames = {
-      "depth.npy",       "range.npy",   "normals.npy", "labels.npy",  "feature_ids.npy",
-      "labels.json",     "depth.tif",   "range.tif",   "normals.tif", "labels.tif",
-      "feature_ids.tif", "context.npz", "labels.png",  "depth.png",   "contact_sheet.png",
-      "context.json",    "depth_mm.png", "seg_features.npy", "seg_features.json"};
+      "depth.npy",       "range.npy",        "normals.npy",       "labels.npy",
+      "feature_ids.npy", "labels.json",      "depth.tif",         "range.tif",
+      "normals.tif",     "labels.tif",       "feature_ids.tif",   "context.npz",
+      "labels.png",      "depth.png",        "contact_sheet.png", "context.json",
+      "depth_mm.png",    "seg_features.npy", "seg_features.json"};
   std::error_code ec;
   for (const auto& entry : fs::directory_iterator(dir, ec)) {
     const std::string name = entry.path().filename().string();
@@ -243,9 +244,8 @@ ContextBatchReport RenderContextBatch(
                  "unit, map frame (east, north, up), facing the camera; 0 where nothing is hit"},
                 {"feature_ids", "geolift.features id; -1 where nothing is hit"}};
             if (options.on_maps) options.on_maps(job, slot->maps);
-            const double written =
-                WriteContextFiles(partial, slot->maps, legend, context, write, job.name,
-                                  &job.camera.camera);
+            const double written = WriteContextFiles(partial, slot->maps, legend, context, write,
+                                                     job.name, &job.camera.camera);
             release(slot);  // (not reached on an error: the pipeline stops)
             std::lock_guard<std::mutex> lock(mutex);
             MoveIntoPlace(partial, final_dir);

@@ -11,7 +11,6 @@
 #include <vector>
 
 #include "core/camera.h"
-
 #include "query/context_maps.h"
 #include "query/raycaster.h"
 #include "query/scene_db.h"
@@ -53,8 +52,7 @@ struct ContextWriteOptions {
   // Writes the seg_features output into the folder and returns the names of the files it wrote
   // (query does not depend on the segment library: the command that offers seg_features sets it).
   std::function<std::vector<std::string>(const std::filesystem::path& dir, const ContextMaps& maps,
-                                         const Camera& camera, const std::string& title,
-                                         bool sync)>
+                                         const Camera& camera, const std::string& title, bool sync)>
       seg_features_writer;
 
   void Check() const;

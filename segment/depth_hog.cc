@@ -11,7 +11,9 @@ namespace geolift::segment {
 namespace {
 
 // The depth used for gradients: capped, and far where nothing is hit.
-inline float Capped(float d, float max_depth) { return std::isfinite(d) ? std::min(d, max_depth) : max_depth; }
+inline float Capped(float d, float max_depth) {
+  return std::isfinite(d) ? std::min(d, max_depth) : max_depth;
+}
 
 // The raw histogram of one row of cells (cy): every pixel of those rows adds its magnitude to
 // the two orientation bins nearest its gradient's.
@@ -96,7 +98,8 @@ std::vector<float> DepthHogCells(const std::vector<float>& depth_m, int width, i
 void DepthHog(const std::vector<float>& depth_m, int width, int height,
               const DepthHogOptions& options, float* out, size_t stride, size_t offset) {
   int cells_x = 0, cells_y = 0;
-  const std::vector<float> cells = DepthHogCells(depth_m, width, height, options, &cells_x, &cells_y);
+  const std::vector<float> cells =
+      DepthHogCells(depth_m, width, height, options, &cells_x, &cells_y);
   const int cell = options.cell_px;
   ParallelFor(
       static_cast<size_t>(height),

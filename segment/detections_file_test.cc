@@ -43,10 +43,12 @@ TEST(DetectionsFile, BadFilesAreNamedWithTheReason) {
   EXPECT_CONTAINS(ErrorOf(R"({"images": [{"detections": []}]})"), "images[0]: \"image\"");
   EXPECT_CONTAINS(ErrorOf(R"({"images": [{"image": "a.jpg"}]})"), "\"detections\" must be");
   EXPECT_CONTAINS(
-      ErrorOf(R"({"images": [{"image": "a.jpg", "detections": [{"box": [1, 2, 3], "score": 1}]}]})"),
+      ErrorOf(
+          R"({"images": [{"image": "a.jpg", "detections": [{"box": [1, 2, 3], "score": 1}]}]})"),
       "(a.jpg): detections[0]: \"box\" must be [x0, y0, x1, y1]");
   EXPECT_CONTAINS(
-      ErrorOf(R"({"images": [{"image": "a.jpg", "detections": [{"box": [5, 2, 3, 4], "score": 1}]}]})"),
+      ErrorOf(
+          R"({"images": [{"image": "a.jpg", "detections": [{"box": [5, 2, 3, 4], "score": 1}]}]})"),
       "has x1 < x0");
   EXPECT_CONTAINS(
       ErrorOf(R"({"images": [{"image": "a.jpg", "detections": [{"box": [1, 2, 3, 4]}]}]})"),

@@ -31,7 +31,8 @@ std::vector<float> BruteForce(const ClassMap& m, double radius_px, int u, int v)
 ClassMap Halves(int width, int height) {
   ClassMap m{width, height, 2, std::vector<uint8_t>(static_cast<size_t>(width) * height)};
   for (int v = 0; v < height; ++v)
-    for (int u = 0; u < width; ++u) m.ids[static_cast<size_t>(v) * width + u] = u < width / 2 ? 0 : 1;
+    for (int u = 0; u < width; ++u)
+      m.ids[static_cast<size_t>(v) * width + u] = u < width / 2 ? 0 : 1;
   return m;
 }
 

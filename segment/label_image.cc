@@ -34,8 +34,9 @@ LabelImage ReadRasterLabels(const std::filesystem::path& path) {
   const char* const drivers[] = {"PNG", "GTiff", "BMP", nullptr};
   ingest::DatasetPtr ds(GDALDataset::FromHandle(
       GDALOpenEx(path.c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY, drivers, nullptr, nullptr)));
-  if (!ds) Fail("{}: not a label image (PNG or TIFF){}", path.string(),
-                errors.Failures().empty() ? "" : ": " + errors.Failures());
+  if (!ds)
+    Fail("{}: not a label image (PNG or TIFF){}", path.string(),
+         errors.Failures().empty() ? "" : ": " + errors.Failures());
   if (ds->GetRasterCount() != 1 || ds->GetRasterBand(1)->GetRasterDataType() != GDT_Byte)
     Fail("{}: a label image has one 8-bit band of ids (grey or indexed), not {} band(s)",
          path.string(), ds->GetRasterCount());

@@ -108,8 +108,7 @@ void DetectionMaxScore(const std::vector<Detection>& detections, int width, int 
 }
 
 SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
-                           const std::vector<Detection>* detections,
-                           const SegContextOptions& o) {
+                           const std::vector<Detection>* detections, const SegContextOptions& o) {
   o.Check();
   const auto start = std::chrono::steady_clock::now();
   const size_t pixels = maps.Pixels();
@@ -145,7 +144,8 @@ SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
   hog.threads = o.threads;
   DepthHog(maps.depth_m, maps.width, maps.height, hog, s.data.data(), C, hog_offset);
   if (detections)
-    DetectionMaxScore(*detections, maps.width, maps.height, s.data.data(), C, hog_offset + kHogBins);
+    DetectionMaxScore(*detections, maps.width, maps.height, s.data.data(), C,
+                      hog_offset + kHogBins);
   s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return s;
 }
@@ -156,7 +156,8 @@ std::vector<std::string> WriteSegStack(const fs::path& dir, const SegStack& stac
     FailUsage("seg-context writes float16 or float32, not {}", NpyDtypeName(dtype));
   std::error_code ec;
   fs::create_directories(dir, ec);
-  if (!fs::is_directory(dir)) Fail("cannot create the output folder {}: {}", dir.string(), ec.message());
+  if (!fs::is_directory(dir))
+    Fail("cannot create the output folder {}: {}", dir.string(), ec.message());
   const std::vector<size_t> shape = {static_cast<size_t>(stack.height),
                                      static_cast<size_t>(stack.width),
                                      static_cast<size_t>(stack.channels)};
@@ -164,13 +165,12 @@ std::vector<std::string> WriteSegStack(const fs::path& dir, const SegStack& stac
     WriteNpy(dir / kSegFeaturesNpy, stack.data, shape, sync);
   } else {
     std::vector<Float16> half(stack.data.size());
-    ParallelFor(
-        (half.size() + 65535) / 65536,
-        [&](size_t chunk) {
-          const size_t end = std::min(half.size(), (chunk + 1) * 65536);
-          for (size_t i = chunk * 65536; i < end; ++i) half[i] = FloatToHalf(stack.data[i]);
-        },
-        0, 1);
+    ParallelFor((half.size() + 65535) / 65536,
+                [&](size_t chunk) {
+                  const size_t end = std::min(half.size(), (chunk + 1) * 65536);
+                  for (size_t i = chunk * 65536; i < end; ++i) half[i] = FloatToHalf(stack.data[i]);
+                },
+                0, 1);
     WriteNpy(dir / kSegFeaturesNpy, half, shape, sync);
   }
   nlohmann::json legend = legend_extra;

@@ -20,9 +20,9 @@
 // Disc radius: a pixel disc of radius f * tan(deg) with f = sqrt(fx * fy), the disc of that many
 // degrees around the principal point. Off the axis the same pixel disc spans a little less: at
 // angle theta from the axis, about deg * cos^2(theta) along the radial direction and deg *
-// cos(theta) across it (25% and 13% less at the left and right edges of a 60-degree wide view); lens distortion is
-// not taken into account. The disc holds the pixels (u + dx, v + dy) with dx^2 + dy^2 <= R^2 that
-// lie in the image.
+// cos(theta) across it (25% and 13% less at the left and right edges of a 60-degree wide view);
+// lens distortion is not taken into account. The disc holds the pixels (u + dx, v + dy) with dx^2 +
+// dy^2 <= R^2 that lie in the image.
 #pragma once
 
 #include <array>

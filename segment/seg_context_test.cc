@@ -8,20 +8,14 @@
 
 #include "core/error.h"
 #include "core/float16.h"
-#include "segment/disc_histograms.h"
 #include "segment/depth_hog.h"
+#include "segment/disc_histograms.h"
+#include "segment/test_images.h"
 
 namespace geolift::segment {
 namespace {
 
-Camera Pinhole(int width, int height, double f) {
-  Camera c;
-  c.model = CameraModel::kPinhole;
-  c.width = width;
-  c.height = height;
-  c.params = {f, f, width / 2.0, height / 2.0};
-  return c;
-}
+using testing::Pinhole;
 
 // The left half a building wall (label 1, normal east) 10 m away, the right half pavement
 // (label 3, normal up) 20 m away.
@@ -74,12 +68,11 @@ TEST(SegContext, LegendNamesSixteenLabelTwelveNormalNineHogChannels) {
 
 TEST(SegContext, NormalClassesOfWallGroundCeilingAndRoof) {
   const double s = std::sqrt(0.5);
-  const std::vector<float> normals = {1, 0, 0,  0, 0, 1,  0, 0, -1, float(s), 0, float(s),
-                                      0, 0, 0,  0.9f, 0, 0.43589f};
+  const std::vector<float> normals = {1,        0, 0,        0, 0, 1, 0,    0, -1,
+                                      float(s), 0, float(s), 0, 0, 0, 0.9f, 0, 0.43589f};
   // wall, ground, ceiling, a 45-degree roof (none), nothing hit (none), 25.8 degrees from
   // vertical (a wall within 30 degrees).
-  EXPECT_EQ(NormalClasses(normals, 30),
-            (std::vector<uint8_t>{2, 0, 1, kUntracked, kUntracked, 2}));
+  EXPECT_EQ(NormalClasses(normals, 30), (std::vector<uint8_t>{2, 0, 1, kUntracked, kUntracked, 2}));
 }
 
 TEST(SegContext, WallAndGroundStackHasTheDiscFractions) {
@@ -113,7 +106,7 @@ TEST(SegContext, WallAndGroundStackHasTheDiscFractions) {
 TEST(SegContext, SkyAndUnknownCountInTheTotalOnly) {
   query::ContextMaps maps = WallAndGround(10, 10);
   for (size_t i = 0; i < 10; ++i) maps.labels[i] = 4;  // the first row water: no channel
-  maps.labels[55] = 5;                                  // one sky pixel
+  maps.labels[55] = 5;                                 // one sky pixel
   const SegStack s = ComputeSegContext(maps, Pinhole(10, 10, 60), nullptr);  // 1 deg = 1.05 px
   // (5, 1): the disc of 5 pixels (a cross) holds the water pixel above, the wall pixel left of it
   // and 3 pavement ones.
@@ -151,15 +144,16 @@ TEST(SegContext, HogOfADepthRampPointsAlongTheRamp) {
   DepthHog(ramp, W, H, {}, per_pixel.data(), kHogBins, 0);
   EXPECT_EQ(per_pixel[(static_cast<size_t>(13) * W + 17) * kHogBins], cells[inner]);
   // A fronto-parallel wall has no depth gradient: all zero.
-  const std::vector<float> flat = DepthHogCells(std::vector<float>(W * H, 7.0f), W, H, {}, &cx, &cy);
+  const std::vector<float> flat =
+      DepthHogCells(std::vector<float>(W * H, 7.0f), W, H, {}, &cx, &cy);
   for (float f : flat) EXPECT_EQ(f, 0.0f);
 }
 
 TEST(SegContext, MaxScoreOfOverlappingBoxes) {
   // Boxes [2, 2, 6, 6] scored 0.5 and [4, 4, 8, 8] scored 0.8: pixel (u, v) is covered when its
   // centre (u + 0.5, v + 0.5) lies in the box, so the first covers pixels 2..5, the second 4..7.
-  const std::vector<Detection> dets = {{{2, 2, 6, 6}, 0.5, 0}, {{4, 4, 8, 8}, 0.8, 1},
-                                       {{0, 9, 3, 10}, -2.0, -1}};
+  const std::vector<Detection> dets = {
+      {{2, 2, 6, 6}, 0.5, 0}, {{4, 4, 8, 8}, 0.8, 1}, {{0, 9, 3, 10}, -2.0, -1}};
   std::vector<float> out(10 * 10, -1);
   DetectionMaxScore(dets, 10, 10, out.data(), 1, 0);
   auto at = [&](int u, int v) { return out[v * 10 + u]; };
@@ -192,7 +186,8 @@ TEST(SegContext, StacksRoundTripAsFloat16AndFloat32) {
     EXPECT_EQ(back.names, s.names);
     ASSERT_EQ(back.data.size(), s.data.size());
     for (size_t i = 0; i < s.data.size(); ++i) {
-      const float want = dtype == NpyDtype::kFloat16 ? HalfToFloat(FloatToHalf(s.data[i])) : s.data[i];
+      const float want =
+          dtype == NpyDtype::kFloat16 ? HalfToFloat(FloatToHalf(s.data[i])) : s.data[i];
       ASSERT_EQ(back.data[i], want) << i;
     }
     EXPECT_EQ(ReadNpy(dir / "seg_features.npy").dtype, dtype);

@@ -87,8 +87,7 @@ void SegmenterTrainOptions::Check() const {
 
 void SegmenterApplyOptions::Check() const {
   if (!std::isfinite(potts) || potts < 0 || potts > 100) FailUsage("--potts must be in [0, 100]");
-  if (icm_iterations < 0 || icm_iterations > 100)
-    FailUsage("--icm-iterations must be in [0, 100]");
+  if (icm_iterations < 0 || icm_iterations > 100) FailUsage("--icm-iterations must be in [0, 100]");
 }
 
 std::vector<int> PottsIcm(const std::vector<float>& unary, int width, int height, int classes,
@@ -118,7 +117,8 @@ std::vector<int> PottsIcm(const std::vector<float>& unary, int width, int height
         if (u + 1 < width) neighbour(i + 1);
         if (v > 0) neighbour(i - width);
         if (v + 1 < height) neighbour(i + width);
-        const int best = static_cast<int>(std::min_element(cost.begin(), cost.end()) - cost.begin());
+        const int best =
+            static_cast<int>(std::min_element(cost.begin(), cost.end()) - cost.begin());
         if (cost[best] < cost[x[i]]) x[i] = best, ++changed;
       }
     }
@@ -150,10 +150,12 @@ void SaveModel(const fs::path& path, const ModelMeta& meta, const cv::ml::RTrees
   try {
     cv::FileStorage fsw(tmp, cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
     if (!fsw.isOpened()) Fail("cannot write the model {}", path.string());
-    fsw << "geolift_segmenter" << "{" << "version" << kModelVersion << "colour_features"
-        << kColourFeatures << "class_ids" << meta.class_ids << "context_channels"
-        << meta.context_channels << "}";
-    fsw << "rtrees" << "{";
+    fsw << "geolift_segmenter"
+        << "{"
+        << "version" << kModelVersion << "colour_features" << kColourFeatures << "class_ids"
+        << meta.class_ids << "context_channels" << meta.context_channels << "}";
+    fsw << "rtrees"
+        << "{";
     forest.write(fsw);
     fsw << "}";
     fsw.release();
@@ -194,14 +196,15 @@ TrainReport TrainSegmenter(const std::vector<SegmenterInput>& inputs,
   const auto start = std::chrono::steady_clock::now();
   if (inputs.empty()) FailUsage("give at least one training image");
   if (truths.size() != inputs.size())
-    FailUsage("give one ground-truth label map per image ({} images, {} label maps)",
-              inputs.size(), truths.size());
+    FailUsage("give one ground-truth label map per image ({} images, {} label maps)", inputs.size(),
+              truths.size());
   const bool context = inputs[0].context_dir.has_value();
   for (const auto& in : inputs)
     if (in.context_dir.has_value() != context)
       FailUsage("give a context folder for every image or for none");
   std::mt19937_64 rng(options.seed);
-  const int64_t per_image = std::max<int64_t>(1, options.max_samples / static_cast<int64_t>(inputs.size()));
+  const int64_t per_image =
+      std::max<int64_t>(1, options.max_samples / static_cast<int64_t>(inputs.size()));
   ModelMeta meta;
   std::vector<float> rows;
   std::vector<int> responses;
@@ -287,8 +290,10 @@ ApplyReport ApplySegmenter(const fs::path& model_path, const SegmenterInput& inp
         // Row 0 names the class of each column.
         std::vector<int> column_class(static_cast<size_t>(votes.cols), -1);
         for (int c = 0; c < votes.cols; ++c) {
-          const auto it = std::find(meta.class_ids.begin(), meta.class_ids.end(), votes.at<int>(0, c));
-          if (it != meta.class_ids.end()) column_class[c] = static_cast<int>(it - meta.class_ids.begin());
+          const auto it =
+              std::find(meta.class_ids.begin(), meta.class_ids.end(), votes.at<int>(0, c));
+          if (it != meta.class_ids.end())
+            column_class[c] = static_cast<int>(it - meta.class_ids.begin());
         }
         for (size_t p = p0; p < p1; ++p) {
           std::vector<int> count(static_cast<size_t>(classes), 0);

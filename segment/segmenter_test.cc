@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "core/npy.h"
+#include "segment/test_images.h"
 
 namespace fs = std::filesystem;
 
@@ -17,8 +18,8 @@ namespace {
 
 TEST(Segmenter, PottsIcmFlipsAWeakPixelAmongStrongNeighbours) {
   // 5 x 1, two classes: pixel 2 prefers class 1 weakly (0.2 against 0.5), its neighbours class 0
-  // strongly. With potts 1, class 1 costs 0.2 + 2 (two disagreeing neighbours) > 0.5: it flips; with
-  // potts 0.1 it costs 0.4 < 0.5 and stays.
+  // strongly. With potts 1, class 1 costs 0.2 + 2 (two disagreeing neighbours) > 0.5: it flips;
+  // with potts 0.1 it costs 0.4 < 0.5 and stays.
   const std::vector<float> unary = {0, 5, 0, 5, 0.5f, 0.2f, 0, 5, 0, 5};
   int passes = 0;
   EXPECT_EQ(PottsIcm(unary, 5, 1, 2, 1.0, 5, &passes), (std::vector<int>{0, 0, 0, 0, 0}));
@@ -27,55 +28,15 @@ TEST(Segmenter, PottsIcmFlipsAWeakPixelAmongStrongNeighbours) {
   EXPECT_EQ(PottsIcm(unary, 5, 1, 2, 0.0, 5), (std::vector<int>{0, 0, 1, 0, 0}));
 }
 
-struct SyntheticImage {
-  fs::path image, truth, context;
-};
-
-Camera Pinhole(int width, int height, double f) {
-  Camera c;
-  c.width = width;
-  c.height = height;
-  c.params = {f, f, width / 2.0, height / 2.0};
-  return c;
-}
-
-// Grey building left of a random column, grey pavement right of it, the same grey and noise: colour
-// cannot tell them apart, the model's labels and normals (the context) can.
-SyntheticImage MakeImage(const fs::path& dir, int index, std::mt19937& rng) {
-  const int W = 48, H = 32;
-  const int split = 12 + static_cast<int>(rng() % 24);
-  cv::Mat bgr(H, W, CV_8UC3);
-  std::normal_distribution<double> noise(0, 12);
-  query::ContextMaps maps;
-  maps.Allocate(W, H, true, false, true, true, false);
-  LabelImage truth{W, H, std::vector<uint8_t>(W * H)};
-  for (int v = 0; v < H; ++v)
-    for (int u = 0; u < W; ++u) {
-      const uint8_t g = cv::saturate_cast<uint8_t>(128 + noise(rng));
-      bgr.at<cv::Vec3b>(v, u) = {g, g, g};
-      const size_t i = static_cast<size_t>(v) * W + u;
-      const bool building = u < split;
-      truth.ids[i] = maps.labels[i] = building ? 1 : 3;
-      maps.depth_m[i] = building ? 8.0f : 4.0f + 0.1f * v;
-      maps.normals_map[3 * i + (building ? 1 : 2)] = 1.0f;
-    }
-  SyntheticImage out;
-  out.image = dir / fmt::format("img_{}.png", index);
-  out.truth = dir / fmt::format("truth_{}.npy", index);
-  out.context = dir / fmt::format("ctx_{}", index);
-  cv::imwrite(out.image.string(), bgr);
-  WriteLabelImage(out.truth, truth);
-  WriteSegStack(out.context, ComputeSegContext(maps, Pinhole(W, H, 40), nullptr),
-                NpyDtype::kFloat16, {});
-  return out;
-}
-
 double Accuracy(const LabelImage& got, const fs::path& truth_path) {
   const LabelImage truth = ReadLabelImage(truth_path);
   size_t right = 0;
   for (size_t i = 0; i < truth.ids.size(); ++i) right += got.ids[i] == truth.ids[i];
   return static_cast<double>(right) / static_cast<double>(truth.ids.size());
 }
+
+using testing::MakeImage;
+using testing::SyntheticImage;
 
 TEST(Segmenter, ContextTellsApartWhatColourCannot) {
   const fs::path dir = fs::temp_directory_path() / "geolift_segmenter_test";
@@ -103,9 +64,8 @@ TEST(Segmenter, ContextTellsApartWhatColourCannot) {
   const SyntheticImage& test = images[4];
   const double acc_context =
       Accuracy(ApplySegmenter(dir / "ctx.model", {test.image, test.context}).labels, test.truth);
-  const double acc_colour =
-      Accuracy(ApplySegmenter(dir / "colour.model", {test.image, std::nullopt}).unsmoothed,
-               test.truth);
+  const double acc_colour = Accuracy(
+      ApplySegmenter(dir / "colour.model", {test.image, std::nullopt}).unsmoothed, test.truth);
   EXPECT_GT(acc_context, 0.97);
   EXPECT_LT(acc_colour, 0.8);  // two classes of one grey: near a coin toss
   EXPECT_GT(acc_context, acc_colour + 0.15);

@@ -42,6 +42,9 @@ geolift_add_db_test(build_db_test SOURCES build_db_test.cc DEPS geolift_lift geo
 geolift_add_db_test(icp_test SOURCES icp_test.cc DEPS geolift_synth geolift_lift nlohmann_json::nlohmann_json)
 geolift_add_db_test(cli_eval_test SOURCES cli_eval_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
 geolift_add_db_test(render_db_test SOURCES render_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
+# Issue 16, section 5: geolift seg-context, context --outputs seg_features, segment train|apply.
+geolift_add_db_test(seg_context_db_test SOURCES seg_context_db_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
+geolift_add_db_test(segment_cli_test SOURCES segment_cli_test.cc DEPS geolift_segment opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json)
 geolift_add_db_test(classify_db_test SOURCES classify_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
 # Issue 14: the SQL API (migration 0008).
 geolift_add_db_test(query_sql_db_test SOURCES query_sql_db_test.cc DEPS geolift_core)
