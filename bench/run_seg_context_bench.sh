@@ -59,19 +59,19 @@ for t in $(seq "$trials"); do
       r=$(G seg-context --image "$n" --out "$work/seg/$n" --detections "$work/dets.json" \
             --jobs "$jobs" --json)
       end=$(date +%s.%N)
-      echo "$jobs $(jq -r '"\(.compute_ms) \(.render_ms) \(.width)x\(.height) \(.channels)"' <<<"$r") $(echo "($end - $start) * 1000" | bc)" >>"$work/seg.txt"
+      echo "$jobs $(jq -r '"\(.compute_ms) \(.render_ms) \(.width)x\(.height) \(.channels) \(.write_ms)"' <<<"$r") $(echo "($end - $start) * 1000" | bc)" >>"$work/seg.txt"
     done
   done
 done
 python3 - "$work/seg.txt" <<'PY'
 import statistics, sys
 rows = [l.split() for l in open(sys.argv[1])]
-print("| threads | frames | size | channels | stack ms (median) | min | max | rays ms | command ms |")
-print("|---|---|---|---|---|---|---|---|---|")
+print("| threads | frames | size | channels | stack ms (median) | min | max | rays ms | float16 file ms | command ms |")
+print("|---|---|---|---|---|---|---|---|---|---|")
 for jobs in ("1", "2"):
     r = [x for x in rows if x[0] == jobs]
     c = [float(x[1]) for x in r]
     print(f"| {jobs} | {len(r)} | {r[0][3]} | {r[0][4]} | {statistics.median(c):.1f} | {min(c):.1f} | "
           f"{max(c):.1f} | {statistics.median(float(x[2]) for x in r):.1f} | "
-          f"{statistics.median(float(x[5]) for x in r):.0f} |")
+          f"{statistics.median(float(x[5]) for x in r):.0f} | {statistics.median(float(x[6]) for x in r):.0f} |")
 PY

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <tbb/global_control.h>
 
+#include <chrono>
 #include <iostream>
 #include <memory>
 
@@ -109,7 +110,10 @@ int RunSegContext(const Context& ctx, const SegContextCommandOptions& o) {
   nlohmann::json info = segment::SegStackInfo(camera.name, camera.camera, options, dets, listed);
   info["source"] = record.source;
   info["render_seconds"] = stats.seconds;
+  const auto write_start = std::chrono::steady_clock::now();
   const auto files = segment::WriteSegStack(o.out, stack, dtype, info);
+  const double write_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - write_start).count();
   if (o.json) {
     PrintJson({{"out", o.out},
                {"image", camera.name},
@@ -120,7 +124,8 @@ int RunSegContext(const Context& ctx, const SegContextCommandOptions& o) {
                {"dtype", o.dtype},
                {"files", files},
                {"render_ms", 1e3 * stats.seconds},
-               {"compute_ms", 1e3 * stack.seconds}});
+               {"compute_ms", 1e3 * stack.seconds},
+               {"write_ms", 1e3 * write_s}});
     return 0;
   }
   std::cout << fmt::format(

@@ -1,5 +1,7 @@
 #include "core/float16.h"
 
+#include <immintrin.h>
+
 #include <cstring>
 
 namespace geolift {
@@ -56,6 +58,28 @@ float HalfToFloat(Float16 half) {
   float out;
   std::memcpy(&out, &f, sizeof out);
   return out;
+}
+
+namespace {
+
+// 8 at a time with vcvtps2ph, round to nearest even (the _MM_FROUND_TO_NEAREST_INT mode).
+__attribute__((target("avx,f16c"))) void FloatsToHalvesF16c(const float* in, Float16* out,
+                                                            size_t n) {
+  size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m128i h = _mm256_cvtps_ph(_mm256_loadu_ps(in + i), _MM_FROUND_TO_NEAREST_INT);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out + i), h);
+  }
+  for (; i < n; ++i) out[i] = FloatToHalf(in[i]);
+}
+
+}  // namespace
+
+void FloatsToHalves(const float* in, Float16* out, size_t n) {
+  static_assert(sizeof(Float16) == 2);
+  static const bool f16c = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
+  if (f16c) return FloatsToHalvesF16c(in, out, n);
+  for (size_t i = 0; i < n; ++i) out[i] = FloatToHalf(in[i]);
 }
 
 }  // namespace geolift

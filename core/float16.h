@@ -2,6 +2,7 @@
 // std::float16_t, and core depends on nothing that has one.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
 namespace geolift {
@@ -16,5 +17,9 @@ struct Float16 {
 Float16 FloatToHalf(float value);
 // Exact: every half is a float.
 float HalfToFloat(Float16 half);
+
+// FloatToHalf over an array: with the CPU's F16C instructions where it has them (the same
+// rounding), else one by one.
+void FloatsToHalves(const float* in, Float16* out, size_t n);
 
 }  // namespace geolift

@@ -60,6 +60,21 @@ TEST(Float16, EveryHalfRoundTripsExactly) {
   EXPECT_EQ(HalfToFloat({0x3555}), 0.333251953125f);
 }
 
+TEST(Float16, ArraysConvertAsOneByOne) {
+  // Every half's float, the midpoints between neighbours (ties to even) and values beyond: the
+  // array path (F16C where the CPU has it) rounds like FloatToHalf.
+  std::vector<float> in;
+  for (uint32_t bits = 0; bits < 0x7c00; bits += 7) {
+    const float a = HalfToFloat({static_cast<uint16_t>(bits)});
+    const float b = HalfToFloat({static_cast<uint16_t>(bits + 1)});
+    in.insert(in.end(), {a, -a, 0.5f * (a + b), std::nextafter(0.5f * (a + b), b)});
+  }
+  in.insert(in.end(), {1e6f, -1e6f, 65520.0f, std::numeric_limits<float>::infinity()});
+  std::vector<Float16> out(in.size());
+  FloatsToHalves(in.data(), out.data(), in.size());
+  for (size_t i = 0; i < in.size(); ++i) ASSERT_EQ(out[i].bits, FloatToHalf(in[i]).bits) << in[i];
+}
+
 TEST(Float16, NpyFilesHoldF2) {
   const std::filesystem::path path =
       std::filesystem::temp_directory_path() / "geolift_float16_test.npy";

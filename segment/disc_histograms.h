@@ -30,6 +30,30 @@ inline constexpr uint8_t kUntracked = 255;
 // = floor(sqrt(R^2 - dy^2)) for |dy| <= floor(R); radius 0 is the pixel alone.
 std::vector<int> DiscHalfWidths(double radius_px);
 
+// Disc fractions row by row, for callers that fill every channel of a row before the next (one
+// pass over a large interleaved stack): the class map's runs are found once, for all radii.
+class DiscCounter {
+ public:
+  // Keeps a reference to `map`, which must outlive the counter.
+  DiscCounter(const ClassMap& map, const std::vector<double>& radii_px);
+  // Scratch ints one thread needs for Row().
+  size_t ScratchSize() const { return scratch_size_; }
+  // Writes row v's fractions for radius `radius_index` into out_row[u * stride + offset + k].
+  void Row(int v, size_t radius_index, std::vector<int32_t>& scratch, float* out_row, size_t stride,
+           size_t offset) const;
+
+ private:
+  struct Change {
+    int x;
+    uint8_t from, to;
+  };
+  const ClassMap& map_;
+  std::vector<std::vector<int>> half_widths_;  // per radius
+  std::vector<Change> changes_;                // every row's class changes, row after row
+  std::vector<size_t> row_begin_;              // row r: [row_begin_[r], row_begin_[r + 1])
+  size_t scratch_size_ = 0;
+};
+
 // Writes, for every pixel and class k, count_k / N into out[(v * width + u) * stride + offset + k],
 // where N counts the disc's pixels inside the image (a disc that overhangs the border is cut by
 // it). Rows are shared among up to `threads` threads (0: one per core).

@@ -87,24 +87,34 @@ std::vector<uint8_t> NormalClasses(const std::vector<float>& normals_map, double
   return out;
 }
 
+namespace {
+
+// Row v of the detection channel: pixel u is covered when x0 <= u + 0.5 < x1 (and likewise in v),
+// i.e. u from ceil(x0 - 0.5) to ceil(x1 - 0.5) - 1, cut by the image.
+void DetectionRow(const std::vector<Detection>& detections, int width, int height, int v,
+                  float* out_row, size_t stride, size_t offset) {
+  auto first = [](double a, int n) {
+    return static_cast<int>(std::clamp(std::ceil(a - 0.5), 0.0, static_cast<double>(n)));
+  };
+  for (int u = 0; u < width; ++u) out_row[static_cast<size_t>(u) * stride + offset] = 0.0f;
+  for (const Detection& d : detections) {
+    if (v < first(d.box[1], height) || v >= first(d.box[3], height)) continue;
+    const int u1 = first(d.box[2], width);
+    const float score = static_cast<float>(d.score);
+    for (int u = first(d.box[0], width); u < u1; ++u) {
+      float& o = out_row[static_cast<size_t>(u) * stride + offset];
+      o = std::max(o, score);
+    }
+  }
+}
+
+}  // namespace
+
 void DetectionMaxScore(const std::vector<Detection>& detections, int width, int height, float* out,
                        size_t stride, size_t offset) {
-  const size_t pixels = static_cast<size_t>(width) * static_cast<size_t>(height);
-  for (size_t i = 0; i < pixels; ++i) out[i * stride + offset] = 0.0f;
-  for (const Detection& d : detections) {
-    // Pixel u is covered when x0 <= u + 0.5 < x1: u from ceil(x0 - 0.5) to ceil(x1 - 0.5) - 1.
-    auto first = [](double a, int n) {
-      return static_cast<int>(std::clamp(std::ceil(a - 0.5), 0.0, static_cast<double>(n)));
-    };
-    const int u0 = first(d.box[0], width), u1 = first(d.box[2], width);
-    const int v0 = first(d.box[1], height), v1 = first(d.box[3], height);
-    const float score = static_cast<float>(d.score);
-    for (int v = v0; v < v1; ++v)
-      for (int u = u0; u < u1; ++u) {
-        float& o = out[(static_cast<size_t>(v) * width + u) * stride + offset];
-        o = std::max(o, score);
-      }
-  }
+  for (int v = 0; v < height; ++v)
+    DetectionRow(detections, width, height, v, out + static_cast<size_t>(v) * width * stride,
+                 stride, offset);
 }
 
 SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
@@ -125,27 +135,50 @@ SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
   s.channels = static_cast<int>(s.names.size());
   const size_t C = static_cast<size_t>(s.channels);
   s.data.resize(pixels * C);
-  const size_t labels = o.label_ids.size();
+  const size_t labels = o.label_ids.size(), radii = o.radii_deg.size();
 
+  std::vector<double> radii_px;
+  for (double r : o.radii_deg) radii_px.push_back(DiscRadiusPx(camera, r));
   const ClassMap label_map = LabelClassMap(maps, o);
   const ClassMap normal_map{maps.width, maps.height, kNormalClasses,
                             NormalClasses(maps.normals_map, o.tilt_deg)};
-  for (size_t r = 0; r < o.radii_deg.size(); ++r) {
-    const double radius_px = DiscRadiusPx(camera, o.radii_deg[r]);
-    DiscClassFractions(label_map, radius_px, s.data.data(), C, r * labels, o.threads);
-    DiscClassFractions(normal_map, radius_px, s.data.data(), C,
-                       o.radii_deg.size() * labels + r * kNormalClasses, o.threads);
-  }
-  const size_t hog_offset = o.radii_deg.size() * (labels + kNormalClasses);
+  const DiscCounter label_discs(label_map, radii_px), normal_discs(normal_map, radii_px);
   DepthHogOptions hog;
   hog.cell_px = o.hog_cell_px;
   hog.max_depth_m = o.hog_max_depth_m;
   hog.epsilon = o.hog_epsilon;
   hog.threads = o.threads;
-  DepthHog(maps.depth_m, maps.width, maps.height, hog, s.data.data(), C, hog_offset);
-  if (detections)
-    DetectionMaxScore(*detections, maps.width, maps.height, s.data.data(), C,
-                      hog_offset + kHogBins);
+  int cells_x = 0, cells_y = 0;
+  const std::vector<float> cells =
+      DepthHogCells(maps.depth_m, maps.width, maps.height, hog, &cells_x, &cells_y);
+  const size_t hog_offset = radii * (labels + kNormalClasses);
+
+  // One pass over the stack, row by row: every channel of a row is written while the row is in
+  // the cache (the stack of a 1080p frame is 300 MB of floats).
+  const size_t rows_per_chunk = 8;
+  const size_t chunks = (static_cast<size_t>(maps.height) + rows_per_chunk - 1) / rows_per_chunk;
+  ParallelFor(
+      chunks,
+      [&](size_t chunk) {
+        std::vector<int32_t> scratch(
+            std::max(label_discs.ScratchSize(), normal_discs.ScratchSize()));
+        const int v1 = std::min<int>(maps.height, static_cast<int>((chunk + 1) * rows_per_chunk));
+        for (int v = static_cast<int>(chunk * rows_per_chunk); v < v1; ++v) {
+          float* row = s.data.data() + static_cast<size_t>(v) * maps.width * C;
+          for (size_t r = 0; r < radii; ++r) {
+            label_discs.Row(v, r, scratch, row, C, r * labels);
+            normal_discs.Row(v, r, scratch, row, C, radii * labels + r * kNormalClasses);
+          }
+          const float* cell_row =
+              cells.data() + static_cast<size_t>(v / o.hog_cell_px) * cells_x * kHogBins;
+          for (int u = 0; u < maps.width; ++u)
+            std::copy_n(cell_row + static_cast<size_t>(u / o.hog_cell_px) * kHogBins, kHogBins,
+                        row + static_cast<size_t>(u) * C + hog_offset);
+          if (detections)
+            DetectionRow(*detections, maps.width, maps.height, v, row, C, hog_offset + kHogBins);
+        }
+      },
+      o.threads, 1);
   s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return s;
 }
@@ -168,7 +201,8 @@ std::vector<std::string> WriteSegStack(const fs::path& dir, const SegStack& stac
     ParallelFor((half.size() + 65535) / 65536,
                 [&](size_t chunk) {
                   const size_t end = std::min(half.size(), (chunk + 1) * 65536);
-                  for (size_t i = chunk * 65536; i < end; ++i) half[i] = FloatToHalf(stack.data[i]);
+                  FloatsToHalves(stack.data.data() + chunk * 65536, half.data() + chunk * 65536,
+                                 end - chunk * 65536);
                 },
                 0, 1);
     WriteNpy(dir / kSegFeaturesNpy, half, shape, sync);

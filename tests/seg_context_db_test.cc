@@ -122,14 +122,14 @@ TEST_F(SegContextDb, StackOfTheNorthCameraHoldsTheScenesKnownContext) {
   const std::map<std::string, int> ids = {
       {"building", 1}, {"plants", 2}, {"pavement", 3}, {"sky", 5}};
   int checked = 0;
-  for (const auto [u, v] : std::vector<std::pair<int, int>>{{220, 160},
-                                                            {20, 155},
-                                                            {420, 60},
-                                                            {300, 250},
-                                                            {0, 0},
-                                                            {639, 479},
-                                                            {400, 265},
-                                                            {5, 240}}) {
+  for (const auto& [u, v] : std::vector<std::pair<int, int>>{{220, 160},
+                                                             {20, 155},
+                                                             {420, 60},
+                                                             {300, 250},
+                                                             {0, 0},
+                                                             {639, 479},
+                                                             {400, 265},
+                                                             {5, 240}}) {
     for (int r = 0; r < 4; ++r) {
       const double deg = std::vector<double>{0, 1, 3, 5}[r];
       const double r_px = 500 * std::tan(deg * M_PI / 180);
