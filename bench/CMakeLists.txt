@@ -52,3 +52,8 @@ if(GEOLIFT_BUILD_TESTS)
     PRIVATE geolift_synth_photos geolift_ingest opencv_imgcodecs nlohmann_json::nlohmann_json fmt::fmt)
   geolift_set_warnings(geolift-bench-synth-photos)
 endif()
+
+# The seg-context stack's speed on one frame's maps (issue 16): bench/run_seg_context_bench.sh.
+add_executable(geolift-bench-seg-context seg_context_bench.cc)
+target_link_libraries(geolift-bench-seg-context PRIVATE geolift_segment CLI11::CLI11 fmt::fmt)
+geolift_set_warnings(geolift-bench-seg-context)

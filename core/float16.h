@@ -8,8 +8,9 @@
 namespace geolift {
 
 // A half-precision float as its 16 bits (little-endian in an .npy file like any other element).
+// No default value, so that large arrays of them can be allocated without a zeroing pass.
 struct Float16 {
-  uint16_t bits = 0;
+  uint16_t bits;
 };
 
 // Rounds to the nearest half, ties to even (as numpy's astype(np.float16)): values beyond 65504

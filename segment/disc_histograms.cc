@@ -51,7 +51,8 @@ std::vector<int> DiscHalfWidths(double radius_px) {
   return w;
 }
 
-DiscCounter::DiscCounter(const ClassMap& map, const std::vector<double>& radii_px) : map_(map) {
+DiscCounter::DiscCounter(const ClassMap& map, const std::vector<double>& radii_px, unsigned threads)
+    : map_(map) {
   if (map.classes < 1 || map.classes > 250) Fail("a class map needs 1 to 250 classes");
   if (map.width <= 0 || map.height <= 0 ||
       map.ids.size() != static_cast<size_t>(map.width) * static_cast<size_t>(map.height))
@@ -66,19 +67,21 @@ DiscCounter::DiscCounter(const ClassMap& map, const std::vector<double>& radii_p
   scratch_size_ = (static_cast<size_t>(map.width) + 2 * max_r + 3) * (map.classes + 1);
   // Where the slot (class, or `classes` for any other id) changes along each row: at column x
   // (0 .. width), from the slot of x - 1 to that of x; the row's ends change from and to outside.
-  row_begin_.reserve(static_cast<size_t>(map.height) + 1);
-  for (int r = 0; r < map.height; ++r) {
-    row_begin_.push_back(changes_.size());
-    const uint8_t* row = map.ids.data() + static_cast<size_t>(r) * map.width;
-    uint8_t previous = kOutside;
-    for (int x = 0; x < map.width; ++x) {
-      const uint8_t slot = row[x] < map.classes ? row[x] : static_cast<uint8_t>(map.classes);
-      if (slot != previous) changes_.push_back({x, previous, slot});
-      previous = slot;
-    }
-    changes_.push_back({map.width, previous, kOutside});
-  }
-  row_begin_.push_back(changes_.size());
+  changes_.resize(static_cast<size_t>(map.height));
+  ParallelFor(
+      static_cast<size_t>(map.height),
+      [&](size_t r) {
+        std::vector<Change>& changes = changes_[r];
+        const uint8_t* row = map.ids.data() + r * map.width;
+        uint8_t previous = kOutside;
+        for (int x = 0; x < map.width; ++x) {
+          const uint8_t slot = row[x] < map.classes ? row[x] : static_cast<uint8_t>(map.classes);
+          if (slot != previous) changes.push_back({x, previous, slot});
+          previous = slot;
+        }
+        changes.push_back({map.width, previous, kOutside});
+      },
+      threads, 32);
 }
 
 void DiscCounter::Row(int v, size_t radius_index, std::vector<int32_t>& second, float* out_row,
@@ -96,8 +99,7 @@ void DiscCounter::Row(int v, size_t radius_index, std::vector<int32_t>& second, 
     const int r = v + dy;
     if (r < 0 || r >= map_.height) continue;
     const int w = half_widths[static_cast<size_t>(std::abs(dy))];
-    for (size_t i = row_begin_[r]; i < row_begin_[r + 1]; ++i) {
-      const Change& c = changes_[i];
+    for (const Change& c : changes_[static_cast<size_t>(r)]) {
       // The indicator of `to` steps up and that of `from` down at x: the row's prefix sum taken
       // at u + w bends there at u = x - w, and the one subtracted at u - w - 1 at u = x + w + 1.
       add(c.x - w, c.to, 1);
@@ -118,7 +120,7 @@ void DiscCounter::Row(int v, size_t radius_index, std::vector<int32_t>& second, 
 
 void DiscClassFractions(const ClassMap& map, double radius_px, float* out, size_t stride,
                         size_t offset, unsigned threads) {
-  const DiscCounter counter(map, {radius_px});
+  const DiscCounter counter(map, {radius_px}, threads);
   if (offset + static_cast<size_t>(map.classes) > stride)
     Fail("internal: {} disc channels from {} do not fit in {}", map.classes, offset, stride);
   const size_t rows_per_chunk = 16;

@@ -35,7 +35,7 @@ std::vector<int> DiscHalfWidths(double radius_px);
 class DiscCounter {
  public:
   // Keeps a reference to `map`, which must outlive the counter.
-  DiscCounter(const ClassMap& map, const std::vector<double>& radii_px);
+  DiscCounter(const ClassMap& map, const std::vector<double>& radii_px, unsigned threads = 0);
   // Scratch ints one thread needs for Row().
   size_t ScratchSize() const { return scratch_size_; }
   // Writes row v's fractions for radius `radius_index` into out_row[u * stride + offset + k].
@@ -49,8 +49,7 @@ class DiscCounter {
   };
   const ClassMap& map_;
   std::vector<std::vector<int>> half_widths_;  // per radius
-  std::vector<Change> changes_;                // every row's class changes, row after row
-  std::vector<size_t> row_begin_;              // row r: [row_begin_[r], row_begin_[r + 1])
+  std::vector<std::vector<Change>> changes_;   // per row, along it
   size_t scratch_size_ = 0;
 };
 

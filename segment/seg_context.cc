@@ -24,6 +24,14 @@ std::string DegreesText(double deg) {
   return deg == std::floor(deg) ? fmt::format("{}", static_cast<int>(deg)) : fmt::format("{}", deg);
 }
 
+// Calls fn(begin, end) over chunks of [0, n) on `threads` threads: for per-pixel maps.
+template <typename Fn>
+void ForPixelChunks(size_t n, unsigned threads, Fn&& fn) {
+  constexpr size_t kChunk = 1 << 16;
+  ParallelFor((n + kChunk - 1) / kChunk,
+              [&](size_t c) { fn(c * kChunk, std::min(n, (c + 1) * kChunk)); }, threads, 1);
+}
+
 ClassMap LabelClassMap(const query::ContextMaps& maps, const SegContextOptions& o) {
   uint8_t slot_of_label[256];
   std::fill(std::begin(slot_of_label), std::end(slot_of_label), kUntracked);
@@ -31,7 +39,9 @@ ClassMap LabelClassMap(const query::ContextMaps& maps, const SegContextOptions& 
     slot_of_label[o.label_ids[k]] = static_cast<uint8_t>(k);
   ClassMap m{maps.width, maps.height, static_cast<int>(o.label_ids.size()), {}};
   m.ids.resize(maps.labels.size());
-  for (size_t i = 0; i < m.ids.size(); ++i) m.ids[i] = slot_of_label[maps.labels[i]];
+  ForPixelChunks(m.ids.size(), o.threads, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) m.ids[i] = slot_of_label[maps.labels[i]];
+  });
   return m;
 }
 
@@ -70,20 +80,23 @@ std::vector<std::string> SegContextLegend(const SegContextOptions& o, bool detec
   return names;
 }
 
-std::vector<uint8_t> NormalClasses(const std::vector<float>& normals_map, double tilt_deg) {
+std::vector<uint8_t> NormalClasses(const std::vector<float>& normals_map, double tilt_deg,
+                                   unsigned threads) {
   const float up = static_cast<float>(std::cos(tilt_deg * std::numbers::pi / 180.0));
   const float flat = static_cast<float>(std::sin(tilt_deg * std::numbers::pi / 180.0));
   std::vector<uint8_t> out(normals_map.size() / 3, kUntracked);
-  for (size_t i = 0; i < out.size(); ++i) {
-    const float nx = normals_map[3 * i], ny = normals_map[3 * i + 1], nz = normals_map[3 * i + 2];
-    if (nx == 0.0f && ny == 0.0f && nz == 0.0f) continue;  // nothing hit
-    if (nz >= up)
-      out[i] = 0;
-    else if (nz <= -up)
-      out[i] = 1;
-    else if (std::abs(nz) <= flat)
-      out[i] = 2;
-  }
+  ForPixelChunks(out.size(), threads, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
+      const float nx = normals_map[3 * i], ny = normals_map[3 * i + 1], nz = normals_map[3 * i + 2];
+      if (nx == 0.0f && ny == 0.0f && nz == 0.0f) continue;  // nothing hit
+      if (nz >= up)
+        out[i] = 0;
+      else if (nz <= -up)
+        out[i] = 1;
+      else if (std::abs(nz) <= flat)
+        out[i] = 2;
+    }
+  });
   return out;
 }
 
@@ -118,7 +131,16 @@ void DetectionMaxScore(const std::vector<Detection>& detections, int width, int 
 }
 
 SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
-                           const std::vector<Detection>* detections, const SegContextOptions& o) {
+                           const std::vector<Detection>* detections,
+                           const SegContextOptions& options) {
+  SegStack s;
+  ComputeSegContextInto(maps, camera, detections, options, s);
+  return s;
+}
+
+void ComputeSegContextInto(const query::ContextMaps& maps, const Camera& camera,
+                           const std::vector<Detection>* detections, const SegContextOptions& o,
+                           SegStack& s) {
   o.Check();
   const auto start = std::chrono::steady_clock::now();
   const size_t pixels = maps.Pixels();
@@ -128,7 +150,6 @@ SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
   if (camera.width != maps.width || camera.height != maps.height)
     Fail("the camera is {} x {} but the maps are {} x {}", camera.width, camera.height, maps.width,
          maps.height);
-  SegStack s;
   s.width = maps.width;
   s.height = maps.height;
   s.names = SegContextLegend(o, detections != nullptr);
@@ -141,8 +162,9 @@ SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
   for (double r : o.radii_deg) radii_px.push_back(DiscRadiusPx(camera, r));
   const ClassMap label_map = LabelClassMap(maps, o);
   const ClassMap normal_map{maps.width, maps.height, kNormalClasses,
-                            NormalClasses(maps.normals_map, o.tilt_deg)};
-  const DiscCounter label_discs(label_map, radii_px), normal_discs(normal_map, radii_px);
+                            NormalClasses(maps.normals_map, o.tilt_deg, o.threads)};
+  const DiscCounter label_discs(label_map, radii_px, o.threads),
+      normal_discs(normal_map, radii_px, o.threads);
   DepthHogOptions hog;
   hog.cell_px = o.hog_cell_px;
   hog.max_depth_m = o.hog_max_depth_m;
@@ -180,7 +202,6 @@ SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
       },
       o.threads, 1);
   s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return s;
 }
 
 std::vector<std::string> WriteSegStack(const fs::path& dir, const SegStack& stack, NpyDtype dtype,
@@ -195,9 +216,9 @@ std::vector<std::string> WriteSegStack(const fs::path& dir, const SegStack& stac
                                      static_cast<size_t>(stack.width),
                                      static_cast<size_t>(stack.channels)};
   if (dtype == NpyDtype::kFloat32) {
-    WriteNpy(dir / kSegFeaturesNpy, stack.data, shape, sync);
+    WriteNpy(dir / kSegFeaturesNpy, NpyArrayView(std::span<const float>(stack.data), shape), sync);
   } else {
-    std::vector<Float16> half(stack.data.size());
+    std::vector<Float16, NoInitAllocator<Float16>> half(stack.data.size());
     ParallelFor((half.size() + 65535) / 65536,
                 [&](size_t chunk) {
                   const size_t end = std::min(half.size(), (chunk + 1) * 65536);
@@ -205,7 +226,7 @@ std::vector<std::string> WriteSegStack(const fs::path& dir, const SegStack& stac
                                  end - chunk * 65536);
                 },
                 0, 1);
-    WriteNpy(dir / kSegFeaturesNpy, half, shape, sync);
+    WriteNpy(dir / kSegFeaturesNpy, NpyArrayView(std::span<const Float16>(half), shape), sync);
   }
   nlohmann::json legend = legend_extra;
   legend["file"] = kSegFeaturesNpy;
@@ -295,7 +316,8 @@ SegStack ReadSegStack(const fs::path& dir) {
     if (!n.is_string()) Fail("{}: a channel name is not a string", json_path.string());
     s.names.push_back(n.get<std::string>());
   }
-  s.data = a.AsFloat();
+  const std::vector<float> values = a.AsFloat();
+  s.data.assign(values.begin(), values.end());
   return s;
 }
 

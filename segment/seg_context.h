@@ -54,13 +54,35 @@ struct SegContextOptions {
   void Check() const;
 };
 
+// A vector allocator that leaves elements default-initialised (floats uninitialised): a 1080p stack
+// is 300 MB that the computation writes in full, so zero-filling it first would only cost a pass
+// over memory, on one thread.
+template <typename T>
+struct NoInitAllocator : std::allocator<T> {
+  template <typename U>
+  struct rebind {
+    using other = NoInitAllocator<U>;
+  };
+  NoInitAllocator() = default;
+  template <typename U>
+  NoInitAllocator(const NoInitAllocator<U>&) {}
+  template <typename U, typename... Args>
+  void construct(U* p, Args&&... args) {
+    if constexpr (sizeof...(Args) == 0)
+      ::new (static_cast<void*>(p)) U;
+    else
+      ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+using FloatBuffer = std::vector<float, NoInitAllocator<float>>;
+
 // H x W x channels floats, channel c of pixel (u, v) at data[(v * width + u) * channels + c].
 struct SegStack {
   int width = 0;
   int height = 0;
   int channels = 0;
   std::vector<std::string> names;
-  std::vector<float> data;
+  FloatBuffer data;
   double seconds = 0;  // compute time
 };
 
@@ -75,6 +97,10 @@ std::vector<std::string> SegContextLegend(const SegContextOptions& options, bool
 SegStack ComputeSegContext(const query::ContextMaps& maps, const Camera& camera,
                            const std::vector<Detection>* detections,
                            const SegContextOptions& options = {});
+// The same into `stack`, whose buffer is reused when it has the size already (a batch's frames).
+void ComputeSegContextInto(const query::ContextMaps& maps, const Camera& camera,
+                           const std::vector<Detection>* detections,
+                           const SegContextOptions& options, SegStack& stack);
 
 // The detection channel alone: max(0, the scores of the boxes covering the pixel's centre (u +
 // 0.5, v + 0.5), x0 <= x < x1 and y0 <= y < y1), into out[pixel * stride + offset].
@@ -82,7 +108,8 @@ void DetectionMaxScore(const std::vector<Detection>& detections, int width, int 
                        size_t stride, size_t offset);
 
 // The class of every pixel's normal (0 up, 1 down, 2 vertical, kUntracked otherwise or no hit).
-std::vector<uint8_t> NormalClasses(const std::vector<float>& normals_map, double tilt_deg);
+std::vector<uint8_t> NormalClasses(const std::vector<float>& normals_map, double tilt_deg,
+                                   unsigned threads = 0);
 
 // Writes dir/seg_features.npy (H x W x C, float16 or float32) and dir/seg_features.json (the
 // legend: every channel's name and meaning, the radii in degrees and pixels, the dtype, the HOG
