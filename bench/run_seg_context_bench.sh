@@ -5,7 +5,10 @@
 #      (geolift-bench-render cameras, f = 1350 px: 5 degrees = 118 px), geolift image add each;
 #   1. geolift seg-context --image NAME --jobs J --json for every camera, TRIALS times, J = 1 and 2:
 #      compute_ms is the stack (16 label discs, 12 normal discs, 9 depth-HOG channels, 1 detection
-#      channel from a DETS.json of 20 boxes per image), without the rays (render_ms) and the files.
+#      channel from a DETS.json of 20 boxes per image), without the rays (render_ms) and the files;
+#   2. geolift-bench-seg-context on the first camera's maps (geolift render --outputs
+#      depth,normals,labels), at 1 and 2 threads: the stack and its parts, wall and CPU time (on a
+#      machine shared with other work the wall time waits for the CPU; the CPU time much less).
 # Usage: bench/run_seg_context_bench.sh [BUILD_DIR] [TRIALS]     (defaults: build, 5)
 #   BENCH_DATA=examples|full   (default examples: the thinned clouds, as scripts/demo.sh)
 #   BENCH_IMAGES=5             cameras
@@ -19,8 +22,9 @@ trials=5 build=build
 for a in "$@"; do [[ $a =~ ^[0-9]+$ ]] && trials=$a || build=$a; done
 geolift=$(realpath "$build/bin/geolift")
 bench=$(realpath "$build/bin/geolift-bench-render")
-if [ ! -x "$geolift" ] || [ ! -x "$bench" ]; then
-  echo "build $build first: geolift and geolift-bench-render" >&2
+parts=$(realpath "$build/bin/geolift-bench-seg-context")
+if [ ! -x "$geolift" ] || [ ! -x "$bench" ] || [ ! -x "$parts" ]; then
+  echo "build $build first: geolift, geolift-bench-render, geolift-bench-seg-context" >&2
   exit 2
 fi
 images="${BENCH_IMAGES:-5}"
@@ -75,3 +79,11 @@ for jobs in ("1", "2"):
           f"{max(c):.1f} | {statistics.median(float(x[2]) for x in r):.1f} | "
           f"{statistics.median(float(x[5]) for x in r):.0f} | {statistics.median(float(x[6]) for x in r):.0f} |")
 PY
+G render --image "${names[0]}" --out "$work/maps0" --outputs depth,normals,labels >/dev/null
+focal=$(jq -r '.params[0]' "$(ls "$work"/cameras/*.json | head -1)")
+for jobs in 1 2; do
+  echo
+  "$parts" "$work/maps0" --focal "$focal" --trials "$((trials * 3))" --threads "$jobs"
+done
+echo
+echo "load average: $(cut -d' ' -f1-3 /proc/loadavg), $(nproc) cores"
