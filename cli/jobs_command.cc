@@ -61,6 +61,8 @@ SubmittedJob SubmitImageJob(sql::Connection& conn, const std::string& kind,
   if (kind == "context") {
     if (o.out.empty()) FailUsage("give the shared output folder: --out DIR");
     o.settings.Check();
+    if (query::OutputSelection::Parse(o.settings.outputs).seg_features)
+      FailUsage("seg_features is not an output of context jobs yet: run geolift context for it");
     jobs::ContextJobArguments args;
     args.out = fs::absolute(o.out).lexically_normal();
     args.force = o.force;

@@ -19,6 +19,7 @@
 #include "query/context_output.h"
 #include "query/scene_db.h"
 #include "query/visibility.h"
+#include "segment/seg_context.h"
 #include "sql/posed_images.h"
 #include "sql/project.h"
 
@@ -40,6 +41,8 @@ const char* kConventions =
     "  labels.png       indexed (palette) PNG: pixel value = label id, palette = label colours\n"
     "  depth_mm.png     uint16 depth in millimetres, 0 = no depth (or beyond 65.535 m)\n"
     "  depth.png, contact_sheet.png  pictures; context.json: camera, scene, timings\n"
+    "  seg_features.npy (--outputs seg_features) float16 H x W x C segmentation context, named\n"
+    "                   by seg_features.json (geolift seg-context --help)\n"
     "Pixel (u, v) is the ray through the image point (u + 0.5, v + 0.5) (COLMAP's convention); "
     "lens\n"
     "distortion (SIMPLE_RADIAL, RADIAL, OPENCV) is undone exactly. With --format tiff the arrays "
@@ -87,7 +90,7 @@ int RunRender(const Context& ctx, const RenderCommandOptions& o) {
     FailUsage("give either a camera file or --image NAME");
   if (o.common.out.empty()) FailUsage("give an output folder: --out DIR");
   const auto threads = o.common.Threads();
-  const query::ContextWriteOptions write = o.common.settings.WriteOptions();
+  const query::ContextWriteOptions write = o.common.WriteOptions();
   sql::Connection conn = ctx.Connect();
   const auto project = sql::LoadProject(conn);
   if (!project) Fail("the project has no CRS yet: ingest a map and run geolift lift first");
@@ -125,8 +128,8 @@ int RunRender(const Context& ctx, const RenderCommandOptions& o) {
        {{"scene_load", scene.load_seconds},
         {"bvh_build", bvh.BuildSeconds()},
         {"render", stats.seconds}}}};
-  const double write_s =
-      query::WriteContextFiles(o.common.out, maps, legend, context, write, camera.name);
+  const double write_s = query::WriteContextFiles(o.common.out, maps, legend, context, write,
+                                                  camera.name, &camera.camera);
   if (o.common.json) {
     PrintJson({{"out", o.common.out},
                {"name", camera.name},
@@ -153,7 +156,7 @@ int RunContext(const Context& ctx, const ContextCommandOptions& o) {
   if (o.common.out.empty()) FailUsage("give an output folder: --out DIR");
   if (o.all == !o.images.empty()) FailUsage("give --all or --images NAME...");
   const auto threads = o.common.Threads();
-  const query::ContextWriteOptions write = o.common.settings.WriteOptions();
+  const query::ContextWriteOptions write = o.common.WriteOptions();
   sql::Connection conn = ctx.Connect();
   const std::vector<sql::PosedImageRecord> records = sql::SelectPosedImages(conn, o.all, o.images);
   const std::vector<query::ContextJob> jobs = query::ContextJobsOf(records);
