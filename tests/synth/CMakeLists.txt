@@ -1,7 +1,8 @@
 # Synthetic campus generator: owned by tests/synth.
 # geolift_synth: scenes with exact ground truth (map polygons, posed cameras, observed points) and
 # their writers; geolift-synth: the command that writes one to a folder; synth_test: its tests.
-add_library(geolift_synth STATIC synthetic_campus.h synthetic_campus.cc synthetic_campus_io.cc)
+add_library(geolift_synth STATIC synthetic_campus.h synthetic_campus.cc synthetic_campus_io.cc
+  synth_rng.h)
 target_include_directories(geolift_synth PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(geolift_synth
   PUBLIC geolift_core Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
@@ -12,10 +13,11 @@ geolift_set_warnings(geolift_synth)
 find_package(SQLite3 REQUIRED)  # CMake's module; libsqlite3-dev
 add_library(geolift_synth_photos STATIC
   synthetic_textures.h synthetic_textures.cc synthetic_photos.h synthetic_photos.cc
-  synthetic_photo_db.h synthetic_photo_db.cc colmap_database.h colmap_database.cc)
+  synthetic_photo_db.h synthetic_photo_db.cc colmap_database.h colmap_database.cc
+  synthetic_recognition.h synthetic_recognition.cc)
 target_link_libraries(geolift_synth_photos
   PUBLIC geolift_synth geolift_core opencv_core
-  PRIVATE geolift_query geolift_lift opencv_imgproc opencv_imgcodecs opencv_features2d TBB::tbb
+  PRIVATE nlohmann_json::nlohmann_json geolift_query geolift_lift opencv_imgproc opencv_imgcodecs opencv_features2d TBB::tbb
           SQLite::SQLite3 fmt::fmt)
 geolift_set_warnings(geolift_synth_photos)
 
@@ -38,6 +40,15 @@ geolift_add_test(synth_photos_test
   LABELS unit)
 if(TARGET synth_photos_test)
   add_dependencies(synth_photos_test geolift-synth)  # the command test runs it
+endif()
+
+geolift_add_test(synth_recognition_test
+  SOURCES synthetic_recognition_test.cc
+  DEPS geolift_synth_photos geolift_query geolift_test_support geolift_core opencv_core
+       opencv_imgcodecs nlohmann_json::nlohmann_json
+  LABELS unit)
+if(TARGET synth_recognition_test)
+  add_dependencies(synth_recognition_test geolift-synth)  # the command test runs it
 endif()
 
 # geolift_synth_score: a pipeline run scored against a scene's exact truth (issue 12's acceptance);

@@ -15,6 +15,7 @@
 #include "tests/synth/synthetic_campus.h"
 #include "tests/synth/synthetic_photo_db.h"
 #include "tests/synth/synthetic_photos.h"
+#include "tests/synth/synthetic_recognition.h"
 
 namespace {
 
@@ -81,7 +82,27 @@ constexpr std::string_view kUsage =
     "                       ahead (overlapping views, as photos taken for SfM)\n"
     "  --camera-step M      metres between consecutive cameras of a walk (default 8)\n"
     "  --same-camera        one camera (intrinsics) for every database photo\n"
-    "  --supersample N      rays per pixel side of the photos (default 2)\n";
+    "  --supersample N      rays per pixel side of the photos (default 2)\n"
+    "\n"
+    "Recognition (issue 16; off by default; needs --test-photos):\n"
+    "  --pedestrians K      K pedestrian figures (1.5-1.9 m, random clothes; not in the map)\n"
+    "                       placed in the view of each test camera on walkable ground (pavement\n"
+    "                       or plants) and rendered into the test photos; writes recognition/:\n"
+    "                       truth.json (exact boxes from the renderer's rays, occluded/truncated\n"
+    "                       flags, ignored small ones), labels/NAME.{png,npy} (exact uint8 labels\n"
+    "                       per pixel, pedestrians 0), detections.json (a simulated detector:\n"
+    "                       jittered true boxes plus false ones on walls, in the sky, too large,\n"
+    "                       too small and plausible on the ground, overlapping scores),\n"
+    "                       detections_truth.json (what each box is), pedestrians.json, README.md\n"
+    "  --pedestrian-distance MIN,MAX  metres from the camera (default 4,30)\n"
+    "  --min-box-height PX  truth boxes lower than this are ignored, and no false box is lower\n"
+    "                       (default 20)\n"
+    "  --detector-seed N    the simulated detector's seed (default 1)\n"
+    "  --detector-recall F  chance that a pedestrian is detected (default 0.9)\n"
+    "  --distractors W,S,L,T,G  false boxes per photo: on walls, in the sky, too large, too small,\n"
+    "                       plausible on the ground (default 3,1,1,2,1)\n"
+    "  --score-logits T,F,SIGMA  scores are logistic(N(T or F, SIGMA)) for true and false boxes\n"
+    "                       (default 0.5,-0.3,1)\n";
 
 template <typename T>
 T ParseNumber(std::string_view flag, std::string_view text) {
@@ -112,7 +133,58 @@ std::string Quoted(std::string_view arg) {
 struct PhotoRequest {
   bool database = false;  // --photos
   geolift::synth::PhotoDatabaseOptions database_options;
+  geolift::synth::RecognitionOptions recognition;  // on with --pedestrians K > 0
 };
+
+// The comma-separated numbers of a flag's value, exactly `count` of them.
+template <typename T>
+std::vector<T> ParseList(std::string_view flag, std::string_view text, size_t count) {
+  std::vector<T> values;
+  size_t start = 0;
+  while (true) {
+    const size_t comma = text.find(',', start);
+    values.push_back(ParseNumber<T>(flag, text.substr(start, comma - start)));
+    if (comma == std::string_view::npos) break;
+    start = comma + 1;
+  }
+  if (values.size() != count)
+    geolift::FailUsage("{} wants {} comma-separated numbers, got '{}'", flag, count, text);
+  return values;
+}
+
+// Issue 16's flags (pedestrians, truth boxes, the simulated detector); false for any other flag.
+template <typename NextValue>
+bool ParseRecognitionFlag(std::string_view flag, NextValue& next_value, PhotoRequest& photos) {
+  geolift::synth::RecognitionOptions& r = photos.recognition;
+  if (flag == "--pedestrians") {
+    r.pedestrians.per_test_camera = ParseNumber<int>(flag, next_value());
+  } else if (flag == "--pedestrian-distance") {
+    const auto v = ParseList<double>(flag, next_value(), 2);
+    r.pedestrians.min_distance_m = v[0];
+    r.pedestrians.max_distance_m = v[1];
+  } else if (flag == "--min-box-height") {
+    r.truth.min_box_height_px = r.detector.min_box_height_px = ParseNumber<double>(flag, next_value());
+  } else if (flag == "--detector-seed") {
+    r.detector.seed = ParseNumber<uint64_t>(flag, next_value());
+  } else if (flag == "--detector-recall") {
+    r.detector.recall = ParseNumber<double>(flag, next_value());
+  } else if (flag == "--distractors") {
+    const auto v = ParseList<int>(flag, next_value(), 5);
+    r.detector.wall = v[0];
+    r.detector.sky = v[1];
+    r.detector.too_large = v[2];
+    r.detector.too_small = v[3];
+    r.detector.ground = v[4];
+  } else if (flag == "--score-logits") {
+    const auto v = ParseList<double>(flag, next_value(), 3);
+    r.detector.true_logit_mean = v[0];
+    r.detector.false_logit_mean = v[1];
+    r.detector.logit_sigma = v[2];
+  } else {
+    return false;
+  }
+  return true;
+}
 
 // Issue 15's flags (photos, test cameras, repeated facades, walks); false for any other flag.
 template <typename NextValue>
@@ -160,7 +232,20 @@ void WritePhotos(const geolift::synth::SynthScene& scene, const std::filesystem:
                (out_dir / "photos").string(), database.images.size(), keypoints,
                database.model.points.size(), observations, SecondsSince(start));
   }
-  if (!scene.test_cameras.empty()) {
+  if (request.recognition.pedestrians.per_test_camera > 0) {
+    const auto start = std::chrono::steady_clock::now();
+    geolift::synth::RecognitionOptions recognition = request.recognition;
+    recognition.photo = request.database_options.photo;
+    recognition.jpeg_quality = request.database_options.jpeg_quality;
+    recognition.pedestrians.seed = scene.options.seed;
+    const geolift::synth::RecognitionStats stats =
+        geolift::synth::WriteRecognitionData(scene, out_dir, recognition);
+    fmt::print(
+        "wrote {}: {} test photos with {} pedestrians ({} truth boxes, {} ignored), {} simulated "
+        "detections ({} true) in {:.1f} s\n",
+        (out_dir / "recognition").string(), scene.test_cameras.size(), stats.pedestrians,
+        stats.boxes, stats.ignored, stats.detections, stats.true_detections, SecondsSince(start));
+  } else if (!scene.test_cameras.empty()) {
     const auto start = std::chrono::steady_clock::now();
     geolift::synth::WriteTestPhotos(photo_scene, out_dir / "test_photos" / "images",
                                     request.database_options.photo,
@@ -259,7 +344,8 @@ int Run(int argc, char** argv) {
       write.gcp_seed = ParseNumber<uint64_t>(flag, next_value());
     } else if (flag == "--truth-maps") {
       write.truth_maps = true;
-    } else if (!ParsePhotoFlag(flag, next_value, options, photos)) {
+    } else if (!ParsePhotoFlag(flag, next_value, options, photos) &&
+               !ParseRecognitionFlag(flag, next_value, photos)) {
       geolift::FailUsage("unknown argument '{}'\n\n{}", arg, kUsage);
     }
   }
@@ -267,6 +353,9 @@ int Run(int argc, char** argv) {
   try {
     options.Check();
     photos.database_options.Check();
+    photos.recognition.Check();
+    if (photos.recognition.pedestrians.per_test_camera > 0 && options.test_cameras == 0)
+      geolift::FailUsage("--pedestrians needs test photos (--test-photos N)");
   } catch (const geolift::Error& error) {
     throw geolift::UsageError(error.what());
   }

@@ -10,6 +10,7 @@
 
 #include "core/camera.h"
 #include "core/error.h"
+#include "tests/synth/synth_rng.h"
 
 namespace geolift::synth {
 namespace {
@@ -39,72 +40,6 @@ Vector2d Turn(const Vector2d& v, const Vector2d& cos_sin) {
   return {cos_sin.x() * v.x() - cos_sin.y() * v.y(), cos_sin.y() * v.x() + cos_sin.x() * v.y()};
 }
 
-// Random numbers from the raw 64-bit engine output only: the standard distributions differ between
-// standard libraries, these do not.
-class Rng {
- public:
-  explicit Rng(uint64_t seed) : engine_(seed) {}
-
-  // Uniform in [0, 1), 53 random bits.
-  double Uniform01() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
-  double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform01(); }
-  // Uniform in {0, ..., n - 1}.
-  int Index(int n) { return std::min(n - 1, static_cast<int>(Uniform01() * n)); }
-  bool Chance(double p) { return Uniform01() < p; }
-
-  // Standard normal, Marsaglia's polar method.
-  double Normal() {
-    if (spare_) {
-      const double v = *spare_;
-      spare_.reset();
-      return v;
-    }
-    double u = 0, v = 0, s = 0;
-    do {
-      u = Uniform(-1.0, 1.0);
-      v = Uniform(-1.0, 1.0);
-      s = u * u + v * v;
-    } while (s >= 1.0 || s == 0.0);
-    const double f = std::sqrt(-2.0 * std::log(s) / s);
-    spare_ = v * f;
-    return u * f;
-  }
-  Vector3d Normal3() {
-    const double x = Normal(), y = Normal(), z = Normal();
-    return {x, y, z};
-  }
-
-  // Uniform in the disk of radius r, by rejection from the square.
-  Vector2d InDisk(double r) {
-    while (true) {
-      const double x = Uniform(-1.0, 1.0), y = Uniform(-1.0, 1.0);
-      if (x * x + y * y <= 1.0) return {r * x, r * y};
-    }
-  }
-  Vector2d UnitVector2() {
-    while (true) {
-      const Vector2d v = InDisk(1.0);
-      const double n = v.norm();
-      if (n > 0.1) return v / n;
-    }
-  }
-  // Uniform on SO(3): a unit quaternion uniform on the 3-sphere, by rejection from the 4-ball.
-  Quaterniond UniformRotation() {
-    while (true) {
-      const double w = Uniform(-1.0, 1.0), x = Uniform(-1.0, 1.0), y = Uniform(-1.0, 1.0),
-                   z = Uniform(-1.0, 1.0);
-      const double n2 = w * w + x * x + y * y + z * z;
-      if (n2 > 0.01 && n2 <= 1.0) {
-        const double n = std::sqrt(n2);
-        return Quaterniond(w / n, x / n, y / n, z / n);
-      }
-    }
-  }
-
- private:
-  std::mt19937_64 engine_;
-  std::optional<double> spare_;
-};
 
 // ---- Plane geometry (floating point; the exact checks live in the tests).
 

@@ -86,6 +86,7 @@ Surface SurfaceOf(PatchKind kind) {
       return Surface::kRoof;
     case PatchKind::kGround:
     case PatchKind::kPlinth:
+    case PatchKind::kFigure:  // not a map surface: KeypointTruths leaves it out
       break;
   }
   return Surface::kGround;
@@ -410,6 +411,7 @@ std::vector<KeypointTruth> KeypointTruths(const PhotoScene& scene, const SynthCa
     const int patch = photo.patch_ids[static_cast<size_t>(sv) * photo.SampleWidth() + su];
     if (patch < 0) continue;
     const SurfacePatch& surface = scene.patches()[patch];
+    if (surface.kind == PatchKind::kFigure) continue;  // figures are not in the map
     if (!OnePlaneAround(scene, photo, su, sv, surface.plane)) continue;
     const std::optional<Vector3d> x_local = scene.IntersectPatch(camera, pixel, patch);
     if (!x_local || !WithinPatch(surface, *x_local)) continue;

@@ -5,9 +5,11 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <map>
 
 #include "core/error.h"
+#include "core/labels.h"
 #include "lift/triangulate.h"
 #include "query/raycaster.h"
 #include "tests/synth/synthetic_textures.h"
@@ -22,6 +24,7 @@ using Eigen::Vector3d;
 // The feature id of the ground plane's triangles: its surface is looked up by place.
 constexpr int64_t kGroundPlaneId = -2;
 constexpr double kGroundCellM = 4.0;  // the ground lookup's grid
+constexpr uint8_t kSkyLabelId = 5;     // core/labels.h
 
 uint8_t ToByte(double v) {
   return static_cast<uint8_t>(std::clamp(std::lround(v * 255.0), 0L, 255L));
@@ -35,6 +38,55 @@ std::vector<const std::vector<Vector2d>*> RingsOf(const MapPolygon& polygon) {
 }
 
 }  // namespace
+
+Eigen::Vector3d FigurePart::FaceNormal(size_t i) const {
+  const std::vector<int>& face = faces.at(i);
+  Vector3d n = Vector3d::Zero();
+  for (size_t k = 0; k < face.size(); ++k) {
+    const Vector3d& a = vertices_map.at(face[k]);
+    const Vector3d& b = vertices_map.at(face[(k + 1) % face.size()]);
+    n += a.cross(b);
+  }
+  return n.normalized();
+}
+
+FigureSolid::FigureSolid(const Figure& figure) {
+  for (const FigurePart& part : figure.parts) {
+    auto& planes = parts_.emplace_back();
+    for (size_t i = 0; i < part.faces.size(); ++i) {
+      const Vector3d n = part.FaceNormal(i);
+      planes.emplace_back(n.x(), n.y(), n.z(), n.dot(part.vertices_map.at(part.faces[i][0])));
+    }
+  }
+}
+
+std::optional<double> FigureSolid::RayEntry(const Eigen::Vector3d& origin_map,
+                                            const Eigen::Vector3d& direction_map) const {
+  std::optional<double> nearest;
+  for (const auto& planes : parts_) {
+    // The entry is the last plane the ray crosses inwards, the exit the first it crosses outwards.
+    double t_in = 0.0, t_out = std::numeric_limits<double>::infinity();
+    bool miss = false;
+    for (const Eigen::Vector4d& plane : planes) {
+      const Vector3d n = plane.head<3>();
+      const double denom = n.dot(direction_map);
+      const double outside = n.dot(origin_map) - plane.w();  // > 0: the origin is outside
+      if (denom == 0.0) {
+        miss = outside > 0.0;
+      } else if (denom < 0.0) {
+        t_in = std::max(t_in, -outside / denom);
+      } else {
+        t_out = std::min(t_out, -outside / denom);
+      }
+      if (miss || t_in > t_out) {
+        miss = true;
+        break;
+      }
+    }
+    if (!miss && (!nearest || t_in < *nearest)) nearest = t_in;
+  }
+  return nearest;
+}
 
 void PhotoOptions::Check() const {
   if (supersample < 1 || supersample > 8)
@@ -72,6 +124,9 @@ struct PhotoScene::Impl {
   std::vector<FacadeStyle> styles;           // per patch (walls and roofs)
   std::vector<uint32_t> seeds;               // per patch: the facade's or the roof's
   std::vector<GroundKind> ground_kinds;      // per patch (ground)
+  std::vector<uint8_t> labels;               // per patch
+  std::vector<Vector3d> figure_rgb;          // per patch (figures: the face's albedo)
+  std::vector<Figure> figures;
   std::vector<int> ground_patch_of_polygon;  // by polygon id; -1 none
   // The ground lookup: per cell, the patches of the ground polygons at height 0 whose box meets
   // it, highest label priority first (the later polygon first on a tie).
@@ -85,7 +140,38 @@ struct PhotoScene::Impl {
     seeds.push_back(TextureHash(patch.ring_index, patch.edge_index,
                                 patch.kind == PatchKind::kRoof ? 0x726f6f66U : 0x77616c6cU));
     ground_kinds.push_back(GroundKindOf(polygon.class_name));
+    labels.push_back(TruthLabelId(polygon.label));
+    figure_rgb.push_back(Vector3d::Zero());
     return static_cast<int>(patches.size()) - 1;
+  }
+
+  // One patch per face of every part of figure f, its triangles a fan over the face.
+  void AddFigure(int f, query::SceneTriangles& triangles) {
+    const Figure& figure = figures[f];
+    for (size_t k = 0; k < figure.parts.size(); ++k) {
+      const FigurePart& part = figure.parts[k];
+      std::vector<Vector3d> vertices;
+      for (const Vector3d& v : part.vertices_map) vertices.push_back(v - origin);
+      for (size_t i = 0; i < part.faces.size(); ++i) {
+        const std::vector<int>& face = part.faces[i];
+        SurfacePatch patch;
+        patch.kind = PatchKind::kFigure;
+        patch.figure = f;
+        patch.part = static_cast<int>(k);
+        patch.normal = part.FaceNormal(i);
+        patch.offset = patch.normal.dot(vertices.at(face[0]));
+        patches.push_back(patch);
+        styles.emplace_back();
+        seeds.push_back(figure.texture_seed);
+        ground_kinds.push_back(GroundKind::kOther);
+        labels.push_back(kUnknownLabelId);
+        figure_rgb.push_back(part.face_rgb.at(i));
+        std::vector<std::array<int, 3>> fan;
+        for (size_t j = 1; j + 1 < face.size(); ++j)
+          fan.push_back({face[0], face[j], face[j + 1]});
+        triangles.Add(vertices, fan, static_cast<int64_t>(patches.size()) - 1, kUnknownLabelId);
+      }
+    }
   }
 
   // One patch per ring edge, from z0 to z1.
@@ -209,14 +295,17 @@ struct PhotoScene::Impl {
       }
     }
     AddGroundPlane(triangles);
+    for (size_t f = 0; f < figures.size(); ++f) AddFigure(static_cast<int>(f), triangles);
     BuildGroundLookup();
     NumberPlanes();
     bvh = std::make_unique<query::RayScene>(triangles);
   }
 };
 
-PhotoScene::PhotoScene(const SynthScene& scene) : impl_(std::make_unique<Impl>()) {
+PhotoScene::PhotoScene(const SynthScene& scene, std::vector<Figure> figures)
+    : impl_(std::make_unique<Impl>()) {
   impl_->scene = &scene;
+  impl_->figures = std::move(figures);
   impl_->origin = Vector3d(scene.site_min_map.x(), scene.site_min_map.y(), 0.0);
   impl_->Build();
 }
@@ -227,6 +316,8 @@ PhotoScene& PhotoScene::operator=(PhotoScene&&) noexcept = default;
 const SynthScene& PhotoScene::scene() const { return *impl_->scene; }
 const Eigen::Vector3d& PhotoScene::origin_map() const { return impl_->origin; }
 const std::vector<SurfacePatch>& PhotoScene::patches() const { return impl_->patches; }
+const std::vector<Figure>& PhotoScene::figures() const { return impl_->figures; }
+uint8_t PhotoScene::PatchLabel(int patch) const { return impl_->labels.at(patch); }
 
 std::optional<int> PhotoScene::GroundPatchAt(const Eigen::Vector2d& p_local) const {
   const Impl& s = *impl_;
@@ -260,6 +351,11 @@ Eigen::Vector3d PhotoScene::SurfaceColour(int patch_index, const Eigen::Vector3d
       break;
     case PatchKind::kPlinth:
       albedo = PlinthAlbedo(u, v, footprint_m);
+      break;
+    case PatchKind::kFigure:  // cloth: the face's colour, faintly mottled
+      albedo = s.figure_rgb[patch_index] *
+               (1.0 + 0.08 * FractalNoise(p.x() + p.y(), p.z(), s.seeds[patch_index], 0.15, 2,
+                                          footprint_m));
       break;
   }
   return albedo * ShadeFactor(patch.normal);
@@ -361,6 +457,11 @@ class SampleShader {
   double focal_px_;
 };
 
+uint8_t SampleLabel(const PhotoScene& scene, const RayHit& hit) {
+  if (hit.patch >= 0) return scene.PatchLabel(hit.patch);
+  return !hit.void_hit && hit.direction.z() > 0.0 ? kSkyLabelId : kUnknownLabelId;
+}
+
 void StorePixel(const Vector3d& rgb, bool colour, cv::Mat& image, int u, int v) {
   if (colour) {
     image.at<cv::Vec3b>(v, u) = cv::Vec3b(ToByte(rgb.z()), ToByte(rgb.y()), ToByte(rgb.x()));
@@ -386,6 +487,7 @@ Photo PhotoScene::Render(const SynthCamera& camera, const PhotoOptions& options)
   const int width = camera.intrinsics.width_px, height = camera.intrinsics.height_px;
   photo.image = cv::Mat(height, width, options.colour ? CV_8UC3 : CV_8UC1);
   photo.patch_ids.assign(maps.Pixels(), -1);
+  photo.sample_labels.assign(maps.Pixels(), kUnknownLabelId);
   tbb::parallel_for(0, height, [&](int v) {
     std::vector<RayHit> hits(static_cast<size_t>(ss) * ss);
     for (int u = 0; u < width; ++u) {
@@ -393,7 +495,9 @@ Photo PhotoScene::Render(const SynthCamera& camera, const PhotoOptions& options)
         for (int du = 0; du < ss; ++du, ++k) {
           const int su = u * ss + du, sv = v * ss + dv;
           hits[k] = shader.Hit(maps, su, sv);
-          photo.patch_ids[static_cast<size_t>(sv) * maps.width + su] = hits[k].patch;
+          const size_t i = static_cast<size_t>(sv) * maps.width + su;
+          photo.patch_ids[i] = hits[k].patch;
+          photo.sample_labels[i] = SampleLabel(*this, hits[k]);
         }
       }
       StorePixel(shader.Pixel(hits.data(), ss * ss), options.colour, photo.image, u, v);

@@ -8,6 +8,10 @@
 // (synthetic_textures.h: world-anchored, so the same point looks the same in every view) times a
 // mild shading by the normal; rays that miss are sky above the horizon and a flat haze below.
 // Pixels average supersample x supersample rays (anti-aliasing, which keeps SIFT stable).
+//
+// Figures (issue 16: pedestrians) are solids that are not part of the map: unions of convex parts
+// whose faces become patches of their own (kind kFigure, label 0), flat clothing colours with a
+// faint texture, rendered into the photos like the rest but never written to the map.
 #pragma once
 
 #include <Eigen/Core>
@@ -28,6 +32,7 @@ enum class PatchKind {
   kRoof,    // a building's roof
   kGround,  // a ground polygon's surface (at its base height)
   kPlinth,  // the side of a raised ground polygon (one ring edge, from 0 to its base height)
+  kFigure,  // a face of a figure's convex part (not part of the map)
 };
 
 // A planar piece of the scene's surface; a hit on it is a point of one surface of one polygon.
@@ -48,6 +53,39 @@ struct SurfacePatch {
   double z_max_m = 0.0;
   // Patches on one plane share this id (the ground polygons at one height, walls in line).
   int plane = -1;
+  // Figures: the figure's index in PhotoScene::figures() and the part's index in it; -1 else.
+  int figure = -1;
+  int part = -1;
+};
+
+// One convex part of a figure: its vertices (map frame) and its faces, each a planar convex
+// polygon of vertex indices counter-clockwise seen from outside, with its albedo (RGB in [0, 1]).
+struct FigurePart {
+  std::vector<Eigen::Vector3d> vertices_map;
+  std::vector<std::vector<int>> faces;
+  std::vector<Eigen::Vector3d> face_rgb;
+  // The outward unit normal of face i (Newell's method over its vertices).
+  Eigen::Vector3d FaceNormal(size_t i) const;
+};
+
+// A solid placed in the scene for the photos only: a union of convex parts.
+struct Figure {
+  std::vector<FigurePart> parts;
+  uint32_t texture_seed = 0;  // the faint cloth texture's
+};
+
+// A figure alone as the intersection of its faces' half-spaces per part, for exact ray tests
+// without the rest of the scene (how much of it a camera would see unoccluded).
+class FigureSolid {
+ public:
+  explicit FigureSolid(const Figure& figure);
+  // The ray parameter where the ray from `origin_map` along `direction_map` first enters a part,
+  // or nullopt when it misses every part (or they are behind the origin).
+  std::optional<double> RayEntry(const Eigen::Vector3d& origin_map,
+                                 const Eigen::Vector3d& direction_map) const;
+
+ private:
+  std::vector<std::vector<Eigen::Vector4d>> parts_;  // per part, per face (n, offset): n.x <= offset
 };
 
 struct PhotoOptions {
@@ -62,6 +100,10 @@ struct Photo {
   // Per ray ((height * supersample) x (width * supersample), row-major): the patch index hit, -1
   // where the ray hits nothing.
   std::vector<int32_t> patch_ids;
+  // Per ray, the label id of what it sees (core/labels.h): the patch's label (figures 0), sky (5)
+  // for a miss pointing above the horizon, 0 for the haze below it and the ground outside every
+  // ground polygon.
+  std::vector<uint8_t> sample_labels;
   int SampleWidth() const { return image.cols * supersample; }
   int SampleHeight() const { return image.rows * supersample; }
 };
@@ -70,7 +112,7 @@ struct Photo {
 // ground polygon at a place. Holds a reference to `scene`, which must outlive it. Move-only.
 class PhotoScene {
  public:
-  explicit PhotoScene(const SynthScene& scene);
+  explicit PhotoScene(const SynthScene& scene, std::vector<Figure> figures = {});
   ~PhotoScene();
   PhotoScene(PhotoScene&&) noexcept;
   PhotoScene& operator=(PhotoScene&&) noexcept;
@@ -79,6 +121,9 @@ class PhotoScene {
   // The local frame's origin in map coordinates: (site_min, 0).
   const Eigen::Vector3d& origin_map() const;
   const std::vector<SurfacePatch>& patches() const;
+  const std::vector<Figure>& figures() const;
+  // The label id of a patch (core/labels.h): its polygon's; 0 for figures.
+  uint8_t PatchLabel(int patch) const;
   // The patch of the ground surface at local (x, y) on the ground plane: of the ground polygons at
   // height 0 containing it, the one of the highest label priority; nullopt where there is none.
   std::optional<int> GroundPatchAt(const Eigen::Vector2d& p_local) const;
