@@ -99,10 +99,11 @@ constexpr std::string_view kUsage =
     "                       (default 20)\n"
     "  --detector-seed N    the simulated detector's seed (default 1)\n"
     "  --detector-recall F  chance that a pedestrian is detected (default 0.9)\n"
-    "  --distractors W,S,L,T,G  false boxes per photo: on walls, in the sky, too large, too small,\n"
-    "                       plausible on the ground (default 3,1,1,2,1)\n"
+    "  --distractors W,S,L,T,G  false boxes per photo: on walls, in the sky, too large, too "
+    "small,\n"
+    "                       plausible on the ground (default 8,3,3,4,3)\n"
     "  --score-logits T,F,SIGMA  scores are logistic(N(T or F, SIGMA)) for true and false boxes\n"
-    "                       (default 0.5,-0.3,1)\n";
+    "                       (default 0.3,-0.2,1)\n";
 
 template <typename T>
 T ParseNumber(std::string_view flag, std::string_view text) {
@@ -163,7 +164,8 @@ bool ParseRecognitionFlag(std::string_view flag, NextValue& next_value, PhotoReq
     r.pedestrians.min_distance_m = v[0];
     r.pedestrians.max_distance_m = v[1];
   } else if (flag == "--min-box-height") {
-    r.truth.min_box_height_px = r.detector.min_box_height_px = ParseNumber<double>(flag, next_value());
+    r.truth.min_box_height_px = r.detector.min_box_height_px =
+        ParseNumber<double>(flag, next_value());
   } else if (flag == "--detector-seed") {
     r.detector.seed = ParseNumber<uint64_t>(flag, next_value());
   } else if (flag == "--detector-recall") {

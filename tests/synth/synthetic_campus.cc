@@ -40,7 +40,6 @@ Vector2d Turn(const Vector2d& v, const Vector2d& cos_sin) {
   return {cos_sin.x() * v.x() - cos_sin.y() * v.y(), cos_sin.y() * v.x() + cos_sin.x() * v.y()};
 }
 
-
 // ---- Plane geometry (floating point; the exact checks live in the tests).
 
 double Cross(const Vector2d& a, const Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }

@@ -24,7 +24,7 @@ using Eigen::Vector3d;
 // The feature id of the ground plane's triangles: its surface is looked up by place.
 constexpr int64_t kGroundPlaneId = -2;
 constexpr double kGroundCellM = 4.0;  // the ground lookup's grid
-constexpr uint8_t kSkyLabelId = 5;     // core/labels.h
+constexpr uint8_t kSkyLabelId = 5;    // core/labels.h
 
 uint8_t ToByte(double v) {
   return static_cast<uint8_t>(std::clamp(std::lround(v * 255.0), 0L, 255L));
@@ -121,11 +121,11 @@ struct PhotoScene::Impl {
   const SynthScene* scene = nullptr;
   Vector3d origin = Vector3d::Zero();
   std::vector<SurfacePatch> patches;
-  std::vector<FacadeStyle> styles;           // per patch (walls and roofs)
-  std::vector<uint32_t> seeds;               // per patch: the facade's or the roof's
-  std::vector<GroundKind> ground_kinds;      // per patch (ground)
-  std::vector<uint8_t> labels;               // per patch
-  std::vector<Vector3d> figure_rgb;          // per patch (figures: the face's albedo)
+  std::vector<FacadeStyle> styles;       // per patch (walls and roofs)
+  std::vector<uint32_t> seeds;           // per patch: the facade's or the roof's
+  std::vector<GroundKind> ground_kinds;  // per patch (ground)
+  std::vector<uint8_t> labels;           // per patch
+  std::vector<Vector3d> figure_rgb;      // per patch (figures: the face's albedo)
   std::vector<Figure> figures;
   std::vector<int> ground_patch_of_polygon;  // by polygon id; -1 none
   // The ground lookup: per cell, the patches of the ground polygons at height 0 whose box meets
@@ -167,8 +167,7 @@ struct PhotoScene::Impl {
         labels.push_back(kUnknownLabelId);
         figure_rgb.push_back(part.face_rgb.at(i));
         std::vector<std::array<int, 3>> fan;
-        for (size_t j = 1; j + 1 < face.size(); ++j)
-          fan.push_back({face[0], face[j], face[j + 1]});
+        for (size_t j = 1; j + 1 < face.size(); ++j) fan.push_back({face[0], face[j], face[j + 1]});
         triangles.Add(vertices, fan, static_cast<int64_t>(patches.size()) - 1, kUnknownLabelId);
       }
     }

@@ -85,7 +85,8 @@ class FigureSolid {
                                  const Eigen::Vector3d& direction_map) const;
 
  private:
-  std::vector<std::vector<Eigen::Vector4d>> parts_;  // per part, per face (n, offset): n.x <= offset
+  std::vector<std::vector<Eigen::Vector4d>>
+      parts_;  // per part, per face (n, offset): n.x <= offset
 };
 
 struct PhotoOptions {

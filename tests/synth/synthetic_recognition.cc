@@ -59,13 +59,15 @@ Vector3d Jittered(Rng& rng, const Vector3d& rgb) {
 }
 
 void DressPedestrian(Rng& rng, Pedestrian& p) {
-  static const Vector3d kShirts[] = {
-      {0.75, 0.15, 0.15}, {0.15, 0.30, 0.70}, {0.20, 0.55, 0.25}, {0.85, 0.75, 0.20},
-      {0.85, 0.85, 0.82}, {0.12, 0.12, 0.13}, {0.90, 0.45, 0.10}, {0.45, 0.20, 0.55},
-      {0.10, 0.55, 0.55}, {0.90, 0.55, 0.65}, {0.50, 0.50, 0.52}};
-  static const Vector3d kTrousers[] = {
-      {0.20, 0.25, 0.40}, {0.10, 0.10, 0.10}, {0.35, 0.35, 0.37}, {0.60, 0.52, 0.38},
-      {0.35, 0.25, 0.18}};
+  static const Vector3d kShirts[] = {{0.75, 0.15, 0.15}, {0.15, 0.30, 0.70}, {0.20, 0.55, 0.25},
+                                     {0.85, 0.75, 0.20}, {0.85, 0.85, 0.82}, {0.12, 0.12, 0.13},
+                                     {0.90, 0.45, 0.10}, {0.45, 0.20, 0.55}, {0.10, 0.55, 0.55},
+                                     {0.90, 0.55, 0.65}, {0.50, 0.50, 0.52}};
+  static const Vector3d kTrousers[] = {{0.20, 0.25, 0.40},
+                                       {0.10, 0.10, 0.10},
+                                       {0.35, 0.35, 0.37},
+                                       {0.60, 0.52, 0.38},
+                                       {0.35, 0.25, 0.18}};
   static const Vector3d kSkins[] = {
       {0.95, 0.80, 0.68}, {0.85, 0.65, 0.50}, {0.65, 0.45, 0.32}, {0.42, 0.28, 0.20}};
   static const Vector3d kHair[] = {
@@ -80,8 +82,10 @@ void DressPedestrian(Rng& rng, Pedestrian& p) {
 class Placer {
  public:
   Placer(const SynthScene& scene, const PedestrianOptions& options, std::vector<Pedestrian>& out)
-      : scene_(scene), options_(options), out_(out), rng_(options.seed * 0x9e3779b97f4a7c15ULL ^
-                                                         scene.options.seed) {}
+      : scene_(scene),
+        options_(options),
+        out_(out),
+        rng_(options.seed * 0x9e3779b97f4a7c15ULL ^ scene.options.seed) {}
 
   void PlaceFor(int camera_index) {
     const SynthCamera& camera = scene_.test_cameras[camera_index];
@@ -193,7 +197,6 @@ std::vector<Vector2d> OctagonRing(double ax, double ay) {
   return ring;
 }
 
-
 // ---- What a photo shows of the pedestrians.
 
 // The box of a figure's visible samples, accumulated over the photo.
@@ -260,7 +263,6 @@ int UnoccludedSamples(const SynthCamera& camera, const query::PixelRays& rays, c
   }
   return count;
 }
-
 
 // ---- The simulated detector.
 
@@ -403,7 +405,6 @@ class DetectorRun {
   std::vector<SimulatedDetection> out_;
 };
 
-
 // ---- The files.
 
 void MakeDirectory(const std::filesystem::path& dir) {
@@ -429,9 +430,8 @@ nlohmann::json TruthImageJson(const SynthCamera& camera, const std::vector<Pedes
     ids.push_back(view.pedestrian_id);
     occluded.push_back(view.occluded);
     truncated.push_back(view.truncated);
-    fraction.push_back(Round(static_cast<double>(view.visible_samples) /
-                                 std::max(view.unoccluded_samples, 1),
-                             1e-4));
+    fraction.push_back(Round(
+        static_cast<double>(view.visible_samples) / std::max(view.unoccluded_samples, 1), 1e-4));
   }
   return {{"image", camera.name},
           {"width", camera.intrinsics.width_px},
@@ -567,15 +567,14 @@ Figure PedestrianFigure(const Pedestrian& p) {
   figure.parts.push_back(Prism(p, OctagonRing(0.11 * h, 0.065 * h), 0.45 * h, 0.80 * h, 1.0, 0.92,
                                all(p.shirt_rgb), p.shirt_rgb, p.shirt_rgb));
   for (double side : {-1.0, 1.0}) {  // arms
-    figure.parts.push_back(Prism(p, BoxRing(side * 0.137 * h, 0.0, 0.025 * h, 0.035 * h),
-                                 0.44 * h, 0.79 * h, 1.0, 1.0, all(p.shirt_rgb), p.skin_rgb,
-                                 p.shirt_rgb));
+    figure.parts.push_back(Prism(p, BoxRing(side * 0.137 * h, 0.0, 0.025 * h, 0.035 * h), 0.44 * h,
+                                 0.79 * h, 1.0, 1.0, all(p.shirt_rgb), p.skin_rgb, p.shirt_rgb));
   }
   figure.parts.push_back(Prism(p, OctagonRing(0.03 * h, 0.03 * h), 0.79 * h, 0.86 * h, 1.0, 1.0,
                                all(p.skin_rgb), p.skin_rgb, p.skin_rgb));
   const auto head = OctagonRing(0.06 * h, 0.065 * h);
-  figure.parts.push_back(Prism(p, head, 0.84 * h, 0.92 * h, 0.75, 1.0, all(p.skin_rgb),
-                               p.skin_rgb, p.skin_rgb));
+  figure.parts.push_back(
+      Prism(p, head, 0.84 * h, 0.92 * h, 0.75, 1.0, all(p.skin_rgb), p.skin_rgb, p.skin_rgb));
   // The upper head: the face (the three sides looking forward) skin, the rest hair.
   auto face_or_hair = [&](int k) {
     const double mid = -(2.0 * kPi * (k + 0.5) / 8.0 + kPi / 8.0);
@@ -621,13 +620,13 @@ std::vector<PedestrianView> ViewPedestrians(const PhotoScene& scene, const Synth
     view.visible_samples = b.count;
     const std::optional<Box> full = ProjectedBox(camera, scene.figures()[f]);
     view.full_box = full.value_or(Box{0.0, 0.0, width, height});
-    view.truncated = !full || (*full)[0] < 0.0 || (*full)[1] < 0.0 || (*full)[2] > width ||
-                     (*full)[3] > height;
+    view.truncated =
+        !full || (*full)[0] < 0.0 || (*full)[1] < 0.0 || (*full)[2] > width || (*full)[3] > height;
     const Box range = {view.full_box[0] * ss, view.full_box[1] * ss, view.full_box[2] * ss,
                        view.full_box[3] * ss};
     // At least the visible samples: float rays at the figure's very edge may go either way.
-    view.unoccluded_samples = std::max(
-        b.count, UnoccludedSamples(camera, rays, scene.figures()[f], range, sw, sh));
+    view.unoccluded_samples =
+        std::max(b.count, UnoccludedSamples(camera, rays, scene.figures()[f], range, sw, sh));
     view.occluded = b.count < options.occluded_below_fraction * view.unoccluded_samples;
     view.ignored = view.box[3] - view.box[1] < options.min_box_height_px ||
                    b.count < options.min_visible_fraction * view.unoccluded_samples;
@@ -662,7 +661,6 @@ cv::Mat PixelLabels(const PhotoScene& scene, const Photo& photo) {
   return labels;
 }
 
-
 std::string_view DetectionKindName(DetectionKind kind) {
   switch (kind) {
     case DetectionKind::kPedestrian:
@@ -683,18 +681,21 @@ std::string_view DetectionKindName(DetectionKind kind) {
 
 void DetectorOptions::Check() const {
   if (!(recall >= 0.0 && recall <= 1.0)) FailUsage("detector recall must be 0..1, not {}", recall);
-  if (!(jitter >= 0.0 && jitter <= 0.5)) FailUsage("detector jitter must be 0..0.5, not {}", jitter);
+  if (!(jitter >= 0.0 && jitter <= 0.5))
+    FailUsage("detector jitter must be 0..0.5, not {}", jitter);
   if (!(logit_sigma > 0.0 && logit_sigma <= 10.0) || !std::isfinite(true_logit_mean) ||
       !std::isfinite(false_logit_mean))
     FailUsage("detector score distributions need finite means and a sigma in (0, 10]");
   for (int count : {wall, sky, too_large, too_small, ground}) {
-    if (count < 0 || count > 1000) FailUsage("false boxes per photo must be 0..1000, not {}", count);
+    if (count < 0 || count > 1000)
+      FailUsage("false boxes per photo must be 0..1000, not {}", count);
   }
   if (!(min_box_height_px >= 1.0 && min_box_height_px <= 10000.0))
     FailUsage("the detector's minimum box height must be 1..10000 px, not {}", min_box_height_px);
   if (!(too_large_min > 1.0 && too_large_min <= too_large_max && too_large_max <= 20.0) ||
       !(too_small_min > 0.0 && too_small_min <= too_small_max && too_small_max < 1.0))
-    FailUsage("wrong-size factors must satisfy 1 < large min <= max <= 20, 0 < small min <= max < 1");
+    FailUsage(
+        "wrong-size factors must satisfy 1 < large min <= max <= 20, 0 < small min <= max < 1");
 }
 
 int AspectComponent(const std::array<double, 4>& box) {

@@ -69,8 +69,8 @@ std::vector<Pedestrian> PlacePedestrians(const SynthScene& scene, const Pedestri
 Figure PedestrianFigure(const Pedestrian& pedestrian);
 
 struct TruthOptions {
-  double min_box_height_px = 20.0;     // visible boxes lower than this are ignored
-  double min_visible_fraction = 0.3;   // of the samples the figure alone would cover in the image
+  double min_box_height_px = 20.0;       // visible boxes lower than this are ignored
+  double min_visible_fraction = 0.3;     // of the samples the figure alone would cover in the image
   double occluded_below_fraction = 0.8;  // marked occluded when less of it is visible
   void Check() const;
 };
@@ -104,14 +104,14 @@ std::string_view DetectionKindName(DetectionKind kind);  // "pedestrian", "wall"
 
 struct DetectorOptions {
   uint64_t seed = 1;
-  double recall = 0.9;  // the chance that a pedestrian's box is detected
+  double recall = 0.9;   // the chance that a pedestrian's box is detected
   double jitter = 0.05;  // sigma of each box edge's shift, times the box's width or height
   // Scores are logistic(N(mean, sigma)): pedestrians' and false boxes' means.
-  double true_logit_mean = 0.5;
-  double false_logit_mean = -0.3;
+  double true_logit_mean = 0.3;
+  double false_logit_mean = -0.2;
   double logit_sigma = 1.0;
   // False boxes per photo, by kind: wall, sky, too large, too small, plausible ground.
-  int wall = 3, sky = 1, too_large = 1, too_small = 2, ground = 1;
+  int wall = 8, sky = 3, too_large = 3, too_small = 4, ground = 3;
   double min_box_height_px = 20.0;
   double too_large_min = 1.8, too_large_max = 3.0;  // times a person's height at that depth
   double too_small_min = 0.3, too_small_max = 0.55;

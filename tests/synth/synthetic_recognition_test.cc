@@ -303,24 +303,25 @@ TEST(SynthRecognitionTruthTest, BoxesAreTheExactExtentOfThePedestriansSamples) {
       EXPECT_EQ(view.visible_samples, count.at(view.pedestrian_id));
       EXPECT_GE(view.unoccluded_samples, view.visible_samples);
       // The projected box holds the visible samples' centres (half a sample inside the box's
-      // edges); an untruncated, unoccluded figure is seen whole.
+      // edges); the flags follow their definitions.
       const double half = 0.5 / ss + 1e-6;
       EXPECT_LE(view.full_box[0], view.box[0] + half);
       EXPECT_LE(view.full_box[1], view.box[1] + half);
       EXPECT_GE(view.full_box[2], view.box[2] - half);
       EXPECT_GE(view.full_box[3], view.box[3] - half);
-      if (!view.truncated && !view.occluded) {
-        EXPECT_LE(view.unoccluded_samples - view.visible_samples, 0.05 * view.visible_samples + 4);
-      }
+      EXPECT_EQ(view.occluded, view.visible_samples < 0.8 * view.unoccluded_samples);
+      EXPECT_EQ(view.ignored, view.box[3] - view.box[1] < 12.0 ||
+                                  view.visible_samples < 0.3 * view.unoccluded_samples);
       boxes += !view.ignored;
       occluded += view.occluded;
       truncated += view.truncated;
       ignored += view.ignored;
     }
   }
-  std::printf("%d truth boxes, %d occluded, %d truncated, %d ignored; %d of %d samples off the "
-              "exact figure\n",
-              boxes, occluded, truncated, ignored, misses, samples);
+  std::printf(
+      "%d truth boxes, %d occluded, %d truncated, %d ignored; %d of %d samples off the "
+      "exact figure\n",
+      boxes, occluded, truncated, ignored, misses, samples);
   EXPECT_LT(misses, 0.005 * samples);
   EXPECT_GE(boxes, 3 * static_cast<int>(f.scene.test_cameras.size()));
 }
@@ -408,7 +409,8 @@ DetectorRunResult RunDetector(const Fixture& f) {
       EXPECT_GT(d.score, 0.0);
       EXPECT_LT(d.score, 1.0);
       double best_iou = 0.0;
-      for (const PedestrianView& view : views) best_iou = std::max(best_iou, BoxIou(d.box, view.box));
+      for (const PedestrianView& view : views)
+        best_iou = std::max(best_iou, BoxIou(d.box, view.box));
       if (d.kind == DetectionKind::kPedestrian) {
         EXPECT_GT(best_iou, 0.3);
       } else {
@@ -416,8 +418,10 @@ DetectorRunResult RunDetector(const Fixture& f) {
       }
       // What stands at the box's foot (the bottom centre).
       const Vector2d foot(0.5 * (d.box[0] + d.box[2]), d.box[3]);
-      const int su = std::min(static_cast<int>(foot.x() * photo.supersample), photo.SampleWidth() - 1);
-      const int sv = std::min(static_cast<int>(foot.y() * photo.supersample), photo.SampleHeight() - 1);
+      const int su =
+          std::min(static_cast<int>(foot.x() * photo.supersample), photo.SampleWidth() - 1);
+      const int sv =
+          std::min(static_cast<int>(foot.y() * photo.supersample), photo.SampleHeight() - 1);
       const size_t i = static_cast<size_t>(sv) * photo.SampleWidth() + su;
       const int patch = photo.patch_ids[i];
       const PatchKind kind = patch >= 0 ? f.photos.patches()[patch].kind : PatchKind::kFigure;
@@ -454,9 +458,9 @@ DetectorRunResult RunDetector(const Fixture& f) {
 
 TEST(SynthDetectorTest, FalseBoxesOfEveryKindMakeRawScoresMediocreAndContextTellsThemApart) {
   const DetectorRunResult r = RunDetector(Shared());
-  for (DetectionKind kind : {DetectionKind::kPedestrian, DetectionKind::kWall, DetectionKind::kSky,
-                             DetectionKind::kTooLarge, DetectionKind::kTooSmall,
-                             DetectionKind::kGround}) {
+  for (DetectionKind kind :
+       {DetectionKind::kPedestrian, DetectionKind::kWall, DetectionKind::kSky,
+        DetectionKind::kTooLarge, DetectionKind::kTooSmall, DetectionKind::kGround}) {
     EXPECT_GT(r.kinds.count(kind) ? r.kinds.at(kind) : 0, 0) << DetectionKindName(kind);
   }
   const double raw_ap = AveragePrecision(r.truth, r.raw);
@@ -494,9 +498,9 @@ TEST(SynthRecognitionCommandTest, WritesTheDataDeterministicallyAndRejectsBadArg
   if (!std::filesystem::exists(binary)) GTEST_SKIP() << binary << " is not built";
   ScratchDir dir;
   const std::vector<std::string> args = {
-      "--seed", "16", "--site-size", "200,200", "--buildings", "4", "--cameras", "12",
-      "--image-size", "320,240", "--focal", "275", "--test-photos", "3", "--pedestrians", "5",
-      "--min-box-height", "12"};
+      "--seed",        "16", "--site-size",   "200,200", "--buildings",      "4",
+      "--cameras",     "12", "--image-size",  "320,240", "--focal",          "275",
+      "--test-photos", "3",  "--pedestrians", "5",       "--min-box-height", "12"};
   std::vector<std::string> first = {binary, "--out", (dir.path() / "a").string()};
   first.insert(first.end(), args.begin(), args.end());
   std::vector<std::string> second = {binary, "--out", (dir.path() / "b").string()};
@@ -549,10 +553,9 @@ TEST(SynthRecognitionCommandTest, WritesTheDataDeterministicallyAndRejectsBadArg
   EXPECT_EQ(d0["box"].size(), 4u);
   EXPECT_TRUE(d0["score"].is_number());
   EXPECT_TRUE(d0["component"].is_number_integer());
-  EXPECT_EQ(pedestrians.size(),
-            nlohmann::json::parse(ReadTextFile(dir.path() / "a/recognition/pedestrians.json"))
-                ["pedestrians"]
-                    .size());
+  EXPECT_EQ(pedestrians.size(), nlohmann::json::parse(ReadTextFile(
+                                    dir.path() / "a/recognition/pedestrians.json"))["pedestrians"]
+                                    .size());
 
   auto fails = [&](std::vector<std::string> extra, const std::string& message) {
     std::vector<std::string> argv = {binary, "--out", (dir.path() / "c").string()};
@@ -566,8 +569,7 @@ TEST(SynthRecognitionCommandTest, WritesTheDataDeterministicallyAndRejectsBadArg
   fails({"--test-photos", "1", "--pedestrians", "2", "--distractors", "1,2"}, "--distractors");
   fails({"--test-photos", "1", "--pedestrians", "2", "--score-logits", "a,b,c"}, "--score-logits");
   fails({"--test-photos", "1", "--pedestrians", "2", "--detector-recall", "2"}, "recall");
-  fails({"--test-photos", "1", "--pedestrians", "2", "--pedestrian-distance", "9,3"},
-        "distances");
+  fails({"--test-photos", "1", "--pedestrians", "2", "--pedestrian-distance", "9,3"}, "distances");
 }
 
 }  // namespace
