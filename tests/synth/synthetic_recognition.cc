@@ -266,7 +266,11 @@ int UnoccludedSamples(const SynthCamera& camera, const query::PixelRays& rays, c
 
 // ---- The simulated detector.
 
-double Round(double v, double step) { return std::round(v / step) * step; }
+// v to `decimals` places (through a power of ten, so that the double printed is the decimal).
+double Round(double v, int decimals) {
+  const double scale = std::pow(10.0, decimals);
+  return std::round(v * scale) / scale;
+}
 
 // One photo's detections in the making.
 class DetectorRun {
@@ -311,10 +315,10 @@ class DetectorRun {
 
   void Add(const Box& box, DetectionKind kind, int pedestrian_id) {
     SimulatedDetection& d = out_.emplace_back();
-    for (int k = 0; k < 4; ++k) d.box[k] = Round(box[k], 0.01);
+    for (int k = 0; k < 4; ++k) d.box[k] = Round(box[k], 2);
     const double mean =
         kind == DetectionKind::kPedestrian ? options_.true_logit_mean : options_.false_logit_mean;
-    d.score = Round(1.0 / (1.0 + std::exp(-(mean + options_.logit_sigma * rng_.Normal()))), 1e-4);
+    d.score = Round(1.0 / (1.0 + std::exp(-(mean + options_.logit_sigma * rng_.Normal()))), 4);
     d.component = AspectComponent(d.box);
     d.kind = kind;
     d.pedestrian_id = pedestrian_id;
@@ -430,8 +434,8 @@ nlohmann::json TruthImageJson(const SynthCamera& camera, const std::vector<Pedes
     ids.push_back(view.pedestrian_id);
     occluded.push_back(view.occluded);
     truncated.push_back(view.truncated);
-    fraction.push_back(Round(
-        static_cast<double>(view.visible_samples) / std::max(view.unoccluded_samples, 1), 1e-4));
+    fraction.push_back(
+        Round(static_cast<double>(view.visible_samples) / std::max(view.unoccluded_samples, 1), 4));
   }
   return {{"image", camera.name},
           {"width", camera.intrinsics.width_px},
@@ -447,7 +451,7 @@ nlohmann::json TruthImageJson(const SynthCamera& camera, const std::vector<Pedes
 
 nlohmann::json PedestrianJson(const SynthScene& scene, const Pedestrian& p) {
   auto rgb = [](const Vector3d& c) {
-    return nlohmann::json{Round(c.x(), 1e-4), Round(c.y(), 1e-4), Round(c.z(), 1e-4)};
+    return nlohmann::json{Round(c.x(), 4), Round(c.y(), 4), Round(c.z(), 4)};
   };
   const MapPolygon& ground = scene.Polygon(p.ground_polygon_id);
   return {{"id", p.id},
@@ -777,11 +781,11 @@ RecognitionStats WriteRecognitionData(const SynthScene& scene, const std::filesy
   }
   nlohmann::json people = nlohmann::json::array();
   for (const Pedestrian& p : pedestrians) people.push_back(PedestrianJson(scene, p));
-  WriteTextFileAtomically(dir / "truth.json", nlohmann::json{{"images", truth}}.dump(1) + "\n");
+  WriteTextFileAtomically(dir / "truth.json", nlohmann::json{{"images", truth}}.dump() + "\n");
   WriteTextFileAtomically(dir / "detections.json",
-                          nlohmann::json{{"images", detections}}.dump(1) + "\n");
+                          nlohmann::json{{"images", detections}}.dump() + "\n");
   WriteTextFileAtomically(dir / "detections_truth.json",
-                          nlohmann::json{{"images", kinds}}.dump(1) + "\n");
+                          nlohmann::json{{"images", kinds}}.dump() + "\n");
   WriteTextFileAtomically(dir / "pedestrians.json",
                           nlohmann::json{{"pedestrians", people}}.dump(1) + "\n");
   WriteTextFileAtomically(dir / "labels.json", TruthLegendJson());
