@@ -67,7 +67,8 @@ if [ ! -f "$rec/README.md" ]; then
   log "generating the campus: $photos test photos, $per_photo pedestrians each"
   "$synth" --out "$scene" --seed 1 --test-photos "$photos" --pedestrians "$per_photo" >&2
 fi
-echo "raw detector on the data: $($py bench/score_detections.py "$rec/truth.json" "$rec/detections.json")"
+echo "raw detector on the data (python check):"
+$py bench/score_detections.py "$rec/truth.json" "$rec/detections.json" "$rec/detections_truth.json"
 
 if [ ! -f "$work/lifted" ]; then
   log "building the campus project in $GEOLIFT_HOME"

@@ -326,6 +326,33 @@ TEST(SynthRecognitionTruthTest, BoxesAreTheExactExtentOfThePedestriansSamples) {
   EXPECT_GE(boxes, 3 * static_cast<int>(f.scene.test_cameras.size()));
 }
 
+// Each pedestrian rendered with no other figure in the scene: it is seen at least as much as in
+// the crowd and at most as much as the exact test of it alone says, and where nothing of the map
+// hides it, exactly that much (up to Embree's float edges).
+TEST(SynthRecognitionTruthTest, UnoccludedCountsAreWhatTheFigureAloneShows) {
+  const Fixture& f = Shared();
+  const SynthCamera& camera = f.scene.test_cameras[0];
+  const Photo crowd = f.photos.Render(camera);
+  const auto views = ViewPedestrians(f.photos, camera, crowd, f.pedestrians, SmallTruth());
+  int whole = 0;
+  for (const PedestrianView& view : views) {
+    const auto it = std::find_if(f.pedestrians.begin(), f.pedestrians.end(),
+                                 [&](const Pedestrian& p) { return p.id == view.pedestrian_id; });
+    const std::vector<Pedestrian> one = {*it};
+    const PhotoScene alone_scene(f.scene, FiguresOf(one));
+    const Photo alone = alone_scene.Render(camera);
+    const auto alone_views = ViewPedestrians(alone_scene, camera, alone, one, SmallTruth());
+    ASSERT_EQ(alone_views.size(), 1u);
+    const PedestrianView& a = alone_views[0];
+    EXPECT_GE(a.visible_samples, view.visible_samples);
+    const double edge = 0.01 * view.unoccluded_samples + 2;  // float edges go either way
+    EXPECT_NEAR(a.unoccluded_samples, view.unoccluded_samples, edge);
+    EXPECT_LE(a.visible_samples, view.unoccluded_samples + edge);
+    if (a.visible_samples >= 0.99 * view.unoccluded_samples) ++whole;
+  }
+  EXPECT_GE(whole, 1) << "no pedestrian of " << views.size() << " seen whole";
+}
+
 TEST(SynthRecognitionTruthTest, PixelLabelsFollowTheRenderersSamplesAndTheTruthRaycast) {
   const Fixture& f = Shared();
   const SynthCamera& camera = f.scene.test_cameras[1];
