@@ -13,30 +13,20 @@
 #
 # Then (NEEDS THE detect AND segment BRANCHES; each stage is skipped, saying so, while its command
 # is missing from build/bin/geolift):
-#   1. detection: geolift detect-context --all-images --detections D --out F.npy; geolift eval
-#      detections D --truth T --labels-out L.npy (raw-score AP); geolift rescore train --features
-#      F.npy --labels L.npy --folds 5 (cross-validated AP after rescoring), and the ablation: the
-#      same with --drop-group G for each feature group G in turn.
-#   2. segmentation: geolift seg-context per image; geolift segment train / apply on colour alone
-#      and on colour plus context (trained on the first half of the test photos, applied to the
-#      second half); geolift eval labels (mean IoU and the per-class table).
+#   1. detection (detect branch): geolift detect-context --all-images --detections D --out F.npy;
+#      geolift eval detections D --truth T --labels-out L.npy (raw-score AP); geolift rescore
+#      train --features F.npy --labels L.npy --folds 5 --cv-out CV.json, scored by geolift eval
+#      detections CV.json (PASCAL AP of the out-of-fold scores), and the ablation: the same with
+#      --without G for each feature group G in turn ($DROP_GROUPS).
+#   2. segmentation (segment branch): geolift seg-context per photo (with the detections);
+#      geolift segment train / apply with --no-context and with the context stacks, trained on
+#      the first half of the test photos and applied to the second half; geolift eval labels on
+#      the stacked predictions of the second half (mean IoU, per class; label 0 ignored).
 #
-# ASSUMED INTERFACES (not on this branch when this script was written; adjust here if the
-# commands differ):
-#   - `geolift detect-context --all-images --detections D.json --out F.npy`: one feature row per
-#     detection, in the order of D.json (images in file order, detections in list order);
-#   - `geolift eval detections D.json --truth T.json --labels-out L.npy`: prints a line with
-#     "ap" (PASCAL VOC, IoU 0.5) and writes per-detection 0/1 labels (1: matches a truth box);
-#   - `geolift rescore train --features F.npy --labels L.npy --folds 5 --out M.json
-#     [--drop-group NAME]`: prints the cross-validated AP; NAME one of $DROP_GROUPS below
-#     (the feature groups of issue 16's F = [s, F_i, F_o, F_b]; override with DROP_GROUPS=...);
-#   - `geolift seg-context --image NAME --out DIR [--detections D.json]`: DIR/ holds the stack;
-#   - `geolift segment train --images LIST --photos DIR --labels DIR [--context DIR] --out MODEL`
-#     and `geolift segment apply --model MODEL --images LIST --photos DIR [--context DIR]
-#     --out DIR` (LIST: a file of image names, one a line; labels and predictions as
-#     DIR/<stem>.png, uint8 ids of core/labels.h);
-#   - `geolift eval labels PRED_DIR --truth LABELS_DIR --images LIST`: mean IoU and per class,
-#     label 0 ignored.
+# The flags are those of the detect and segment branches as they stood at 04:50 UTC on
+# 2026-12-20 (cli/detect_command.cc, cli/segment_command.cc; geolift eval labels is on main):
+# the brief's `rescore train --drop-group NAME` is `--without NAME` there. Not yet run against
+# them: the stages were written from their --help texts, before the branches were merged.
 #
 # Usage: bench/run_recognition_bench.sh [TEST_PHOTOS [PEDESTRIANS_PER_PHOTO]]  (default 40 8)
 # Environment: BENCH_WORK (work folder, reused: a finished step is not redone), DROP_GROUPS.
@@ -44,7 +34,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 photos="${1:-40}"
 per_photo="${2:-8}"
-geolift="$PWD/build/bin/geolift"
+geolift="${GEOLIFT:-$PWD/build/bin/geolift}"  # GEOLIFT: another build of geolift
 synth="$PWD/build/bin/geolift-synth"
 py=/usr/bin/python3
 work="${BENCH_WORK:-$(mktemp -d /tmp/geolift-recognition-bench.XXXXXX)}"
@@ -52,7 +42,7 @@ mkdir -p "$work"
 work=$(realpath "$work")
 scene="$work/campus"
 rec="$scene/recognition"
-DROP_GROUPS="${DROP_GROUPS:-score foot inverse histograms}"
+DROP_GROUPS="${DROP_GROUPS:-score foot prior boxes labels normals}"
 export GEOLIFT_HOME="$work/home"
 unset GEOLIFT_DB
 G() { "$geolift" -q "$@"; }
@@ -104,23 +94,37 @@ head -n $((photos / 2)) "$names" > "$work/train.txt"
 tail -n +$((photos / 2 + 1)) "$names" > "$work/test.txt"
 
 # ---- 1. Detection (needs the detect branch: detect-context, eval detections, rescore).
+ap_of() {  # DETS.json: its PASCAL AP against the truth
+  G eval detections "$1" --truth "$rec/truth.json" --json |
+    $py -c 'import json,sys; print("%.4f" % json.load(sys.stdin)["average_precision"])'
+}
+rescored_ap() {  # NAME [--without GROUP]: 5-fold rescoring, the AP of its out-of-fold scores
+  local name=$1
+  shift
+  G rescore train --features "$work/features.npy" --labels "$work/det_labels.npy" --folds 5 \
+    --detections "$rec/detections.json" --cv-out "$work/cv_$name.json" \
+    --out "$work/rescore_$name.json" "$@" >/dev/null
+  ap_of "$work/cv_$name.json"
+}
 if has_command detect-context && has_command eval detections && has_command rescore train; then
   log "detection context features"
-  G detect-context --all-images --detections "$rec/detections.json" --out "$work/features.npy"
-  echo "raw scores: $(G eval detections "$rec/detections.json" --truth "$rec/truth.json" \
-    --labels-out "$work/det_labels.npy")"
-  echo "rescored, 5-fold: $(G rescore train --features "$work/features.npy" \
-    --labels "$work/det_labels.npy" --folds 5 --out "$work/rescore.json")"
+  [ -f "$work/features.npy" ] ||
+    G detect-context --all-images --detections "$rec/detections.json" --out "$work/features.npy"
+  G eval detections "$rec/detections.json" --truth "$rec/truth.json" \
+    --labels-out "$work/det_labels.npy" >/dev/null
+  echo "detection AP, raw scores: $(ap_of "$rec/detections.json")"
+  echo "detection AP, rescored with the context (5-fold): $(rescored_ap all)"
   for group in $DROP_GROUPS; do
-    echo "rescored without $group, 5-fold: $(G rescore train --features "$work/features.npy" \
-      --labels "$work/det_labels.npy" --folds 5 --drop-group "$group" \
-      --out "$work/rescore_no_$group.json")"
+    echo "detection AP, rescored without $group (5-fold): $(rescored_ap "no_$group" --without "$group")"
   done
 else
   skip detection "detect-context / eval detections / rescore" detect
 fi
 
-# ---- 2. Segmentation (needs the segment branch: seg-context, segment, eval labels).
+# ---- 2. Segmentation (needs the segment branch: seg-context, segment; eval labels is on main).
+photos_of() { for n in "$@"; do echo "$scene/test_photos/images/$n"; done; }
+truth_of() { for n in "$@"; do echo "$rec/labels/${n%.*}.npy"; done; }
+context_of() { for n in "$@"; do echo "$work/seg_context/${n%.*}"; done; }
 if has_command seg-context && has_command segment train && has_command eval labels; then
   log "segmentation context stacks"
   while read -r name; do
@@ -128,16 +132,36 @@ if has_command seg-context && has_command segment train && has_command eval labe
       G seg-context --image "manual/$name" --detections "$rec/detections.json" \
         --out "$work/seg_context/${name%.*}" >/dev/null
   done < "$names"
+  mapfile -t train < "$work/train.txt"
+  mapfile -t test < "$work/test.txt"
   for mode in colour context; do
-    ctx=()
-    [ "$mode" = context ] && ctx=(--context "$work/seg_context")
-    G segment train --images "$work/train.txt" --photos "$scene/test_photos/images" \
-      --labels "$rec/labels" "${ctx[@]}" --out "$work/segment_$mode.model"
-    G segment apply --model "$work/segment_$mode.model" --images "$work/test.txt" \
-      --photos "$scene/test_photos/images" "${ctx[@]}" --out "$work/segment_$mode"
+    mapfile -t ctx < <(echo --context; context_of "${train[@]}")
+    [ "$mode" = colour ] && ctx=(--no-context)
+    mapfile -t train_photos < <(photos_of "${train[@]}")
+    mapfile -t train_truth < <(truth_of "${train[@]}")
+    log "segmentation, $mode: train on ${#train[@]} photos"
+    G segment train --images "${train_photos[@]}" --truth "${train_truth[@]}" "${ctx[@]}" \
+      --out "$work/segment_$mode.yml" >/dev/null
+    mkdir -p "$work/segment_$mode"
+    for n in "${test[@]}"; do
+      actx=(--context "$work/seg_context/${n%.*}")
+      [ "$mode" = colour ] && actx=(--no-context)
+      G segment apply --model "$work/segment_$mode.yml" --image "$scene/test_photos/images/$n" \
+        "${actx[@]}" --out "$work/segment_$mode/${n%.*}.npy" >/dev/null
+    done
+    # One evaluation over every test pixel: the maps stacked.
+    $py - "$work/segment_$mode" "$rec/labels" "$work/test.txt" <<'EOF'
+import sys
+import numpy as np
+pred_dir, truth_dir, names = sys.argv[1], sys.argv[2], open(sys.argv[3]).read().split()
+stems = [n.rsplit(".", 1)[0] for n in names]
+np.save(f"{pred_dir}.stacked.npy", np.concatenate([np.load(f"{pred_dir}/{s}.npy") for s in stems]))
+np.save(f"{pred_dir}.truth.npy", np.concatenate([np.load(f"{truth_dir}/{s}.npy") for s in stems]))
+EOF
     echo "segmentation, $mode:"
-    G eval labels "$work/segment_$mode" --truth "$rec/labels" --images "$work/test.txt"
+    G eval labels "$work/segment_$mode.stacked.npy" "$work/segment_$mode.truth.npy" \
+      --legend "$rec/labels.json" --ignore 0
   done
 else
-  skip segmentation "seg-context / segment / eval labels" segment
+  skip segmentation "seg-context / segment" segment
 fi
