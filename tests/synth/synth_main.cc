@@ -103,7 +103,10 @@ constexpr std::string_view kUsage =
     "small,\n"
     "                       plausible on the ground (default 8,3,3,4,3)\n"
     "  --score-logits T,F,SIGMA  scores are logistic(N(T or F, SIGMA)) for true and false boxes\n"
-    "                       (default 0.3,-0.2,1)\n";
+    "                       (default 0.3,-0.2,1)\n"
+    "  --photo-jitter J     per test photo: exposure times exp(U(-J,J)), each channel times\n"
+    "                       exp(U(-J/2,J/2)), noise of sigma 10 J grey levels (default 0; labels\n"
+    "                       and boxes unchanged)\n";
 
 template <typename T>
 T ParseNumber(std::string_view flag, std::string_view text) {
@@ -177,6 +180,8 @@ bool ParseRecognitionFlag(std::string_view flag, NextValue& next_value, PhotoReq
     r.detector.too_large = v[2];
     r.detector.too_small = v[3];
     r.detector.ground = v[4];
+  } else if (flag == "--photo-jitter") {
+    r.photo_jitter = ParseNumber<double>(flag, next_value());
   } else if (flag == "--score-logits") {
     const auto v = ParseList<double>(flag, next_value(), 3);
     r.detector.true_logit_mean = v[0];

@@ -518,6 +518,9 @@ std::string RecognitionReadme(const RecognitionOptions& o, const RecognitionStat
       "is inside the image and at least {} px tall;\n"
       "- scores: logistic(N(mean, {})) with mean {} for pedestrians and {} for false boxes, "
       "rounded to 1e-4; boxes rounded to 0.01 px.\n\n"
+      "Photometric jitter of the test photos: {} (each photo's exposure times exp(U(-j, j)), each "
+      "colour channel times exp(U(-j / 2, j / 2)), sensor noise of sigma 10 j grey levels; labels "
+      "and boxes unchanged).\n\n"
       "The test photos are posed by their camera files: `geolift image add "
       "../test_photos/ground_truth/<stem>.json` (source manual).\n",
       o.pedestrians.min_height_m, o.pedestrians.max_height_m, photos, stats.pedestrians,
@@ -527,7 +530,7 @@ std::string RecognitionReadme(const RecognitionOptions& o, const RecognitionStat
       o.photo.supersample, o.truth.occluded_below_fraction, o.truth.min_box_height_px,
       o.truth.min_visible_fraction, d.seed, d.recall, d.jitter, d.wall, d.sky, d.too_large,
       d.too_large_min, d.too_large_max, d.too_small, d.too_small_min, d.too_small_max, d.ground,
-      d.min_box_height_px, d.logit_sigma, d.true_logit_mean, d.false_logit_mean);
+      d.min_box_height_px, d.logit_sigma, d.true_logit_mean, d.false_logit_mean, o.photo_jitter);
 }
 
 }  // namespace
@@ -723,7 +726,26 @@ std::vector<SimulatedDetection> SimulateDetections(const PhotoScene& scene,
   return DetectorRun(scene, camera, photo, views, options).Run();
 }
 
+void JitterPhoto(cv::Mat& image, double jitter, uint64_t seed) {
+  if (jitter <= 0.0) return;
+  Rng rng(seed);
+  const double gain = std::exp(rng.Uniform(-jitter, jitter));
+  std::array<double, 3> channel{};
+  for (double& c : channel) c = gain * std::exp(rng.Uniform(-0.5 * jitter, 0.5 * jitter));
+  const double sigma = 10.0 * jitter;
+  const int n = image.channels();
+  for (int v = 0; v < image.rows; ++v) {
+    uint8_t* row = image.ptr<uint8_t>(v);
+    for (int i = 0; i < image.cols * n; ++i) {
+      const double value = row[i] * channel[i % n] + sigma * rng.Normal();
+      row[i] = static_cast<uint8_t>(std::clamp(std::lround(value), 0L, 255L));
+    }
+  }
+}
+
 void RecognitionOptions::Check() const {
+  if (!(photo_jitter >= 0.0 && photo_jitter <= 1.0))
+    FailUsage("photo jitter must be 0..1, not {}", photo_jitter);
   pedestrians.Check();
   truth.Check();
   detector.Check();
@@ -748,7 +770,10 @@ RecognitionStats WriteRecognitionData(const SynthScene& scene, const std::filesy
   nlohmann::json truth = nlohmann::json::array(), detections = nlohmann::json::array(),
                  kinds = nlohmann::json::array();
   for (const SynthCamera& camera : scene.test_cameras) {
-    const Photo photo = photo_scene.Render(camera, options.photo);
+    Photo photo = photo_scene.Render(camera, options.photo);
+    JitterPhoto(
+        photo.image, options.photo_jitter,
+        options.detector.seed * 0x9e3779b97f4a7c15ULL ^ static_cast<uint64_t>(camera.image_id));
     const std::vector<uchar> jpeg = EncodeJpeg(photo.image, options.jpeg_quality);
     WriteTextFileAtomically(images / camera.name, std::string(jpeg.begin(), jpeg.end()));
     const std::vector<PedestrianView> views =

@@ -144,8 +144,16 @@ struct RecognitionOptions {
   DetectorOptions detector;
   PhotoOptions photo;
   int jpeg_quality = 95;
+  // Photometric jitter of the test photos (0: none), as different cameras and light make it: each
+  // photo's exposure times exp(U(-j, j)), each colour channel times exp(U(-j / 2, j / 2)), and
+  // Gaussian sensor noise of sigma 10 j grey levels; seeded by the detector's seed and the image.
+  // The labels and boxes do not change.
+  double photo_jitter = 0.0;
   void Check() const;
 };
+
+// The photometric jitter of RecognitionOptions::photo_jitter on an 8-bit BGR or grey image.
+void JitterPhoto(cv::Mat& image, double jitter, uint64_t seed);
 
 // Renders every test photo with the pedestrians into out_dir/test_photos/images/ and writes
 // out_dir/recognition/: truth.json, detections.json, detections_truth.json, pedestrians.json,

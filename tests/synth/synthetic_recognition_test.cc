@@ -499,6 +499,28 @@ TEST(SynthDetectorTest, FalseBoxesOfEveryKindMakeRawScoresMediocreAndContextTell
   EXPECT_GT(context_ap, raw_ap + 0.15);
 }
 
+TEST(SynthRecognitionPhotoTest, JitterMovesColoursByAGainPerChannelAndNoise) {
+  cv::Mat flat(60, 80, CV_8UC3, cv::Scalar(100, 120, 140));
+  cv::Mat same = flat.clone();
+  JitterPhoto(same, 0.0, 7);
+  EXPECT_EQ(cv::countNonZero(cv::Mat(same != flat).reshape(1)), 0);
+  cv::Mat a = flat.clone(), b = flat.clone(), c = flat.clone();
+  JitterPhoto(a, 0.3, 7);
+  JitterPhoto(b, 0.3, 7);
+  JitterPhoto(c, 0.3, 8);
+  EXPECT_EQ(cv::countNonZero(cv::Mat(a != b).reshape(1)), 0);
+  EXPECT_GT(cv::countNonZero(cv::Mat(a != c).reshape(1)), 0);
+  cv::Scalar mean, sd;
+  cv::meanStdDev(a, mean, sd);
+  for (int k = 0; k < 3; ++k) {
+    const double value = 100.0 + 20.0 * k;
+    // The gain is within exp(+-0.45) and the noise about 3 grey levels.
+    EXPECT_GT(mean[k], value * std::exp(-0.45) - 1.0);
+    EXPECT_LT(mean[k], value * std::exp(0.45) + 1.0);
+    EXPECT_NEAR(sd[k], 3.0, 0.5);
+  }
+}
+
 TEST(SynthDetectorTest, IsDeterministicForASeedAndChangesWithIt) {
   const Fixture& f = Shared();
   const SynthCamera& camera = f.scene.test_cameras[2];
@@ -524,10 +546,11 @@ TEST(SynthRecognitionCommandTest, WritesTheDataDeterministicallyAndRejectsBadArg
   const std::string binary = std::string(GEOLIFT_BINARY_DIR) + "/bin/geolift-synth";
   if (!std::filesystem::exists(binary)) GTEST_SKIP() << binary << " is not built";
   ScratchDir dir;
-  const std::vector<std::string> args = {
-      "--seed",        "16", "--site-size",   "200,200", "--buildings",      "4",
-      "--cameras",     "12", "--image-size",  "320,240", "--focal",          "275",
-      "--test-photos", "3",  "--pedestrians", "5",       "--min-box-height", "12"};
+  const std::vector<std::string> args = {"--seed",           "16",      "--site-size",    "200,200",
+                                         "--buildings",      "4",       "--cameras",      "12",
+                                         "--image-size",     "320,240", "--focal",        "275",
+                                         "--test-photos",    "3",       "--pedestrians",  "5",
+                                         "--min-box-height", "12",      "--photo-jitter", "0.3"};
   std::vector<std::string> first = {binary, "--out", (dir.path() / "a").string()};
   first.insert(first.end(), args.begin(), args.end());
   std::vector<std::string> second = {binary, "--out", (dir.path() / "b").string()};
@@ -592,6 +615,7 @@ TEST(SynthRecognitionCommandTest, WritesTheDataDeterministicallyAndRejectsBadArg
     EXPECT_THAT(r.output, ::testing::HasSubstr(message));
   };
   fails({"--pedestrians", "3"}, "--test-photos");
+  fails({"--test-photos", "1", "--pedestrians", "2", "--photo-jitter", "2"}, "photo jitter");
   fails({"--test-photos", "1", "--pedestrians", "-1"}, "pedestrians per test photo");
   fails({"--test-photos", "1", "--pedestrians", "2", "--distractors", "1,2"}, "--distractors");
   fails({"--test-photos", "1", "--pedestrians", "2", "--score-logits", "a,b,c"}, "--score-logits");
