@@ -29,7 +29,8 @@
 # them: the stages were written from their --help texts, before the branches were merged.
 #
 # Usage: bench/run_recognition_bench.sh [TEST_PHOTOS [PEDESTRIANS_PER_PHOTO]]  (default 40 8)
-# Environment: BENCH_WORK (work folder, reused: a finished step is not redone), DROP_GROUPS.
+# Environment: BENCH_WORK (work folder, reused: a finished step is not redone), DROP_GROUPS,
+# PHOTO_JITTER (default 0.3), GEOLIFT (another build's geolift, e.g. a branch's).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 photos="${1:-40}"
@@ -43,6 +44,7 @@ work=$(realpath "$work")
 scene="$work/campus"
 rec="$scene/recognition"
 DROP_GROUPS="${DROP_GROUPS:-score foot prior boxes labels normals}"
+jitter="${PHOTO_JITTER:-0.3}"  # the test photos' exposure, white balance and noise (see --help)
 export GEOLIFT_HOME="$work/home"
 unset GEOLIFT_DB
 G() { "$geolift" -q "$@"; }
@@ -55,7 +57,8 @@ echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -
 # ---- Data (this branch).
 if [ ! -f "$rec/README.md" ]; then
   log "generating the campus: $photos test photos, $per_photo pedestrians each"
-  "$synth" --out "$scene" --seed 1 --test-photos "$photos" --pedestrians "$per_photo" >&2
+  "$synth" --out "$scene" --seed 1 --test-photos "$photos" --pedestrians "$per_photo" \
+    --photo-jitter "$jitter" >&2
 fi
 echo "raw detector on the data (python check):"
 $py bench/score_detections.py "$rec/truth.json" "$rec/detections.json" "$rec/detections_truth.json"
