@@ -25,8 +25,8 @@
 #
 # The flags are those of the detect and segment branches as they stood at 04:50 UTC on
 # 2026-12-20 (cli/detect_command.cc, cli/segment_command.cc; geolift eval labels is on main):
-# the brief's `rescore train --drop-group NAME` is `--without NAME` there. Not yet run against
-# them: the stages were written from their --help texts, before the branches were merged.
+# the brief's `rescore train --drop-group NAME` is `--without NAME` there. Each stage was run
+# with GEOLIFT= a copy of that branch's build (05:00-05:10 UTC), before the branches were merged.
 #
 # Usage: bench/run_recognition_bench.sh [TEST_PHOTOS [PEDESTRIANS_PER_PHOTO]]  (default 40 8)
 # Environment: BENCH_WORK (work folder, reused: a finished step is not redone), DROP_GROUPS,
