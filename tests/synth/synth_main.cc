@@ -22,8 +22,7 @@ namespace {
 constexpr std::string_view kUsage =
     "usage: geolift-synth --out DIR [--seed N] [--epsg N] [--origin E,N] [--cameras N]\n"
     "                     [--buildings N] [--aerial-cameras N] [--photos] [--test-photos N]\n"
-    "                     [--repeated-facades N [--row-annexes]] [--pedestrians K]
-"
+    "                     [--repeated-facades N [--row-annexes]] [--pedestrians K]\n"
     "\n"
     "Writes a synthetic campus with exact ground truth to DIR: map.geojson, sfm/{cameras,images,\n"
     "points3D}.txt (COLMAP text, SfM frame), gcp.csv, ground_truth.json, cameras/NAME.json and\n"
