@@ -189,7 +189,8 @@ TEST_F(SegContextDb, UnknownImagesAndBadDetectionsAreRefused) {
   const CliResult inverted = RunGeolift(db_, {"seg-context", "--image", "north", "--out", out,
                                               "--detections", (dir_ / "inverted.json").string()});
   EXPECT_EQ(inverted.exit_code, 1);
-  EXPECT_NE(inverted.err.find("detections[0]: box [50, 10, 20, 40] has x1 < x0"), std::string::npos)
+  EXPECT_NE(inverted.err.find("detection 0: the box [50, 10, 20, 40] is empty or inverted"),
+            std::string::npos)
       << inverted.err;
   const CliResult dtype =
       RunGeolift(db_, {"seg-context", "--image", "north", "--out", out, "--dtype", "float64"});
