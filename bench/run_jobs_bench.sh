@@ -78,6 +78,15 @@ run_variant() {
   case $name in
     worker1 | worker2)
       id=$(G jobs submit context --all --out "$out" --outputs depth,labels --json | jq -r '.job')
+      # Works around a race on main (jobs/image_jobs.cc): a unit's cleanup removes DIR/.geolift-work
+      # when it is empty, while another worker's create_directories of .geolift-work/unit-N/attempt-1
+      # is between its two mkdirs; that unit then fails with "cannot create the output folder ...:
+      # No such file or directory" (26 of 2,000 units with 2 workers). A file kept in the folder
+      # stops it from ever being empty. Set BENCH_NO_KEEP_FILE=1 to see the race.
+      if [ -z "${BENCH_NO_KEEP_FILE:-}" ]; then
+        mkdir -p "$out/.geolift-work"
+        : >"$out/.geolift-work/.bench-keep"
+      fi
       ;;
   esac
   wal0=$(psql -X -q -A -t "$url" -c 'SELECT pg_current_wal_lsn()')
@@ -152,6 +161,12 @@ col() { awk -v n="$1" -v c="$2" '$1 == n {print $c}' "$work/trials.txt" | median
       FROM pg_class c JOIN pg_namespace n ON n.oid = c.relnamespace
      WHERE n.nspname = 'geolift' AND c.relkind IN ('r', 'p')
      ORDER BY pg_total_relation_size(c.oid) DESC LIMIT 20"
+  echo "Per job (2 workers or 1): the span from the first claim to the last completion, and the units' own seconds:"
+  psql -X -q -A -F ' | ' "$url" -c "
+    SELECT job_id, count(*) AS units, count(DISTINCT worker) AS workers,
+           round(extract(epoch FROM max(finished_at) - min(claimed_at))::numeric, 3) AS span_s,
+           round(sum(seconds)::numeric, 3) AS unit_s
+      FROM job_units GROUP BY job_id ORDER BY job_id"
   echo "WAL written since the cluster started: $(psql -X -q -A -t "$url" -c "SELECT pg_size_pretty(pg_current_wal_lsn() - '0/0'::pg_lsn)")"
   echo "max_connections: $(psql -X -q -A -t "$url" -c 'SHOW max_connections')"
 } | tee "$work/result.txt"
