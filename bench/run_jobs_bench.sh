@@ -78,15 +78,6 @@ run_variant() {
   case $name in
     worker1 | worker2)
       id=$(G jobs submit context --all --out "$out" --outputs depth,labels --json | jq -r '.job')
-      # Works around a race on main (jobs/image_jobs.cc): a unit's cleanup removes DIR/.geolift-work
-      # when it is empty, while another worker's create_directories of .geolift-work/unit-N/attempt-1
-      # is between its two mkdirs; that unit then fails with "cannot create the output folder ...:
-      # No such file or directory" (26 of 2,000 units with 2 workers). A file kept in the folder
-      # stops it from ever being empty. Set BENCH_NO_KEEP_FILE=1 to see the race.
-      if [ -z "${BENCH_NO_KEEP_FILE:-}" ]; then
-        mkdir -p "$out/.geolift-work"
-        : >"$out/.geolift-work/.bench-keep"
-      fi
       ;;
   esac
   wal0=$(psql -X -q -A -t "$url" -c 'SELECT pg_current_wal_lsn()')

@@ -35,6 +35,19 @@ ContextJobArguments ContextJobArguments::FromJson(const nlohmann::json& json) {
 
 fs::path WorkFolder(const fs::path& out) { return out / ".geolift-work"; }
 
+// The unit's folder under the shared work folder. Another worker's cleanup takes the work folder
+// away when it is empty, and may do so between the two mkdirs of create_directories: then try
+// again. Once this folder exists the work folder is not empty, and no cleanup removes it.
+void MakeUnitFolder(const fs::path& dir) {
+  constexpr int kTries = 10;
+  std::error_code ec;
+  for (int i = 0; i < kTries; ++i) {
+    fs::create_directories(dir, ec);
+    if (fs::is_directory(dir)) return;
+  }
+  Fail("cannot create the unit's folder {}: {}", dir.string(), ec.message());
+}
+
 std::vector<UnitSpec> ContextUnits(const std::vector<sql::PosedImageRecord>& records) {
   const std::vector<query::ContextJob> jobs = query::ContextJobsOf(records);
   std::vector<UnitSpec> units;
@@ -124,6 +137,7 @@ class ContextRunner : public UnitRunner {
     };
     query::ContextBatchOptions batch = batch_;
     batch.out_dir = unit_dir / fmt::format("attempt-{}", claim.attempt);
+    MakeUnitFolder(batch.out_dir);
     auto seen = std::make_shared<query::ImageVisibility>();
     batch.on_maps = [seen](const query::ContextJob&, const query::ContextMaps& maps) {
       *seen = query::VisibilityOf(maps);

@@ -13,7 +13,7 @@ packages=(
   libgeographiclib-dev libcgal-dev libeigen3-dev libopencv-dev libopengv-dev libembree-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libxxhash-dev libzip-dev
   libgtest-dev libgmock-dev googletest python3-numpy python3-pil python3-yaml colmap
-  libcpp-httplib-dev wrk curl libsqlite3-dev
+  libcpp-httplib-dev wrk curl jq libsqlite3-dev
   slurm-wlm munge  # the Slurm tests (tests/support/start_slurm.sh: a one-node cluster)
 )
 # Node.js and npm (the glTF validator): the machine's own where it has them (a NodeSource nodejs
