@@ -47,3 +47,35 @@ bench_cleanup() {
   fi
   if [ -z "${BENCH_KEEP:-}" ] && [ "$ok" = 1 ]; then rm -rf "$work"; fi
 }
+
+# colmap_register_test_photos DATABASE MODEL SCENE OUT: COLMAP 3.8's image_registrator (CPU) on a
+# synthetic scene's test photos (SCENE/test_photos: images/, ground_truth/*.json camera files),
+# into the model MODEL with a copy of DATABASE in OUT: each photo extracted with its true PINHOLE
+# intrinsics, exhaustive matching, registration with the intrinsics fixed. Writes
+# OUT/sparse_out/images.txt (the registered poses, SfM frame) and OUT/times ("start end", epoch
+# seconds, extraction to registration).
+colmap_register_test_photos() {
+  local database=$1 model=$2 scene=$3 out=$4
+  rm -rf "$out" && mkdir -p "$out/sparse_out"
+  cp "$database" "$out/database.db"
+  local t0 t1 gt name params
+  t0=$(date +%s.%N)
+  for gt in "$scene"/test_photos/ground_truth/*.json; do
+    name=$(/usr/bin/python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' "$gt")
+    params=$(/usr/bin/python3 -c 'import json,sys; print(",".join(map(str, json.load(open(sys.argv[1]))["params"])))' "$gt")
+    echo "$name" > "$out/list.txt"
+    colmap feature_extractor --database_path "$out/database.db" \
+      --image_path "$scene/test_photos/images" --image_list_path "$out/list.txt" \
+      --ImageReader.camera_model PINHOLE --ImageReader.camera_params "$params" \
+      --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads 2 >/dev/null 2>&1
+  done
+  colmap exhaustive_matcher --database_path "$out/database.db" --SiftMatching.use_gpu 0 \
+    --SiftMatching.num_threads 2 >/dev/null 2>&1
+  colmap image_registrator --database_path "$out/database.db" --input_path "$model" \
+    --output_path "$out/sparse_out" --Mapper.ba_refine_focal_length 0 \
+    --Mapper.ba_refine_extra_params 0 >/dev/null 2>&1 || true
+  t1=$(date +%s.%N)
+  colmap model_converter --input_path "$out/sparse_out" --output_path "$out/sparse_out" \
+    --output_type TXT >/dev/null 2>&1 || true
+  echo "$t0 $t1" > "$out/times"
+}

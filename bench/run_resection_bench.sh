@@ -18,34 +18,7 @@ score=(/usr/bin/python3 "$PWD/bench/score_resection.py")
 work="${BENCH_WORK:-$(mktemp -d /tmp/geolift-resection-bench.XXXXXX)}"
 unset GEOLIFT_DB
 echo "work folder: $work" >&2
-
-colmap_register() {  # SCENE OUT: the test photos into a copy of the COLMAP project
-  local scene=$1 out=$2
-  rm -rf "$out" && mkdir -p "$out/sparse_in" "$out/sparse_out"
-  cp "$scene/photos/database.db" "$out/database.db"
-  cp "$scene/photos/sparse/"*.txt "$out/sparse_in/"
-  local t0 t1
-  t0=$(date +%s.%N)
-  for gt in "$scene"/test_photos/ground_truth/*.json; do
-    local name params
-    name=$(/usr/bin/python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' "$gt")
-    params=$(/usr/bin/python3 -c 'import json,sys; print(",".join(map(str, json.load(open(sys.argv[1]))["params"])))' "$gt")
-    echo "$name" > "$out/list.txt"
-    colmap feature_extractor --database_path "$out/database.db" \
-      --image_path "$scene/test_photos/images" --image_list_path "$out/list.txt" \
-      --ImageReader.camera_model PINHOLE --ImageReader.camera_params "$params" \
-      --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads 2 >/dev/null 2>&1
-  done
-  colmap exhaustive_matcher --database_path "$out/database.db" --SiftMatching.use_gpu 0 \
-    --SiftMatching.num_threads 2 >/dev/null 2>&1
-  colmap image_registrator --database_path "$out/database.db" --input_path "$out/sparse_in" \
-    --output_path "$out/sparse_out" --Mapper.ba_refine_focal_length 0 \
-    --Mapper.ba_refine_extra_params 0 >/dev/null 2>&1 || true
-  t1=$(date +%s.%N)
-  colmap model_converter --input_path "$out/sparse_out" --output_path "$out/sparse_out" \
-    --output_type TXT >/dev/null 2>&1 || true
-  echo "$t0 $t1" > "$out/times"
-}
+source bench/bench_lib.sh
 
 run_scene() {  # NAME GENERATOR-FLAGS...
   local name=$1
@@ -71,7 +44,8 @@ run_scene() {  # NAME GENERATOR-FLAGS...
     echo "$name geolift-$mode $("${score[@]}" "$scene" geolift "$work/$name.$mode.json")"
   done
   if command -v colmap >/dev/null; then
-    colmap_register "$scene" "$work/$name.colmap"
+    colmap_register_test_photos "$scene/photos/database.db" "$scene/photos/sparse" "$scene" \
+      "$work/$name.colmap"
     read -r t0 t1 < "$work/$name.colmap/times"
     local per_photo
     per_photo=$(/usr/bin/python3 -c "print(($t1 - $t0) / $photos)")

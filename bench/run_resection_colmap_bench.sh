@@ -23,6 +23,7 @@ work="${BENCH_WORK:-$(mktemp -d /tmp/geolift-resection-colmap.XXXXXX)}"
 unset GEOLIFT_DB
 export GEOLIFT_HOME="$work/home" QT_QPA_PLATFORM=offscreen
 echo "work folder: $work" >&2
+source bench/bench_lib.sh
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1 /proc/loadavg)"
 
 # --- COLMAP builds the database and the model from the photos -------------------------------------
@@ -100,25 +101,7 @@ done
 
 # --- COLMAP's image_registrator on the same photos, model and database --------------------------
 reg="$work/registrator"
-rm -rf "$reg" && mkdir -p "$reg/sparse_out"
-cp "$colmap_dir/database.db" "$reg/database.db"
-t0=$(date +%s.%N)
-for gt in "$scene"/test_photos/ground_truth/*.json; do
-  name=$(/usr/bin/python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' "$gt")
-  params=$(/usr/bin/python3 -c 'import json,sys; print(",".join(map(str, json.load(open(sys.argv[1]))["params"])))' "$gt")
-  echo "$name" > "$reg/list.txt"
-  colmap feature_extractor --database_path "$reg/database.db" \
-    --image_path "$scene/test_photos/images" --image_list_path "$reg/list.txt" \
-    --ImageReader.camera_model PINHOLE --ImageReader.camera_params "$params" \
-    --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads 2 >/dev/null 2>&1
-done
-colmap exhaustive_matcher --database_path "$reg/database.db" --SiftMatching.use_gpu 0 \
-  --SiftMatching.num_threads 2 >/dev/null 2>&1
-colmap image_registrator --database_path "$reg/database.db" --input_path "$model" \
-  --output_path "$reg/sparse_out" --Mapper.ba_refine_focal_length 0 \
-  --Mapper.ba_refine_extra_params 0 >/dev/null 2>&1 || true
-t1=$(date +%s.%N)
-colmap model_converter --input_path "$reg/sparse_out" --output_path "$reg/sparse_out" \
-  --output_type TXT >/dev/null 2>&1 || true
+colmap_register_test_photos "$colmap_dir/database.db" "$model" "$scene" "$reg"
+read -r t0 t1 < "$reg/times"
 per_photo=$(/usr/bin/python3 -c "print(($t1 - $t0) / $photos)")
 echo "colmap-built colmap $("${score[@]}" "$scene" colmap "$reg/sparse_out/images.txt" "$work/align.json") colmap_seconds_per_photo=$per_photo"
