@@ -13,6 +13,7 @@
 #include "core/colmap_text.h"
 #include "core/error.h"
 #include "core/input_file.h"
+#include "core/json_file.h"
 #include "core/npy.h"
 #include "core/progress.h"
 #include "detect/context_report.h"
@@ -293,13 +294,7 @@ struct RescoreApplyOptions {
 };
 
 int RunRescoreApply(const RescoreApplyOptions& o) {
-  json doc;
-  try {
-    doc = json::parse(ReadTextFile(o.model));
-  } catch (const json::exception& e) {
-    Fail("{}: not valid JSON: {}", o.model, e.what());
-  }
-  const detect::LinearModel model = detect::LinearModel::FromJson(doc, o.model);
+  const detect::LinearModel model = detect::LinearModel::FromJson(ReadJsonFile(o.model), o.model);
   const detect::FeatureMatrix x = detect::ReadFeatures(o.features);
   if (x.cols != model.input_dimensions)
     Fail("{} has {} columns but the model {} was trained on {}", o.features, x.cols, o.model,

@@ -3,7 +3,7 @@ pkg_check_modules(libzip REQUIRED IMPORTED_TARGET libzip)  # .npz archives (core
 geolift_add_library(core
   SOURCES error.h log.h log.cc progress.h progress.cc hash.h hash.cc labels.h labels.cc
           process.h process.cc geometry.h geometry.cc camera.h camera.cc
-          camera_file.h camera_file.cc input_file.h input_file.cc npy.h npy.cc float16.h float16.cc parallel.h heap.h heap.cc
+          camera_file.h camera_file.cc input_file.h input_file.cc json_file.h json_file.cc npy.h npy.cc float16.h float16.cc parallel.h heap.h heap.cc
           colmap_text.h colmap_text.cc bbox.h bbox.cc
   PUBLIC_DEPS fmt::fmt spdlog::spdlog Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE_DEPS PkgConfig::xxHash PkgConfig::libzip)

@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "core/error.h"
+#include "core/json_file.h"
 
 namespace fs = std::filesystem;
 
@@ -74,6 +75,21 @@ TEST(InputFile, Utf8IsCheckedStrictly) {
   EXPECT_EQ(why, "f.json: the name is not valid UTF-8 (byte 4 of it)");
   const std::string nul = ErrorOf([] { CheckUtf8Text(std::string("a\0b", 3), "x", "w"); });
   EXPECT_NE(nul.find("NUL"), std::string::npos);
+}
+
+TEST(JsonFile, ParsesJsonAndNamesWhereItIsNot) {
+  EXPECT_EQ(ParseJsonText(R"({"a": [1, 2]})", "x.json")["a"][1], 2);
+  try {
+    ParseJsonText("{\"a\": ", "dets.json");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("dets.json: not valid JSON: ", 0), 0u) << e.what();
+  }
+  const fs::path path = fs::path(::testing::TempDir()) / "geolift_json_file_test.json";
+  { std::ofstream(path) << "\xEF\xBB\xBF{\"b\": true}"; }
+  EXPECT_TRUE(ReadJsonFile(path)["b"].get<bool>());  // the byte order mark is dropped
+  fs::remove(path);
+  EXPECT_THROW(ReadJsonFile(path), Error);  // missing: named by ReadTextFile
 }
 
 }  // namespace

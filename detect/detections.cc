@@ -12,6 +12,7 @@
 #include "core/colmap_text.h"
 #include "core/error.h"
 #include "core/input_file.h"
+#include "core/json_file.h"
 
 namespace geolift::detect {
 namespace {
@@ -187,15 +188,8 @@ DetectionSet ParseDetectionsCsv(const std::string& text, const std::string& wher
 DetectionSet ReadDetections(const std::filesystem::path& path) {
   const std::string text = ReadTextFile(path);
   const auto first = text.find_first_not_of(" \t\r\n");
-  if (first != std::string::npos && text[first] == '{') {
-    nlohmann::json json;
-    try {
-      json = nlohmann::json::parse(text);
-    } catch (const nlohmann::json::exception& e) {
-      Fail("{}: not valid JSON: {}", path.string(), e.what());
-    }
-    return ParseDetectionsJson(json, path.string());
-  }
+  if (first != std::string::npos && text[first] == '{')
+    return ParseDetectionsJson(ParseJsonText(text, path.string()), path.string());
   return ParseDetectionsCsv(text, path.string());
 }
 
@@ -222,13 +216,7 @@ TruthSet ParseTruthJson(const nlohmann::json& json, const std::string& where) {
 }
 
 TruthSet ReadTruth(const std::filesystem::path& path) {
-  nlohmann::json json;
-  try {
-    json = nlohmann::json::parse(ReadTextFile(path));
-  } catch (const nlohmann::json::exception& e) {
-    Fail("{}: not valid JSON: {}", path.string(), e.what());
-  }
-  return ParseTruthJson(json, path.string());
+  return ParseTruthJson(ReadJsonFile(path), path.string());
 }
 
 nlohmann::json DetectionsToJson(const DetectionSet& set) {

@@ -1,8 +1,6 @@
 #include "segment/detections_file.h"
 
-#include <nlohmann/json.hpp>
-
-#include "core/error.h"
+#include "core/json_file.h"
 #include "detect/detections.h"
 
 namespace geolift::segment {
@@ -22,13 +20,7 @@ DetectionsByImage ByImage(const detect::DetectionSet& set) {
 }  // namespace
 
 DetectionsByImage ParseDetections(std::string_view json_text, const std::string& where) {
-  nlohmann::json json;
-  try {
-    json = nlohmann::json::parse(json_text);
-  } catch (const nlohmann::json::exception& e) {
-    Fail("{}: not valid JSON: {}", where, e.what());
-  }
-  return ByImage(detect::ParseDetectionsJson(json, where));
+  return ByImage(detect::ParseDetectionsJson(ParseJsonText(json_text, where), where));
 }
 
 DetectionsByImage ReadDetectionsFile(const std::filesystem::path& path) {
