@@ -8,6 +8,21 @@
 
 namespace geolift::resect {
 
+std::optional<size_t> ModelView::PixelOf(const Eigen::Vector2d& px) const {
+  const int u = static_cast<int>(std::floor(px.x() * scale));
+  const int v = static_cast<int>(std::floor(px.y() * scale));
+  if (u < 0 || v < 0 || u >= maps->width || v >= maps->height) return std::nullopt;
+  return static_cast<size_t>(v) * maps->width + u;
+}
+
+bool ModelView::Hides(const Eigen::Vector2d& px, double z_m, double margin_m) const {
+  const auto at = PixelOf(px);
+  if (!at) return false;
+  // Where the model shows nothing the point is not on it (a tree, a lamp post): not hidden.
+  const float surface = maps->depth_m[*at];
+  return std::isfinite(surface) && z_m > surface + margin_m;
+}
+
 void GuidedMatchOptions::Check() const {
   if (!(radius_px > 0 && radius_px <= 100))
     FailUsage("the guided match radius must be in (0, 100] pixels");
@@ -33,17 +48,6 @@ struct ProjectionGrid {
   }
 };
 
-bool Visible(const Eigen::Vector3d& x_cam, const Eigen::Vector2d& px, const ModelView& view,
-             double margin_m) {
-  const query::ContextMaps& maps = *view.maps;
-  const int u = static_cast<int>(std::floor(px.x() * view.scale));
-  const int v = static_cast<int>(std::floor(px.y() * view.scale));
-  if (u < 0 || v < 0 || u >= maps.width || v >= maps.height) return false;
-  const float surface = maps.depth_m[static_cast<size_t>(v) * maps.width + u];
-  // Where the model shows nothing the point is not on it (a tree, a lamp post): it may be seen.
-  return !std::isfinite(surface) || x_cam.z() <= surface + margin_m;
-}
-
 ProjectionGrid ProjectVisible(const ResectionPoints& points, const Camera& camera,
                               const Rigid3d& cam_from_local, const ModelView& view,
                               const GuidedMatchOptions& options) {
@@ -60,7 +64,7 @@ ProjectionGrid ProjectVisible(const ResectionPoints& points, const Camera& camer
     if (!(x_cam.z() > 0.1)) continue;
     const Eigen::Vector2d px = camera.ImgFromCam(x_cam);
     if (!(px.x() >= 0 && px.y() >= 0 && px.x() < camera.width && px.y() < camera.height)) continue;
-    if (!Visible(x_cam, px, view, options.hidden_margin_m)) continue;
+    if (!view.PixelOf(px) || view.Hides(px, x_cam.z(), options.hidden_margin_m)) continue;
     grid.pixel_of[p] = px;
     cell_of[p] = grid.CellOf(px);
     ++count[cell_of[p] + 1];

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 #include <vector>
 
 #include "core/camera.h"
@@ -30,6 +31,12 @@ struct GuidedMatchOptions {
 struct ModelView {
   const query::ContextMaps* maps = nullptr;  // depth_m filled
   double scale = 1.0;
+
+  // The map pixel under a photo pixel (image coordinates), or nullopt outside the image.
+  std::optional<size_t> PixelOf(const Eigen::Vector2d& px) const;
+  // Whether a point at depth z_m seen at photo pixel px lies further than margin_m behind the
+  // model's surface there (outside the image, or where the model shows nothing: not hidden).
+  bool Hides(const Eigen::Vector2d& px, double z_m, double margin_m) const;
 };
 
 struct GuidedMatches {

@@ -79,6 +79,7 @@ Camera Scaled(const Camera& camera, double s) {
 struct RenderedView {
   query::ContextMaps maps;
   double scale = 1.0;  // of the photo's pixels
+  ModelView View() const { return {&maps, scale}; }
 };
 
 RenderedView RenderAtPose(const query::RayScene& scene, const Camera& camera,
@@ -99,31 +100,21 @@ struct Contradiction {
   double keypoints_in_sky = 0;
 };
 
-Contradiction RenderCheck(const RenderedView& view, const Rigid3d& cam_from_local,
+Contradiction RenderCheck(const ModelView& view, const Rigid3d& cam_from_local,
                           const PhotoFeatures& photo,
                           const std::vector<Eigen::Vector3d>& inlier_points,
                           const std::vector<Eigen::Vector2d>& inlier_pixels, uint8_t sky_label,
                           const ResectionOptions& options) {
-  const query::ContextMaps& maps = view.maps;
-  auto pixel_of = [&](const Eigen::Vector2d& px) -> std::optional<size_t> {
-    const int u = static_cast<int>(std::floor(px.x() * view.scale)),
-              v = static_cast<int>(std::floor(px.y() * view.scale));
-    if (u < 0 || v < 0 || u >= maps.width || v >= maps.height) return std::nullopt;
-    return static_cast<size_t>(v) * maps.width + u;
-  };
   Contradiction c;
   int hidden = 0;
   for (size_t i = 0; i < inlier_points.size(); ++i) {
-    const auto at = pixel_of(inlier_pixels[i]);
-    if (!at) continue;
     const double z = (cam_from_local * inlier_points[i]).z();
-    const float surface = maps.depth_m[*at];
-    if (std::isfinite(surface) && z > surface + options.behind_wall_margin_m) ++hidden;
+    hidden += view.Hides(inlier_pixels[i], z, options.behind_wall_margin_m);
   }
   int in_sky = 0;
   for (const auto& kp : photo.keypoints_px) {
-    const auto at = pixel_of(kp);
-    if (at && !std::isfinite(maps.depth_m[*at]) && maps.labels[*at] == sky_label) ++in_sky;
+    const auto at = view.PixelOf(kp);
+    in_sky += at && !std::isfinite(view.maps->depth_m[*at]) && view.maps->labels[*at] == sky_label;
   }
   if (!inlier_points.empty()) c.hidden_inliers = hidden / static_cast<double>(inlier_points.size());
   if (!photo.keypoints_px.empty())
@@ -140,8 +131,8 @@ void VerifyByGuidedMatching(const ResectionModel& model, const Camera& camera,
   GuidedMatchOptions guided;
   guided.radius_px = options.guided_radius_px;
   guided.hidden_margin_m = options.behind_wall_margin_m;
-  const GuidedMatches g = MatchGuided(model.points(), camera, cand.cam_from_local, photo,
-                                      {&view.maps, view.scale}, guided);
+  const GuidedMatches g =
+      MatchGuided(model.points(), camera, cand.cam_from_local, photo, view.View(), guided);
   cand.verified_matches = static_cast<int>(g.points.size());
 }
 
@@ -189,7 +180,7 @@ ClusterCandidate TryCluster(const ResectionModel& model, int c, const Camera& ca
     render.range = render.normals = render.feature_ids = false;
     render.parallel = false;  // photos are resectioned in parallel already
     const RenderedView view = RenderAtPose(*scene, camera, pose.cam_from_world, options, render);
-    const Contradiction k = RenderCheck(view, pose.cam_from_world, photo, inlier_points,
+    const Contradiction k = RenderCheck(view.View(), pose.cam_from_world, photo, inlier_points,
                                         inlier_pixels, render.sky_label, options);
     cand.contradicted_share = std::max(k.hidden_inliers, k.keypoints_in_sky / 2);
     if (k.hidden_inliers > options.max_contradicted_share ||
