@@ -315,6 +315,26 @@ void SizeMap(std::vector<T>& v, bool wanted, size_t n) {
   }
 }
 
+// One ray for rtcIntersect1, from tnear 0 to tfar, no hit yet.
+RTCRayHit SingleRay(float ox, float oy, float oz, float dx, float dy, float dz, float tfar) {
+  RTCRayHit rh;
+  rh.ray.org_x = ox;
+  rh.ray.org_y = oy;
+  rh.ray.org_z = oz;
+  rh.ray.tnear = 0;
+  rh.ray.dir_x = dx;
+  rh.ray.dir_y = dy;
+  rh.ray.dir_z = dz;
+  rh.ray.time = 0;
+  rh.ray.tfar = tfar;
+  rh.ray.mask = 0xFFFFFFFF;
+  rh.ray.id = 0;
+  rh.ray.flags = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+  return rh;
+}
+
 // rtcIntersectNp wants every ray component array aligned to 16 bytes: std::vector's are.
 static_assert(__STDCPP_DEFAULT_NEW_ALIGNMENT__ >= 16);
 
@@ -376,21 +396,8 @@ std::optional<RayHit> RayScene::Cast(const Eigen::Vector3d& origin_local,
   const Eigen::Vector3f dir = (direction / length).cast<float>();
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
-  RTCRayHit rh;
-  rh.ray.org_x = org.x();
-  rh.ray.org_y = org.y();
-  rh.ray.org_z = org.z();
-  rh.ray.tnear = 0;
-  rh.ray.dir_x = dir.x();
-  rh.ray.dir_y = dir.y();
-  rh.ray.dir_z = dir.z();
-  rh.ray.time = 0;
-  rh.ray.tfar = static_cast<float>(std::min(max_distance_m, 1e30));
-  rh.ray.mask = 0xFFFFFFFF;
-  rh.ray.id = 0;
-  rh.ray.flags = 0;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+  RTCRayHit rh = SingleRay(org.x(), org.y(), org.z(), dir.x(), dir.y(), dir.z(),
+                           static_cast<float>(std::min(max_distance_m, 1e30)));
   rtcIntersect1(impl_->scene.get(), &context, &rh);
   if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return std::nullopt;
   const uint32_t prim = rh.hit.primID;
@@ -401,6 +408,277 @@ std::optional<RayHit> RayScene::Cast(const Eigen::Vector3d& origin_local,
   hit.label_id = impl_->label_ids[prim];
   return hit;
 }
+
+namespace {
+
+// Everything a tile reads, by value: the hot loops keep it in registers (their byte stores into
+// the label map may alias anything reached through a reference).
+struct TileInputs {
+  RTCScene scene;
+  bool empty;
+  RayApi api;
+  size_t width;
+  int block;  // the order of the rays in a tile: block x block squares, each row by row
+  Eigen::Vector3f origin;
+  float r00, r01, r02, r10, r11, r12, r20, r21, r22;  // local_from_cam
+  const PixelRays* rays;
+  const Eigen::Vector4f* normals;
+  const uint8_t* label_ids;
+  const int64_t* feature_ids;
+  float* depth_out;
+  float* range_out;
+  float* normal_out;
+  uint8_t* label_out;
+  int64_t* feature_out;
+  uint8_t sky_label, unknown_label;
+};
+
+// A tile's rays in runs of neighbouring pixels of one row: run (v, ua, ub, k) holds rays
+// k .. k + ub - ua. Blocks of `block` x `block` pixels, each row by row.
+struct TileRuns {
+  int u0, u1, v0, v1, block;
+
+  size_t Rays() const { return static_cast<size_t>(u1 - u0) * static_cast<size_t>(v1 - v0); }
+  template <typename F>
+  void ForEach(F&& f) const {
+    size_t k = 0;
+    for (int bv = v0; bv < v1; bv += block) {
+      for (int bu = u0; bu < u1; bu += block) {
+        const int ue = std::min(u1, bu + block), ve = std::min(v1, bv + block);
+        for (int v = bv; v < ve; ++v) {
+          f(v, bu, ue, k);
+          k += static_cast<size_t>(ue - bu);
+        }
+      }
+    }
+  }
+};
+
+// 1. The rays: the origin (once per camera), and per pixel the direction R (x, y, 1), with
+// |(x, y, 1)| when the range is wanted.
+void MakeRays(const TileInputs in, const TileRuns& runs, TileScratch& s) {
+  if (s.origin != in.origin) {
+    std::fill(s.org_x.begin(), s.org_x.end(), in.origin.x());
+    std::fill(s.org_y.begin(), s.org_y.end(), in.origin.y());
+    std::fill(s.org_z.begin(), s.org_z.end(), in.origin.z());
+    s.origin = in.origin;
+  }
+  float* const dx = s.dir_x.data();
+  float* const dy = s.dir_y.data();
+  float* const dz = s.dir_z.data();
+  float* const tfar = s.tfar.data();
+  unsigned* const geom = s.geom.data();
+  float* const length = s.length.data();
+  const bool with_length = in.range_out != nullptr;
+  const float inf = std::numeric_limits<float>::infinity();
+  // x and y of the run first (into dx, dy), then the directions in place.
+  runs.ForEach([&](int v, int ua, int ub, size_t k) {
+    in.rays->Row(v, ua, ub, dx + k, dy + k);
+    const size_t e = k + static_cast<size_t>(ub - ua);
+    for (size_t j = k; j < e; ++j) {
+      const float x = dx[j], y = dy[j];
+      if (with_length) length[j] = std::sqrt(x * x + y * y + 1.0f);
+      dx[j] = in.r00 * x + in.r01 * y + in.r02;
+      dy[j] = in.r10 * x + in.r11 * y + in.r12;
+      dz[j] = in.r20 * x + in.r21 * y + in.r22;
+      tfar[j] = inf;
+      geom[j] = RTC_INVALID_GEOMETRY_ID;
+    }
+  });
+}
+
+// The cache lines of the tile's outputs, fetched while Embree traces (the stores of the outputs
+// then find them in the cache instead of each waiting for memory).
+void PrefetchOutputs(const TileInputs in, const TileRuns& runs) {
+  auto prefetch = [](const void* begin, size_t bytes) {
+    const char* p = static_cast<const char*>(begin);
+    const char* end = p + bytes;
+    for (p = reinterpret_cast<const char*>(reinterpret_cast<uintptr_t>(p) & ~uintptr_t{63});
+         p < end; p += 64)
+      __builtin_prefetch(p, 1, 3);
+  };
+  runs.ForEach([&](int v, int ua, int ub, size_t) {
+    const size_t i = static_cast<size_t>(v) * in.width + ua, len = ub - ua;
+    if (in.depth_out) prefetch(in.depth_out + i, len * sizeof(float));
+    if (in.range_out) prefetch(in.range_out + i, len * sizeof(float));
+    if (in.normal_out) prefetch(in.normal_out + 3 * i, 3 * len * sizeof(float));
+    if (in.label_out) prefetch(in.label_out + i, len);
+    if (in.feature_out) prefetch(in.feature_out + i, len * sizeof(int64_t));
+  });
+}
+
+void TraceSingleRays(RTCScene scene, RTCIntersectContext& context, TileScratch& s, size_t n) {
+  for (size_t j = 0; j < n; ++j) {
+    RTCRayHit rh = SingleRay(s.org_x[j], s.org_y[j], s.org_z[j], s.dir_x[j], s.dir_y[j], s.dir_z[j],
+                             s.tfar[j]);
+    rtcIntersect1(scene, &context, &rh);
+    s.tfar[j] = rh.ray.tfar;
+    s.geom[j] = rh.hit.geomID;
+    s.prim[j] = rh.hit.primID;
+  }
+}
+
+// Packets of 16 consecutive rays: the 4 x 4 blocks (partial ones at the edges).
+void TracePackets16(RTCScene scene, RTCIntersectContext& context, TileScratch& s, size_t n) {
+  for (size_t b = 0; b < n; b += 16) {
+    alignas(64) RTCRayHit16 packet;
+    alignas(64) int valid[16];
+    const size_t count = std::min<size_t>(16, n - b);
+    for (size_t j = 0; j < 16; ++j) {
+      const size_t r = b + std::min(j, count - 1);
+      valid[j] = j < count ? -1 : 0;
+      packet.ray.org_x[j] = s.org_x[r];
+      packet.ray.org_y[j] = s.org_y[r];
+      packet.ray.org_z[j] = s.org_z[r];
+      packet.ray.dir_x[j] = s.dir_x[r];
+      packet.ray.dir_y[j] = s.dir_y[r];
+      packet.ray.dir_z[j] = s.dir_z[r];
+      packet.ray.tnear[j] = 0;
+      packet.ray.tfar[j] = s.tfar[r];
+      packet.ray.time[j] = 0;
+      packet.ray.mask[j] = 0xFFFFFFFF;
+      packet.ray.id[j] = static_cast<unsigned>(j);
+      packet.ray.flags[j] = 0;
+      packet.hit.geomID[j] = RTC_INVALID_GEOMETRY_ID;
+      packet.hit.primID[j] = RTC_INVALID_GEOMETRY_ID;
+    }
+    rtcIntersect16(valid, scene, &context, &packet);
+    for (size_t j = 0; j < count; ++j) {
+      s.tfar[b + j] = packet.ray.tfar[j];
+      s.geom[b + j] = packet.hit.geomID[j];
+      s.prim[b + j] = packet.hit.primID[j];
+    }
+  }
+}
+
+// 2. Embree: tfar, geom and prim of every ray.
+void Trace(const TileInputs in, TileScratch& s, size_t n) {
+  if (in.empty) return;
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  if (in.api == RayApi::kSingle) {
+    TraceSingleRays(in.scene, context, s, n);
+    return;
+  }
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  if (in.api == RayApi::kPacket16) {
+    TracePackets16(in.scene, context, s, n);
+  } else {
+    const RTCRayHitNp p = s.Pointers();
+    rtcIntersectNp(in.scene, &context, &p, static_cast<unsigned>(n));
+  }
+}
+
+// 3. The outputs, one map at a time, run by run; every pixel is written, misses too (NaN, 0, -1,
+// sky or unknown).
+constexpr float kNoHit = std::numeric_limits<float>::quiet_NaN();
+
+void WriteDepth(float* const out, const size_t width, const TileRuns& runs, const TileScratch& s) {
+  const float* const tfar = s.tfar.data();
+  const unsigned* const geom = s.geom.data();
+  runs.ForEach([&](int v, int ua, int ub, size_t k) {
+    float* const o = out + static_cast<size_t>(v) * width + ua - k;
+    for (size_t j = k, e = k + (ub - ua); j < e; ++j)
+      o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? tfar[j] : kNoHit;
+  });
+}
+
+void WriteRange(float* const out, const size_t width, const TileRuns& runs, const TileScratch& s) {
+  const float* const tfar = s.tfar.data();
+  const unsigned* const geom = s.geom.data();
+  const float* const length = s.length.data();
+  runs.ForEach([&](int v, int ua, int ub, size_t k) {
+    float* const o = out + static_cast<size_t>(v) * width + ua - k;
+    for (size_t j = k, e = k + (ub - ua); j < e; ++j)
+      o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? tfar[j] * length[j] : kNoHit;
+  });
+}
+
+// The hit triangle's normal, turned to face the camera.
+void WriteNormals(float* const out, const size_t width, const Eigen::Vector4f* const normals,
+                  const TileRuns& runs, const TileScratch& s) {
+  const unsigned* const geom = s.geom.data();
+  const unsigned* const prim = s.prim.data();
+  const float* const dx = s.dir_x.data();
+  const float* const dy = s.dir_y.data();
+  const float* const dz = s.dir_z.data();
+  runs.ForEach([&](int v, int ua, int ub, size_t k) {
+    float* o = out + 3 * (static_cast<size_t>(v) * width + ua);
+    const size_t e = k + static_cast<size_t>(ub - ua);
+    for (size_t j = k; j < e; ++j, o += 3) {
+      const Eigen::Vector4f* nrm = nullptr;
+      bool flip = false;
+      if (geom[j] != RTC_INVALID_GEOMETRY_ID) {
+        nrm = &normals[prim[j]];
+        flip = nrm->x() * dx[j] + nrm->y() * dy[j] + nrm->z() * dz[j] > 0;
+      }
+#if defined(__SSE2__)
+      // One 16-byte store per pixel; its 4th float is the next pixel's first, which the next
+      // iteration writes. The run's last pixel is written float by float.
+      if (j + 1 < e) {
+        __m128 n4 = nrm ? _mm_load_ps(nrm->data()) : _mm_setzero_ps();
+        if (flip) n4 = _mm_xor_ps(n4, _mm_set1_ps(-0.0f));
+        _mm_storeu_ps(o, n4);
+        continue;
+      }
+#endif
+      if (!nrm) {
+        o[0] = o[1] = o[2] = 0;
+      } else {
+        o[0] = flip ? -nrm->x() : nrm->x();
+        o[1] = flip ? -nrm->y() : nrm->y();
+        o[2] = flip ? -nrm->z() : nrm->z();
+      }
+    }
+  });
+}
+
+// A miss is sky above the horizon, unknown below it.
+void WriteLabels(uint8_t* const out, const size_t width, const uint8_t* const label_ids,
+                 const uint8_t sky_label, const uint8_t unknown_label, const TileRuns& runs,
+                 const TileScratch& s) {
+  const unsigned* const geom = s.geom.data();
+  const unsigned* const prim = s.prim.data();
+  const float* const dz = s.dir_z.data();
+  runs.ForEach([&](int v, int ua, int ub, size_t k) {
+    uint8_t* const o = out + static_cast<size_t>(v) * width + ua - k;
+    for (size_t j = k, e = k + (ub - ua); j < e; ++j)
+      o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? label_ids[prim[j]]
+             : dz[j] > 0                        ? sky_label
+                                                : unknown_label;
+  });
+}
+
+void WriteFeatureIds(int64_t* const out, const size_t width, const int64_t* const feature_ids,
+                     const TileRuns& runs, const TileScratch& s) {
+  const unsigned* const geom = s.geom.data();
+  const unsigned* const prim = s.prim.data();
+  runs.ForEach([&](int v, int ua, int ub, size_t k) {
+    int64_t* const o = out + static_cast<size_t>(v) * width + ua - k;
+    for (size_t j = k, e = k + (ub - ua); j < e; ++j)
+      o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? feature_ids[prim[j]] : -1;
+  });
+}
+
+// One tile: its rays, Embree, every requested map; returns the hits.
+int64_t RenderTile(const TileInputs in, const TileRuns runs, TileScratch& s) {
+  const size_t n = runs.Rays();
+  s.Reserve(n);
+  MakeRays(in, runs, s);
+  PrefetchOutputs(in, runs);
+  Trace(in, s, n);
+  int64_t hits = 0;
+  for (size_t j = 0; j < n; ++j) hits += s.geom[j] != RTC_INVALID_GEOMETRY_ID;
+  if (in.depth_out) WriteDepth(in.depth_out, in.width, runs, s);
+  if (in.range_out) WriteRange(in.range_out, in.width, runs, s);
+  if (in.normal_out) WriteNormals(in.normal_out, in.width, in.normals, runs, s);
+  if (in.label_out)
+    WriteLabels(in.label_out, in.width, in.label_ids, in.sky_label, in.unknown_label, runs, s);
+  if (in.feature_out) WriteFeatureIds(in.feature_out, in.width, in.feature_ids, runs, s);
+  return hits;
+}
+
+}  // namespace
 
 RenderStats RayScene::Render(const PixelRays& rays, const Rigid3d& cam_from_local,
                              ContextMaps& maps, const RenderOptions& options) const {
@@ -430,32 +708,10 @@ RenderStats RayScene::Render(const PixelRays& rays, const Rigid3d& cam_from_loca
   SizeMap(maps.feature_ids, options.feature_ids, pixels);
 
   const Impl& impl = *impl_;
-  // Everything the tiles read, by value: the hot loops keep it in registers (their byte stores
-  // into the label map may alias anything reached through a reference).
-  struct TileInputs {
-    RTCScene scene;
-    bool empty;
-    RayApi api;
-    size_t width;
-    int block;
-    Eigen::Vector3f origin;
-    float r00, r01, r02, r10, r11, r12, r20, r21, r22;  // local_from_cam
-    const PixelRays* rays;
-    const Eigen::Vector4f* normals;
-    const uint8_t* label_ids;
-    const int64_t* feature_ids;
-    float* depth_out;
-    float* range_out;
-    float* normal_out;
-    uint8_t* label_out;
-    int64_t* feature_out;
-    uint8_t sky_label, unknown_label;
-  };
   const Eigen::Matrix3f& m = frame.local_from_cam;
   const TileInputs inputs{
       impl.scene.get(), impl.normals.empty(), options.api, static_cast<size_t>(width),
-      // The order of the rays in a tile: rows of the tile for streams and
-      // single rays, 4 x 4 blocks for packets of 16.
+      // Rows of the tile for streams and single rays, 4 x 4 blocks for packets of 16.
       options.api == RayApi::kPacket16 ? 4 : options.tile_px, frame.origin, m(0, 0), m(0, 1),
       m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2), &rays, impl.normals.data(),
       impl.label_ids.data(), impl.feature_ids.data(), options.depth ? maps.depth_m.data() : nullptr,
@@ -464,212 +720,6 @@ RenderStats RayScene::Render(const PixelRays& rays, const Rigid3d& cam_from_loca
       options.labels ? maps.labels.data() : nullptr,
       options.feature_ids ? maps.feature_ids.data() : nullptr, options.sky_label,
       options.unknown_label};
-
-  auto render_tile = [](const TileInputs in, int u0, int u1, int v0, int v1,
-                        TileScratch& s) -> int64_t {
-    const size_t n = static_cast<size_t>(u1 - u0) * static_cast<size_t>(v1 - v0);
-    s.Reserve(n);
-    // The tile's rays in runs of neighbouring pixels of one row: run (v, ua, ub) holds rays
-    // k .. k + ub - ua. Blocks of in.block x in.block pixels, each row by row.
-    auto for_each_run = [&](auto&& f) {
-      size_t k = 0;
-      for (int bv = v0; bv < v1; bv += in.block) {
-        for (int bu = u0; bu < u1; bu += in.block) {
-          const int ue = std::min(u1, bu + in.block), ve = std::min(v1, bv + in.block);
-          for (int v = bv; v < ve; ++v) {
-            f(v, bu, ue, k);
-            k += static_cast<size_t>(ue - bu);
-          }
-        }
-      }
-    };
-    // 1. The rays.
-    if (s.origin != in.origin) {
-      std::fill(s.org_x.begin(), s.org_x.end(), in.origin.x());
-      std::fill(s.org_y.begin(), s.org_y.end(), in.origin.y());
-      std::fill(s.org_z.begin(), s.org_z.end(), in.origin.z());
-      s.origin = in.origin;
-    }
-    {
-      float* const dx = s.dir_x.data();
-      float* const dy = s.dir_y.data();
-      float* const dz = s.dir_z.data();
-      float* const tfar = s.tfar.data();
-      unsigned* const geom = s.geom.data();
-      float* const length = s.length.data();
-      const bool with_length = in.range_out != nullptr;
-      const float inf = std::numeric_limits<float>::infinity();
-      // x and y of the run first (into dx, dy), then the directions in place.
-      for_each_run([&](int v, int ua, int ub, size_t k) {
-        in.rays->Row(v, ua, ub, dx + k, dy + k);
-        const size_t e = k + static_cast<size_t>(ub - ua);
-        for (size_t j = k; j < e; ++j) {
-          const float x = dx[j], y = dy[j];
-          if (with_length) length[j] = std::sqrt(x * x + y * y + 1.0f);
-          dx[j] = in.r00 * x + in.r01 * y + in.r02;
-          dy[j] = in.r10 * x + in.r11 * y + in.r12;
-          dz[j] = in.r20 * x + in.r21 * y + in.r22;
-          tfar[j] = inf;
-          geom[j] = RTC_INVALID_GEOMETRY_ID;
-        }
-      });
-    }
-    // The cache lines of the tile's outputs are fetched while Embree traces (the stores below
-    // then find them in the cache instead of each waiting for memory).
-    auto prefetch = [](const void* begin, size_t bytes) {
-      const char* p = static_cast<const char*>(begin);
-      const char* end = p + bytes;
-      for (p = reinterpret_cast<const char*>(reinterpret_cast<uintptr_t>(p) & ~uintptr_t{63});
-           p < end; p += 64)
-        __builtin_prefetch(p, 1, 3);
-    };
-    for_each_run([&](int v, int ua, int ub, size_t) {
-      const size_t i = static_cast<size_t>(v) * in.width + ua, len = ub - ua;
-      if (in.depth_out) prefetch(in.depth_out + i, len * sizeof(float));
-      if (in.range_out) prefetch(in.range_out + i, len * sizeof(float));
-      if (in.normal_out) prefetch(in.normal_out + 3 * i, 3 * len * sizeof(float));
-      if (in.label_out) prefetch(in.label_out + i, len);
-      if (in.feature_out) prefetch(in.feature_out + i, len * sizeof(int64_t));
-    });
-    // 2. Embree.
-    if (!in.empty) {
-      RTCIntersectContext context;
-      rtcInitIntersectContext(&context);
-      if (in.api == RayApi::kStream) {
-        context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-        const RTCRayHitNp p = s.Pointers();
-        rtcIntersectNp(in.scene, &context, &p, static_cast<unsigned>(n));
-      } else if (in.api == RayApi::kSingle) {
-        for (size_t j = 0; j < n; ++j) {
-          RTCRayHit rh;
-          rh.ray.org_x = s.org_x[j];
-          rh.ray.org_y = s.org_y[j];
-          rh.ray.org_z = s.org_z[j];
-          rh.ray.tnear = 0;
-          rh.ray.dir_x = s.dir_x[j];
-          rh.ray.dir_y = s.dir_y[j];
-          rh.ray.dir_z = s.dir_z[j];
-          rh.ray.time = 0;
-          rh.ray.tfar = s.tfar[j];
-          rh.ray.mask = 0xFFFFFFFF;
-          rh.ray.id = 0;
-          rh.ray.flags = 0;
-          rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-          rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
-          rtcIntersect1(in.scene, &context, &rh);
-          s.tfar[j] = rh.ray.tfar;
-          s.geom[j] = rh.hit.geomID;
-          s.prim[j] = rh.hit.primID;
-        }
-      } else {  // packets of 16 consecutive rays: the 4 x 4 blocks (partial ones at the edges)
-        context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-        for (size_t b = 0; b < n; b += 16) {
-          alignas(64) RTCRayHit16 packet;
-          alignas(64) int valid[16];
-          const size_t count = std::min<size_t>(16, n - b);
-          for (size_t j = 0; j < 16; ++j) {
-            const size_t r = b + std::min(j, count - 1);
-            valid[j] = j < count ? -1 : 0;
-            packet.ray.org_x[j] = s.org_x[r];
-            packet.ray.org_y[j] = s.org_y[r];
-            packet.ray.org_z[j] = s.org_z[r];
-            packet.ray.dir_x[j] = s.dir_x[r];
-            packet.ray.dir_y[j] = s.dir_y[r];
-            packet.ray.dir_z[j] = s.dir_z[r];
-            packet.ray.tnear[j] = 0;
-            packet.ray.tfar[j] = s.tfar[r];
-            packet.ray.time[j] = 0;
-            packet.ray.mask[j] = 0xFFFFFFFF;
-            packet.ray.id[j] = static_cast<unsigned>(j);
-            packet.ray.flags[j] = 0;
-            packet.hit.geomID[j] = RTC_INVALID_GEOMETRY_ID;
-            packet.hit.primID[j] = RTC_INVALID_GEOMETRY_ID;
-          }
-          rtcIntersect16(valid, in.scene, &context, &packet);
-          for (size_t j = 0; j < count; ++j) {
-            s.tfar[b + j] = packet.ray.tfar[j];
-            s.geom[b + j] = packet.hit.geomID[j];
-            s.prim[b + j] = packet.hit.primID[j];
-          }
-        }
-      }
-    }
-    // 3. Every requested output of every pixel (misses included: NaN, 0, -1, sky or unknown),
-    // one map at a time, run by run.
-    const float nan = std::numeric_limits<float>::quiet_NaN();
-    const float* const tfar = s.tfar.data();
-    const unsigned* const geom = s.geom.data();
-    const unsigned* const prim = s.prim.data();
-    int64_t hits = 0;
-    for (size_t j = 0; j < n; ++j) hits += geom[j] != RTC_INVALID_GEOMETRY_ID;
-    if (float* const out = in.depth_out) {
-      for_each_run([&](int v, int ua, int ub, size_t k) {
-        float* const o = out + static_cast<size_t>(v) * in.width + ua - k;
-        for (size_t j = k, e = k + (ub - ua); j < e; ++j)
-          o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? tfar[j] : nan;
-      });
-    }
-    if (float* const out = in.range_out) {
-      const float* const length = s.length.data();
-      for_each_run([&](int v, int ua, int ub, size_t k) {
-        float* const o = out + static_cast<size_t>(v) * in.width + ua - k;
-        for (size_t j = k, e = k + (ub - ua); j < e; ++j)
-          o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? tfar[j] * length[j] : nan;
-      });
-    }
-    if (float* const out = in.normal_out) {
-      const float* const dx = s.dir_x.data();
-      const float* const dy = s.dir_y.data();
-      const float* const dz = s.dir_z.data();
-      for_each_run([&](int v, int ua, int ub, size_t k) {
-        float* o = out + 3 * (static_cast<size_t>(v) * in.width + ua);
-        const size_t e = k + static_cast<size_t>(ub - ua);
-        for (size_t j = k; j < e; ++j, o += 3) {
-          const Eigen::Vector4f* nrm = nullptr;
-          bool flip = false;
-          if (geom[j] != RTC_INVALID_GEOMETRY_ID) {
-            nrm = &in.normals[prim[j]];
-            flip = nrm->x() * dx[j] + nrm->y() * dy[j] + nrm->z() * dz[j] > 0;
-          }
-#if defined(__SSE2__)
-          // One 16-byte store per pixel; its 4th float is the next pixel's first, which the next
-          // iteration writes. The run's last pixel is written float by float.
-          if (j + 1 < e) {
-            __m128 n4 = nrm ? _mm_load_ps(nrm->data()) : _mm_setzero_ps();
-            if (flip) n4 = _mm_xor_ps(n4, _mm_set1_ps(-0.0f));
-            _mm_storeu_ps(o, n4);
-            continue;
-          }
-#endif
-          if (!nrm) {
-            o[0] = o[1] = o[2] = 0;
-          } else {
-            o[0] = flip ? -nrm->x() : nrm->x();
-            o[1] = flip ? -nrm->y() : nrm->y();
-            o[2] = flip ? -nrm->z() : nrm->z();
-          }
-        }
-      });
-    }
-    if (uint8_t* const out = in.label_out) {
-      const float* const dz = s.dir_z.data();
-      for_each_run([&](int v, int ua, int ub, size_t k) {
-        uint8_t* const o = out + static_cast<size_t>(v) * in.width + ua - k;
-        for (size_t j = k, e = k + (ub - ua); j < e; ++j)
-          o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? in.label_ids[prim[j]]
-                 : dz[j] > 0                        ? in.sky_label
-                                                    : in.unknown_label;
-      });
-    }
-    if (int64_t* const out = in.feature_out) {
-      for_each_run([&](int v, int ua, int ub, size_t k) {
-        int64_t* const o = out + static_cast<size_t>(v) * in.width + ua - k;
-        for (size_t j = k, e = k + (ub - ua); j < e; ++j)
-          o[j] = geom[j] != RTC_INVALID_GEOMETRY_ID ? in.feature_ids[prim[j]] : -1;
-      });
-    }
-    return hits;
-  };
 
   const int tile = options.tile_px;
   const int tiles_u = (width + tile - 1) / tile, tiles_v = (height + tile - 1) / tile;
@@ -680,8 +730,9 @@ RenderStats RayScene::Render(const PixelRays& rays, const Rigid3d& cam_from_loca
     for (int tv = tv0; tv < tv1; ++tv) {
       for (int tu = tu0; tu < tu1; ++tu) {
         const int u0 = tu * tile, v0 = tv * tile;
-        hits += render_tile(inputs, u0, std::min(width, u0 + tile), v0, std::min(height, v0 + tile),
-                            scratch);
+        const TileRuns runs{u0, std::min(width, u0 + tile), v0, std::min(height, v0 + tile),
+                            inputs.block};
+        hits += RenderTile(inputs, runs, scratch);
       }
     }
     total_hits += hits;
