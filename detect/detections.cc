@@ -58,9 +58,27 @@ std::string ImageName(const nlohmann::json& entry, const std::string& where, siz
   return entry["image"].get<std::string>();
 }
 
-void CheckUnique(std::set<std::string>& seen, const std::string& image, const std::string& where) {
-  if (!seen.insert(image).second)
-    Fail("{}: image {} appears twice; give each image's detections in one entry", where, image);
+// Calls per_image(name, items) for each entry of the file's "images" array, in order: each
+// image named once, each entry with an array `key` (may be empty), at most kMaxDetections items
+// in the file.
+template <typename PerImage>
+void ForEachImageEntry(const nlohmann::json& json, const std::string& where, const char* key,
+                       PerImage&& per_image) {
+  const nlohmann::json& images = ImagesArray(json, where);
+  std::set<std::string> seen;
+  size_t total = 0;
+  for (size_t i = 0; i < images.size(); ++i) {
+    const std::string image = ImageName(images[i], where, i);
+    if (!seen.insert(image).second)
+      Fail("{}: image {} appears twice; give each image's {} in one entry", where, image, key);
+    const auto it = images[i].find(key);
+    if (it == images[i].end() || !it->is_array())
+      Fail("{}: image {} needs a \"{}\" array (may be empty)", where, image, key);
+    total += it->size();
+    if (total > kMaxDetections)
+      Fail("{}: more than {} {}; split the file", where, kMaxDetections, key);
+    per_image(image, *it);
+  }
 }
 
 std::vector<std::string> SplitCsvLine(const std::string& line) {
@@ -113,35 +131,26 @@ std::vector<double> DetectionSet::Scores() const {
 }
 
 DetectionSet ParseDetectionsJson(const nlohmann::json& json, const std::string& where) {
-  const nlohmann::json& images = ImagesArray(json, where);
   DetectionSet set;
-  std::set<std::string> seen;
-  size_t total = 0;
-  for (size_t i = 0; i < images.size(); ++i) {
-    ImageDetections entry;
-    entry.image = ImageName(images[i], where, i);
-    CheckUnique(seen, entry.image, where);
-    const auto it = images[i].find("detections");
-    if (it == images[i].end() || !it->is_array())
-      Fail("{}: image {} needs a \"detections\" array (may be empty)", where, entry.image);
-    total += it->size();
-    if (total > kMaxDetections)
-      Fail("{}: more than {} detections; split the file", where, kMaxDetections);
-    for (size_t k = 0; k < it->size(); ++k) {
-      const nlohmann::json& d = (*it)[k];
-      const std::string record = DetectionRecord(where, entry.image, k);
-      if (!d.is_object()) Fail("{}: a detection is an object {{\"box\", \"score\"}}", record);
-      if (!d.contains("box")) Fail("{}: no \"box\"", record);
-      if (!d.contains("score")) Fail("{}: no \"score\"", record);
-      Detection det;
-      det.box = BoxFromJson(d["box"], record);
-      det.score = NumberAt(d["score"], record, "score");
-      if (d.contains("component"))
-        det.component = ComponentFrom(NumberAt(d["component"], record, "component"), record);
-      entry.detections.push_back(det);
-    }
-    set.images.push_back(std::move(entry));
-  }
+  ForEachImageEntry(
+      json, where, "detections", [&](const std::string& image, const nlohmann::json& detections) {
+        ImageDetections entry;
+        entry.image = image;
+        for (size_t k = 0; k < detections.size(); ++k) {
+          const nlohmann::json& d = detections[k];
+          const std::string record = DetectionRecord(where, image, k);
+          if (!d.is_object()) Fail("{}: a detection is an object {{\"box\", \"score\"}}", record);
+          if (!d.contains("box")) Fail("{}: no \"box\"", record);
+          if (!d.contains("score")) Fail("{}: no \"score\"", record);
+          Detection det;
+          det.box = BoxFromJson(d["box"], record);
+          det.score = NumberAt(d["score"], record, "score");
+          if (d.contains("component"))
+            det.component = ComponentFrom(NumberAt(d["component"], record, "component"), record);
+          entry.detections.push_back(det);
+        }
+        set.images.push_back(std::move(entry));
+      });
   return set;
 }
 
@@ -194,24 +203,16 @@ DetectionSet ReadDetections(const std::filesystem::path& path) {
 }
 
 TruthSet ParseTruthJson(const nlohmann::json& json, const std::string& where) {
-  const nlohmann::json& images = ImagesArray(json, where);
   TruthSet set;
-  std::set<std::string> seen;
-  size_t total = 0;
-  for (size_t i = 0; i < images.size(); ++i) {
-    ImageTruth entry;
-    entry.image = ImageName(images[i], where, i);
-    CheckUnique(seen, entry.image, where);
-    const auto it = images[i].find("boxes");
-    if (it == images[i].end() || !it->is_array())
-      Fail("{}: image {} needs a \"boxes\" array (may be empty)", where, entry.image);
-    total += it->size();
-    if (total > kMaxDetections) Fail("{}: more than {} boxes", where, kMaxDetections);
-    for (size_t k = 0; k < it->size(); ++k)
-      entry.boxes.push_back(
-          BoxFromJson((*it)[k], fmt::format("{}: image {}, box {}", where, entry.image, k)));
-    set.images.push_back(std::move(entry));
-  }
+  ForEachImageEntry(
+      json, where, "boxes", [&](const std::string& image, const nlohmann::json& boxes) {
+        ImageTruth entry;
+        entry.image = image;
+        for (size_t k = 0; k < boxes.size(); ++k)
+          entry.boxes.push_back(
+              BoxFromJson(boxes[k], fmt::format("{}: image {}, box {}", where, image, k)));
+        set.images.push_back(std::move(entry));
+      });
   return set;
 }
 
