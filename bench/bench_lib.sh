@@ -37,6 +37,36 @@ lift_delft_model() {
   url=$(G db url)
 }
 
+# pg_cpu_ticks: utime + stime of the workspace's postmaster, of its exited (reaped) children, and
+# of its live children, in clock ticks (the database's CPU over a run: the difference).
+pg_cpu_ticks() {
+  local pm sum=0 pid stat rest f
+  pm=$(head -1 "$GEOLIFT_HOME/pgdata/postmaster.pid")
+  for pid in $pm $(cat /proc/"$pm"/task/*/children 2>/dev/null); do
+    stat=$(cat /proc/"$pid"/stat 2>/dev/null) || continue
+    rest=${stat##*) }   # fields from 3 on (the name may hold spaces)
+    read -r -a f <<<"$rest"
+    # f[0] is field 3: utime = field 14 = f[11], stime f[12], cutime f[13], cstime f[14].
+    sum=$((sum + f[11] + f[12]))
+    [ "$pid" = "$pm" ] && sum=$((sum + f[13] + f[14]))
+  done
+  echo "$sum"
+}
+
+# campus_copies CAMPUS SCALE OUT: a GeoPackage of SCALE copies of the campus footprints (layer
+# tudcampus_xSCALE) on a 10-column grid, 1,500 m x 1,800 m apart (the campus spans 1,349 m x
+# 1,683 m), every attribute kept, by GDAL's SQLite dialect (SpatiaLite's ST_Translate).
+campus_copies() {
+  local campus=$1 s=$2 out=$3 fields layer
+  [ -f "$out" ] && return 0
+  fields=$(ogrinfo -so -al "$campus" | grep -E '^[A-Za-z_][A-Za-z0-9_]*: [A-Za-z]+ \(' | cut -d: -f1 | sed 's/^/f./' | paste -sd, -)
+  layer=$(ogrinfo -so -q "$campus" | sed -n 's/^1: \([^ ]*\).*/\1/p')
+  ogr2ogr -f GPKG "$out" "$campus" -dialect sqlite -nln "tudcampus_x$s" -nlt MULTIPOLYGON \
+    -sql "WITH RECURSIVE k(i) AS (SELECT 0 UNION ALL SELECT i + 1 FROM k WHERE i < $s - 1)
+          SELECT ST_Translate(f.geometry, (k.i % 10) * 1500.0, (k.i / 10) * 1800.0, 0) AS geometry, $fields, k.i AS copy
+          FROM \"$layer\" f, k"
+}
+
 # bench_cleanup: for `trap bench_cleanup EXIT`: stops the workspace's database and removes $work
 # unless BENCH_KEEP is set (or the database did not stop).
 bench_cleanup() {

@@ -49,21 +49,7 @@ find "$work/cameras" -name '*.json' -print0 | xargs -0 -n 20 -P 2 sh -c \
 log "added $images posed ${width}x${height} images in $(awk -v a="$t0" -v b="$EPOCHREALTIME" 'BEGIN {printf "%.1f", b - a}') s"
 
 # --- helpers --------------------------------------------------------------------------------------
-# pg_cpu_ticks: utime + stime of the postmaster, of its exited (reaped) children, and of its live
-# children, in clock ticks.
-pg_cpu_ticks() {
-  local pm sum=0 pid stat rest f
-  pm=$(head -1 "$GEOLIFT_HOME/pgdata/postmaster.pid")
-  for pid in $pm $(cat /proc/"$pm"/task/*/children 2>/dev/null); do
-    stat=$(cat /proc/"$pid"/stat 2>/dev/null) || continue
-    rest=${stat##*) }   # fields from 3 on (the name may hold spaces)
-    read -r -a f <<<"$rest"
-    # f[0] is field 3: utime = field 14 = f[11], stime f[12], cutime f[13], cstime f[14].
-    sum=$((sum + f[11] + f[12]))
-    [ "$pid" = "$pm" ] && sum=$((sum + f[13] + f[14]))
-  done
-  echo "$sum"
-}
+# pg_cpu_ticks (bench_lib.sh): the database's CPU.
 tick=$(getconf CLK_TCK)
 secs() { awk -v a="$1" -v b="$2" 'BEGIN {printf "%.3f", b - a}'; }
 # cpu_of FILE...: the summed user + system seconds of /usr/bin/time -f '%U %S' files.

@@ -49,6 +49,7 @@ work="${BENCH_WORK:-$(mktemp -d /tmp/bench-lift.XXXXXX)}"
 mkdir -p "$work"
 export GEOLIFT_HOME="$work/home"
 unset GEOLIFT_DB
+source "$root/bench/bench_lib.sh"  # campus_copies (its G and log are these)
 G() { "$geolift" -q "$@"; }
 
 cleanup() {
@@ -288,16 +289,9 @@ fi
 declare -A c_features c_stored c_sources
 if [[ " $parts " == *" 3 "* ]]; then
   log "part 3: campus x${scales// /, x}, $trials trials"
-  fields=$(ogrinfo -so -al "$campus" | grep -E '^[A-Za-z_][A-Za-z0-9_]*: [A-Za-z]+ \(' | cut -d: -f1 | sed 's/^/f./' | paste -sd, -)
-  layer=$(ogrinfo -so -q "$campus" | sed -n 's/^1: \([^ ]*\).*/\1/p')
   for s in $scales; do
     gpkg="$work/tudcampus_x$s.gpkg"
-    # Copies on a 10-column grid, 1,500 m x 1,800 m apart (the campus spans 1,349 m x 1,683 m),
-    # every attribute kept, by GDAL's SQLite dialect (SpatiaLite's ST_Translate).
-    [ -f "$gpkg" ] || ogr2ogr -f GPKG "$gpkg" "$campus" -dialect sqlite -nln "tudcampus_x$s" -nlt MULTIPOLYGON \
-      -sql "WITH RECURSIVE k(i) AS (SELECT 0 UNION ALL SELECT i + 1 FROM k WHERE i < $s - 1)
-            SELECT ST_Translate(f.geometry, (k.i % 10) * 1500.0, (k.i / 10) * 1800.0, 0) AS geometry, $fields, k.i AS copy
-            FROM \"$layer\" f, k"
+    campus_copies "$campus" "$s" "$gpkg"
     fresh_db "campus_x$s"
     G --db "$(db_url "campus_x$s")" init --crs EPSG:28992 >/dev/null
     settle

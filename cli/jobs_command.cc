@@ -10,8 +10,10 @@
 
 #include "cli/context.h"
 #include "cli/render_options.h"
+#include "cli/reports.h"
 #include "core/error.h"
 #include "jobs/image_jobs.h"
+#include "jobs/lift_jobs.h"
 #include "jobs/queue.h"
 #include "jobs/slurm.h"
 #include "jobs/worker.h"
@@ -75,6 +77,36 @@ SubmittedJob SubmitImageJob(sql::Connection& conn, const std::string& kind,
           records.size()};
 }
 
+// A sharded lift: a unit per tile of --tile-m that owns a feature (lift/shard.h).
+struct LiftJobOptions {
+  double tile_m = 500;
+  std::string rules;
+  int overlay_hops = 2;
+  bool json = false;
+};
+
+void AddLiftJobOptions(CLI::App* c, LiftJobOptions& o) {
+  c->add_option("--tile-m", o.tile_m,
+                "Tile size (m, project frame): a unit per tile that owns a feature (the tile "
+                "holding its bounding box's centre)")
+      ->capture_default_str();
+  c->add_option("--rules", o.rules, "YAML rule file (default: the built-in rules)")
+      ->check(CLI::ExistingFile);
+  c->add_option("--overlay-rings", o.overlay_hops,
+                "Rings of neighbours lifted beyond those whose heights a tile needs, for the "
+                "overlay's snapping and cutting (more: exact for longer snapping chains)")
+      ->capture_default_str();
+  c->add_flag("--json", o.json, "Print the job as JSON");
+}
+
+SubmittedJob SubmitLiftJob(sql::Connection& conn, const LiftJobOptions& o) {
+  lift::LiftRequest request = LiftRequestFor(o.rules);
+  jobs::LiftJobPlan plan = jobs::PlanLiftJob(conn, request, o.tile_m);
+  plan.arguments.overlay_hops = o.overlay_hops;
+  plan.arguments.Check();
+  return {jobs::SubmitJob(conn, "lift", plan.arguments.ToJson(), plan.units), plan.units.size()};
+}
+
 void PrintSubmitted(int64_t job_id, const std::string& kind, size_t units, bool json) {
   if (json) {
     PrintJson({{"job", job_id}, {"kind", kind}, {"units", units}});
@@ -83,6 +115,13 @@ void PrintSubmitted(int64_t job_id, const std::string& kind, size_t units, bool 
   std::cout << fmt::format(
       "job {}: {} over {} unit(s), queued; run workers with: geolift worker --job {}\n", job_id,
       kind, units, job_id);
+}
+
+int RunSubmitLift(const Context& ctx, const LiftJobOptions& o) {
+  sql::Connection conn = ctx.Connect();
+  const SubmittedJob job = SubmitLiftJob(conn, o);
+  PrintSubmitted(job.id, "lift", job.units, o.json);
+  return 0;
 }
 
 int RunSubmit(const Context& ctx, const std::string& kind, const ImageJobOptions& o) {
@@ -145,8 +184,12 @@ int RunWorkerCommand(const Context& ctx, const WorkerCommandOptions& o) {
   w.worker = jobs::DefaultWorkerName();
   w.Check();
   const bool progress = !ctx.global.quiet && !o.json;
+  auto make_runner = [](sql::Connection& conn, const jobs::JobRecord& job) {
+    return job.kind == "lift" ? jobs::MakeLiftJobRunner(conn, job)
+                              : jobs::MakeImageJobRunner(conn, job);
+  };
   const jobs::WorkerReport r = jobs::RunWorker(
-      [&ctx] { return ctx.Connect(); }, w, jobs::MakeImageJobRunner,
+      [&ctx] { return ctx.Connect(); }, w, make_runner,
       [&](const jobs::Claim& c, const std::string& outcome) {
         if (progress)
           std::cerr << fmt::format("worker: job {} unit {}: {}\n", c.job_id, c.key, outcome);
@@ -168,6 +211,7 @@ int RunWorkerCommand(const Context& ctx, const WorkerCommandOptions& o) {
 
 struct SlurmCommandOptions {
   ImageJobOptions job;
+  LiftJobOptions lift;
   jobs::SlurmOptions slurm;
   bool dry_run = false;
 };
@@ -199,13 +243,14 @@ int RunSlurmSubmit(const Context& ctx, const std::string& kind, SlurmCommandOpti
   db.url = ctx.global.db_url;
   const std::string url = sql::ResolveDatabaseUrl(db);
   sql::Connection conn = ctx.Connect();
-  const int64_t job_id = SubmitImageJob(conn, kind, o.job).id;
+  const int64_t job_id =
+      kind == "lift" ? SubmitLiftJob(conn, o.lift).id : SubmitImageJob(conn, kind, o.job).id;
   fs::create_directories(o.slurm.log_dir);
   const fs::path script = o.slurm.log_dir / fmt::format("job-{}.sbatch", job_id);
   std::ofstream(script) << jobs::SbatchScript(o.slurm, std::to_string(job_id));
   if (!fs::exists(script)) Fail("cannot write {}", script.string());
   const std::string slurm_id = jobs::SubmitSbatch(script, url);
-  if (o.job.json) {
+  if (o.job.json || o.lift.json) {
     PrintJson({{"job", job_id},
                {"slurm_job", slurm_id},
                {"script", script.string()},
@@ -230,6 +275,15 @@ void RegisterSubmit(CLI::App* parent, Context& ctx) {
     c->callback(
         [&ctx, o, kind] { ctx.action = [&ctx, o, kind] { return RunSubmit(ctx, kind, *o); }; });
   }
+  auto l = std::make_shared<LiftJobOptions>();
+  CLI::App* c = submit->add_subcommand(
+      "lift", "A unit per tile: its features lifted as a one-process geolift lift lifts them");
+  AddLiftJobOptions(c, *l);
+  c->footer(
+      "\nEach tile lifts the features it owns with the neighbours and points their meshes depend "
+      "on,\nand replaces their meshes when its unit completes; after the last unit,\n"
+      "geolift lift check --job ID checks the whole model (closed solids, no cracks).\n");
+  c->callback([&ctx, l] { ctx.action = [&ctx, l] { return RunSubmitLift(ctx, *l); }; });
 }
 
 void RegisterSlurm(CLI::App& app, Context& ctx) {
@@ -238,10 +292,14 @@ void RegisterSlurm(CLI::App& app, Context& ctx) {
   CLI::App* submit = slurm->add_subcommand(
       "submit", "Make a job and submit an sbatch array whose tasks run geolift worker");
   submit->require_subcommand(1);
-  for (const std::string kind : {"context", "index"}) {
+  for (const std::string kind : {"context", "index", "lift"}) {
     auto o = std::make_shared<SlurmCommandOptions>();
     CLI::App* c = submit->add_subcommand(kind, "A " + kind + " job, run by --workers array tasks");
-    AddImageJobOptions(c, o->job, kind == "context");
+    if (kind == "lift") {
+      AddLiftJobOptions(c, o->lift);
+    } else {
+      AddImageJobOptions(c, o->job, kind == "context");
+    }
     c->add_option("--workers", o->slurm.workers, "Array tasks, each one worker")
         ->capture_default_str();
     c->add_option("--partition", o->slurm.partition, "Slurm partition (default: the cluster's)");

@@ -2,6 +2,7 @@
 // procedural lifting of the map into 3D meshes, with manual corrections.
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -213,6 +214,91 @@ int RunOverrides(const Context& ctx, bool json) {
   return 0;
 }
 
+// The rules a check reads which meshes are in the ground sheet by: the lift job's (--job), else
+// the last lift run's, else the built-in ones.
+lift::LiftRequest CheckRules(sql::Connection& conn, int64_t job_id) {
+  lift::LiftRequest request;
+  if (job_id > 0) {
+    const sql::Result j = conn.Query(
+        "SELECT kind, arguments->>'rules_yaml', arguments->>'rules_source' FROM jobs WHERE id = "
+        "$1",
+        job_id);
+    if (j.Rows() == 0) Fail("--job {}: there is no such job", job_id);
+    if (j.Text(0, 0) != "lift") Fail("--job {}: a {} job, not a lift job", job_id, j.Text(0, 0));
+    request.rules_yaml = std::string(j.Text(0, 1));
+    request.rules = lift::ParseRules(request.rules_yaml, std::string(j.Text(0, 2)));
+    const sql::Result open = conn.Query(
+        "SELECT count(*) FILTER (WHERE state <> 'done'), count(*) FILTER (WHERE state = "
+        "'failed') FROM job_units WHERE job_id = $1",
+        job_id);
+    if (open.Int(0, 0) > 0)
+      Fail("--job {}: {} unit(s) are not done ({} failed): the model is not whole yet", job_id,
+           open.Int(0, 0), open.Int(0, 1));
+    return request;
+  }
+  if (const auto last = lift::LastLiftRun(conn)) {
+    request.rules_yaml = last->rules_yaml;
+    request.rules = lift::ParseRules(last->rules_yaml, last->rules_source);
+    return request;
+  }
+  return LiftRequestFor("");
+}
+
+struct CheckOptions {
+  int64_t job_id = 0;
+  bool json = false;
+};
+
+int RunCheck(const Context& ctx, const CheckOptions& o) {
+  sql::Connection conn = ctx.Connect();
+  sql::Transaction tx(conn);
+  const lift::LiftRequest request = CheckRules(conn, o.job_id);
+  const lift::LiftedModel model = lift::LoadModel(conn);
+  // The ground sheet: the meshes of the rules that stitch (as the lift's sheet_features).
+  std::vector<int64_t> sheet;
+  lift::LiftReport report;
+  for (const lift::FeatureMesh& m : model.meshes) {
+    const auto rule = std::find_if(request.rules.rules.begin(), request.rules.rules.end(),
+                                   [&](const lift::Rule& r) { return r.name == m.rule; });
+    if (rule == request.rules.rules.end())
+      Fail("the mesh of feature {} was lifted by a rule '{}' that {} does not have", m.feature_id,
+           m.rule, request.rules.source);
+    if (rule->stitch) sheet.push_back(m.feature_id);
+    ++report.features_per_rule[m.rule];
+    ++report.height_sources[m.height_source];
+  }
+  std::sort(sheet.begin(), sheet.end());
+  lift::AddChecks(lift::CheckModel(model, sheet), report);
+  report.features = static_cast<int64_t>(model.meshes.size());
+  if (o.job_id > 0) {
+    // The sharded lift's record, as a one-process lift records its run (its report counts the
+    // stored meshes; the points it read are the job's).
+    const sql::Result sources =
+        conn.Query("SELECT arguments->'point_sources' FROM jobs WHERE id = $1", o.job_id);
+    lift::RecordLiftRun(conn, request, report,
+                        nlohmann::json::parse(std::string(sources.Text(0, 0))).get<std::vector<std::string>>());
+  }
+  tx.Commit();
+  const nlohmann::json j = {{"meshes", model.meshes.size()},
+                            {"triangles", report.triangles},
+                            {"buildings", report.buildings},
+                            {"closed_solids", report.closed_solids},
+                            {"open_solids", report.open_solids},
+                            {"crack_edges", report.crack_edges},
+                            {"problems", report.problems}};
+  if (o.json) {
+    PrintJson(j);
+  } else {
+    std::cout << fmt::format(
+        "{} meshes ({} triangles): {} of {} building solids closed, {} open; {} crack edges in the "
+        "ground\n",
+        model.meshes.size(), report.triangles, report.closed_solids, report.buildings,
+        report.open_solids, report.crack_edges);
+    for (const std::string& p : report.problems) std::cout << "  " << p << "\n";
+  }
+  return 0;
+}
+
 }  // namespace
 
 void RegisterLiftCommands(CLI::App& app, Context& ctx) {
@@ -257,6 +343,15 @@ void RegisterLiftCommands(CLI::App& app, Context& ctx) {
   set->add_option("--rule", s->rule, "Lift with this rule");
   set->add_flag("--clear", s->clear, "Remove the feature's override");
   set->callback([&ctx, s] { ctx.action = [&ctx, s] { return RunSet(ctx, *s); }; });
+
+  auto c = std::make_shared<CheckOptions>();
+  CLI::App* check = lift_app->add_subcommand(
+      "check", "Check the stored model: closed building solids, no crack in the ground");
+  check->add_option("--job", c->job_id,
+                    "A sharded lift's job (geolift jobs submit lift): all its units must be done; "
+                    "records the run as geolift lift records its own");
+  check->add_flag("--json", c->json, "As JSON");
+  check->callback([&ctx, c] { ctx.action = [&ctx, c] { return RunCheck(ctx, *c); }; });
 
   auto json = std::make_shared<bool>(false);
   CLI::App* list = lift_app->add_subcommand("overrides", "List the manual corrections");

@@ -19,6 +19,8 @@ geolift_add_library(lift
           partition.h partition.cc point_sources.h point_sources.cc heights.h heights.cc
           stitching.h stitching.cc mesh_builder.h mesh_builder.cc
           stairs.h stairs.cc weld.h weld.cc meshes.h meshes.cc
+          # A tile's share of a sharded lift (jobs/lift_jobs.h runs them).
+          shard.h shard.cc
           ${GEOLIFT_WRITER_SOURCES}
   PUBLIC_DEPS geolift_sql geolift_core nlohmann_json::nlohmann_json
   PRIVATE_DEPS CGAL::CGAL GEOS::geos_c yaml-cpp)

@@ -24,24 +24,37 @@ double Since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
+// The points in `box` (local frame) when given, else all; in storage order either way.
 PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>& sources,
-                      const Eigen::Vector3d& origin) {
+                      const Eigen::Vector3d& origin,
+                      const std::optional<std::array<double, 4>>& box) {
   PointCloud cloud;
+  auto wanted = [&box](const Eigen::Vector3d& p) {
+    return !box || (p.x() >= (*box)[0] && p.y() >= (*box)[1] && p.x() <= (*box)[2] &&
+                    p.y() <= (*box)[3]);
+  };
+  // Patches by their boxes, in CRS coordinates (a metre wider: the box is in the local frame).
+  std::optional<std::array<double, 4>> patch_box;
+  if (box)
+    patch_box = {(*box)[0] + origin.x() - 1, (*box)[1] + origin.y() - 1,
+                 (*box)[2] + origin.x() + 1, (*box)[3] + origin.y() + 1};
   // The same input must lift to the same model, and some steps (robust fits, TIN refinement) see
   // the points in their order: no parallel scan (whose workers interleave rows as they come) and no
   // synchronized scan (which starts a large table's scan wherever an earlier one stopped).
   conn.Exec("SET synchronize_seqscans = off; SET max_parallel_workers_per_gather = 0");
   int64_t total = 0;
   for (const LiftPointSource& s : sources) total += s.points;
-  cloud.xyz.reserve(static_cast<size_t>(total));
-  cloud.classification.reserve(static_cast<size_t>(total));
+  if (!box) {
+    cloud.xyz.reserve(static_cast<size_t>(total));
+    cloud.classification.reserve(static_cast<size_t>(total));
+  }
   for (const LiftPointSource& s : sources) {
     const std::string id = std::to_string(s.recon_id);
     if (s.in_map && s.patches) {
       // Patches, in storage order (patch order), like the rows below; ORDER BY patch would sort
       // 20 MB on disk. geolift's classes where it classified the cloud, else the source's.
       const std::unordered_map<int32_t, std::string> ours = sql::LoadPatchClasses(conn, s.recon_id);
-      sql::ForEachStoredPatch(conn, s.recon_id, s.name, [&](const sql::StoredPatch& p) {
+      sql::ForEachStoredPatch(conn, s.recon_id, s.name, patch_box, [&](const sql::StoredPatch& p) {
         const auto it = ours.find(p.patch);
         const std::optional<std::string_view> classes =
             it != ours.end() ? std::optional<std::string_view>(it->second) : p.source_classes;
@@ -49,7 +62,9 @@ PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>&
           Fail("database: the classes of patch {} of reconstruction {} do not match it", p.patch,
                s.name);
         for (uint32_t k = 0; k < p.count; ++k) {
-          cloud.xyz.push_back(p.Point(k) - origin);
+          const Eigen::Vector3d xyz = p.Point(k) - origin;
+          if (!wanted(xyz)) continue;
+          cloud.xyz.push_back(xyz);
           cloud.classification.push_back(
               classes ? static_cast<int16_t>(static_cast<uint8_t>((*classes)[k])) : int16_t{-1});
         }
@@ -64,9 +79,11 @@ PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>&
                                               id + " AND geom IS NOT NULL";
     conn.CopyOutBinaryRows("COPY (" + select + ") TO STDOUT (FORMAT binary)",
                            [&](const std::vector<sql::CopyField>& f) {
-                             cloud.xyz.emplace_back(sql::CopyFloat8(*f[0]) - origin.x(),
-                                                    sql::CopyFloat8(*f[1]) - origin.y(),
-                                                    sql::CopyFloat8(*f[2]) - origin.z());
+                             const Eigen::Vector3d xyz(sql::CopyFloat8(*f[0]) - origin.x(),
+                                                       sql::CopyFloat8(*f[1]) - origin.y(),
+                                                       sql::CopyFloat8(*f[2]) - origin.z());
+                             if (!wanted(xyz)) return;
+                             cloud.xyz.push_back(xyz);
                              cloud.classification.push_back(sql::CopyInt16(*f[3]));
                            });
   }
@@ -204,10 +221,19 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
   std::map<std::tuple<std::string, std::string, std::string>, int64_t> key_to_id;
   const RuleAttributes rule_attributes(request.rules.AttributeNames());
   const Eigen::Vector2d origin_xy = origin.head<2>();
+  // A tile's features by id: the ids are numbers of ours (COPY takes no parameters).
+  std::string only;
+  if (request.feature_ids) {
+    only = " WHERE f.id = ANY('{";
+    for (size_t i = 0; i < request.feature_ids->size(); ++i)
+      only += (i ? "," : "") + std::to_string((*request.feature_ids)[i]);
+    only += "}'::bigint[])";
+  }
   conn.CopyOutBinaryRows(
       "COPY (SELECT f.id, f.source_id, l.name, lb.name, f.attributes::text, f.height_m, "
       "ST_AsBinary(f.geom, 'NDR'), l.source_path FROM features f JOIN layers l ON l.id = "
-      "f.layer_id JOIN labels lb ON lb.id = f.label_id ORDER BY f.id) TO STDOUT (FORMAT binary)",
+      "f.layer_id JOIN labels lb ON lb.id = f.label_id" +
+          only + " ORDER BY f.id) TO STDOUT (FORMAT binary)",
       [&](const std::vector<sql::CopyField>& c) {
         LiftFeature f;
         f.id = sql::CopyInt64(*c[0]);
@@ -234,7 +260,7 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
   if (load_points) {
     const std::vector<LiftPointSource> sources = LiftPointSources(conn, request.rules);
     for (const LiftPointSource& s : sources) job.run.point_sources.push_back(s.name);
-    input.points = LoadPoints(conn, sources, origin);
+    input.points = LoadPoints(conn, sources, origin, request.points_box);
   }
   job.run.load_s = Since(t0);
   return job;
@@ -258,6 +284,9 @@ struct MeshStore {
     std::string ids = "{";
     for (const LiftFeature& f : job.input.features) {
       if (!wanted(f)) continue;
+      if (request.store_ids && !std::binary_search(request.store_ids->begin(),
+                                                   request.store_ids->end(), f.id))
+        continue;
       selected.insert(f.id);
       ids += (ids.size() > 1 ? "," : "") + std::to_string(f.id);
     }
@@ -267,7 +296,7 @@ struct MeshStore {
     // minimal) and freezes its rows. Its lock makes readers of meshes (a render) wait for the
     // commit instead of reading the old model meanwhile; either way they never see a
     // half-replaced model.
-    const bool all = request.layers.empty() && request.labels.empty();
+    const bool all = request.layers.empty() && request.labels.empty() && !request.store_ids;
     if (all) {
       run.replaced = conn.Exec("SELECT count(*) FROM meshes").Int(0, 0);
       conn.Exec("TRUNCATE meshes");
@@ -286,6 +315,14 @@ struct MeshStore {
         if (!key_triggers.empty()) conn.Exec(TriggersSql("DISABLE"));
       }
     } else {
+      // A tile's owned features whose feature is no longer there have no mesh to replace: those
+      // that are go, whether or not the tile makes a mesh for them (as with TRUNCATE above).
+      if (request.store_ids) {
+        ids = "{";
+        for (size_t i = 0; i < request.store_ids->size(); ++i)
+          ids += (i ? "," : "") + std::to_string((*request.store_ids)[i]);
+        ids += "}";
+      }
       run.replaced =
           conn.Query("DELETE FROM meshes WHERE feature_id = ANY($1::bigint[])", ids).Affected();
     }
@@ -361,7 +398,7 @@ struct MeshStore {
   bool streamed = false;  // the lift sent its meshes as it made them
 };
 
-const LiftedModel& ComputeLift(LiftJob& job) {
+const LiftedModel& ComputeLift(LiftJob& job, bool checks) {
   job.run.points = static_cast<int64_t>(job.input.points.xyz.size());
   auto t1 = std::chrono::steady_clock::now();
   MeshSink sink;
@@ -370,8 +407,10 @@ const LiftedModel& ComputeLift(LiftJob& job) {
     sink = [store = job.store.get()](const FeatureMesh& m) { store->Add(m); };
   }
   job.model = LiftMeshes(job.input, job.request.rules, job.run.report, job.sheet_features, sink);
-  job.checks =
-      std::async(std::launch::async, [&job] { return CheckModel(job.model, job.sheet_features); });
+  if (checks) {
+    job.checks = std::async(std::launch::async,
+                            [&job] { return CheckModel(job.model, job.sheet_features); });
+  }
   job.run.lift_s = Since(t1);
   return job.model;
 }
@@ -382,9 +421,7 @@ void BeginStore(sql::Connection& conn, LiftJob& job) {
   job.run.store_s += Since(t0);
 }
 
-void StoreLift(sql::Connection& conn, LiftJob& job) {
-  const LiftRequest& request = job.request;
-  LiftRun& run = job.run;
+void StoreMeshes(sql::Connection& conn, LiftJob& job) {
   auto t2 = std::chrono::steady_clock::now();
   if (!job.store) job.store = std::make_shared<MeshStore>(conn, job);
   MeshStore& store = *job.store;
@@ -395,12 +432,24 @@ void StoreLift(sql::Connection& conn, LiftJob& job) {
   store.Finish(conn);
   spdlog::debug("lift: meshes stored in {:.3f} s", Since(t2));
   job.store.reset();
-  // The checks ran meanwhile; whatever of them is left is the store's time too.
-  if (job.checks.valid()) AddChecks(job.checks.get(), run.report);
-  nlohmann::json stored = LiftReportJson(run.report);
-  stored["point_sources"] = run.point_sources;  // what ICP needs to tell measured from derived
+  job.run.store_s += Since(t2);
+}
+
+void RecordLiftRun(sql::Connection& conn, const LiftRequest& request, const LiftReport& report,
+                   const std::vector<std::string>& point_sources) {
+  nlohmann::json stored = LiftReportJson(report);
+  stored["point_sources"] = point_sources;  // what ICP needs to tell measured from derived
   conn.Query("INSERT INTO lift_runs (rules_source, rules_yaml, report) VALUES ($1, $2, $3::jsonb)",
              request.rules.source, request.rules_yaml, stored.dump());
+}
+
+void StoreLift(sql::Connection& conn, LiftJob& job) {
+  StoreMeshes(conn, job);
+  auto t2 = std::chrono::steady_clock::now();
+  LiftRun& run = job.run;
+  // The checks ran meanwhile; whatever of them is left is the store's time too.
+  if (job.checks.valid()) AddChecks(job.checks.get(), run.report);
+  RecordLiftRun(conn, job.request, run.report, run.point_sources);
   run.store_s += Since(t2);
 }
 

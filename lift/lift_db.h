@@ -21,6 +21,12 @@ struct LiftRequest {
   std::string rules_yaml;           // the text of the rules, recorded with the run
   std::vector<std::string> layers;  // store meshes only for these layers (empty: all)
   std::vector<std::string> labels;  // ... and these labels (empty: all)
+  // Part of the map (a tile of a sharded lift, lift/shard.h): only these features (sorted ids) and
+  // the points in `points_box` (local frame: min x, min y, max x, max y), and only the meshes of
+  // `store_ids` (sorted) replaced and stored.
+  std::optional<std::vector<int64_t>> feature_ids;
+  std::optional<std::array<double, 4>> points_box;
+  std::optional<std::vector<int64_t>> store_ids;
 };
 
 struct LiftRun {
@@ -60,12 +66,17 @@ LiftJob LoadLiftJob(sql::Connection& conn, const LiftRequest& request, bool load
 // that ComputeLift sends each mesh as soon as it is final (the server stores the first ones while
 // the lift makes the rest). Optional; the connection stays in the COPY until StoreLift.
 void BeginStore(sql::Connection& conn, LiftJob& job);
-// Lifts the job's input into job.model and starts its checks on a thread of their own (they only
-// read the model), so that they run while StoreLift stores it.
-const LiftedModel& ComputeLift(LiftJob& job);
+// Lifts the job's input into job.model and, when `checks`, starts its checks on a thread of their
+// own (they only read the model), so that they run while StoreLift stores it.
+const LiftedModel& ComputeLift(LiftJob& job, bool checks = true);
 // Stores job.model (what BeginStore's COPY has not had yet), then adds the checks to
 // job.run.report and records the run (lift_runs).
 void StoreLift(sql::Connection& conn, LiftJob& job);
+// Only the meshes of StoreLift: no checks, no lift_runs row (a tile of a sharded lift).
+void StoreMeshes(sql::Connection& conn, LiftJob& job);
+// Records a lift run (lift_runs) with the job's rules and this report.
+void RecordLiftRun(sql::Connection& conn, const LiftRequest& request, const LiftReport& report,
+                   const std::vector<std::string>& point_sources);
 
 // The reconstructions whose points the lift reads, in the order it reads them: those in map
 // coordinates or aligned, that the rules' point_sources admit (by name).

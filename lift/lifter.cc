@@ -92,7 +92,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
                   std::chrono::duration<double>(now - section_start).count());
     section_start = now;
   };
-  const PointGrid grid(input.points, 2.0);
+  const PointGrid grid(input.points, kPointGridCellM, input.point_frame);
   report = LiftReport();
   report.features = static_cast<int64_t>(input.features.size());
 
@@ -102,7 +102,7 @@ LiftedModel LiftMeshes(const LiftInput& input, const Rules& rules, LiftReport& r
 
   // 2. Overlaps resolved (lift/overlay.h: each place lifted once, by label priority), then the
   // faces and the noded partition of the stitched ones, from the polygons to lift.
-  OverlayResult overlay = ResolveOverlaps(input.features, rule_of, rules);
+  OverlayResult overlay = ResolveOverlaps(input.features, rule_of, rules, input.layer_rank);
   report.overlaps = std::move(overlay.report);
   section("overlaps");
   std::vector<std::vector<PolygonRings>> parts_of(input.features.size());

@@ -47,10 +47,25 @@ struct PointCloud {
   std::vector<int16_t> classification;
 };
 
+// The lattice of the lift's point grid (lift/points.h, cells of kPointGridCellM from `origin`, nx
+// by ny): the whole cloud's. A lift of part of the map (a tile of a sharded lift, with part of the
+// cloud) gives its grid the whole cloud's frame, so that every point falls into the cell it falls
+// into in the one-process lift, and the cells are visited in the same order.
+inline constexpr double kPointGridCellM = 2.0;
+struct PointGridFrame {
+  Eigen::Vector2d origin = Eigen::Vector2d::Zero();
+  int nx = 0, ny = 0;
+};
+
 struct LiftInput {
   std::vector<LiftFeature> features;
   PointCloud points;
   std::map<int64_t, LiftOverride> overrides;  // by feature id
+  // Part of a larger lift (a tile's features and points): the whole cloud's grid frame, and the
+  // overlay rank of every layer (lift/overlay.h: by the first feature id that names it in the whole
+  // map). Empty: these come from this input, as for the whole map.
+  std::optional<PointGridFrame> point_frame;
+  std::map<std::string, int> layer_rank;
 };
 
 // What resolving overlaps changed (lift/overlay.h).

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 
 #include "core/error.h"
 #include "core/parallel.h"
@@ -159,7 +160,23 @@ LiftedModel BuildMeshes(const LiftInput& input, const RuleOf& rule_of, const Par
       }
     }
   }
+  // The walls in the order of their edges' places (not of the hash map, nor of the vertex ids:
+  // a tile's lift numbers the vertices its own way), so that a mesh's triangles come in the same
+  // order whichever part of the map is lifted with it.
+  std::vector<std::pair<std::array<double, 4>, const std::vector<EdgeUse>*>> by_place;
+  by_place.reserve(edges.size());
   for (const auto& [key, uses] : edges) {
+    const Eigen::Vector2d& p = partition.vertices[static_cast<size_t>(key >> 32)];
+    const Eigen::Vector2d& q = partition.vertices[static_cast<size_t>(key & 0xffffffff)];
+    const bool p_first = std::make_pair(p.x(), p.y()) < std::make_pair(q.x(), q.y());
+    const Eigen::Vector2d& a = p_first ? p : q;
+    const Eigen::Vector2d& c = p_first ? q : p;
+    by_place.push_back({{a.x(), a.y(), c.x(), c.y()}, &uses});
+  }
+  std::sort(by_place.begin(), by_place.end(),
+            [](const auto& l, const auto& r) { return l.first < r.first; });
+  for (const auto& [place, uses_of_edge] : by_place) {
+    const std::vector<EdgeUse>& uses = *uses_of_edge;
     if (uses.size() != 2 || uses[0].face == uses[1].face) {
       if (uses.size() > 2) {
         report.problems.push_back(fmt::format(

@@ -541,8 +541,24 @@ int OverlapRank(const Rules& rules, const std::string& label) {
   return static_cast<int>(it - rules.overlap_priority.begin());
 }
 
+bool TakesPartInOverlay(const LiftFeature& f, const Rule* rule) {
+  return rule && rule->stitch && rule->kind != LiftKind::kSkip && !f.parts.empty();
+}
+
+std::map<std::string, int> OverlayLayerOrder(const std::vector<LiftFeature>& features,
+                                             const std::vector<const Rule*>& rule_of) {
+  // Features come in id order: the layer ingested first first.
+  std::map<std::string, int> order;
+  for (size_t i = 0; i < features.size(); ++i) {
+    if (TakesPartInOverlay(features[i], rule_of[i]))
+      order.emplace(features[i].layer, static_cast<int>(order.size()));
+  }
+  return order;
+}
+
 OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
-                              const std::vector<const Rule*>& rule_of, const Rules& rules) {
+                              const std::vector<const Rule*>& rule_of, const Rules& rules,
+                              const std::map<std::string, int>& layer_rank) {
   OverlayResult result;
   result.parts.resize(features.size());
   const double tolerance_m = rules.overlap_tolerance_m;
@@ -550,19 +566,20 @@ OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
 
   Geos geos;
   GEOSContextHandle_t ctx = geos.ctx();
-  // The layers in the order the features first name them (features come in id order: the layer
-  // ingested first first).
-  std::map<std::string, int> layer_order;
+  // The layers' ranks: the caller's (a tile's lift, with the whole map's order), else the order
+  // in which these features first name them.
+  const std::map<std::string, int> layer_order =
+      layer_rank.empty() ? OverlayLayerOrder(features, rule_of) : layer_rank;
   std::vector<Participant> participants;
   for (size_t i = 0; i < features.size(); ++i) {
-    if (!rule_of[i] || !rule_of[i]->stitch || rule_of[i]->kind == LiftKind::kSkip) continue;
+    if (!TakesPartInOverlay(features[i], rule_of[i])) continue;
     const LiftFeature& f = features[i];
-    if (f.parts.empty()) continue;
-    const int layer =
-        layer_order.emplace(f.layer, static_cast<int>(layer_order.size())).first->second;
+    const auto layer = layer_order.find(f.layer);
+    if (layer == layer_order.end())
+      Fail("overlay: the layer {} of feature {} has no rank", f.layer, f.id);
     Participant p;
     p.feature = i;
-    p.rank = {OverlapRank(rules, f.label), layer, i};
+    p.rank = {OverlapRank(rules, f.label), layer->second, i};
     p.source = &f.parts;
     participants.push_back(std::move(p));
   }

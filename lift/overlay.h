@@ -37,9 +37,18 @@ struct OverlayResult {
 // listed. Lower ranks win.
 int OverlapRank(const Rules& rules, const std::string& label);
 
+// Whether a feature takes part in the overlay: its rule stitches it, and it has polygons.
+bool TakesPartInOverlay(const LiftFeature& f, const Rule* rule);
+// The rank of each layer in the overlay's priority (after the label's): the order in which the
+// features that take part (in id order) first name the layers.
+std::map<std::string, int> OverlayLayerOrder(const std::vector<LiftFeature>& features,
+                                             const std::vector<const Rule*>& rule_of);
+
 // Resolves the overlaps among the features whose rule (rule_of[i], nullptr: not lifted) stitches
-// them. Rings are in the local frame (small coordinates), as LiftFeature::parts.
+// them. Rings are in the local frame (small coordinates), as LiftFeature::parts. `layer_rank`: the
+// layers' order (LiftInput::layer_rank); empty: the order in which the features first name them.
 OverlayResult ResolveOverlaps(const std::vector<LiftFeature>& features,
-                              const std::vector<const Rule*>& rule_of, const Rules& rules);
+                              const std::vector<const Rule*>& rule_of, const Rules& rules,
+                              const std::map<std::string, int>& layer_rank = {});
 
 }  // namespace geolift::lift

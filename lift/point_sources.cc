@@ -216,8 +216,7 @@ std::optional<double> GroundModel::At(const Eigen::Vector2d& p) const {
   constexpr size_t kNearest = 24;
   const double cell = grid_.cell_m();
   const int nx = grid_.nx(), ny = grid_.ny();
-  const int ci = static_cast<int>(std::floor((p.x() - grid_.origin().x()) / cell));
-  const int cj = static_cast<int>(std::floor((p.y() - grid_.origin().y()) / cell));
+  const auto [ci, cj] = grid_.CellOf(p);
   const int max_ring = static_cast<int>(std::ceil(max_distance_m_ / cell)) + 1;
   std::vector<std::pair<double, int>> found;  // (squared distance, cell)
   for (int ring = 0; ring <= max_ring; ++ring) {

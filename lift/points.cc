@@ -4,20 +4,46 @@
 
 namespace geolift::lift {
 
-PointGrid::PointGrid(const PointCloud& cloud, double cell_m) : cloud_(cloud), cell_(cell_m) {
-  if (cloud.xyz.empty()) return;
-  min_ = cloud.xyz[0].head<2>();
-  Eigen::Vector2d max = min_;
+std::optional<PointGridFrame> PointGridFrameOf(const PointCloud& cloud, double cell_m) {
+  if (cloud.xyz.empty()) return std::nullopt;
+  Eigen::Vector2d min = cloud.xyz[0].head<2>(), max = min;
   for (const auto& p : cloud.xyz) {
-    min_ = min_.cwiseMin(p.head<2>());
+    min = min.cwiseMin(p.head<2>());
     max = max.cwiseMax(p.head<2>());
   }
-  nx_ = static_cast<int>((max.x() - min_.x()) / cell_) + 1;
-  ny_ = static_cast<int>((max.y() - min_.y()) / cell_) + 1;
+  PointGridFrame frame;
+  frame.origin = min;
+  frame.nx = static_cast<int>((max.x() - min.x()) / cell_m) + 1;
+  frame.ny = static_cast<int>((max.y() - min.y()) / cell_m) + 1;
+  return frame;
+}
+
+PointGrid::PointGrid(const PointCloud& cloud, double cell_m,
+                     const std::optional<PointGridFrame>& frame)
+    : cloud_(cloud), cell_(cell_m) {
+  if (cloud.xyz.empty()) return;
+  const PointGridFrame f = frame ? *frame : *PointGridFrameOf(cloud, cell_m);
+  min_ = f.origin;
+  frame_nx_ = f.nx;
+  frame_ny_ = f.ny;
+  // The frame cells this cloud's points fall into: this grid's extent within the frame.
+  std::vector<std::pair<int, int>> frame_cell(cloud.xyz.size());
+  int i1 = 0, j1 = 0;
+  i0_ = frame_nx_;
+  j0_ = frame_ny_;
+  for (size_t i = 0; i < cloud.xyz.size(); ++i) {
+    frame_cell[i] = FrameCell(cloud.xyz[i].x(), cloud.xyz[i].y());
+    i0_ = std::min(i0_, frame_cell[i].first);
+    j0_ = std::min(j0_, frame_cell[i].second);
+    i1 = std::max(i1, frame_cell[i].first);
+    j1 = std::max(j1, frame_cell[i].second);
+  }
+  nx_ = i1 - i0_ + 1;
+  ny_ = j1 - j0_ + 1;
   start_.assign(static_cast<size_t>(nx_) * ny_ + 1, 0);
   std::vector<int> cell_of(cloud.xyz.size());
   for (size_t i = 0; i < cloud.xyz.size(); ++i) {
-    cell_of[i] = Cell(cloud.xyz[i].x(), cloud.xyz[i].y());
+    cell_of[i] = (frame_cell[i].second - j0_) * nx_ + (frame_cell[i].first - i0_);
     ++start_[cell_of[i] + 1];
   }
   std::partial_sum(start_.begin(), start_.end(), start_.begin());

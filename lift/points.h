@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -14,10 +15,16 @@
 
 namespace geolift::lift {
 
-// A uniform grid over a cloud's plan view; the cloud must outlive it.
+// The frame PointGrid gives a whole cloud; nullopt for an empty one.
+std::optional<PointGridFrame> PointGridFrameOf(const PointCloud& cloud, double cell_m);
+
+// A uniform grid over a cloud's plan view; the cloud must outlive it. Given `frame` (the frame of
+// a larger cloud that this one is part of, in its order), the grid holds the frame's cells that
+// this cloud's points fall into, numbered and bounded as the larger cloud's grid numbers them.
 class PointGrid {
  public:
-  PointGrid(const PointCloud& cloud, double cell_m);
+  PointGrid(const PointCloud& cloud, double cell_m,
+            const std::optional<PointGridFrame>& frame = std::nullopt);
 
   template <typename F>
   void ForEachInBox(double x0, double y0, double x1, double y1, F&& f) const {
@@ -31,21 +38,25 @@ class PointGrid {
   template <typename F>
   void ForEachCellInBox(double x0, double y0, double x1, double y1, F&& f) const {
     if (index_.empty()) return;
-    const int i0 = std::max(0, static_cast<int>(std::floor((x0 - min_.x()) / cell_)));
-    const int j0 = std::max(0, static_cast<int>(std::floor((y0 - min_.y()) / cell_)));
-    const int i1 = std::min(nx_ - 1, static_cast<int>(std::floor((x1 - min_.x()) / cell_)));
-    const int j1 = std::min(ny_ - 1, static_cast<int>(std::floor((y1 - min_.y()) / cell_)));
-    for (int j = j0; j <= j1; ++j) {
-      for (int i = i0; i <= i1; ++i) {
-        const size_t c = static_cast<size_t>(j) * nx_ + i;
+    // Frame cells (gi, gj), held here as (gi - i0_, gj - j0_).
+    const int i0 =
+        std::max(i0_, static_cast<int>(std::floor((x0 - min_.x()) / cell_)));
+    const int j0 =
+        std::max(j0_, static_cast<int>(std::floor((y0 - min_.y()) / cell_)));
+    const int i1 =
+        std::min(i0_ + nx_ - 1, static_cast<int>(std::floor((x1 - min_.x()) / cell_)));
+    const int j1 =
+        std::min(j0_ + ny_ - 1, static_cast<int>(std::floor((y1 - min_.y()) / cell_)));
+    for (int gj = j0; gj <= j1; ++gj) {
+      for (int gi = i0; gi <= i1; ++gi) {
+        const size_t c = static_cast<size_t>(gj - j0_) * nx_ + (gi - i0_);
         if (start_[c] == start_[c + 1]) continue;
         // The cell's extent; the edge cells also hold the points that Cell() clamps into them.
-        const double cx0 = i == 0 ? -std::numeric_limits<double>::infinity() : min_.x() + i * cell_;
-        const double cy0 = j == 0 ? -std::numeric_limits<double>::infinity() : min_.y() + j * cell_;
-        const double cx1 =
-            i == nx_ - 1 ? std::numeric_limits<double>::infinity() : min_.x() + (i + 1) * cell_;
-        const double cy1 =
-            j == ny_ - 1 ? std::numeric_limits<double>::infinity() : min_.y() + (j + 1) * cell_;
+        const double inf = std::numeric_limits<double>::infinity();
+        const double cx0 = gi == 0 ? -inf : min_.x() + gi * cell_;
+        const double cy0 = gj == 0 ? -inf : min_.y() + gj * cell_;
+        const double cx1 = gi == frame_nx_ - 1 ? inf : min_.x() + (gi + 1) * cell_;
+        const double cy1 = gj == frame_ny_ - 1 ? inf : min_.y() + (gj + 1) * cell_;
         f(cx0, cy0, cx1, cy1, start_[c], start_[c + 1]);
       }
     }
@@ -61,16 +72,23 @@ class PointGrid {
   const Eigen::Vector2d& origin() const { return min_; }
   int CellBegin(int i, int j) const { return start_[static_cast<size_t>(j) * nx_ + i]; }
   int CellEnd(int i, int j) const { return start_[static_cast<size_t>(j) * nx_ + i + 1]; }
+  // The cell (i, j) of this grid that holds p, possibly outside [0, nx) x [0, ny).
+  std::pair<int, int> CellOf(const Eigen::Vector2d& p) const {
+    return {static_cast<int>(std::floor((p.x() - min_.x()) / cell_)) - i0_,
+            static_cast<int>(std::floor((p.y() - min_.y()) / cell_)) - j0_};
+  }
 
  private:
-  int Cell(double x, double y) const {
-    const int i = std::clamp(static_cast<int>((x - min_.x()) / cell_), 0, nx_ - 1);
-    const int j = std::clamp(static_cast<int>((y - min_.y()) / cell_), 0, ny_ - 1);
-    return j * nx_ + i;
+  // The frame's cell of a point, clamped into the frame as the whole cloud's grid clamps it.
+  std::pair<int, int> FrameCell(double x, double y) const {
+    return {std::clamp(static_cast<int>((x - min_.x()) / cell_), 0, frame_nx_ - 1),
+            std::clamp(static_cast<int>((y - min_.y()) / cell_), 0, frame_ny_ - 1)};
   }
   const PointCloud& cloud_;
   double cell_;
-  Eigen::Vector2d min_ = Eigen::Vector2d::Zero();
+  Eigen::Vector2d min_ = Eigen::Vector2d::Zero();  // the frame's origin
+  int frame_nx_ = 0, frame_ny_ = 0;                // the frame's cells
+  int i0_ = 0, j0_ = 0;                            // the frame cell of this grid's cell (0, 0)
   int nx_ = 0, ny_ = 0;
   std::vector<int> start_, index_;
 };

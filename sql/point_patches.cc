@@ -1,5 +1,7 @@
 #include "sql/point_patches.h"
 
+#include <fmt/format.h>
+
 #include <cstring>
 
 #include "core/error.h"
@@ -26,9 +28,21 @@ Eigen::Vector3d StoredPatch::Point(uint32_t k) const {
 
 void ForEachStoredPatch(Connection& conn, int64_t recon_id, const std::string& name,
                         const std::function<void(const StoredPatch&)>& patch) {
+  ForEachStoredPatch(conn, recon_id, name, std::nullopt, patch);
+}
+
+void ForEachStoredPatch(Connection& conn, int64_t recon_id, const std::string& name,
+                        const std::optional<std::array<double, 4>>& box,
+                        const std::function<void(const StoredPatch&)>& patch) {
+  // The box's numbers are ours (COPY takes no parameters), written so that they read back exactly.
+  const std::string in_box =
+      box ? fmt::format(" AND max_x >= {:.17g} AND min_x <= {:.17g} AND max_y >= {:.17g} AND "
+                        "min_y <= {:.17g}",
+                        (*box)[0], (*box)[2], (*box)[1], (*box)[3])
+          : "";
   conn.CopyOutBinaryRows(
       "COPY (SELECT patch, xyz, classification FROM point_patches WHERE recon_id = " +
-          std::to_string(recon_id) + ") TO STDOUT (FORMAT binary)",
+          std::to_string(recon_id) + in_box + ") TO STDOUT (FORMAT binary)",
       [&](const std::vector<CopyField>& f) {
         StoredPatch p;
         p.wkb = *f[1];

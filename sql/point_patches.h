@@ -3,6 +3,7 @@
 // point_patch_classes, migration 0007), shared by the lift and the classifier.
 
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -28,8 +29,12 @@ struct StoredPatch {
 
 // Calls `patch` for every patch of reconstruction `recon_id` (named `name` in errors), in storage
 // order (patch order: a partition is written once, by one COPY); a patch whose bytes do not match
-// its declared size is an error.
+// its declared size is an error. With `box` (CRS: min x, min y, max x, max y), only the patches
+// whose boxes meet it, still in storage order.
 void ForEachStoredPatch(Connection& conn, int64_t recon_id, const std::string& name,
+                        const std::function<void(const StoredPatch&)>& patch);
+void ForEachStoredPatch(Connection& conn, int64_t recon_id, const std::string& name,
+                        const std::optional<std::array<double, 4>>& box,
                         const std::function<void(const StoredPatch&)>& patch);
 
 // geolift's classes of the reconstruction's patches (patch number -> a byte per point); empty when

@@ -114,6 +114,11 @@ geolift_add_db_test(jobs_db_test SOURCES jobs_db_test.cc support/jobs_scene.h DE
 if(TARGET jobs_db_test)
   add_dependencies(jobs_db_test geolift-full)
 endif()
+# Issue 17, a sharded lift: tiles lifted by two workers store the one-process lift's meshes.
+geolift_add_db_test(lift_jobs_db_test SOURCES lift_jobs_db_test.cc DEPS geolift_sql nlohmann_json::nlohmann_json)
+if(TARGET lift_jobs_db_test)
+  add_dependencies(lift_jobs_db_test geolift-full)
+endif()
 # Issue 17 on Slurm: a one-node cluster (tests/support/start_slurm.sh), started and stopped by the
 # test.
 geolift_add_db_test(slurm_db_test SOURCES slurm_db_test.cc support/jobs_scene.h DEPS geolift_core nlohmann_json::nlohmann_json)
