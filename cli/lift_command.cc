@@ -275,17 +275,16 @@ int RunCheck(const Context& ctx, const CheckOptions& o) {
     // stored meshes; the points it read are the job's).
     const sql::Result sources =
         conn.Query("SELECT arguments->'point_sources' FROM jobs WHERE id = $1", o.job_id);
-    lift::RecordLiftRun(conn, request, report,
-                        nlohmann::json::parse(std::string(sources.Text(0, 0))).get<std::vector<std::string>>());
+    lift::RecordLiftRun(
+        conn, request, report,
+        nlohmann::json::parse(std::string(sources.Text(0, 0))).get<std::vector<std::string>>());
   }
   tx.Commit();
-  const nlohmann::json j = {{"meshes", model.meshes.size()},
-                            {"triangles", report.triangles},
-                            {"buildings", report.buildings},
-                            {"closed_solids", report.closed_solids},
-                            {"open_solids", report.open_solids},
-                            {"crack_edges", report.crack_edges},
-                            {"problems", report.problems}};
+  const nlohmann::json j = {
+      {"meshes", model.meshes.size()},     {"triangles", report.triangles},
+      {"buildings", report.buildings},     {"closed_solids", report.closed_solids},
+      {"open_solids", report.open_solids}, {"crack_edges", report.crack_edges},
+      {"problems", report.problems}};
   if (o.json) {
     PrintJson(j);
   } else {

@@ -195,9 +195,10 @@ class IndexRunner : public UnitRunner {
 std::unique_ptr<UnitRunner> MakeImageJobRunner(sql::Connection& conn, const JobRecord& job) {
   if (job.kind == "context") return std::make_unique<ContextRunner>(conn, job);
   if (job.kind == "index") return std::make_unique<IndexRunner>(conn, job);
-  Fail("job {} is a {} job: geolift worker runs context, index and lift jobs (sharded {} is not "
-       "done yet)",
-       job.id, job.kind, job.kind);
+  Fail(
+      "job {} is a {} job: geolift worker runs context, index and lift jobs (sharded {} is not "
+      "done yet)",
+      job.id, job.kind, job.kind);
 }
 
 }  // namespace geolift::jobs

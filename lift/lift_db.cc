@@ -30,14 +30,14 @@ PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>&
                       const std::optional<std::array<double, 4>>& box) {
   PointCloud cloud;
   auto wanted = [&box](const Eigen::Vector3d& p) {
-    return !box || (p.x() >= (*box)[0] && p.y() >= (*box)[1] && p.x() <= (*box)[2] &&
-                    p.y() <= (*box)[3]);
+    return !box ||
+           (p.x() >= (*box)[0] && p.y() >= (*box)[1] && p.x() <= (*box)[2] && p.y() <= (*box)[3]);
   };
   // Patches by their boxes, in CRS coordinates (a metre wider: the box is in the local frame).
   std::optional<std::array<double, 4>> patch_box;
   if (box)
-    patch_box = {(*box)[0] + origin.x() - 1, (*box)[1] + origin.y() - 1,
-                 (*box)[2] + origin.x() + 1, (*box)[3] + origin.y() + 1};
+    patch_box = {(*box)[0] + origin.x() - 1, (*box)[1] + origin.y() - 1, (*box)[2] + origin.x() + 1,
+                 (*box)[3] + origin.y() + 1};
   // The same input must lift to the same model, and some steps (robust fits, TIN refinement) see
   // the points in their order: no parallel scan (whose workers interleave rows as they come) and no
   // synchronized scan (which starts a large table's scan wherever an earlier one stopped).
@@ -284,8 +284,8 @@ struct MeshStore {
     std::string ids = "{";
     for (const LiftFeature& f : job.input.features) {
       if (!wanted(f)) continue;
-      if (request.store_ids && !std::binary_search(request.store_ids->begin(),
-                                                   request.store_ids->end(), f.id))
+      if (request.store_ids &&
+          !std::binary_search(request.store_ids->begin(), request.store_ids->end(), f.id))
         continue;
       selected.insert(f.id);
       ids += (ids.size() > 1 ? "," : "") + std::to_string(f.id);

@@ -39,14 +39,10 @@ class PointGrid {
   void ForEachCellInBox(double x0, double y0, double x1, double y1, F&& f) const {
     if (index_.empty()) return;
     // Frame cells (gi, gj), held here as (gi - i0_, gj - j0_).
-    const int i0 =
-        std::max(i0_, static_cast<int>(std::floor((x0 - min_.x()) / cell_)));
-    const int j0 =
-        std::max(j0_, static_cast<int>(std::floor((y0 - min_.y()) / cell_)));
-    const int i1 =
-        std::min(i0_ + nx_ - 1, static_cast<int>(std::floor((x1 - min_.x()) / cell_)));
-    const int j1 =
-        std::min(j0_ + ny_ - 1, static_cast<int>(std::floor((y1 - min_.y()) / cell_)));
+    const int i0 = std::max(i0_, static_cast<int>(std::floor((x0 - min_.x()) / cell_)));
+    const int j0 = std::max(j0_, static_cast<int>(std::floor((y0 - min_.y()) / cell_)));
+    const int i1 = std::min(i0_ + nx_ - 1, static_cast<int>(std::floor((x1 - min_.x()) / cell_)));
+    const int j1 = std::min(j0_ + ny_ - 1, static_cast<int>(std::floor((y1 - min_.y()) / cell_)));
     for (int gj = j0; gj <= j1; ++gj) {
       for (int gi = i0; gi <= i1; ++gi) {
         const size_t c = static_cast<size_t>(gj - j0_) * nx_ + (gi - i0_);

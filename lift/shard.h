@@ -57,11 +57,11 @@ TileKey OwnerTile(const Eigen::AlignedBox2d& box, double tile_m);
 std::vector<TileKey> OccupiedTiles(const std::vector<FeatureBox>& boxes, double tile_m);
 
 struct HaloOptions {
-  double adjacency_m = 0.06;   // boxes this close are neighbours (overlap tolerance and more)
-  int stitch_hops = 2;         // rings of neighbours whose heights must be exact
-  int overlay_hops = 2;        // rings more whose geometry snaps and cuts those
-  double point_reach_m = 0;    // points this far from a feature's box are read for it
-  double mask_reach_m = 0;     // features this far from those points mask them (0: no mask)
+  double adjacency_m = 0.06;  // boxes this close are neighbours (overlap tolerance and more)
+  int stitch_hops = 2;        // rings of neighbours whose heights must be exact
+  int overlay_hops = 2;       // rings more whose geometry snaps and cuts those
+  double point_reach_m = 0;   // points this far from a feature's box are read for it
+  double mask_reach_m = 0;    // features this far from those points mask them (0: no mask)
   void Check() const;
 };
 
@@ -71,8 +71,8 @@ HaloOptions HaloFor(const Rules& rules, bool unclassified_points);
 
 // What one tile lifts.
 struct TilePlan {
-  std::vector<int64_t> owned;   // sorted ids
-  std::vector<int64_t> lifted;  // sorted ids, owned among them
+  std::vector<int64_t> owned;                       // sorted ids
+  std::vector<int64_t> lifted;                      // sorted ids, owned among them
   std::array<double, 4> points_box = {0, 0, 0, 0};  // local frame: min x, min y, max x, max y
 };
 

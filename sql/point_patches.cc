@@ -36,9 +36,10 @@ void ForEachStoredPatch(Connection& conn, int64_t recon_id, const std::string& n
                         const std::function<void(const StoredPatch&)>& patch) {
   // The box's numbers are ours (COPY takes no parameters), written so that they read back exactly.
   const std::string in_box =
-      box ? fmt::format(" AND max_x >= {:.17g} AND min_x <= {:.17g} AND max_y >= {:.17g} AND "
-                        "min_y <= {:.17g}",
-                        (*box)[0], (*box)[2], (*box)[1], (*box)[3])
+      box ? fmt::format(
+                " AND max_x >= {:.17g} AND min_x <= {:.17g} AND max_y >= {:.17g} AND "
+                "min_y <= {:.17g}",
+                (*box)[0], (*box)[2], (*box)[1], (*box)[3])
           : "";
   conn.CopyOutBinaryRows(
       "COPY (SELECT patch, xyz, classification FROM point_patches WHERE recon_id = " +

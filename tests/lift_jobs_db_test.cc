@@ -70,22 +70,31 @@ void IngestDelft(const TestDatabase& db) {
   }
 }
 
-// A lawn layer over the middle of the map (EPSG:28992): it runs under buildings and roads (the
-// overlay cuts it) and is larger than the small tiles.
+// A lawn layer (EPSG:28992): one lawn over the middle of the map, which runs under buildings and
+// roads (the overlay cuts it) and is larger than the small tiles; and a field just beyond the
+// lidar's east edge, with no points of its own, whose surface follows the ground interpolated
+// from the lidar's 2 m cells up to 100 m away.
 void AddLawn(const TestDatabase& db, const TempDir& dir) {
   sql::Connection conn = db.Connect();
   const sql::Result e = conn.Exec(
       "SELECT (ST_XMin(x) + ST_XMax(x)) / 2, (ST_YMin(x) + ST_YMax(x)) / 2 FROM (SELECT "
       "ST_Extent(geom) AS x FROM geolift.features) s");
   const double cx = std::round(e.Double(0, 0)), cy = std::round(e.Double(0, 1));
+  const double east = conn.Exec("SELECT max(max_x) FROM geolift.point_patches").Double(0, 0);
+  auto square = [](double x0, double y0, double x1, double y1) {
+    return fmt::format("[[[{0}, {1}], [{2}, {1}], [{2}, {3}], [{0}, {3}], [{0}, {1}]]]", x0, y0, x1,
+                       y1);
+  };
   const fs::path lawn = dir / "lawn.geojson";
   std::ofstream(lawn) << fmt::format(
       R"({{"type": "FeatureCollection",
   "crs": {{"type": "name", "properties": {{"name": "urn:ogc:def:crs:EPSG::28992"}}}},
   "features": [{{"type": "Feature", "properties": {{"id": "lawn", "class": "plants"}},
-   "geometry": {{"type": "Polygon", "coordinates": [[[{0}, {1}], [{2}, {1}], [{2}, {3}],
-     [{0}, {3}], [{0}, {1}]]]}}}}]}})",
-      cx - 73.3, cy - 51.7, cx + 68.9, cy + 47.2);
+   "geometry": {{"type": "Polygon", "coordinates": {}}}}},
+  {{"type": "Feature", "properties": {{"id": "field", "class": "plants"}},
+   "geometry": {{"type": "Polygon", "coordinates": {}}}}}]}})",
+      square(cx - 73.3, cy - 51.7, cx + 68.9, cy + 47.2),
+      square(east + 12.1, cy - 31.3, east + 47.9, cy + 28.6));
   RunOk(db, {"ingest", "gis", lawn.string(), "--label-field", "class"});
 }
 
@@ -101,9 +110,12 @@ struct Submitted {
   int64_t units = 0;
 };
 
-Submitted SubmitLift(const TestDatabase& db, double tile_m) {
-  const nlohmann::json j = Json(RunGeolift(
-      db, {"jobs", "submit", "lift", "--tile-m", fmt::format("{}", tile_m), "--json"}));
+Submitted SubmitLift(const TestDatabase& db, double tile_m,
+                     const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> args = {"jobs",  "submit", "lift", "--tile-m", fmt::format("{}", tile_m),
+                                   "--json"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const nlohmann::json j = Json(RunGeolift(db, args));
   return {j.value("job", int64_t{0}), j.value("units", int64_t{0})};
 }
 
@@ -118,9 +130,10 @@ void ExpectEachUnitDoneOnce(const TestDatabase& db, const Submitted& s) {
 }
 
 // Runs a sharded lift of the whole map with two workers, from an empty meshes table.
-Submitted ShardedLift(const TestDatabase& db, double tile_m) {
+Submitted ShardedLift(const TestDatabase& db, double tile_m,
+                      const std::vector<std::string>& extra = {}) {
   db.Connect().Exec("DELETE FROM geolift.meshes");
-  const Submitted s = SubmitLift(db, tile_m);
+  const Submitted s = SubmitLift(db, tile_m, extra);
   {
     auto a = StartWorker(db, s.job);
     auto b = StartWorker(db, s.job);
@@ -132,14 +145,15 @@ Submitted ShardedLift(const TestDatabase& db, double tile_m) {
 }
 
 // `geolift lift check --job` on the whole model: as closed and crack-free as the one-process lift
-// reported its own.
+// reported its own (Delft: every solid closed, no crack; the campus's real footprints give 3
+// open solids to both).
 void ExpectChecksLikeOneProcess(const TestDatabase& db, int64_t job, const nlohmann::json& one) {
   const nlohmann::json c =
       Json(RunGeolift(db, {"lift", "check", "--job", std::to_string(job), "--json"}));
   EXPECT_EQ(c["buildings"], one["buildings"]);
   EXPECT_EQ(c["closed_solids"], one["closed_solids"]);
-  EXPECT_EQ(c["open_solids"], 0);
-  EXPECT_EQ(c["crack_edges"], 0);
+  EXPECT_EQ(c["open_solids"], one["open_solids"]);
+  EXPECT_EQ(c["crack_edges"], one["crack_edges"]);
   EXPECT_EQ(c["triangles"], one["triangles"]);
 }
 
@@ -162,10 +176,10 @@ TEST(LiftJobsDb, DelftWithALawnLiftedInTilesIsByteIdenticalToOneProcess) {
   TestDatabase db;
   IngestDelft(db);
   AddLawn(db, dir);
-  // The lawn (the last feature ingested) runs under buildings: the overlay cuts it.
+  // The lawn runs under buildings: the overlay cuts it. The field's surface is interpolated.
   EXPECT_GT(db.Count("SELECT 1 FROM geolift.features a JOIN geolift.features b ON "
                      "ST_Relate(a.geom, b.geom, '2********') JOIN geolift.labels lb ON lb.id = "
-                     "b.label_id AND lb.name = 'building' WHERE a.id = (SELECT max(id) FROM "
+                     "b.label_id AND lb.name = 'building' WHERE a.id = (SELECT max(id) - 1 FROM "
                      "geolift.features)"),
             3);
   const nlohmann::json one = Json(RunGeolift(db, {"lift", "--json"}));
@@ -173,6 +187,9 @@ TEST(LiftJobsDb, DelftWithALawnLiftedInTilesIsByteIdenticalToOneProcess) {
   ASSERT_EQ(one["open_solids"], 0);
   EXPECT_GT(one["overlaps"]["features_cut"].get<int>(), 0);
   EXPECT_GT(one["wall_triangles"].get<int>(), 0);  // stitched neighbours with height jumps
+  EXPECT_EQ(db.Scalar("SELECT height_source FROM geolift.meshes WHERE feature_id = (SELECT "
+                      "max(id) FROM geolift.features)"),
+            "ground interpolated");
   const std::map<int64_t, std::string> whole = MeshDigests(db);
   ASSERT_GT(whole.size(), 500u);
 
@@ -184,7 +201,13 @@ TEST(LiftJobsDb, DelftWithALawnLiftedInTilesIsByteIdenticalToOneProcess) {
       EXPECT_GT(corners, 2);
     }
     const Submitted s = ShardedLift(db, tile_m);
-    EXPECT_EQ(s.units > 1, tile_m < 1000) << s.units << " units";
+    // The grid's lines run through the project origin, near the map's centre: a tile larger
+    // than the map gives a unit per quadrant.
+    if (tile_m < 1000) {
+      EXPECT_GT(s.units, tile_m < 100 ? 15 : 3);
+    } else {
+      EXPECT_LE(s.units, 4);
+    }
     EXPECT_EQ(Differences(whole, MeshDigests(db)), "");
     ExpectChecksLikeOneProcess(db, s.job, one);
   }
@@ -197,8 +220,8 @@ TEST(LiftJobsDb, DelftWithALawnLiftedInTilesIsByteIdenticalToOneProcess) {
 TEST(LiftJobsDb, TheCampusLiftedInTilesIsByteIdenticalToOneProcess) {
   GEOLIFT_REQUIRE_SHARED_DATA("tudcampus/tudcampus.geojson");
   TestDatabase db;
-  RunOk(db, {"ingest", "gis", (SharedDataDir() / "tudcampus/tudcampus.geojson").string(),
-             "--label", "building"});
+  RunOk(db, {"ingest", "gis", (SharedDataDir() / "tudcampus/tudcampus.geojson").string(), "--label",
+             "building"});
   const nlohmann::json one = Json(RunGeolift(db, {"lift", "--json"}));
   const std::map<int64_t, std::string> whole = MeshDigests(db);
   ASSERT_GT(whole.size(), 1500u);
