@@ -61,6 +61,9 @@ run_variant() {
       ;;
   esac
   sync
+  # A second for the backends of what ran before (psql, lift check) to end and be reaped, so that
+  # their CPU is not counted here; and another after the run for its own.
+  sleep 1
   p0=$(pg_cpu_ticks)
   t0=$EPOCHREALTIME
   case $name in
@@ -77,6 +80,7 @@ run_variant() {
       ;;
   esac
   t1=$EPOCHREALTIME
+  sleep 1
   p1=$(pg_cpu_ticks)
   case $name in
     lift1 | lift2) [ -n "${plain:-}" ] || plain=$(digest) ;;
@@ -111,7 +115,7 @@ col() { awk -v n="$1" -v c="$2" '$1 == n {print $c}' "$work/trials.txt" | median
       lift1) name='`taskset -c 0 geolift lift`' ;;
       lift2) name='`geolift lift` (2 cores)' ;;
       worker1) name='1 worker: `taskset -c 0 geolift worker --job ID --jobs 1`' ;;
-      worker2) name='2 workers: `taskset -c 0|1 geolift worker --job ID --jobs 1` each' ;;
+      worker2) name='2 workers: `taskset -c 0\\|1 geolift worker --job ID --jobs 1` each' ;;
     esac
     awk -v w="$(col "$v" 2)" -v g="$(col "$v" 3)" -v p="$(col "$v" 4)" -v l1="$l1" -v w1="$w1" \
       -v name="$name" \

@@ -302,6 +302,12 @@ TEST(LiftJobsDb, BadLiftJobsAreRefusedWithTheReason) {
   const CliResult zero = RunGeolift(db, {"jobs", "submit", "lift", "--tile-m", "0"});
   EXPECT_NE(zero.exit_code, 0);
   EXPECT_THAT(zero.err, ::testing::HasSubstr("--tile-m 0"));
+  // On Slurm: the array's tasks are workers of the lift job.
+  const CliResult dry =
+      RunGeolift(db, {"slurm", "submit", "lift", "--tile-m", "800", "--workers", "3", "--dry-run"});
+  EXPECT_EQ(dry.exit_code, 0) << dry.err;
+  EXPECT_THAT(dry.out, ::testing::HasSubstr("#SBATCH --array=0-2"));
+  EXPECT_THAT(dry.out, ::testing::HasSubstr("worker --job JOB_ID"));
   const CliResult not_lift = RunGeolift(db, {"lift", "check", "--job", "7"});
   EXPECT_NE(not_lift.exit_code, 0);
   EXPECT_THAT(not_lift.err, ::testing::HasSubstr("no such job"));
