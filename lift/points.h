@@ -47,7 +47,7 @@ class PointGrid {
       for (int gi = i0; gi <= i1; ++gi) {
         const size_t c = static_cast<size_t>(gj - j0_) * nx_ + (gi - i0_);
         if (start_[c] == start_[c + 1]) continue;
-        // The cell's extent; the edge cells also hold the points that Cell() clamps into them.
+        // The cell's extent; the frame's edge cells also hold the points FrameCell() clamps in.
         const double inf = std::numeric_limits<double>::infinity();
         const double cx0 = gi == 0 ? -inf : min_.x() + gi * cell_;
         const double cy0 = gj == 0 ? -inf : min_.y() + gj * cell_;
