@@ -196,7 +196,8 @@ std::unique_ptr<UnitRunner> MakeImageJobRunner(sql::Connection& conn, const JobR
   if (job.kind == "context") return std::make_unique<ContextRunner>(conn, job);
   if (job.kind == "index") return std::make_unique<IndexRunner>(conn, job);
   Fail(
-      "job {} is a {} job: geolift worker runs context and index jobs (sharded {} is not done yet)",
+      "job {} is a {} job: geolift worker runs context, index and lift jobs (sharded {} is not "
+      "done yet)",
       job.id, job.kind, job.kind);
 }
 
