@@ -9,6 +9,7 @@ geolift_set_warnings(geolift_cli_common)
 
 add_executable(geolift-full main.cc init_command.cc info_command.cc ingest_command.cc
   align_command.cc image_command.cc build_command.cc render_options.h render_options.cc render_command.cc index_command.cc eval_command.cc serve_command.cc
+  resection_options.h resection_options.cc
   resection_command.cc features_command.cc detect_command.cc photo_files.h jobs_command.cc segment_command.cc)
 target_link_libraries(geolift-full PRIVATE geolift_cli_common geolift_ingest geolift_query geolift_serve geolift_resect geolift_detect geolift_jobs geolift_segment GDAL::GDAL TBB::tbb)
 geolift_set_warnings(geolift-full)

@@ -3,18 +3,26 @@
 // cluster, against one shared database.
 #include <fmt/format.h>
 
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <memory>
+#include <optional>
 
 #include "cli/context.h"
+#include "cli/photo_files.h"
 #include "cli/render_options.h"
+#include "cli/resection_options.h"
 #include "core/error.h"
 #include "jobs/image_jobs.h"
 #include "jobs/queue.h"
+#include "jobs/resection_jobs.h"
 #include "jobs/slurm.h"
 #include "jobs/worker.h"
+#include "segment/detections_file.h"
 #include "sql/database.h"
 #include "sql/posed_images.h"
 
@@ -30,6 +38,8 @@ struct ImageJobOptions {
   std::string out;
   bool force = false;
   query::ContextSettings settings;
+  std::string detections;  // DETS.json for the seg_features output
+  std::string seg_dtype = "float16";
   bool json = false;
 };
 
@@ -40,6 +50,13 @@ void AddImageJobOptions(CLI::App* c, ImageJobOptions& o, bool context) {
     c->add_option("--out", o.out, "The shared output folder; each image gets DIR/NAME/");
     c->add_flag("--force", o.force, "Re-render images whose folder is already complete");
     AddContextSettingsOptions(c, o.settings);
+    c->add_option("--detections", o.detections,
+                  "DETS.json: detections for the seg_features output's detection channel (each "
+                  "unit keeps its image's: the workers do not read the file)")
+        ->check(CLI::ExistingFile);
+    c->add_option("--seg-dtype", o.seg_dtype, "Element type of seg_features.npy")
+        ->check(CLI::IsMember({"float16", "float32"}))
+        ->capture_default_str();
   } else {
     c->add_option("--range", o.settings.range_m,
                   "Only meshes within this distance of a camera (m; 0: all)")
@@ -61,18 +78,59 @@ SubmittedJob SubmitImageJob(sql::Connection& conn, const std::string& kind,
   if (kind == "context") {
     if (o.out.empty()) FailUsage("give the shared output folder: --out DIR");
     o.settings.Check();
-    if (query::OutputSelection::Parse(o.settings.outputs).seg_features)
-      FailUsage("seg_features is not an output of context jobs yet: run geolift context for it");
+    const bool seg_features = query::OutputSelection::Parse(o.settings.outputs).seg_features;
+    if (!o.detections.empty() && !seg_features)
+      FailUsage("--detections feeds the seg_features output: add it to --outputs");
+    std::optional<segment::DetectionsByImage> detections;
+    if (!o.detections.empty()) detections = segment::ReadDetectionsFile(o.detections);
     jobs::ContextJobArguments args;
     args.out = fs::absolute(o.out).lexically_normal();
     args.force = o.force;
     args.settings = o.settings;
-    return {jobs::SubmitJob(conn, kind, args.ToJson(), jobs::ContextUnits(records)),
+    args.detections = detections.has_value();
+    args.seg_dtype = o.seg_dtype;
+    return {jobs::SubmitJob(conn, kind, args.ToJson(),
+                            jobs::ContextUnits(records, detections ? &*detections : nullptr)),
             records.size()};
   }
   if (!(o.settings.range_m >= 0)) FailUsage("--range must be 0 or more metres");
   return {jobs::SubmitJob(conn, kind, {{"range_m", o.settings.range_m}}, jobs::IndexUnits(records)),
           records.size()};
+}
+
+const char* kResectionJobHelp =
+    "\nA unit per photo, keyed by its file name; a worker resections it as geolift resection does\n"
+    "(the reconstruction's points and the model loaded once per worker) and stores the posed\n"
+    "image, or the refusal with its reason (resections), with the unit's completion. A refused\n"
+    "photo's unit is done (the worker says \"done: refused: REASON\"); a photo that cannot be\n"
+    "read fails its unit with the reason (geolift jobs status). Photos done before are skipped\n"
+    "(--retry redoes them). The photos' paths are made absolute: the workers must see them "
+    "there.\n";
+
+// A resection job: a unit per photo, with the options of geolift resection.
+struct ResectionJobOptions {
+  std::vector<std::string> photos;
+  ResectionFlags flags;
+  bool retry = false;
+  bool json = false;
+};
+
+void AddResectionJobOptions(CLI::App* c, ResectionJobOptions& o) {
+  c->add_option("PHOTO", o.photos, "Photos (JPEG, PNG, TIFF) or folders of them")->required();
+  AddResectionFlags(c, o.flags);
+  c->add_flag("--retry", o.retry, "Resection photos done before again");
+  c->add_flag("--json", o.json, "Print the job as JSON");
+}
+
+SubmittedJob SubmitResectionJob(sql::Connection& conn, const ResectionJobOptions& o) {
+  jobs::ResectionJobArguments args;
+  args.run = o.flags.Resolved();
+  args.retry = o.retry;
+  const std::vector<fs::path> photos = ExpandPhotos(o.photos);
+  // What the workers would each refuse is refused here, once: the reconstruction and the camera.
+  resect::CheckResectionRun(conn, args.run);
+  return {jobs::SubmitJob(conn, "resection", args.ToJson(), jobs::ResectionUnits(photos)),
+          photos.size()};
 }
 
 void PrintSubmitted(int64_t job_id, const std::string& kind, size_t units, bool json) {
@@ -126,9 +184,16 @@ int RunRetry(const Context& ctx, int64_t job_id) {
   return 0;
 }
 
+// The runner of a job's kind.
+std::unique_ptr<jobs::UnitRunner> MakeRunner(sql::Connection& conn, const jobs::JobRecord& job) {
+  if (job.kind == "resection") return jobs::MakeResectionJobRunner(conn, job);
+  return jobs::MakeImageJobRunner(conn, job);
+}
+
 struct WorkerCommandOptions {
   int64_t job_id = 0;
   double lease_s = 60;
+  double grace_s = 20;
   int64_t max_units = 0;
   int threads = 0;
   bool json = false;
@@ -142,11 +207,14 @@ int RunWorkerCommand(const Context& ctx, const WorkerCommandOptions& o) {
   if (o.job_id != 0) w.job_id = o.job_id;
   w.lease_s = o.lease_s;
   w.max_units = o.max_units;
+  w.grace_s = o.grace_s;
   w.worker = jobs::DefaultWorkerName();
   w.Check();
+  const jobs::StopSignals stop;
+  w.stop_requests = stop.requests();
   const bool progress = !ctx.global.quiet && !o.json;
   const jobs::WorkerReport r = jobs::RunWorker(
-      [&ctx] { return ctx.Connect(); }, w, jobs::MakeImageJobRunner,
+      [&ctx] { return ctx.Connect(); }, w, MakeRunner,
       [&](const jobs::Claim& c, const std::string& outcome) {
         if (progress)
           std::cerr << fmt::format("worker: job {} unit {}: {}\n", c.job_id, c.key, outcome);
@@ -157,19 +225,43 @@ int RunWorkerCommand(const Context& ctx, const WorkerCommandOptions& o) {
                {"skipped", r.skipped},
                {"failed", r.failed},
                {"lost", r.lost},
+               {"handed_back", r.handed_back},
+               {"stopped_by", r.stopped ? strsignal(stop.last_signal()) : ""},
                {"seconds", r.seconds}});
   } else {
     std::cout << fmt::format(
-        "worker {}: {} unit(s) done ({} already complete), {} failed, {} lost, in {:.2f} s\n",
-        w.worker, r.done, r.skipped, r.failed, r.lost, r.seconds);
+        "worker {}: {} unit(s) done ({} already complete), {} failed, {} lost, in {:.2f} s{}\n",
+        w.worker, r.done, r.skipped, r.failed, r.lost, r.seconds,
+        r.stopped ? fmt::format("; stopped by {}, {} unit(s) handed back",
+                                strsignal(stop.last_signal()), r.handed_back)
+                  : "");
   }
-  return r.failed == 0 ? 0 : 1;
+  const int exit_code = r.failed == 0 ? 0 : 1;
+  if (r.work_left_running) {
+    // The handed-back unit's work still runs on its thread and cannot be interrupted: end here,
+    // without unwinding under it.
+    std::cout.flush();
+    std::cerr.flush();
+    std::_Exit(exit_code);
+  }
+  return exit_code;
 }
+
+// What `slurm submit` does whatever the kind: where the logs go (OUT/.geolift-slurm, or the current
+// folder's for a job without --out), the sbatch options, and the submit of the job itself.
+struct SlurmSubmission {
+  jobs::SlurmOptions slurm;
+  bool dry_run = false;
+};
 
 struct SlurmCommandOptions {
   ImageJobOptions job;
-  jobs::SlurmOptions slurm;
-  bool dry_run = false;
+  SlurmSubmission submission;
+};
+
+struct SlurmResectionOptions {
+  ResectionJobOptions job;
+  SlurmSubmission submission;
 };
 
 fs::path ThisBinary() {
@@ -180,10 +272,10 @@ fs::path ThisBinary() {
   return self.parent_path() / "geolift";
 }
 
-int RunSlurmSubmit(const Context& ctx, const std::string& kind, SlurmCommandOptions o) {
-  if (kind == "context" && o.job.out.empty()) FailUsage("give the shared output folder: --out DIR");
+int RunSlurm(const Context& ctx, SlurmSubmission o, const std::string& out, bool json,
+             const std::function<int64_t(sql::Connection&)>& submit_job) {
   o.slurm.geolift = ThisBinary();
-  const fs::path base = o.job.out.empty() ? fs::current_path() : fs::absolute(o.job.out);
+  const fs::path base = out.empty() ? fs::current_path() : fs::absolute(out);
   o.slurm.log_dir = (base / ".geolift-slurm").lexically_normal();
   o.slurm.Check();
   if (o.dry_run) {
@@ -199,13 +291,13 @@ int RunSlurmSubmit(const Context& ctx, const std::string& kind, SlurmCommandOpti
   db.url = ctx.global.db_url;
   const std::string url = sql::ResolveDatabaseUrl(db);
   sql::Connection conn = ctx.Connect();
-  const int64_t job_id = SubmitImageJob(conn, kind, o.job).id;
+  const int64_t job_id = submit_job(conn);
   fs::create_directories(o.slurm.log_dir);
   const fs::path script = o.slurm.log_dir / fmt::format("job-{}.sbatch", job_id);
   std::ofstream(script) << jobs::SbatchScript(o.slurm, std::to_string(job_id));
   if (!fs::exists(script)) Fail("cannot write {}", script.string());
   const std::string slurm_id = jobs::SubmitSbatch(script, url);
-  if (o.job.json) {
+  if (json) {
     PrintJson({{"job", job_id},
                {"slurm_job", slurm_id},
                {"script", script.string()},
@@ -216,6 +308,12 @@ int RunSlurmSubmit(const Context& ctx, const std::string& kind, SlurmCommandOpti
         job_id, slurm_id, o.slurm.workers, script.string(), job_id);
   }
   return 0;
+}
+
+int RunSlurmSubmit(const Context& ctx, const std::string& kind, const SlurmCommandOptions& o) {
+  if (kind == "context" && o.job.out.empty()) FailUsage("give the shared output folder: --out DIR");
+  return RunSlurm(ctx, o.submission, o.job.out, o.job.json,
+                  [&](sql::Connection& conn) { return SubmitImageJob(conn, kind, o.job).id; });
 }
 
 void RegisterSubmit(CLI::App* parent, Context& ctx) {
@@ -230,6 +328,37 @@ void RegisterSubmit(CLI::App* parent, Context& ctx) {
     c->callback(
         [&ctx, o, kind] { ctx.action = [&ctx, o, kind] { return RunSubmit(ctx, kind, *o); }; });
   }
+  auto r = std::make_shared<ResectionJobOptions>();
+  CLI::App* c = submit->add_subcommand(
+      "resection", "A unit per photo: its pose (or refusal) against the reconstruction");
+  AddResectionJobOptions(c, *r);
+  c->footer(kResectionJobHelp);
+  c->callback([&ctx, r] {
+    ctx.action = [&ctx, r] {
+      sql::Connection conn = ctx.Connect();
+      const SubmittedJob job = SubmitResectionJob(conn, *r);
+      PrintSubmitted(job.id, "resection", job.units, r->json);
+      return 0;
+    };
+  });
+}
+
+// --workers, --partition, --time, --cpus-per-task, --lease-s, --dry-run.
+void AddSlurmOptions(CLI::App* c, SlurmSubmission& o) {
+  c->add_option("--workers", o.slurm.workers, "Array tasks, each one worker")
+      ->capture_default_str();
+  c->add_option("--partition", o.slurm.partition, "Slurm partition (default: the cluster's)");
+  c->add_option("--time", o.slurm.time, "Time limit per task (sbatch --time)");
+  c->add_option("--cpus-per-task", o.slurm.cpus_per_task, "sbatch --cpus-per-task (0: default)");
+  c->add_option("--lease-s", o.slurm.lease_s, "The workers' lease (s)")->capture_default_str();
+  c->add_flag("--dry-run", o.dry_run, "Print the sbatch script; make and submit nothing");
+  c->footer(
+      "\nThe tasks reach the database through GEOLIFT_DB, passed on by sbatch (never written\n"
+      "into the script). The script and the tasks' logs go to DIR/.geolift-slurm/ (the current\n"
+      "folder's for a job without --out). At the time limit or on scancel, Slurm's SIGTERM makes\n"
+      "each worker hand its unit back at once for the others (geolift worker --help).\n"
+      "  geolift --db postgresql://db.cluster/city slurm submit context --all --out /scratch/ctx "
+      "--workers 64 --partition cpu --time 2:00:00\n");
 }
 
 void RegisterSlurm(CLI::App& app, Context& ctx) {
@@ -242,22 +371,22 @@ void RegisterSlurm(CLI::App& app, Context& ctx) {
     auto o = std::make_shared<SlurmCommandOptions>();
     CLI::App* c = submit->add_subcommand(kind, "A " + kind + " job, run by --workers array tasks");
     AddImageJobOptions(c, o->job, kind == "context");
-    c->add_option("--workers", o->slurm.workers, "Array tasks, each one worker")
-        ->capture_default_str();
-    c->add_option("--partition", o->slurm.partition, "Slurm partition (default: the cluster's)");
-    c->add_option("--time", o->slurm.time, "Time limit per task (sbatch --time)");
-    c->add_option("--cpus-per-task", o->slurm.cpus_per_task, "sbatch --cpus-per-task (0: default)");
-    c->add_option("--lease-s", o->slurm.lease_s, "The workers' lease (s)")->capture_default_str();
-    c->add_flag("--dry-run", o->dry_run, "Print the sbatch script; make and submit nothing");
-    c->footer(
-        "\nThe tasks reach the database through GEOLIFT_DB, passed on by sbatch (never written\n"
-        "into the script). The script and the tasks' logs go to DIR/.geolift-slurm/.\n"
-        "  geolift --db postgresql://db.cluster/city slurm submit context --all --out /scratch/ctx "
-        "--workers 64 --partition cpu --time 2:00:00\n");
+    AddSlurmOptions(c, o->submission);
     c->callback([&ctx, o, kind] {
       ctx.action = [&ctx, o, kind] { return RunSlurmSubmit(ctx, kind, *o); };
     });
   }
+  auto r = std::make_shared<SlurmResectionOptions>();
+  CLI::App* c =
+      submit->add_subcommand("resection", "A resection job, run by --workers array tasks");
+  AddResectionJobOptions(c, r->job);
+  AddSlurmOptions(c, r->submission);
+  c->callback([&ctx, r] {
+    ctx.action = [&ctx, r] {
+      return RunSlurm(ctx, r->submission, "", r->job.json,
+                      [&](sql::Connection& conn) { return SubmitResectionJob(conn, r->job).id; });
+    };
+  });
 }
 
 }  // namespace
@@ -292,12 +421,20 @@ void RegisterJobsCommands(CLI::App& app, Context& ctx) {
       ->capture_default_str();
   worker->add_option("--max-units", w->max_units, "Stop after this many units (0: no limit)")
       ->capture_default_str();
+  worker
+      ->add_option("--grace-s", w->grace_s,
+                   "On SIGTERM or SIGINT: claim no more, give the unit in hand this long to "
+                   "finish, then hand it back (a second signal: at once)")
+      ->capture_default_str();
   worker->add_option("--jobs", w->threads, "Threads (0: one per core)")->capture_default_str();
   worker->add_flag("--json", w->json, "Print a JSON summary");
   worker->footer(
       "\nA worker stops when no unit is queued and none is running under a lease that could still\n"
       "expire. Each unit's result (its folder in the job's --out, its rows) is committed with\n"
-      "the unit's completion, only while the worker still holds the unit.\n");
+      "the unit's completion, only while the worker still holds the unit. SIGTERM (Slurm's time\n"
+      "limit, scancel) or SIGINT stops it: the unit in hand finishes within --grace-s or is\n"
+      "handed back, queued again at once for the other workers; the exit status is then 0 (1 if\n"
+      "a unit it ran failed).\n");
   worker->callback([&ctx, w] { ctx.action = [&ctx, w] { return RunWorkerCommand(ctx, *w); }; });
 
   RegisterSlurm(app, ctx);

@@ -10,13 +10,18 @@
 #include "query/raycaster.h"
 #include "query/scene_db.h"
 #include "query/visibility.h"
+#include "segment/seg_context.h"
 
 namespace fs = std::filesystem;
 
 namespace geolift::jobs {
 
 nlohmann::json ContextJobArguments::ToJson() const {
-  return {{"out", out.string()}, {"force", force}, {"settings", settings.ToJson()}};
+  return {{"out", out.string()},
+          {"force", force},
+          {"settings", settings.ToJson()},
+          {"detections", detections},
+          {"seg_dtype", seg_dtype}};
 }
 
 ContextJobArguments ContextJobArguments::FromJson(const nlohmann::json& json) {
@@ -25,36 +30,49 @@ ContextJobArguments ContextJobArguments::FromJson(const nlohmann::json& json) {
     a.out = json.at("out").get<std::string>();
     a.force = json.at("force").get<bool>();
     a.settings = query::ContextSettings::FromJson(json.at("settings"));
+    // (Jobs made before seg_features was an output of jobs have neither.)
+    a.detections = json.value("detections", false);
+    a.seg_dtype = json.value("seg_dtype", std::string("float16"));
   } catch (const nlohmann::json::exception& e) {
     Fail("the context job's arguments {} are not what geolift wrote: {}", json.dump(), e.what());
   }
   if (!a.out.is_absolute())
     Fail("the context job's output folder {} is not absolute", a.out.string());
+  if (a.seg_dtype != "float16" && a.seg_dtype != "float32")
+    Fail("the context job's seg_dtype '{}' is neither float16 nor float32", a.seg_dtype);
   return a;
 }
 
-fs::path WorkFolder(const fs::path& out) { return out / ".geolift-work"; }
-
-// The unit's folder under the shared work folder. Another worker's cleanup takes the work folder
-// away when it is empty, and may do so between the two mkdirs of create_directories: then try
-// again. Once this folder exists the work folder is not empty, and no cleanup removes it.
-void MakeUnitFolder(const fs::path& dir) {
-  constexpr int kTries = 10;
-  std::error_code ec;
-  for (int i = 0; i < kTries; ++i) {
-    fs::create_directories(dir, ec);
-    if (fs::is_directory(dir)) return;
-  }
-  Fail("cannot create the unit's folder {}: {}", dir.string(), ec.message());
+fs::path AttemptFolder(const fs::path& out, int64_t unit_id, int attempt) {
+  return out / fmt::format(".geolift-work-{}-{}", unit_id, attempt);
 }
 
-std::vector<UnitSpec> ContextUnits(const std::vector<sql::PosedImageRecord>& records) {
+namespace {
+
+nlohmann::json DetectionsJson(const std::vector<segment::Detection>& detections) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const segment::Detection& d : detections)
+    out.push_back({{"box", d.box}, {"score", d.score}, {"component", d.component}});
+  return out;
+}
+
+}  // namespace
+
+std::vector<UnitSpec> ContextUnits(const std::vector<sql::PosedImageRecord>& records,
+                                   const segment::DetectionsByImage* detections) {
   const std::vector<query::ContextJob> jobs = query::ContextJobsOf(records);
   std::vector<UnitSpec> units;
   units.reserve(jobs.size());
-  for (size_t i = 0; i < jobs.size(); ++i)
-    units.push_back({jobs[i].folder,
-                     {{"posed_image_id", records[i].id}, {"name", records[i].QualifiedName()}}});
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    UnitSpec unit{jobs[i].folder,
+                  {{"posed_image_id", records[i].id}, {"name", records[i].QualifiedName()}}};
+    if (detections) {
+      const auto listed = detections->find(jobs[i].name);
+      if (listed != detections->end())
+        unit.arguments["detections"] = DetectionsJson(listed->second);
+    }
+    units.push_back(std::move(unit));
+  }
   return units;
 }
 
@@ -115,7 +133,7 @@ class ContextRunner : public UnitRunner {
     batch_.render = args_.settings.RenderOptionsFor(batch_.write, legend_);
     // What each image sees comes out of the same rays, as with geolift context.
     batch_.render.depth = batch_.render.feature_ids = true;
-    batch_.force = true;  // the unit's own folder under .geolift-work is always new
+    batch_.force = true;  // the attempt's own folder is always new
   }
 
   UnitOutcome Run(sql::Connection&, const Claim& claim) override {
@@ -126,18 +144,23 @@ class ContextRunner : public UnitRunner {
       outcome.skipped = true;
       return outcome;
     }
-    // Attempts of this unit before this one were lost with their workers: their folders go.
-    const fs::path unit_dir = WorkFolder(args_.out) / fmt::format("unit-{}", claim.unit_id);
+    // Attempts of this unit before this one were lost with their workers (or handed back): their
+    // folders go. Each attempt has a folder of its own directly in OUT, so no worker ever removes
+    // a folder that another one is making its own in.
     std::error_code ec;
-    fs::remove_all(unit_dir, ec);
-    outcome.cleanup = [unit_dir, work = WorkFolder(args_.out)] {
-      std::error_code e;
-      fs::remove_all(unit_dir, e);
-      fs::remove(work, e);  // when it is empty: the last unit's cleanup takes it away
-    };
+    for (int earlier = 1; earlier < claim.attempt; ++earlier)
+      fs::remove_all(AttemptFolder(args_.out, claim.unit_id, earlier), ec);
     query::ContextBatchOptions batch = batch_;
-    batch.out_dir = unit_dir / fmt::format("attempt-{}", claim.attempt);
-    MakeUnitFolder(batch.out_dir);
+    batch.out_dir = AttemptFolder(args_.out, claim.unit_id, claim.attempt);
+    outcome.cleanup = [dir = batch.out_dir] {
+      std::error_code e;
+      fs::remove_all(dir, e);
+    };
+    fs::create_directories(batch.out_dir, ec);
+    if (!fs::is_directory(batch.out_dir))
+      Fail("cannot create the unit's folder {}: {}", batch.out_dir.string(), ec.message());
+    if (batch.write.outputs.seg_features)
+      batch.write.seg_features_writer = SegFeaturesWriterOf(claim, image.camera.name);
     auto seen = std::make_shared<query::ImageVisibility>();
     batch.on_maps = [seen](const query::ContextJob&, const query::ContextMaps& maps) {
       *seen = query::VisibilityOf(maps);
@@ -164,6 +187,28 @@ class ContextRunner : public UnitRunner {
   }
 
  private:
+  // The seg_features output of the unit's image `name`, with the detections its unit carries (as
+  // geolift context gives it those of --detections).
+  std::function<std::vector<std::string>(const fs::path&, const query::ContextMaps&, const Camera&,
+                                         const std::string&, bool)>
+  SegFeaturesWriterOf(const Claim& claim, const std::string& name) const {
+    std::shared_ptr<const segment::DetectionsByImage> detections;
+    if (args_.detections) {
+      segment::DetectionsByImage listed;
+      const auto it = claim.arguments.find("detections");
+      if (it != claim.arguments.end()) {
+        const nlohmann::json image = {{"image", name}, {"detections", *it}};
+        const nlohmann::json doc = {{"images", nlohmann::json::array({image})}};
+        listed = segment::ParseDetections(doc.dump(),
+                                          fmt::format("the detections of unit {}", claim.key));
+      }
+      detections = std::make_shared<const segment::DetectionsByImage>(std::move(listed));
+    }
+    return segment::MakeSegFeaturesWriter(std::move(detections), args_.seg_dtype == "float32"
+                                                                     ? NpyDtype::kFloat32
+                                                                     : NpyDtype::kFloat16);
+  }
+
   ContextJobArguments args_;
   ImageJobScene scene_;
   query::LabelLegend legend_;
@@ -196,7 +241,8 @@ std::unique_ptr<UnitRunner> MakeImageJobRunner(sql::Connection& conn, const JobR
   if (job.kind == "context") return std::make_unique<ContextRunner>(conn, job);
   if (job.kind == "index") return std::make_unique<IndexRunner>(conn, job);
   Fail(
-      "job {} is a {} job: geolift worker runs context and index jobs (sharded {} is not done yet)",
+      "job {} is a {} job: geolift worker runs context, index and resection jobs (sharded {} is "
+      "not done yet)",
       job.id, job.kind, job.kind);
 }
 

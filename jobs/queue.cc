@@ -173,6 +173,19 @@ bool FailUnit(sql::Connection& conn, const Claim& claim, const std::string& erro
   return held;
 }
 
+bool ReleaseUnit(sql::Connection& conn, const Claim& claim, const std::string& why) {
+  sql::Transaction tx(conn);
+  const bool held = conn.Query(
+                            "UPDATE job_units SET state = 'queued', lease_expires = NULL "
+                            "WHERE id = $1 AND attempts = $2 AND state = 'running'",
+                            claim.unit_id, claim.attempt)
+                        .Affected() == 1;
+  // (Outcome 'lost' with the reason: the outcomes the schema of migration 0015 allows.)
+  if (held) EndAttempt(conn, claim.unit_id, claim.attempt, "lost", "released: " + why);
+  tx.Commit();
+  return held;
+}
+
 std::optional<double> SecondsToNextExpiry(sql::Connection& conn, std::optional<int64_t> job_id) {
   // (Not greatest(0, ...): it would turn the NULL of no running unit into 0.)
   const std::optional<double> s =

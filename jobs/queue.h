@@ -71,6 +71,11 @@ bool CompleteUnit(sql::Connection& conn, const Claim& claim, double seconds);
 // Marks the unit failed with `error`; false when the claim no longer holds the unit.
 bool FailUnit(sql::Connection& conn, const Claim& claim, const std::string& error);
 
+// Gives the unit back unfinished (its worker was asked to stop): queued again at once, not after
+// its lease, the attempt ended as lost with the error "released: `why`" (a release is not counted
+// among the unit's lost leases). False, changing nothing, when the claim no longer holds the unit.
+bool ReleaseUnit(sql::Connection& conn, const Claim& claim, const std::string& why);
+
 // Seconds until the earliest lease of a running unit (of the job, or of any job) expires, at
 // least 0; nullopt when no unit is running, so nothing can come back to the queue.
 std::optional<double> SecondsToNextExpiry(sql::Connection& conn, std::optional<int64_t> job_id);

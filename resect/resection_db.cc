@@ -43,15 +43,10 @@ Alignment CurrentAlignment(sql::Connection& conn, int64_t recon_id, const std::s
   return a;
 }
 
-}  // namespace
-
-ReconstructionPoints LoadReconstructionPoints(sql::Connection& conn, const std::string& name,
-                                              const Eigen::Vector3d& origin_map) {
-  ReconstructionPoints out;
-  out.name = name;
-  out.recon_id = ReconstructionId(conn, name);
+// The source of the reconstruction's descriptors; an Error saying how to get them when it has none.
+std::string DescriptorSource(sql::Connection& conn, int64_t recon_id, const std::string& name) {
   const auto set =
-      conn.Query("SELECT source FROM point_descriptor_sets WHERE recon_id = $1", out.recon_id);
+      conn.Query("SELECT source FROM point_descriptor_sets WHERE recon_id = $1", recon_id);
   if (set.Rows() == 0) {
     Fail(
         "reconstruction {} has no descriptors: ingest it with its COLMAP database.db "
@@ -59,7 +54,24 @@ ReconstructionPoints LoadReconstructionPoints(sql::Connection& conn, const std::
         "--images DIR",
         name, name);
   }
-  out.descriptor_source = set.Text(0, 0);
+  return std::string(set.Text(0, 0));
+}
+
+}  // namespace
+
+int64_t CheckResectable(sql::Connection& conn, const std::string& name) {
+  const int64_t recon_id = ReconstructionId(conn, name);
+  DescriptorSource(conn, recon_id, name);
+  CurrentAlignment(conn, recon_id, name);
+  return recon_id;
+}
+
+ReconstructionPoints LoadReconstructionPoints(sql::Connection& conn, const std::string& name,
+                                              const Eigen::Vector3d& origin_map) {
+  ReconstructionPoints out;
+  out.name = name;
+  out.recon_id = ReconstructionId(conn, name);
+  out.descriptor_source = DescriptorSource(conn, out.recon_id, name);
   const Alignment a = CurrentAlignment(conn, out.recon_id, name);
 
   // The cameras: the reconstruction's posed images, by sfm image id.

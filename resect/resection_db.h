@@ -27,6 +27,10 @@ struct ReconstructionPoints {
   std::string descriptor_source;  // "colmap-database", "opencv-sift"
 };
 
+// The reconstruction's id, with the checks of LoadReconstructionPoints but without loading its
+// points: an Error when it does not exist, has no descriptors or is not aligned.
+int64_t CheckResectable(sql::Connection& conn, const std::string& name);
+
 // Throws Error naming the reconstruction when it does not exist (listing those that do), is not
 // aligned to the map, or has no descriptors (saying how to get them).
 ReconstructionPoints LoadReconstructionPoints(sql::Connection& conn, const std::string& name,

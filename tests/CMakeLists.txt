@@ -90,7 +90,7 @@ if(TARGET descriptors_db_test)
 endif()
 
 # Issue 15: geolift resection on the synthetic campus built from its exact geometry.
-geolift_add_db_test(resection_db_test SOURCES resection_db_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
+geolift_add_db_test(resection_db_test SOURCES resection_db_test.cc support/resection_scene.h DEPS geolift_core nlohmann_json::nlohmann_json)
 if(TARGET resection_db_test)
   add_dependencies(resection_db_test geolift-synth geolift-full)
 endif()
@@ -113,6 +113,11 @@ endif()
 geolift_add_db_test(jobs_db_test SOURCES jobs_db_test.cc support/jobs_scene.h DEPS geolift_jobs nlohmann_json::nlohmann_json)
 if(TARGET jobs_db_test)
   add_dependencies(jobs_db_test geolift-full)
+endif()
+# Issue 17: resection jobs on the resection scene, against one-process geolift resection.
+geolift_add_db_test(resection_jobs_db_test SOURCES resection_jobs_db_test.cc support/resection_scene.h support/jobs_scene.h DEPS geolift_core nlohmann_json::nlohmann_json)
+if(TARGET resection_jobs_db_test)
+  add_dependencies(resection_jobs_db_test geolift-synth geolift-full)
 endif()
 # Issue 17 on Slurm: a one-node cluster (tests/support/start_slurm.sh), started and stopped by the
 # test.

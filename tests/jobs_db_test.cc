@@ -5,6 +5,7 @@
 // completed once (job_unit_attempts), no partial folder left; a unit made to fail is shown by
 // `jobs status` with its error and done after `jobs retry`. The queue's own promises (SKIP LOCKED,
 // leases, completion only under the current claim) are tested on the library.
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <signal.h>
 
@@ -15,8 +16,11 @@
 #include <set>
 #include <thread>
 
+#include "core/camera_file.h"
 #include "core/error.h"
 #include "jobs/queue.h"
+#include "query/context_output.h"
+#include "sql/posed_images.h"
 #include "tests/support/child_process.h"
 #include "tests/support/jobs_scene.h"
 #include "tests/support/pg_test.h"
@@ -36,13 +40,6 @@ int64_t SubmitContextJob(const TestDatabase& db, const fs::path& out,
   return j["job"].get<int64_t>();
 }
 
-std::unique_ptr<ChildProcess> StartWorker(const TestDatabase& db, int64_t job,
-                                          const std::string& lease_s = "60") {
-  return std::make_unique<ChildProcess>(
-      std::vector<std::string>{GeoliftBinary().string(), "--db", db.url(), "worker", "--job",
-                               std::to_string(job), "--lease-s", lease_s});
-}
-
 void ExpectExits(ChildProcess& worker, int code) {
   EXPECT_EQ(worker.Wait(300), code) << worker.Output() << worker.Log();
 }
@@ -57,6 +54,36 @@ void ExpectEachUnitDoneOnce(const TestDatabase& db, int64_t job) {
                      "a.unit_id WHERE u.job_id = " +
                      j + " AND outcome = 'done' GROUP BY unit_id HAVING count(*) = 1"),
             kJobsSceneCameras + 1);
+}
+
+// `n` more posed images PREFIX_000 ... looking north like cam_0 .. cam_5, `width` x `height`
+// pixels (the jobs scene's 640 x 480 camera scaled), `spacing_m` apart from x = 85000.
+void AddCameras(const TestDatabase& db, const std::string& prefix, int n, int width, int height,
+                double spacing_m) {
+  sql::Connection conn = db.Connect();
+  sql::Transaction tx(conn);
+  const double f = 500.0 * width / 640;
+  for (int i = 0; i < n; ++i) {
+    const nlohmann::json doc = {{"name", fmt::format("{}_{:03d}", prefix, i)},
+                                {"width", width},
+                                {"height", height},
+                                {"model", "PINHOLE"},
+                                {"params", {f, f, width / 2.0, height / 2.0}},
+                                {"qvec", {0.7071067811865476, 0.7071067811865476, 0, 0}},
+                                {"tvec", {-(85000 + spacing_m * i), 1.5, -446950}},
+                                {"crs", "EPSG:28992"}};
+    sql::InsertPosedImage(conn, ParseCameraJson(doc, prefix), "manual", {}, false);
+  }
+  tx.Commit();
+}
+
+// The entries of `out` that units stage in (none is left once a job is done).
+std::vector<std::string> StagingFolders(const fs::path& out) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(out))
+    if (e.path().filename().string().rfind(".geolift-work", 0) == 0)
+      names.push_back(e.path().filename().string());
+  return names;
 }
 
 TEST(JobsDb, TwoWorkersWriteTheFilesOfOneProcessContext) {
@@ -76,7 +103,7 @@ TEST(JobsDb, TwoWorkersWriteTheFilesOfOneProcessContext) {
   RunOk(db, {"context", "--all", "--out", (dir / "single").string(), "--contact-sheet"});
   EXPECT_EQ(ContextFolderContents(dir / "shared"), ContextFolderContents(dir / "single"));
   EXPECT_EQ(VisibilityRows(db), seen_by_workers);  // the same rows as geolift context stores
-  EXPECT_FALSE(fs::exists(dir / "shared" / ".geolift-work"));
+  EXPECT_THAT(StagingFolders(dir / "shared"), ::testing::IsEmpty());
 
   const nlohmann::json status =
       Json(RunGeolift(db, {"jobs", "status", std::to_string(job), "--json"}));
@@ -85,11 +112,16 @@ TEST(JobsDb, TwoWorkersWriteTheFilesOfOneProcessContext) {
   EXPECT_EQ(status["kind"], "context");
 }
 
+// The unit `worker` holds (as SQL: its id, or no row).
+std::string HeldBy(const ChildProcess& worker) {
+  return "SELECT id FROM job_units WHERE state = 'running' AND worker LIKE '%:" +
+         std::to_string(worker.pid()) + "'";
+}
+
 // Stops `worker` (SIGSTOP) while it holds a running unit; returns the unit's id. Tries again while
 // the unit it was seen with ended before the stop.
 int64_t StopInTheMiddleOfAUnit(const TestDatabase& db, ChildProcess& worker) {
-  const std::string held = "SELECT id FROM job_units WHERE state = 'running' AND worker LIKE '%:" +
-                           std::to_string(worker.pid()) + "'";
+  const std::string held = HeldBy(worker);
   sql::Connection conn = db.Connect();
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
   while (std::chrono::steady_clock::now() < deadline && worker.Alive()) {
@@ -111,7 +143,7 @@ TEST(JobsDb, AKilledWorkersUnitIsRedoneAfterItsLeaseAndCompletedOnce) {
   TempDir dir;
   MakeJobsScene(db, dir.path());
   const int64_t job = SubmitContextJob(db, dir / "shared");
-  auto victim = StartWorker(db, job, "3");
+  auto victim = StartWorker(db, job, {"--lease-s", "3"});
   const int64_t unit = StopInTheMiddleOfAUnit(db, *victim);
   ASSERT_GT(unit, 0);
   victim->Signal(SIGKILL);
@@ -119,7 +151,7 @@ TEST(JobsDb, AKilledWorkersUnitIsRedoneAfterItsLeaseAndCompletedOnce) {
   const std::string u = std::to_string(unit);
   EXPECT_EQ(db.Scalar("SELECT state FROM job_units WHERE id = " + u), "running");
 
-  auto other = StartWorker(db, job, "3");
+  auto other = StartWorker(db, job, {"--lease-s", "3"});
   const pid_t other_pid = other->pid();
   ExpectExits(*other, 0);
   ExpectEachUnitDoneOnce(db, job);
@@ -133,7 +165,7 @@ TEST(JobsDb, AKilledWorkersUnitIsRedoneAfterItsLeaseAndCompletedOnce) {
   EXPECT_EQ(db.Scalar("SELECT attempts FROM job_units WHERE id = " + u), "2");
   RunOk(db, {"context", "--all", "--out", (dir / "single").string()});
   EXPECT_EQ(ContextFolderContents(dir / "shared"), ContextFolderContents(dir / "single"));
-  EXPECT_FALSE(fs::exists(dir / "shared" / ".geolift-work"));  // the lost attempt's files too
+  EXPECT_THAT(StagingFolders(dir / "shared"), ::testing::IsEmpty());  // the lost attempt's too
 }
 
 TEST(JobsDb, StatusShowsAFailedUnitWithItsErrorAndRetryRequeuesIt) {
@@ -194,6 +226,163 @@ TEST(JobsDb, IndexJobStoresWhatGeoliftIndexStores) {
   EXPECT_NE(by_worker, "");
   RunOk(db, {"index", "--all"});
   EXPECT_EQ(VisibilityRows(db), by_worker);
+}
+
+// The shared output folder's race (found by the jobs bench): each unit staged its files in a
+// folder under OUT/.geolift-work, and a unit's cleanup removed .geolift-work when it was empty,
+// also between another worker's making of .geolift-work and of its unit's folder in it. Now every
+// attempt stages in a folder of its own directly in OUT. Hundreds of units of a few milliseconds
+// on three workers: every image's folder is there and equals the one-process context's.
+TEST(JobsDb, ThreeWorkersOnManyTinyUnitsLeaveEveryImagesFiles) {
+  TestDatabase db;
+  TempDir dir;
+  MakeJobsScene(db, dir.path());
+  constexpr int kTiny = 300;
+  AddCameras(db, "tiny", kTiny, 16, 12, 0.25);
+  const std::vector<std::string> outputs = {"--outputs", "depth,labels"};
+  std::vector<std::string> submit = {
+      "jobs", "submit", "context", "--all", "--out", (dir / "shared").string(), "--json"};
+  submit.insert(submit.end(), outputs.begin(), outputs.end());
+  const int64_t job = Json(RunGeolift(db, submit))["job"].get<int64_t>();
+  {
+    auto a = StartWorker(db, job, {"--jobs", "1"});
+    auto b = StartWorker(db, job, {"--jobs", "1"});
+    auto c = StartWorker(db, job, {"--jobs", "1"});
+    ExpectExits(*a, 0);
+    ExpectExits(*b, 0);
+    ExpectExits(*c, 0);
+  }
+  const std::string j = std::to_string(job);
+  EXPECT_EQ(db.Count("SELECT 1 FROM job_units WHERE job_id = " + j + " AND state = 'done'"),
+            kTiny + kJobsSceneCameras + 1);
+  EXPECT_EQ(db.Count("SELECT 1 FROM job_unit_attempts WHERE outcome <> 'done'"), 0);
+  int complete = 0;
+  for (int i = 0; i < kTiny; ++i)
+    complete += query::ContextComplete(dir / "shared" / fmt::format("tiny_{:03d}", i));
+  EXPECT_EQ(complete, kTiny);
+  EXPECT_THAT(StagingFolders(dir / "shared"), ::testing::IsEmpty());
+  std::vector<std::string> single = {"context", "--all", "--out", (dir / "single").string()};
+  single.insert(single.end(), outputs.begin(), outputs.end());
+  RunOk(db, single);
+  EXPECT_EQ(ContextFolderContents(dir / "shared"), ContextFolderContents(dir / "single"));
+}
+
+// The unit `worker` holds once it holds one (0 after `timeout_s`).
+int64_t WaitUntilHolding(const TestDatabase& db, const ChildProcess& worker, int timeout_s) {
+  sql::Connection conn = db.Connect();
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(timeout_s);
+  while (std::chrono::steady_clock::now() < deadline) {
+    const sql::Result r = conn.Exec(HeldBy(worker));
+    if (r.Rows() == 1) return r.Int(0, 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  return 0;
+}
+
+// SIGTERM (Slurm's time limit, scancel): a worker without grace hands its unit back at once, and
+// the next worker takes it with no wait for the lease (120 s here); a worker with grace finishes
+// its unit and claims no other. The job's files equal the one-process context's.
+TEST(JobsDb, SigtermHandsTheUnitBackAtOnceOrFinishesItWithinTheGrace) {
+  TestDatabase db;
+  TempDir dir;
+  MakeJobsScene(db, dir.path());
+  // Two images of 2400 x 1800 pixels (with pictures and a contact sheet, seconds a unit on one
+  // thread), so that the signal comes in the middle of a unit.
+  AddCameras(db, "big", 2, 2400, 1800, 10);
+  const std::vector<std::string> what = {"--images",  "big_000", "big_001",
+                                         "--outputs", "png",     "--contact-sheet"};
+  std::vector<std::string> submit = {
+      "jobs", "submit", "context", "--out", (dir / "shared").string(), "--json"};
+  submit.insert(submit.end(), what.begin(), what.end());
+  const int64_t job = Json(RunGeolift(db, submit))["job"].get<int64_t>();
+  const std::string j = std::to_string(job);
+  const std::string attempts =
+      "SELECT string_agg(u.key || ' ' || a.attempt || ' ' || coalesce(a.outcome, 'open') || "
+      "coalesce(' ' || a.error, ''), ', ' ORDER BY u.id, a.attempt) FROM job_unit_attempts a JOIN "
+      "job_units u ON u.id = a.unit_id WHERE u.job_id = " +
+      j;
+  auto hasty = StartWorker(db, job, {"--jobs", "1", "--lease-s", "120", "--grace-s", "0"});
+  const int64_t unit = WaitUntilHolding(db, *hasty, 120);
+  ASSERT_GT(unit, 0) << hasty->Log();
+  hasty->Signal(SIGTERM);
+  EXPECT_EQ(hasty->Wait(60), 0) << hasty->Log();
+  EXPECT_THAT(hasty->Output(),
+              ::testing::HasSubstr("stopped by Terminated, 1 unit(s) handed back"));
+  const std::string u = std::to_string(unit);
+  EXPECT_EQ(db.Scalar("SELECT state || ' ' || attempts || ' ' || lost_leases FROM job_units "
+                      "WHERE id = " +
+                      u),
+            "queued 1 0");
+  EXPECT_EQ(db.Scalar(attempts),
+            "big_000 1 lost released: its worker was asked to stop before the unit was done");
+
+  auto patient = StartWorker(db, job, {"--jobs", "1", "--lease-s", "120", "--grace-s", "300"});
+  // The unit handed back is claimed at once (the oldest queued), not after its lease.
+  EXPECT_EQ(WaitUntilHolding(db, *patient, 30), unit) << patient->Log();
+  patient->Signal(SIGTERM);
+  EXPECT_EQ(patient->Wait(300), 0) << patient->Log();
+  EXPECT_THAT(patient->Output(),
+              ::testing::HasSubstr("1 unit(s) done (0 already complete), 0 failed, 0 lost"));
+  EXPECT_EQ(db.Scalar(attempts),
+            "big_000 1 lost released: its worker was asked to stop before the unit was done, "
+            "big_000 2 done");
+  EXPECT_EQ(db.Scalar("SELECT state FROM job_units WHERE key = 'big_001' AND job_id = " + j),
+            "queued");
+
+  auto last = StartWorker(db, job);
+  ExpectExits(*last, 0);
+  EXPECT_EQ(db.Count("SELECT 1 FROM job_units WHERE job_id = " + j + " AND state = 'done'"), 2);
+  EXPECT_THAT(StagingFolders(dir / "shared"), ::testing::IsEmpty());
+  std::vector<std::string> single = {"context", "--out", (dir / "single").string()};
+  single.insert(single.end(), what.begin(), what.end());
+  RunOk(db, single);
+  EXPECT_EQ(ContextFolderContents(dir / "shared"), ContextFolderContents(dir / "single"));
+}
+
+// seg_features in a context job: each unit carries its image's detections from --detections (the
+// workers do not read the file); the files equal those of geolift context --outputs seg_features.
+TEST(JobsDb, SegFeaturesOfAContextJobEqualThoseOfOneProcessContext) {
+  TestDatabase db;
+  TempDir dir;
+  MakeJobsScene(db, dir.path());
+  const fs::path dets = dir / "dets.json";
+  const std::string dets_json = R"({"images": [{"image": "cam_1", "detections": [
+      {"box": [100, 120, 300, 400], "score": 0.8, "component": 1},
+      {"box": [10.5, 20.25, 60, 90], "score": 0.3}]}]})";
+  std::ofstream(dets) << dets_json;
+  const std::vector<std::string> what = {
+      "--images",     "cam_1",      "cam_2", "--outputs", "labels,seg_features",
+      "--detections", dets.string()};
+  std::vector<std::string> submit = {
+      "jobs", "submit", "context", "--out", (dir / "shared").string(), "--json"};
+  submit.insert(submit.end(), what.begin(), what.end());
+  const nlohmann::json submitted = Json(RunGeolift(db, submit));
+  EXPECT_EQ(submitted["units"], 2);
+  fs::remove(dets);  // the units carry what they need
+  {
+    auto a = StartWorker(db, submitted["job"].get<int64_t>());
+    auto b = StartWorker(db, submitted["job"].get<int64_t>());
+    ExpectExits(*a, 0);
+    ExpectExits(*b, 0);
+  }
+  const nlohmann::json legend_1 =
+      nlohmann::json::parse(std::ifstream(dir / "shared" / "cam_1" / "seg_features.json"));
+  const nlohmann::json legend_2 =
+      nlohmann::json::parse(std::ifstream(dir / "shared" / "cam_2" / "seg_features.json"));
+  EXPECT_EQ(legend_1.dump().find("\"detections_listed\":true") != std::string::npos, true)
+      << legend_1.dump();
+  EXPECT_EQ(legend_2.dump().find("\"detections_listed\":false") != std::string::npos, true)
+      << legend_2.dump();
+  std::ofstream(dets) << dets_json;  // again, for the one-process run
+  std::vector<std::string> single = {"context", "--out", (dir / "single").string()};
+  single.insert(single.end(), what.begin(), what.end());
+  RunOk(db, single);
+  EXPECT_EQ(ContextFolderContents(dir / "shared"), ContextFolderContents(dir / "single"));
+
+  const CliResult no_seg = RunGeolift(
+      db, {"jobs", "submit", "context", "--all", "--out", "x", "--detections", dets.string()});
+  EXPECT_EQ(no_seg.exit_code, 2);
+  EXPECT_THAT(no_seg.err, ::testing::HasSubstr("add it to --outputs"));
 }
 
 // The queue on the library: two claims take different units (SKIP LOCKED); a claim whose lease

@@ -1,7 +1,6 @@
 // geolift resection against a real PostGIS (issue 15), on the synthetic campus whose database is
-// built from the exact geometry (geolift-synth --photos: rendered photos, SIFT, tracks from the
-// known 3D points, a COLMAP project with database.db) and whose test photos, taken away from the
-// database cameras, have exact poses.
+// built from the exact geometry and whose test photos, taken away from the database cameras, have
+// exact poses (tests/support/resection_scene.h).
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -12,6 +11,7 @@
 #include "core/camera_file.h"
 #include "core/process.h"
 #include "tests/support/pg_test.h"
+#include "tests/support/resection_scene.h"
 
 namespace geolift {
 namespace {
@@ -31,20 +31,7 @@ class Resection : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new TempDir;
     db_ = new TestDatabase;
-    const RunResult synth =
-        RunProcess({(testing::BinaryDir() / "bin" / "geolift-synth").string(), "--out",
-                    (*dir_ / "scene").string(), "--cameras", "12", "--photos", "--test-photos",
-                    std::to_string(kTestPhotos), "--supersample", "1"},
-                   {.timeout_s = 600});
-    ASSERT_EQ(synth.exit_code, 0) << synth.output;
-    const fs::path scene = *dir_ / "scene";
-    RunOk(*db_, {"init", "--crs", "EPSG:28992"});
-    RunOk(*db_, {"ingest", "gis", (scene / "map.geojson").string(), "--label-field", "class",
-                 "--height-field", "height_m"});
-    RunOk(*db_, {"ingest", "sfm", (scene / "photos" / "sparse").string(), "--name", "photos"});
-    RunOk(*db_, {"align", "photos", "--gcp", (scene / "gcp.csv").string()});
-    RunOk(*db_, {"images"});
-    RunOk(*db_, {"lift"});
+    testing::MakeResectionScene(*db_, *dir_ / "scene", kTestPhotos);
   }
   static void TearDownTestSuite() {
     delete db_;

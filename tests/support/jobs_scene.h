@@ -7,9 +7,12 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
+#include "tests/support/child_process.h"
 #include "tests/support/pg_test.h"
 #include "tests/support/query_scene.h"
 
@@ -33,8 +36,17 @@ inline void MakeJobsScene(const TestDatabase& db, const std::filesystem::path& d
   }
 }
 
+// A `geolift worker --job JOB` process against `db`, with `extra` options (--lease-s 3, ...).
+inline std::unique_ptr<ChildProcess> StartWorker(const TestDatabase& db, int64_t job,
+                                                 const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> argv = {GeoliftBinary().string(), "--db", db.url(), "worker", "--job",
+                                   std::to_string(job)};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  return std::make_unique<ChildProcess>(argv);
+}
+
 // Every file under `dir` (but the Slurm scripts and logs in .geolift-slurm/) by relative path,
-// with its bytes; context.json as its JSON without the timings, which differ from run to run.
+// with its bytes; context.json and seg_features.json as their JSON without the timings.
 inline std::map<std::string, std::string> ContextFolderContents(const std::filesystem::path& dir) {
   std::map<std::string, std::string> out;
   for (auto it = std::filesystem::recursive_directory_iterator(dir);
@@ -50,9 +62,11 @@ inline std::map<std::string, std::string> ContextFolderContents(const std::files
     }
     std::ifstream in(it->path(), std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (it->path().filename() == "context.json") {
+    // The timings differ from run to run: context.json's and seg_features.json's are left out.
+    if (it->path().filename() == "context.json" || it->path().filename() == "seg_features.json") {
       nlohmann::json j = nlohmann::json::parse(bytes);
       j.erase("timings_s");
+      j.erase("compute_seconds");
       bytes = j.dump();
     }
     out[relative] = std::move(bytes);
