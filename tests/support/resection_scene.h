@@ -19,10 +19,12 @@ namespace geolift::testing {
 // fails.
 inline void MakeResectionScene(const TestDatabase& db, const std::filesystem::path& scene,
                                int test_photos) {
+  RunOptions run;
+  run.timeout_s = 600;
   const RunResult synth = RunProcess(
       {(BinaryDir() / "bin" / "geolift-synth").string(), "--out", scene.string(), "--cameras", "12",
        "--photos", "--test-photos", std::to_string(test_photos), "--supersample", "1"},
-      {.timeout_s = 600});
+      run);
   ASSERT_EQ(synth.exit_code, 0) << synth.output;
   RunOk(db, {"init", "--crs", "EPSG:28992"});
   RunOk(db, {"ingest", "gis", (scene / "map.geojson").string(), "--label-field", "class",
