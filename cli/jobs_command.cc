@@ -351,6 +351,9 @@ void AddSlurmOptions(CLI::App* c, SlurmSubmission& o) {
   c->add_option("--time", o.slurm.time, "Time limit per task (sbatch --time)");
   c->add_option("--cpus-per-task", o.slurm.cpus_per_task, "sbatch --cpus-per-task (0: default)");
   c->add_option("--lease-s", o.slurm.lease_s, "The workers' lease (s)")->capture_default_str();
+  c->add_option("--grace-s", o.slurm.grace_s,
+                "The workers' grace on SIGTERM (s): keep it below the cluster's KillWait")
+      ->capture_default_str();
   c->add_flag("--dry-run", o.dry_run, "Print the sbatch script; make and submit nothing");
   c->footer(
       "\nThe tasks reach the database through GEOLIFT_DB, passed on by sbatch (never written\n"

@@ -46,6 +46,8 @@ void SlurmOptions::Check() const {
               partition);
   if (!SlurmWord(time, ":-"))
     FailUsage("--time '{}' is not a Slurm time limit (MM, HH:MM:SS, D-HH:MM, ...)", time);
+  if (!(grace_s >= 0 && grace_s <= 86400))
+    FailUsage("--grace-s must be between 0 and 86400 seconds, not {}", grace_s);
   if (cpus_per_task < 0 || cpus_per_task > 4096)
     FailUsage("--cpus-per-task must be between 0 (the default) and 4096, not {}", cpus_per_task);
   if (!geolift.is_absolute() || !log_dir.is_absolute())
@@ -79,8 +81,8 @@ std::string SbatchScript(const SlurmOptions& o, const std::string& job_id) {
   s += ": \"${GEOLIFT_DB:?geolift: GEOLIFT_DB must name the database of the job (geolift slurm "
        "submit "
        "passes it)}\"\n";
-  s += fmt::format("exec {} worker --job {} --lease-s {}\n", ShellQuote(o.geolift.string()), job_id,
-                   o.lease_s);
+  s += fmt::format("exec {} worker --job {} --lease-s {} --grace-s {}\n",
+                   ShellQuote(o.geolift.string()), job_id, o.lease_s, o.grace_s);
   return s;
 }
 

@@ -17,6 +17,9 @@ struct SlurmOptions {
   std::string time;       // the tasks' limit, sbatch's forms (MM, HH:MM:SS, D-HH); empty: default
   int cpus_per_task = 0;  // 0: sbatch's default
   double lease_s = 60;    // the workers' --lease-s
+  // The workers' --grace-s: Slurm's SIGTERM (time limit, scancel) is followed by SIGKILL after the
+  // cluster's KillWait (30 s by default), so a unit given longer would be killed, not handed back.
+  double grace_s = 20;
   std::filesystem::path geolift;  // the geolift binary the tasks run (absolute)
   std::filesystem::path log_dir;  // the tasks' stdout and stderr (absolute)
 

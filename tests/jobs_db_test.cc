@@ -56,27 +56,6 @@ void ExpectEachUnitDoneOnce(const TestDatabase& db, int64_t job) {
             kJobsSceneCameras + 1);
 }
 
-// `n` more posed images PREFIX_000 ... looking north like cam_0 .. cam_5, `width` x `height`
-// pixels (the jobs scene's 640 x 480 camera scaled), `spacing_m` apart from x = 85000.
-void AddCameras(const TestDatabase& db, const std::string& prefix, int n, int width, int height,
-                double spacing_m) {
-  sql::Connection conn = db.Connect();
-  sql::Transaction tx(conn);
-  const double f = 500.0 * width / 640;
-  for (int i = 0; i < n; ++i) {
-    const nlohmann::json doc = {{"name", fmt::format("{}_{:03d}", prefix, i)},
-                                {"width", width},
-                                {"height", height},
-                                {"model", "PINHOLE"},
-                                {"params", {f, f, width / 2.0, height / 2.0}},
-                                {"qvec", {0.7071067811865476, 0.7071067811865476, 0, 0}},
-                                {"tvec", {-(85000 + spacing_m * i), 1.5, -446950}},
-                                {"crs", "EPSG:28992"}};
-    sql::InsertPosedImage(conn, ParseCameraJson(doc, prefix), "manual", {}, false);
-  }
-  tx.Commit();
-}
-
 // The entries of `out` that units stage in (none is left once a job is done).
 std::vector<std::string> StagingFolders(const fs::path& out) {
   std::vector<std::string> names;

@@ -125,7 +125,8 @@ TEST(ResectionJobsDb, ARefusedPhotoIsADoneUnitAndAnUnreadableOneFailsWithTheReas
                       "photos", "--workers", "3", "--dry-run"});
   ASSERT_EQ(dry.exit_code, 0) << dry.err;
   EXPECT_THAT(dry.out, ::testing::HasSubstr("#SBATCH --array=0-2\n"));
-  EXPECT_THAT(dry.out, ::testing::HasSubstr("/geolift' worker --job JOB_ID --lease-s 60\n"));
+  EXPECT_THAT(dry.out,
+              ::testing::HasSubstr("/geolift' worker --job JOB_ID --lease-s 60 --grace-s 20\n"));
   EXPECT_EQ(db.Count("jobs"), 1);
 }
 

@@ -3,12 +3,14 @@
 // (tests/support/start_slurm.sh: Debian's slurm-wlm with munge, slurmctld and slurmd on this
 // machine), submits a context job over 2 array tasks against the test PostGIS, kills one task's
 // worker in the middle of a unit, and checks that the other redid it and that the files equal a
-// one-process `geolift context`. It is skipped, saying why, only where slurmctld cannot start.
+// one-process `geolift context`; and cancels a task in the middle of a unit, which its worker hands
+// back at once. They are skipped, saying why, only where slurmctld cannot start.
 #include <gmock/gmock.h>
 #include <signal.h>
 
 #include <chrono>
 #include <filesystem>
+#include <optional>
 #include <thread>
 
 #include "core/process.h"
@@ -32,7 +34,8 @@ TEST(SlurmDb, DryRunPrintsTheArrayScriptAndMakesNoJob) {
   EXPECT_THAT(r.out, ::testing::HasSubstr("#SBATCH --time=1:00:00\n"));
   EXPECT_THAT(r.out, ::testing::HasSubstr("#SBATCH --output=" + (dir / "ctx").string() +
                                           "/.geolift-slurm/job-JOB_ID-task-%a.log\n"));
-  EXPECT_THAT(r.out, ::testing::HasSubstr("/geolift' worker --job JOB_ID --lease-s 60\n"));
+  EXPECT_THAT(r.out,
+              ::testing::HasSubstr("/geolift' worker --job JOB_ID --lease-s 60 --grace-s 20\n"));
   EXPECT_THAT(r.out, ::testing::Not(::testing::HasSubstr(db.url())));  // no URL, no password
   EXPECT_EQ(db.Count("jobs"), 0);
   // A script bash reads.
@@ -121,14 +124,26 @@ StoppedTask StopATaskInAUnit(const TestDatabase& db, const std::string& slurm_jo
   return {};
 }
 
-TEST(SlurmDb, AContextJobOverTwoArrayTasksEqualsOneProcessAndAKilledTasksUnitIsRedoneByTheOther) {
-  std::string why;
-  const std::string slurm_conf = StartSlurm(why);
-  if (slurm_conf.empty()) GTEST_SKIP() << "slurmctld/slurmd cannot start here: " << why;
-  const SlurmStopper stopper;
+// The real tests: the test cluster running (or the test skipped, saying why), a database with the
+// jobs scene and a folder; the cluster is stopped when the test ends.
+class SlurmDbCluster : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string why;
+    slurm_conf = StartSlurm(why);
+    if (slurm_conf.empty()) GTEST_SKIP() << "slurmctld/slurmd cannot start here: " << why;
+    stopper.emplace();
+    MakeJobsScene(db, dir.path());
+  }
+
+  std::string slurm_conf;
+  std::optional<SlurmStopper> stopper;  // before db and dir: stops the cluster after them
   TestDatabase db;
   TempDir dir;
-  MakeJobsScene(db, dir.path());
+};
+
+TEST_F(SlurmDbCluster,
+       AContextJobOverTwoArrayTasksEqualsOneProcessAndAKilledTasksUnitIsRedoneByTheOther) {
   const nlohmann::json submitted =
       Json(RunGeolift(db,
                       {"slurm", "submit", "context", "--all", "--out", (dir / "shared").string(),
@@ -162,6 +177,55 @@ TEST(SlurmDb, AContextJobOverTwoArrayTasksEqualsOneProcessAndAKilledTasksUnitIsR
   RunOk(db, {"context", "--all", "--out", (dir / "single").string()});
   EXPECT_EQ(ContextFolderContents(dir / "shared"), ContextFolderContents(dir / "single"));
   EXPECT_TRUE(fs::exists(dir / ("shared/.geolift-slurm/job-" + job + ".sbatch")));
+}
+
+// scancel (as the time limit) sends SIGTERM, then SIGKILL after KillWait (5 s on the test
+// cluster): a task's worker with --grace-s 0 hands its unit back at once, so a worker elsewhere
+// takes it without waiting for the lease (120 s here), and the files equal a one-process context.
+TEST_F(SlurmDbCluster, ScancelMakesATasksWorkerHandItsUnitBackAtOnce) {
+  AddCameras(db, "big", 2, 2400, 1800, 10);  // units of seconds: scancel comes in the middle
+  const std::vector<std::string> what = {"--images",  "big_000", "big_001",
+                                         "--outputs", "png",     "--contact-sheet"};
+  std::vector<std::string> submit = {
+      "slurm",     "submit", "context",   "--out", (dir / "shared").string(),
+      "--workers", "1",      "--lease-s", "120",   "--grace-s",
+      "0",         "--json"};
+  submit.insert(submit.end(), what.begin(), what.end());
+  const nlohmann::json submitted = Json(RunGeolift(db, submit, {"SLURM_CONF=" + slurm_conf}));
+  const std::string slurm_job = submitted["slurm_job"].get<std::string>();
+  const std::string job = std::to_string(submitted["job"].get<int64_t>());
+
+  sql::Connection conn = db.Connect();
+  int64_t unit = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(180);
+  while (unit == 0 && std::chrono::steady_clock::now() < deadline) {
+    const sql::Result r =
+        conn.Exec("SELECT id FROM job_units WHERE state = 'running' AND job_id = " + job);
+    if (r.Rows() == 1) unit = r.Int(0, 0);
+  }
+  ASSERT_GT(unit, 0) << "the task never held a unit";
+  RunOptions run;
+  run.env = {"SLURM_CONF=" + slurm_conf};
+  ASSERT_EQ(RunProcess({"/usr/bin/scancel", slurm_job}, run).exit_code, 0);
+  ASSERT_TRUE(WaitForSlurmJob(slurm_conf, slurm_job, 120));
+  const std::string u = std::to_string(unit);
+  EXPECT_EQ(db.Scalar("SELECT state FROM job_units WHERE id = " + u), "queued");
+  EXPECT_EQ(db.Scalar("SELECT outcome || ' ' || error FROM job_unit_attempts WHERE unit_id = " + u),
+            "lost released: its worker was asked to stop before the unit was done");
+  const RunResult log = RunProcess(
+      {"/bin/cat", (dir / ("shared/.geolift-slurm/job-" + job + "-task-0.log")).string()});
+  EXPECT_THAT(log.output, ::testing::HasSubstr("stopped by Terminated, 1 unit(s) handed back"));
+
+  const auto start = std::chrono::steady_clock::now();
+  auto other = StartWorker(db, std::stoll(job), {"--lease-s", "120"});
+  EXPECT_EQ(other->Wait(300), 0) << other->Log();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(100))
+      << "the handed-back unit waited for its lease";
+  EXPECT_EQ(db.Count("SELECT 1 FROM job_units WHERE state = 'done' AND job_id = " + job), 2);
+  std::vector<std::string> single = {"context", "--out", (dir / "single").string()};
+  single.insert(single.end(), what.begin(), what.end());
+  RunOk(db, single);
+  EXPECT_EQ(ContextFolderContents(dir / "shared"), ContextFolderContents(dir / "single"));
 }
 
 }  // namespace

@@ -3,6 +3,8 @@
 // x = 85000, 85010, ..., looking north; and how to compare what two runs wrote.
 #pragma once
 
+#include <fmt/format.h>
+
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -12,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "core/camera_file.h"
+#include "sql/posed_images.h"
 #include "tests/support/child_process.h"
 #include "tests/support/pg_test.h"
 #include "tests/support/query_scene.h"
@@ -34,6 +38,27 @@ inline void MakeJobsScene(const TestDatabase& db, const std::filesystem::path& d
                         << R"(, 1.5, -446950], "crs": "EPSG:28992"})";
     RunOk(db, {"image", "add", file.string()});
   }
+}
+
+// `n` more posed images PREFIX_000 ... looking north like cam_0 .. cam_5, `width` x `height`
+// pixels (the jobs scene's 640 x 480 camera scaled), `spacing_m` apart from x = 85000.
+inline void AddCameras(const TestDatabase& db, const std::string& prefix, int n, int width,
+                       int height, double spacing_m) {
+  sql::Connection conn = db.Connect();
+  sql::Transaction tx(conn);
+  const double f = 500.0 * width / 640;
+  for (int i = 0; i < n; ++i) {
+    const nlohmann::json doc = {{"name", fmt::format("{}_{:03d}", prefix, i)},
+                                {"width", width},
+                                {"height", height},
+                                {"model", "PINHOLE"},
+                                {"params", {f, f, width / 2.0, height / 2.0}},
+                                {"qvec", {0.7071067811865476, 0.7071067811865476, 0, 0}},
+                                {"tvec", {-(85000 + spacing_m * i), 1.5, -446950}},
+                                {"crs", "EPSG:28992"}};
+    sql::InsertPosedImage(conn, ParseCameraJson(doc, prefix), "manual", {}, false);
+  }
+  tx.Commit();
 }
 
 // A `geolift worker --job JOB` process against `db`, with `extra` options (--lease-s 3, ...).
@@ -67,6 +92,8 @@ inline std::map<std::string, std::string> ContextFolderContents(const std::files
       nlohmann::json j = nlohmann::json::parse(bytes);
       j.erase("timings_s");
       j.erase("compute_seconds");
+      // (The size of seg_features.json varies with its timing's digits.)
+      if (j.contains("file_bytes")) j["file_bytes"].erase("seg_features.json");
       bytes = j.dump();
     }
     out[relative] = std::move(bytes);

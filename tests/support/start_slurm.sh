@@ -13,8 +13,14 @@ dir=${1:-/tmp/geolift-slurm}
 conf=$dir/slurm.conf
 export SLURM_CONF=$conf
 
-stop_pid() {  # the daemon whose pid file is $1, if it runs
-  if [ -s "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; then kill "$(cat "$1")"; fi
+stop_pid() {  # the daemon whose pid file is $1, if it runs; waits (up to 20 s) until it has gone,
+  # so that a start right after a stop starts new daemons instead of finding the old ones' pids
+  if [ -s "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; then
+    local pid
+    pid=$(cat "$1")
+    kill "$pid"
+    for _ in $(seq 1 200); do kill -0 "$pid" 2>/dev/null || return 0; sleep 0.1; done
+  fi
 }
 if [ $stop = 1 ]; then
   stop_pid "$dir/slurmd.pid"; stop_pid "$dir/slurmctld.pid"; stop_pid "$dir/munged.pid"
