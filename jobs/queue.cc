@@ -180,8 +180,7 @@ bool ReleaseUnit(sql::Connection& conn, const Claim& claim, const std::string& w
                             "WHERE id = $1 AND attempts = $2 AND state = 'running'",
                             claim.unit_id, claim.attempt)
                         .Affected() == 1;
-  // (Outcome 'lost' with the reason: the outcomes the schema of migration 0015 allows.)
-  if (held) EndAttempt(conn, claim.unit_id, claim.attempt, "lost", "released: " + why);
+  if (held) EndAttempt(conn, claim.unit_id, claim.attempt, "released", why);
   tx.Commit();
   return held;
 }

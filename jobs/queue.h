@@ -72,8 +72,9 @@ bool CompleteUnit(sql::Connection& conn, const Claim& claim, double seconds);
 bool FailUnit(sql::Connection& conn, const Claim& claim, const std::string& error);
 
 // Gives the unit back unfinished (its worker was asked to stop): queued again at once, not after
-// its lease, the attempt ended as lost with the error "released: `why`" (a release is not counted
-// among the unit's lost leases). False, changing nothing, when the claim no longer holds the unit.
+// its lease, the attempt ended as released with `why` as its error (migration 0016; a release is
+// not counted among the unit's lost leases). False, changing nothing, when the claim no longer
+// holds the unit.
 bool ReleaseUnit(sql::Connection& conn, const Claim& claim, const std::string& why);
 
 // Seconds until the earliest lease of a running unit (of the job, or of any job) expires, at

@@ -293,7 +293,7 @@ TEST(JobsDb, SigtermHandsTheUnitBackAtOnceOrFinishesItWithinTheGrace) {
                       u),
             "queued 1 0");
   EXPECT_EQ(db.Scalar(attempts),
-            "big_000 1 lost released: its worker was asked to stop before the unit was done");
+            "big_000 1 released its worker was asked to stop before the unit was done");
 
   auto patient = StartWorker(db, job, {"--jobs", "1", "--lease-s", "120", "--grace-s", "300"});
   // The unit handed back is claimed at once (the oldest queued), not after its lease.
@@ -303,7 +303,7 @@ TEST(JobsDb, SigtermHandsTheUnitBackAtOnceOrFinishesItWithinTheGrace) {
   EXPECT_THAT(patient->Output(),
               ::testing::HasSubstr("1 unit(s) done (0 already complete), 0 failed, 0 lost"));
   EXPECT_EQ(db.Scalar(attempts),
-            "big_000 1 lost released: its worker was asked to stop before the unit was done, "
+            "big_000 1 released its worker was asked to stop before the unit was done, "
             "big_000 2 done");
   EXPECT_EQ(db.Scalar("SELECT state FROM job_units WHERE key = 'big_001' AND job_id = " + j),
             "queued");

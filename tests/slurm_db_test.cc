@@ -211,7 +211,7 @@ TEST_F(SlurmDbCluster, ScancelMakesATasksWorkerHandItsUnitBackAtOnce) {
   const std::string u = std::to_string(unit);
   EXPECT_EQ(db.Scalar("SELECT state FROM job_units WHERE id = " + u), "queued");
   EXPECT_EQ(db.Scalar("SELECT outcome || ' ' || error FROM job_unit_attempts WHERE unit_id = " + u),
-            "lost released: its worker was asked to stop before the unit was done");
+            "released its worker was asked to stop before the unit was done");
   const RunResult log = RunProcess(
       {"/bin/cat", (dir / ("shared/.geolift-slurm/job-" + job + "-task-0.log")).string()});
   EXPECT_THAT(log.output, ::testing::HasSubstr("stopped by Terminated, 1 unit(s) handed back"));
