@@ -96,6 +96,18 @@ void RegisterClassifyCommand(CLI::App& app, Context& ctx) {
   c->add_option("--building-height", f.building_min_height_m,
                 "... when more than this above the ground (m)")
       ->capture_default_str();
+  c->add_option("--facade-band", f.facade_band_m,
+                "Points outside a footprint this close to its edge seed the ground only where "
+                "they stand near the ground found without them (m; 0: off)")
+      ->capture_default_str();
+  c->add_option("--camera-eye-height", f.camera_eye_height_m,
+                "Ground-level cameras stand this high above the ground, a ground sample each (m; "
+                "0: off)")
+      ->capture_default_str();
+  c->add_option("--camera-slope", f.camera_slope,
+                "... and no point seeds the ground farther above or below theirs than "
+                "camera_rise_m (0.5 m) plus this times its distance from them")
+      ->capture_default_str();
   c->footer(
       "\nClasses are ASPRS codes, stored beside the points (sfm_point_rows.classification,\n"
       "point_patch_classes) and seen through the view sfm_points:\n"

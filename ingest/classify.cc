@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
+#include <unordered_map>
 
 #include "core/error.h"
 
@@ -26,6 +28,13 @@ void GroundFilterOptions::Check() const {
   non_negative(building_min_height_m, "the building height threshold");
   non_negative(vegetation_min_height_m, "the vegetation height threshold");
   positive(mask_cell_m, "the mask cell size");
+  non_negative(facade_band_m, "the facade band");
+  non_negative(facade_band_rise_m, "the facade band's rise");
+  non_negative(camera_eye_height_m, "the cameras' eye height");
+  non_negative(camera_ground_max_m, "the cameras' height above the ground");
+  positive(camera_search_m, "the cameras' search radius");
+  non_negative(camera_rise_m, "the ground's rise from the cameras' feet");
+  non_negative(camera_slope, "the ground's slope from the cameras' feet");
 }
 
 namespace {
@@ -219,6 +228,7 @@ enum MaskBit : uint8_t {
   kNearSeedEdge = 4,      // within seed_buffer_m of a footprint's edge
   kInsideWater = 8,
   kInsideVegetation = 16,
+  kNearFacadeBand = 32,  // within facade_band_m of a footprint's edge
 };
 
 // Sets `bit` on the cells whose centre is inside the polygon (even-odd over all its rings).
@@ -293,6 +303,7 @@ std::vector<uint8_t> MapMask(const ClassifyInput& input, const GroundFilterOptio
     FillPolygon(mask, g, p, kInsideBuilding);
     MarkEdges(mask, g, p, o.building_buffer_m, kNearBuildingEdge);
     MarkEdges(mask, g, p, o.seed_buffer_m, kNearSeedEdge);
+    if (o.facade_band_m > o.seed_buffer_m) MarkEdges(mask, g, p, o.facade_band_m, kNearFacadeBand);
   }
   for (const MapPolygon& p : input.water) FillPolygon(mask, g, p, kInsideWater);
   for (const MapPolygon& p : input.vegetation) FillPolygon(mask, g, p, kInsideVegetation);
@@ -338,6 +349,136 @@ std::vector<float> SlopeOf(const std::vector<float>& s, const Grid& g) {
   return out;
 }
 
+// The ground under each camera that stands on it (GroundFilterOptions::camera_eye_height_m): the
+// points in square buckets of the search radius, each camera reading its 3 x 3 buckets.
+std::vector<Eigen::Vector3d> GroundUnderCameras(const ClassifyInput& input,
+                                                const GroundFilterOptions& o, const Grid& mask_grid,
+                                                const std::vector<uint8_t>& mask) {
+  std::vector<Eigen::Vector3d> out;
+  if (!(o.camera_eye_height_m > 0) || input.cameras.empty()) return out;
+  const double r = o.camera_search_m, r2 = r * r;
+  auto key = [r](double x, double y) {
+    return (static_cast<int64_t>(std::floor(x / r)) << 32) ^
+           (static_cast<int64_t>(std::floor(y / r)) & 0xffffffff);
+  };
+  std::unordered_map<int64_t, std::vector<int>> buckets;
+  for (size_t i = 0; i < input.xyz.size(); ++i)
+    buckets[key(input.xyz[i].x(), input.xyz[i].y())].push_back(static_cast<int>(i));
+  std::vector<double> near;
+  for (const Eigen::Vector3d& c : input.cameras) {
+    if (!c.allFinite() || (mask[mask_grid.Index(c.x(), c.y())] & kInsideBuilding)) continue;
+    near.clear();
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        const auto it = buckets.find(key(c.x() + dx * r, c.y() + dy * r));
+        if (it == buckets.end()) continue;
+        for (int i : it->second)
+          if ((input.xyz[i].head<2>() - c.head<2>()).squaredNorm() <= r2)
+            near.push_back(input.xyz[i].z());
+      }
+    }
+    if (near.size() < 5) continue;
+    const size_t k = near.size() / 20;
+    std::nth_element(near.begin(), near.begin() + static_cast<std::ptrdiff_t>(k), near.end());
+    if (c.z() - near[k] <= o.camera_ground_max_m)
+      out.emplace_back(c.x(), c.y(), c.z() - o.camera_eye_height_m);
+  }
+  return out;
+}
+
+// The ground under the cameras over the grid: its height (a harmonic fill from the cells of their
+// feet) and each cell's distance to the nearest foot (a two-pass chamfer transform), or nullopt
+// without cameras.
+struct CameraGround {
+  std::vector<float> height_m, distance_m;
+  bool Admits(size_t cell, double z, const GroundFilterOptions& o) const {
+    return std::abs(z - height_m[cell]) <= o.camera_rise_m + o.camera_slope * distance_m[cell];
+  }
+};
+
+std::optional<CameraGround> CameraGroundOf(const std::vector<Eigen::Vector3d>& feet,
+                                           const Grid& g) {
+  if (feet.empty()) return std::nullopt;
+  CameraGround out;
+  out.height_m.assign(g.size(), 0.0f);
+  out.distance_m.assign(g.size(), kInf);
+  std::vector<uint8_t> known(g.size(), 0);
+  std::vector<int> count(g.size(), 0);
+  for (const Eigen::Vector3d& f : feet) {
+    const size_t i = g.Index(f.x(), f.y());
+    out.height_m[i] += static_cast<float>(f.z());
+    ++count[i];
+    known[i] = 1;
+    out.distance_m[i] = 0;
+  }
+  for (size_t i = 0; i < g.size(); ++i)
+    if (count[i] > 1) out.height_m[i] /= static_cast<float>(count[i]);
+  HarmonicFill(out.height_m, known, g.nx, g.ny);
+  const float straight = static_cast<float>(g.cell), diagonal = straight * std::sqrt(2.0f);
+  std::vector<float>& d = out.distance_m;
+  auto relax = [&](int x, int y, int dx, int dy, float step) {
+    const int u = x + dx, v = y + dy;
+    if (u < 0 || v < 0 || u >= g.nx || v >= g.ny) return;
+    float& here = d[static_cast<size_t>(y) * g.nx + x];
+    here = std::min(here, d[static_cast<size_t>(v) * g.nx + u] + step);
+  };
+  for (int y = 0; y < g.ny; ++y) {
+    for (int x = 0; x < g.nx; ++x) {
+      relax(x, y, -1, 0, straight), relax(x, y, 0, -1, straight);
+      relax(x, y, -1, -1, diagonal), relax(x, y, 1, -1, diagonal);
+    }
+  }
+  for (int y = g.ny - 1; y >= 0; --y) {
+    for (int x = g.nx - 1; x >= 0; --x) {
+      relax(x, y, 1, 0, straight), relax(x, y, 0, 1, straight);
+      relax(x, y, 1, 1, diagonal), relax(x, y, -1, 1, diagonal);
+    }
+  }
+  return out;
+}
+
+// Step 2: the cells of the minimum surface that the progressive opening leaves as terrain.
+std::vector<uint8_t> OpenedGround(std::vector<float> surface, const Grid& grid,
+                                  const GroundFilterOptions& o) {
+  std::vector<uint8_t> ground(grid.size(), 0);
+  for (size_t i = 0; i < grid.size(); ++i) ground[i] = surface[i] != kInf;
+  const int max_radius = std::max(1, static_cast<int>(std::lround(o.max_window_m / o.cell_m)));
+  for (int r = 1; r <= max_radius; ++r) {
+    std::vector<float> opened = Open(surface, grid.nx, grid.ny, r);
+    const float threshold = static_cast<float>(o.slope * r * o.cell_m);
+    for (size_t i = 0; i < grid.size(); ++i) {
+      if (surface[i] == kInf) {
+        opened[i] = kInf;
+        continue;
+      }
+      if (surface[i] - opened[i] > threshold) ground[i] = 0;
+    }
+    surface = std::move(opened);
+  }
+  return ground;
+}
+
+// Steps 2 and 3: the provisional ground of a minimum surface, or nullopt when no cell is terrain;
+// counts its cells into `result`.
+std::optional<std::vector<float>> ProvisionalGround(const std::vector<float>& minimum,
+                                                    const Grid& grid, const GroundFilterOptions& o,
+                                                    ClassifyResult& result) {
+  const std::vector<uint8_t> ground = OpenedGround(minimum, grid, o);
+  std::vector<float> dem(grid.size(), 0.0f);
+  result.ground_cells = result.object_cells = 0;
+  for (size_t i = 0; i < grid.size(); ++i) {
+    if (ground[i]) {
+      dem[i] = minimum[i];
+      ++result.ground_cells;
+    } else if (minimum[i] != kInf) {
+      ++result.object_cells;
+    }
+  }
+  if (result.ground_cells == 0) return std::nullopt;
+  HarmonicFill(dem, ground, grid.nx, grid.ny);
+  return dem;
+}
+
 }  // namespace
 
 ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOptions& o) {
@@ -355,55 +496,56 @@ ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOpti
   result.cells = static_cast<int64_t>(grid.size());
   const std::vector<uint8_t> mask = MapMask(input, o, mask_grid);
 
-  // 1. The minimum surface of the points that may be terrain.
+  // 1. The minimum surface of the points that may be terrain (within the cameras' bounds), the
+  // facade band left out, and the ground under the cameras.
+  std::vector<Eigen::Vector3d> feet = GroundUnderCameras(input, o, mask_grid, mask);
+  feet.erase(std::remove_if(feet.begin(), feet.end(),
+                            [&](const Eigen::Vector3d& f) { return !Within(lo, hi, f); }),
+             feet.end());
+  result.ground_cameras = static_cast<int64_t>(feet.size());
+  const std::optional<CameraGround> bounds = CameraGroundOf(feet, grid);
+  std::vector<float> minimum(grid.size(), kInf);
+  auto lower = [&](const Eigen::Vector3d& p) {
+    const size_t cell = grid.Index(p.x(), p.y());
+    if (bounds && !bounds->Admits(cell, p.z(), o)) return false;
+    minimum[cell] = std::min(minimum[cell], static_cast<float>(p.z()));
+    return true;
+  };
+  for (const Eigen::Vector3d& f : feet) lower(f);
   std::vector<uint32_t> mask_index(n);
-  std::vector<float> surface(grid.size(), kInf);
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d& p = input.xyz[i];
     mask_index[i] = static_cast<uint32_t>(mask_grid.Index(p.x(), p.y()));
-    if (!Within(lo, hi, p) || (mask[mask_index[i]] & (kInsideBuilding | kNearSeedEdge))) continue;
-    float& cell = surface[grid.Index(p.x(), p.y())];
-    cell = std::min(cell, static_cast<float>(p.z()));
+    if (Within(lo, hi, p) &&
+        !(mask[mask_index[i]] & (kInsideBuilding | kNearSeedEdge | kNearFacadeBand)))
+      lower(p);
   }
 
-  // 2. Progressive opening: cells that drop by more than the slope allows hold objects.
-  std::vector<uint8_t> ground(grid.size(), 0);
-  for (size_t i = 0; i < grid.size(); ++i) ground[i] = surface[i] != kInf;
-  const std::vector<float> minimum = surface;
-  const int max_radius = std::max(1, static_cast<int>(std::lround(o.max_window_m / o.cell_m)));
-  for (int r = 1; r <= max_radius; ++r) {
-    std::vector<float> opened = Open(surface, grid.nx, grid.ny, r);
-    const float threshold = static_cast<float>(o.slope * r * o.cell_m);
-    for (size_t i = 0; i < grid.size(); ++i) {
-      if (surface[i] == kInf) {
-        opened[i] = kInf;
+  // 2, 3. The provisional ground; 3a. the facade band's points that stand low enough on it join
+  // the seeds, and the ground is found again. Where nothing outside the band seeds (a site all
+  // along its buildings), the band's points seed as the others do.
+  std::optional<std::vector<float>> dem = ProvisionalGround(minimum, grid, o, result);
+  const bool band = o.facade_band_m > o.seed_buffer_m;
+  if (band) {
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d& p = input.xyz[i];
+      const uint8_t m = mask[mask_index[i]];
+      if (!Within(lo, hi, p) || !(m & kNearFacadeBand) || (m & (kInsideBuilding | kNearSeedEdge)))
         continue;
-      }
-      if (surface[i] - opened[i] > threshold) ground[i] = 0;
+      if (dem && p.z() - Sample(*dem, grid, p.x(), p.y()) > o.facade_band_rise_m) continue;
+      result.band_points += lower(p);
     }
-    surface = std::move(opened);
+    if (result.band_points > 0) dem = ProvisionalGround(minimum, grid, o, result);
   }
-
-  // 3. The provisional ground: the minimum surface where it is ground, interpolated elsewhere.
-  std::vector<float> dem(grid.size(), 0.0f);
-  for (size_t i = 0; i < grid.size(); ++i) {
-    if (ground[i]) {
-      dem[i] = minimum[i];
-      ++result.ground_cells;
-    } else if (minimum[i] != kInf) {
-      ++result.object_cells;
-    }
-  }
-  result.has_ground = result.ground_cells > 0;
+  result.has_ground = dem.has_value();
   if (!result.has_ground) return result;
-  HarmonicFill(dem, ground, grid.nx, grid.ny);
-  const std::vector<float> slope = SlopeOf(dem, grid);
+  const std::vector<float> slope = SlopeOf(*dem, grid);
 
   // 4. Each point by its height above that ground and where the map puts it.
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d& p = input.xyz[i];
     if (!Within(lo, hi, p)) continue;  // a stray point outside the site: unclassified
-    const double height = p.z() - Sample(dem, grid, p.x(), p.y());
+    const double height = p.z() - Sample(*dem, grid, p.x(), p.y());
     const double threshold =
         o.elevation_threshold_m + o.elevation_scaling * slope[grid.Index(p.x(), p.y())];
     const uint8_t m = mask[mask_index[i]];

@@ -130,6 +130,20 @@ std::vector<MapPolygon> LoadPolygons(sql::Connection& conn, const std::string& l
   return out;
 }
 
+// The reconstruction's cameras as its current alignment poses them, shifted by -origin (the
+// ground-level ones are ground samples: GroundFilterOptions::camera_eye_height_m).
+std::vector<Eigen::Vector3d> CameraCentres(sql::Connection& conn, int64_t recon_id,
+                                           const Eigen::Vector2d& origin) {
+  sql::Result r = conn.Query(
+      "SELECT ST_X(center), ST_Y(center), ST_Z(center) FROM posed_images WHERE recon_id = $1 "
+      "ORDER BY id",
+      recon_id);
+  std::vector<Eigen::Vector3d> out;
+  for (int i = 0; i < r.Rows(); ++i)
+    out.emplace_back(r.Double(i, 0) - origin.x(), r.Double(i, 1) - origin.y(), r.Double(i, 2));
+  return out;
+}
+
 std::map<int, int64_t> Histogram(const std::vector<int16_t>& classes) {
   std::map<int, int64_t> out;
   for (int16_t c : classes)
@@ -247,7 +261,14 @@ nlohmann::json OptionsJson(const GroundFilterOptions& o) {
           {"building_buffer_m", o.building_buffer_m},
           {"building_min_height_m", o.building_min_height_m},
           {"vegetation_min_height_m", o.vegetation_min_height_m},
-          {"mask_cell_m", o.mask_cell_m}};
+          {"mask_cell_m", o.mask_cell_m},
+          {"facade_band_m", o.facade_band_m},
+          {"facade_band_rise_m", o.facade_band_rise_m},
+          {"camera_eye_height_m", o.camera_eye_height_m},
+          {"camera_ground_max_m", o.camera_ground_max_m},
+          {"camera_search_m", o.camera_search_m},
+          {"camera_rise_m", o.camera_rise_m},
+          {"camera_slope", o.camera_slope}};
 }
 
 nlohmann::json ClassesJson(const std::map<int, int64_t>& classes) {
@@ -341,6 +362,7 @@ ClassifyReport ClassifyReconstruction(sql::Connection& conn, const std::string& 
   report.water = static_cast<int64_t>(input.water.size());
   report.vegetation = static_cast<int64_t>(input.vegetation.size());
   input.xyz = std::move(points.xyz);
+  input.cameras = CameraCentres(conn, recon.id, origin);
   report.load_s = Since(t0);
 
   const auto t1 = std::chrono::steady_clock::now();
@@ -348,6 +370,8 @@ ClassifyReport ClassifyReconstruction(sql::Connection& conn, const std::string& 
   report.filter_s = Since(t1);
   report.classified = true;
   report.ground_cells = result.ground_cells;
+  report.ground_cameras = result.ground_cameras;
+  report.band_points = result.band_points;
   report.object_cells = result.object_cells;
   report.cells = result.cells;
   if (!result.has_ground && report.points > 0)
@@ -392,8 +416,11 @@ nlohmann::json ClassifyReportJson(const ClassifyReport& r) {
   if (r.classified) {
     out["source_saved"] = r.source_saved;
     out["map"] = {{"buildings", r.buildings}, {"water", r.water}, {"plants", r.vegetation}};
-    out["grid"] = {
-        {"cells", r.cells}, {"ground_cells", r.ground_cells}, {"object_cells", r.object_cells}};
+    out["grid"] = {{"cells", r.cells},
+                   {"ground_cells", r.ground_cells},
+                   {"object_cells", r.object_cells},
+                   {"ground_cameras", r.ground_cameras},
+                   {"facade_band_points", r.band_points}};
     out["filter_points_per_s"] = r.filter_s > 0 ? r.points / r.filter_s : 0.0;
   }
   if (r.classification_id) out["classification_id"] = *r.classification_id;

@@ -40,6 +40,8 @@ struct ClassifyReport {
   bool source_saved = false;  // this run copied the source's classes to source_classification
   int64_t buildings = 0, water = 0, vegetation = 0;  // map polygons used
   int64_t ground_cells = 0, object_cells = 0, cells = 0;
+  int64_t ground_cameras = 0;                // cameras taken as standing on the ground
+  int64_t band_points = 0;                   // facade band points low enough to seed the ground
   std::optional<int64_t> classification_id;  // the point_classifications row
   double load_s = 0, filter_s = 0, store_s = 0;
   std::vector<std::string> warnings;

@@ -315,6 +315,124 @@ TEST(ClassifyPoints, FootprintsKeepFacadesSeenFromAboveTheirBaseOutOfTheGround) 
       << "without the footprint the facades' lowest points pass for terrain";
 }
 
+// A street-level SfM walk past a 40 m x 20 m building of 15 m: lower-facade points (2-15 m up)
+// whose depth errors put them up to 3 m outside the footprint, a few points at the wall's foot,
+// and ground points only beyond 20 m of it (the walk's side of the street) on the sloped terrain.
+struct FacadeWalk {
+  ClassifyInput input;
+  std::vector<bool> pushed_out;  // a facade point 2 m or more up, outside the footprint
+  std::vector<bool> ground;      // a true ground point (the foot's included)
+};
+
+FacadeWalk PushedOutFacades(bool ground_points) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.05);
+  FacadeWalk w;
+  const double x0 = 80, y0 = 90, sx = 40, sy = 20;
+  w.input.buildings.push_back({{{x0, y0}, {x0 + sx, y0}, {x0 + sx, y0 + sy}, {x0, y0 + sy}}});
+  auto add = [&](const Eigen::Vector3d& p, bool pushed, bool ground) {
+    w.input.xyz.push_back(p);
+    w.pushed_out.push_back(pushed);
+    w.ground.push_back(ground);
+  };
+  // Along the south and north walls, pushed out (towards the street) by up to 3 m.
+  for (int k = 0; k < 4000; ++k) {
+    const bool south = k % 2 == 0;
+    const double x = x0 + sx * u(rng), out = 3 * u(rng) * u(rng) + noise(rng);
+    const double y = south ? y0 - out : y0 + sy + out;
+    const double z = GroundZ(x, south ? y0 : y0 + sy) + 2 + 13 * u(rng);
+    add({x, y, z}, out > 0, false);
+  }
+  // The foot of the walls: points at the ground on the wall line.
+  for (int k = 0; k < 100; ++k) {
+    const bool south = k % 2 == 0;
+    const double x = x0 + sx * u(rng), y = south ? y0 + noise(rng) : y0 + sy + noise(rng);
+    add({x, y, GroundZ(x, y) + 0.3 * u(rng)}, false, true);
+  }
+  if (ground_points) {
+    for (int k = 0; k < 1500; ++k) {
+      const double x = 200 * u(rng), y = 200 * u(rng);
+      if (std::abs(x - (x0 + sx / 2)) < sx / 2 + 20 && std::abs(y - (y0 + sy / 2)) < sy / 2 + 20)
+        continue;
+      add({x, y, GroundZ(x, y) + noise(rng)}, false, true);
+    }
+  }
+  return w;
+}
+
+// Of the points `which` picks, the share classified as `code`.
+double ShareOf(const FacadeWalk& w, const ClassifyResult& r, const std::vector<bool>& which,
+               uint8_t code) {
+  int64_t n = 0, hit = 0;
+  for (size_t i = 0; i < which.size(); ++i) {
+    if (!which[i]) continue;
+    ++n;
+    hit += r.classification[i] == code;
+  }
+  return n ? static_cast<double>(hit) / n : 0.0;
+}
+
+TEST(ClassifyPoints, FacadePointsPushedOutOfTheirFootprintDoNotSeedTheGround) {
+  const FacadeWalk w = PushedOutFacades(true);
+  const ClassifyResult r = ClassifyPoints(w.input, GroundFilterOptions{});
+  ASSERT_TRUE(r.has_ground);
+  EXPECT_EQ(ShareOf(w, r, w.pushed_out, kGround), 0.0);
+  EXPECT_GE(ShareOf(w, r, w.ground, kGround), 0.99);
+  // The points 2 m and more up within a metre of the wall are building.
+  std::vector<bool> near_wall(w.ground.size());
+  for (size_t i = 0; i < near_wall.size(); ++i) {
+    const double y = w.input.xyz[i].y();
+    near_wall[i] = w.pushed_out[i] && std::max(90 - y, y - 110) <= 0.9;
+  }
+  EXPECT_GE(ShareOf(w, r, near_wall, kBuilding), 0.99);
+  // The filter without the facade band: the opening keeps the lowest of the pushed-out points
+  // as terrain (the nearest ground is 20 m off, a rise the slope allows).
+  GroundFilterOptions no_band;
+  no_band.facade_band_m = 0;
+  EXPECT_GT(ShareOf(w, ClassifyPoints(w.input, no_band), w.pushed_out, kGround), 0.01);
+}
+
+TEST(ClassifyPoints, LidarGroundBesideTheFacadesStillSeeds) {
+  // Dense ground up to the walls (lidar, or SfM that sees the pavement): the band's points stand
+  // on the ground found beyond it and seed it; the facade's points above them do not.
+  const Scene scene;
+  const Cloud cloud = LidarCloud(scene, 7);
+  GroundFilterOptions no_band;
+  no_band.facade_band_m = 0;
+  const ClassifyResult band = ClassifyPoints(cloud.input, GroundFilterOptions{});
+  const ClassifyResult plain = ClassifyPoints(cloud.input, no_band);
+  EXPECT_GT(band.band_points, 1000);
+  int64_t same = 0;
+  for (size_t i = 0; i < band.classification.size(); ++i)
+    same += band.classification[i] == plain.classification[i];
+  EXPECT_GE(same, static_cast<int64_t>(0.999 * band.classification.size()));
+}
+
+TEST(ClassifyPoints, GroundLevelCamerasAreGroundSamples) {
+  // No ground points at all but the walls' feet (which never seed): the walk's cameras, 1.6 m
+  // above the streets on either side, give the ground; an aerial camera (50 m up) and one inside
+  // the footprint give none.
+  FacadeWalk w = PushedOutFacades(false);
+  for (int k = 0; k < 20; ++k) {
+    const double x = 75 + 5 * (k % 10), y = k < 10 ? 70 : 130;
+    w.input.cameras.emplace_back(x, y, GroundZ(x, y) + 1.6);
+  }
+  w.input.cameras.emplace_back(100, 60, 50.0);
+  w.input.cameras.emplace_back(100, 100, GroundZ(100, 100) + 1.6);
+  const ClassifyResult r = ClassifyPoints(w.input, GroundFilterOptions{});
+  ASSERT_TRUE(r.has_ground);
+  EXPECT_EQ(r.ground_cameras, 20);
+  EXPECT_EQ(ShareOf(w, r, w.pushed_out, kGround), 0.0);
+  EXPECT_GE(ShareOf(w, r, w.ground, kGround), 0.95);
+  GroundFilterOptions no_cameras;
+  no_cameras.camera_eye_height_m = 0;
+  const ClassifyResult without = ClassifyPoints(w.input, no_cameras);
+  EXPECT_EQ(without.ground_cameras, 0);
+  EXPECT_GT(ShareOf(w, without, w.pushed_out, kGround), 0.01)
+      << "without the cameras the lowest facade points are all there is to seed the ground";
+}
+
 TEST(ClassifyPoints, StrayPointsFarOffDoNotBlowUpTheGrid) {
   // An SfM model with a few points 1,000 km off: the site is classified as without them, and they
   // stay unclassified.
@@ -350,6 +468,12 @@ TEST(ClassifyPoints, OptionsAreChecked) {
   EXPECT_THROW(o.Check(), UsageError);
   o = {};
   o.elevation_threshold_m = -1;
+  EXPECT_THROW(o.Check(), UsageError);
+  o = {};
+  o.facade_band_rise_m = -0.5;
+  EXPECT_THROW(o.Check(), UsageError);
+  o = {};
+  o.camera_search_m = 0;
   EXPECT_THROW(o.Check(), UsageError);
   EXPECT_NO_THROW(GroundFilterOptions{}.Check());
 }

@@ -35,7 +35,8 @@
 #
 # Ground surfaces are `flat`, `tilted` (a robust plane: ramps), `vertices` (each vertex at the median
 # of the points within vertex_radius_m) or `tin` (vertices, plus interior points where the surface
-# departs from the points by more than tin_tolerance_m). Ground-level surfaces and building bases are
+# departs from the points by more than tin_tolerance_m; each the median of a 2 m cell of at least
+# tin_min_points, 3, points). Ground-level surfaces and building bases are
 # stitched to their neighbours where heights differ by less than stitch_threshold_m and closed with
 # vertical walls where they differ more.
 

@@ -48,8 +48,8 @@ double SurfaceAt(const FaceHeights& face, const Eigen::Vector2d& p) {
 }
 
 // Interior points for a terrain-following surface: the median point of each 2 m cell inside the
-// polygon, inserted round by round where the surface so far departs from it by more than the
-// tolerance (the worst per triangle each round).
+// polygon (of at least rule.tin_min_points points), inserted round by round where the surface so
+// far departs from it by more than the tolerance (the worst per triangle each round).
 std::vector<Eigen::Vector3d> TinPoints(const Face& face, const FaceHeights& heights,
                                        const Partition& partition, const PointGrid& grid,
                                        const PointFilter& filter, const Rule& rule) {
@@ -67,6 +67,7 @@ std::vector<Eigen::Vector3d> TinPoints(const Face& face, const FaceHeights& heig
   }
   std::vector<Eigen::Vector3d> candidates;
   for (auto& [cell, members] : cells) {
+    if (static_cast<int>(members.size()) < rule.tin_min_points) continue;
     std::sort(members.begin(), members.end(),
               [&](int a, int b) { return cloud.xyz[a].z() < cloud.xyz[b].z(); });
     const Eigen::Vector3d& median = cloud.xyz[members[members.size() / 2]];

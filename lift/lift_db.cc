@@ -35,6 +35,8 @@ PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>&
   for (const LiftPointSource& s : sources) total += s.points;
   cloud.xyz.reserve(static_cast<size_t>(total));
   cloud.classification.reserve(static_cast<size_t>(total));
+  // Aligned SfM points come with the classes `geolift align` gave them in the map frame (NULL,
+  // unclassified, where it did not classify them).
   for (const LiftPointSource& s : sources) {
     const std::string id = std::to_string(s.recon_id);
     if (s.in_map && s.patches) {
@@ -59,8 +61,9 @@ PointCloud LoadPoints(sql::Connection& conn, const std::vector<LiftPointSource>&
     const std::string select = s.in_map ? "SELECT x, y, z, coalesce(classification, -1)::int2 FROM "
                                           "sfm_points WHERE recon_id = " +
                                               id
-                                        : "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), (-1)::int2 "
-                                          "FROM sfm_points WHERE recon_id = " +
+                                        : "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), "
+                                          "coalesce(classification, -1)::int2 FROM sfm_points "
+                                          "WHERE recon_id = " +
                                               id + " AND geom IS NOT NULL";
     conn.CopyOutBinaryRows("COPY (" + select + ") TO STDOUT (FORMAT binary)",
                            [&](const std::vector<sql::CopyField>& f) {

@@ -231,7 +231,8 @@ class Parser {
   Rule ParseRule(const YAML::Node& node) const {
     Keys(node,
          {"name", "match", "lift", "roof", "base", "height", "surface", "vertex_radius_m",
-          "tin_tolerance_m", "max_tin_points", "stitch", "rise_m", "min_building_height_m"},
+          "tin_tolerance_m", "max_tin_points", "tin_min_points", "stitch", "rise_m",
+          "min_building_height_m"},
          "a rule");
     Rule r;
     if (!node["name"]) Fail("{}: a rule needs a name", At(node));
@@ -305,12 +306,14 @@ class Parser {
       r.tin_tolerance_m = Number(node["tin_tolerance_m"], "tin_tolerance_m");
     if (node["max_tin_points"])
       r.max_tin_points = Integer(node["max_tin_points"], "max_tin_points");
+    if (node["tin_min_points"])
+      r.tin_min_points = Integer(node["tin_min_points"], "tin_min_points");
     if (node["stitch"]) r.stitch = Bool(node["stitch"], "stitch");
     if (node["rise_m"]) r.rise_m = Number(node["rise_m"], "rise_m");
     if (node["min_building_height_m"])
       r.min_building_height_m = Number(node["min_building_height_m"], "min_building_height_m");
     if (!(r.vertex_radius_m > 0) || !(r.tin_tolerance_m > 0) || r.max_tin_points < 0 ||
-        !(r.rise_m > 0) || !(r.min_building_height_m >= 0)) {
+        r.tin_min_points < 1 || !(r.rise_m > 0) || !(r.min_building_height_m >= 0)) {
       Fail("{}: rule '{}': radii, tolerances and the step rise must be positive", At(node), r.name);
     }
     return r;

@@ -77,6 +77,9 @@ struct Rule {
   double vertex_radius_m = 1.0;
   double tin_tolerance_m = 0.1;
   int max_tin_points = 5000;
+  // A TIN's interior point is the median of the points of a 2 m cell, of at least this many: a
+  // lone point of a sparse, noisy cloud is no evidence of a bump.
+  int tin_min_points = 3;
   // Joined to its neighbours (ground-level); false for bridges and other elevated surfaces.
   bool stitch = true;
   double rise_m = 0.17;  // stairs: the height of one step

@@ -46,6 +46,7 @@ geolift_add_db_test(render_db_test SOURCES render_db_test.cc DEPS geolift_synth 
 geolift_add_db_test(seg_context_db_test SOURCES seg_context_db_test.cc DEPS geolift_core nlohmann_json::nlohmann_json)
 geolift_add_db_test(segment_cli_test SOURCES segment_cli_test.cc DEPS geolift_segment opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json)
 geolift_add_db_test(classify_db_test SOURCES classify_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
+geolift_add_db_test(sparse_ground_db_test SOURCES sparse_ground_db_test.cc DEPS geolift_synth geolift_core nlohmann_json::nlohmann_json)
 # Issue 14: the SQL API (migration 0008).
 geolift_add_db_test(query_sql_db_test SOURCES query_sql_db_test.cc DEPS geolift_core)
 # geolift serve: OGC API - Features (Part 1 core + GeoJSON, Part 2 CRS) through GDAL's OAPIF driver

@@ -60,6 +60,12 @@ constexpr std::string_view kUsage =
     "                       two foot corners per building, map_x, map_y\n"
     "                       and map_z each with its own Gaussian click error of sigma M metres\n"
     "  --gcp-noise-seed N   the seed of those errors (default 1)\n"
+    "  --sparse-walk        a sparse, noisy SfM model of a walk like the one COLMAP makes of the\n"
+    "                       walk's photos (issue 15): seed 15, a 200 m site, 6 buildings, 30\n"
+    "                       cameras 4 m apart round one block, 120 ground points, depth errors of\n"
+    "                       2% of the distance, 2% outliers; later flags override it\n"
+    "  --sfm-depth-noise F  SfM points moved along their first camera's ray by N(0, F x distance)\n"
+    "  --sfm-outliers F     share of the SfM points moved by up to 20 m along each axis\n"
     "  --truth-maps         also write truth/IMAGE/depth.npy (float32 z-depth in metres, NaN: no\n"
     "                       hit) and labels.npy (uint8) per camera, exact ray casts of the true\n"
     "                       scene, and truth/labels.json, in the formats of geolift context\n"
@@ -319,6 +325,12 @@ int Run(int argc, char** argv) {
       options = geolift::synth::AcceptanceOptions(size == "small");
       write.gcp_click_sigma_m = 1.0;
       write.truth_maps = true;
+    } else if (flag == "--sparse-walk") {
+      options = geolift::synth::SparseWalkOptions();
+    } else if (flag == "--sfm-depth-noise") {
+      options.sfm_depth_noise_fraction = ParseNumber<double>(flag, next_value());
+    } else if (flag == "--sfm-outliers") {
+      options.sfm_outlier_fraction = ParseNumber<double>(flag, next_value());
     } else if (flag == "--osm") {
       options.osm_overlaps = true;
     } else if (flag == "--no-height-share") {

@@ -345,7 +345,10 @@ uint8_t Channel(double v) { return static_cast<uint8_t>(std::clamp(std::lround(v
 class CampusBuilder {
  public:
   explicit CampusBuilder(const SynthOptions& options)
-      : options_(options), rng_(options.seed), test_rng_(options.seed ^ 0x746573745f63616dULL) {}
+      : options_(options),
+        rng_(options.seed),
+        test_rng_(options.seed ^ 0x746573745f63616dULL),
+        sfm_error_rng_(options.seed ^ 0x73666d5f6572726fULL) {}
 
   SynthScene Build() {
     origin_ = Snap(options_.site_origin_m);
@@ -1360,6 +1363,23 @@ class CampusBuilder {
     return camera;
   }
 
+  // The error of a tracked point's SfM position (map metres, local frame): SynthOptions'
+  // sfm_depth_noise_fraction along the first observer's ray, or an outlier's jump.
+  Vector3d SfmError(const PointDraft& draft) {
+    Vector3d error = Vector3d::Zero();
+    if (options_.sfm_depth_noise_fraction > 0.0 && !draft.observations.empty()) {
+      const Vector3d ray = draft.x_local - cameras_[draft.observations.front().first].center_local;
+      error += options_.sfm_depth_noise_fraction * sfm_error_rng_.Normal() * ray;
+    }
+    if (options_.sfm_outlier_fraction > 0.0 &&
+        sfm_error_rng_.Chance(options_.sfm_outlier_fraction)) {
+      const double r = options_.sfm_outlier_range_m;
+      error += Vector3d(sfm_error_rng_.Uniform(-r, r), sfm_error_rng_.Uniform(-r, r),
+                        sfm_error_rng_.Uniform(-r, r));
+    }
+    return error;
+  }
+
   SynthScene Assemble() {
     SynthScene scene;
     scene.options = options_;
@@ -1412,7 +1432,7 @@ class CampusBuilder {
       point.edge_index = draft.edge_index;
       point.xyz_map = origin3 + draft.x_local;
       point.normal_map = draft.normal;
-      point.xyz_sfm = SfmFromLocal(draft.x_local);
+      point.xyz_sfm = SfmFromLocal(draft.x_local + SfmError(draft));
       if (options_.point_noise_sigma_m > 0.0) {
         point.xyz_sfm += sfm_scale_ * options_.point_noise_sigma_m * rng_.Normal3();
       }
@@ -1435,7 +1455,8 @@ class CampusBuilder {
 
   const SynthOptions& options_;
   Rng rng_;
-  Rng test_rng_;  // the test cameras' own stream
+  Rng test_rng_;       // the test cameras' own stream
+  Rng sfm_error_rng_;  // SfmError's
   Vector2d origin_ = Vector2d::Zero();
   Vector2d size_ = Vector2d::Zero();
   std::vector<PolygonDraft> drafts_;
@@ -1577,6 +1598,9 @@ void SynthOptions::Check() const {
   CheckRange("sfm_origin_offset_m", sfm_origin_offset_m, 0.0, 1e6);
   CheckRange("point_noise_sigma_m", point_noise_sigma_m, 0.0, 1e3);
   CheckRange("pixel_noise_sigma_px", pixel_noise_sigma_px, 0.0, 1e3);
+  CheckRange("sfm_depth_noise_fraction", sfm_depth_noise_fraction, 0.0, 1.0);
+  CheckRange("sfm_outlier_fraction", sfm_outlier_fraction, 0.0, 1.0);
+  CheckRange("sfm_outlier_range_m", sfm_outlier_range_m, 0.0, 1e4);
   CheckRange("footways_per_block", footways_per_block, 0, 100);
   CheckRange("footway_width_m", footway_width_m, 0.5, 20.0);
   CheckRange("no_height_share", no_height_share, 0.0, 1.0);
@@ -1616,6 +1640,22 @@ SynthOptions AcceptanceOptions(bool small) {
     o.ground_points = 2500;
   }
   o.cameras = o.cameras_per_building * o.buildings;
+  return o;
+}
+
+SynthOptions SparseWalkOptions() {
+  SynthOptions o;
+  o.seed = 15;
+  o.site_size_m = {200.0, 200.0};
+  o.buildings = 6;
+  o.cameras = 30;
+  o.camera_step_m = 4.0;
+  o.block_walk = true;
+  o.same_camera = true;
+  o.points_per_building = 800;
+  o.ground_points = 120;
+  o.sfm_depth_noise_fraction = 0.02;
+  o.sfm_outlier_fraction = 0.02;
   return o;
 }
 

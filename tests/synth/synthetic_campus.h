@@ -147,6 +147,16 @@ struct SynthOptions {
   // from the exact ones; pixel noise moves the stored observations. Map-frame points stay exact.
   double point_noise_sigma_m = 0.0;
   double pixel_noise_sigma_px = 0.0;
+  // The errors of a sparse SfM model from a walk at street level (issue 15; none by default; SfM
+  // frame only, by a random stream of their own, so the scene is otherwise unchanged): each point
+  // moved along the ray from the first camera that sees it by a Gaussian error of
+  // sfm_depth_noise_fraction times its distance from that camera (depth is what nearby views
+  // measure worst: facade points leave their footprints' edges, ground points rise and sink), and
+  // sfm_outlier_fraction of the points, mismatches, moved by up to sfm_outlier_range_m along each
+  // axis.
+  double sfm_depth_noise_fraction = 0.0;
+  double sfm_outlier_fraction = 0.0;
+  double sfm_outlier_range_m = 20.0;
 
   // OpenStreetMap-style map (off by default): every block's lawn covers the block's whole interior,
   // with the plaza, the pond and the buildings on top of it (as OSM landuse runs under footprints),
@@ -296,6 +306,13 @@ SynthScene GenerateSyntheticCampus(const SynthOptions& options);
 // attribute, street-level cameras (three per building) that see every roof edge, facade points up
 // to the roof edge, and no roof points. `small` gives a quick scene for the test.
 SynthOptions AcceptanceOptions(bool small);
+
+// A walk round one block that gives a sparse, noisy SfM model like the one COLMAP makes of the
+// walk's photos (bench/build_synth_colmap.sh): 30 cameras 4 m apart looking into the block, few
+// ground points (most of them where the cameras look, far from the facades), facade points with
+// depth errors of 2% of their distance (decimetres to a metre: many land outside their
+// footprints), 2% outliers. The ground is at 0 (and the raised plaza's 1 m) exactly.
+SynthOptions SparseWalkOptions();
 
 // ---- Truth queries, by the label priority rule of the issue: building > water > pavement >
 // plants > unknown (4, 3, 2, 1, 0; other labels 0).
