@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <tuple>
 #include <unordered_map>
 
 #include "core/error.h"
@@ -350,10 +351,10 @@ std::vector<float> SlopeOf(const std::vector<float>& s, const Grid& g) {
 }
 
 // The ground under each camera that stands on it (GroundFilterOptions::camera_eye_height_m): the
-// points in square buckets of the search radius, each camera reading its 3 x 3 buckets.
+// points in square buckets of the search radius, each camera reading its 3 x 3 buckets. Each has
+// points within the search radius: the grid can grow to hold them by that much at most.
 std::vector<Eigen::Vector3d> GroundUnderCameras(const ClassifyInput& input,
-                                                const GroundFilterOptions& o, const Grid& mask_grid,
-                                                const std::vector<uint8_t>& mask) {
+                                                const GroundFilterOptions& o) {
   std::vector<Eigen::Vector3d> out;
   if (!(o.camera_eye_height_m > 0) || input.cameras.empty()) return out;
   const double r = o.camera_search_m, r2 = r * r;
@@ -366,7 +367,7 @@ std::vector<Eigen::Vector3d> GroundUnderCameras(const ClassifyInput& input,
     buckets[key(input.xyz[i].x(), input.xyz[i].y())].push_back(static_cast<int>(i));
   std::vector<double> near;
   for (const Eigen::Vector3d& c : input.cameras) {
-    if (!c.allFinite() || (mask[mask_grid.Index(c.x(), c.y())] & kInsideBuilding)) continue;
+    if (!c.allFinite()) continue;
     near.clear();
     for (int dx = -1; dx <= 1; ++dx) {
       for (int dy = -1; dy <= 1; ++dy) {
@@ -487,7 +488,15 @@ ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOpti
   const size_t n = input.xyz.size();
   result.classification.assign(n, kUnclassified);
   if (n == 0) return result;
-  const auto [lo, hi] = Extent(input.xyz, o.cell_m);
+  // The extent holds the points and the cameras' feet (a street-level walk is at the edge of
+  // what it sees).
+  std::vector<Eigen::Vector3d> feet = GroundUnderCameras(input, o);
+  Eigen::Vector2d lo, hi;
+  std::tie(lo, hi) = Extent(input.xyz, o.cell_m);
+  for (const Eigen::Vector3d& f : feet) {
+    lo = lo.cwiseMin(f.head<2>());
+    hi = hi.cwiseMax(f.head<2>());
+  }
   const Grid grid = MakeGrid(lo, hi, o.cell_m, 0);
   // The map's raster at mask_cell_m, coarser where that would exceed the cell limit.
   const double mask_cell =
@@ -498,9 +507,10 @@ ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOpti
 
   // 1. The minimum surface of the points that may be terrain (within the cameras' bounds), the
   // facade band left out, and the ground under the cameras.
-  std::vector<Eigen::Vector3d> feet = GroundUnderCameras(input, o, mask_grid, mask);
   feet.erase(std::remove_if(feet.begin(), feet.end(),
-                            [&](const Eigen::Vector3d& f) { return !Within(lo, hi, f); }),
+                            [&](const Eigen::Vector3d& f) {
+                              return mask[mask_grid.Index(f.x(), f.y())] & kInsideBuilding;
+                            }),
              feet.end());
   result.ground_cameras = static_cast<int64_t>(feet.size());
   const std::optional<CameraGround> bounds = CameraGroundOf(feet, grid);

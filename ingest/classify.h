@@ -57,7 +57,7 @@ struct GroundFilterOptions {
   double building_min_height_m = 0.5;    // ... when this far above the ground
   double vegetation_min_height_m = 0.5;  // inside a plants polygon, above the ground: vegetation
   double mask_cell_m = 0.25;             // raster of the map's polygons for the point tests
-  double facade_band_m = 3.0;       // points this close to a footprint's edge seed the ground ...
+  double facade_band_m = 5.0;       // points this close to a footprint's edge seed the ground ...
   double facade_band_rise_m = 0.5;  // ... only this close to the ground found without them
   // Ground-level cameras as ground samples: a camera outside the footprints standing at most
   // camera_ground_max_m above the low points around it (the 5th percentile of those within
@@ -71,7 +71,7 @@ struct GroundFilterOptions {
   // their walls stand alone where nothing else is seen: the opening has nothing to compare them
   // with, and they would carry the ground up (or down) with them.
   double camera_rise_m = 0.5;
-  double camera_slope = 0.05;
+  double camera_slope = 0.03;
 
   void Check() const;
 };
