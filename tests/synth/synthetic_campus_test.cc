@@ -1518,6 +1518,37 @@ TEST(SynthOsmTest, CamerasSeeTheRoofEdgesOfBuildingsWithoutHeights) {
   }
 }
 
+TEST(SynthSparseWalkTest, SfmErrorsMoveOnlyTheSfmPointsAlongTheirFirstRay) {
+  SynthOptions exact = SparseWalkOptions();
+  exact.sfm_depth_noise_fraction = 0;
+  exact.sfm_outlier_fraction = 0;
+  const SynthScene a = GenerateSyntheticCampus(SparseWalkOptions());
+  const SynthScene b = GenerateSyntheticCampus(exact);
+  ASSERT_EQ(a.points.size(), b.points.size());
+  ASSERT_EQ(a.cameras.size(), b.cameras.size());
+  for (size_t i = 0; i < a.cameras.size(); ++i)
+    EXPECT_EQ(a.cameras[i].center_map, b.cameras[i].center_map);
+  int outliers = 0;
+  std::vector<double> relative;  // depth error over distance, the others
+  for (size_t i = 0; i < a.points.size(); ++i) {
+    const SynthPoint& p = a.points[i];
+    ASSERT_EQ(p.xyz_map, b.points[i].xyz_map) << "the map-frame truth stays exact";
+    const Vector3d error = a.map_from_sfm.Apply(p.xyz_sfm) - p.xyz_map;
+    const Vector3d ray = p.xyz_map - a.cameras[p.observations.front().camera_index].center_map;
+    if (error.cross(ray.normalized()).norm() > 1e-6) {
+      ++outliers;
+      continue;
+    }
+    relative.push_back(error.norm() / ray.norm());
+  }
+  const double n = static_cast<double>(a.points.size());
+  EXPECT_GT(outliers, 0.01 * n);
+  EXPECT_LT(outliers, 0.03 * n);
+  std::nth_element(relative.begin(), relative.begin() + relative.size() / 2, relative.end());
+  // The median of |N(0, 0.02)| is 0.02 x 0.674.
+  EXPECT_NEAR(relative[relative.size() / 2], 0.02 * 0.674, 0.002);
+}
+
 TEST(SynthGcpTest, ClickErrorsAreIndependentGaussianAndDeterministic) {
   SynthOptions options;
   options.cameras = 6;
