@@ -560,7 +560,8 @@ ClassifyResult ClassifyPoints(const ClassifyInput& input, const GroundFilterOpti
         o.elevation_threshold_m + o.elevation_scaling * slope[grid.Index(p.x(), p.y())];
     const uint8_t m = mask[mask_index[i]];
     uint8_t& c = result.classification[i];
-    if (std::abs(height) <= threshold) {
+    const bool may_be_ground = o.ground_near_footprints || !(m & (kInsideBuilding | kNearSeedEdge));
+    if (std::abs(height) <= threshold && may_be_ground) {
       c = (m & kInsideWater) ? kWater : kGround;
     } else if (height > o.building_min_height_m && (m & (kInsideBuilding | kNearBuildingEdge))) {
       c = kBuilding;

@@ -72,6 +72,11 @@ struct GroundFilterOptions {
   // with, and they would carry the ground up (or down) with them.
   double camera_rise_m = 0.5;
   double camera_slope = 0.03;
+  // Whether points inside a footprint or within seed_buffer_m of its edges can be ground (lidar:
+  // passages, the pavement along the walls). SfM seen from the street (ClassifyReconstruction sets
+  // it false for aligned SfM) sees the walls' feet there, whose lowest half metre would pass for
+  // ground and lift the ground beside every building: they stay unclassified.
+  bool ground_near_footprints = true;
 
   void Check() const;
 };

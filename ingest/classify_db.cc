@@ -366,7 +366,9 @@ ClassifyReport ClassifyReconstruction(sql::Connection& conn, const std::string& 
   report.load_s = Since(t0);
 
   const auto t1 = std::chrono::steady_clock::now();
-  const ClassifyResult result = ClassifyPoints(input, options.filter);
+  GroundFilterOptions filter = options.filter;
+  filter.ground_near_footprints = recon.in_map;  // lidar and clouds in map coordinates; not SfM
+  const ClassifyResult result = ClassifyPoints(input, filter);
   report.filter_s = Since(t1);
   report.classified = true;
   report.ground_cells = result.ground_cells;

@@ -84,14 +84,14 @@ Sim3d SiteError(const synth::SynthScene& scene, double angle_deg, const Eigen::V
   return e;
 }
 
-// Buildings' heights from their points only: the top of the roof and facade points (aerial views
-// see roofs).
+// Buildings' heights from their points only: the top of the roof and facade points of any class
+// (aerial views see roofs).
 constexpr const char* kPointRules = R"(
 rules:
   - name: buildings
     match: {labels: [building]}
     lift: building
-    roof: [{points: {cloud: unclassified, percentile: 98, buffer_m: 0.5, min_points: 10}}, {default_m: 10}]
+    roof: [{points: {cloud: any, percentile: 98, buffer_m: 0.5, min_points: 10}}, {default_m: 10}]
     base: [{default_m: 0}]
   - name: ground
     match: {}
