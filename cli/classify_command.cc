@@ -96,6 +96,18 @@ void RegisterClassifyCommand(CLI::App& app, Context& ctx) {
   c->add_option("--building-height", f.building_min_height_m,
                 "... when more than this above the ground (m)")
       ->capture_default_str();
+  c->add_option("--facade-band", f.facade_band_m,
+                "Points outside a footprint this close to its edge seed the ground only where "
+                "they stand near the ground found without them (m; 0: off)")
+      ->capture_default_str();
+  c->add_option("--camera-eye-height", f.camera_eye_height_m,
+                "Ground-level cameras stand this high above the ground, a ground sample each (m; "
+                "0: off)")
+      ->capture_default_str();
+  c->add_option("--camera-slope", f.camera_slope,
+                "... and no point seeds the ground farther above or below theirs than "
+                "camera_rise_m (0.5 m) plus this times its distance from them")
+      ->capture_default_str();
   c->footer(
       "\nClasses are ASPRS codes, stored beside the points (sfm_point_rows.classification,\n"
       "point_patch_classes) and seen through the view sfm_points:\n"
@@ -107,7 +119,12 @@ void RegisterClassifyCommand(CLI::App& app, Context& ctx) {
       "metre of window hold objects; the remaining cells, interpolated, are the ground surface,\n"
       "and a point within --threshold of it is ground. Points inside a building footprint or\n"
       "within a metre of its edges never seed the ground (facades and roofs are not terrain), but\n"
-      "are ground where they lie at the ground around the footprint. SfM points are classified in\n"
+      "are ground where they lie at the ground around the footprint. Points within --facade-band\n"
+      "of the edges (outside) seed it only where they stand within half a metre of the ground\n"
+      "found without them: street-level SfM puts lower-facade points metres out of their\n"
+      "footprints. The reconstruction's ground-level cameras are ground samples\n"
+      "(--camera-eye-height below each), and bound the points that seed (within 0.5 m plus\n"
+      "--camera-slope per metre from them). SfM points are classified in\n"
       "the map frame: `geolift align` classifies them; after editing the map, --reclassify.\n\n"
       "A cloud with classes of its own (AHN lidar) keeps them unless --reclassify; then they are\n"
       "kept as source_classification and agreement_with_source is the share of points whose ground "
