@@ -4,16 +4,22 @@
 # two synthetic campuses whose database is built from the exact geometry (geolift-synth --photos):
 # the normal one and one with a row of identical buildings (--repeated-facades), where a wrong pose
 # has many inliers, and the same row with an annex before every second twin (--row-annexes: the same
-# design in different surroundings). Test photos are taken away from the database cameras; their exact poses score
+# design in different surroundings), and the same row with buildings across the street from it
+# (--row-across: every test photo taken from a passage between them, where the spots that make the
+# same photo before the other twins are inside the buildings across, out of the photo's view, so
+# that only the map can rule them out). Test photos are taken away from the database cameras; their exact poses score
 # every method at 0.25 m / 2 deg and 0.5 m / 5 deg (bench/score_resection.py). COLMAP gets each
 # photo's true intrinsics and the scene's exact SfM-to-map similarity (geolift uses its own GCP
 # alignment): where they differ, COLMAP has the advantage.
 # Usage: bench/run_resection_bench.sh [TEST_PHOTOS]   (default 20 per scene)
+#   BENCH_BUILD=DIR (default build): the build folder whose bin/ holds geolift and geolift-synth
+#   BENCH_SCENES="campus repeated annexes across" (the default): the scenes to run
 set -euo pipefail
 cd "$(dirname "$0")/.."
 photos="${1:-20}"
-geolift="$PWD/build/bin/geolift"
-synth="$PWD/build/bin/geolift-synth"
+build="${BENCH_BUILD:-$PWD/build}"  # a copy of build/ keeps the run safe from rebuilds
+geolift="$build/bin/geolift"
+synth="$build/bin/geolift-synth"
 score=(/usr/bin/python3 "$PWD/bench/score_resection.py")
 work="${BENCH_WORK:-$(mktemp -d /tmp/geolift-resection-bench.XXXXXX)}"
 unset GEOLIFT_DB
@@ -35,10 +41,11 @@ run_scene() {  # NAME GENERATOR-FLAGS...
     "$geolift" -q lift >/dev/null
     touch "$work/$name.lifted"
   fi
-  for mode in map map-no-guided no-gis; do
+  for mode in map map-no-guided map-no-twin-shifts no-gis; do
     local flags=()
     [ "$mode" = no-gis ] && flags=(--no-gis)
     [ "$mode" = map-no-guided ] && flags=(--no-guided)
+    [ "$mode" = map-no-twin-shifts ] && flags=(--no-twin-shifts)
     "$geolift" -q resection "$scene/test_photos/images" --reconstruction photos --retry \
       --camera "$scene/test_photos/ground_truth" --json "${flags[@]}" > "$work/$name.$mode.json" || true
     echo "$name geolift-$mode $("${score[@]}" "$scene" geolift "$work/$name.$mode.json")"
@@ -56,6 +63,12 @@ run_scene() {  # NAME GENERATOR-FLAGS...
 }
 
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1 /proc/loadavg)"
-run_scene campus --seed 1
-run_scene repeated --seed 1 --repeated-facades 4 --cameras 30
-run_scene annexes --seed 1 --repeated-facades 4 --row-annexes --cameras 30
+for scene in ${BENCH_SCENES:-campus repeated annexes across}; do
+  case "$scene" in
+    campus) run_scene campus --seed 1 ;;
+    repeated) run_scene repeated --seed 1 --repeated-facades 4 --cameras 30 ;;
+    annexes) run_scene annexes --seed 1 --repeated-facades 4 --row-annexes --cameras 30 ;;
+    across) run_scene across --seed 1 --repeated-facades 4 --row-across --cameras 30 ;;
+    *) echo "unknown scene $scene (campus, repeated, annexes, across)" >&2; exit 2 ;;
+  esac
+done

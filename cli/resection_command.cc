@@ -44,6 +44,7 @@ struct ResectionCommandOptions {
   bool no_gps = false;
   bool no_render_check = false;
   bool no_guided = false;
+  bool no_twin_shifts = false;
   bool retry = false;
   bool json = false;
   resect::ResectionOptions resection;
@@ -128,6 +129,10 @@ json CandidateJson(const resect::ClusterCandidate& c) {
     j["center_local"] = {centre.x(), centre.y(), centre.z()};
   }
   if (c.verified_matches) j["verified_matches"] = *c.verified_matches;
+  if (c.twin_shift_local) {
+    const Eigen::Vector3d& d = *c.twin_shift_local;
+    j["twin_shift_m"] = {d.x(), d.y(), d.z()};
+  }
   return j;
 }
 
@@ -372,6 +377,9 @@ void RegisterResectionCommand(CLI::App& app, Context& ctx) {
               "Skip the check of inliers against the rendered model (and the guided matching)");
   c->add_flag("--no-guided", o->no_guided,
               "Choose among plausible poses by inliers, without guided matching");
+  c->add_flag("--no-twin-shifts", o->no_twin_shifts,
+              "Do not propose the poses a facade period away from each candidate (repeated "
+              "facades) for the map to choose among");
   c->add_option("--guided-radius-px", o->resection.guided_radius_px,
                 "Guided matching: a point is a candidate within this many pixels of a keypoint")
       ->capture_default_str();
@@ -383,6 +391,7 @@ void RegisterResectionCommand(CLI::App& app, Context& ctx) {
       o->resection.use_gis = !o->no_gis;
       o->resection.render_check = !o->no_render_check;
       o->resection.guided_verification = !o->no_guided;
+      o->resection.twin_shifts = !o->no_twin_shifts;
       return RunResection(ctx, *o);
     };
   });

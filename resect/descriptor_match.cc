@@ -55,19 +55,46 @@ DescriptorIndex& DescriptorIndex::operator=(DescriptorIndex&&) noexcept = defaul
 
 size_t DescriptorIndex::Size() const { return static_cast<size_t>(impl_->points.rows); }
 
-std::vector<DescriptorMatch> DescriptorIndex::Match(const std::vector<uint8_t>& query) const {
+// The k nearest of each query row: indices (-1 where fewer) and squared distances, n x k each;
+// false when there is no index or no query.
+bool DescriptorIndex::Search(const std::vector<uint8_t>& query, int k, cv::Mat& indices,
+                             cv::Mat& squared) const {
   if (query.size() % kSiftDims != 0)
     Fail("query descriptors: {} bytes is not a whole number of {}-byte descriptors", query.size(),
          kSiftDims);
-  std::vector<DescriptorMatch> matches;
   const int n = static_cast<int>(query.size() / kSiftDims);
-  if (!impl_->index || n == 0) return matches;
+  if (!impl_->index || n == 0) return false;
   cv::Mat q;
   cv::Mat(n, kSiftDims, CV_8U, const_cast<uint8_t*>(query.data())).convertTo(q, CV_32F);
+  indices.create(n, k, CV_32S);
+  squared.create(n, k, CV_32F);
+  impl_->index->knnSearch(q, indices, squared, k, cv::flann::SearchParams(impl_->options.checks));
+  return true;
+}
+
+std::vector<std::vector<DescriptorMatch>> DescriptorIndex::Nearest(
+    const std::vector<uint8_t>& query, int k, double max_distance) const {
+  std::vector<std::vector<DescriptorMatch>> nearest(query.size() / kSiftDims);
+  k = std::min(k, static_cast<int>(Size()));
+  cv::Mat indices, squared;
+  if (k < 1 || !Search(query, k, indices, squared)) return nearest;
+  const float max_sq = static_cast<float>(max_distance * max_distance);
+  for (int i = 0; i < indices.rows; ++i) {
+    const int* idx = indices.ptr<int>(i);
+    const float* d = squared.ptr<float>(i);
+    for (int j = 0; j < k && idx[j] >= 0 && d[j] <= max_sq; ++j)
+      nearest[i].push_back({i, idx[j], std::sqrt(d[j])});
+  }
+  return nearest;
+}
+
+std::vector<DescriptorMatch> DescriptorIndex::Match(const std::vector<uint8_t>& query) const {
+  std::vector<DescriptorMatch> matches;
   // One neighbour more than the repeats, to see that the group of equals ends.
   const int k = std::min(static_cast<int>(Size()), std::max(2, impl_->options.max_repeats + 1));
-  cv::Mat indices(n, k, CV_32S), squared(n, k, CV_32F);
-  impl_->index->knnSearch(q, indices, squared, k, cv::flann::SearchParams(impl_->options.checks));
+  cv::Mat indices, squared;
+  if (!Search(query, k, indices, squared)) return matches;
+  const int n = indices.rows;
   const float ratio_sq = static_cast<float>(impl_->options.ratio * impl_->options.ratio);
   const float repeat_sq =
       static_cast<float>(impl_->options.repeat_max_distance * impl_->options.repeat_max_distance);

@@ -9,6 +9,10 @@
 #include <memory>
 #include <vector>
 
+namespace cv {
+class Mat;
+}
+
 namespace geolift::resect {
 
 inline constexpr int kSiftDims = 128;
@@ -50,8 +54,14 @@ class DescriptorIndex {
   // form (MatchOptions::max_repeats; a query can then have several matches, nearest first); with
   // fewer than two descriptors in the index there is no ratio and no match.
   std::vector<DescriptorMatch> Match(const std::vector<uint8_t>& query) const;
+  // Per query row, its up to k nearest descriptors (approximately, as Match searches) no further
+  // than max_distance (L2, RootSIFT x 512 units), nearest first.
+  std::vector<std::vector<DescriptorMatch>> Nearest(const std::vector<uint8_t>& query, int k,
+                                                    double max_distance) const;
 
  private:
+  bool Search(const std::vector<uint8_t>& query, int k, cv::Mat& indices, cv::Mat& squared) const;
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

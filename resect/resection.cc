@@ -38,9 +38,17 @@ void ResectionOptions::Check() const {
     FailUsage("the guided match radius must be in (0, 100] pixels");
 }
 
+namespace {
+ResectionPoints Checked(ResectionPoints points) {
+  points.Check();
+  return points;
+}
+}  // namespace
+
 ResectionModel::ResectionModel(ResectionPoints points, int clusters, const MatchOptions& match)
-    : points_(std::move(points)) {
-  points_.Check();
+    : points_(Checked(std::move(points))) {
+  repeats_ = RepeatOffsets(points_.points_local, points_.descriptors,
+                           DescriptorIndex(points_.descriptors, match));
   clusters_ = ClusterCameras(points_.camera_centres_local, clusters);
   points_of_.assign(clusters_.Count(), {});
   for (size_t p = 0; p < points_.points_local.size(); ++p) {
@@ -136,11 +144,20 @@ void VerifyByGuidedMatching(const ResectionModel& model, const Camera& camera,
   cand.verified_matches = static_cast<int>(g.points.size());
 }
 
-// Matches against cluster c, the pose from them, and the tests; fills the candidate.
-ClusterCandidate TryCluster(const ResectionModel& model, int c, const Camera& camera,
-                            const PhotoFeatures& photo, const query::RayScene* scene,
-                            const std::set<int>& building_labels, const ResectionOptions& options) {
+// A candidate with the correspondences of its inliers (photo keypoint, model point).
+struct Hypothesis {
   ClusterCandidate cand;
+  std::vector<int> inlier_keypoints;
+  std::vector<int> inlier_points;
+  std::vector<Eigen::Vector2d> inlier_pixels;
+  std::vector<Eigen::Vector3d> inlier_xyz;
+};
+
+// Matches against cluster c and the pose from them.
+Hypothesis PoseFromCluster(const ResectionModel& model, int c, const Camera& camera,
+                           const PhotoFeatures& photo, const ResectionOptions& options) {
+  Hypothesis h;
+  ClusterCandidate& cand = h.cand;
   cand.cluster = c;
   const std::vector<DescriptorMatch> matches = model.IndexOf(c).Match(photo.descriptors);
   cand.matches = static_cast<int>(matches.size());
@@ -155,33 +172,40 @@ ClusterCandidate TryCluster(const ResectionModel& model, int c, const Camera& ca
     cand.verdict = "no pose";
     cand.reason = fmt::format("{} matches, fewer than {} agree on a pose", cand.matches,
                               options.pose.min_inliers);
-    return cand;
+    return h;
   }
   cand.pose_found = true;
   cand.inliers = static_cast<int>(pose.inliers.size());
   cand.mean_error_px = pose.mean_error_px;
   cand.cam_from_local = pose.cam_from_world;
   cand.verdict = "plausible";
-  if (!options.use_gis) return cand;
-  cand.gis = CheckPoseAgainstMap(*scene, pose.cam_from_world, building_labels, options.gis);
+  for (int i : pose.inliers) {
+    h.inlier_keypoints.push_back(matches[i].query);
+    h.inlier_points.push_back(model.PointsOf(c)[matches[i].point]);
+    h.inlier_pixels.push_back(pixels[i]);
+    h.inlier_xyz.push_back(points[i]);
+  }
+  return h;
+}
+
+// The map's tests on a candidate with a pose: plausibility, the render check, guided matching.
+void Judge(const ResectionModel& model, const Camera& camera, const PhotoFeatures& photo,
+           const query::RayScene& scene, const std::set<int>& building_labels,
+           const ResectionOptions& options, const Hypothesis& h, ClusterCandidate& cand) {
+  cand.gis = CheckPoseAgainstMap(scene, cand.cam_from_local, building_labels, options.gis);
   if (cand.gis->verdict != PoseVerdict::kPlausible) {
     cand.verdict = PoseVerdictName(cand.gis->verdict);
     cand.reason = cand.gis->reason;
-    return cand;
+    return;
   }
+  cand.verdict = "plausible";
   if (options.render_check) {
-    std::vector<Eigen::Vector3d> inlier_points;
-    std::vector<Eigen::Vector2d> inlier_pixels;
-    for (int i : pose.inliers) {
-      inlier_points.push_back(points[i]);
-      inlier_pixels.push_back(pixels[i]);
-    }
     query::RenderOptions render;
     render.range = render.normals = render.feature_ids = false;
     render.parallel = false;  // photos are resectioned in parallel already
-    const RenderedView view = RenderAtPose(*scene, camera, pose.cam_from_world, options, render);
-    const Contradiction k = RenderCheck(view.View(), pose.cam_from_world, photo, inlier_points,
-                                        inlier_pixels, render.sky_label, options);
+    const RenderedView view = RenderAtPose(scene, camera, cand.cam_from_local, options, render);
+    const Contradiction k = RenderCheck(view.View(), cand.cam_from_local, photo, h.inlier_xyz,
+                                        h.inlier_pixels, render.sky_label, options);
     cand.contradicted_share = std::max(k.hidden_inliers, k.keypoints_in_sky / 2);
     if (k.hidden_inliers > options.max_contradicted_share ||
         k.keypoints_in_sky > 2 * options.max_contradicted_share) {
@@ -190,13 +214,72 @@ ClusterCandidate TryCluster(const ResectionModel& model, int c, const Camera& ca
           "{:.0f}% of its inliers lie behind the model's walls, {:.0f}% of the photo's keypoints "
           "in its sky",
           100 * k.hidden_inliers, 100 * k.keypoints_in_sky);
-      return cand;
+      return;
     }
     if (options.guided_verification)
       VerifyByGuidedMatching(model, camera, photo, options, view, cand);
   }
   cand.reason = cand.gis->reason;
-  return cand;
+}
+
+// The candidate moved by `d` as a whole, its inliers with it: the twin a repeat offset away is
+// assumed to have the same points where the offset puts them, and the map and guided matching at
+// the moved pose judge the assumption.
+Hypothesis Translated(const Hypothesis& h, const Eigen::Vector3d& d) {
+  Hypothesis s;
+  s.cand.cluster = h.cand.cluster;
+  s.cand.matches = h.cand.matches;
+  s.cand.pose_found = true;
+  s.cand.inliers = h.cand.inliers;
+  s.cand.mean_error_px = h.cand.mean_error_px;
+  s.cand.cam_from_local = h.cand.cam_from_local;
+  s.cand.cam_from_local.translation -= h.cand.cam_from_local.rotation * d;
+  s.cand.twin_shift_local = d;
+  s.inlier_pixels = h.inlier_pixels;
+  for (const Eigen::Vector3d& x : h.inlier_xyz) s.inlier_xyz.push_back(x + d);
+  return s;
+}
+
+// Every candidate moved by each of the model's repeat offsets either way, judged by the map; one
+// candidate per spot (a pose within a metre of a candidate already there adds nothing).
+std::vector<ClusterCandidate> TwinShifted(const ResectionModel& model, const Camera& camera,
+                                          const PhotoFeatures& photo, const query::RayScene& scene,
+                                          const std::set<int>& building_labels,
+                                          const ResectionOptions& options,
+                                          const std::vector<Hypothesis>& hypotheses) {
+  constexpr double kSameSpotM = 1.0;
+  std::vector<Eigen::Vector3d> spots;
+  for (const Hypothesis& h : hypotheses)
+    if (h.cand.pose_found) spots.push_back(h.cand.cam_from_local.Origin());
+  auto taken = [&](const Eigen::Vector3d& at) {
+    return std::any_of(spots.begin(), spots.end(),
+                       [&](const Eigen::Vector3d& s) { return (s - at).norm() < kSameSpotM; });
+  };
+  // The candidates with most inliers first: their poses are the surest, and a spot goes to the
+  // first candidate moved there.
+  std::vector<const Hypothesis*> by_inliers;
+  for (const Hypothesis& h : hypotheses)
+    if (h.cand.pose_found) by_inliers.push_back(&h);
+  std::stable_sort(
+      by_inliers.begin(), by_inliers.end(),
+      [](const Hypothesis* a, const Hypothesis* b) { return a->cand.inliers > b->cand.inliers; });
+  std::vector<ClusterCandidate> shifted;
+  for (const Hypothesis* hp : by_inliers) {
+    const Hypothesis& h = *hp;
+    for (const Eigen::Vector3d& offset : model.Repeats()) {
+      for (const double sign : {1.0, -1.0}) {
+        const Eigen::Vector3d d = sign * offset;
+        if (taken(h.cand.cam_from_local.Origin() + d)) continue;
+        Hypothesis s = Translated(h, d);
+        spots.push_back(s.cand.cam_from_local.Origin());
+        Judge(model, camera, photo, scene, building_labels, options, s, s.cand);
+        s.cand.reason = fmt::format("cluster {}'s pose moved by ({:.1f}, {:.1f}, {:.1f}) m: {}",
+                                    h.cand.cluster, d.x(), d.y(), d.z(), s.cand.reason);
+        shifted.push_back(std::move(s.cand));
+      }
+    }
+  }
+  return shifted;
 }
 
 }  // namespace
@@ -212,6 +295,7 @@ ResectionResult Resect(const ResectionModel& model, const Camera& camera,
          photo.descriptors.size());
   ResectionResult result;
   result.keypoints = static_cast<int>(photo.keypoints_px.size());
+  std::vector<Hypothesis> hypotheses;
   for (int c = 0; c < model.ClusterCount(); ++c) {
     if (options.prior_local &&
         (model.clusters().centres[c].head<2>() - *options.prior_local).norm() >
@@ -225,8 +309,16 @@ ResectionResult Resect(const ResectionModel& model, const Camera& camera,
       result.candidates.push_back(skipped);
       continue;
     }
-    result.candidates.push_back(
-        TryCluster(model, c, camera, photo, scene, building_labels, options));
+    Hypothesis h = PoseFromCluster(model, c, camera, photo, options);
+    if (options.use_gis && h.cand.pose_found)
+      Judge(model, camera, photo, *scene, building_labels, options, h, h.cand);
+    result.candidates.push_back(h.cand);
+    hypotheses.push_back(std::move(h));
+  }
+  if (options.use_gis && options.twin_shifts) {
+    for (ClusterCandidate& cand :
+         TwinShifted(model, camera, photo, *scene, building_labels, options, hypotheses))
+      result.candidates.push_back(std::move(cand));
   }
   // Verified candidates by their guided matches first, then by inliers.
   auto score = [](const ClusterCandidate& c) {

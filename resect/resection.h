@@ -21,6 +21,7 @@
 #include "resect/camera_clusters.h"
 #include "resect/descriptor_match.h"
 #include "resect/plausibility.h"
+#include "resect/twin_shifts.h"
 
 namespace geolift::resect {
 
@@ -46,9 +47,13 @@ class ResectionModel {
   // The points seen from cluster c, and the index of their descriptors.
   const std::vector<int>& PointsOf(int c) const { return points_of_[c]; }
   const DescriptorIndex& IndexOf(int c) const { return indexes_[c]; }
+  // The offsets between repeated facades (twin_shifts.h: RepeatOffsets), none where nothing
+  // repeats.
+  const std::vector<Eigen::Vector3d>& Repeats() const { return repeats_; }
 
  private:
   ResectionPoints points_;
+  std::vector<Eigen::Vector3d> repeats_;
   CameraClusters clusters_;
   std::vector<std::vector<int>> points_of_;
   std::vector<DescriptorIndex> indexes_;
@@ -73,6 +78,10 @@ struct ResectionOptions {
   // inliers; repeated facades no longer decide by which twin a cluster happens to see alone.
   bool guided_verification = true;
   double guided_radius_px = 6.0;
+  // With the map on: each candidate is also tried moved by each of the model's repeat offsets
+  // either way (twin_shifts.h), poses the photo cannot tell from it, and the map's tests choose
+  // among all of them. (Without the map there is nothing to choose them by: none are tried.)
+  bool twin_shifts = true;
   // A prior on where the photo was taken (EXIF GPS, in the local frame): clusters whose centre is
   // further than prior_radius_m from it are not tried.
   std::optional<Eigen::Vector2d> prior_local;
@@ -91,6 +100,8 @@ struct ClusterCandidate {
   std::optional<GisCheck> gis;
   double contradicted_share = 0;        // of its inliers, from the render check
   std::optional<int> verified_matches;  // guided matches at the pose, when verified
+  // A twin-shifted candidate: the cluster's own candidate moved by this offset (local frame).
+  std::optional<Eigen::Vector3d> twin_shift_local;
   std::string verdict;  // "chosen", "plausible", "no pose", "too far from the prior",
                         // a GisCheck verdict name, "contradicted by the model"
   std::string reason;

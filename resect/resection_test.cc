@@ -105,7 +105,8 @@ TEST(Resection, TheMapPicksTheRightOneOfTwoIdenticalFacades) {
     EXPECT_LT(seen.cam_from_local.rotation.angularDistance(s.photo_pose.rotation), 0.005);
     int rejected = 0;
     for (const auto& cand : seen.candidates) {
-      if (cand.verdict == "chosen") continue;
+      // The poses a period (100 m) along from the clusters' ones stand where no point is seen.
+      if (cand.verdict == "chosen" || cand.twin_shift_local) continue;
       ++rejected;
       EXPECT_EQ(cand.verdict,
                 across == Across::kBuilding ? "inside_building" : "contradicted by the model")
@@ -157,11 +158,77 @@ TEST(Resection, GuidedMatchingPicksTheTwinWhoseSurroundingsThePhotoShows) {
   ASSERT_TRUE(guided.posed) << guided.reason;
   EXPECT_LT((guided.cam_from_local.Origin() - s.photo_pose.Origin()).norm(), 0.1);
   for (const auto& cand : guided.candidates) {
+    if (cand.twin_shift_local) {  // periods along beyond A and B, where no facade stands
+      EXPECT_NE(cand.verdict, "chosen") << cand.reason;
+      continue;
+    }
     ASSERT_TRUE(cand.verified_matches) << cand.verdict << ": " << cand.reason;
     const bool at_b = (cand.cam_from_local.Origin() - s.photo_pose.Origin()).norm() < 0.1;
     EXPECT_EQ(*cand.verified_matches, at_b ? 116 : 96) << cand.cluster;
     EXPECT_EQ(cand.verdict, at_b ? "chosen" : "plausible");
   }
+}
+
+// Every cluster stands at the twin spot: both clusters see both facades, and the model knows B's
+// facade only in part (40 of its 96 features), so RANSAC in each cluster finds the pose before A
+// with all 96 inliers, and the true pose before B is no cluster's candidate. The spot before A is
+// inside building C; without twin shifts the map can only refuse every candidate. The model's
+// points repeat 100 m east (40 pairs of A's and B's points with near descriptors): the pose moved
+// by that offset is the true one, which the map finds plausible.
+TEST(Resection, TwinShiftsLetTheMapFindThePoseNoClusterStandsAt) {
+  const Scene full = MakeScene(5);
+  Scene s = full;
+  s.points = {};
+  s.points.camera_centres_local = full.points.camera_centres_local;
+  for (size_t p = 0; p < full.points.points_local.size(); ++p) {
+    if (p >= 12 * 8 && (p - 12 * 8) % 12 >= 5) continue;  // B's points of columns 5 to 11
+    s.points.points_local.push_back(full.points.points_local[p]);
+    const auto* d = full.points.descriptors.data() + p * kSiftDims;
+    s.points.descriptors.insert(s.points.descriptors.end(), d, d + kSiftDims);
+    s.points.cameras_of_point.push_back({0, 1, 2, 3});
+  }
+  ASSERT_EQ(s.points.points_local.size(), 96u + 40u);
+  const ResectionModel model(s.points, 2);
+  const Camera camera = Pinhole();
+  const query::RayScene site = Site(Across::kBuilding);
+  const Eigen::Vector3d twin_spot(10, -25, 1.6);
+
+  ResectionOptions no_map;
+  no_map.use_gis = false;
+  const ResectionResult blind = Resect(model, camera, s.photo, &site, {kBuilding}, no_map);
+  ASSERT_TRUE(blind.posed) << blind.reason;
+  ASSERT_EQ(blind.candidates.size(), 2u) << "no twin shifts without the map";
+  for (const auto& cand : blind.candidates) {
+    ASSERT_TRUE(cand.pose_found) << cand.reason;
+    EXPECT_LT((cand.cam_from_local.Origin() - twin_spot).norm(), 0.1) << cand.cluster;
+    EXPECT_GE(cand.inliers, 90);
+  }
+
+  ResectionOptions unshifted;
+  unshifted.twin_shifts = false;
+  const ResectionResult refused = Resect(model, camera, s.photo, &site, {kBuilding}, unshifted);
+  EXPECT_FALSE(refused.posed);
+  EXPECT_NE(refused.reason.find("no plausible pose"), std::string::npos) << refused.reason;
+  for (const auto& cand : refused.candidates) EXPECT_EQ(cand.verdict, "inside_building");
+
+  const ResectionResult seen = Resect(model, camera, s.photo, &site, {kBuilding}, {});
+  ASSERT_TRUE(seen.posed) << seen.reason;
+  EXPECT_LT((seen.cam_from_local.Origin() - s.photo_pose.Origin()).norm(), 0.1);
+  EXPECT_LT(seen.cam_from_local.rotation.angularDistance(s.photo_pose.rotation), 0.005);
+  int at_b = 0;
+  for (const auto& cand : seen.candidates) {
+    if (!cand.twin_shift_local) {
+      EXPECT_EQ(cand.verdict, "inside_building") << cand.reason;
+      continue;
+    }
+    if ((*cand.twin_shift_local - Eigen::Vector3d(100, 0, 0)).norm() > 0.05) {
+      EXPECT_NE(cand.verdict, "chosen") << cand.reason;  // 100 m west of A, 200 m east, ...
+      continue;
+    }
+    ++at_b;  // both clusters propose the same spot: it is tried once
+    EXPECT_EQ(cand.verdict, "chosen") << cand.reason;
+  }
+  EXPECT_EQ(at_b, 1);
 }
 
 TEST(Resection, APriorSkipsFarClustersAndNoMatchesMeansNoPose) {

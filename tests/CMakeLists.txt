@@ -94,6 +94,11 @@ geolift_add_db_test(resection_db_test SOURCES resection_db_test.cc DEPS geolift_
 if(TARGET resection_db_test)
   add_dependencies(resection_db_test geolift-synth geolift-full)
 endif()
+# The row of twins with buildings across the street: only the map tells the twin spots apart.
+geolift_add_db_test(resection_twins_db_test SOURCES resection_twins_db_test.cc DEPS geolift_core fmt::fmt nlohmann_json::nlohmann_json)
+if(TARGET resection_twins_db_test)
+  add_dependencies(resection_twins_db_test geolift-synth geolift-full)
+endif()
 
 # geolift serve over loopback (a child process, real clients): the context routes against the
 # CLI's answers, a new lift while clients render, the database going away; and a storm of

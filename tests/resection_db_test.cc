@@ -9,9 +9,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "core/camera_file.h"
-#include "core/process.h"
 #include "tests/support/pg_test.h"
+#include "tests/support/resection_scene.h"
 
 namespace geolift {
 namespace {
@@ -31,20 +30,9 @@ class Resection : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new TempDir;
     db_ = new TestDatabase;
-    const RunResult synth =
-        RunProcess({(testing::BinaryDir() / "bin" / "geolift-synth").string(), "--out",
-                    (*dir_ / "scene").string(), "--cameras", "12", "--photos", "--test-photos",
-                    std::to_string(kTestPhotos), "--supersample", "1"},
-                   {.timeout_s = 600});
-    ASSERT_EQ(synth.exit_code, 0) << synth.output;
-    const fs::path scene = *dir_ / "scene";
-    RunOk(*db_, {"init", "--crs", "EPSG:28992"});
-    RunOk(*db_, {"ingest", "gis", (scene / "map.geojson").string(), "--label-field", "class",
-                 "--height-field", "height_m"});
-    RunOk(*db_, {"ingest", "sfm", (scene / "photos" / "sparse").string(), "--name", "photos"});
-    RunOk(*db_, {"align", "photos", "--gcp", (scene / "gcp.csv").string()});
-    RunOk(*db_, {"images"});
-    RunOk(*db_, {"lift"});
+    testing::MakeResectionScene(
+        *db_, *dir_ / "scene",
+        {"--cameras", "12", "--test-photos", std::to_string(kTestPhotos), "--supersample", "1"});
   }
   static void TearDownTestSuite() {
     delete db_;
@@ -56,14 +44,6 @@ class Resection : public ::testing::Test {
 };
 TempDir* Resection::dir_ = nullptr;
 TestDatabase* Resection::db_ = nullptr;
-
-Rigid3d PoseOf(const nlohmann::json& q, const nlohmann::json& t) {
-  Rigid3d pose;
-  pose.rotation = Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
-                                     q[3].get<double>());
-  pose.translation = {t[0].get<double>(), t[1].get<double>(), t[2].get<double>()};
-  return pose;
-}
 
 TEST_F(Resection, TestPhotosArePosedNearTheirTruthAndStoredForRendering) {
   const CliResult r = RunGeolift(
@@ -78,14 +58,9 @@ TEST_F(Resection, TestPhotosArePosedNearTheirTruthAndStoredForRendering) {
       ADD_FAILURE() << name << ": " << photo.dump();
       continue;
     }
-    const PosedCamera truth = ReadCameraFile(Scene() / "test_photos" / "ground_truth" /
-                                             (fs::path(name).stem().string() + ".json"));
-    const Rigid3d found = PoseOf(photo["qvec"], photo["tvec"]);
-    const double position_m = (found.Origin() - truth.cam_from_map.Origin()).norm();
-    const double angle_deg =
-        found.rotation.angularDistance(truth.cam_from_map.rotation) * 180 / 3.14159265358979;
-    close += position_m < 0.5 && angle_deg < 5;
-    EXPECT_LT(position_m, 2.0) << name;
+    const testing::PoseError e = testing::ErrorAgainstTruth(photo, Scene());
+    close += e.position_m < 0.5 && e.angle_deg < 5;
+    EXPECT_LT(e.position_m, 2.0) << name;
     EXPECT_GE(photo["inliers"].get<int>(), 12) << name;
     EXPECT_FALSE(photo["candidates"].empty());
   }

@@ -22,7 +22,7 @@ namespace {
 constexpr std::string_view kUsage =
     "usage: geolift-synth --out DIR [--seed N] [--epsg N] [--origin E,N] [--cameras N]\n"
     "                     [--buildings N] [--aerial-cameras N] [--photos] [--test-photos N]\n"
-    "                     [--repeated-facades N [--row-annexes]] [--pedestrians K]\n"
+    "                     [--repeated-facades N [--row-annexes] [--row-across]] [--pedestrians K]\n"
     "\n"
     "Writes a synthetic campus with exact ground truth to DIR: map.geojson, sfm/{cameras,images,\n"
     "points3D}.txt (COLMAP text, SfM frame), gcp.csv, ground_truth.json, cameras/NAME.json and\n"
@@ -79,6 +79,10 @@ constexpr std::string_view kUsage =
     "                       addition to --buildings; every other test camera looks at one\n"
     "  --row-annexes        every second building of that row gets a one-storey annex on its\n"
     "                       front: the same design in different surroundings\n"
+    "  --row-across         buildings across the street from that row, with a passage before\n"
+    "                       each twin where every test camera stands: the spots where another\n"
+    "                       twin makes the same photo fall inside the buildings across (out of\n"
+    "                       the photo's view), so only the map can rule them out\n"
     "  --block-walk         the ground cameras walk along the sidewalk of the block with the\n"
     "                       most buildings, --camera-step apart, looking into it and 30 degrees\n"
     "                       ahead (overlapping views, as photos taken for SfM)\n"
@@ -213,6 +217,8 @@ bool ParsePhotoFlag(std::string_view flag, NextValue& next_value,
     options.repeated_facades = ParseNumber<int>(flag, next_value());
   } else if (flag == "--row-annexes") {
     options.row_annexes = true;
+  } else if (flag == "--row-across") {
+    options.row_across = true;
   } else if (flag == "--supersample") {
     photos.database_options.photo.supersample = ParseNumber<int>(flag, next_value());
   } else {

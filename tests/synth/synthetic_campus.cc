@@ -23,6 +23,7 @@ using Ring = std::vector<Vector2d>;
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kGridPerMetre = 64.0;  // polygon vertices lie on a 1/64 m grid
+constexpr double kPassageWidthM = 6.0;  // row_across: the passages before the twins
 
 double DegToRad(double deg) { return deg * kPi / 180.0; }
 // tan(deg / 2): the parameter of the rational (exactly computable) rotation by deg.
@@ -414,6 +415,7 @@ class CampusBuilder {
     const double width = size_.x(), height = size_.y();
     const std::vector<double> xs = RoadCentres(width), ys = RoadCentres(height);
     const auto x_blocks = BlockIntervals(xs, width), y_blocks = BlockIntervals(ys, height);
+    blocks_x_ = static_cast<int>(x_blocks.size());
     // Roads: east-west ones across the whole site, north-south ones between them.
     for (size_t j = 0; j + 1 < y_blocks.size(); ++j) {
       AddBoxDraft("pavement", "road",
@@ -565,27 +567,44 @@ class CampusBuilder {
     if (rng_.Chance(options_.levels_probability)) {
       building.levels = std::max(1, static_cast<int>(*building.height_m / 3.3));
     }
-    building.rgb = {Channel(rng_.Uniform(120, 200)), Channel(rng_.Uniform(70, 130)),
-                    Channel(rng_.Uniform(50, 110))};
+    building.rgb = RandomFacadeRgb();
+    AddBuilding(block, std::move(building));
+    return true;
+  }
+
+  std::array<uint8_t, 3> RandomFacadeRgb() {
+    return {Channel(rng_.Uniform(120, 200)), Channel(rng_.Uniform(70, 130)),
+            Channel(rng_.Uniform(50, 110))};
+  }
+
+  // The building's draft, a cutout of the block's lawn; its index.
+  int AddBuilding(Block& block, PolygonDraft building) {
     const int index = AddDraft(std::move(building));
     block.cutouts.push_back(index);
     block.load += 1;
     buildings_.push_back(index);
-    return true;
+    return index;
   }
 
   // The block for the row of repeated facades: the widest lawn without a pond or the plaza, else
-  // the widest.
+  // the widest; with row_across, among the blocks with a block south of them that has no pond
+  // (blocks are stored row by row from the south, blocks_x_ to a row).
   int RowBlock() const {
-    int best = 0;
+    int best = -1;
     auto score = [&](int b) {
       const Block& block = blocks_[b];
       const bool free = block.cutouts.empty() && block.lawn.isApprox(block.interior);
       return std::pair(free, block.lawn.sizes().x());
     };
-    for (int b = 1; b < static_cast<int>(blocks_.size()); ++b) {
-      if (score(b) > score(best)) best = b;
+    for (int b = 0; b < static_cast<int>(blocks_.size()); ++b) {
+      if (options_.row_across && !(b >= blocks_x_ && blocks_[b - blocks_x_].cutouts.empty()))
+        continue;
+      if (best < 0 || score(b) > score(best)) best = b;
     }
+    if (best < 0)
+      Fail(
+          "synthetic campus: no block of the site has a block without a pond south of it for the "
+          "buildings across the row (row_across); ask for a larger site");
     return best;
   }
 
@@ -594,7 +613,8 @@ class CampusBuilder {
   void PlaceRepeatedRow() {
     constexpr double kLawnMargin = 4.0, kGap = 8.0;
     const int n = options_.repeated_facades;
-    Block& block = blocks_[RowBlock()];
+    const int row_block = RowBlock();
+    Block& block = blocks_[row_block];
     const double room_m = block.lawn.sizes().x() - 2.0 * kLawnMargin;
     const double w =
         std::floor(std::min(16.0, (room_m - (n - 1) * kGap) / n) * kGridPerMetre) / kGridPerMetre;
@@ -637,6 +657,56 @@ class CampusBuilder {
       repeated_.push_back(index);
       if (options_.row_annexes && k % 2 == 1) PlaceAnnex(block, lo, w);
     }
+    period_m_ = w + kGap;
+    row_face_y_ = y0;
+    if (options_.row_across) PlaceAcrossRow(row_block - blocks_x_, x0);
+  }
+
+  // row_across: buildings along the north side of the lawn south of the row, facing it across the
+  // street, cut by a passage before each twin. The passage of twin k lies (k + 1/2) / n of a facade
+  // period along that twin's period, so no two passages are a whole number of periods apart, and
+  // a spot before one twin's passage is, before every other twin, inside a building.
+  void PlaceAcrossRow(int south, double x0) {
+    constexpr double kLawnMargin = 4.0, kFaceMargin = 2.0, kDepth = 10.0, kGap = 8.0;
+    constexpr double kMinWidth = 4.0;
+    Block& block = blocks_[south];
+    const int n = options_.repeated_facades;
+    if (period_m_ / n < kPassageWidthM / 2 + 1.5) {
+      Fail(
+          "synthetic campus: {} twins {:.1f} m apart leave no room for a passage before each "
+          "across the street (row_across); ask for fewer",
+          n, period_m_);
+    }
+    across_face_y_ = Snap(block.lawn.max().y() - kFaceMargin);
+    const double back_y = Snap(across_face_y_ - kDepth);
+    const double start = Snap(block.lawn.min().x() + kLawnMargin);
+    const double end = Snap(block.lawn.max().x() - kLawnMargin);
+    double from = start;
+    for (int k = 0; k <= n; ++k) {
+      double lo = end, hi = end;  // after the last passage, the rest of the lawn
+      if (k < n) {
+        const double centre = Snap(x0 - kGap / 2 + k * period_m_ + (k + 0.5) * period_m_ / n);
+        passage_x_.push_back(centre);
+        lo = std::clamp(Snap(centre - kPassageWidthM / 2), start, end);
+        hi = std::clamp(Snap(centre + kPassageWidthM / 2), start, end);
+      }
+      if (lo - from >= kMinWidth) {
+        AddAcrossBuilding(
+            block, Eigen::AlignedBox2d(Vector2d(from, back_y), Vector2d(lo, across_face_y_)));
+      }
+      from = std::max(from, hi);
+    }
+  }
+
+  void AddAcrossBuilding(Block& block, const Eigen::AlignedBox2d& box) {
+    PolygonDraft building;
+    building.label = "building";
+    building.class_name = "building";
+    building.shape.exterior = BoxRing(box);
+    building.height_m = std::round(rng_.Uniform(8.0, 20.0) * 4.0) / 4.0;
+    building.levels = std::max(1, static_cast<int>(*building.height_m / 3.3));
+    building.rgb = RandomFacadeRgb();
+    across_.push_back(AddBuilding(block, std::move(building)));
   }
 
   // A one-storey annex on the front (south) of the row's building at lo, w wide.
@@ -1111,6 +1181,10 @@ class CampusBuilder {
         std::stable_partition(target_order_.begin(), target_order_.end(),
                               [&](int b) { return !drafts_[b].height_in_map; });
       }
+      if (options_.row_across) {  // the street of the twins is photographed first
+        std::stable_partition(target_order_.begin(), target_order_.end(),
+                              [&](int b) { return drafts_[b].repeated; });
+      }
     }
     const int walk = i / options_.cameras_per_building;
     const bool walk_start = i % options_.cameras_per_building == 0;
@@ -1139,6 +1213,10 @@ class CampusBuilder {
         return d.class_name == "sidewalk" || d.class_name == "plaza";
       });
       if (!ground || DistanceToBuildings(p) < 1.0) continue;
+      // row_across: the twins are photographed from their street, as a walk down it would.
+      if (options_.row_across && target_draft.repeated &&
+          !(p.y() > across_face_y_ + 1.0 && p.y() < row_face_y_))
+        continue;
       const double eye_m = rng_.Uniform(options_.min_eye_height_m, options_.max_eye_height_m);
       camera.center_local = Vector3d(p.x(), p.y(), drafts_[*ground].base_height_m + eye_m);
       camera.ground_draft = *ground;
@@ -1239,11 +1317,37 @@ class CampusBuilder {
     return true;
   }
 
+  // A test camera's rotation: looking along `towards` turned by up to the angle of half-tangent
+  // yaw_t, tilted as the ground cameras are; from the test cameras' stream.
+  void AimTestCamera(CameraDraft& camera, const Vector2d& towards, double yaw_t) {
+    const double pitch_lo = HalfTan(-options_.max_tilt_deg / 2);
+    const double pitch_hi = HalfTan(options_.max_tilt_deg);
+    const Vector2d heading =
+        Turn(towards.normalized(), RationalTurn(test_rng_.Uniform(-yaw_t, yaw_t)));
+    const Vector2d pitch = RationalTurn(test_rng_.Uniform(pitch_lo, pitch_hi));
+    camera.cam_from_local = GroundRotation(heading, pitch, test_rng_);
+  }
+
+  // Whether a test camera sees min_facade_points_per_camera tracked facade points.
+  bool SeesTrackedFacades(const CameraDraft& camera) const {
+    int facade_count = 0, tracked = 0;
+    for (const auto& [point, pixel] : Observe(camera, &facade_count)) {
+      const PointDraft& draft = points_[point];
+      tracked += draft.surface == Surface::kFacade &&
+                 static_cast<int>(draft.observations.size()) >= options_.min_track_length;
+    }
+    return tracked >= options_.min_facade_points_per_camera;
+  }
+
   // Test cameras: at eye height on a sidewalk or the plaza within max_test_offset_m of a database
   // camera, looking at the building that one looks at with the heading jittered by up to
   // max_test_yaw_deg; from a random stream of their own.
   void PlaceTestCamera(int i) {
     constexpr int kAttempts = 3000;
+    if (options_.row_across) {
+      PlacePassageTestCamera(i);
+      return;
+    }
     std::vector<int> anchors;
     for (size_t c = 0; c < cameras_.size(); ++c) {
       const int target = cameras_[c].target_draft;
@@ -1254,8 +1358,6 @@ class CampusBuilder {
     CameraDraft camera;
     camera.intrinsics = MakeIntrinsics(i, test_rng_);
     const double yaw_t = HalfTan(options_.max_test_yaw_deg);
-    const double pitch_lo = HalfTan(-options_.max_tilt_deg / 2);
-    const double pitch_hi = HalfTan(options_.max_tilt_deg);
     for (int attempt = 0; attempt < kAttempts; ++attempt) {
       const CameraDraft& anchor =
           cameras_[anchors[test_rng_.Index(static_cast<int>(anchors.size()))]];
@@ -1272,18 +1374,8 @@ class CampusBuilder {
       camera.center_local = Vector3d(p.x(), p.y(), drafts_[*ground].base_height_m + eye_m);
       camera.ground_draft = *ground;
       camera.target_draft = anchor.target_draft;
-      const Vector2d heading =
-          Turn((centroid - p).normalized(), RationalTurn(test_rng_.Uniform(-yaw_t, yaw_t)));
-      const Vector2d pitch = RationalTurn(test_rng_.Uniform(pitch_lo, pitch_hi));
-      camera.cam_from_local = GroundRotation(heading, pitch, test_rng_);
-      if (!AwayFromDatabase(camera)) continue;
-      int facade_count = 0, tracked = 0;
-      for (const auto& [point, pixel] : Observe(camera, &facade_count)) {
-        const PointDraft& draft = points_[point];
-        tracked += draft.surface == Surface::kFacade &&
-                   static_cast<int>(draft.observations.size()) >= options_.min_track_length;
-      }
-      if (tracked < options_.min_facade_points_per_camera) continue;
+      AimTestCamera(camera, centroid - p, yaw_t);
+      if (!AwayFromDatabase(camera) || !SeesTrackedFacades(camera)) continue;
       test_cameras_.push_back(std::move(camera));
       return;
     }
@@ -1291,6 +1383,82 @@ class CampusBuilder {
         "synthetic campus: found no place for test camera {} away from the database cameras that "
         "sees {} tracked facade points",
         i + 1, options_.min_facade_points_per_camera);
+  }
+
+  // Whether any building across the row may be in the camera's view: for each, no side plane of the
+  // view frustum (widened as ObserveInFrame's bound) has all of the prism's corners outside it.
+  bool AcrossInView(const CameraDraft& camera) const {
+    const Matrix3d r = camera.cam_from_local.toRotationMatrix();
+    const PinholePart pin = PinholeOf(camera.intrinsics);
+    const double bx =
+        1.25 * std::max(pin.cx, camera.intrinsics.width_px - pin.cx) / std::abs(pin.fx);
+    const double by =
+        1.25 * std::max(pin.cy, camera.intrinsics.height_px - pin.cy) / std::abs(pin.fy);
+    for (int a : across_) {
+      const PolygonDraft& building = drafts_[a];
+      std::array<bool, 5> all_outside{true, true, true, true, true};
+      for (const Vector2d& v : building.shape.exterior) {
+        for (double z : {building.base_height_m, building.base_height_m + *building.height_m}) {
+          const Vector3d x = r * (Vector3d(v.x(), v.y(), z) - camera.center_local);
+          all_outside[0] = all_outside[0] && x.z() <= 0.0;
+          all_outside[1] = all_outside[1] && x.x() > bx * x.z();
+          all_outside[2] = all_outside[2] && x.x() < -bx * x.z();
+          all_outside[3] = all_outside[3] && x.y() > by * x.z();
+          all_outside[4] = all_outside[4] && x.y() < -by * x.z();
+        }
+      }
+      if (std::none_of(all_outside.begin(), all_outside.end(), [](bool b) { return b; }))
+        return true;
+    }
+    return false;
+  }
+
+  // Whether every twin spot of a camera before twin k (its place moved by a whole number of facade
+  // periods to before another twin) is inside a building across, at least margin_m from its walls.
+  bool TwinSpotsInsideAcross(const CameraDraft& camera, int k, double margin_m) const {
+    for (int other = 0; other < static_cast<int>(repeated_.size()); ++other) {
+      if (other == k) continue;
+      const Vector2d spot = camera.center_local.head<2>() + Vector2d((other - k) * period_m_, 0.0);
+      const bool inside = std::any_of(across_.begin(), across_.end(), [&](int a) {
+        return InShape(spot, drafts_[a].shape) &&
+               BoundaryDistance(spot, drafts_[a].shape) >= margin_m;
+      });
+      if (!inside) return false;
+    }
+    return true;
+  }
+
+  // row_across: test camera i stands 1 m back in the passage before twin i % n (up to half a metre
+  // off its middle), looking at that twin across the street with the heading jittered by up to 10
+  // degrees, where no building across is in view and every twin spot is inside one.
+  void PlacePassageTestCamera(int i) {
+    constexpr int kAttempts = 3000;
+    constexpr double kBackM = 1.0, kSpotMarginM = 0.9;
+    const int k = i % static_cast<int>(repeated_.size());
+    const Vector2d target = RingCentroid(drafts_[repeated_[k]].shape.exterior);
+    CameraDraft camera;
+    camera.intrinsics = MakeIntrinsics(i, test_rng_);
+    const double yaw_t = HalfTan(10.0);
+    for (int attempt = 0; attempt < kAttempts; ++attempt) {
+      const Vector2d p(passage_x_[k] + test_rng_.Uniform(-0.5, 0.5), across_face_y_ - kBackM);
+      const std::optional<int> ground =
+          GroundDraftAt(p, 0.3, [](const PolygonDraft& d) { return d.class_name == "lawn"; });
+      if (!ground) continue;
+      const double eye_m = test_rng_.Uniform(options_.min_eye_height_m, options_.max_eye_height_m);
+      camera.center_local = Vector3d(p.x(), p.y(), drafts_[*ground].base_height_m + eye_m);
+      camera.ground_draft = *ground;
+      camera.target_draft = repeated_[k];
+      AimTestCamera(camera, target - p, yaw_t);
+      if (!AwayFromDatabase(camera) || AcrossInView(camera) ||
+          !TwinSpotsInsideAcross(camera, k, kSpotMarginM) || !SeesTrackedFacades(camera))
+        continue;
+      test_cameras_.push_back(std::move(camera));
+      return;
+    }
+    Fail(
+        "synthetic campus: found no place in the passage before twin {} for test camera {} that "
+        "sees {} tracked facade points with the buildings across out of view",
+        k + 1, i + 1, options_.min_facade_points_per_camera);
   }
 
   // Ground points where the cameras look: in a disk of ground_point_radius_m whose centre is that
@@ -1390,6 +1558,7 @@ class CampusBuilder {
       scene.polygons.push_back(std::move(polygon));
     }
     for (int index : repeated_) scene.repeated_building_ids.push_back(index + 1);
+    for (int index : across_) scene.across_building_ids.push_back(index + 1);
 
     for (size_t i = 0; i < cameras_.size(); ++i) {
       const int id = static_cast<int>(i) + 1;
@@ -1445,7 +1614,13 @@ class CampusBuilder {
   std::vector<PointDraft> points_;
   std::vector<CameraDraft> cameras_;
   std::vector<CameraDraft> test_cameras_;
-  std::vector<int> repeated_;  // draft indices of the row of repeated facades
+  std::vector<int> repeated_;      // draft indices of the row of repeated facades
+  double period_m_ = 0.0;          // of the row: from one twin to the next
+  std::vector<int> across_;        // row_across: draft indices of the buildings across the street
+  std::vector<double> passage_x_;  // and the middle of the passage before each twin
+  double across_face_y_ = 0.0;     // their street side
+  double row_face_y_ = 0.0;        // and the row's
+  int blocks_x_ = 1;               // blocks in a row of blocks (blocks_ go row by row)
   std::vector<int> target_order_;
   int walk_block_ = 0;      // block_walk: the block walked round
   double walk_at_m_ = 0.0;  // and where along its sidewalk the walk is
@@ -1586,6 +1761,8 @@ void SynthOptions::Check() const {
   CheckRange("repeated_facades", repeated_facades, 0, 50);
   if (repeated_facades == 1)
     Fail("synthetic campus option repeated_facades = 1: a row needs 2 or more");
+  if (row_across && repeated_facades == 0)
+    Fail("synthetic campus option row_across needs a row of repeated facades");
   CheckRange("test_cameras", test_cameras, 0, 100000);
   CheckRange("min_test_distance_m", min_test_distance_m, 0.0, 1000.0);
   CheckRange("min_test_angle_deg", min_test_angle_deg, 0.0, 180.0);

@@ -197,6 +197,15 @@ struct SynthOptions {
   // the same design in different surroundings, as real places have them, so that a twin's pose
   // meets something the map knows (the annex hides the twin's lower facade).
   bool row_annexes = false;
+  // Buildings across the street from the row (issue 15; off by default; needs repeated_facades):
+  // the row stands on the south side of a block that has a block south of it, and along the north
+  // side of that block's lawn runs a row of ordinary buildings facing it, with a 6 m passage
+  // before each twin at a different place along its facade. Every test camera stands 1 m back in
+  // such a passage, looking at the twin across the street: the spots one or more facade periods
+  // along (where the other twins make the same photo) fall inside the buildings across, and those
+  // buildings stay out of the test camera's view, so the photo cannot tell the spots apart but the
+  // map can. The database walks visit the row's twins first.
+  bool row_across = false;
 
   // Test cameras (issue 15; none by default): ground cameras like the database ones (eye height on
   // a sidewalk or the plaza), each within max_test_offset_m of a database camera and looking at
@@ -282,6 +291,9 @@ struct SynthScene {
   std::vector<SynthCamera> test_cameras;
   // The polygon ids of the row of repeated facades (SynthOptions::repeated_facades), west to east.
   std::vector<int> repeated_building_ids;
+  // The polygon ids of the buildings across the street from it (SynthOptions::row_across), west to
+  // east.
+  std::vector<int> across_building_ids;
   Similarity3 sfm_from_map;
   Similarity3 map_from_sfm;
 

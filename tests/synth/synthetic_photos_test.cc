@@ -687,6 +687,87 @@ TEST(SynthRepeatedFacadesTest, RowAnnexesStandBeforeEverySecondTwin) {
   }
 }
 
+// --row-across: every test camera stands in a passage between the buildings across the street from
+// the row; where another twin would make the same photo (the camera moved by whole facade periods
+// to before that twin) is inside a building across, while no building across is in the camera's
+// view (every point of their walls and roofs, on a 0.25 m grid, projects outside the image), and
+// the database cameras still see every twin.
+TEST(SynthRepeatedFacadesTest, RowAcrossPutsEveryTwinSpotInsideABuildingOutOfView) {
+  SynthOptions options = SmallOptions(4);
+  options.row_across = true;
+  options.test_cameras = 8;
+  const SynthScene scene = GenerateSyntheticCampus(options);
+  ASSERT_EQ(scene.repeated_building_ids.size(), 4u);
+  ASSERT_GE(scene.across_building_ids.size(), 3u);
+  ASSERT_EQ(scene.test_cameras.size(), 8u);
+  const std::set<int> across(scene.across_building_ids.begin(), scene.across_building_ids.end());
+  std::vector<double> twin_x;  // the middle of each twin's street facade
+  for (int id : scene.repeated_building_ids) {
+    Eigen::AlignedBox2d box;
+    for (const Vector2d& v : scene.Polygon(id).exterior) box.extend(v);
+    twin_x.push_back(box.center().x());
+  }
+  const double period_m = twin_x[1] - twin_x[0];
+  for (const SynthCamera& camera : scene.test_cameras) {
+    SCOPED_TRACE(camera.name);
+    const Vector2d at = camera.center_map.head<2>();
+    EXPECT_EQ(TrueLabelAt(scene, at), "plants") << "a camera stands in a passage, on the lawn";
+    int k = 0;
+    for (int t = 1; t < 4; ++t) {
+      if (std::abs(twin_x[t] - at.x()) < std::abs(twin_x[k] - at.x())) k = t;
+    }
+    for (int other = 0; other < 4; ++other) {
+      if (other == k) continue;
+      const Vector2d spot = at + Vector2d((other - k) * period_m, 0.0);
+      for (const Vector2d& d : {Vector2d(0, 0), Vector2d(0.5, 0), Vector2d(-0.5, 0),
+                                Vector2d(0, 0.5), Vector2d(0, -0.5)}) {
+        const std::optional<int> id = TrueSurfacePolygonAt(scene, spot + d);
+        ASSERT_TRUE(id.has_value());
+        EXPECT_TRUE(across.count(*id)) << "the spot before twin " << other << " is on polygon "
+                                       << *id << " (" << scene.Polygon(*id).class_name << ")";
+      }
+    }
+    int in_view = 0;
+    for (int id : scene.across_building_ids) {
+      const MapPolygon& b = scene.Polygon(id);
+      const double top = b.base_height_m + *b.height_m;
+      // In front, within 1.25 times the half field of view (beyond it the radial polynomial
+      // folds points back into the image) and inside the image.
+      const double f = camera.intrinsics.params[0];
+      const double bound_x = 1.25 * camera.intrinsics.width_px / 2 / f;
+      const double bound_y = 1.25 * camera.intrinsics.height_px / 2 / f;
+      auto look = [&](const Vector3d& x) {
+        const Vector3d x_cam = camera.cam_from_map.Apply(x);
+        if (!(x_cam.z() > 0) || std::abs(x_cam.x()) > bound_x * x_cam.z() ||
+            std::abs(x_cam.y()) > bound_y * x_cam.z())
+          return;
+        const auto px = camera.intrinsics.Project(x_cam);
+        in_view += px && camera.intrinsics.Contains(*px);
+      };
+      Eigen::AlignedBox2d box;
+      for (const Vector2d& v : b.exterior) box.extend(v);
+      for (double x = box.min().x(); x <= box.max().x(); x += 0.25) {
+        for (double y = box.min().y(); y <= box.max().y(); y += 0.25) look({x, y, top});
+      }
+      for (size_t e = 0; e < b.exterior.size(); ++e) {
+        const Vector2d a = b.exterior[e], c = b.exterior[(e + 1) % b.exterior.size()];
+        const int steps = static_cast<int>((c - a).norm() / 0.25) + 1;
+        for (int s = 0; s <= steps; ++s) {
+          const Vector2d xy = a + (c - a) * (static_cast<double>(s) / steps);
+          for (double z = b.base_height_m; z <= top; z += 0.25) look({xy.x(), xy.y(), z});
+        }
+      }
+    }
+    EXPECT_EQ(in_view, 0) << "points of the buildings across in the image";
+  }
+  for (int id : scene.repeated_building_ids) {
+    int tracked = 0;
+    for (const SynthPoint& p : scene.points)
+      tracked += p.polygon_id == id && p.surface == Surface::kFacade;
+    EXPECT_GE(tracked, options.min_facade_points_per_camera) << "twin " << id;
+  }
+}
+
 TEST(SynthRepeatedFacadesTest, APhotoOfOneBuildingMatchesTheOthers) {
   const SynthScene scene = GenerateSyntheticCampus(SmallOptions(3));
   const PhotoScene photos(scene);
