@@ -9,6 +9,6 @@ geolift_add_library(resect
 
 geolift_add_test(resect_test
   SOURCES absolute_pose_test.cc descriptor_match_test.cc camera_clusters_test.cc plausibility_test.cc
-          resection_test.cc guided_matching_test.cc photo_test.cc test_boxes.h
+          resection_test.cc guided_matching_test.cc twin_shifts_test.cc photo_test.cc test_boxes.h
   DEPS geolift_resect opencv_core opencv_features2d opencv_imgcodecs opencv_imgproc GDAL::GDAL
   LABELS unit)
