@@ -47,8 +47,6 @@ ResectionPoints Checked(ResectionPoints points) {
 
 ResectionModel::ResectionModel(ResectionPoints points, int clusters, const MatchOptions& match)
     : points_(Checked(std::move(points))) {
-  repeats_ = RepeatOffsets(points_.points_local, points_.descriptors,
-                           DescriptorIndex(points_.descriptors, match));
   clusters_ = ClusterCameras(points_.camera_centres_local, clusters);
   points_of_.assign(clusters_.Count(), {});
   for (size_t p = 0; p < points_.points_local.size(); ++p) {
@@ -67,6 +65,10 @@ ResectionModel::ResectionModel(ResectionPoints points, int clusters, const Match
     }
     indexes_.emplace_back(d, match);
   }
+  // Last: FLANN builds its randomised trees from the process's rand(), so an index built before
+  // the clusters' would change their trees, and with them the approximate matches.
+  repeats_ = RepeatOffsets(points_.points_local, points_.descriptors,
+                           DescriptorIndex(points_.descriptors, match));
 }
 
 namespace {
