@@ -7,6 +7,7 @@ resect::ResectionRunOptions ResectionFlags::Resolved() const {
   o.resection.use_gis = !no_gis;
   o.resection.render_check = !no_render_check;
   o.resection.guided_verification = !no_guided;
+  o.resection.twin_shifts = !no_twin_shifts;
   o.use_gps = !no_gps;
   o.Check();
   return o;
@@ -49,6 +50,9 @@ void AddResectionFlags(CLI::App* c, ResectionFlags& f) {
               "Skip the check of inliers against the rendered model (and the guided matching)");
   c->add_flag("--no-guided", f.no_guided,
               "Choose among plausible poses by inliers, without guided matching");
+  c->add_flag("--no-twin-shifts", f.no_twin_shifts,
+              "Do not propose the poses a facade period away from each candidate (repeated "
+              "facades) for the map to choose among");
   c->add_option("--guided-radius-px", o.resection.guided_radius_px,
                 "Guided matching: a point is a candidate within this many pixels of a keypoint")
       ->capture_default_str();

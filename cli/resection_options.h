@@ -14,6 +14,7 @@ struct ResectionFlags {
   bool no_gps = false;
   bool no_render_check = false;
   bool no_guided = false;
+  bool no_twin_shifts = false;
 
   // The run's options with the --no-* flags applied; a UsageError naming a wrong option.
   resect::ResectionRunOptions Resolved() const;

@@ -53,6 +53,7 @@ json ResectionRunOptions::ToJson() const {
       {"behind_wall_margin_m", r.behind_wall_margin_m},
       {"render_width_px", r.render_width_px},
       {"guided_verification", r.guided_verification},
+      {"twin_shifts", r.twin_shifts},
       {"guided_radius_px", r.guided_radius_px},
       {"prior_radius_m", r.prior_radius_m},
       {"features",
@@ -92,6 +93,7 @@ ResectionRunOptions ResectionRunOptions::FromJson(const json& j) {
     r.behind_wall_margin_m = j.at("behind_wall_margin_m").get<double>();
     r.render_width_px = j.at("render_width_px").get<int>();
     r.guided_verification = j.at("guided_verification").get<bool>();
+    r.twin_shifts = j.at("twin_shifts").get<bool>();
     r.guided_radius_px = j.at("guided_radius_px").get<double>();
     r.prior_radius_m = j.at("prior_radius_m").get<double>();
     const json& f = j.at("features");
@@ -251,6 +253,10 @@ json CandidateJson(const ClusterCandidate& c) {
     j["center_local"] = {centre.x(), centre.y(), centre.z()};
   }
   if (c.verified_matches) j["verified_matches"] = *c.verified_matches;
+  if (c.twin_shift_local) {
+    const Eigen::Vector3d& d = *c.twin_shift_local;
+    j["twin_shift_m"] = {d.x(), d.y(), d.z()};
+  }
   return j;
 }
 
