@@ -91,6 +91,9 @@ run_variant() {
   local done
   done=$(find "$out" -mindepth 1 -maxdepth 1 -type d ! -name '.*' | wc -l)
   [ "$done" = "$images" ] || { log "$name: $done of $images image folders"; exit 1; }
+  # The files go once counted: four variants of IMAGES 1080p folders would fill a small disk (a
+  # full disk fails units, which is what an earlier run of this script measured).
+  rm -rf "$out"
   if [ -n "${id:-}" ]; then
     G jobs status "$id" --json >"$work/status.$name.json"
   fi
