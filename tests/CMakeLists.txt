@@ -20,7 +20,8 @@ set_tests_properties(postgis_stop PROPERTIES FIXTURES_CLEANUP postgis)
 
 # geolift_add_db_test(NAME SOURCES ...): a test binary that talks to the shared PostGIS cluster.
 function(geolift_add_db_test NAME)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  # PROPERTIES: more ctest properties for every test of the binary (e.g. RESOURCE_LOCK).
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;PROPERTIES" ${ARGN})
   add_executable(${NAME} ${ARG_SOURCES})
   target_link_libraries(${NAME} PRIVATE geolift_test_support ${ARG_DEPS} GTest::gtest GTest::gmock
                         GTest::gtest_main)
@@ -28,7 +29,7 @@ function(geolift_add_db_test NAME)
   add_dependencies(${NAME} geolift)
   include(GoogleTest)
   gtest_discover_tests(${NAME} DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS db FIXTURES_REQUIRED postgis TIMEOUT 600)
+    PROPERTIES LABELS db FIXTURES_REQUIRED postgis TIMEOUT 600 ${ARG_PROPERTIES})
 endfunction()
 
 geolift_add_db_test(sql_test SOURCES sql_test.cc DEPS geolift_sql)
@@ -132,7 +133,10 @@ if(TARGET resection_jobs_db_test)
 endif()
 # Issue 17 on Slurm: a one-node cluster (tests/support/start_slurm.sh), started and stopped by the
 # test.
-geolift_add_db_test(slurm_db_test SOURCES slurm_db_test.cc support/jobs_scene.h DEPS geolift_core nlohmann_json::nlohmann_json)
+# Each cluster test starts and stops the one localhost cluster (tests/support/start_slurm.sh): two at
+# once would stop each other's daemons mid-job, hence the lock.
+geolift_add_db_test(slurm_db_test SOURCES slurm_db_test.cc support/jobs_scene.h DEPS geolift_core nlohmann_json::nlohmann_json
+  PROPERTIES RESOURCE_LOCK slurm)
 if(TARGET slurm_db_test)
   add_dependencies(slurm_db_test geolift-full)
 endif()
