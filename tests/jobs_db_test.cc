@@ -91,32 +91,6 @@ TEST(JobsDb, TwoWorkersWriteTheFilesOfOneProcessContext) {
   EXPECT_EQ(status["kind"], "context");
 }
 
-// The unit `worker` holds (as SQL: its id, or no row).
-std::string HeldBy(const ChildProcess& worker) {
-  return "SELECT id FROM job_units WHERE state = 'running' AND worker LIKE '%:" +
-         std::to_string(worker.pid()) + "'";
-}
-
-// Stops `worker` (SIGSTOP) while it holds a running unit; returns the unit's id. Tries again while
-// the unit it was seen with ended before the stop.
-int64_t StopInTheMiddleOfAUnit(const TestDatabase& db, ChildProcess& worker) {
-  const std::string held = HeldBy(worker);
-  sql::Connection conn = db.Connect();
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while (std::chrono::steady_clock::now() < deadline && worker.Alive()) {
-    if (conn.Exec(held).Rows() == 0) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
-      continue;
-    }
-    worker.Signal(SIGSTOP);
-    const sql::Result r = conn.Exec(held);  // still held now that it cannot move on
-    if (r.Rows() == 1) return r.Int(0, 0);
-    worker.Signal(SIGCONT);
-  }
-  ADD_FAILURE() << "the worker never held a unit: " << worker.Log();
-  return 0;
-}
-
 TEST(JobsDb, AKilledWorkersUnitIsRedoneAfterItsLeaseAndCompletedOnce) {
   TestDatabase db;
   TempDir dir;

@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "tests/support/child_process.h"
+#include "tests/support/jobs_scene.h"
 #include "tests/support/pg_test.h"
 
 namespace fs = std::filesystem;
@@ -98,13 +99,6 @@ void AddLawn(const TestDatabase& db, const TempDir& dir) {
   RunOk(db, {"ingest", "gis", lawn.string(), "--label-field", "class"});
 }
 
-std::unique_ptr<ChildProcess> StartWorker(const TestDatabase& db, int64_t job,
-                                          const std::string& lease_s = "60") {
-  return std::make_unique<ChildProcess>(
-      std::vector<std::string>{GeoliftBinary().string(), "--db", db.url(), "worker", "--job",
-                               std::to_string(job), "--lease-s", lease_s});
-}
-
 struct Submitted {
   int64_t job = 0;
   int64_t units = 0;
@@ -135,8 +129,8 @@ Submitted ShardedLift(const TestDatabase& db, double tile_m,
   db.Connect().Exec("DELETE FROM geolift.meshes");
   const Submitted s = SubmitLift(db, tile_m, extra);
   {
-    auto a = StartWorker(db, s.job);
-    auto b = StartWorker(db, s.job);
+    auto a = StartWorker(db, s.job, {"--lease-s", "60"});
+    auto b = StartWorker(db, s.job, {"--lease-s", "60"});
     EXPECT_EQ(a->Wait(600), 0) << a->Output() << a->Log();
     EXPECT_EQ(b->Wait(600), 0) << b->Output() << b->Log();
   }
@@ -231,26 +225,6 @@ TEST(LiftJobsDb, TheCampusLiftedInTilesIsByteIdenticalToOneProcess) {
   ExpectChecksLikeOneProcess(db, s.job, one);
 }
 
-// Stops `worker` (SIGSTOP) while it holds a running unit; returns the unit's id.
-int64_t StopInTheMiddleOfAUnit(const TestDatabase& db, ChildProcess& worker) {
-  const std::string held = "SELECT id FROM job_units WHERE state = 'running' AND worker LIKE '%:" +
-                           std::to_string(worker.pid()) + "'";
-  sql::Connection conn = db.Connect();
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while (std::chrono::steady_clock::now() < deadline && worker.Alive()) {
-    if (conn.Exec(held).Rows() == 0) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
-      continue;
-    }
-    worker.Signal(SIGSTOP);
-    const sql::Result r = conn.Exec(held);
-    if (r.Rows() == 1) return r.Int(0, 0);
-    worker.Signal(SIGCONT);
-  }
-  ADD_FAILURE() << "the worker never held a unit: " << worker.Log();
-  return 0;
-}
-
 TEST(LiftJobsDb, AKilledWorkersTileIsRedoneAndTheModelIsTheOneProcessModel) {
   GEOLIFT_REQUIRE_SHARED_DATA("delft/ahn3_las/ahn3_cropped_1.las");
   TestDatabase db;
@@ -260,7 +234,7 @@ TEST(LiftJobsDb, AKilledWorkersTileIsRedoneAndTheModelIsTheOneProcessModel) {
   db.Connect().Exec("DELETE FROM geolift.meshes");
   const Submitted s = SubmitLift(db, 150);
   ASSERT_GT(s.units, 2);
-  auto victim = StartWorker(db, s.job, "3");
+  auto victim = StartWorker(db, s.job, {"--lease-s", "3"});
   const int64_t unit = StopInTheMiddleOfAUnit(db, *victim);
   ASSERT_GT(unit, 0);
   victim->Signal(SIGKILL);
@@ -272,7 +246,7 @@ TEST(LiftJobsDb, AKilledWorkersTileIsRedoneAndTheModelIsTheOneProcessModel) {
   EXPECT_NE(early.exit_code, 0);
   EXPECT_THAT(early.err, ::testing::HasSubstr("not done"));
 
-  auto other = StartWorker(db, s.job, "3");
+  auto other = StartWorker(db, s.job, {"--lease-s", "3"});
   const pid_t other_pid = other->pid();
   EXPECT_EQ(other->Wait(600), 0) << other->Log();
   ExpectEachUnitDoneOnce(db, s);

@@ -4,7 +4,11 @@
 #pragma once
 
 #include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <signal.h>
 
+#include <chrono>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -12,6 +16,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "core/camera_file.h"
@@ -106,6 +111,32 @@ inline std::string VisibilityRows(const TestDatabase& db) {
   return db.Scalar(
       "SELECT string_agg(concat_ws(' ', image_id, feature_id, pixels, share, nearest_depth_m, "
       "median_depth_m), '; ' ORDER BY image_id, feature_id) FROM image_visibility");
+}
+
+// The unit `worker` holds (as SQL: its id, or no row).
+inline std::string HeldBy(const ChildProcess& worker) {
+  return "SELECT id FROM job_units WHERE state = 'running' AND worker LIKE '%:" +
+         std::to_string(worker.pid()) + "'";
+}
+
+// Stops `worker` (SIGSTOP) while it holds a running unit; returns the unit's id. Tries again while
+// the unit it was seen with ended before the stop.
+inline int64_t StopInTheMiddleOfAUnit(const TestDatabase& db, ChildProcess& worker) {
+  const std::string held = HeldBy(worker);
+  sql::Connection conn = db.Connect();
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (std::chrono::steady_clock::now() < deadline && worker.Alive()) {
+    if (conn.Exec(held).Rows() == 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      continue;
+    }
+    worker.Signal(SIGSTOP);
+    const sql::Result r = conn.Exec(held);  // still held now that it cannot move on
+    if (r.Rows() == 1) return r.Int(0, 0);
+    worker.Signal(SIGCONT);
+  }
+  ADD_FAILURE() << "the worker never held a unit: " << worker.Log();
+  return 0;
 }
 
 }  // namespace geolift::testing
