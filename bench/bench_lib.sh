@@ -109,3 +109,15 @@ colmap_register_test_photos() {
     --output_type TXT >/dev/null 2>&1 || true
   echo "$t0 $t1" > "$out/times"
 }
+
+# run_interleaved_trials VARIANT...: $trials rounds of run_variant VARIANT (the caller's), one of each
+# per round, into a fresh $work/trials.txt, with the load average logged before and after each round.
+run_interleaved_trials() {
+  local i v
+  : >"$work/trials.txt"
+  log "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+  for ((i = 0; i < trials; i++)); do
+    for v in "$@"; do run_variant "$v"; done
+    log "load average after trial $((i + 1)): $(cut -d' ' -f1-3 /proc/loadavg)"
+  done
+}

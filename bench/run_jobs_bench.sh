@@ -102,13 +102,8 @@ run_variant() {
 }
 
 # --- 1-3. the runs, interleaved --------------------------------------------------------------------
-: >"$work/trials.txt"
-log "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
 variants=(context1 context2 worker1 worker2)
-for ((i = 0; i < trials; i++)); do
-  for v in "${variants[@]}"; do run_variant "$v"; done
-  log "load average after trial $((i + 1)): $(cut -d' ' -f1-3 /proc/loadavg)"
-done
+run_interleaved_trials "${variants[@]}"
 rm -rf "$work"/out.*
 
 median() { sort -g | awk '{a[NR]=$1} END {if (NR % 2) print a[(NR+1)/2]; else printf "%.3f\n", (a[NR/2]+a[NR/2+1])/2}'; }
